@@ -1,0 +1,47 @@
+"""The position-based controller (Tanner et al. 2003): eq. (3) over one-hop neighbours only."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vgai_agent.neighbour_state import encode_state, neighbour_states
+from vgai_world.controller import AgentObs, Message, StepInput
+from vgai_world.expert import local_action, local_action_one
+from vgai_world.physics import saturate
+
+
+class LocalController:
+    """Batched form: agent i sums over the links adj[i, :] of the delivered graph at t."""
+
+    name = "local"
+    needs_images = False
+    decentralized = True
+
+    def __init__(self, rho: float, kind: str = "paper", ts: float = 0.01) -> None:
+        self.rho, self.kind, self.ts = rho, kind, ts
+
+    def reset(self, n: int) -> None:
+        pass
+
+    def act(self, step: StepInput) -> np.ndarray:
+        return local_action(step.positions, step.velocities, step.adj, self.rho, self.kind)
+
+    def agent_policy(self, i: int) -> LocalAgent:
+        return LocalAgent(self.rho, self.kind, self.ts)
+
+
+class LocalAgent:
+    """Per-agent form: neighbours' current states from their dead-reckoned messages."""
+
+    def __init__(self, rho: float, kind: str = "paper", ts: float = 0.01) -> None:
+        self.rho, self.kind, self.ts = rho, kind, ts
+
+    def reset(self) -> None:
+        pass
+
+    def step(self, obs: AgentObs, inbox: list[Message]) -> tuple[np.ndarray, np.ndarray]:
+        r_n, v_n = neighbour_states(inbox, self.ts)
+        u = local_action_one(obs.position, obs.velocity, r_n, v_n, self.rho, self.kind)
+        # Broadcast the action actually applied, so receivers dead-reckon exactly.
+        u = saturate(u)
+        return u, encode_state(obs.position, obs.velocity, u)

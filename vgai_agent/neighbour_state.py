@@ -1,0 +1,29 @@
+"""Perfect neighbour state over a one-step-latency radio, by exact dead reckoning.
+
+An agent broadcasts at t its (r(t), v(t), u(t)) as float64. A receiver at t+1 reconstructs the
+sender's state at t+1 with eq. (1): r + v T_s + u T_s^2/2, v + u T_s, the same arithmetic the
+physics integrates exactly, so the perfect-state controllers see their neighbours' *current*
+state, as the paper assumes, although every message arrives one T_s late.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vgai_world.constants import T_S
+from vgai_world.controller import Message
+
+STATE_LEN = 6
+
+
+def encode_state(r: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
+    return np.concatenate([r, v, u]).astype(np.float64)
+
+
+def neighbour_states(inbox: list[Message], ts: float = T_S) -> tuple[np.ndarray, np.ndarray]:
+    """(positions (M, 2), velocities (M, 2)) of the senders now, from their messages of t-1."""
+    if not inbox:
+        return np.zeros((0, 2)), np.zeros((0, 2))
+    p = np.stack([np.asarray(m.payload[:STATE_LEN], dtype=np.float64) for m in inbox])
+    r, v, u = p[:, 0:2], p[:, 2:4], p[:, 4:6]
+    return r + v * ts + u * ts**2 / 2, v + u * ts

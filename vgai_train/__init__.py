@@ -1,0 +1,1 @@
+"""vgai_train: imitation learning (DAgger), evaluation and the vgai command line."""

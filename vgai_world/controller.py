@@ -1,0 +1,91 @@
+"""The controller interface every driver (in-process rollout, training, distributed agents) uses.
+
+Two forms of one policy:
+
+- ``Controller`` (batched): ``act(step) -> (N, 2)`` accelerations for the whole team at once. It
+  is handed the full ``StepInput`` for speed, but a decentralized controller must only use what
+  its agents may see: agent i's own state (``positions[i]``, ``velocities[i]``, as GNSS/IMU give
+  them), its camera images ``images[i]``, and what arrives over the links ``adj[i, :]`` (the
+  delivered radio graph at t). The centralized expert is the one documented exception.
+- ``AgentPolicy`` (per agent): ``step(obs, inbox) -> (action, outbox)``. ``obs`` is agent i's own
+  observation at t; ``inbox`` holds the float32 messages its neighbours sent at t-1 that the radio
+  delivered over the links of the graph at t; ``outbox`` is what agent i broadcasts at t. This is
+  the form the distributed runtime runs over real messages.
+
+A decentralized ``Controller`` provides ``agent_policy(i)`` returning agent i's ``AgentPolicy``,
+and the two forms must produce the same actions for the same run (tested for every controller).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class StepInput:
+    """What the batched controller is given at step t."""
+
+    t: int
+    positions: np.ndarray
+    """(N, 2) metres."""
+    velocities: np.ndarray
+    """(N, 2) m/s."""
+    adj: np.ndarray
+    """(N, N) bool, adj[i, j]: agent i receives at t the message agent j sent at t-1, over the
+    graph of positions at t, if the link delivered it. At t = 0 nothing has been sent yet, so
+    every row is empty; all drivers model this the same way."""
+    images: np.ndarray | None = None
+    """(N, H, W) or (N, H, W, 3) uint8 concatenated camera strips, when the controller needs them."""
+
+
+@dataclass(frozen=True)
+class AgentObs:
+    """Agent i's own observation at step t (world -> agent)."""
+
+    t: int
+    agent: int
+    position: np.ndarray
+    """(2,) own position, as a GNSS receiver would give it."""
+    velocity: np.ndarray
+    """(2,) own velocity, as an IMU/GNSS would give it."""
+    image: np.ndarray | None = None
+    """The agent's concatenated camera strip, uint8."""
+
+
+@dataclass(frozen=True)
+class Message:
+    """One radio message: who sent it, at which step, and its payload (a flat float32 array, or
+    float64 where a state must survive dead reckoning exactly)."""
+
+    sender: int
+    t: int
+    payload: np.ndarray = field(repr=False)
+
+
+@runtime_checkable
+class AgentPolicy(Protocol):
+    """Per-agent form of a decentralized controller; no transport in it."""
+
+    def reset(self) -> None: ...
+
+    def step(self, obs: AgentObs, inbox: list[Message]) -> tuple[np.ndarray, np.ndarray]:
+        """Return (action (2,) float64, outgoing payload (M,) float32 or float64)."""
+        ...
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """Batched form: one call per step for the whole team."""
+
+    name: str
+    needs_images: bool
+    decentralized: bool
+
+    def reset(self, n: int) -> None: ...
+
+    def act(self, step: StepInput) -> np.ndarray:
+        """(N, 2) accelerations before saturation."""
+        ...
