@@ -1,0 +1,67 @@
+"""Controllers by name: what ``--controller`` accepts in ``vgai eval`` and ``vgai swarm``.
+
+Each entry builds a ``Controller`` (vgai_world.controller) from the flock config and, for learned
+controllers, a checkpoint directory. Learned entries are registered by vgai_agent.learned.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from vgai_world.config import ConfigError, FlockConfig
+from vgai_world.controller import Controller
+from vgai_world.expert import CentralizedController
+
+Factory = Callable[..., Controller]
+"""factory(cfg, checkpoint=None, **options) -> Controller."""
+
+_REGISTRY: dict[str, Factory] = {}
+LEARNED = ("dagnn", "grnn", "vis-dagnn", "vis-grnn")
+
+
+def register(name: str, factory: Factory) -> None:
+    _REGISTRY[name] = factory
+
+
+def _centralized(cfg: FlockConfig, checkpoint: Path | None = None, **_: Any) -> Controller:
+    return CentralizedController(cfg.rho, cfg.potential)
+
+
+def _local(cfg: FlockConfig, checkpoint: Path | None = None, **_: Any) -> Controller:
+    from vgai_agent.local import LocalController
+
+    return LocalController(cfg.rho, cfg.potential, cfg.ts)
+
+
+register("centralized", _centralized)
+register("local", _local)
+
+
+def known_controllers() -> list[str]:
+    _load_learned()
+    return sorted(_REGISTRY)
+
+
+def make_controller(
+    name: str, cfg: FlockConfig, checkpoint: Path | None = None, **options: Any
+) -> Controller:
+    """Build controller ``name``; unknown names and missing checkpoints are clear errors."""
+    if name in LEARNED:
+        _load_learned()
+    if name not in _REGISTRY:
+        raise ConfigError(
+            f"unknown controller {name!r}; known: {', '.join(known_controllers())}"
+        )
+    if name in LEARNED and checkpoint is None:
+        raise ConfigError(f"controller {name!r} is learned: pass --checkpoint DIR from vgai train")
+    return _REGISTRY[name](cfg, checkpoint=checkpoint, **options)
+
+
+def _load_learned() -> None:
+    try:
+        import vgai_agent.learned  # noqa: F401  (registers the learned controllers)
+    except ModuleNotFoundError as e:
+        if e.name != "vgai_agent.learned":
+            raise
