@@ -1,0 +1,133 @@
+"""Visual state estimators CNN_Psi, eq. (5): camera strip (H, 4W[, 3]) uint8 -> F features.
+
+A registry of front-ends (``make_cnn(name, ...)``):
+
+- ``dronet`` (default): DroNet-style, 5 residual blocks (10 3x3 convolutions, 1x1 projections
+  on the shortcuts) and 2 fully connected layers; the feature map is average-pooled along the
+  vertical axis only, so every horizontal column (bearing around the drone) keeps its own
+  features into the FC layers (paper Fig. 3).
+- ``vgg``: a plain VGG-style CNN, 8 3x3 convolutions in 4 stages and 3 fully connected layers,
+  with the same vertical-only pooling.
+
+Weights are shared by all agents: the module maps any batch of strips row-wise.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import torch
+from torch import nn
+
+CNN_REGISTRY: dict[str, Callable[..., nn.Module]] = {}
+
+
+def register_cnn(name: str) -> Callable[[type], type]:
+    def deco(cls: type) -> type:
+        CNN_REGISTRY[name] = cls
+        return cls
+
+    return deco
+
+
+def make_cnn(name: str, image_shape: Sequence[int], out_features: int, **kw: object) -> nn.Module:
+    """Build front-end ``name`` for strips of ``image_shape`` = (H, W) or (H, W, 3)."""
+    if name not in CNN_REGISTRY:
+        raise ValueError(f"unknown CNN {name!r}; known: {sorted(CNN_REGISTRY)}")
+    return CNN_REGISTRY[name](tuple(image_shape), out_features, **kw)
+
+
+def to_input(images: torch.Tensor) -> torch.Tensor:
+    """uint8 (B, H, W) or (B, H, W, 3) -> float (B, C, H, W) in [-0.5, 0.5]."""
+    x = images.float() / 255.0 - 0.5
+    if x.dim() == 3:
+        return x.unsqueeze(1)
+    return x.permute(0, 3, 1, 2)
+
+
+class _ResBlock(nn.Module):
+    """Two 3x3 convolutions with batch-free normalisation-free residual (DroNet style)."""
+
+    def __init__(self, cin: int, cout: int, stride: tuple[int, int]) -> None:
+        super().__init__()
+        self.conv1 = nn.Conv2d(cin, cout, 3, stride=stride, padding=1)
+        self.conv2 = nn.Conv2d(cout, cout, 3, padding=1)
+        self.skip = nn.Conv2d(cin, cout, 1, stride=stride) if (cin != cout or stride != (1, 1)) \
+            else nn.Identity()
+        self.act = nn.ReLU()
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        y = self.conv2(self.act(self.conv1(self.act(x))))
+        return y + self.skip(x)
+
+
+class _VerticalPoolHead(nn.Module):
+    """Average over the image rows only, then fully connected layers."""
+
+    def __init__(self, in_dim: int, widths: Sequence[int], out_features: int) -> None:
+        super().__init__()
+        layers: list[nn.Module] = []
+        d = in_dim
+        for w in widths:
+            layers += [nn.Linear(d, w), nn.ReLU()]
+            d = w
+        layers.append(nn.Linear(d, out_features))
+        self.fc = nn.Sequential(*layers)
+
+    def forward(self, fmap: torch.Tensor) -> torch.Tensor:
+        return self.fc(fmap.mean(dim=2).flatten(1))
+
+
+def _feature_dim(body: nn.Module, image_shape: tuple[int, ...]) -> int:
+    c = 1 if len(image_shape) == 2 else image_shape[2]
+    with torch.no_grad():
+        y = body(torch.zeros(1, c, image_shape[0], image_shape[1]))
+    return int(y.shape[1] * y.shape[3])
+
+
+@register_cnn("dronet")
+class DroNet(nn.Module):
+    """5 residual blocks (10 convs) + 2 FC; ``strides`` per block as (vertical, horizontal)."""
+
+    def __init__(self, image_shape: tuple[int, ...], out_features: int = 24,
+                 channels: Sequence[int] = (16, 16, 32, 32, 64),
+                 strides: Sequence[Sequence[int]] = ((2, 2), (2, 2), (2, 2), (2, 1), (2, 1)),
+                 fc_width: int = 128) -> None:
+        super().__init__()
+        if len(channels) != 5 or len(strides) != 5:
+            raise ValueError("DroNet has exactly 5 residual blocks: give 5 channels and strides")
+        cin = 1 if len(image_shape) == 2 else image_shape[2]
+        blocks = []
+        for c, s in zip(channels, strides, strict=True):
+            blocks.append(_ResBlock(cin, c, (int(s[0]), int(s[1]))))
+            cin = c
+        self.body = nn.Sequential(*blocks, nn.ReLU())
+        self.head = _VerticalPoolHead(_feature_dim(self.body, image_shape), [fc_width],
+                                      out_features)
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        return self.head(self.body(to_input(images)))
+
+
+@register_cnn("vgg")
+class VGGNet(nn.Module):
+    """8 plain 3x3 convs in 4 stages (2x2 max-pool after each) + 3 FC."""
+
+    def __init__(self, image_shape: tuple[int, ...], out_features: int = 24,
+                 channels: Sequence[int] = (16, 32, 32, 64), fc_widths: Sequence[int] = (128, 64)
+                 ) -> None:
+        super().__init__()
+        if len(channels) != 4 or len(fc_widths) != 2:
+            raise ValueError("VGG front-end: 4 stages of 2 convs and 2 hidden FC widths")
+        cin = 1 if len(image_shape) == 2 else image_shape[2]
+        layers: list[nn.Module] = []
+        for c in channels:
+            layers += [nn.Conv2d(cin, c, 3, padding=1), nn.ReLU(),
+                       nn.Conv2d(c, c, 3, padding=1), nn.ReLU(), nn.MaxPool2d(2, ceil_mode=True)]
+            cin = c
+        self.body = nn.Sequential(*layers)
+        self.head = _VerticalPoolHead(_feature_dim(self.body, image_shape), fc_widths,
+                                      out_features)
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        return self.head(self.body(to_input(images)))

@@ -1,0 +1,67 @@
+"""Roll controllers out in-process on shared initial states and print normalized costs.
+
+    vgai eval --controller centralized,local --n 50 --seeds 0:20
+    vgai eval --controller centralized,local --seeds 0:20 --json > eval.json
+    vgai eval --controller local --seeds 0:3 --save runs/eval   # trajectory .npz files
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from vgai_agent.registry import make_controller
+from vgai_train.cli_config import add_config_args, config_from_args, parse_seeds, print_config
+from vgai_train.evaluate import evaluate, format_table, to_json
+from vgai_world.config import ConfigError, FlockConfig
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--controller", default="centralized,local",
+                   help="comma-separated controller names (centralized, local, dagnn, grnn, "
+                        "vis-dagnn, vis-grnn); all share the same initial states")
+    p.add_argument("--checkpoint", type=Path, action="append", default=[],
+                   help="checkpoint DIR of a learned controller (repeat, in the order the learned "
+                        "controllers are listed)")
+    p.add_argument("--seeds", type=parse_seeds, default=parse_seeds("0:20"),
+                   help="START:STOP or a comma list (default 0:20)")
+    p.add_argument("--save", type=Path, default=None, help="write trajectory .npz files here")
+    p.add_argument("--images", action="store_true",
+                   help="with --save, store each step's rendered camera strips (uint8, compressed)")
+    p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+    add_config_args(p, FlockConfig, skip=("seed",))
+
+
+def run(args: argparse.Namespace) -> int:
+    cfg = config_from_args(args, FlockConfig)
+    if args.print_config:
+        print_config(cfg)
+        return 0
+    names = [s.strip() for s in args.controller.split(",") if s.strip()]
+    if not names:
+        raise ConfigError("--controller is empty; name at least one, e.g. centralized,local")
+    if len(set(names)) != len(names):
+        raise ConfigError(f"--controller lists a name twice: {names}")
+    checkpoints = list(args.checkpoint)
+    controllers = []
+    for name in names:
+        ckpt = checkpoints.pop(0) if name not in ("centralized", "local") and checkpoints else None
+        controllers.append(make_controller(name, cfg, checkpoint=ckpt))
+    if checkpoints:
+        raise ConfigError(f"{len(checkpoints)} --checkpoint left over with no learned controller")
+    if args.images and args.save is None:
+        raise ConfigError("--images stores images in trajectory files: add --save DIR")
+    source = None
+    if args.images or any(c.needs_images for c in controllers):
+        from vgai_world.render import RenderConfig, make_image_source
+
+        def source():
+            return make_image_source(cfg, RenderConfig())
+    summaries = evaluate(cfg, controllers, args.seeds, image_source=source, save_dir=args.save,
+                         keep_images=args.images)
+    if args.json:
+        print(json.dumps(to_json(summaries, cfg), indent=1))
+    else:
+        print(format_table(summaries, cfg, len(args.seeds)))
+    return 0

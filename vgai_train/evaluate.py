@@ -1,0 +1,126 @@
+"""Evaluate controllers on shared initial states and report normalized cost (paper Section VI).
+
+What we report: for each seed, a controller's cost (eq. 2, see vgai_world.cost) divided by the
+centralized expert's cost on the same initial state; the table gives the mean and standard
+deviation of that ratio over seeds (the paper's "normalized cost"), the mean raw cost, the mean
+final velocity spread (RMS deviation from the flock's mean velocity at the last step, m/s) and the
+fraction of seeds on which the flock converged (final spread at most 10% of the initial one).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from vgai_world.config import FlockConfig
+from vgai_world.controller import Controller
+from vgai_world.init import sample_initial_state
+from vgai_world.rollout import ImageSource, Trajectory, rollout
+from vgai_train.progress import Progress
+
+log = logging.getLogger(__name__)
+
+CONVERGED_FRACTION = 0.1
+"""A flock has converged when its final velocity spread is <= 10% of its initial spread."""
+
+
+@dataclass
+class SeedResult:
+    seed: int
+    cost: float
+    normalized: float
+    final_spread: float
+    initial_spread: float
+
+    @property
+    def converged(self) -> bool:
+        return self.final_spread <= CONVERGED_FRACTION * self.initial_spread
+
+
+@dataclass
+class ControllerSummary:
+    name: str
+    per_seed: list[SeedResult] = field(default_factory=list)
+
+    def aggregate(self) -> dict[str, float]:
+        r = np.array([s.normalized for s in self.per_seed])
+        return {
+            "normalized_mean": float(r.mean()),
+            "normalized_std": float(r.std()),
+            "cost_mean": float(np.mean([s.cost for s in self.per_seed])),
+            "final_spread_mean": float(np.mean([s.final_spread for s in self.per_seed])),
+            "converged_fraction": float(np.mean([s.converged for s in self.per_seed])),
+        }
+
+
+def evaluate(
+    cfg: FlockConfig,
+    controllers: Sequence[Controller],
+    seeds: Sequence[int],
+    image_source: Callable[[], ImageSource] | None = None,
+    save_dir: Path | None = None,
+    keep_images: bool = False,
+    progress: bool | None = None,
+) -> list[ControllerSummary]:
+    """Roll every controller out from the same initial state of each seed; the centralized
+    expert is always run too, as the normaliser."""
+    from vgai_world.expert import CentralizedController
+
+    expert = CentralizedController(cfg.rho, cfg.potential)
+    summaries = {c.name: ControllerSummary(c.name) for c in controllers}
+    need_images = keep_images or any(c.needs_images for c in controllers)
+    images = image_source() if (need_images and image_source is not None) else None
+    for seed in Progress(list(seeds), "eval", enabled=progress):
+        init = sample_initial_state(cfg, seed)
+        ref = rollout(cfg, expert, seed=seed, init=init)
+        for c in controllers:
+            traj = ref if c.name == expert.name else rollout(
+                cfg, c, seed=seed, init=init, images=images, keep_images=keep_images)
+            summaries[c.name].per_seed.append(SeedResult(
+                seed=seed, cost=traj.cost, normalized=traj.cost / ref.cost,
+                final_spread=traj.final_spread,
+                initial_spread=float(np.sqrt(((init.velocities - init.velocities.mean(0))**2)
+                                             .sum(1).mean()))))
+            if save_dir is not None:
+                _save(traj, cfg, save_dir)
+    if images is not None and hasattr(images, "close"):
+        images.close()
+    return list(summaries.values())
+
+
+def _save(traj: Trajectory, cfg: FlockConfig, save_dir: Path) -> None:
+    path = save_dir / f"{traj.controller}_seed{traj.seed}.npz"
+    traj.save(path, cfg)
+    log.debug("saved %s", path)
+
+
+def format_table(summaries: Sequence[ControllerSummary], cfg: FlockConfig, n_seeds: int) -> str:
+    head = (f"N={cfg.n} comm={cfg.comm} steps={cfg.steps} v_init={cfg.v_init} "
+            f"seeds={n_seeds}  (normalized cost = cost / centralized cost, per seed)")
+    rows = [f"{'controller':<14}{'norm. cost':>12}{'± std':>9}{'cost':>11}"
+            f"{'final spread':>14}{'converged':>11}"]
+    for s in summaries:
+        a = s.aggregate()
+        rows.append(f"{s.name:<14}{a['normalized_mean']:>12.3f}{a['normalized_std']:>9.3f}"
+                    f"{a['cost_mean']:>11.3f}{a['final_spread_mean']:>12.3f} m/s"
+                    f"{a['converged_fraction']:>10.0%}")
+    return "\n".join([head, *rows])
+
+
+def to_json(summaries: Sequence[ControllerSummary], cfg: FlockConfig) -> dict:
+    return {
+        "config": cfg.to_dict(),
+        "controllers": {
+            s.name: {
+                "aggregate": s.aggregate(),
+                "per_seed": [dict(seed=r.seed, cost=r.cost, normalized=r.normalized,
+                                  final_spread=r.final_spread, converged=r.converged)
+                             for r in s.per_seed],
+            }
+            for s in summaries
+        },
+    }
