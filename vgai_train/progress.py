@@ -24,6 +24,7 @@ class Progress:
         self.note = ""
         self._t0 = time.monotonic()
         self._last = 0.0
+        self._printed = -1
 
     def __iter__(self) -> Iterator[T]:
         for item in self.items:
@@ -52,5 +53,7 @@ class Progress:
         if self.enabled:
             sys.stderr.write("\r" + line[:120].ljust(120) + ("\n" if final else ""))
             sys.stderr.flush()
-        elif final or (self.total and self.done % max(1, self.total // 10) == 0):
+        elif self._printed != self.done and (
+                final or (self.total and self.done % max(1, self.total // 10) == 0)):
+            self._printed = self.done
             sys.stderr.write(line + "\n")
