@@ -46,7 +46,8 @@ def main() -> None:
                 c = rollout(cfg, Scaled(CentralizedController(cfg.rho, pot), gain), seed=s)
                 lo = rollout(cfg, Scaled(LocalController(cfg.rho, pot), gain), seed=s)
                 r1.append(lo.cost / c.cost)
-                r0.append(velocity_spread(lo.velocities).sum() / velocity_spread(c.velocities).sum())
+                full = velocity_spread(lo.velocities).sum()
+                r0.append(full / velocity_spread(c.velocities).sum())
             print(f"{pot:>9} {gain:>5} {np.mean(r1):>24.2f} {np.mean(r0):>10.2f}")
 
 

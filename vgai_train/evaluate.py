@@ -16,11 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
+from vgai_train.progress import Progress
 from vgai_world.config import FlockConfig
 from vgai_world.controller import Controller
 from vgai_world.init import sample_initial_state
 from vgai_world.rollout import ImageSource, Trajectory, rollout
-from vgai_train.progress import Progress
 
 log = logging.getLogger(__name__)
 

@@ -38,7 +38,7 @@ class StepInput:
     graph of positions at t, if the link delivered it. At t = 0 nothing has been sent yet, so
     every row is empty; all drivers model this the same way."""
     images: np.ndarray | None = None
-    """(N, H, W) or (N, H, W, 3) uint8 concatenated camera strips, when the controller needs them."""
+    """(N, H, W) or (N, H, W, 3) uint8 camera strips, when the controller needs them."""
 
 
 @dataclass(frozen=True)
