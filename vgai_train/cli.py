@@ -13,6 +13,18 @@ import sys
 
 COMMANDS: dict[str, tuple[str, str]] = {
     "eval": ("vgai_train.commands.eval_cmd", "roll controllers out in-process and compare costs"),
+    "render": ("vgai_train.commands.render_cmd", "contact sheet of one drone's camera views + map"),
+    "swarm": ("vgai_train.commands.swarm_cmd",
+              "run a distributed swarm (world, radio, agent processes over Zenoh) on loopback"),
+    "world": ("vgai_train.commands.world_cmd", "run the world process (physics, radio) of a run"),
+    "agent": ("vgai_train.commands.agent_cmd", "run one or more agents of a run in this process"),
+    "router": ("vgai_train.commands.router_cmd", "run a Zenoh router for multi-host runs/compose"),
+    "train": ("vgai_train.commands.train_cmd", "train a DAGNN / GRNN / VGAI controller (DAgger)"),
+    "plot": ("vgai_train.commands.plot_cmd", "draw one test trajectory per controller (Fig. 8)"),
+    "record": ("vgai_train.commands.record_cmd", "record every message of a run to MCAP"),
+    "replay": ("vgai_train.commands.replay_cmd",
+               "republish an MCAP recording, or re-drive live agents and --check their actions"),
+    "viz": ("vgai_train.commands.viz_cmd", "turn an MCAP recording into a Rerun .rrd (and a PNG)"),
 }
 """name -> (module with add_arguments(parser) and run(args) -> int, one-line help)."""
 

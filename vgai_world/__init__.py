@@ -1,5 +1,7 @@
 """vgai_world: the flocking problem's physics (MuJoCo), expert, link models, cost and rendering."""
 
+# first: picks MUJOCO_GL before physics imports mujoco (see vgai_world/glenv.py)
+import vgai_world.glenv  # noqa: F401
 from vgai_world.config import ConfigError, FlockConfig
 from vgai_world.controller import AgentObs, AgentPolicy, Controller, Message, StepInput
 from vgai_world.cost import trajectory_cost, velocity_spread

@@ -46,7 +46,8 @@ def to_input(images: torch.Tensor) -> torch.Tensor:
 
 
 class _ResBlock(nn.Module):
-    """Two 3x3 convolutions with batch-free normalisation-free residual (DroNet style)."""
+    """Pre-activation residual block: ReLU-conv3x3-ReLU-conv3x3 plus a 1x1 projected shortcut
+    (DroNet style, no batch norm, so a batch of one agent gives the same numbers)."""
 
     def __init__(self, cin: int, cout: int, stride: tuple[int, int]) -> None:
         super().__init__()

@@ -56,8 +56,13 @@ def run(args: argparse.Namespace) -> int:
     if args.images or any(c.needs_images for c in controllers):
         from vgai_world.render import RenderConfig, make_image_source
 
+        # A vision checkpoint must see the strips it was trained on (size, gray): take the
+        # RenderConfig from the first controller that carries one (vgai_agent.learned).
+        trained = next((c.render_config for c in controllers
+                        if getattr(c, "render_config", None)), None)
+
         def source():
-            return make_image_source(cfg, RenderConfig())
+            return make_image_source(cfg, RenderConfig(**(trained or {})))
     summaries = evaluate(cfg, controllers, args.seeds, image_source=source, save_dir=args.save,
                          keep_images=args.images)
     if args.json:

@@ -1,0 +1,146 @@
+"""Learned models: aggregation sequence, batched vs per-agent equivalence, gradient flow."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from vgai_agent.learned import LearnedController
+from vgai_agent.models.cnn import make_cnn
+from vgai_agent.models.gnn import DAGNN, GRNN, GraphPolicy, delayed_aggregation
+from vgai_agent.models.policy import build_policy
+from vgai_world.config import FlockConfig
+from vgai_world.controller import AgentObs, Message, StepInput
+from vgai_world.graph import shift_operator
+from vgai_world.rollout import rollout
+
+MODEL = {"cnn": "dronet", "features": 5, "taps": 3, "mlp": [32, 32], "hidden": 8,
+         "c_taps": 2, "readout": [16]}
+IMG = (12, 32)
+
+
+def fake_images(positions: np.ndarray) -> np.ndarray:
+    """Deterministic stand-in for the renderer: a strip that depends on every agent's place."""
+    n = len(positions)
+    rel = positions[None, :, :] - positions[:, None, :]
+    cols = np.linspace(-3, 3, IMG[1])
+    img = np.zeros((n, *IMG))
+    for ax in range(2):
+        img += np.exp(-(rel[:, :, ax, None] - cols) ** 2).sum(axis=1)[:, None, :] * (ax + 1)
+    img += np.arange(IMG[0])[None, :, None]
+    return np.clip(img * 20, 0, 255).astype(np.uint8)
+
+
+def test_aggregation_sequence_on_three_node_graph():
+    # path 0 - 1 - 2 at t = 1, 2; fully connected at t = 2's predecessor differs on purpose
+    a1 = np.array([[0, 1, 0], [1, 0, 1], [0, 1, 0]], bool)
+    a2 = np.array([[0, 1, 1], [1, 0, 0], [1, 0, 0]], bool)
+    adj = np.stack([np.zeros((3, 3), bool), a1, a2])
+    s = torch.from_numpy(np.stack([shift_operator(a, "mean") for a in adj])).float()[None]
+    x = torch.tensor([[[1.0], [10.0], [100.0]], [[2.0], [20.0], [200.0]],
+                      [[3.0], [30.0], [300.0]]])[None]  # (1, T=3, N=3, F=1)
+    z = delayed_aggregation(x, s, 3)[0, :, :, :, 0]  # (T, N, K)
+    assert torch.equal(z[:, :, 0], x[0, :, :, 0])
+    assert torch.all(z[0, :, 1:] == 0)  # nothing received at t = 0
+    # t = 1, k = 1: mean of neighbours' x(0) over a1
+    assert torch.allclose(z[1, :, 1], torch.tensor([10.0, 50.5, 10.0]))
+    assert torch.all(z[1, :, 2] == 0)  # S(1) S(0) x(-1): S(0) = 0
+    # t = 2: k = 1 over a2 of x(1); k = 2 = S(2) S(1) x(0)
+    assert torch.allclose(z[2, :, 1], torch.tensor([110.0, 2.0, 2.0]))
+    s1x0 = torch.tensor([10.0, 50.5, 10.0])
+    assert torch.allclose(z[2, :, 2], torch.tensor([(50.5 + 10) / 2, 10.0, 10.0]))
+    assert torch.allclose(z[2, 1, 2], s1x0[0])
+
+
+@pytest.mark.parametrize("gnn", [DAGNN(4, 4, (16,)), GRNN(4, 6, 3, 2, (8,))])
+def test_vectorized_equals_step_by_step(gnn):
+    torch.manual_seed(0)
+    x = torch.randn(2, 7, 5, 4)
+    adj = torch.rand(2, 7, 5, 5) < 0.5
+    adj[:, 0] = False
+    s = torch.from_numpy(np.stack([[shift_operator(a.numpy(), "mean") for a in b]
+                                   for b in adj])).float()
+    ref = GraphPolicy.forward_seq(gnn, x, s)
+    assert torch.allclose(gnn.forward_seq(x, s), ref, atol=1e-6)
+
+
+def per_agent_actions(ctrl: LearnedController, traj, images) -> np.ndarray:
+    """Run the per-agent form over explicit messages along a recorded trajectory."""
+    n = traj.positions.shape[1]
+    agents = [ctrl.agent_policy(i) for i in range(n)]
+    out = np.zeros_like(traj.actions)
+    prev: list[np.ndarray] = [np.zeros(0)] * n
+    for t in range(traj.actions.shape[0]):
+        pos, vel = traj.positions[t], traj.velocities[t]
+        img = images(pos) if images is not None else None
+        sent = []
+        for i, ag in enumerate(agents):
+            inbox = [Message(j, t - 1, prev[j]) for j in np.flatnonzero(traj.adj[t, i])]
+            obs = AgentObs(t, i, pos[i], vel[i], None if img is None else img[i])
+            u, payload = ag.step(obs, inbox)
+            out[t, i] = u
+            sent.append(payload)
+        prev = sent
+    return out
+
+
+@pytest.mark.parametrize("arch", ["dagnn", "grnn", "vis-dagnn", "vis-grnn"])
+def test_per_agent_equals_batched(arch):
+    torch.manual_seed(1)
+    policy = build_policy(arch, MODEL, IMG)
+    if not policy.vision:
+        policy.frontend.scale.fill_(5.0)
+    cfg = FlockConfig(n=6, steps=12, seed=3)
+    ctrl = LearnedController(policy, arch, cfg.gso, cfg.ts)
+    images = fake_images if policy.vision else None
+    traj = rollout(cfg, ctrl, images=images)
+    assert traj.adj[1:].any()
+    got = per_agent_actions(ctrl, traj, images)
+    np.testing.assert_allclose(got, traj.actions, rtol=1e-4, atol=1e-4)
+    assert np.abs(traj.actions).max() > 1e-3  # not trivially zero
+
+
+def test_gradients_reach_the_cnn_through_the_gnn():
+    torch.manual_seed(2)
+    policy = build_policy("vis-dagnn", MODEL, IMG)
+    imgs = torch.from_numpy(fake_images(np.random.default_rng(0).normal(size=(4, 2))))
+    obs = imgs[None, None].repeat(1, 3, 1, 1, 1).float().requires_grad_(True)
+    adj = np.zeros((3, 4, 4), bool)
+    adj[1:, 0, 1] = True  # agent 0 hears agent 1 only, from t = 1
+    s = torch.from_numpy(np.stack([shift_operator(a) for a in adj])).float()[None]
+    # differentiate through the features directly (uint8 images are not differentiable)
+    x = policy.frontend.head(policy.frontend.body(obs.reshape(-1, 1, *IMG) / 255.0 - 0.5))
+    u = policy.gnn.forward_seq(x.reshape(1, 3, 4, -1), s)
+    u[0, 2, 0].sum().backward()
+    g = obs.grad[0]  # (T, N, H, W)
+    assert g[1, 1].abs().sum() > 0  # neighbour 1's image at t-1 shapes agent 0's action at t
+    assert g[2, 2].abs().sum() == 0 and g[2, 3].abs().sum() == 0  # non-neighbours do not
+    assert all(p.grad is not None and p.grad.abs().sum() > 0
+               for p in policy.frontend.parameters())
+
+
+@pytest.mark.parametrize("name", ["dronet", "vgg"])
+def test_cnn_front_ends_shapes(name):
+    net = make_cnn(name, IMG, 24)
+    out = net(torch.zeros(3, *IMG, dtype=torch.uint8))
+    assert out.shape == (3, 24)
+    n_conv = sum(isinstance(m, torch.nn.Conv2d) and m.kernel_size == (3, 3) for m in net.modules())
+    assert n_conv == (10 if name == "dronet" else 8)
+
+
+def test_step_input_unused_fields_do_not_leak():
+    """The batched act only reads own state, images and adj rows (decentralized)."""
+    torch.manual_seed(0)
+    policy = build_policy("dagnn", MODEL)
+    ctrl = LearnedController(policy, "dagnn")
+    ctrl.reset(3)
+    pos = np.array([[0.0, 0], [1, 0], [5, 5]])
+    vel = np.array([[1.0, 0], [0, 1], [3, 3]])
+    adj = np.array([[0, 1, 0], [1, 0, 0], [0, 0, 0]], bool)
+    u1 = ctrl.act(StepInput(1, pos, vel, adj))
+    ctrl.reset(3)
+    pos2, vel2 = pos.copy(), vel.copy()
+    pos2[2], vel2[2] = [9, 9], [-3, 0]  # agent 2 is nobody's neighbour
+    u2 = ctrl.act(StepInput(1, pos2, vel2, adj))
+    np.testing.assert_allclose(u1[:2], u2[:2])

@@ -1,0 +1,374 @@
+"""A real recorded run (recorder, world and agents as processes over Zenoh): the file holds every
+message with the world's positions; replay re-drives live agents to the same actions and names
+the first divergence of an altered file; viz writes an .rrd the rerun SDK reads back; a file cut
+short still replays and visualises up to its last complete chunk, with a warning."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+
+import cv2
+import jsonschema
+import numpy as np
+import pytest
+import zenoh
+from mcap.reader import make_reader
+from mcap.writer import Writer
+from recording_harness import vgai
+
+from vgai_world import protocol as P
+from vgai_world.recording import codec, load_run, read_recording
+from vgai_world.rollout import Trajectory
+
+
+def test_round_trip_counts_schemas_and_positions(recorded):
+    assert recorded.recorder_rc == 0, recorded.recorder_log
+    assert "MISSING" not in recorded.recorder_log
+    n, steps, run = recorded.cfg.n, recorded.cfg.steps, recorded.run
+    counts: dict[str, int] = {}
+    with open(recorded.mcap, "rb") as f:  # the standard mcap reader, through the summary
+        reader = make_reader(f)
+        assert reader.get_summary() is not None, "file was not finished"
+        schemas = {}
+        for schema, channel, msg in reader.iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            schemas.setdefault(schema.name, json.loads(schema.data))
+            assert channel.message_encoding == "json" and schema.encoding == "jsonschema"
+            jsonschema.validate(json.loads(msg.data), schemas[schema.name])
+            assert msg.publish_time > 0
+    root = f"vgai/@v1/{run}"
+    for i in range(n):
+        for leaf in ("obs", "inbox", "action", "outbox"):
+            assert counts[f"{root}/agent/{i}/{leaf}"] == steps, (leaf, i, counts)
+    assert counts[f"{root}/world/state"] == steps
+    assert counts[f"{root}/world/links"] == steps
+    assert counts[f"{root}/world/end"] == 1
+    rec, _ = read_recording(recorded.mcap)
+    assert rec.config["n"] == n and not rec.truncated
+
+    data = load_run(recorded.mcap)
+    world, _ = Trajectory.load(recorded.world_out / "trajectory.npz")
+    np.testing.assert_array_equal(data.positions, world.positions[:steps])
+    np.testing.assert_array_equal(data.velocities, world.velocities[:steps])
+    np.testing.assert_array_equal(codec.array(data.end, "positions"), world.positions[steps])
+    from vgai_world.recording.viz import cost_so_far
+
+    assert cost_so_far(data)[-1] == pytest.approx(world.cost, rel=1e-12)
+    for t in range(steps):  # the recorded actions are what the world applied (no saturation hit)
+        acts = np.stack([data.actions[t][i] for i in range(n)])
+        np.testing.assert_allclose(np.clip(acts, -30, 30), world.actions[t], rtol=0, atol=0)
+
+
+def test_replace_world_check_passes_on_the_fresh_recording(recorded):
+    r = vgai("replay", str(recorded.mcap), "--replace", "world", "--check")
+    assert r.returncode == 0, r.stdout + r.stderr
+    n, steps = recorded.cfg.n, recorded.cfg.steps
+    assert f"passed: {n * steps} actions over {steps} steps" in r.stdout
+
+
+def _altered(src, dst, t_alter: int, agent: int) -> None:
+    """Copy of a recording with one recorded action changed by 1e-3."""
+    with open(src, "rb") as f, open(dst, "wb") as out:
+        reader = make_reader(f)
+        w = Writer(out)
+        w.start(profile="vgai", library="test")
+        sids, cids = {}, {}
+        for schema, channel, msg in reader.iter_messages():
+            if schema.id not in sids:
+                sids[schema.id] = w.register_schema(schema.name, schema.encoding, schema.data)
+            if channel.id not in cids:
+                cids[channel.id] = w.register_channel(channel.topic, channel.message_encoding,
+                                                      sids[schema.id], dict(channel.metadata))
+            data = msg.data
+            if channel.topic.endswith(f"/agent/{agent}/action"):
+                doc = json.loads(data)
+                if doc["t"] == t_alter:
+                    doc["action"][0] += 1e-3
+                    data = json.dumps(doc).encode()
+            w.add_message(cids[channel.id], msg.log_time, data, msg.publish_time, msg.sequence)
+        for m in reader.iter_metadata():
+            w.add_metadata(m.name, dict(m.metadata))
+        w.finish()
+
+
+def test_replace_world_check_reports_the_first_divergence(recorded, tmp_path):
+    bad = tmp_path / "altered.mcap"
+    _altered(recorded.mcap, bad, t_alter=7, agent=2)
+    r = vgai("replay", str(bad), "--replace", "world", "--check")
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "FAILED: 1 divergences" in r.stdout
+    assert "first divergence at step 7, agent 2: action" in r.stdout
+
+
+def test_replay_republishes_every_message_byte_for_byte(recorded, topology):
+    got: list[tuple[str, bytes]] = []
+    lock = threading.Lock()
+
+    def on(s: zenoh.Sample) -> None:
+        with lock:
+            got.append((str(s.key_expr), s.payload.to_bytes()))
+
+    sub = topology.session.declare_subscriber("vgai/@v1/again/**",
+                                              zenoh.handlers.Callback(on, indirect=False))
+    try:
+        r = vgai("replay", str(recorded.mcap), "--speed", "0", "--as-run", "again", "--connect",
+                 topology.endpoint)
+        assert r.returncode == 0, r.stderr
+        from vgai_world.recording.replay import rekey, wire_messages
+
+        want = [(rekey(m.key, recorded.run, "again"), m.payload)
+                for m in wire_messages(recorded.mcap)]
+        t_end = time.monotonic() + 10
+        while len(got) < len(want) and time.monotonic() < t_end:
+            time.sleep(0.05)  # poll the delivery condition until its deadline
+        assert f"replayed {len(want)} messages" in r.stdout
+        with lock:
+            assert sorted(got) == sorted(want)
+    finally:
+        sub.undeclare()
+
+
+EXPECTED_ENTITIES = {"/swarm/agents", "/swarm/trails", "/swarm/velocity",
+                     "/swarm/links/delivered", "/swarm/links/dropped", "/metrics/cost",
+                     "/metrics/spread", "/counters/obs", "/counters/action",
+                     "/counters/delivered", "/counters/dropped", "/summary"}
+
+
+def test_viz_writes_an_rrd_the_rerun_reader_opens(recorded, tmp_path):
+    from rerun.chunk import RrdReader
+
+    out, png = tmp_path / "run.rrd", tmp_path / "run.png"
+    r = vgai("viz", str(recorded.mcap), "--out", str(out), "--png", str(png))
+    assert r.returncode == 0, r.stderr
+    reader = RrdReader(out)
+    assert len(reader.recordings()) == 1 and len(reader.blueprints()) == 1
+    chunks = list(reader.stream())
+    entities = {c.entity_path for c in chunks}
+    assert EXPECTED_ENTITIES <= entities, EXPECTED_ENTITIES - entities
+    steps_logged = set()
+    for c in chunks:
+        if c.entity_path == "/swarm/agents":
+            batch = c.to_record_batch()
+            steps_logged |= set(batch.column("step").to_pylist())
+    assert steps_logged == set(range(recorded.cfg.steps))
+    img = cv2.imread(str(png))
+    assert img is not None and img.shape[0] > 100 and (img < 250).any()
+
+
+@pytest.mark.parametrize("frac", [0.3, 0.7])
+def test_truncated_recording_replays_and_visualises_with_a_warning(recorded, tmp_path, frac):
+    data = recorded.mcap.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[:int(len(data) * frac) + 3])
+    run, full = load_run(cut), load_run(recorded.mcap)
+    assert run.recording.truncated and not full.recording.truncated
+    assert 0 < len(run.steps) <= len(full.steps)
+    assert sum(run.counts.values()) < sum(full.counts.values())
+    np.testing.assert_array_equal(run.positions, full.positions[:len(run.steps)])
+    r = vgai("viz", str(cut), "--out", str(tmp_path / "cut.rrd"))
+    assert r.returncode == 0, r.stderr
+    assert "truncated" in r.stdout and "WARNING" in r.stderr
+    r = vgai("replay", str(cut), "--replace", "world", "--check")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "replay check passed" in r.stdout and "truncated recording" in r.stdout
+    assert "WARNING" in r.stderr
+
+
+def test_sigterm_finishes_the_file_and_malformed_payloads_are_kept(topology, tmp_path):
+    import base64
+    import signal
+
+    out = tmp_path / "sig.mcap"
+    rec = topology.spawn(["record", "--run", "sig", "--connect", topology.endpoint, "--out",
+                          str(out)], tmp_path / "rec.log")
+    topology.wait_token("vgai/@v1/sig/recorder/alive")
+    s = topology.session
+    s.put("vgai/@v1/sig/agent/0/action", b"VGAI\x07garbage")
+    s.put("vgai/@v1/sig/agent/0/action", P.encode_action(0, 0, np.array([1.0, -2.0])))
+    t_end = time.monotonic() + 10
+    while time.monotonic() < t_end:  # both flushed to disk (flush-every 0.5 s) -> in the file
+        rec_, msgs = read_recording(out) if out.exists() else (None, [])
+        if len(msgs) >= 2:
+            break
+        time.sleep(0.1)  # poll the condition until its deadline
+    assert len(msgs) >= 2, "the recorder did not flush its open chunk while idle"
+    rec.send_signal(signal.SIGTERM)
+    assert rec.wait(timeout=20) == 0, (tmp_path / "rec.log").read_text()
+    with open(out, "rb") as f:
+        reader = make_reader(f)
+        assert reader.get_summary() is not None  # finished: summary and footer written
+        topics = [c.topic for _, c, _ in reader.iter_messages()]
+    assert "vgai/@v1/sig/agent/0/action" in topics
+    _, msgs = read_recording(out)
+    bad = [m.doc for m in msgs if m.topic == "vgai/@v1/sig/recorder/malformed"]
+    assert len(bad) == 1 and base64.b64decode(bad[0]["payload"]) == b"VGAI\x07garbage"
+    assert "version" in bad[0]["reason"]
+
+
+def test_recorder_process_with_a_world_that_waits_for_it(topology, tmp_path):
+    """The `vgai swarm --record` wiring: world (--wait-recorder) first, then the recorder child,
+    then the agents; nothing is lost although nobody waited for the recorder by hand."""
+    from vgai_world.config import FlockConfig
+    from vgai_world.recording.launch import RecorderProcess
+
+    cfg = FlockConfig(n=3, steps=8, seed=2)
+    (tmp_path / "c.json").write_text(json.dumps(cfg.to_dict()))
+    world = topology.spawn(["world", "--run", "wr", "--config", str(tmp_path / "c.json"),
+                            "--connect", topology.endpoint, "--controller", "local",
+                            "--wait-recorder", "true", "--wait-timeout", "60"],
+                           tmp_path / "world.log")
+    out = tmp_path / "wr.mcap"
+    with RecorderProcess("wr", topology.endpoint, out, config=cfg.to_dict(),
+                         log=tmp_path / "rec.log") as rp:
+        rp.wait_ready()
+        topology.spawn(["agent", "--run", "wr", "--ids", "0:3", "--config",
+                        str(tmp_path / "c.json"), "--connect", topology.endpoint],
+                       tmp_path / "agents.log")
+        assert world.wait(timeout=120) == 0, (tmp_path / "world.log").read_text()[-2000:]
+    assert rp.returncode == 0, rp.report_text
+    assert "world reports: steps=8" in rp.report_text and "MISSING" not in rp.report_text
+    data = load_run(out)
+    assert len(data.steps) == 8 and data.recording.config["n"] == 3
+    assert json.loads(data.recording.metadata["vgai.run"]["full"])["controller"] == "local"
+
+
+def test_camera_images_are_foxglove_raw_images_and_reach_viz(topology, tmp_path):
+    from rerun.chunk import RrdReader
+
+    from vgai_world.config import FlockConfig
+    from vgai_world.recording.launch import RecorderProcess
+
+    n, steps = 3, 4
+    cfg = FlockConfig(n=n, steps=steps, seed=0)
+    (tmp_path / "c.json").write_text(json.dumps(cfg.to_dict()))
+    world = topology.spawn(["world", "--run", "img", "--config", str(tmp_path / "c.json"),
+                            "--connect", topology.endpoint, "--images", "true",
+                            "--wait-recorder", "true"], tmp_path / "world.log")
+    out = tmp_path / "img.mcap"
+    with RecorderProcess("img", topology.endpoint, out, log=tmp_path / "rec.log") as rp:
+        rp.wait_ready()
+        topology.spawn(["agent", "--run", "img", "--ids", f"0:{n}", "--config",
+                        str(tmp_path / "c.json"), "--connect", topology.endpoint],
+                       tmp_path / "agents.log")
+        assert world.wait(timeout=120) == 0, (tmp_path / "world.log").read_text()[-2000:]
+    assert rp.returncode == 0, rp.report_text
+    per_topic: dict[str, int] = {}
+    with open(out, "rb") as f:
+        for schema, channel, msg in make_reader(f).iter_messages():
+            if channel.topic.endswith("/image"):
+                assert schema.name == "foxglove.RawImage"
+                img = codec.image_from_doc(json.loads(msg.data))
+                assert img.dtype == np.uint8 and img.size > 0 and img.std() > 0
+                per_topic[channel.topic] = per_topic.get(channel.topic, 0) + 1
+    assert per_topic == {f"vgai/@v1/img/agent/{i}/obs/image": steps for i in range(n)}
+    r = vgai("viz", str(out), "--out", str(tmp_path / "img.rrd"))
+    assert r.returncode == 0, r.stderr
+    ents = {c.entity_path for c in RrdReader(tmp_path / "img.rrd").stream()}
+    assert {f"/camera/agent_{i}" for i in range(n)} <= ents
+    r = vgai("replay", str(out), "--replace", "world", "--check")  # obs rebuilt with images
+    assert r.returncode == 0 and "passed" in r.stdout, r.stdout + r.stderr
+
+
+def _random_checkpoint(arch: str, out):
+    """A ci-preset checkpoint with untrained weights (seed 0), as tests/runtime builds one:
+    replay must reproduce any weights, and this needs no training run."""
+    import torch
+
+    from vgai_agent.models.policy import build_policy
+    from vgai_train.config import preset
+    from vgai_world.init import sample_initial_state
+    from vgai_world.render import RenderConfig, make_image_source
+
+    flock, train, render = preset("ci", arch)
+    shape = None
+    if arch.startswith("vis-"):
+        img = make_image_source(flock, RenderConfig(**render))(
+            sample_initial_state(flock, 0).positions)
+        shape = list(img.shape[1:])
+    torch.manual_seed(0)
+    policy = build_policy(arch, train.model_dict(), tuple(shape) if shape else None)
+    out.mkdir(parents=True)
+    (out / "config.json").write_text(json.dumps(
+        {"flock": flock.to_dict(), "train": train.to_dict(), "render": render,
+         "image_shape": shape}))
+    torch.save(policy.state_dict(), out / "model.pt")
+    return out
+
+
+def test_replay_check_reproduces_a_recurrent_vision_controller(topology, tmp_path):
+    """vis-grnn: camera images in, hidden state carried across steps; the spawned agents get
+    the recorded controller and checkpoint from the recording's config and must match it bit
+    for bit."""
+    from vgai_world.config import FlockConfig
+    from vgai_world.recording.launch import RecorderProcess
+
+    ckpt = _random_checkpoint("vis-grnn", tmp_path / "ckpt")
+    n, steps = 4, 8
+    cfg = FlockConfig(n=n, steps=steps, seed=2, k_nn=3)
+    (tmp_path / "c.json").write_text(json.dumps(cfg.to_dict()))
+    common = ["--run", "vis", "--config", str(tmp_path / "c.json"), "--connect",
+              topology.endpoint, "--controller", "vis-grnn", "--checkpoint", str(ckpt)]
+    world = topology.spawn(["world", *common, "--wait-recorder", "true"], tmp_path / "world.log")
+    out = tmp_path / "vis.mcap"
+    with RecorderProcess("vis", topology.endpoint, out, log=tmp_path / "rec.log") as rp:
+        rp.wait_ready()
+        topology.spawn(["agent", *common, "--ids", f"0:{n}"], tmp_path / "agents.log")
+        assert world.wait(timeout=180) == 0, (tmp_path / "world.log").read_text()[-2000:]
+    assert rp.returncode == 0, rp.report_text
+    r = vgai("replay", str(out), "--replace", "world", "--check", timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert f"passed: {n * steps} actions over {steps} steps" in r.stdout
+
+
+def test_a_recorder_killed_mid_run_leaves_a_readable_file(topology, tmp_path):
+    """kill -9 (no chance to finish): the chunks flushed so far read back, with a warning."""
+    import signal
+
+    from vgai_world.config import FlockConfig
+
+    cfg = FlockConfig(n=3, steps=400, seed=3)
+    (tmp_path / "c.json").write_text(json.dumps(cfg.to_dict()))
+    out = tmp_path / "crash.mcap"
+    rec = topology.spawn(["record", "--run", "crash", "--connect", topology.endpoint, "--out",
+                          str(out), "--flush-every", "0.1"], tmp_path / "rec.log")
+    topology.wait_token("vgai/@v1/crash/recorder/alive")
+    world = topology.spawn(["world", "--run", "crash", "--config", str(tmp_path / "c.json"),
+                            "--connect", topology.endpoint, "--wait-recorder", "true",
+                            "--out", str(tmp_path / "world")], tmp_path / "world.log")
+    topology.spawn(["agent", "--run", "crash", "--ids", "0:3", "--config",
+                    str(tmp_path / "c.json"), "--connect", topology.endpoint],
+                   tmp_path / "agents.log")
+    t_end = time.monotonic() + 60
+    while time.monotonic() < t_end:  # some steps on disk, run still going
+        if out.exists() and out.stat().st_size > 20_000:
+            break
+        time.sleep(0.02)  # poll the file size until its deadline
+    assert world.poll() is None, "the run ended before the recorder could be killed"
+    rec.send_signal(signal.SIGKILL)
+    rec.wait(timeout=10)
+    assert world.wait(timeout=120) == 0  # the run itself does not depend on the recorder
+    data = load_run(out)
+    assert data.recording.truncated and 0 < len(data.steps) < cfg.steps
+    full, _ = Trajectory.load(tmp_path / "world" / "trajectory.npz")
+    np.testing.assert_array_equal(data.positions, full.positions[:len(data.steps)])
+    r = vgai("viz", str(out), "--out", str(tmp_path / "crash.rrd"))
+    assert r.returncode == 0 and "truncated" in r.stdout, r.stderr
+
+
+def test_replay_keeps_the_recorded_pace_scaled_by_speed(recorded, topology):
+    from vgai_world.recording.replay import republish, wire_messages
+
+    ms = list(wire_messages(recorded.mcap))
+    span = (ms[-1].publish_time - ms[0].publish_time) / 1e9
+    assert span > 0.05
+    t0 = time.monotonic()
+    n, _ = republish(topology.session, recorded.mcap, speed=0.5, as_run="paced")
+    paced = time.monotonic() - t0
+    t0 = time.monotonic()
+    republish(topology.session, recorded.mcap, speed=0, as_run="fast")
+    fast = time.monotonic() - t0
+    assert n == len(ms)
+    assert paced >= span / 0.5 * 0.99, (paced, span)
+    assert fast < paced

@@ -1,0 +1,149 @@
+"""The training pipeline for real at the ci preset: data, DAgger, train, resume, eval."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from vgai_agent.learned import LearnedController, load_checkpoint
+from vgai_agent.models.policy import build_policy
+from vgai_agent.registry import make_controller
+from vgai_train import trainer
+from vgai_train.cli import main
+from vgai_train.config import TrainConfig, preset
+from vgai_train.data import collect_episode, mixed_action, round_seeds
+from vgai_train.evaluate import evaluate
+from vgai_world.config import ConfigError, FlockConfig
+from vgai_world.expert import centralized_action
+from vgai_world.physics import saturate
+
+SEEDS = list(range(1000, 1006))
+
+
+@pytest.fixture(scope="session")
+def ci_run(tmp_path_factory) -> Path:
+    """One real `vgai train --preset ci` shared by the tests below."""
+    out = tmp_path_factory.mktemp("ci") / "dagnn"
+    assert main(["train", "--arch", "dagnn", "--preset", "ci", "--out", str(out)]) == 0
+    return out
+
+
+class ConstantLearner:
+    name, needs_images, decentralized = "const", False, True
+
+    def reset(self, n: int) -> None:
+        pass
+
+    def act(self, step) -> np.ndarray:
+        return np.full((len(step.positions), 2), 50.0)  # saturates to 30
+
+
+def test_dagger_mixing_uses_beta():
+    cfg = FlockConfig(n=6, steps=8, seed=1)
+    ep = collect_episode(cfg, 5, ConstantLearner(), beta=0.33)
+    for t in range(cfg.steps):
+        ue = centralized_action(ep.positions[t], ep.velocities[t], cfg.rho, cfg.potential)
+        np.testing.assert_allclose(ep.expert[t], saturate(ue), rtol=1e-6)  # label on visited
+        np.testing.assert_allclose(ep.applied[t], 0.33 * saturate(ue) + 0.67 * 30.0, rtol=1e-9)
+    np.testing.assert_allclose(mixed_action(np.array([90.0]), np.array([-3.0]), 0.25),
+                               [0.25 * 30 - 0.75 * 3])
+    expert = collect_episode(cfg, 5)
+    np.testing.assert_allclose(expert.applied, expert.expert, rtol=1e-6)
+
+
+def test_round_seeds_are_disjoint():
+    seen = [s for r in range(4) for s in round_seeds(0, 15, 5, r)]
+    assert seen == list(range(30))
+
+
+def test_ci_run_writes_checkpoint(ci_run: Path):
+    for f in ("model.pt", "config.json", "curve.csv", "curve.png", "summary.json",
+              "phase0.pt", "phase1.pt"):
+        assert (ci_run / f).is_file(), f
+    meta = json.loads((ci_run / "config.json").read_text())
+    assert meta["train"]["arch"] == "dagnn" and meta["flock"]["n"] == 8
+    assert len(list((ci_run / "data").rglob("*.npz"))) == 6  # 4 expert + 2 DAgger
+    rows = (ci_run / "curve.csv").read_text().splitlines()
+    assert rows[0] == "phase,update,step,loss,wall_s" and len(rows) > 5
+
+
+def test_eval_command_runs_the_checkpoint(ci_run: Path, capsys):
+    rc = main(["eval", "--controller", "centralized,local,dagnn", "--checkpoint", str(ci_run),
+               "--n", "8", "--steps", "30", "--seeds", "1000:1003"])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "dagnn" in out and "local" in out
+
+
+def test_learned_beats_untrained(ci_run: Path):
+    flock = FlockConfig(n=8, steps=30)
+    meta = json.loads((ci_run / "config.json").read_text())
+    trained = make_controller("dagnn", flock, ci_run)
+    torch.manual_seed(0)
+    fresh = build_policy("dagnn", TrainConfig(**meta["train"]).model_dict())
+    fresh.load_state_dict({k: v for k, v in trained.policy.state_dict().items()
+                           if k == "frontend.scale"}, strict=False)
+    untrained = LearnedController(fresh, "untrained", flock.gso)
+    res = {s.name: s.aggregate()["normalized_mean"]
+           for s in evaluate(flock, [trained, untrained], SEEDS, progress=False)}
+    assert res["dagnn"] < res["untrained"]
+    assert res["dagnn"] < 3.0
+
+
+def test_resume_after_interruption_gives_the_same_weights(ci_run: Path, tmp_path, monkeypatch):
+    flock, train, _ = preset("ci", "dagnn")
+    real = trainer.window_loss
+    calls = {"n": 0}
+
+    def flaky(*a, **k):
+        calls["n"] += 1
+        if calls["n"] == 190:  # mid phase 1
+            raise KeyboardInterrupt
+        return real(*a, **k)
+
+    monkeypatch.setattr(trainer, "window_loss", flaky)
+    with pytest.raises(KeyboardInterrupt):
+        trainer.train_run(tmp_path / "r", flock, train)
+    monkeypatch.setattr(trainer, "window_loss", real)
+    trainer.train_run(tmp_path / "r", flock, train)
+    a, _ = load_checkpoint(ci_run)
+    b, _ = load_checkpoint(tmp_path / "r")
+    for (k, va), vb in zip(a.state_dict().items(), b.state_dict().values(), strict=True):
+        assert torch.equal(va, vb), k
+
+
+def test_existing_dir_with_other_config_is_refused(ci_run: Path):
+    flock, train, _ = preset("ci", "dagnn")
+    with pytest.raises(ConfigError, match="different config"):
+        trainer.train_run(ci_run, flock, TrainConfig(**{**train.to_dict(), "lr": 5e-4}))
+
+
+def test_grnn_ci_trains(tmp_path):
+    out = tmp_path / "grnn"
+    assert main(["train", "--arch", "grnn", "--preset", "ci", "--out", str(out),
+                 "--updates", "40", "--eval-seeds", "2"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["eval"]["grnn"]["aggregate"]["normalized_mean"] > 0
+
+
+def test_vision_ci_pipeline_end_to_end(tmp_path):
+    pytest.importorskip("vgai_world.render")
+    from vgai_agent.learned import make_images
+    from vgai_train.data import load_episode
+
+    out = tmp_path / "vis"
+    assert main(["train", "--arch", "vis-dagnn", "--preset", "ci", "--out", str(out),
+                 "--updates", "30", "--eval-seeds", "0", "--n-expert", "2", "--n-dagger", "1"]
+                ) == 0
+    ep = load_episode(next((out / "data" / "round1").glob("*.npz")))
+    assert ep.images is not None and ep.images.shape[:2] == (30, 8)
+    flock = FlockConfig(n=8, steps=30)
+    ctrl = make_controller("vis-dagnn", flock, out)
+    assert ctrl.needs_images and ctrl.render_config["width"] == 16
+    res = evaluate(flock, [ctrl], [1000], image_source=lambda: make_images(ctrl, flock),
+                   progress=False)
+    assert np.isfinite(res[0].aggregate()["normalized_mean"])

@@ -1,0 +1,158 @@
+"""Learned controllers (DAGNN, GRNN, VGAI) behind the controller interface of the core.
+
+``make_controller("vis-grnn", cfg, checkpoint=DIR)`` loads ``DIR/model.pt`` and
+``DIR/config.json`` written by ``vgai train``. The batched ``act`` folds the team's messages
+with S(t) = shift_operator(adj(t)); ``agent_policy(i)`` is the same network run by one agent
+over real messages:
+
+- perfect-state (dagnn, grnn) payload, float64: [r, v, u_applied (6, for exact dead
+  reckoning, vgai_agent.neighbour_state), GNN registers (msg_dim)];
+- vision (vis-dagnn, vis-grnn) payload, float32: [GNN registers (msg_dim)].
+
+The receiver folds the register part with s_ij = link_weight(gso, |inbox|) (eq. 6).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from vgai_agent.models.policy import FlockPolicy, build_policy
+from vgai_agent.neighbour_state import STATE_LEN, encode_state, neighbour_states
+from vgai_agent.registry import register
+from vgai_world.config import ConfigError, FlockConfig
+from vgai_world.controller import AgentObs, Message, StepInput
+from vgai_world.expert import relative_features, relative_features_one
+from vgai_world.graph import link_weight, shift_operator
+from vgai_world.physics import saturate
+
+log = logging.getLogger(__name__)
+
+
+class LearnedController:
+    """Batched form of a learned decentralized controller (uses only adj rows and own obs)."""
+
+    decentralized = True
+
+    def __init__(self, policy: FlockPolicy, arch: str, gso: str = "mean", ts: float = 0.01,
+                 meta: dict[str, Any] | None = None) -> None:
+        self.policy = policy.eval()
+        self.name, self.arch, self.gso, self.ts = arch, arch, gso, ts
+        self.needs_images = policy.vision
+        self.meta = meta or {}
+        self.render_config: dict[str, Any] | None = self.meta.get("render")
+        """RenderConfig fields the policy was trained with (vision only): eval must render
+        the same camera strips (size, gray) for the checkpoint to make sense."""
+        self._sent = self._hidden = None
+
+    def reset(self, n: int) -> None:
+        self._sent, self._hidden = self.policy.gnn.initial_state(n)
+
+    def act(self, step: StepInput) -> np.ndarray:
+        if self._sent is None or self._sent.shape[0] != len(step.positions):
+            self.reset(len(step.positions))
+        if self.needs_images:
+            if step.images is None:
+                raise ValueError(f"{self.name} needs camera images in StepInput.images")
+            obs = torch.from_numpy(np.ascontiguousarray(step.images))
+        else:
+            obs = torch.from_numpy(relative_features(step.positions, step.velocities, step.adj))
+        s = torch.from_numpy(shift_operator(step.adj, self.gso)).float()
+        with torch.no_grad():
+            u, self._sent, self._hidden = self.policy.step(obs, s @ self._sent, self._hidden)
+        return u.double().numpy()
+
+    def agent_policy(self, i: int) -> LearnedAgent:
+        return LearnedAgent(self.policy, self.gso, self.ts)
+
+
+class LearnedAgent:
+    """Per-agent form: own observation + neighbours' t-1 messages -> (u, message)."""
+
+    def __init__(self, policy: FlockPolicy, gso: str = "mean", ts: float = 0.01) -> None:
+        self.policy, self.gso, self.ts = policy.eval(), gso, ts
+        self.vision = policy.vision
+        self.reset()
+
+    def reset(self) -> None:
+        _, self._hidden = self.policy.gnn.initial_state(1)
+
+    def step(self, obs: AgentObs, inbox: list[Message]) -> tuple[np.ndarray, np.ndarray]:
+        off = 0 if self.vision else STATE_LEN
+        if self.vision:
+            if obs.image is None:
+                raise ValueError("vision controller: AgentObs.image is missing")
+            x = torch.from_numpy(np.ascontiguousarray(obs.image))[None]
+        else:
+            r_n, v_n = neighbour_states(inbox, self.ts)
+            x = torch.from_numpy(relative_features_one(obs.position, obs.velocity, r_n, v_n))[None]
+        msg_dim = self.policy.gnn.msg_dim
+        folded = np.zeros(msg_dim)
+        if inbox and msg_dim:
+            w = link_weight(self.gso, len(inbox))
+            folded = w * np.sum([np.asarray(m.payload[off:off + msg_dim], dtype=np.float64)
+                                 for m in inbox], axis=0)
+        received = torch.from_numpy(folded).float()[None]
+        with torch.no_grad():
+            u, sent, self._hidden = self.policy.step(x, received, self._hidden)
+        u_applied = saturate(u[0].double().numpy())
+        regs = sent[0].numpy()
+        if self.vision:
+            return u_applied, regs.astype(np.float32)
+        return u_applied, np.concatenate([encode_state(obs.position, obs.velocity, u_applied),
+                                          regs.astype(np.float64)])
+
+
+def load_checkpoint(checkpoint: Path) -> tuple[FlockPolicy, dict[str, Any]]:
+    """(policy in eval mode, the run's config.json) from a ``vgai train`` output directory."""
+    checkpoint = Path(checkpoint)
+    cfg_path, weights = checkpoint / "config.json", checkpoint / "model.pt"
+    if not cfg_path.is_file() or not weights.is_file():
+        raise ConfigError(f"{checkpoint}: not a finished vgai train directory (needs config.json "
+                          f"and model.pt; an interrupted run resumes with the same vgai train)")
+    meta = json.loads(cfg_path.read_text())
+    train = meta["train"]
+    shape = tuple(meta["image_shape"]) if meta.get("image_shape") else None
+    policy = build_policy(train["arch"], _model_section(train), shape)
+    policy.load_state_dict(torch.load(weights, map_location="cpu", weights_only=True))
+    return policy.eval(), meta
+
+
+def _model_section(train: dict[str, Any]) -> dict[str, Any]:
+    keys = ("cnn", "features", "taps", "mlp", "hidden", "c_taps", "readout")
+    return {k: train[k] for k in keys}
+
+
+def _factory(arch: str):
+    def make(cfg: FlockConfig, checkpoint: Path | None = None, **_: Any) -> LearnedController:
+        policy, meta = load_checkpoint(Path(checkpoint))
+        trained = meta["train"]["arch"]
+        if trained != arch:
+            raise ConfigError(f"checkpoint {checkpoint} holds a {trained!r} controller; "
+                              f"use --controller {trained}")
+        gso = meta["flock"]["gso"]
+        if gso != cfg.gso:
+            log.warning("%s was trained with gso=%s; using it (eval config says %s)",
+                        checkpoint, gso, cfg.gso)
+        return LearnedController(policy, arch, gso, cfg.ts, meta)
+
+    return make
+
+
+def make_images(controller: LearnedController, cfg: FlockConfig, **render_overrides: Any):
+    """An ImageSource rendering the strips a vision checkpoint was trained on (``env=``,
+    ``gray=`` ... override RenderConfig fields, e.g. env='mountain' for Section VI-F)."""
+    from vgai_world.render import RenderConfig, make_image_source
+
+    rc = dict(controller.render_config or {})
+    rc.update(render_overrides)
+    return make_image_source(cfg, RenderConfig(**rc))
+
+
+for _arch in ("dagnn", "grnn", "vis-dagnn", "vis-grnn"):
+    register(_arch, _factory(_arch))

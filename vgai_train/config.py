@@ -1,0 +1,175 @@
+"""Training configuration (one typed, validated dataclass) and the ``paper`` / ``ci`` presets.
+
+A training run is fully described by three sections saved together in ``DIR/config.json``:
+``flock`` (vgai_world.config.FlockConfig), ``train`` (TrainConfig, below) and, for the vision
+architectures, ``render`` (vgai_world.render.RenderConfig).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from vgai_world.config import ConfigError, FlockConfig
+
+ARCHS = ("dagnn", "grnn", "vis-dagnn", "vis-grnn")
+PRESETS = ("paper", "ci")
+
+
+def _int_tuple(value: Any, name: str) -> tuple[int, ...]:
+    if isinstance(value, str):
+        value = [v for v in value.replace(" ", "").split(",") if v]
+    try:
+        out = tuple(int(v) for v in value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name}={value!r}: give layer widths as a comma list, e.g. 64,64"
+                          ) from None
+    if any(w < 1 for w in out):
+        raise ConfigError(f"{name}={value!r}: every layer width must be >= 1")
+    return out
+
+
+@dataclass
+class TrainConfig:
+    """Imitation learning of a decentralized controller from the centralized expert."""
+
+    arch: str = "dagnn"
+    """Architecture: 'dagnn' / 'grnn' (perfect neighbour state, F = 6) or 'vis-dagnn' /
+    'vis-grnn' (VGAI: CNN features from the camera strip)."""
+    cnn: str = "dronet"
+    """CNN front-end of the vision architectures: 'dronet' (paper default) or 'vgg'."""
+    features: int = 24
+    """F, features per agent from the CNN (paper: 24). Perfect-state models always use 6."""
+    taps: int = 4
+    """K, filter taps (K - 1 radio exchanges; paper: 4)."""
+    mlp: tuple[int, ...] = (1024, 1024, 1024, 1024)
+    """DAGNN per-agent MLP hidden widths, comma list (paper: 4 layers of 1024, ReLU)."""
+    hidden: int = 64
+    """GRNN hidden-state size H (the paper does not give it)."""
+    c_taps: int = 1
+    """GRNN output filter C taps (1: each agent reads out its own hidden state)."""
+    readout: tuple[int, ...] = ()
+    """GRNN hidden widths of an MLP after the C filter (empty: C linear, sigma_o = identity)."""
+    n_expert: int = 15
+    """Trajectories collected with the expert before the first training phase (paper: 15)."""
+    n_dagger: int = 5
+    """Trajectories added per DAgger round with the mixed policy (paper: 5)."""
+    rounds: int = 1
+    """DAgger rounds after the expert phase (paper: 1)."""
+    beta: float = 0.33
+    """DAgger mixing: applied u = beta * expert + (1 - beta) * learner (paper: 0.33)."""
+    updates: int = 2000
+    """Optimizer updates per training phase (phase 0 on the expert data, then one per round)."""
+    batch: int = 2
+    """Windows (consecutive steps of one trajectory, all N agents) per update."""
+    window: int = 0
+    """Steps per training window; 0 = whole trajectories. Shorter windows cut image memory."""
+    max_rows: int = 1024
+    """DAGNN only: agent-steps per update the MLP is evaluated on (random subset of the
+    batch's); 0 = all of them."""
+    tbptt: int = 0
+    """GRNN truncated back-propagation length in steps; 0 = K (the paper's K-step BPTT)."""
+    lr: float = 1e-3
+    """Adam learning rate (paper: 0.001)."""
+    adam_beta1: float = 0.9
+    """Adam first forgetting factor (paper: 0.9)."""
+    adam_beta2: float = 0.999
+    """Adam second forgetting factor (paper: 0.999)."""
+    seed: int = 0
+    """Seed of weight initialisation and batch sampling."""
+    data_seed: int = 0
+    """Episode seed of the first training trajectory; trajectory j uses data_seed + j. Keep the
+    evaluation seeds (e.g. 1000:1020) outside [data_seed, data_seed + total trajectories)."""
+    threads: int = 2
+    """torch CPU threads."""
+    eval_seeds: int = 5
+    """Held-out episodes (seeds 1000, 1001, ...) scored at the end for the summary table."""
+    log_every: int = 50
+    """Updates between training-curve rows (and resumable checkpoints)."""
+
+    def __post_init__(self) -> None:
+        self.mlp = _int_tuple(self.mlp, "mlp")
+        self.readout = _int_tuple(self.readout, "readout")
+        self.validate()
+
+    def validate(self) -> None:
+        if self.arch not in ARCHS:
+            raise ConfigError(f"arch={self.arch!r}: use one of {ARCHS}")
+        for name in ("features", "taps", "hidden", "c_taps", "updates", "batch", "threads",
+                     "log_every"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or v < 1:
+                raise ConfigError(f"{name}={v!r}: must be an integer >= 1")
+        for name in ("n_expert",):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"{name}={getattr(self, name)!r}: need at least 1 trajectory")
+        for name in ("n_dagger", "rounds", "window", "max_rows", "tbptt", "seed", "data_seed",
+                     "eval_seeds"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or v < 0:
+                raise ConfigError(f"{name}={v!r}: must be an integer >= 0")
+        if self.window and self.window < self.taps:
+            raise ConfigError(f"window={self.window} < taps={self.taps}: a window must hold K "
+                              f"steps; pass --window {self.taps} or more, or 0 for whole runs")
+        if not 0.0 <= self.beta <= 1.0:
+            raise ConfigError(f"beta={self.beta!r}: the DAgger mixing weight is in [0, 1]")
+        if not (self.lr > 0 and math.isfinite(self.lr)):
+            raise ConfigError(f"lr={self.lr!r}: must be a positive learning rate")
+        if not (0 <= self.adam_beta1 < 1 and 0 <= self.adam_beta2 < 1):
+            raise ConfigError("adam betas must be in [0, 1), e.g. 0.9 and 0.999")
+        if self.cnn not in ("dronet", "vgg"):
+            raise ConfigError(f"cnn={self.cnn!r}: use dronet or vgg")
+
+    @property
+    def vision(self) -> bool:
+        return self.arch.startswith("vis-")
+
+    @property
+    def total_trajectories(self) -> int:
+        return self.n_expert + self.rounds * self.n_dagger
+
+    def model_dict(self) -> dict[str, Any]:
+        """The ``model`` argument of vgai_agent.models.policy.build_policy."""
+        return {"cnn": self.cnn, "features": self.features, "taps": self.taps,
+                "mlp": list(self.mlp), "hidden": self.hidden, "c_taps": self.c_taps,
+                "readout": list(self.readout)}
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["mlp"], d["readout"] = list(self.mlp), list(self.readout)
+        return d
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ConfigError(f"unknown train config keys {unknown}; known: {sorted(known)}")
+        return cls(**data)
+
+
+def preset(name: str, arch: str, comm: str = "disk") -> tuple[FlockConfig, TrainConfig,
+                                                               dict[str, Any]]:
+    """(flock, train, render overrides) of a preset. ``paper``: N = 50, F = 24, K = 4, R = 1.5 m
+    or K_NN = 10, v_init = 3, 15 + 5 trajectories of 100 steps, 4 x 1024 MLP. ``ci``: 8 agents,
+    30 steps, 4 + 2 trajectories, small networks and images; trains in about a minute."""
+    if name == "paper":
+        flock = FlockConfig(comm=comm)
+        train = TrainConfig(arch=arch)
+        if arch.startswith("vis-"):
+            train = dataclasses.replace(train, window=train.taps, batch=1, max_rows=0,
+                                        updates=1500)
+        render: dict[str, Any] = {}
+    elif name == "ci":
+        flock = FlockConfig(n=8, steps=30, comm=comm, k_nn=min(4, 7))
+        train = TrainConfig(arch=arch, features=8, taps=3, mlp=(64, 64), hidden=16,
+                            n_expert=4, n_dagger=2, rounds=1, updates=150, batch=2,
+                            max_rows=0, eval_seeds=3, log_every=25)
+        if arch.startswith("vis-"):
+            train = dataclasses.replace(train, window=train.taps)
+        render = {"width": 16, "height": 12}
+    else:
+        raise ConfigError(f"preset {name!r}: use one of {PRESETS}")
+    return flock, train, render

@@ -1,0 +1,197 @@
+"""The training loop: DAgger phases of L1 imitation (eq. 13) with Adam, resumable.
+
+Phase 0 trains on the expert episodes; phase r >= 1 first collects round r with the current
+learner mixed with the expert (beta), then trains on the union of all rounds (warm start).
+Each update draws ``batch`` windows of consecutive steps (all N agents, their S(t) and images)
+and back-propagates through the CNN and the GNN jointly (K-step BPTT for the GRNN). A window's
+loss counts only the steps whose K-tap history lies inside it (all of them when it starts at
+t = 0, where there is no history), so the truncated batched form equals the deployed one.
+
+Output directory: config.json, data/, train_state.pt (latest, for resuming), phase{r}.pt,
+model.pt (final weights), curve.csv, curve.png, summary.json.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from vgai_agent.learned import LearnedController
+from vgai_agent.models.gnn import DAGNN, delayed_aggregation
+from vgai_agent.models.policy import FlockPolicy, build_policy
+from vgai_train.config import TrainConfig
+from vgai_train.data import Dataset, build_dataset, generate_round, round_seeds
+from vgai_train.plotting import line_plot
+from vgai_world.config import ConfigError, FlockConfig
+
+log = logging.getLogger(__name__)
+
+EVAL_SEED0 = 1000
+"""First held-out evaluation seed; training episodes must stay below it."""
+
+
+def image_source(flock: FlockConfig, render: dict[str, Any] | None):
+    if render is None:
+        return None
+    from vgai_world.render import RenderConfig, make_image_source
+
+    return make_image_source(flock, RenderConfig(**render))
+
+
+def resolve_render(render: dict[str, Any] | None) -> dict[str, Any]:
+    """Full RenderConfig fields (defaults filled in) for config.json."""
+    import dataclasses
+
+    from vgai_world.render import RenderConfig
+
+    return dataclasses.asdict(RenderConfig(**(render or {})))
+
+
+def window_loss(policy: FlockPolicy, data: Dataset, idx: torch.Tensor, t0: torch.Tensor,
+                win: int, train: TrainConfig, gen: torch.Generator) -> torch.Tensor:
+    """Mean L1 error (units of action_scale) over the counted steps of the batch's windows."""
+    sl = [torch.arange(int(a), int(a) + win) for a in t0]
+    obs = torch.stack([data.obs[e, s] for e, s in zip(idx, sl, strict=True)])
+    gso = torch.stack([data.gso[e, s] for e, s in zip(idx, sl, strict=True)])
+    tgt = torch.stack([data.expert[e, s] for e, s in zip(idx, sl, strict=True)])
+    tgt = tgt / policy.action_scale
+    k = train.taps
+    mask = (torch.arange(win)[None, :] >= k - 1) | (t0[:, None] == 0)  # (B, W)
+    if isinstance(policy.gnn, DAGNN):
+        z = delayed_aggregation(policy.features(obs), gso, k).flatten(-2)  # (B, W, N, KF)
+        z, tgt = z[mask].flatten(0, 1), tgt[mask].flatten(0, 1)
+        if train.max_rows and len(z) > train.max_rows:
+            pick = torch.randperm(len(z), generator=gen)[: train.max_rows]
+            z, tgt = z[pick], tgt[pick]
+        pred = policy.gnn.net(z)
+    else:
+        pred = policy.forward_seq(obs, gso, train.tbptt or k)[mask]
+        tgt = tgt[mask]
+    return (pred - tgt).abs().mean()
+
+
+def _write_config(out: Path, meta: dict[str, Any]) -> None:
+    path = out / "config.json"
+    if path.exists():
+        old = json.loads(path.read_text())
+        if old != meta:
+            diff = sorted(f"{sec}.{k}" for sec, d in meta.items() if isinstance(d, dict)
+                          for k in set(d) | set(old.get(sec) or {})
+                          if (old.get(sec) or {}).get(k) != d.get(k))
+            raise ConfigError(f"{out} holds a run with a different config "
+                              f"({', '.join(diff) or 'image shape'}); pass a new --out, or the "
+                              f"same options to resume it")
+        return
+    out.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(meta, indent=2))
+
+
+def train_run(out: Path, flock: FlockConfig, train: TrainConfig,
+              render: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Generate data, train all phases and score the result; resumes what ``out`` holds."""
+    out = Path(out)
+    torch.set_num_threads(train.threads)
+    if train.data_seed + train.total_trajectories > EVAL_SEED0:
+        raise ConfigError(f"training seeds reach {train.data_seed + train.total_trajectories - 1}"
+                          f": keep them below the evaluation seeds ({EVAL_SEED0}+)")
+    render = resolve_render(render) if train.vision else None
+    if render is not None and render.get("degrade", "none") != "none":
+        raise ConfigError("degrade is a test-time condition (paper VI-E): train on clean images "
+                          "and pass the degradation to vgai eval")
+    images = image_source(flock, render)
+    image_shape = None
+    if images is not None:
+        from vgai_world.init import sample_initial_state
+
+        image_shape = list(images(sample_initial_state(flock, 0).positions).shape[1:])
+    meta = {"flock": flock.to_dict(), "train": train.to_dict(), "render": render,
+            "image_shape": image_shape}
+    _write_config(out, meta)
+    torch.manual_seed(train.seed)
+    policy = build_policy(train.arch, train.model_dict(), tuple(image_shape or ()) or None)
+    opt = torch.optim.Adam(policy.parameters(), lr=train.lr,
+                           betas=(train.adam_beta1, train.adam_beta2))
+    gen = torch.Generator().manual_seed(train.seed)
+    state_path = out / "train_state.pt"
+    phase, update, curve, wall = 0, 0, [], 0.0
+    if state_path.exists():
+        st = torch.load(state_path, map_location="cpu", weights_only=False)
+        policy.load_state_dict(st["model"])
+        opt.load_state_dict(st["opt"])
+        gen.set_state(st["gen"])
+        phase, update, curve, wall = st["phase"], st["update"], st["curve"], st["wall"]
+        log.info("resuming %s at phase %d, update %d", out, phase, update)
+
+    def save(ph: int, up: int) -> None:
+        tmp = state_path.with_suffix(".tmp")
+        torch.save({"model": policy.state_dict(), "opt": opt.state_dict(), "gen": gen.get_state(),
+                    "phase": ph, "update": up, "curve": curve, "wall": wall}, tmp)
+        tmp.replace(state_path)
+
+    paths: list[Path] = []
+    for rnd in range(train.rounds + 1):
+        seeds = round_seeds(train.data_seed, train.n_expert, train.n_dagger, rnd)
+        learner = None
+        if rnd > 0 and phase <= rnd:
+            learner = LearnedController(policy, train.arch, flock.gso, flock.ts, meta)
+        t_gen = time.monotonic()
+        paths += generate_round(out / "data", flock, seeds, rnd, learner, train.beta, images,
+                                keep_images=train.vision)
+        if phase > rnd:
+            continue
+        wall += time.monotonic() - t_gen
+        data = build_dataset(paths, flock.gso, train.vision)
+        if rnd == 0 and update == 0 and not train.vision:
+            feats = data.obs.flatten(0, 2)
+            policy.frontend.scale.copy_(feats.std(dim=0).clamp_min(1e-3))
+        policy.train()
+        win = train.window or data.steps
+        if win > data.steps:
+            raise ConfigError(f"window={win} > episode steps={data.steps}")
+        t_last, losses = time.monotonic(), []
+        while update < train.updates:
+            idx = torch.randint(data.episodes, (train.batch,), generator=gen)
+            t0 = torch.randint(data.steps - win + 1, (train.batch,), generator=gen)
+            loss = window_loss(policy, data, idx, t0, win, train, gen)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            update += 1
+            losses.append(float(loss.detach()) * policy.action_scale)
+            if update % train.log_every == 0 or update == train.updates:
+                now = time.monotonic()
+                wall += now - t_last
+                t_last = now
+                curve.append({"phase": rnd, "update": update, "step": rnd * train.updates + update,
+                              "loss": float(np.mean(losses)), "wall_s": round(wall, 2)})
+                losses = []
+                log.info("phase %d update %d/%d L1 %.3f m/s^2 (%.0f s)", rnd, update,
+                         train.updates, curve[-1]["loss"], wall)
+                save(rnd, update)
+        torch.save(policy.state_dict(), out / f"phase{rnd}.pt")
+        phase, update = rnd + 1, 0
+        save(phase, update)
+    torch.save(policy.state_dict(), out / "model.pt")
+    _write_curve(out, curve)
+    return {"wall_s": wall, "curve": curve, "meta": meta}
+
+
+def _write_curve(out: Path, curve: list[dict[str, Any]]) -> None:
+    with open(out / "curve.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=["phase", "update", "step", "loss", "wall_s"])
+        w.writeheader()
+        w.writerows(curve)
+    if curve:
+        series = {}
+        for ph in sorted({r["phase"] for r in curve}):
+            rows = [r for r in curve if r["phase"] == ph]
+            series[f"phase {ph}"] = (np.array([r["step"] for r in rows]),
+                                     np.array([r["loss"] for r in rows]))
+        line_plot(out / "curve.png", series, "update", "train L1 (m/s^2)")

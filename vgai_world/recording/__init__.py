@@ -1,0 +1,25 @@
+"""MCAP recordings of distributed runs: the recording contract, writer, reader, recorder, replay.
+
+Contract (docs/RECORDING.md has the long form):
+
+- File: ``recordings/<run>/run.mcap``, MCAP profile ``vgai``, zstd-compressed chunks of at most
+  1 MiB, flushed at least every 0.5 s, so a crash loses at most the last half second.
+- Channels: one per Zenoh key, topic = the key (``vgai/@v1/<run>/agent/3/obs``, ...), message
+  encoding ``json``, schema encoding ``jsonschema``, schema name ``vgai.<type>`` (obs, inbox,
+  action, outbox, state, links, end; see ``codec``). Camera strips of an ``obs`` go to the
+  sibling channel ``<key>/image`` as ``foxglove.RawImage``. The recorder adds
+  ``vgai/@v1/<run>/recorder/summary`` (what it received vs what the world reports) and, if any
+  payload failed to decode, ``vgai/@v1/<run>/recorder/malformed`` (raw bytes kept, base64).
+- Timing: ``log_time`` = step t x T_s in ns (simulation time, so the file orders by step; the
+  ``end`` message sits at T x T_s); ``publish_time`` = the sender's Zenoh timestamp (UNIX ns);
+  ``sequence`` = per-channel count from 0 (or the sender's own, if it attaches one).
+- Metadata: ``vgai.run`` {run, config (resolved FlockConfig JSON), full}; ``vgai.recorder``
+  {received, expected, reported} at the end.
+- Exactness: every document carries ``_arrays`` (dtype, shape) so ``codec.to_wire`` rebuilds
+  the original payload byte for byte; replay republishes those bytes.
+"""
+
+from vgai_world.recording.reader import Recorded, Recording, RunData, load_run, read_recording
+from vgai_world.recording.writer import RunWriter
+
+__all__ = ["Recorded", "Recording", "RunData", "RunWriter", "load_run", "read_recording"]

@@ -1,0 +1,199 @@
+"""Read a vgai MCAP recording, tolerating a file cut short (crash, kill -9, full disk).
+
+The file is read front to back with the mcap stream reader (CRCs checked), so the summary
+section is never needed: every chunk that is complete yields its messages; at the first
+incomplete or corrupt record reading stops with one warning (``Recording.truncated`` says so)
+instead of failing. ``load_run`` turns the messages into per-step arrays for viz and tests.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mcap.records import Channel, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+
+from vgai_world.recording import codec
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Recorded:
+    """One recorded message."""
+
+    topic: str
+    schema: str
+    log_time: int
+    """Simulation time t x T_s in ns."""
+    publish_time: int
+    """Sender's time in ns (Zenoh timestamp, else the recorder's receive time)."""
+    sequence: int
+    data: bytes = field(repr=False)
+
+    @property
+    def doc(self) -> dict[str, Any]:
+        return json.loads(self.data)
+
+
+@dataclass
+class Recording:
+    """What a pass over the file found: metadata, channels and whether the end was missing."""
+
+    path: Path
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    channels: dict[str, str] = field(default_factory=dict)
+    """topic -> schema name."""
+    schemas: dict[str, dict[str, Any]] = field(default_factory=dict)
+    """schema name -> JSON Schema."""
+    truncated: bool = False
+    problem: str = ""
+    """Why reading stopped early ('' if the file is complete)."""
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """The resolved run config stored in the ``vgai.run`` metadata ({} if none)."""
+        run = self.metadata.get("vgai.run", {})
+        return json.loads(run["config"]) if "config" in run else {}
+
+
+def iter_messages(path: Path | str, rec: Recording | None = None) -> Iterator[Recorded]:
+    """Messages in file order; fills ``rec`` (metadata, channels, truncation) as it goes."""
+    rec = rec if rec is not None else Recording(Path(path))
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    count, complete = 0, False
+    with open(path, "rb") as f:
+        reader = StreamReader(f, validate_crcs=True, record_size_limit=1 << 31)
+        try:
+            for r in reader.records:
+                if isinstance(r, Schema):
+                    schemas[r.id] = r
+                    if r.encoding == "jsonschema":
+                        rec.schemas[r.name] = json.loads(r.data)
+                elif isinstance(r, Channel):
+                    channels[r.id] = r
+                    rec.channels[r.topic] = schemas[r.schema_id].name if r.schema_id in schemas \
+                        else ""
+                elif isinstance(r, Metadata):
+                    rec.metadata[r.name] = dict(r.metadata)
+                elif isinstance(r, Message):
+                    ch = channels.get(r.channel_id)
+                    if ch is None:
+                        raise ValueError(f"message on unknown channel {r.channel_id}")
+                    count += 1
+                    yield Recorded(ch.topic, rec.channels[ch.topic], r.log_time, r.publish_time,
+                                   r.sequence, r.data)
+            complete = True
+        except Exception as e:  # noqa: BLE001 - any decode failure means the rest is unreadable
+            rec.truncated = True
+            rec.problem = f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
+            log.warning("recording %s is truncated or damaged after byte %d (%s): kept the %d "
+                        "messages of its complete chunks, the rest is lost", path, f.tell(),
+                        rec.problem, count)
+    if complete:
+        rec.truncated = False
+
+
+def read_recording(path: Path | str) -> tuple[Recording, list[Recorded]]:
+    """All messages of a recording (in file order) and what was learnt about the file."""
+    rec = Recording(Path(path))
+    msgs = list(iter_messages(path, rec))
+    return rec, msgs
+
+
+@dataclass
+class RunData:
+    """A recorded run as arrays, steps 0..T-1 (T = number of recorded state messages)."""
+
+    run: str
+    n: int
+    ts: float
+    steps: np.ndarray
+    """(T,) step index of each row."""
+    positions: np.ndarray
+    """(T, N, 2) world ground truth at each step."""
+    velocities: np.ndarray
+    applied: np.ndarray
+    """(T, N, 2) accelerations the world applied at each step (after saturation/fallback)."""
+    links: np.ndarray | None
+    """(T, N, N) uint8 link status (``protocol.LinkStatus``), None if no links messages."""
+    actions: dict[int, dict[int, np.ndarray]]
+    """step -> agent -> action as the agent published it."""
+    images: dict[int, dict[int, np.ndarray]]
+    """step -> agent -> camera strip (only if recorded)."""
+    end: dict[str, Any] | None
+    """The world's ``end`` document (final state, counters), None if the run did not end."""
+    counts: dict[str, int]
+    """Messages per topic in the file."""
+    per_step: dict[str, np.ndarray]
+    """message type -> (T,) number of messages of that type recorded at each step."""
+    recording: Recording
+
+
+def load_run(path: Path | str) -> RunData:
+    """Read a recording into per-step arrays (tolerates truncation, see ``iter_messages``)."""
+    rec = Recording(Path(path))
+    states: dict[int, dict[str, Any]] = {}
+    links: dict[int, np.ndarray] = {}
+    actions: dict[int, dict[int, np.ndarray]] = {}
+    images: dict[int, dict[int, np.ndarray]] = {}
+    counts: dict[str, int] = {}
+    by_type: dict[str, dict[int, int]] = {}
+    end = None
+    run = ""
+    pending: dict[str, Recorded] = {}
+    for m in iter_messages(path, rec):
+        counts[m.topic] = counts.get(m.topic, 0) + 1
+        if m.schema == codec.RAW_IMAGE:
+            pending[m.topic.removesuffix("/image")] = m
+            continue
+        if not m.schema.startswith("vgai.") or "/recorder/" in m.topic:
+            continue
+        try:
+            d = m.doc
+        except ValueError as e:
+            log.warning("skipping an undecodable message on %s: %s", m.topic, e)
+            continue
+        typ = d.get("type")
+        if typ == "config" or "t" not in d:
+            continue
+        by_type.setdefault(typ, {})
+        by_type[typ][d["t"]] = by_type[typ].get(d["t"], 0) + 1
+        run = run or m.topic.split("/")[2]
+        if typ == "state":
+            states[d["t"]] = d
+        elif typ == "links":
+            links[d["t"]] = codec.array(d, "status")
+        elif typ == "action":
+            actions.setdefault(d["t"], {})[d["agent"]] = codec.array(d, "action")
+        elif typ == "end":
+            end = d
+        elif typ == "obs" and "image_shape" in d and m.topic in pending:
+            images.setdefault(d["t"], {})[d["agent"]] = codec.image_from_doc(
+                pending.pop(m.topic).doc)
+    cfg = rec.config
+    ts = float(cfg.get("ts", 0.01))
+    steps = np.array(sorted(states), dtype=int)
+    if not len(steps):
+        raise ValueError(f"{path}: no world state messages in the recording"
+                         + (f" (it is truncated: {rec.problem})" if rec.truncated else ""))
+    n = len(states[steps[0]]["positions"])
+    pos = np.stack([codec.array(states[t], "positions") for t in steps])
+    vel = np.stack([codec.array(states[t], "velocities") for t in steps])
+    app = np.stack([codec.array(states[t], "applied") for t in steps])
+    lk = None
+    if links:
+        lk = np.stack([links.get(t, np.zeros((n, n), np.uint8)) for t in steps])
+    per_step = {typ: np.array([c.get(int(t), 0) for t in steps]) for typ, c in by_type.items()}
+    return RunData(run, n, ts, steps, pos, vel, app, lk, actions, images, end, counts, per_step,
+                   rec)
+
+
+__all__ = ["Recorded", "Recording", "RunData", "iter_messages", "load_run", "read_recording"]

@@ -1,0 +1,277 @@
+"""Replay a recording on Zenoh: plain republishing, or standing in for the world to check agents.
+
+- ``republish``: every recorded runtime message is put again, byte for byte, on its key (or the
+  same key under another run id), at the recorded pace (publish_time gaps / speed) or as fast as
+  possible (speed 0). Recorder channels and image side channels are not republished (images
+  travel inside their ``obs`` again).
+- ``check``: replace the world. For each recorded step t it publishes the recorded ``inbox`` and
+  ``obs`` of every agent (the world's and radio's outputs), waits for the live agents' ``action``
+  and ``outbox`` of t, and compares them with the recorded ones (exactly, or within ``atol``).
+  Inputs come from the recording, not from the live agents, so a divergence at t does not
+  cascade into later steps' inputs. At the end it publishes the recorded ``end`` so the agents
+  stop. Replay as a test of determinism, not just playback.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import zenoh
+
+from vgai_world import protocol as P
+from vgai_world.recording import codec
+from vgai_world.recording.reader import Recording, iter_messages
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class WireMessage:
+    key: str
+    payload: bytes
+    type: str
+    t: int
+    agent: int
+    publish_time: int
+
+
+def wire_messages(path: Path | str, rec: Recording | None = None) -> Iterator[WireMessage]:
+    """The recording's runtime messages as their original payloads, in file order."""
+    rec = rec if rec is not None else Recording(Path(path))
+    pending: dict[str, dict] = {}
+    for m in iter_messages(path, rec):
+        if m.schema == codec.RAW_IMAGE:
+            pending[m.topic.removesuffix("/image")] = m.doc
+            continue
+        if not m.schema.startswith("vgai.") or "/recorder/" in m.topic:
+            continue
+        if m.schema == "vgai.config":  # recorded as the JSON bytes the world sent
+            yield WireMessage(m.topic, m.data, "config", -1, -1, m.publish_time)
+            continue
+        try:
+            doc = m.doc
+            img = None
+            if doc.get("type") == "obs" and "image_shape" in doc:
+                idoc = pending.pop(m.topic, None)
+                if idoc is None:
+                    raise ValueError("its image is not in the recording")
+                img = codec.image_from_doc(idoc)
+            payload = codec.to_wire(doc, img)
+        except (ValueError, KeyError, TypeError, P.ProtocolError) as e:
+            log.warning("skipping the %s message at log_time %d: %s", m.topic, m.log_time, e)
+            continue
+        yield WireMessage(m.topic, payload, doc["type"], doc["t"], doc["agent"], m.publish_time)
+
+
+def rekey(key: str, run: str, new_run: str | None) -> str:
+    """``key`` moved from run ``run`` to ``new_run`` (unchanged if new_run is None)."""
+    if new_run is None:
+        return key
+    prefix = f"{P.ROOT}/{run}/"
+    if not key.startswith(prefix):
+        raise ValueError(f"key {key!r} is not under {prefix}")
+    return f"{P.ROOT}/{P.check_run(new_run)}/{key[len(prefix):]}"
+
+
+def run_of(key: str) -> str:
+    return key.split("/")[2]
+
+
+def republish(session: zenoh.Session, path: Path | str, speed: float = 1.0,
+              as_run: str | None = None) -> tuple[int, Recording]:
+    """Put every recorded message again; returns (messages published, what the read found)."""
+    rec = Recording(Path(path))
+    pubs: dict[str, zenoh.Publisher] = {}
+    count, t0_rec, t0_wall = 0, None, time.monotonic()
+    try:
+        for m in wire_messages(path, rec):
+            key = rekey(m.key, run_of(m.key), as_run)
+            if speed > 0:
+                if t0_rec is None:
+                    t0_rec = m.publish_time
+                due = t0_wall + (m.publish_time - t0_rec) / 1e9 / speed
+                delay = due - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)  # pacing to the recorded clock, not waiting for luck
+            if key not in pubs:
+                pubs[key] = session.declare_publisher(
+                    key, congestion_control=zenoh.CongestionControl.BLOCK)
+            pubs[key].put(m.payload)
+            count += 1
+    finally:
+        for p in pubs.values():
+            p.undeclare()
+    return count, rec
+
+
+@dataclass
+class Divergence:
+    t: int
+    agent: int
+    what: str
+    """'action' or 'outbox' (or 'missing': no answer within the deadline)."""
+    recorded: np.ndarray | None
+    live: np.ndarray | None
+
+    def __str__(self) -> str:
+        if self.what == "missing":
+            return f"step {self.t}, agent {self.agent}: no action from the live agent"
+        diff = (np.max(np.abs(self.live - self.recorded))
+                if self.live is not None and self.recorded is not None
+                and self.live.shape == self.recorded.shape else float("nan"))
+        return (f"step {self.t}, agent {self.agent}: {self.what} recorded {self.recorded} but "
+                f"the live agent produced {self.live} (max |diff| {diff:.3g})")
+
+
+@dataclass
+class CheckResult:
+    steps: int = 0
+    compared: int = 0
+    divergences: list[Divergence] = field(default_factory=list)
+    truncated: bool = False
+
+    @property
+    def ok(self) -> bool:
+        return self.compared > 0 and not self.divergences
+
+    @property
+    def first(self) -> Divergence | None:
+        return self.divergences[0] if self.divergences else None
+
+
+class _Collector:
+    """Live agents' actions/outboxes of the step in progress."""
+
+    def __init__(self) -> None:
+        self.cv = threading.Condition()
+        self.t = -1
+        self.actions: dict[int, np.ndarray] = {}
+        self.outboxes: dict[int, np.ndarray] = {}
+        self.alive: set[int] = set()
+
+    def on_action(self, s: zenoh.Sample) -> None:
+        self._put(s, P.decode_action, self.actions)
+
+    def on_outbox(self, s: zenoh.Sample) -> None:
+        self._put(s, P.decode_outbox, self.outboxes)
+
+    def _put(self, s: zenoh.Sample, dec, into: dict) -> None:
+        try:
+            t, i, a = dec(s.payload.to_bytes())
+        except P.ProtocolError as e:
+            log.warning("malformed reply on %s: %s", s.key_expr, e)
+            return
+        with self.cv:
+            if t == self.t:
+                into[i] = a
+                self.cv.notify_all()
+
+    def on_alive(self, s: zenoh.Sample) -> None:
+        i = int(str(s.key_expr).split("/")[-2])
+        with self.cv:
+            (self.alive.add if s.kind == zenoh.SampleKind.PUT else self.alive.discard)(i)
+            self.cv.notify_all()
+
+
+def check(session: zenoh.Session, path: Path | str, as_run: str, deadline: float = 10.0,
+          wait_timeout: float = 60.0, atol: float = 0.0, ready: threading.Event | None = None
+          ) -> CheckResult:
+    """Stand in for the world of a recording under run id ``as_run`` and compare live agents'
+    outputs with the recorded ones (see the module docstring)."""
+    rec = Recording(Path(path))
+    steps: dict[int, dict[str, dict[int, bytes]]] = {}
+    end = None
+    for m in wire_messages(path, rec):
+        if m.type in ("obs", "inbox", "action", "outbox"):
+            steps.setdefault(m.t, {}).setdefault(m.type, {})[m.agent] = m.payload
+        elif m.type == "end":
+            end = m.payload
+    res = CheckResult(truncated=rec.truncated)
+    if not steps:
+        raise ValueError(f"{path}: no agent messages to replay"
+                         + (f" (truncated: {rec.problem})" if rec.truncated else ""))
+    agents = sorted({i for s in steps.values() for i in s.get("obs", {})})
+    col = _Collector()
+    cb = zenoh.handlers.Callback
+    decls = [session.declare_subscriber(P.agents_wildcard(as_run, "action"),
+                                        cb(col.on_action, indirect=False)),
+             session.declare_subscriber(P.agents_wildcard(as_run, "outbox"),
+                                        cb(col.on_outbox, indirect=False)),
+             session.liveliness().declare_subscriber(P.agents_wildcard(as_run, "alive"),
+                                                     cb(col.on_alive, indirect=False),
+                                                     history=True)]
+    pub = dict(congestion_control=zenoh.CongestionControl.BLOCK, express=True)
+    pubs = {(i, leaf): session.declare_publisher(P.agent_key(as_run, i, leaf), **pub)
+            for i in agents for leaf in ("obs", "inbox")}
+    end_pub = session.declare_publisher(P.world_key(as_run, "end"), **pub)
+    token = session.liveliness().declare_token(P.world_key(as_run, "alive"))
+    if ready is not None:
+        ready.set()
+    try:
+        t_wait = time.monotonic() + wait_timeout
+        with col.cv:
+            while not set(agents) <= col.alive:
+                left = t_wait - time.monotonic()
+                if left <= 0:
+                    raise TimeoutError(
+                        f"live agents {sorted(set(agents) - col.alive)} of run {as_run!r} did not "
+                        f"appear within {wait_timeout:g} s")
+                col.cv.wait(left)
+        for t in sorted(steps):
+            s = steps[t]
+            with col.cv:
+                col.t, col.actions, col.outboxes = t, {}, {}
+            for i in agents:
+                if i in s.get("inbox", {}) and i in s.get("obs", {}):
+                    pubs[(i, "inbox")].put(s["inbox"][i])
+                    pubs[(i, "obs")].put(s["obs"][i])
+            want = sorted(s.get("action", {}))
+            t_end = time.monotonic() + deadline
+            with col.cv:
+                while not all(i in col.actions and i in col.outboxes for i in want):
+                    left = t_end - time.monotonic()
+                    if left <= 0:
+                        break
+                    col.cv.wait(left)
+                got_a, got_o = dict(col.actions), dict(col.outboxes)
+            res.steps += 1
+            for i in want:
+                rec_a = P.decode_action(s["action"][i])[2]
+                if i not in got_a:
+                    res.divergences.append(Divergence(t, i, "missing", rec_a, None))
+                    continue
+                res.compared += 1
+                if not _same(rec_a, got_a[i], atol):
+                    res.divergences.append(Divergence(t, i, "action", rec_a, got_a[i]))
+                if i in s.get("outbox", {}) and i in got_o:
+                    rec_o = P.decode_outbox(s["outbox"][i])[2]
+                    if not _same(rec_o, got_o[i], atol):
+                        res.divergences.append(Divergence(t, i, "outbox", rec_o, got_o[i]))
+            if res.divergences and res.divergences[0].t == t and len(res.divergences) == 1:
+                log.warning("first divergence: %s", res.divergences[0])
+        last = max(steps) + 1
+        end_pub.put(end if end is not None else P.encode_end(
+            last, np.zeros((len(agents), 2)), np.zeros((len(agents), 2)), {}))
+    finally:
+        for d in [token, *decls, *pubs.values(), end_pub]:
+            try:
+                d.undeclare()
+            except Exception:  # session closed under us
+                pass
+    return res
+
+
+def _same(a: np.ndarray, b: np.ndarray, atol: float) -> bool:
+    if a.shape != b.shape:
+        return False
+    return bool(np.array_equal(a, b)) if atol == 0 else bool(np.allclose(a, b, rtol=0, atol=atol))
+
+
+__all__ = ["CheckResult", "Divergence", "WireMessage", "check", "rekey", "republish",
+           "wire_messages"]

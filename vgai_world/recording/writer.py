@@ -1,0 +1,199 @@
+"""MCAP writer of a run: one channel per Zenoh key, JSON documents with JSON Schemas, zstd chunks.
+
+See ``vgai_world.recording`` for the recording contract (channels, schemas, timing).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from pathlib import Path
+from typing import Any
+
+from mcap.well_known import MessageEncoding, SchemaEncoding
+from mcap.writer import CompressionType, Writer
+
+from vgai_world import protocol
+from vgai_world.recording import codec
+
+log = logging.getLogger(__name__)
+
+PROFILE = "vgai"
+"""MCAP header profile of vgai recordings."""
+COMPRESSIONS = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                "none": CompressionType.NONE}
+MALFORMED_SCHEMA: dict[str, Any] = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema", "title": "vgai.malformed",
+    "type": "object", "required": ["key", "reason", "payload"],
+    "properties": {"key": {"type": "string"}, "reason": {"type": "string"},
+                   "payload": {"type": "string", "contentEncoding": "base64"}},
+}
+CONFIG_SCHEMA: dict[str, Any] = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema", "title": "vgai.config",
+    "description": "the world's resolved run configuration (FlockConfig, RuntimeConfig, ...)",
+    "type": "object", "properties": {"flock": {"type": "object"}, "runtime": {"type": "object"},
+                                     "controller": {"type": ["string", "null"]},
+                                     "checkpoint": {"type": ["string", "null"]}},
+}
+SUMMARY_SCHEMA: dict[str, Any] = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema", "title": "vgai.recorder_summary",
+    "type": "object", "required": ["received", "reported"],
+    "properties": {"received": {"type": "object"}, "reported": {"type": "object"},
+                   "expected": {"type": "object"}},
+}
+
+
+def sim_time_ns(t: int, ts: float) -> int:
+    """log_time of step ``t``: t x T_s in nanoseconds (negative steps clamp to 0)."""
+    return max(0, round(t * ts * 1e9))
+
+
+class RunWriter:
+    """Writes one run's messages into an MCAP file; a context manager that always finishes it.
+
+    ``write(key, payload, publish_ns)`` decodes the payload with the wire contract; a payload
+    that does not decode is kept whole (base64) on ``<root>/<run>/recorder/malformed`` with the
+    reason, so nothing received is lost.
+    """
+
+    def __init__(self, path: Path | str, run: str, ts: float, *, chunk_size: int = 1 << 20,
+                 compression: str = "zstd", flush_every_s: float = 0.5) -> None:
+        if compression not in COMPRESSIONS:
+            raise ValueError(f"compression {compression!r}: use one of {sorted(COMPRESSIONS)}")
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        if self.path.exists():  # never overwrite a recording: keep the old one beside it
+            stamp, k = time.strftime("%Y%m%d-%H%M%S"), 0
+            while (old := self.path.with_name(
+                    f"{self.path.stem}.{stamp}{f'.{k}' if k else ''}{self.path.suffix}")).exists():
+                k += 1
+            self.path.rename(old)
+            log.warning("%s existed; kept it as %s", self.path, old)
+        self.run = protocol.check_run(run)
+        self.ts = ts
+        self._file = open(self.path, "wb")
+        self._w = Writer(self._file, chunk_size=chunk_size,
+                         compression=COMPRESSIONS[compression])
+        self._w.start(profile=PROFILE, library="vgai")
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+        self._seq: dict[int, int] = {}
+        self.counts: dict[str, int] = {}
+        """Messages written per topic."""
+        self.malformed = 0
+        self._flush_every = flush_every_s
+        self._last_flush = time.monotonic()
+        self._last_log_time = 0
+        self._closed = False
+
+    # -------------------------------------------------------------------------------- channels
+    def _schema(self, name: str, schema: dict[str, Any]) -> int:
+        if name not in self._schemas:
+            self._schemas[name] = self._w.register_schema(
+                name=name, encoding=SchemaEncoding.JSONSchema, data=codec.schema_bytes(schema))
+        return self._schemas[name]
+
+    def _channel(self, topic: str, schema_name: str, schema: dict[str, Any],
+                 metadata: dict[str, str] | None = None) -> int:
+        if topic not in self._channels:
+            sid = self._schema(schema_name, schema)
+            self._channels[topic] = self._w.register_channel(
+                topic=topic, message_encoding=MessageEncoding.JSON, schema_id=sid,
+                metadata=metadata or {})
+        return self._channels[topic]
+
+    def _add(self, cid: int, topic: str, doc: dict[str, Any], log_time: int, publish_ns: int,
+             seq: int | None) -> None:
+        if seq is None:
+            seq = self._seq.get(cid, 0)
+        self._seq[cid] = seq + 1
+        self._w.add_message(channel_id=cid, log_time=log_time,
+                            data=json.dumps(doc, separators=(",", ":")).encode(),
+                            publish_time=publish_ns, sequence=seq & 0xFFFFFFFF)
+        self.counts[topic] = self.counts.get(topic, 0) + 1
+        self._last_log_time = max(self._last_log_time, log_time)
+
+    # ----------------------------------------------------------------------------------- write
+    def write(self, key: str, payload: bytes, publish_ns: int, seq: int | None = None) -> str:
+        """Record one Zenoh sample; returns its message type, or 'malformed'."""
+        try:
+            env = protocol.decode(payload)
+        except protocol.ProtocolError as e:
+            self.malformed += 1
+            log.warning("malformed payload on %s (%s); kept raw in the recording", key, e)
+            topic = f"{protocol.ROOT}/{self.run}/recorder/malformed"
+            cid = self._channel(topic, "vgai.malformed", MALFORMED_SCHEMA)
+            import base64
+
+            self._add(cid, topic, {"key": key, "reason": str(e),
+                                   "payload": base64.b64encode(bytes(payload)).decode()},
+                      self._last_log_time, publish_ns, None)
+            self._maybe_flush()
+            return "malformed"
+        log_time = sim_time_ns(env.t, self.ts)
+        doc, image = codec.to_doc(env)
+        if image is not None:
+            itopic = f"{key}/image"
+            icid = self._channel(itopic, codec.RAW_IMAGE, codec.RAW_IMAGE_SCHEMA,
+                                 {"source": key})
+            self._add(icid, itopic, codec.image_doc(image, log_time, f"agent_{doc['agent']}"),
+                      log_time, publish_ns, seq)
+        cid = self._channel(key, f"vgai.{env.type}", codec.json_schema(env.type),
+                            {"type": env.type})
+        self._add(cid, key, doc, log_time, publish_ns, seq)
+        self._maybe_flush()
+        return env.type
+
+    def write_doc(self, topic: str, schema_name: str, schema: dict[str, Any],
+                  doc: dict[str, Any], log_time: int | None = None) -> None:
+        """Record a document of the recorder's own (e.g. its end-of-run summary)."""
+        cid = self._channel(topic, schema_name, schema)
+        lt = self._last_log_time if log_time is None else log_time
+        self._add(cid, topic, doc, lt, time.time_ns(), None)
+
+    def write_json(self, topic: str, schema_name: str, schema: dict[str, Any], data: bytes,
+                   publish_ns: int, log_time: int = 0) -> None:
+        """Record a sample whose payload is already a JSON document (e.g. world/config)."""
+        cid = self._channel(topic, schema_name, schema)
+        self._w.add_message(channel_id=cid, log_time=log_time, data=bytes(data),
+                            publish_time=publish_ns, sequence=self._seq.get(cid, 0))
+        self._seq[cid] = self._seq.get(cid, 0) + 1
+        self.counts[topic] = self.counts.get(topic, 0) + 1
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        self._w.add_metadata(name, {k: str(v) for k, v in data.items()})
+
+    def _maybe_flush(self) -> None:
+        if time.monotonic() - self._last_flush >= self._flush_every:
+            self.flush()
+
+    def tick(self) -> None:
+        """Call while idle: flushes the open chunk once it is ``flush_every_s`` old."""
+        self._maybe_flush()
+
+    def flush(self) -> None:
+        """Close the chunk in progress and push it to the file (a crash keeps it)."""
+        self._w.flush()
+        self._last_flush = time.monotonic()
+
+    def close(self) -> None:
+        """Finish the file: last chunk, indexes, summary, footer. Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._w.finish()
+        finally:
+            self._file.close()
+        log.info("recording finished: %s (%d messages on %d channels)", self.path,
+                 sum(self.counts.values()), len(self.counts))
+
+    def __enter__(self) -> RunWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+__all__ = ["COMPRESSIONS", "CONFIG_SCHEMA", "PROFILE", "RunWriter", "sim_time_ns"]
