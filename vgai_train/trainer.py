@@ -77,18 +77,25 @@ def window_loss(policy: FlockPolicy, data: Dataset, idx: torch.Tensor, t0: torch
     return (pred - tgt).abs().mean()
 
 
+RUNTIME_ONLY = ("threads", "eval_seeds", "log_every")
+"""Train fields a resumed run may change: they do not define the model or its data."""
+
+
+def _identity(meta: dict[str, Any]) -> dict[str, Any]:
+    return {**meta, "train": {k: v for k, v in meta["train"].items() if k not in RUNTIME_ONLY}}
+
+
 def _write_config(out: Path, meta: dict[str, Any]) -> None:
     path = out / "config.json"
     if path.exists():
         old = json.loads(path.read_text())
-        if old != meta:
+        if _identity(old) != _identity(meta):
             diff = sorted(f"{sec}.{k}" for sec, d in meta.items() if isinstance(d, dict)
                           for k in set(d) | set(old.get(sec) or {})
                           if (old.get(sec) or {}).get(k) != d.get(k))
             raise ConfigError(f"{out} holds a run with a different config "
                               f"({', '.join(diff) or 'image shape'}); pass a new --out, or the "
                               f"same options to resume it")
-        return
     out.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(meta, indent=2))
 

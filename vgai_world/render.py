@@ -7,6 +7,8 @@ and geometry, not pixels, so each viewport's scene holds only the drones inside 
 horizontal frustum: the drone geoms of the scene are used as slots, filled per viewport with
 the visible drones' positions, and ``scn.ngeom`` cut to the static geoms plus those slots. All
 drones look alike and never rotate, so a slot differs from another only in its position.
+The sky is not drawn at all: it is one flat colour, put into the undrawn (black) pixels after
+read-back.
 Culling is conservative (bounding sphere against the frustum planes), so the pixels equal
 those of one ``mujoco.Renderer`` per camera (tests/world/test_render.py checks this).
 
@@ -28,6 +30,7 @@ from vgai_world.config import ConfigError, FlockConfig
 from vgai_world.scene import (
     CAMERA_ORDER,
     CAMERA_YAW_DEG,
+    DRONE_PARTS,
     ENVIRONMENTS,
     apply_procedural_textures,
     build_mjcf,
@@ -170,6 +173,7 @@ class SwarmRenderer:
         self._seen: list[frozenset | None] = [None] * 4
         self._rgb = np.empty((self.rows * h, 4 * w, 3), np.uint8)
         self._gray = np.empty((self.rows * h, 4 * w), np.uint8)
+        self._init_sky()
         self._degrade_calls = 0
         log.info("SwarmRenderer: n=%d, %dx%d per camera, env=%s, gray=%s, backend=%s, "
                  "%s, %d agents per pass", n, h, w, self.rc.env, self.rc.gray,
@@ -178,8 +182,8 @@ class SwarmRenderer:
 
     def _init_ids(self) -> None:
         m = self.model
-        self._gid = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"drone{i}_shape")
-                              for i in range(self.n)])
+        self._gid = np.array([[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"drone{i}_{part}")
+                               for part in DRONE_PARTS] for i in range(self.n)])  # (N, parts)
         self._camid = np.array([[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA,
                                                    f"drone{i}_cam{c}") for c in CAMERA_ORDER]
                                 for i in range(self.n)])
@@ -195,6 +199,26 @@ class SwarmRenderer:
             if g >= 0:
                 a0, a1 = wedge_azimuths(w)
                 self._wedges.append((g, (a0 + a1) / 2, (a1 - a0) / 2))
+
+    def _init_sky(self) -> None:
+        """The sky is one flat colour behind everything, so it is not drawn: mjr_render clears
+        each view to black (0, 0, 0), and after read-back a lookup table turns channel value 0
+        into the sky's. No lit surface of the scene has a channel at 0 (every material is lit
+        by >= 0.35 ambient), so only undrawn pixels change, and the result equals drawing
+        the sky (tested against mujoco.Renderer)."""
+        import cv2
+
+        m = self.model
+        self._sky = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "sky")
+        tid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_TEXTURE, "sky")
+        self._lut_rgb = self._lut_gray = None
+        if self._sky < 0 or tid < 0:
+            return
+        rgb = m.tex_data[m.tex_adr[tid]:m.tex_adr[tid] + 3].astype(np.uint8)  # as uploaded
+        self._lut_rgb = np.repeat(np.arange(256, dtype=np.uint8)[:, None, None], 3, axis=2)
+        self._lut_rgb[0, 0] = rgb
+        self._lut_gray = np.arange(256, dtype=np.uint8)
+        self._lut_gray[0] = cv2.cvtColor(rgb[None, None], cv2.COLOR_RGB2GRAY)[0, 0]
 
     def wedges_seen(self, positions: np.ndarray) -> list[frozenset]:
         """Per camera direction, the terrain wedges some drone's camera of it may see.
@@ -219,6 +243,7 @@ class SwarmRenderer:
         if self._seen[k] != seen:
             m = self.model
             hidden = [g for g, _, _ in self._wedges if g not in seen]
+            hidden += [self._sky] if self._lut_rgb is not None else []
             old = m.geom_group[hidden].copy()
             m.geom_group[hidden] = 3  # a group MjvOption hides by default
             try:
@@ -231,12 +256,13 @@ class SwarmRenderer:
         return scn, *self._layouts[k]
 
     def _layout(self, scn: mujoco.MjvScene) -> tuple[int, list]:
-        """(number of static geoms, live views of the drone slots' positions)."""
-        drones = set(self._gid.tolist())
+        """(number of static geoms, live views of the drone slots' positions): after the static
+        geoms come the drones' part geoms, drone by drone, parts in DRONE_PARTS order."""
+        drones = set(self._gid.ravel().tolist())
         geoms = scn.geoms[:scn.ngeom]
         kinds = [g.objtype == mujoco.mjtObj.mjOBJ_GEOM and g.objid in drones for g in geoms]
         nstatic = kinds.index(True)
-        if kinds[nstatic:] != [True] * self.n:
+        if [g.objid for g in geoms[nstatic:]] != self._gid.ravel().tolist():
             raise RuntimeError("scene layout changed: expected static geoms, then the drones")
         return nstatic, [g.pos for g in geoms[nstatic:]]
 
@@ -268,7 +294,8 @@ class SwarmRenderer:
         d.qpos[:] = p.reshape(-1)
         mujoco.mj_kinematics(m, d)
         mujoco.mj_camlight(m, d)
-        world = d.geom_xpos[self._gid]
+        world = d.geom_xpos[self._gid]  # (N, parts, 3)
+        npart = self._gid.shape[1]
         con, cam = self._con, self._cam
         rows = len(agents)
         seen = self.wedges_seen(p)
@@ -279,9 +306,10 @@ class SwarmRenderer:
                 cam.fixedcamid = self._camid[i, k]
                 mujoco.mjv_updateCamera(m, d, cam, scn)
                 js = np.flatnonzero(vis[i, k])
-                for s, j in enumerate(js):
-                    slot_pos[s][:] = world[j]
-                scn.ngeom = nstatic + len(js)
+                for s, j in enumerate(js):  # slot s (npart geoms) shows drone j
+                    for q in range(npart):
+                        slot_pos[s * npart + q][:] = world[j, q]
+                scn.ngeom = nstatic + npart * len(js)
                 # GL rows count from the bottom: agent r goes to row block rows-1-r
                 mujoco.mjr_render(mujoco.MjrRect(k * w, (rows - 1 - r) * h, w, h), scn, con)
         buf = self._rgb[: rows * h]
@@ -296,8 +324,12 @@ class SwarmRenderer:
         if self.rc.gray:
             gray = self._gray[: len(buf)]
             cv2.cvtColor(buf, cv2.COLOR_RGB2GRAY, dst=gray)
+            if self._lut_gray is not None:  # undrawn pixels (0) become the sky
+                cv2.LUT(gray, self._lut_gray, dst=gray)
             np.copyto(out, gray[::-1])
         else:
+            if self._lut_rgb is not None:
+                cv2.LUT(buf, self._lut_rgb, dst=buf)
             cv2.flip(buf, 0, dst=out)
         if self.rc.degrade != "none":
             from vgai_world.degrade import degrade
@@ -336,6 +368,13 @@ class SwarmRenderer:
         self._finish(self._draw(p, [i]), out[0])
         return out[0]
 
+    def reset_degradation(self, seed: int | None = None) -> None:
+        """Restart the noise stream (frame 0), optionally with a new seed: call it at the
+        start of each episode so that an episode's noise does not depend on earlier ones."""
+        if seed is not None:
+            self.rc = self.rc.replace(degrade_seed=seed)
+        self._degrade_calls = 0
+
     def close(self) -> None:
         """Free the GL resources (idempotent)."""
         if getattr(self, "_con", None) is not None:
@@ -373,6 +412,13 @@ class SwarmImageSource:
         if self._renderer is None:
             self._renderer = SwarmRenderer(self.n, self.rc)
         return self._renderer.render(positions)
+
+    def reset_degradation(self, seed: int | None = None) -> None:
+        """See SwarmRenderer.reset_degradation."""
+        if seed is not None:
+            self.rc = self.rc.replace(degrade_seed=seed)
+        if self._renderer is not None:
+            self._renderer.reset_degradation(seed)
 
     def close(self) -> None:
         if self._renderer is not None:

@@ -6,13 +6,15 @@ Contract relied on by the physics, the renderer and the runtime:
 - actuators ``drone{i}_ux``, ``drone{i}_uy`` (motor, gear 1, unit mass), so ``ctrl`` = u;
 - cameras ``drone{i}_cam{c}`` for c in CAMERA_ORDER, each 90 deg horizontal field of view,
   yaw fixed in the world frame (drones do not rotate: the paper's dynamics are translational);
-- geom ``drone{i}_shape``: the one mesh geom of each drone (one draw call per drone);
+- geoms ``drone{i}_shape`` (dark fuselage and arms) and ``drone{i}_guards`` (light rotor
+  guards and sensor pod), untextured meshes: two cheap draw calls per drone (DRONE_PARTS);
 - no contacts and no gravity: the dynamics are exactly the double integrator of eq. (1).
 
-Rendering choices (see docs/RENDERING.md): on llvmpipe the cost is geometry and draw calls, so
-the ground is a coarse plane, each drone is a single low-poly mesh, there are no shadows and no
-headlight (world-fixed lights, so every camera sees the same lighting), and multisampling is
-off. The near clipping plane sits at NEAR_CLIP so a camera never sees its own drone.
+Rendering choices (see docs/RENDERING.md): on llvmpipe the cost is geometry, draw calls and
+textures, so the ground is a coarse plane, each drone is two untextured low-poly meshes, there
+are no shadows and no headlight (world-fixed lights, so every camera sees the same lighting),
+and multisampling is off. The near clipping plane sits at NEAR_CLIP so a camera never sees
+its own drone.
 """
 
 from __future__ import annotations
@@ -72,15 +74,15 @@ def vertical_fov_deg(width: int, height: int, horizontal_fov_deg: float = 90.0) 
 
 # ---------------------------------------------------------------- drone mesh
 
-def _box(cx: float, cy: float, cz: float, hx: float, hy: float, hz: float, yaw: float,
-         uv: tuple[float, float]) -> tuple[list, list, list, list]:
+def _box(cx: float, cy: float, cz: float, hx: float, hy: float, hz: float, yaw: float
+         ) -> tuple[list, list, list]:
     """A box as 6 separate quads (own vertices per face, so shading stays flat)."""
     c, s = math.cos(yaw), math.sin(yaw)
 
     def w(x: float, y: float, z: float) -> list[float]:
         return [cx + c * x - s * y, cy + s * x + c * y, cz + z]
 
-    verts, norms, faces, tex = [], [], [], []
+    verts, norms, faces = [], [], []
     for axis in range(3):
         for sign in (-1.0, 1.0):
             n = [0.0, 0.0, 0.0]
@@ -95,18 +97,17 @@ def _box(cx: float, cy: float, cz: float, hx: float, hy: float, hz: float, yaw: 
                 p[v_ax] = dv * half[v_ax]
                 verts.append(w(*p))
                 norms.append([c * n[0] - s * n[1], s * n[0] + c * n[1], n[2]])
-                tex.append(list(uv))
             quad = [base, base + 1, base + 2, base, base + 2, base + 3]
             if sign < 0:  # keep counter-clockwise winding seen from outside
                 quad = [base, base + 2, base + 1, base, base + 3, base + 2]
             faces += [quad[:3], quad[3:]]
-    return verts, norms, faces, tex
+    return verts, norms, faces
 
 
-def _disc(cx: float, cy: float, cz: float, r: float, hz: float, sides: int,
-          uv: tuple[float, float]) -> tuple[list, list, list, list]:
+def _disc(cx: float, cy: float, cz: float, r: float, hz: float, sides: int
+          ) -> tuple[list, list, list]:
     """A low-poly rotor disc: a ``sides``-gon prism."""
-    verts, norms, faces, tex = [], [], [], []
+    verts, norms, faces = [], [], []
     ang = [2 * math.pi * k / sides for k in range(sides)]
     for sign in (-1.0, 1.0):  # caps
         base = len(verts)
@@ -127,36 +128,47 @@ def _disc(cx: float, cy: float, cz: float, r: float, hz: float, sides: int,
             verts.append([cx + r * math.cos(a), cy + r * math.sin(a), cz + z])
             norms.append(n)
         faces += [[base, base + 1, base + 2], [base, base + 2, base + 3]]
-    tex += [list(uv)] * (len(verts))
-    return verts, norms, faces, tex
+    return verts, norms, faces
 
 
-def quadrotor_mesh() -> dict[str, np.ndarray]:
-    """Vertices, normals, faces and texcoords of one quadrotor, ~0.42 m across diagonally.
+DRONE_PARTS = {"shape": (0.12, 0.12, 0.14), "guards": (0.85, 0.85, 0.80)}
+"""The mesh geoms ``drone{i}_{part}`` of each drone and their colours: dark fuselage and arms,
+light rotor guards and sensor pod. Untextured: on llvmpipe one two-tone textured mesh per drone
+cost ~25 ms more per N = 50 step (a quarter of it) than these two plain meshes."""
 
-    Dark body and arms, light rotor discs: two colours from one 2x2 checker texture
-    (texcoords at texel centres), so the whole drone is one mesh and one draw call.
-    """
-    dark, light = (0.25, 0.25), (0.75, 0.25)
+
+def quadrotor_meshes() -> dict[str, dict[str, np.ndarray]]:
+    """part -> vertices, normals, faces of one quadrotor, 0.42 m across diagonally."""
     d = ARM / math.sqrt(2)
     # Chunky on purpose: the cameras fly at the drones' height and see them edge-on, so a
     # part thinner than ~4 cm falls between pixel rows at 72 x 128 beyond a metre or so.
-    parts = [_box(0, 0, 0, 0.06, 0.05, 0.035, 0.0, dark),           # fuselage
-             _box(0.05, 0, 0.04, 0.02, 0.02, 0.01, 0.0, light),      # sensor pod: the front
-             # two crossing arms rotor to rotor: 2 boxes instead of 4 (vertices cost here)
-             _box(0, 0, 0.0, ARM, 0.012, 0.015, math.pi / 4, dark),
-             _box(0, 0, 0.0, ARM, 0.012, 0.015, -math.pi / 4, dark)]
+    parts = {"shape": [_box(0, 0, 0, 0.06, 0.05, 0.035, 0.0),            # fuselage
+                       # two crossing arms rotor to rotor: 2 boxes instead of 4
+                       _box(0, 0, 0.0, ARM, 0.012, 0.015, math.pi / 4),
+                       _box(0, 0, 0.0, ARM, 0.012, 0.015, -math.pi / 4)],
+             "guards": [_box(0.05, 0, 0.04, 0.02, 0.02, 0.01, 0.0)]}      # pod: the front
     for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1)):
-        parts.append(_disc(sx * d, sy * d, 0.01, ROTOR, 0.02, 6, light))  # rotor guard
-    verts, norms, faces, tex = [], [], [], []
-    for v, n, f, t in parts:
-        off = len(verts)
-        verts += v
-        norms += n
-        faces += [[off + a for a in tri] for tri in f]
-        tex += t
-    return {"vertex": np.array(verts), "normal": np.array(norms),
-            "face": np.array(faces, dtype=int), "texcoord": np.array(tex)}
+        parts["guards"].append(_disc(sx * d, sy * d, 0.01, ROTOR, 0.02, 6))  # rotor guard
+    out = {}
+    for name, pieces in parts.items():
+        verts, norms, faces = [], [], []
+        for v, n, f in pieces:
+            off = len(verts)
+            verts += v
+            norms += n
+            faces += [[off + a for a in tri] for tri in f]
+        out[name] = {"vertex": np.array(verts), "normal": np.array(norms),
+                     "face": np.array(faces, dtype=int)}
+    return out
+
+
+def quadrotor_mesh() -> dict[str, np.ndarray]:
+    """All parts of the quadrotor as one vertex/face set (body frame)."""
+    parts = list(quadrotor_meshes().values())
+    offsets = np.cumsum([0] + [len(p["vertex"]) for p in parts[:-1]])
+    return {"vertex": np.concatenate([p["vertex"] for p in parts]),
+            "normal": np.concatenate([p["normal"] for p in parts]),
+            "face": np.concatenate([p["face"] + o for p, o in zip(parts, offsets, strict=True)])}
 
 
 SKY_RADIUS = 800.0
@@ -222,12 +234,14 @@ def drone_body(i: int, width: int, height: int) -> str:
         f' xyaxes="{camera_xyaxes(CAMERA_YAW_DEG[c])}" fovy="{fovy:.6f}"/>'
         for c in CAMERA_ORDER
     )
+    geoms = "\n".join(
+        f'      <geom name="drone{i}_{part}" type="mesh" mesh="quadrotor_{part}" '
+        f'material="drone_{part}" contype="0" conaffinity="0"/>' for part in DRONE_PARTS)
     return f"""    <body name="drone{i}" pos="0 0 {ALTITUDE}">
       <joint name="drone{i}_x" type="slide" axis="1 0 0"/>
       <joint name="drone{i}_y" type="slide" axis="0 1 0"/>
       <inertial pos="0 0 0" mass="{DRONE_MASS}" diaginertia="0.01 0.01 0.02"/>
-      <geom name="drone{i}_shape" type="mesh" mesh="quadrotor" material="drone"
-            contype="0" conaffinity="0"/>
+{geoms}
 {cams}
     </body>"""
 
@@ -269,7 +283,12 @@ def build_mjcf(n: int, width: int = 128, height: int = 72, env: str = "plain") -
     ``apply_procedural_textures(model, env)`` on the compiled model before rendering.
     """
     env_assets, env_world = _environment(env)
-    mesh, sky = quadrotor_mesh(), sky_mesh()
+    sky = sky_mesh()
+    drone_assets = "\n".join(
+        f'    <mesh name="quadrotor_{part}" vertex="{_fmt(m["vertex"])}"\n'
+        f'          normal="{_fmt(m["normal"])}" face="{_fmt(m["face"])}"/>\n'
+        f'    <material name="drone_{part}" rgba="{" ".join(map(str, DRONE_PARTS[part]))} 1" '
+        f'specular="0.3" shininess="0.3"/>' for part, m in quadrotor_meshes().items())
     bodies = "\n".join(drone_body(i, width, height) for i in range(n))
     actuators = "\n".join(
         f'    <motor name="drone{i}_u{a}" joint="drone{i}_{a}" gear="1"/>'
@@ -288,11 +307,7 @@ def build_mjcf(n: int, width: int = 128, height: int = 72, env: str = "plain") -
     <headlight active="0"/>
   </visual>
   <asset>
-    <mesh name="quadrotor" vertex="{_fmt(mesh['vertex'])}" normal="{_fmt(mesh['normal'])}"
-          texcoord="{_fmt(mesh['texcoord'], 3)}" face="{_fmt(mesh['face'])}"/>
-    <texture name="drone" type="2d" builtin="checker" rgb1="0.12 0.12 0.14"
-             rgb2="0.85 0.85 0.80" width="2" height="2"/>
-    <material name="drone" texture="drone" specular="0.3" shininess="0.3"/>
+{drone_assets}
     <mesh name="sky" inertia="shell" vertex="{_fmt(sky['vertex'], 2)}"
           normal="{_fmt(sky['normal'])}" face="{_fmt(sky['face'])}"/>
     <texture name="sky" type="2d" builtin="flat" width="1" height="1"

@@ -213,15 +213,17 @@ def test_world_times_out_clearly_without_agents(swarm):
     assert "agents [0, 1, 2] of run 'lonely' did not appear" in log and "vgai agent" in log
 
 
-def test_vgai_swarm_command_json():
+def test_vgai_swarm_command_json_and_record(tmp_path):
+    mcap = tmp_path / "run.mcap"
     out = subprocess.run(
         [sys.executable, "-m", "vgai_train.cli", "swarm", "--n", "4", "--steps", "15", "--seed",
-         "1", "--hosts", "2", "--check", "--json"],
+         "1", "--hosts", "2", "--check", "--json", "--record", str(mcap)],
         cwd=ROOT, capture_output=True, text=True, timeout=90)
     assert out.returncode == 0, out.stderr[-3000:]
     doc = json.loads(out.stdout)
     assert doc["max_position_diff"] < 1e-9 and doc["counters"]["steps"] == 15
     assert doc["normalized_cost"] > 0 and doc["counters"]["sent"] == 60
+    assert mcap.stat().st_size > 0 and "recording finished" in out.stderr
 
 
 def _random_checkpoint(arch: str, out: Path) -> Path:

@@ -202,8 +202,11 @@ def test_degradation_inside_the_renderer():
     for _ in range(2):
         with SwarmRenderer(2, rc.replace(degrade="noise", degrade_seed=7)) as r:
             runs.append((r.render(pos), r.render(pos)))
+            r.reset_degradation()
+            again = r.render(pos)
     (a1, a2), (b1, b2) = runs
     assert np.array_equal(a1, b1) and np.array_equal(a2, b2)  # reproducible per episode
+    assert np.array_equal(again, a1)  # after reset_degradation, frame 0 again
     assert not np.array_equal(a1, a2)  # fresh noise every step
     assert np.var(a1.astype(float) - clean) == pytest.approx(100, rel=0.15)  # some pixels clip
 
@@ -221,3 +224,17 @@ def test_render_config_validation():
 def test_positions_shape_is_checked(pair):
     with pytest.raises(ValueError, match="n=2"):
         pair.render(np.zeros((3, 2)))
+
+
+def test_render_command_writes_a_contact_sheet(tmp_path):
+    import cv2
+
+    from vgai_train.cli import main
+
+    out = tmp_path / "sheet.png"
+    assert main(["render", "--n", "6", "--seed", "1", "--agent", "2", "--preset", "tiny",
+                 "--env", "mountain", "--degrade", "blur", "--min-degree", "1",
+                 "--out", str(out)]) == 0
+    sheet = cv2.imread(str(out))
+    assert sheet is not None and sheet.shape[1] == 4 * 64 * 4  # tiny views enlarged 4x
+    assert main(["render", "--n", "6", "--agent", "9", "--out", str(out)]) == 2
