@@ -80,6 +80,8 @@ def run(args: argparse.Namespace) -> int:
         if rc != 0:
             return rc
         doc = _report(args, cfg, out, wall)
+        if args.record is not None:
+            doc["recording"] = str(_mcap_path(args, rcfg))
     if args.json:
         print(json.dumps(doc, indent=1))
     else:
@@ -94,10 +96,16 @@ def run(args: argparse.Namespace) -> int:
               f"{c['malformed']}  stale {c['stale']}")
         print(f"  {doc['steps_per_s']:.1f} steps/s in the step loop ({doc['step_ms_mean']:.2f} "
               f"ms/step, radio {doc['relay_ms_mean']:.3f} ms/step), {doc['wall_s']:.1f} s wall")
+        if "recording" in doc:
+            print(f"  recording: {doc['recording']}  (vgai viz {doc['recording']} --out run.rrd)")
         if "max_position_diff" in doc:
             print(f"  in-process check: max |r_swarm - r_rollout| = "
                   f"{doc['max_position_diff']:.3g} m")
     return 0
+
+
+def _mcap_path(args: argparse.Namespace, rcfg) -> Path:
+    return Path(args.record) if args.record else Path("recordings") / rcfg.run / "run.mcap"
 
 
 def _launch(args: argparse.Namespace, cfg: FlockConfig, rcfg, out: Path, port: int,
@@ -114,7 +122,7 @@ def _launch(args: argparse.Namespace, cfg: FlockConfig, rcfg, out: Path, port: i
         world_cmd += ["--checkpoint", str(args.checkpoint)]
     record_cmd = None
     if args.record is not None:
-        mcap = Path(args.record) if args.record else Path("recordings") / rcfg.run / "run.mcap"
+        mcap = _mcap_path(args, rcfg)
         record_cmd = [*cli, "record", *verbose, "--run", rcfg.run, "--connect", ep, "--out",
                       str(mcap), "--config", str(out / "config.json"), "--timeout",
                       str(rcfg.wait_timeout + cfg.steps * rcfg.deadline + 30)]
@@ -127,7 +135,10 @@ def _launch(args: argparse.Namespace, cfg: FlockConfig, rcfg, out: Path, port: i
         procs.append(world)
         recorder = None
         if record_cmd is not None:
-            recorder = subprocess.Popen(record_cmd, stdout=subprocess.DEVNULL)
+            # The recorder's received-vs-reported table goes to stderr, keeping --json's stdout
+            # a single document.
+            recorder = subprocess.Popen(record_cmd, stdout=sys.stderr)
+            log.info("recording to %s", record_cmd[record_cmd.index("--out") + 1])
         hostp: list[subprocess.Popen] = []
         for block in host_blocks(cfg.n, hosts):
             ids = f"{block.start}:{block.stop}"
