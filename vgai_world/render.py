@@ -2,106 +2,51 @@
 
 One GL context and one offscreen framebuffer hold all N x 4 views of a step as viewports
 (agent i's strip is row i, cameras left to right in CAMERA_ORDER); each viewport is one
-``mjr_render`` and the whole step is one ``mjr_readPixels``. On llvmpipe the cost is draw calls
-and geometry, not pixels, so each viewport's scene holds only the drones inside that camera's
-horizontal frustum: the drone geoms of the scene are used as slots, filled per viewport with
-the visible drones' positions, and ``scn.ngeom`` cut to the static geoms plus those slots. All
-drones look alike and never rotate, so a slot differs from another only in its position.
-The sky is not drawn at all: it is one flat colour, put into the undrawn (black) pixels after
-read-back.
-Culling is conservative (bounding sphere against the frustum planes), so the pixels equal
-those of one ``mujoco.Renderer`` per camera (tests/world/test_render.py checks this).
+``mjr_render`` and the whole step is one ``mjr_readPixels``, so nothing waits for the
+rasteriser until the end. Each viewport draws only what its camera can see:
 
-The GL backend follows MUJOCO_GL, defaulted by ``vgai_world/__init__.py`` (docs/RENDERING.md).
+- drones: the scene's drone geoms are slots, filled per viewport with the drones whose
+  bounding sphere reaches into the camera's 90-degree wedge, and ``scn.ngeom`` is cut to the
+  static geoms plus those slots (all drones look alike and never rotate, so a slot differs
+  from another only in its position);
+- terrain: each camera direction has its own scene, holding only the terrain wedges its
+  cameras can see;
+- sky: not drawn at all; it is one flat colour, put into the undrawn (black) pixels after
+  read-back.
+
+All of it is conservative, so the pixels are those of one ``mujoco.Renderer`` per camera up to
+sub-pixel edge shifts from the viewport offsets (tests/world/test_render.py checks this).
+The GL backend follows MUJOCO_GL, defaulted by ``vgai_world/glenv.py`` (docs/RENDERING.md).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import importlib
 import logging
 import math
 import os
-from dataclasses import dataclass
 
+import mujoco  # after vgai_world/glenv.py, which the package import runs first
 import numpy as np
 
-from vgai_world.config import ConfigError, FlockConfig
+from vgai_world.config import FlockConfig
+from vgai_world.render_config import PRESETS, RenderConfig
 from vgai_world.scene import (
     CAMERA_ORDER,
     CAMERA_YAW_DEG,
     DRONE_PARTS,
-    ENVIRONMENTS,
     apply_procedural_textures,
     build_mjcf,
 )
 from vgai_world.terrain import TERRAIN_INNER, TERRAIN_WEDGES, wedge_azimuths
 
-os.environ.setdefault("LP_NUM_THREADS", "2")
-import mujoco  # noqa: E402  (after LP_NUM_THREADS: llvmpipe reads it when the context starts)
-
 log = logging.getLogger(__name__)
-
-PRESETS = {"default": (72, 128), "paper": (144, 256), "tiny": (36, 64)}
-"""(height, width) of one camera image. 'paper' is the paper's 144 x 256; 'default' is the CPU
-default (BENCHMARKS.md, Rendering: ~2x the paper preset's throughput; a 0.33 m drone at the
-1.5 m link radius is still ~14 px wide); 'tiny' is for tests."""
 
 MAX_FRAMEBUFFER = 16384
 """Cap on the offscreen framebuffer's height (px); more agents than fit take several passes."""
 
 DRONE_RADIUS = 0.23
 """Bounding radius of the drone mesh (m), with margin, for frustum culling."""
-
-
-@dataclass
-class RenderConfig:
-    """How the drones' cameras are rendered; one camera image is height x width."""
-
-    width: int = PRESETS["default"][1]
-    """Width of one camera image in pixels (paper: 256). The strip of four is 4 x width."""
-    height: int = PRESETS["default"][0]
-    """Height of one camera image in pixels (paper: 144)."""
-    env: str = "plain"
-    """Environment: 'plain' (sky and ground) or 'mountain' (heightfield valley)."""
-    gray: bool = True
-    """Grayscale (H, 4W) images instead of RGB (H, 4W, 3): all drones look alike, so colour
-    carries nothing the CNN needs, and it is a third of the storage."""
-    degrade: str = "none"
-    """Test-time degradation applied to every image: 'none', 'noise' (N(0, 100)) or 'blur'
-    (5 x 5 box); see vgai_world/degrade.py. Never use it for training data."""
-    degrade_seed: int = 0
-    """Seed of the degradation noise stream (only for degrade='noise')."""
-
-    def __post_init__(self) -> None:
-        self.validate()
-
-    def validate(self) -> None:
-        """Raise ConfigError with an actionable message for the first bad value."""
-        for name in ("width", "height"):
-            v = getattr(self, name)
-            if not isinstance(v, int) or not 8 <= v <= 4096:
-                raise ConfigError(f"{name}={v!r}: image sizes are integers in [8, 4096] pixels; "
-                                  f"presets: {PRESETS}")
-        if self.env not in ENVIRONMENTS:
-            raise ConfigError(f"env={self.env!r}: unknown environment; use one of {ENVIRONMENTS}")
-        from vgai_world.degrade import DEGRADATIONS
-
-        if self.degrade not in DEGRADATIONS:
-            raise ConfigError(f"degrade={self.degrade!r}: use one of {DEGRADATIONS}")
-        if not isinstance(self.degrade_seed, int) or self.degrade_seed < 0:
-            raise ConfigError(f"degrade_seed={self.degrade_seed!r}: seeds are non-negative ints")
-
-    @classmethod
-    def preset(cls, name: str, **changes) -> RenderConfig:
-        """A config at a named resolution preset ('default', 'paper', 'tiny')."""
-        if name not in PRESETS:
-            raise ConfigError(f"preset {name!r}: use one of {sorted(PRESETS)}")
-        h, w = PRESETS[name]
-        return cls(width=w, height=h, **changes)
-
-    def replace(self, **changes) -> RenderConfig:
-        return dataclasses.replace(self, **changes)
 
 
 def project(rel: np.ndarray, width: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -238,3 +238,22 @@ def test_render_command_writes_a_contact_sheet(tmp_path):
     sheet = cv2.imread(str(out))
     assert sheet is not None and sheet.shape[1] == 4 * 64 * 4  # tiny views enlarged 4x
     assert main(["render", "--n", "6", "--agent", "9", "--out", str(out)]) == 2
+
+
+def test_several_passes_when_the_framebuffer_is_too_small(monkeypatch):
+    import vgai_world.render as render_mod
+
+    rng = np.random.default_rng(11)
+    pos = rng.uniform(-1.5, 1.5, (5, 2))
+    rc = RenderConfig(width=64, height=36)
+    with SwarmRenderer(5, rc) as r:
+        one_pass = r.render(pos)
+    monkeypatch.setattr(render_mod, "MAX_FRAMEBUFFER", 2 * 36)
+    with SwarmRenderer(5, rc) as r:
+        assert r.rows == 2
+        passes = r.render(pos)
+    # agent 4 sits on the framebuffer's bottom row both times: identical; the others moved
+    # rows, so only sub-pixel edge shifts may differ, and never the agent order
+    assert np.array_equal(passes[4], one_pass[4])
+    diff = np.abs(passes.astype(int) - one_pass.astype(int))
+    assert (diff > 0).mean() < 0.01
