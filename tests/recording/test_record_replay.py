@@ -362,13 +362,15 @@ def test_replay_keeps_the_recorded_pace_scaled_by_speed(recorded, topology):
 
     ms = list(wire_messages(recorded.mcap))
     span = (ms[-1].publish_time - ms[0].publish_time) / 1e9
-    assert span > 0.05
+    assert span > 0
+    # Pick the speed so the paced replay should last 0.5 s whatever pace the run was recorded at.
+    speed = span / 0.5
     t0 = time.monotonic()
-    n, _ = republish(topology.session, recorded.mcap, speed=0.5, as_run="paced")
+    n, _ = republish(topology.session, recorded.mcap, speed=speed, as_run="paced")
     paced = time.monotonic() - t0
     t0 = time.monotonic()
     republish(topology.session, recorded.mcap, speed=0, as_run="fast")
     fast = time.monotonic() - t0
     assert n == len(ms)
-    assert paced >= span / 0.5 * 0.99, (paced, span)
+    assert paced >= span / speed * 0.99, (paced, span)
     assert fast < paced
