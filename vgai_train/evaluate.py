@@ -10,7 +10,7 @@ fraction of seeds on which the flock converged (final spread at most 10% of the 
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -65,30 +65,61 @@ def evaluate(
     save_dir: Path | None = None,
     keep_images: bool = False,
     progress: bool | None = None,
+    sources: Mapping[str, Callable[[], ImageSource]] | None = None,
 ) -> list[ControllerSummary]:
     """Roll every controller out from the same initial state of each seed; the centralized
-    expert is always run too, as the normaliser."""
+    expert is always run too, as the normaliser.
+
+    Camera images come from ``sources[controller.name]`` when given (a vision checkpoint must
+    see the strips it was trained on), else from the shared ``image_source`` factory. Each
+    source's degradation stream restarts at every seed, so a seed's images do not depend on
+    which seeds ran before it.
+    """
     from vgai_world.expert import CentralizedController
 
     expert = CentralizedController(cfg.rho, cfg.potential)
     summaries = {c.name: ControllerSummary(c.name) for c in controllers}
-    need_images = keep_images or any(c.needs_images for c in controllers)
-    images = image_source() if (need_images and image_source is not None) else None
-    for seed in Progress(list(seeds), "eval", enabled=progress):
-        init = sample_initial_state(cfg, seed)
-        ref = rollout(cfg, expert, seed=seed, init=init)
-        for c in controllers:
-            traj = ref if c.name == expert.name else rollout(
-                cfg, c, seed=seed, init=init, images=images, keep_images=keep_images)
-            summaries[c.name].per_seed.append(SeedResult(
-                seed=seed, cost=traj.cost, normalized=traj.cost / ref.cost,
-                final_spread=traj.final_spread,
-                initial_spread=float(np.sqrt(((init.velocities - init.velocities.mean(0))**2)
-                                             .sum(1).mean()))))
-            if save_dir is not None:
-                _save(traj, cfg, save_dir)
-    if images is not None and hasattr(images, "close"):
-        images.close()
+    live: dict[str, ImageSource] = {}
+    shared: ImageSource | None = None
+
+    def source_for(c: Controller) -> ImageSource | None:
+        nonlocal shared
+        if not (keep_images or c.needs_images):
+            return None
+        if sources is not None and c.name in sources:
+            if c.name not in live:
+                live[c.name] = sources[c.name]()
+            return live[c.name]
+        if image_source is None:
+            return None
+        if shared is None:
+            shared = image_source()
+        return shared
+
+    try:
+        for seed in Progress(list(seeds), "eval", enabled=progress):
+            init = sample_initial_state(cfg, seed)
+            ref = rollout(cfg, expert, seed=seed, init=init)
+            v0 = init.velocities
+            spread0 = float(np.sqrt(((v0 - v0.mean(0)) ** 2).sum(1).mean()))
+            for c in controllers:
+                if c.name == expert.name and not keep_images:
+                    traj = ref
+                else:
+                    src = source_for(c)
+                    if src is not None and hasattr(src, "reset_degradation"):
+                        src.reset_degradation(seed)
+                    traj = rollout(cfg, c, seed=seed, init=init, images=src,
+                                   keep_images=keep_images)
+                summaries[c.name].per_seed.append(SeedResult(
+                    seed=seed, cost=traj.cost, normalized=traj.cost / ref.cost,
+                    final_spread=traj.final_spread, initial_spread=spread0))
+                if save_dir is not None:
+                    _save(traj, cfg, save_dir)
+    finally:
+        for src in [*live.values(), *([shared] if shared is not None else [])]:
+            if hasattr(src, "close"):
+                src.close()
     return list(summaries.values())
 
 

@@ -3,6 +3,9 @@
     vgai eval --controller centralized,local --n 50 --seeds 0:20
     vgai eval --controller centralized,local --seeds 0:20 --json > eval.json
     vgai eval --controller local --seeds 0:3 --save runs/eval   # trajectory .npz files
+    vgai eval --controller local --n 8 --seeds 0:1 --save runs/img --images   # + camera strips
+    vgai eval --controller centralized,local,vis-grnn --checkpoint runs/vis_grnn \
+        --seeds 1000:1020 --env mountain --degrade noise
 """
 
 from __future__ import annotations
@@ -30,7 +33,31 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--images", action="store_true",
                    help="with --save, store each step's rendered camera strips (uint8, compressed)")
     p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+    p.add_argument("--env", choices=("plain", "mountain"), default=None,
+                   help="rendered environment for vision controllers and --images (default: "
+                        "the checkpoint's, else plain)")
+    p.add_argument("--degrade", choices=("none", "noise", "blur"), default=None,
+                   help="test-time visual degradation (paper VI-E): N(0, 100) noise or 5x5 blur")
     add_config_args(p, FlockConfig, skip=("seed",))
+
+
+def image_sources(cfg: FlockConfig, controllers: list, env: str | None, degrade: str | None,
+                  keep_images: bool) -> dict:
+    """One renderer factory per controller that needs images: a vision checkpoint renders the
+    strips it was trained on (size, gray) in the requested environment and degradation; with
+    --images every controller's trajectory keeps the default preset's strips."""
+    from vgai_world.render import RenderConfig, make_image_source
+
+    overrides = {k: v for k, v in (("env", env), ("degrade", degrade)) if v is not None}
+    out = {}
+    for c in controllers:
+        if not (c.needs_images or keep_images):
+            continue
+        fields = dict(getattr(c, "render_config", None) or {}) if c.needs_images else {}
+        fields.update(overrides)
+        rc = RenderConfig(**fields)
+        out[c.name] = (lambda rc=rc: make_image_source(cfg, rc))
+    return out
 
 
 def run(args: argparse.Namespace) -> int:
@@ -52,19 +79,10 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"{len(checkpoints)} --checkpoint left over with no learned controller")
     if args.images and args.save is None:
         raise ConfigError("--images stores images in trajectory files: add --save DIR")
-    source = None
-    if args.images or any(c.needs_images for c in controllers):
-        from vgai_world.render import RenderConfig, make_image_source
-
-        # A vision checkpoint must see the strips it was trained on (size, gray): take the
-        # RenderConfig from the first controller that carries one (vgai_agent.learned).
-        trained = next((c.render_config for c in controllers
-                        if getattr(c, "render_config", None)), None)
-
-        def source():
-            return make_image_source(cfg, RenderConfig(**(trained or {})))
-    summaries = evaluate(cfg, controllers, args.seeds, image_source=source, save_dir=args.save,
-                         keep_images=args.images)
+    sources = image_sources(cfg, controllers, env=args.env, degrade=args.degrade,
+                            keep_images=args.images)
+    summaries = evaluate(cfg, controllers, args.seeds, save_dir=args.save,
+                         keep_images=args.images, sources=sources)
     if args.json:
         print(json.dumps(to_json(summaries, cfg), indent=1))
     else:
