@@ -37,7 +37,8 @@ Arrays per type (shapes checked on decode; N agents, M messages):
     inbox   senders u32 (M,), sent_t i32 (M,), then M payloads f32|f64 (P_k,)
     action  action f64 (2,)                     (unsaturated is fine; the world saturates)
     outbox  payload f32|f64 (P,)               (P <= MAX_PAYLOAD)
-    state   positions f64 (N, 2), velocities f64 (N, 2), applied f64 (N, 2), fallback u8 (N,)
+    state   positions f64 (N, 2), velocities f64 (N, 2), applied f64 (N, 2), fallback u8 (N,),
+            cost f64 (1,): eq. (2) so far, after u(t): the spread of v(1..t+1) summed
     links   status u8 (N, N); status[i, j] for the message j -> i, codes in ``LinkStatus``
     end     positions f64 (N, 2), velocities f64 (N, 2) at t = T, counters u64 (len COUNTERS,)
 
@@ -319,17 +320,21 @@ def decode_outbox(buf: bytes) -> tuple[int, int, np.ndarray]:
 
 
 def encode_state(t: int, positions: np.ndarray, velocities: np.ndarray, applied: np.ndarray,
-                 fallback: np.ndarray) -> bytes:
+                 fallback: np.ndarray, cost: float = 0.0) -> bytes:
     return encode("state", t, WORLD, [np.asarray(positions, "<f8"), np.asarray(velocities, "<f8"),
-                                      np.asarray(applied, "<f8"), np.asarray(fallback, np.uint8)])
+                                      np.asarray(applied, "<f8"), np.asarray(fallback, np.uint8),
+                                      np.array([cost], "<f8")])
 
 
-def decode_state(buf: bytes) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def decode_state(buf: bytes
+                 ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    """(t, positions, velocities, applied, fallback, cost so far)."""
     env = decode(buf, "state")
-    _count(env, 4)
+    _count(env, 5)
     n = env.arrays[0].shape[0] if env.arrays[0].ndim == 2 else -1
     return (env.t, _need(env, 0, _F8, (n, 2)), _need(env, 1, _F8, (n, 2)),
-            _need(env, 2, _F8, (n, 2)), _need(env, 3, _U1, (n,)).astype(bool))
+            _need(env, 2, _F8, (n, 2)), _need(env, 3, _U1, (n,)).astype(bool),
+            float(_need(env, 4, _F8, (1,))[0]))
 
 
 def encode_links(t: int, status: np.ndarray) -> bytes:

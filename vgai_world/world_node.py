@@ -28,6 +28,7 @@ import zenoh
 from vgai_world import protocol as P
 from vgai_world.config import FlockConfig
 from vgai_world.controller import AgentObs
+from vgai_world.cost import trajectory_cost
 from vgai_world.id_claim import IdAllocator
 from vgai_world.init import InitialState, sample_initial_state
 from vgai_world.physics import SwarmPhysics, saturate
@@ -297,7 +298,8 @@ class WorldNode:
             adj[t], reach[t], status[t] = relay.delivered, relay.reach, relay.status
             if rcfg.publish_records:
                 self._put(self._state, "published_state",
-                          P.encode_state(t, pos[t], vel[t], act[t], fallback[t]))
+                          P.encode_state(t, pos[t], vel[t], act[t], fallback[t],
+                                         trajectory_cost(vel[: t + 2])))
             self.counters["steps"] = t + 1
             step_times[t] = time.perf_counter() - t0
             if self.progress is not None:

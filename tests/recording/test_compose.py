@@ -4,7 +4,6 @@ router session in place of the eclipse/zenoh image, processes instead of contain
 
 from __future__ import annotations
 
-import inspect
 import json
 import os
 import re
@@ -87,18 +86,9 @@ def test_every_service_command_is_a_vgai_subcommand_whose_arguments_parse():
             pytest.fail(f"service {name}: `vgai {' '.join(argv)}` does not parse ({e})")
 
 
-def _agent_claims_ids() -> bool:
-    from vgai_train.commands import agent_cmd
-
-    return "claim_id" in inspect.getsource(agent_cmd)
-
-
 @pytest.mark.parametrize("ids", ["auto", "explicit"])
 def test_compose_topology_runs_without_docker(tmp_path, ids):
     """router -> recorder (healthy = ready file) -> world -> N agent replicas, as in the file."""
-    if ids == "auto" and not _agent_claims_ids():
-        pytest.xfail("`vgai agent --id auto` is not wired to vgai_world.id_claim yet "
-                     "(docs/NEEDS_FROM_RUNTIME.md #4)")
     n, steps, run = 3, 10, "composetest"
     env = {"VGAI_N": str(n), "VGAI_STEPS": str(steps), "VGAI_RUN": run}
     port = free_port()

@@ -56,6 +56,11 @@ def test_round_trip_counts_schemas_and_positions(recorded):
     from vgai_world.recording.viz import cost_so_far
 
     assert cost_so_far(data)[-1] == pytest.approx(world.cost, rel=1e-12)
+    with open(recorded.mcap, "rb") as f:  # the world's own running cost, step by step
+        live = {d["t"]: float(codec.array(d, "cost")[0]) for d in
+                (json.loads(m.data) for _, c, m in make_reader(f).iter_messages(
+                    topics=[f"{root}/world/state"]))}
+    np.testing.assert_allclose([live[t] for t in range(steps)], cost_so_far(data), rtol=1e-12)
     for t in range(steps):  # the recorded actions are what the world applied (no saturation hit)
         acts = np.stack([data.actions[t][i] for i in range(n)])
         np.testing.assert_allclose(np.clip(acts, -30, 30), world.actions[t], rtol=0, atol=0)

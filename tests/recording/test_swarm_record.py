@@ -3,20 +3,10 @@
 
 from __future__ import annotations
 
-import pytest
 from recording_harness import vgai
-
-from vgai_train.cli import build_parser
-
-
-def _swarm_records() -> bool:
-    parser, _ = build_parser("swarm")
-    return any("--record" in a.option_strings for a in parser._actions)
 
 
 def test_swarm_record_then_viz_and_replay_check(tmp_path):
-    if not _swarm_records():
-        pytest.xfail("`vgai swarm --record` is not wired yet (docs/NEEDS_FROM_RUNTIME.md #2)")
     r = vgai("swarm", "--n", "4", "--controller", "local", "--steps", "20", "--run", "done",
              "--record", cwd=tmp_path, timeout=300)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]

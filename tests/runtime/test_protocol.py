@@ -58,8 +58,9 @@ def test_inbox_action_outbox_round_trip():
 def test_world_messages_round_trip():
     rng = np.random.default_rng(0)
     r, v, u = rng.normal(size=(3, 5, 2))
-    t, r2, v2, u2, fb = P.decode_state(P.encode_state(3, r, v, u, np.array([0, 1, 0, 0, 1])))
-    assert t == 3 and fb.tolist() == [False, True, False, False, True]
+    t, r2, v2, u2, fb, cost = P.decode_state(
+        P.encode_state(3, r, v, u, np.array([0, 1, 0, 0, 1]), cost=12.5))
+    assert t == 3 and fb.tolist() == [False, True, False, False, True] and cost == 12.5
     np.testing.assert_array_equal(r2, r)
     status = rng.integers(0, 5, size=(5, 5)).astype(np.uint8)
     assert (P.decode_links(P.encode_links(3, status))[1] == status).all()

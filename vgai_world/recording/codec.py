@@ -31,7 +31,7 @@ FIELDS: dict[str, tuple[tuple[str, ...], str | None]] = {
     "inbox": (("senders", "sent_t"), "payloads"),
     "action": (("action",), None),
     "outbox": (("payload",), None),
-    "state": (("positions", "velocities", "applied", "fallback"), None),
+    "state": (("positions", "velocities", "applied", "fallback", "cost"), None),
     "links": (("status",), None),
     "end": (("positions", "velocities", "counters"), None),
 }

@@ -28,7 +28,7 @@ log = logging.getLogger(__name__)
 
 CONFIG_LEAF = "config"
 """``vgai/@v1/<run>/world/config``: JSON {"flock": FlockConfig, "runtime": RuntimeConfig, ...}
-published by the world at start (see docs/NEEDS_FROM_RUNTIME.md); stored as MCAP metadata."""
+published by the world at start (``world/config``, docs/RUNTIME.md); stored as MCAP metadata."""
 SEQ = struct.Struct("<Q")
 """Optional Zenoh attachment of a sample: the sender's per-key sequence number."""
 _SKIP_TYPES = ("malformed", "config")
