@@ -128,11 +128,17 @@ class FlockConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> FlockConfig:
         """Build from a dict, rejecting unknown keys (a typo must not silently fall back)."""
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ConfigError(f"unknown config keys {unknown}; known keys are {sorted(known)}")
-        return cls(**data)
+        return cls(**known_fields(cls, data, "config"))
+
+
+def known_fields(cls: type, data: dict[str, Any], label: str) -> dict[str, Any]:
+    """``data`` unchanged if every key is a field of dataclass ``cls``; else a ConfigError
+    naming the unknown keys and the known ones."""
+    known = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise ConfigError(f"unknown {label} keys {unknown}; known keys are {sorted(known)}")
+    return data
 
 
 def field_docs(cls: type) -> dict[str, str]:
@@ -156,4 +162,4 @@ def field_docs(cls: type) -> dict[str, str]:
     return docs
 
 
-__all__ = ["ConfigError", "FlockConfig", "field_docs"]
+__all__ = ["ConfigError", "FlockConfig", "field_docs", "known_fields"]

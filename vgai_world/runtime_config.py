@@ -7,7 +7,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from vgai_world.config import ConfigError
+from vgai_world.config import ConfigError, known_fields
 from vgai_world.protocol import ProtocolError, check_run
 
 FALLBACKS = ("zero", "hold")
@@ -61,8 +61,4 @@ class RuntimeConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> RuntimeConfig:
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ConfigError(f"unknown runtime config keys {unknown}; known: {sorted(known)}")
-        return cls(**data)
+        return cls(**known_fields(cls, data, "runtime config"))

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from vgai_world.config import FlockConfig
+from vgai_world.processes import stop_all
 from vgai_world.transport import Endpoints, free_port, open_session
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -47,15 +48,7 @@ class Topology:
         raise AssertionError(f"liveliness token {key} did not appear within {timeout} s")
 
     def close(self) -> None:
-        for p in self.procs:
-            if p.poll() is None:
-                p.terminate()
-        for p in self.procs:
-            try:
-                p.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        stop_all(self.procs)
         self.session.close()
 
 

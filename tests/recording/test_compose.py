@@ -19,6 +19,7 @@ import yaml
 from recording_harness import ROOT
 
 from vgai_train.cli import COMMANDS, build_parser
+from vgai_world.processes import stop_all
 from vgai_world.recording import load_run
 from vgai_world.transport import free_port
 
@@ -135,12 +136,4 @@ def test_compose_topology_runs_without_docker(tmp_path, ids):
         assert data.n == n and len(data.steps) == steps and data.end is not None
         assert all(len(data.actions[t]) == n for t in range(steps))
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        stop_all(procs)

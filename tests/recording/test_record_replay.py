@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import threading
 import time
+from pathlib import Path
 
 import cv2
 import jsonschema
@@ -276,30 +277,11 @@ def test_camera_images_are_foxglove_raw_images_and_reach_viz(topology, tmp_path)
     assert r.returncode == 0 and "passed" in r.stdout, r.stdout + r.stderr
 
 
-def _random_checkpoint(arch: str, out):
-    """A ci-preset checkpoint with untrained weights (seed 0), as tests/runtime builds one:
-    replay must reproduce any weights, and this needs no training run."""
-    import torch
+def _random_checkpoint(arch: str, out: Path) -> Path:
+    """A ci-preset checkpoint with untrained weights: any weights must pass this test."""
+    from vgai_train.checkpoint import untrained_checkpoint
 
-    from vgai_agent.models.policy import build_policy
-    from vgai_train.config import preset
-    from vgai_world.init import sample_initial_state
-    from vgai_world.render import RenderConfig, make_image_source
-
-    flock, train, render = preset("ci", arch)
-    shape = None
-    if arch.startswith("vis-"):
-        img = make_image_source(flock, RenderConfig(**render))(
-            sample_initial_state(flock, 0).positions)
-        shape = list(img.shape[1:])
-    torch.manual_seed(0)
-    policy = build_policy(arch, train.model_dict(), tuple(shape) if shape else None)
-    out.mkdir(parents=True)
-    (out / "config.json").write_text(json.dumps(
-        {"flock": flock.to_dict(), "train": train.to_dict(), "render": render,
-         "image_shape": shape}))
-    torch.save(policy.state_dict(), out / "model.pt")
-    return out
+    return untrained_checkpoint(arch, out)
 
 
 def test_replay_check_reproduces_a_recurrent_vision_controller(topology, tmp_path):

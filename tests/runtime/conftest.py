@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 
 from vgai_world.config import FlockConfig
+from vgai_world.processes import stop_all
 from vgai_world.rollout import Trajectory
 from vgai_world.transport import Endpoints, free_port, open_session
 
@@ -121,15 +122,7 @@ class Swarm:
         return handle
 
     def close(self) -> None:
-        for p in self.procs:
-            if p.poll() is None:
-                p.terminate()
-        for p in self.procs:
-            try:
-                p.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        stop_all(self.procs)
         self.session.close()
 
 

@@ -227,29 +227,10 @@ def test_vgai_swarm_command_json_and_record(tmp_path):
 
 
 def _random_checkpoint(arch: str, out: Path) -> Path:
-    """A ``vgai train``-shaped checkpoint of the ci preset with untrained weights (seed 0): the
-    two drivers must agree for any weights, and this needs no training run."""
-    import torch
+    """A ci-preset checkpoint with untrained weights: any weights must pass this test."""
+    from vgai_train.checkpoint import untrained_checkpoint
 
-    from vgai_agent.models.policy import build_policy
-    from vgai_train.config import preset
-    from vgai_world.init import sample_initial_state
-    from vgai_world.render import RenderConfig, make_image_source
-
-    flock, train, render = preset("ci", arch)
-    shape = None
-    if arch.startswith("vis-"):
-        img = make_image_source(flock, RenderConfig(**render))(
-            sample_initial_state(flock, 0).positions)
-        shape = list(img.shape[1:])
-    torch.manual_seed(0)
-    policy = build_policy(arch, train.model_dict(), tuple(shape) if shape else None)
-    out.mkdir(parents=True)
-    (out / "config.json").write_text(json.dumps(
-        {"flock": flock.to_dict(), "train": train.to_dict(), "render": render,
-         "image_shape": shape}))
-    torch.save(policy.state_dict(), out / "model.pt")
-    return out
+    return untrained_checkpoint(arch, out)
 
 
 @pytest.mark.parametrize("arch", ["dagnn", "vis-grnn"])

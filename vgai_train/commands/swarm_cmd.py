@@ -28,6 +28,7 @@ import numpy as np
 from vgai_train.cli_config import add_config_args, config_from_args, print_config
 from vgai_train.commands.runtime_args import add_runtime_args, runtime_argv, runtime_config
 from vgai_world.config import ConfigError, FlockConfig
+from vgai_world.processes import stop_all
 from vgai_world.transport import free_port
 
 log = logging.getLogger(__name__)
@@ -180,15 +181,7 @@ def _launch(args: argparse.Namespace, cfg: FlockConfig, rcfg, out: Path, port: i
                             p.args[-1])
         return 0
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        stop_all(procs)
 
 
 def _report(args: argparse.Namespace, cfg: FlockConfig, out: Path, wall: float) -> dict:

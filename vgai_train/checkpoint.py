@@ -1,0 +1,33 @@
+"""Checkpoints in the layout ``vgai train`` writes (config.json + model.pt), made without
+training: for tests and benchmarks whose result must not depend on the weights (the two
+drivers agree, replay reproduces, timing)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import torch
+
+from vgai_agent.models.policy import build_policy
+from vgai_train.config import preset
+from vgai_world.init import sample_initial_state
+from vgai_world.render import RenderConfig, make_image_source
+
+
+def untrained_checkpoint(arch: str, out: Path, preset_name: str = "ci", seed: int = 0) -> Path:
+    """Write a checkpoint of ``arch`` in ``preset_name``'s shapes with weights drawn from
+    ``seed``; returns ``out``."""
+    flock, train, render = preset(preset_name, arch)
+    shape = None
+    if arch.startswith("vis-"):
+        with make_image_source(flock, RenderConfig(**render)) as images:
+            shape = list(images(sample_initial_state(flock, 0).positions).shape[1:])
+    torch.manual_seed(seed)
+    policy = build_policy(arch, train.model_dict(), tuple(shape) if shape else None)
+    out.mkdir(parents=True)
+    (out / "config.json").write_text(json.dumps(
+        {"flock": flock.to_dict(), "train": train.to_dict(), "render": render,
+         "image_shape": shape}))
+    torch.save(policy.state_dict(), out / "model.pt")
+    return out
