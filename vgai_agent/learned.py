@@ -125,7 +125,7 @@ def load_checkpoint(checkpoint: Path) -> tuple[FlockPolicy, dict[str, Any]]:
 
 def _model_section(train: dict[str, Any]) -> dict[str, Any]:
     keys = ("cnn", "features", "taps", "mlp", "hidden", "c_taps", "readout")
-    return {k: train[k] for k in keys}
+    return {**{k: train[k] for k in keys}, "center": train.get("center", False)}
 
 
 def _factory(arch: str):

@@ -46,6 +46,9 @@ class TrainConfig:
     """K, filter taps (K - 1 radio exchanges; paper: 4)."""
     mlp: tuple[int, ...] = (1024, 1024, 1024, 1024)
     """DAGNN per-agent MLP hidden widths, comma list (paper: 4 layers of 1024, ReLU)."""
+    center: bool = False
+    """Vision: subtract the training set's mean strip (per pixel, fixed) before the CNN, so the
+    background every agent sees alike does not swamp the few pixels of the drones."""
     hidden: int = 64
     """GRNN hidden-state size H (the paper does not give it)."""
     c_taps: int = 1
@@ -133,6 +136,7 @@ class TrainConfig:
     def model_dict(self) -> dict[str, Any]:
         """The ``model`` argument of vgai_agent.models.policy.build_policy."""
         return {"cnn": self.cnn, "features": self.features, "taps": self.taps,
+                "center": self.center,
                 "mlp": list(self.mlp), "hidden": self.hidden, "c_taps": self.c_taps,
                 "readout": list(self.readout)}
 

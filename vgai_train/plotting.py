@@ -66,12 +66,13 @@ def trajectory_snapshots(path: Path, panels: dict[str, tuple[np.ndarray, np.ndar
     """One row per controller: positions (dots) and velocity arrows at ``instants``.
 
     panels[label] = (positions (T+1, N, 2), velocities (T+1, N, 2)); each panel is centred on
-    the flock's mean position with a shared scale per row."""
+    the flock's mean position; all panels share one scale."""
     rows = []
     font = cv2.FONT_HERSHEY_SIMPLEX
+    span = max(float(np.abs(pos[t] - pos[t].mean(0)).max())
+               for pos, _ in panels.values() for t in instants)
+    scale = (cell * 0.42) / max(span, 1e-6)  # one scale for every panel, so rows compare
     for label, (pos, vel) in panels.items():
-        span = max(float(np.abs(pos[t] - pos[t].mean(0)).max()) for t in instants)
-        scale = (cell * 0.42) / max(span, 1e-6)
         tiles = []
         for t in instants:
             img = _frame(cell, cell)
@@ -83,7 +84,8 @@ def trajectory_snapshots(path: Path, panels: dict[str, tuple[np.ndarray, np.ndar
                 cv2.arrowedLine(img, q, tip, (30, 120, 220), 1, cv2.LINE_AA, tipLength=0.3)
                 cv2.circle(img, q, 3, (200, 80, 30), -1, cv2.LINE_AA)
             cv2.putText(img, f"{label}  t={t}", (6, 16), font, 0.45, (0, 0, 0), 1)
-            cv2.putText(img, f"span {span:.1f} m", (6, cell - 8), font, 0.4, (90, 90, 90), 1)
+            cv2.putText(img, f"half-width {cell / 2 / scale:.1f} m", (6, cell - 8), font, 0.4,
+                        (90, 90, 90), 1)
             cv2.rectangle(img, (0, 0), (cell - 1, cell - 1), (180, 180, 180), 1)
             tiles.append(img)
         rows.append(np.concatenate(tiles, axis=1))

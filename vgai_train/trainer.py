@@ -158,6 +158,9 @@ def train_run(out: Path, flock: FlockConfig, train: TrainConfig,
         if rnd == 0 and update == 0 and not train.vision:
             feats = data.obs.flatten(0, 2)
             policy.frontend.scale.copy_(feats.std(dim=0).clamp_min(1e-3))
+        if rnd == 0 and update == 0 and hasattr(policy, "image_mean"):
+            mean = sum(ep.flatten(0, 1).double().mean(0) for ep in data.obs) / data.episodes
+            policy.image_mean.copy_(mean.float())
         policy.train()
         win = train.window or data.steps
         if win > data.steps:

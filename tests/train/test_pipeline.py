@@ -147,3 +147,10 @@ def test_vision_ci_pipeline_end_to_end(tmp_path):
     res = evaluate(flock, [ctrl], [1000], image_source=lambda: make_images(ctrl, flock),
                    progress=False)
     assert np.isfinite(res[0].aggregate()["normalized_mean"])
+
+
+def test_plot_command_writes_png(ci_run: Path, tmp_path):
+    out = tmp_path / "fig8.png"
+    assert main(["plot", "--controller", "local,dagnn", "--checkpoint", str(ci_run),
+                 "--instants", "0,15,30", "--out", str(out)]) == 0
+    assert out.stat().st_size > 1000

@@ -50,6 +50,8 @@ class FlockPolicy(nn.Module):
             return self.frontend(obs)
         lead = obs.shape[: obs.dim() - self.image_ndim]
         img = obs.reshape(-1, *obs.shape[len(lead):])
+        if hasattr(self, "image_mean"):  # centred strips, still on the 0..255 scale
+            img = img.float() - self.image_mean + 127.5
         return self.frontend(img).reshape(*lead, -1)
 
     def step(self, obs: torch.Tensor, received: torch.Tensor, hidden: torch.Tensor
@@ -83,4 +85,7 @@ def build_policy(arch: str, model: dict[str, Any], image_shape: tuple[int, ...] 
         gnn = GRNN(f, model["hidden"], model["taps"], model["c_taps"], model["readout"])
     else:
         raise ValueError(f"unknown arch {arch!r}: use dagnn, grnn, vis-dagnn or vis-grnn")
-    return FlockPolicy(frontend, gnn, len(image_shape) if vision and image_shape else 0)
+    policy = FlockPolicy(frontend, gnn, len(image_shape) if vision and image_shape else 0)
+    if vision and model.get("center"):
+        policy.register_buffer("image_mean", torch.full(tuple(image_shape), 127.5))
+    return policy
