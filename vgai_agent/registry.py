@@ -10,6 +10,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from vgai_world.config import ConfigError, FlockConfig
 from vgai_world.controller import Controller
 from vgai_world.expert import CentralizedController
@@ -35,8 +37,27 @@ def _local(cfg: FlockConfig, checkpoint: Path | None = None, **_: Any) -> Contro
     return LocalController(cfg.rho, cfg.potential, cfg.ts)
 
 
+class ZeroController:
+    """No action at all (u = 0): the reference a controller that does nothing useful scores."""
+
+    name = "zero"
+    needs_images = False
+    decentralized = True
+
+    def reset(self, n: int) -> None:
+        pass
+
+    def act(self, step) -> np.ndarray:
+        return np.zeros((len(step.positions), 2))
+
+
+def _zero(cfg: FlockConfig, checkpoint: Path | None = None, **_: Any) -> Controller:
+    return ZeroController()
+
+
 register("centralized", _centralized)
 register("local", _local)
+register("zero", _zero)
 
 
 def known_controllers() -> list[str]:

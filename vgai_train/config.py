@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from vgai_world.config import ConfigError, FlockConfig
+from vgai_world.config import ConfigError, FlockConfig, known_fields
 
 ARCHS = ("dagnn", "grnn", "vis-dagnn", "vis-grnn")
 PRESETS = ("paper", "ci")
@@ -147,11 +147,7 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ConfigError(f"unknown train config keys {unknown}; known: {sorted(known)}")
-        return cls(**data)
+        return cls(**known_fields(cls, data, "train config"))
 
 
 def preset(name: str, arch: str, comm: str = "disk") -> tuple[FlockConfig, TrainConfig,

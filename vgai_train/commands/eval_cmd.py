@@ -14,7 +14,7 @@ import argparse
 import json
 from pathlib import Path
 
-from vgai_agent.registry import make_controller
+from vgai_agent.registry import LEARNED, make_controller
 from vgai_train.cli_config import add_config_args, config_from_args, parse_seeds, print_config
 from vgai_train.evaluate import evaluate, format_table, to_json
 from vgai_world.config import ConfigError, FlockConfig
@@ -22,8 +22,8 @@ from vgai_world.config import ConfigError, FlockConfig
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", default="centralized,local",
-                   help="comma-separated controller names (centralized, local, dagnn, grnn, "
-                        "vis-dagnn, vis-grnn); all share the same initial states")
+                   help="comma-separated controller names (centralized, local, zero, dagnn, "
+                        "grnn, vis-dagnn, vis-grnn); all share the same initial states")
     p.add_argument("--checkpoint", type=Path, action="append", default=[],
                    help="checkpoint DIR of a learned controller (repeat, in the order the learned "
                         "controllers are listed)")
@@ -73,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
     checkpoints = list(args.checkpoint)
     controllers = []
     for name in names:
-        ckpt = checkpoints.pop(0) if name not in ("centralized", "local") and checkpoints else None
+        ckpt = checkpoints.pop(0) if name in LEARNED and checkpoints else None
         controllers.append(make_controller(name, cfg, checkpoint=ckpt))
     if checkpoints:
         raise ConfigError(f"{len(checkpoints)} --checkpoint left over with no learned controller")
