@@ -109,13 +109,15 @@ def test_malformed_inbox_and_obs():
 def test_random_bytes_never_escape_as_other_errors():
     rng = np.random.default_rng(1)
     good = P.encode_inbox(3, 1, [Message(0, 2, np.ones(6))])
+    rejected = 0
     for _ in range(500):
         buf = bytearray(good)
         for k in rng.integers(0, len(buf), size=rng.integers(1, 4)):
             buf[k] = rng.integers(0, 256)
         cut = bytes(buf[: rng.integers(0, len(buf) + 1)])
         for data in (bytes(buf), cut):
-            try:
+            try:  # anything but ProtocolError escaping fails the test
                 P.decode_inbox(data)
             except P.ProtocolError:
-                pass
+                rejected += 1
+    assert rejected > 500  # most corrupted or cut buffers are caught, not decoded as garbage
