@@ -233,6 +233,20 @@ def _random_checkpoint(arch: str, out: Path) -> Path:
     return untrained_checkpoint(arch, out)
 
 
+def test_trained_ci_controller_same_trajectory_as_rollout(swarm, ci_run):
+    """A controller really trained by `vgai train --preset ci` (tests/conftest.py) runs over
+    real messages exactly as in-process."""
+    from vgai_agent.registry import make_controller
+
+    h = swarm.start(run="trained", n=5, steps=20, seed=3, hosts=[[0, 1, 2], [3, 4]],
+                    controller="dagnn", checkpoint=ci_run, flock={"k_nn": 3})
+    res = h.wait(timeout=90)
+    ref = rollout(h.cfg, make_controller("dagnn", h.cfg, checkpoint=ci_run), seed=3)
+    np.testing.assert_allclose(res.traj.positions, ref.positions, rtol=0, atol=1e-6)
+    assert np.abs(ref.actions).max() > 0.1  # the trained policy acts; this is no zero run
+    assert res.counters["late"] == res.counters["absent"] == 0
+
+
 @pytest.mark.parametrize("arch", ["dagnn", "vis-grnn"])
 def test_learned_controller_same_trajectory_as_rollout(swarm, tmp_path, arch):
     from vgai_agent.learned import make_images

@@ -24,14 +24,6 @@ from vgai_world.physics import saturate
 SEEDS = list(range(1000, 1006))
 
 
-@pytest.fixture(scope="session")
-def ci_run(tmp_path_factory) -> Path:
-    """One real `vgai train --preset ci` shared by the tests below."""
-    out = tmp_path_factory.mktemp("ci") / "dagnn"
-    assert main(["train", "--arch", "dagnn", "--preset", "ci", "--out", str(out)]) == 0
-    return out
-
-
 class ConstantLearner:
     name, needs_images, decentralized = "const", False, True
 

@@ -1,0 +1,18 @@
+"""Fixtures shared by several test folders."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from vgai_train.cli import main
+
+
+@pytest.fixture(scope="session")
+def ci_run(tmp_path_factory) -> Path:
+    """One real `vgai train --arch dagnn --preset ci`, shared by every test that needs a trained
+    checkpoint (training pipeline, distributed-runtime equivalence)."""
+    out = tmp_path_factory.mktemp("ci") / "dagnn"
+    assert main(["train", "--arch", "dagnn", "--preset", "ci", "--out", str(out)]) == 0
+    return out
