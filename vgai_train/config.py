@@ -100,19 +100,15 @@ class TrainConfig:
     def validate(self) -> None:
         if self.arch not in ARCHS:
             raise ConfigError(f"arch={self.arch!r}: use one of {ARCHS}")
-        for name in ("features", "taps", "hidden", "c_taps", "updates", "batch", "threads",
-                     "log_every"):
-            v = getattr(self, name)
-            if not isinstance(v, int) or v < 1:
-                raise ConfigError(f"{name}={v!r}: must be an integer >= 1")
-        for name in ("n_expert",):
-            if getattr(self, name) < 1:
-                raise ConfigError(f"{name}={getattr(self, name)!r}: need at least 1 trajectory")
-        for name in ("n_dagger", "rounds", "window", "max_rows", "tbptt", "seed", "data_seed",
-                     "eval_seeds"):
-            v = getattr(self, name)
-            if not isinstance(v, int) or v < 0:
-                raise ConfigError(f"{name}={v!r}: must be an integer >= 0")
+        at_least = {1: ("features", "taps", "hidden", "c_taps", "updates", "batch", "threads",
+                        "log_every", "n_expert"),
+                    0: ("n_dagger", "rounds", "window", "max_rows", "tbptt", "seed", "data_seed",
+                        "eval_seeds")}
+        for minimum, names in at_least.items():
+            for name in names:
+                v = getattr(self, name)
+                if not isinstance(v, int) or v < minimum:
+                    raise ConfigError(f"{name}={v!r}: must be an integer >= {minimum}")
         if self.window and self.window < self.taps:
             raise ConfigError(f"window={self.window} < taps={self.taps}: a window must hold K "
                               f"steps; pass --window {self.taps} or more, or 0 for whole runs")

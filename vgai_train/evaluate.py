@@ -19,6 +19,7 @@ import numpy as np
 from vgai_train.progress import Progress
 from vgai_world.config import FlockConfig
 from vgai_world.controller import Controller
+from vgai_world.cost import velocity_spread
 from vgai_world.init import sample_initial_state
 from vgai_world.rollout import ImageSource, Trajectory, rollout
 
@@ -100,8 +101,7 @@ def evaluate(
         for seed in Progress(list(seeds), "eval", enabled=progress):
             init = sample_initial_state(cfg, seed)
             ref = rollout(cfg, expert, seed=seed, init=init)
-            v0 = init.velocities
-            spread0 = float(np.sqrt(((v0 - v0.mean(0)) ** 2).sum(1).mean()))
+            spread0 = float(np.sqrt(velocity_spread(init.velocities)))
             for c in controllers:
                 if c.name == expert.name and not keep_images:
                     traj = ref

@@ -122,9 +122,8 @@ def rollout(
     pos[0], vel[0] = phys.positions, phys.velocities
     for t in range(T):
         reach, adj = step_graph(cfg, pos[t], t, seed)
-        img = images(pos[t]) if controller.needs_images else None
-        if keep_images and img is None and images is not None:
-            img = images(pos[t])
+        img = images(pos[t]) if images is not None and (
+            controller.needs_images or keep_images) else None
         if keep_images and img is not None:
             kept.append(img)
         step = StepInput(t, pos[t], vel[t], adj, img if controller.needs_images else None)

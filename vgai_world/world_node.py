@@ -28,7 +28,7 @@ import zenoh
 from vgai_world import protocol as P
 from vgai_world.config import FlockConfig
 from vgai_world.controller import AgentObs
-from vgai_world.cost import trajectory_cost
+from vgai_world.cost import velocity_spread
 from vgai_world.id_claim import IdAllocator
 from vgai_world.init import InitialState, sample_initial_state
 from vgai_world.physics import SwarmPhysics, saturate
@@ -260,6 +260,7 @@ class WorldNode:
         obs_times, wait_times = np.empty(T), np.empty(T)
         pos[0], vel[0] = phys.positions, phys.velocities
         last = np.zeros((n, 2))
+        cost = 0.0  # eq. (2) so far, grown by one state per step
         self._config.put(self.config_doc, timestamp=self.session.new_timestamp())
         for t in range(T):
             t0 = time.perf_counter()
@@ -295,11 +296,11 @@ class WorldNode:
                             np.flatnonzero(fallback[t]).tolist())
             act[t] = last = phys.step(saturate(u))
             pos[t + 1], vel[t + 1] = phys.positions, phys.velocities
+            cost += float(velocity_spread(vel[t + 1]))
             adj[t], reach[t], status[t] = relay.delivered, relay.reach, relay.status
             if rcfg.publish_records:
                 self._put(self._state, "published_state",
-                          P.encode_state(t, pos[t], vel[t], act[t], fallback[t],
-                                         trajectory_cost(vel[: t + 2])))
+                          P.encode_state(t, pos[t], vel[t], act[t], fallback[t], cost))
             self.counters["steps"] = t + 1
             step_times[t] = time.perf_counter() - t0
             if self.progress is not None:
