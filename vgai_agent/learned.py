@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from vgai_agent.models.policy import FlockPolicy, build_policy
+from vgai_agent.models.policy import FlockPolicy, FrameHistory, build_policy
 from vgai_agent.neighbour_state import STATE_LEN, encode_state, neighbour_states
 from vgai_agent.registry import register
 from vgai_world.config import ConfigError, FlockConfig
@@ -49,9 +49,11 @@ class LearnedController:
         """RenderConfig fields the policy was trained with (vision only): eval must render
         the same camera strips (size, gray) for the checkpoint to make sense."""
         self._sent = self._hidden = None
+        self._frames = FrameHistory(policy.frames, policy.strip_ndim)
 
     def reset(self, n: int) -> None:
         self._sent, self._hidden = self.policy.gnn.initial_state(n)
+        self._frames.reset()
 
     def act(self, step: StepInput) -> np.ndarray:
         if self._sent is None or self._sent.shape[0] != len(step.positions):
@@ -59,7 +61,7 @@ class LearnedController:
         if self.needs_images:
             if step.images is None:
                 raise ValueError(f"{self.name} needs camera images in StepInput.images")
-            obs = torch.from_numpy(np.ascontiguousarray(step.images))
+            obs = torch.from_numpy(np.ascontiguousarray(self._frames.push(step.images)))
         else:
             obs = torch.from_numpy(relative_features(step.positions, step.velocities, step.adj))
         s = torch.from_numpy(shift_operator(step.adj, self.gso)).float()
@@ -77,17 +79,19 @@ class LearnedAgent:
     def __init__(self, policy: FlockPolicy, gso: str = "mean", ts: float = 0.01) -> None:
         self.policy, self.gso, self.ts = policy.eval(), gso, ts
         self.vision = policy.vision
+        self._frames = FrameHistory(policy.frames, policy.strip_ndim)
         self.reset()
 
     def reset(self) -> None:
         _, self._hidden = self.policy.gnn.initial_state(1)
+        self._frames.reset()
 
     def step(self, obs: AgentObs, inbox: list[Message]) -> tuple[np.ndarray, np.ndarray]:
         off = 0 if self.vision else STATE_LEN
         if self.vision:
             if obs.image is None:
                 raise ValueError("vision controller: AgentObs.image is missing")
-            x = torch.from_numpy(np.ascontiguousarray(obs.image))[None]
+            x = torch.from_numpy(np.ascontiguousarray(self._frames.push(obs.image[None])))
         else:
             r_n, v_n = neighbour_states(inbox, self.ts)
             x = torch.from_numpy(relative_features_one(obs.position, obs.velocity, r_n, v_n))[None]
@@ -125,7 +129,9 @@ def load_checkpoint(checkpoint: Path) -> tuple[FlockPolicy, dict[str, Any]]:
 
 def _model_section(train: dict[str, Any]) -> dict[str, Any]:
     keys = ("cnn", "features", "taps", "mlp", "hidden", "c_taps", "readout")
-    return {**{k: train[k] for k in keys}, "center": train.get("center", False)}
+    # checkpoints written before these options existed had their defaults of the time
+    return {**{k: train[k] for k in keys}, "center": train.get("center", False),
+            "frames": train.get("frames", 1)}
 
 
 def _factory(arch: str):

@@ -46,6 +46,12 @@ class TrainConfig:
     """K, filter taps (K - 1 radio exchanges; paper: 4)."""
     mlp: tuple[int, ...] = (1024, 1024, 1024, 1024)
     """DAGNN per-agent MLP hidden widths, comma list (paper: 4 layers of 1024, ReLU)."""
+    frames: int = 2
+    """Vision: consecutive camera strips per CNN input (the current one and the agent's
+    previous frames - 1, kept on board, never sent). The paper's H(t) is "a collection of raw
+    images"; it does not say how many per step. One strip shows where the neighbours are but
+    not how they move, while the expert's action is mostly velocity consensus: with 1 the CNN
+    features collapsed to a constant (RESULTS.md). 2 is the least that carries motion."""
     center: bool = False
     """Vision: subtract the training set's mean strip (per pixel, fixed) before the CNN, so the
     background every agent sees alike does not swamp the few pixels of the drones."""
@@ -100,7 +106,7 @@ class TrainConfig:
     def validate(self) -> None:
         if self.arch not in ARCHS:
             raise ConfigError(f"arch={self.arch!r}: use one of {ARCHS}")
-        at_least = {1: ("features", "taps", "hidden", "c_taps", "updates", "batch", "threads",
+        at_least = {1: ("features", "frames", "taps", "hidden", "c_taps", "updates", "batch", "threads",
                         "log_every", "n_expert"),
                     0: ("n_dagger", "rounds", "window", "max_rows", "tbptt", "seed", "data_seed",
                         "eval_seeds")}
@@ -132,7 +138,7 @@ class TrainConfig:
     def model_dict(self) -> dict[str, Any]:
         """The ``model`` argument of vgai_agent.models.policy.build_policy."""
         return {"cnn": self.cnn, "features": self.features, "taps": self.taps,
-                "center": self.center,
+                "center": self.center, "frames": self.frames,
                 "mlp": list(self.mlp), "hidden": self.hidden, "c_taps": self.c_taps,
                 "readout": list(self.readout)}
 
@@ -155,8 +161,10 @@ def preset(name: str, arch: str, comm: str = "disk") -> tuple[FlockConfig, Train
         flock = FlockConfig(comm=comm)
         train = TrainConfig(arch=arch)
         if arch.startswith("vis-"):
-            train = dataclasses.replace(train, window=train.taps, batch=1, max_rows=0,
-                                        updates=1500)
+            # one window of 8 steps x 50 agents per update: the CNN pass (400 strips) is the
+            # cost, and 8 steps score 5 of them (steps with a full K = 4 history) where a
+            # window of K would score 1
+            train = dataclasses.replace(train, window=8, batch=1, max_rows=0, updates=1500)
         render: dict[str, Any] = {}
     elif name == "ci":
         flock = FlockConfig(n=8, steps=30, comm=comm, k_nn=min(4, 7))

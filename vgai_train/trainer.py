@@ -25,7 +25,7 @@ import torch
 
 from vgai_agent.learned import LearnedController
 from vgai_agent.models.gnn import DAGNN, delayed_aggregation
-from vgai_agent.models.policy import FlockPolicy, build_policy
+from vgai_agent.models.policy import FlockPolicy, build_policy, stack_window
 from vgai_train.config import TrainConfig
 from vgai_train.data import Dataset, build_dataset, generate_round, round_seeds
 from vgai_train.plotting import line_plot
@@ -58,7 +58,8 @@ def window_loss(policy: FlockPolicy, data: Dataset, idx: torch.Tensor, t0: torch
                 win: int, train: TrainConfig, gen: torch.Generator) -> torch.Tensor:
     """Mean L1 error (units of action_scale) over the counted steps of the batch's windows."""
     sl = [torch.arange(int(a), int(a) + win) for a in t0]
-    obs = torch.stack([data.obs[e, s] for e, s in zip(idx, sl, strict=True)])
+    obs = torch.stack([stack_window(data.obs[e], s, policy.frames) if policy.vision
+                       else data.obs[e, s] for e, s in zip(idx, sl, strict=True)])
     gso = torch.stack([data.gso[e, s] for e, s in zip(idx, sl, strict=True)])
     tgt = torch.stack([data.expert[e, s] for e, s in zip(idx, sl, strict=True)])
     tgt = tgt / policy.action_scale
@@ -75,6 +76,15 @@ def window_loss(policy: FlockPolicy, data: Dataset, idx: torch.Tensor, t0: torch
         pred = policy.forward_seq(obs, gso, train.tbptt or k)[mask]
         tgt = tgt[mask]
     return (pred - tgt).abs().mean()
+
+
+def feature_spread(policy: FlockPolicy, data: Dataset, t: int = 1) -> float:
+    """How far apart the team's CNN features are at step ``t`` of the first episode: mean
+    distance of x_i(t) from the team mean over mean |x_i(t)|. Near 0 means the CNN has collapsed
+    to a constant and the GNN can only learn the labels' median (RESULTS.md)."""
+    with torch.no_grad():
+        x = policy.features(stack_window(data.obs[0], torch.tensor([t]), policy.frames)[0])
+    return float((x - x.mean(0)).norm(dim=1).mean() / x.norm(dim=1).mean().clamp_min(1e-12))
 
 
 RUNTIME_ONLY = ("threads", "eval_seeds", "log_every")
@@ -182,8 +192,10 @@ def train_run(out: Path, flock: FlockConfig, train: TrainConfig,
                 curve.append({"phase": rnd, "update": update, "step": rnd * train.updates + update,
                               "loss": float(np.mean(losses)), "wall_s": round(wall, 2)})
                 losses = []
-                log.info("phase %d update %d/%d L1 %.3f m/s^2 (%.0f s)", rnd, update,
-                         train.updates, curve[-1]["loss"], wall)
+                spread = (f", CNN feature spread {feature_spread(policy, data):.3f}"
+                          if policy.vision else "")
+                log.info("phase %d update %d/%d L1 %.3f m/s^2 (%.0f s)%s", rnd, update,
+                         train.updates, curve[-1]["loss"], wall, spread)
                 save(rnd, update)
         torch.save(policy.state_dict(), out / f"phase{rnd}.pt")
         phase, update = rnd + 1, 0

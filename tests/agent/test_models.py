@@ -9,7 +9,7 @@ import torch
 from vgai_agent.learned import LearnedController
 from vgai_agent.models.cnn import make_cnn
 from vgai_agent.models.gnn import DAGNN, GRNN, GraphPolicy, delayed_aggregation
-from vgai_agent.models.policy import build_policy
+from vgai_agent.models.policy import FrameHistory, build_policy, stack_window
 from vgai_world.config import FlockConfig
 from vgai_world.controller import AgentObs, Message, StepInput
 from vgai_world.graph import shift_operator
@@ -85,10 +85,11 @@ def per_agent_actions(ctrl: LearnedController, traj, images) -> np.ndarray:
     return out
 
 
-@pytest.mark.parametrize("arch", ["dagnn", "grnn", "vis-dagnn", "vis-grnn"])
-def test_per_agent_equals_batched(arch):
+@pytest.mark.parametrize("arch,frames", [("dagnn", 1), ("grnn", 1), ("vis-dagnn", 1),
+                                         ("vis-grnn", 1), ("vis-dagnn", 2), ("vis-grnn", 3)])
+def test_per_agent_equals_batched(arch, frames):
     torch.manual_seed(1)
-    policy = build_policy(arch, MODEL, IMG)
+    policy = build_policy(arch, {**MODEL, "frames": frames}, IMG)
     if not policy.vision:
         policy.frontend.scale.fill_(5.0)
     cfg = FlockConfig(n=6, steps=12, seed=3)
@@ -144,3 +145,39 @@ def test_step_input_unused_fields_do_not_leak():
     pos2[2], vel2[2] = [9, 9], [-3, 0]  # agent 2 is nobody's neighbour
     u2 = ctrl.act(StepInput(1, pos2, vel2, adj))
     np.testing.assert_allclose(u1[:2], u2[:2])
+
+
+def test_frame_history_equals_training_stacks():
+    """The deployed camera memory (team-wide and per agent) feeds the CNN the same stacks as
+    training builds from a stored episode, including the repeated first strip at t = 0."""
+    rng = np.random.default_rng(4)
+    seq = rng.integers(0, 256, size=(6, 3, *IMG), dtype=np.uint8)  # (T, N, H, W)
+    want = stack_window(torch.from_numpy(seq), torch.arange(6), 3).numpy()  # (T, N, 3, H, W)
+    team, solo = FrameHistory(3), FrameHistory(3)
+    for t in range(6):
+        np.testing.assert_array_equal(team.push(seq[t]), want[t])
+        np.testing.assert_array_equal(solo.push(seq[t, 1:2]), want[t, 1:2])
+    assert np.array_equal(want[0, :, 2], seq[0]) and np.array_equal(want[4, :, 2], seq[2])
+    team.reset()
+    np.testing.assert_array_equal(team.push(seq[5]), np.repeat(seq[5][:, None], 3, axis=1))
+
+
+def test_cnn_features_tell_strips_apart_at_initialisation():
+    """Two strips that differ only where a few small drones are must give clearly different
+    features before any training (PyTorch's default init left them ~1e-5 apart, and the
+    trained CNN collapsed to a constant)."""
+    torch.manual_seed(0)
+    shape = (36, 256)
+    strips = np.full((8, *shape), 170, np.uint8)
+    strips[:, 18:] = 110  # ground below the horizon
+    rng = np.random.default_rng(0)
+    for k in range(8):
+        for col in rng.integers(0, 250, size=4):
+            strips[k, 16:19, col:col + 4] = 20  # a few dark drones at the horizon
+    for name in ("dronet", "vgg"):
+        net = make_cnn(name, shape, 24, frames=2)
+        x = torch.from_numpy(np.stack([strips, strips[::-1]], axis=1))
+        with torch.no_grad():
+            f = net(x)
+        spread = (f - f.mean(0)).norm(dim=1).mean() / f.norm(dim=1).mean()
+        assert spread > 0.05, (name, float(spread))

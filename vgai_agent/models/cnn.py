@@ -10,6 +10,15 @@ A registry of front-ends (``make_cnn(name, ...)``):
   with the same vertical-only pooling.
 
 Weights are shared by all agents: the module maps any batch of strips row-wise.
+
+Input: uint8 strips (B, H, W[, 3]), or with ``frames`` > 1 a stack (B, frames, H, W[, 3]) whose
+first entry is the current strip and the others the agent's previous ones (newest first). The
+stack enters the network as [x(t), x(t) - x(t-1), ...]: a fixed invertible map of the frames
+that hands the first convolution the pixels that moved, the only trace of velocity in a camera.
+
+Weights start He-normal (fan-in, ReLU gain), as in DroNet's own code: PyTorch's default conv
+init shrinks the signal ~3x per layer, so after 10 convolutions the features of two different
+strips differed by ~1e-5 and training drove the CNN to a constant (RESULTS.md).
 """
 
 from __future__ import annotations
@@ -30,19 +39,38 @@ def register_cnn(name: str) -> Callable[[type], type]:
     return deco
 
 
-def make_cnn(name: str, image_shape: Sequence[int], out_features: int, **kw: object) -> nn.Module:
-    """Build front-end ``name`` for strips of ``image_shape`` = (H, W) or (H, W, 3)."""
+def make_cnn(name: str, image_shape: Sequence[int], out_features: int, frames: int = 1,
+             **kw: object) -> nn.Module:
+    """Build front-end ``name`` for strips of ``image_shape`` = (H, W) or (H, W, 3), fed
+    ``frames`` consecutive strips per agent."""
     if name not in CNN_REGISTRY:
         raise ValueError(f"unknown CNN {name!r}; known: {sorted(CNN_REGISTRY)}")
-    return CNN_REGISTRY[name](tuple(image_shape), out_features, **kw)
+    if frames < 1:
+        raise ValueError(f"frames={frames}: a CNN needs at least the current strip")
+    net = CNN_REGISTRY[name](tuple(image_shape), out_features, frames=frames, **kw)
+    for m in net.modules():
+        if isinstance(m, (nn.Conv2d, nn.Linear)):
+            nn.init.kaiming_normal_(m.weight, nonlinearity="relu")
+            if m.bias is not None:
+                nn.init.zeros_(m.bias)
+    return net
 
 
-def to_input(images: torch.Tensor) -> torch.Tensor:
-    """uint8 (B, H, W) or (B, H, W, 3) -> float (B, C, H, W) in [-0.5, 0.5]."""
+def _in_channels(image_shape: tuple[int, ...], frames: int) -> int:
+    return frames * (1 if len(image_shape) == 2 else image_shape[2])
+
+
+def to_input(images: torch.Tensor, frames: int = 1) -> torch.Tensor:
+    """uint8 (or float on the 0..255 scale) strips (B, H, W[, 3]), or (B, frames, H, W[, 3])
+    stacks, -> float (B, C, H, W): [x(t), x(t) - x(t-1), ...] with x in [-0.5, 0.5]."""
     x = images.float() / 255.0 - 0.5
-    if x.dim() == 3:
-        return x.unsqueeze(1)
-    return x.permute(0, 3, 1, 2)
+    if frames == 1:
+        x = x.unsqueeze(1)
+    else:
+        x = torch.cat([x[:, :1], x[:, :1] - x[:, 1:]], dim=1)
+    if x.dim() == 5:  # colour: (B, frames, H, W, 3) -> (B, frames * 3, H, W)
+        x = x.permute(0, 1, 4, 2, 3).flatten(1, 2)
+    return x
 
 
 class _ResBlock(nn.Module):
@@ -79,10 +107,10 @@ class _VerticalPoolHead(nn.Module):
         return self.fc(fmap.mean(dim=2).flatten(1))
 
 
-def _feature_dim(body: nn.Module, image_shape: tuple[int, ...]) -> int:
-    c = 1 if len(image_shape) == 2 else image_shape[2]
+def _feature_dim(body: nn.Module, image_shape: tuple[int, ...], frames: int) -> int:
     with torch.no_grad():
-        y = body(torch.zeros(1, c, image_shape[0], image_shape[1]))
+        y = body(torch.zeros(1, _in_channels(image_shape, frames), image_shape[0],
+                             image_shape[1]))
     return int(y.shape[1] * y.shape[3])
 
 
@@ -93,21 +121,22 @@ class DroNet(nn.Module):
     def __init__(self, image_shape: tuple[int, ...], out_features: int = 24,
                  channels: Sequence[int] = (16, 16, 32, 32, 64),
                  strides: Sequence[Sequence[int]] = ((2, 2), (2, 2), (2, 2), (2, 1), (2, 1)),
-                 fc_width: int = 128) -> None:
+                 fc_width: int = 128, frames: int = 1) -> None:
         super().__init__()
         if len(channels) != 5 or len(strides) != 5:
             raise ValueError("DroNet has exactly 5 residual blocks: give 5 channels and strides")
-        cin = 1 if len(image_shape) == 2 else image_shape[2]
+        self.frames = frames
+        cin = _in_channels(image_shape, frames)
         blocks = []
         for c, s in zip(channels, strides, strict=True):
             blocks.append(_ResBlock(cin, c, (int(s[0]), int(s[1]))))
             cin = c
         self.body = nn.Sequential(*blocks, nn.ReLU())
-        self.head = _VerticalPoolHead(_feature_dim(self.body, image_shape), [fc_width],
+        self.head = _VerticalPoolHead(_feature_dim(self.body, image_shape, frames), [fc_width],
                                       out_features)
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
-        return self.head(self.body(to_input(images)))
+        return self.head(self.body(to_input(images, self.frames)))
 
 
 @register_cnn("vgg")
@@ -115,20 +144,21 @@ class VGGNet(nn.Module):
     """8 plain 3x3 convs in 4 stages (2x2 max-pool after each) + 3 FC."""
 
     def __init__(self, image_shape: tuple[int, ...], out_features: int = 24,
-                 channels: Sequence[int] = (16, 32, 32, 64), fc_widths: Sequence[int] = (128, 64)
-                 ) -> None:
+                 channels: Sequence[int] = (16, 32, 32, 64), fc_widths: Sequence[int] = (128, 64),
+                 frames: int = 1) -> None:
         super().__init__()
         if len(channels) != 4 or len(fc_widths) != 2:
             raise ValueError("VGG front-end: 4 stages of 2 convs and 2 hidden FC widths")
-        cin = 1 if len(image_shape) == 2 else image_shape[2]
+        self.frames = frames
+        cin = _in_channels(image_shape, frames)
         layers: list[nn.Module] = []
         for c in channels:
             layers += [nn.Conv2d(cin, c, 3, padding=1), nn.ReLU(),
                        nn.Conv2d(c, c, 3, padding=1), nn.ReLU(), nn.MaxPool2d(2, ceil_mode=True)]
             cin = c
         self.body = nn.Sequential(*layers)
-        self.head = _VerticalPoolHead(_feature_dim(self.body, image_shape), fc_widths,
+        self.head = _VerticalPoolHead(_feature_dim(self.body, image_shape, frames), fc_widths,
                                       out_features)
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
-        return self.head(self.body(to_input(images)))
+        return self.head(self.body(to_input(images, self.frames)))

@@ -3,12 +3,18 @@
 ``FlockPolicy.step`` is one control step on any batch of agent rows (the whole team, or one
 agent in the distributed runtime); ``forward_seq`` is the batched training form over windows of
 consecutive steps. Actions come out in m/s^2 (the network predicts u / ``action_scale``).
+
+A vision policy with ``frames`` > 1 observes, per agent, a stack of its last ``frames`` strips
+(newest first); ``FrameHistory`` keeps that stack for a deployed controller (the agent's own
+camera memory, nothing is sent), ``stack_window`` builds it from stored episodes for training.
+Before the first step the history is the first strip repeated, in both.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -37,15 +43,20 @@ class FlockPolicy(nn.Module):
     """front-end -> x_i(t) (F features) -> GNN -> u_i(t)."""
 
     def __init__(self, frontend: nn.Module, gnn: GraphPolicy, image_ndim: int = 0,
-                 action_scale: float = U_MAX) -> None:
+                 action_scale: float = U_MAX, frames: int = 1) -> None:
         super().__init__()
         self.frontend, self.gnn = frontend, gnn
-        self.image_ndim = image_ndim  # 0: perfect state; 2: gray (H, W); 3: colour (H, W, 3)
         self.vision = image_ndim > 0
+        self.frames = frames if self.vision else 1
+        self.strip_ndim = image_ndim
+        # dims of one agent's observation: 0 perfect state; 2 gray (H, W); 3 colour (H, W, 3);
+        # one more for the frame axis of a stack
+        self.image_ndim = image_ndim + (self.frames > 1)
         self.action_scale = float(action_scale)
 
     def features(self, obs: torch.Tensor) -> torch.Tensor:
-        """obs: (..., 6) state features or (..., H, W[, 3]) uint8 strips -> (..., F)."""
+        """obs: (..., 6) state features, (..., H, W[, 3]) uint8 strips or, with frames > 1,
+        (..., frames, H, W[, 3]) stacks -> (..., F)."""
         if not self.vision:
             return self.frontend(obs)
         lead = obs.shape[: obs.dim() - self.image_ndim]
@@ -66,6 +77,40 @@ class FlockPolicy(nn.Module):
         return self.gnn.forward_seq(self.features(obs), s, tbptt)
 
 
+class FrameHistory:
+    """An agent's (or a team's) last ``frames`` strips: push(x(t)) -> (..., frames, H, W[, 3])
+    stack [x(t), x(t-1), ...]; after reset the missing past repeats the first strip.
+    ``strip_ndim``: 2 for gray (H, W) strips, 3 for colour (H, W, 3)."""
+
+    def __init__(self, frames: int, strip_ndim: int = 2) -> None:
+        self.frames, self.strip_ndim = frames, strip_ndim
+        self._stack: np.ndarray | None = None
+
+    def reset(self) -> None:
+        self._stack = None
+
+    def push(self, images: np.ndarray) -> np.ndarray:
+        if self.frames == 1:
+            return images
+        axis = images.ndim - self.strip_ndim
+        new = np.expand_dims(images, axis)
+        if self._stack is None or self._stack.shape[:axis] != images.shape[:axis]:
+            self._stack = np.repeat(new, self.frames, axis=axis)
+        else:
+            older = np.take(self._stack, np.arange(self.frames - 1), axis=axis)
+            self._stack = np.concatenate([new, older], axis=axis)
+        return self._stack
+
+
+def stack_window(episode_obs: torch.Tensor, steps: torch.Tensor, frames: int) -> torch.Tensor:
+    """Training form of FrameHistory: episode_obs (T, N, H, W[, 3]), steps (W,) ->
+    (W, N, frames, H, W[, 3]) with frame f of step t the strip of max(t - f, 0)."""
+    if frames == 1:
+        return episode_obs[steps]
+    idx = (steps[:, None] - torch.arange(frames)[None, :]).clamp_min(0)  # (W, frames)
+    return episode_obs[idx].transpose(1, 2)
+
+
 def build_policy(arch: str, model: dict[str, Any], image_shape: tuple[int, ...] | None = None
                  ) -> FlockPolicy:
     """Build from the ``model`` section of a training config (see vgai_train.config)."""
@@ -73,7 +118,8 @@ def build_policy(arch: str, model: dict[str, Any], image_shape: tuple[int, ...] 
     if vision:
         if image_shape is None:
             raise ValueError(f"{arch} needs the camera image shape")
-        frontend: nn.Module = make_cnn(model["cnn"], image_shape, model["features"])
+        frontend: nn.Module = make_cnn(model["cnn"], image_shape, model["features"],
+                                       frames=int(model.get("frames", 1)))
         f = model["features"]
     else:
         frontend = StateFrontEnd()
@@ -85,7 +131,8 @@ def build_policy(arch: str, model: dict[str, Any], image_shape: tuple[int, ...] 
         gnn = GRNN(f, model["hidden"], model["taps"], model["c_taps"], model["readout"])
     else:
         raise ValueError(f"unknown arch {arch!r}: use dagnn, grnn, vis-dagnn or vis-grnn")
-    policy = FlockPolicy(frontend, gnn, len(image_shape) if vision and image_shape else 0)
+    policy = FlockPolicy(frontend, gnn, len(image_shape) if vision and image_shape else 0,
+                         frames=int(model.get("frames", 1)))
     if vision and model.get("center"):
         policy.register_buffer("image_mean", torch.full(tuple(image_shape), 127.5))
     return policy
