@@ -131,7 +131,7 @@ def _model_section(train: dict[str, Any]) -> dict[str, Any]:
     keys = ("cnn", "features", "taps", "mlp", "hidden", "c_taps", "readout")
     # checkpoints written before these options existed had their defaults of the time
     return {**{k: train[k] for k in keys}, "center": train.get("center", False),
-            "frames": train.get("frames", 1)}
+            "frames": train.get("frames", 1), "feature_norm": train.get("feature_norm", False)}
 
 
 def _factory(arch: str):

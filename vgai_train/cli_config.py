@@ -19,9 +19,9 @@ def add_config_args(parser: argparse.ArgumentParser, cls: type, skip: tuple[str,
         if f.name in skip:
             continue
         typ = {"int": int, "float": float, "str": str, "bool": _bool}.get(str(f.type), str)
-        default = f.default
+        help_text = f"{docs.get(f.name, '')} (default: {f.default})".replace("%", "%%")
         group.add_argument(f"--{f.name.replace('_', '-')}", dest=f.name, type=typ, default=None,
-                           help=f"{docs.get(f.name, '')} (default: {default})")
+                           help=help_text)
     parser.add_argument("--print-config", action="store_true",
                         help="print the resolved config as JSON and exit")
 

@@ -52,6 +52,11 @@ class TrainConfig:
     images"; it does not say how many per step. One strip shows where the neighbours are but
     not how they move, while the expert's action is mostly velocity consensus: with 1 the CNN
     features collapsed to a constant (RESULTS.md). 2 is the least that carries motion."""
+    feature_norm: bool = False
+    """Vision: LayerNorm of each agent's F CNN features (per agent, learnable gain and bias)
+    before the GNN. The GRNN needs it: its tanh saturated on the CNN's drifting feature
+    offsets (~100 with a spread of ~1 across agents, 98 % of hidden units at |z| > 0.99) and
+    stopped learning; the DAGNN's ReLU MLP does not."""
     center: bool = False
     """Vision: subtract the training set's mean strip (per pixel, fixed) before the CNN, so the
     background every agent sees alike does not swamp the few pixels of the drones."""
@@ -139,6 +144,7 @@ class TrainConfig:
         """The ``model`` argument of vgai_agent.models.policy.build_policy."""
         return {"cnn": self.cnn, "features": self.features, "taps": self.taps,
                 "center": self.center, "frames": self.frames,
+                "feature_norm": self.feature_norm,
                 "mlp": list(self.mlp), "hidden": self.hidden, "c_taps": self.c_taps,
                 "readout": list(self.readout)}
 
@@ -164,7 +170,8 @@ def preset(name: str, arch: str, comm: str = "disk") -> tuple[FlockConfig, Train
             # one window of 8 steps x 50 agents per update: the CNN pass (400 strips) is the
             # cost, and 8 steps score 5 of them (steps with a full K = 4 history) where a
             # window of K would score 1
-            train = dataclasses.replace(train, window=8, batch=1, max_rows=0, updates=1500)
+            train = dataclasses.replace(train, window=8, batch=1, max_rows=0, updates=1500,
+                                        feature_norm=arch == "vis-grnn")
         render: dict[str, Any] = {}
     elif name == "ci":
         flock = FlockConfig(n=8, steps=30, comm=comm, k_nn=min(4, 7))

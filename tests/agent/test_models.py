@@ -85,11 +85,12 @@ def per_agent_actions(ctrl: LearnedController, traj, images) -> np.ndarray:
     return out
 
 
-@pytest.mark.parametrize("arch,frames", [("dagnn", 1), ("grnn", 1), ("vis-dagnn", 1),
-                                         ("vis-grnn", 1), ("vis-dagnn", 2), ("vis-grnn", 3)])
-def test_per_agent_equals_batched(arch, frames):
+@pytest.mark.parametrize("arch,frames,norm", [
+    ("dagnn", 1, False), ("grnn", 1, False), ("vis-dagnn", 1, False), ("vis-grnn", 1, False),
+    ("vis-dagnn", 2, False), ("vis-grnn", 3, True)])
+def test_per_agent_equals_batched(arch, frames, norm):
     torch.manual_seed(1)
-    policy = build_policy(arch, {**MODEL, "frames": frames}, IMG)
+    policy = build_policy(arch, {**MODEL, "frames": frames, "feature_norm": norm}, IMG)
     if not policy.vision:
         policy.frontend.scale.fill_(5.0)
     cfg = FlockConfig(n=6, steps=12, seed=3)

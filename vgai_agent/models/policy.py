@@ -49,6 +49,8 @@ class FlockPolicy(nn.Module):
         self.vision = image_ndim > 0
         self.frames = frames if self.vision else 1
         self.strip_ndim = image_ndim
+        self.feature_norm: nn.Module | None = None
+        """Optional per-agent normalisation of x_i(t) (LayerNorm over the F features)."""
         # dims of one agent's observation: 0 perfect state; 2 gray (H, W); 3 colour (H, W, 3);
         # one more for the frame axis of a stack
         self.image_ndim = image_ndim + (self.frames > 1)
@@ -63,7 +65,10 @@ class FlockPolicy(nn.Module):
         img = obs.reshape(-1, *obs.shape[len(lead):])
         if hasattr(self, "image_mean"):  # centred strips, still on the 0..255 scale
             img = img.float() - self.image_mean + 127.5
-        return self.frontend(img).reshape(*lead, -1)
+        x = self.frontend(img)
+        if self.feature_norm is not None:
+            x = self.feature_norm(x)
+        return x.reshape(*lead, -1)
 
     def step(self, obs: torch.Tensor, received: torch.Tensor, hidden: torch.Tensor
              ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -133,6 +138,8 @@ def build_policy(arch: str, model: dict[str, Any], image_shape: tuple[int, ...] 
         raise ValueError(f"unknown arch {arch!r}: use dagnn, grnn, vis-dagnn or vis-grnn")
     policy = FlockPolicy(frontend, gnn, len(image_shape) if vision and image_shape else 0,
                          frames=int(model.get("frames", 1)))
+    if vision and model.get("feature_norm"):
+        policy.feature_norm = nn.LayerNorm(f)
     if vision and model.get("center"):
         policy.register_buffer("image_mean", torch.full(tuple(image_shape), 127.5))
     return policy
