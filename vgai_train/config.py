@@ -80,6 +80,12 @@ class TrainConfig:
     """Windows (consecutive steps of one trajectory, all N agents) per update."""
     window: int = 0
     """Steps per training window; 0 = whole trajectories. Shorter windows cut image memory."""
+    early_frac: float = 0.0
+    """Fraction of training windows that start within the first ``window`` steps (the rest
+    start uniformly anywhere). The expert acts hard only in the first ~10 steps, where the
+    velocities still differ, and those steps carry most of the cost; with uniform windows
+    they are ~10 % of the scored steps and a vision model fit to the quiet later steps got
+    their actions backwards (RESULTS.md). 0 = uniform, as for the perfect-state runs."""
     max_rows: int = 1024
     """DAGNN only: agent-steps per update the MLP is evaluated on (random subset of the
     batch's); 0 = all of them."""
@@ -123,6 +129,8 @@ class TrainConfig:
         if self.window and self.window < self.taps:
             raise ConfigError(f"window={self.window} < taps={self.taps}: a window must hold K "
                               f"steps; pass --window {self.taps} or more, or 0 for whole runs")
+        if not 0.0 <= self.early_frac <= 1.0:
+            raise ConfigError(f"early_frac={self.early_frac!r}: a fraction of windows, in [0, 1]")
         if not 0.0 <= self.beta <= 1.0:
             raise ConfigError(f"beta={self.beta!r}: the DAgger mixing weight is in [0, 1]")
         if not (self.lr > 0 and math.isfinite(self.lr)):
@@ -170,8 +178,8 @@ def preset(name: str, arch: str, comm: str = "disk") -> tuple[FlockConfig, Train
             # one window of 8 steps x 50 agents per update: the CNN pass (400 strips) is the
             # cost, and 8 steps score 5 of them (steps with a full K = 4 history) where a
             # window of K would score 1
-            train = dataclasses.replace(train, window=8, batch=1, max_rows=0, updates=1500,
-                                        feature_norm=arch == "vis-grnn")
+            train = dataclasses.replace(train, window=8, batch=1, max_rows=0, updates=1000,
+                                        early_frac=0.5, feature_norm=arch == "vis-grnn")
         render: dict[str, Any] = {}
     elif name == "ci":
         flock = FlockConfig(n=8, steps=30, comm=comm, k_nn=min(4, 7))

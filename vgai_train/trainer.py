@@ -78,6 +78,19 @@ def window_loss(policy: FlockPolicy, data: Dataset, idx: torch.Tensor, t0: torch
     return (pred - tgt).abs().mean()
 
 
+def sample_windows(gen: torch.Generator, batch: int, episodes: int, steps: int, win: int,
+                   early_frac: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
+    """(episode, first step) of ``batch`` windows: starts uniform over the episode, except a
+    fraction ``early_frac`` drawn from the first ``win`` steps (TrainConfig.early_frac)."""
+    idx = torch.randint(episodes, (batch,), generator=gen)
+    t0 = torch.randint(steps - win + 1, (batch,), generator=gen)
+    if early_frac:
+        early = torch.rand(batch, generator=gen) < early_frac
+        t0 = torch.where(early, torch.randint(min(win, steps - win + 1), (batch,),
+                                              generator=gen), t0)
+    return idx, t0
+
+
 def feature_spread(policy: FlockPolicy, data: Dataset, t: int = 1) -> float:
     """How far apart the team's CNN features are at step ``t`` of the first episode: mean
     distance of x_i(t) from the team mean over mean |x_i(t)|. Near 0 means the CNN has collapsed
@@ -177,8 +190,8 @@ def train_run(out: Path, flock: FlockConfig, train: TrainConfig,
             raise ConfigError(f"window={win} > episode steps={data.steps}")
         t_last, losses = time.monotonic(), []
         while update < train.updates:
-            idx = torch.randint(data.episodes, (train.batch,), generator=gen)
-            t0 = torch.randint(data.steps - win + 1, (train.batch,), generator=gen)
+            idx, t0 = sample_windows(gen, train.batch, data.episodes, data.steps, win,
+                                     train.early_frac)
             loss = window_loss(policy, data, idx, t0, win, train, gen)
             opt.zero_grad()
             loss.backward()

@@ -146,3 +146,16 @@ def test_plot_command_writes_png(ci_run: Path, tmp_path):
     assert main(["plot", "--controller", "local,dagnn", "--checkpoint", str(ci_run),
                  "--instants", "0,15,30", "--out", str(out)]) == 0
     assert out.stat().st_size > 1000
+
+
+def test_early_windows_take_the_stated_fraction():
+    from vgai_train.trainer import sample_windows
+
+    gen = torch.Generator().manual_seed(0)
+    _, uniform = sample_windows(gen, 4000, 3, 100, 8, 0.0)
+    _, biased = sample_windows(gen, 4000, 3, 100, 8, 0.5)
+    assert 0 <= int(biased.min()) and int(biased.max()) <= 92
+    early_uniform = float((uniform < 8).float().mean())  # 8 of 93 starts
+    early_biased = float((biased < 8).float().mean())  # 0.5 + 0.5 * 8 / 93
+    assert abs(early_uniform - 8 / 93) < 0.02
+    assert abs(early_biased - (0.5 + 0.5 * 8 / 93)) < 0.03
