@@ -46,17 +46,20 @@ class TrainConfig:
     """K, filter taps (K - 1 radio exchanges; paper: 4)."""
     mlp: tuple[int, ...] = (1024, 1024, 1024, 1024)
     """DAGNN per-agent MLP hidden widths, comma list (paper: 4 layers of 1024, ReLU)."""
-    frames: int = 2
+    frames: int = 5
     """Vision: consecutive camera strips per CNN input (the current one and the agent's
     previous frames - 1, kept on board, never sent). The paper's H(t) is "a collection of raw
     images"; it does not say how many per step. One strip shows where the neighbours are but
     not how they move, while the expert's action is mostly velocity consensus: with 1 the CNN
-    features collapsed to a constant (RESULTS.md). 2 is the least that carries motion."""
+    features collapsed to a constant (RESULTS.md). 5 because a neighbour 1 m away crossing at
+    2.4 m/s (a typical v_init = 3 difference) moves ~1 px per step on a 64 px, 90 deg camera;
+    x(t) - x(t-4) shows it ~4 px away, where x(t) - x(t-1) is a 1 px flicker."""
     feature_norm: bool = False
     """Vision: LayerNorm of each agent's F CNN features (per agent, learnable gain and bias)
-    before the GNN. The GRNN needs it: its tanh saturated on the CNN's drifting feature
-    offsets (~100 with a spread of ~1 across agents, 98 % of hidden units at |z| > 0.99) and
-    stopped learning; the DAGNN's ReLU MLP does not."""
+    before the GNN. Without it the CNN's features drifted to large common offsets with a small
+    spread across agents: the GRNN's tanh saturated (98 % of hidden units at |z| > 0.99) and
+    the DAGNN's MLP died (5 % of second-layer units ever active); both then stopped learning
+    (RESULTS.md). The vision paper preset turns it on."""
     center: bool = False
     """Vision: subtract the training set's mean strip (per pixel, fixed) before the CNN, so the
     background every agent sees alike does not swamp the few pixels of the drones."""
@@ -117,8 +120,8 @@ class TrainConfig:
     def validate(self) -> None:
         if self.arch not in ARCHS:
             raise ConfigError(f"arch={self.arch!r}: use one of {ARCHS}")
-        at_least = {1: ("features", "frames", "taps", "hidden", "c_taps", "updates", "batch", "threads",
-                        "log_every", "n_expert"),
+        at_least = {1: ("features", "frames", "taps", "hidden", "c_taps", "updates", "batch",
+                        "threads", "log_every", "n_expert"),
                     0: ("n_dagger", "rounds", "window", "max_rows", "tbptt", "seed", "data_seed",
                         "eval_seeds")}
         for minimum, names in at_least.items():
@@ -179,7 +182,7 @@ def preset(name: str, arch: str, comm: str = "disk") -> tuple[FlockConfig, Train
             # cost, and 8 steps score 5 of them (steps with a full K = 4 history) where a
             # window of K would score 1
             train = dataclasses.replace(train, window=8, batch=1, max_rows=0, updates=1000,
-                                        early_frac=0.5, feature_norm=arch == "vis-grnn")
+                                        early_frac=0.5, feature_norm=True)
         render: dict[str, Any] = {}
     elif name == "ci":
         flock = FlockConfig(n=8, steps=30, comm=comm, k_nn=min(4, 7))
