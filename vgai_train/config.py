@@ -60,6 +60,11 @@ class TrainConfig:
     spread across agents: the GRNN's tanh saturated (98 % of hidden units at |z| > 0.99) and
     the DAGNN's MLP died (5 % of second-layer units ever active); both then stopped learning
     (RESULTS.md). The vision paper preset turns it on."""
+    init_cnn: str = ""
+    """Vision: a weights file of another vision run (e.g. runs/vgai_grnn/phase0.pt) to start
+    the CNN front-end (and feature norm) from; the CNN is still trained jointly here. Empty:
+    He-normal init. Our CNN + DAGNN needed it: from scratch its 4 x 1024 ReLU MLP died while
+    the CNN had nothing to offer yet (RESULTS.md)."""
     center: bool = False
     """Vision: subtract the training set's mean strip (per pixel, fixed) before the CNN, so the
     background every agent sees alike does not swamp the few pixels of the drones."""

@@ -78,6 +78,28 @@ def window_loss(policy: FlockPolicy, data: Dataset, idx: torch.Tensor, t0: torch
     return (pred - tgt).abs().mean()
 
 
+def load_frontend(policy: FlockPolicy, weights: Path) -> None:
+    """Start ``policy``'s CNN (and feature norm) from another vision run's weights file."""
+    if not policy.vision:
+        raise ConfigError("init_cnn is for the vision architectures")
+    if not weights.is_file():
+        raise ConfigError(f"init_cnn={weights}: no such weights file (e.g. runs/vgai_grnn/"
+                          f"phase0.pt of a finished vision run)")
+    state = torch.load(weights, map_location="cpu", weights_only=True)
+    parts = {k: v for k, v in state.items() if k.startswith(("frontend.", "feature_norm."))}
+    if not parts:
+        raise ConfigError(f"init_cnn={weights}: holds no CNN front-end weights")
+    try:
+        missing = policy.load_state_dict(parts, strict=False).missing_keys
+    except RuntimeError as e:
+        raise ConfigError(f"init_cnn={weights}: its CNN does not fit this run's (same --cnn, "
+                          f"--features, --frames, image size and --feature-norm needed): {e}"
+                          ) from None
+    if any(k.startswith(("frontend.", "feature_norm.")) for k in missing):
+        raise ConfigError(f"init_cnn={weights}: CNN weights incomplete ({missing})")
+    log.info("CNN front-end initialised from %s", weights)
+
+
 def sample_windows(gen: torch.Generator, batch: int, episodes: int, steps: int, win: int,
                    early_frac: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
     """(episode, first step) of ``batch`` windows: starts uniform over the episode, except a
@@ -146,6 +168,8 @@ def train_run(out: Path, flock: FlockConfig, train: TrainConfig,
     _write_config(out, meta)
     torch.manual_seed(train.seed)
     policy = build_policy(train.arch, train.model_dict(), tuple(image_shape or ()) or None)
+    if train.init_cnn:
+        load_frontend(policy, Path(train.init_cnn))
     opt = torch.optim.Adam(policy.parameters(), lr=train.lr,
                            betas=(train.adam_beta1, train.adam_beta2))
     gen = torch.Generator().manual_seed(train.seed)

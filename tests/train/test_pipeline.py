@@ -159,3 +159,25 @@ def test_early_windows_take_the_stated_fraction():
     early_biased = float((biased < 8).float().mean())  # 0.5 + 0.5 * 8 / 93
     assert abs(early_uniform - 8 / 93) < 0.02
     assert abs(early_biased - (0.5 + 0.5 * 8 / 93)) < 0.03
+
+
+def test_init_cnn_copies_the_front_end_only(tmp_path):
+    model = {"cnn": "dronet", "features": 5, "taps": 3, "mlp": [16], "hidden": 8, "c_taps": 1,
+             "readout": [], "frames": 2, "feature_norm": True}
+    torch.manual_seed(0)
+    donor = build_policy("vis-grnn", model, (12, 32))
+    torch.save(donor.state_dict(), tmp_path / "phase0.pt")
+    torch.manual_seed(1)
+    policy = build_policy("vis-dagnn", model, (12, 32))
+    mlp_before = [p.clone() for p in policy.gnn.parameters()]
+    trainer.load_frontend(policy, tmp_path / "phase0.pt")
+    for a, b in zip(policy.frontend.parameters(), donor.frontend.parameters(), strict=True):
+        assert torch.equal(a, b)
+    assert torch.equal(policy.feature_norm.weight, donor.feature_norm.weight)
+    assert all(torch.equal(a, b) for a, b in zip(policy.gnn.parameters(), mlp_before,
+                                                 strict=True))
+    other = build_policy("vis-dagnn", {**model, "frames": 3}, (12, 32))
+    with pytest.raises(ConfigError, match="does not fit"):
+        trainer.load_frontend(other, tmp_path / "phase0.pt")
+    with pytest.raises(ConfigError, match="no such weights file"):
+        trainer.load_frontend(policy, tmp_path / "missing.pt")
