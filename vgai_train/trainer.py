@@ -58,8 +58,8 @@ def window_loss(policy: FlockPolicy, data: Dataset, idx: torch.Tensor, t0: torch
                 win: int, train: TrainConfig, gen: torch.Generator) -> torch.Tensor:
     """Mean L1 error (units of action_scale) over the counted steps of the batch's windows."""
     sl = [torch.arange(int(a), int(a) + win) for a in t0]
-    obs = torch.stack([stack_window(data.obs[e], s, policy.frames) if policy.vision
-                       else data.obs[e, s] for e, s in zip(idx, sl, strict=True)])
+    obs = torch.stack([stack_window(data.obs[e], s, policy.frames)
+                       for e, s in zip(idx, sl, strict=True)])
     gso = torch.stack([data.gso[e, s] for e, s in zip(idx, sl, strict=True)])
     tgt = torch.stack([data.expert[e, s] for e, s in zip(idx, sl, strict=True)])
     tgt = tgt / policy.action_scale
