@@ -78,6 +78,10 @@ def window_loss(policy: FlockPolicy, data: Dataset, idx: torch.Tensor, t0: torch
     return (pred - tgt).abs().mean()
 
 
+FRONT_END = ("frontend.", "feature_norm.")
+"""state_dict prefixes of a vision policy's CNN part (what init_cnn copies)."""
+
+
 def load_frontend(policy: FlockPolicy, weights: Path) -> None:
     """Start ``policy``'s CNN (and feature norm) from another vision run's weights file."""
     if not policy.vision:
@@ -86,7 +90,7 @@ def load_frontend(policy: FlockPolicy, weights: Path) -> None:
         raise ConfigError(f"init_cnn={weights}: no such weights file (e.g. runs/vgai_grnn/"
                           f"phase0.pt of a finished vision run)")
     state = torch.load(weights, map_location="cpu", weights_only=True)
-    parts = {k: v for k, v in state.items() if k.startswith(("frontend.", "feature_norm."))}
+    parts = {k: v for k, v in state.items() if k.startswith(FRONT_END)}
     if not parts:
         raise ConfigError(f"init_cnn={weights}: holds no CNN front-end weights")
     try:
@@ -95,7 +99,7 @@ def load_frontend(policy: FlockPolicy, weights: Path) -> None:
         raise ConfigError(f"init_cnn={weights}: its CNN does not fit this run's (same --cnn, "
                           f"--features, --frames, image size and --feature-norm needed): {e}"
                           ) from None
-    if any(k.startswith(("frontend.", "feature_norm.")) for k in missing):
+    if any(k.startswith(FRONT_END) for k in missing):
         raise ConfigError(f"init_cnn={weights}: CNN weights incomplete ({missing})")
     log.info("CNN front-end initialised from %s", weights)
 
