@@ -110,6 +110,9 @@ class TrainConfig:
     data_seed: int = 0
     """Episode seed of the first training trajectory; trajectory j uses data_seed + j. Keep the
     evaluation seeds (e.g. 1000:1020) outside [data_seed, data_seed + total trajectories)."""
+    precision: str = "auto"
+    """CNN arithmetic in training: 'bf16' (torch CPU autocast + channels_last), 'fp32', or
+    'auto' = bf16 where the CPU has native bf16 (AMX / AVX-512 BF16), else fp32."""
     threads: int = 2
     """torch CPU threads."""
     eval_seeds: int = 5
@@ -145,6 +148,8 @@ class TrainConfig:
             raise ConfigError(f"lr={self.lr!r}: must be a positive learning rate")
         if not (0 <= self.adam_beta1 < 1 and 0 <= self.adam_beta2 < 1):
             raise ConfigError("adam betas must be in [0, 1), e.g. 0.9 and 0.999")
+        if self.precision not in ("auto", "bf16", "fp32"):
+            raise ConfigError(f"precision={self.precision!r}: use auto, bf16 or fp32")
         if self.cnn not in ("dronet", "vgg"):
             raise ConfigError(f"cnn={self.cnn!r}: use dronet or vgg")
 

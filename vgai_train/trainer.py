@@ -54,6 +54,21 @@ def resolve_render(render: dict[str, Any] | None) -> dict[str, Any]:
     return dataclasses.asdict(RenderConfig(**(render or {})))
 
 
+def cpu_has_bf16() -> bool:
+    """Native bf16 matrix units (AMX or AVX-512 BF16) on this CPU."""
+    try:
+        flags = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return False
+    return "amx_bf16" in flags or "avx512_bf16" in flags
+
+
+def resolve_precision(precision: str) -> str:
+    if precision == "auto":
+        return "bf16" if cpu_has_bf16() else "fp32"
+    return precision
+
+
 def window_loss(policy: FlockPolicy, data: Dataset, idx: torch.Tensor, t0: torch.Tensor,
                 win: int, train: TrainConfig, gen: torch.Generator) -> torch.Tensor:
     """Mean L1 error (units of action_scale) over the counted steps of the batch's windows."""
@@ -126,7 +141,7 @@ def feature_spread(policy: FlockPolicy, data: Dataset, t: int = 1) -> float:
     return float((x - x.mean(0)).norm(dim=1).mean() / x.norm(dim=1).mean().clamp_min(1e-12))
 
 
-RUNTIME_ONLY = ("threads", "eval_seeds", "log_every")
+RUNTIME_ONLY = ("threads", "eval_seeds", "log_every", "precision")
 """Train fields a resumed run may change: they do not define the model or its data."""
 
 
@@ -172,6 +187,7 @@ def train_run(out: Path, flock: FlockConfig, train: TrainConfig,
     _write_config(out, meta)
     torch.manual_seed(train.seed)
     policy = build_policy(train.arch, train.model_dict(), tuple(image_shape or ()) or None)
+    policy.set_precision(resolve_precision(train.precision))
     if train.init_cnn:
         load_frontend(policy, Path(train.init_cnn))
     opt = torch.optim.Adam(policy.parameters(), lr=train.lr,

@@ -55,6 +55,18 @@ class FlockPolicy(nn.Module):
         # one more for the frame axis of a stack
         self.image_ndim = image_ndim + (self.frames > 1)
         self.action_scale = float(action_scale)
+        self.bf16 = False
+        """Run the CNN front-end under CPU bf16 autocast (see set_precision)."""
+
+    def set_precision(self, precision: str) -> None:
+        """'fp32' or 'bf16' for the CNN front-end (the GNN always runs in fp32). bf16 runs
+        the convolutions under torch.autocast with channels_last weights (AMX/AVX-512 BF16
+        CPUs: ~2.5x faster training); the features come back as fp32."""
+        if precision not in ("fp32", "bf16"):
+            raise ValueError(f"precision={precision!r}: use fp32 or bf16")
+        self.bf16 = self.vision and precision == "bf16"
+        if self.bf16:
+            self.frontend.to(memory_format=torch.channels_last)
 
     def features(self, obs: torch.Tensor) -> torch.Tensor:
         """obs: (..., 6) state features, (..., H, W[, 3]) uint8 strips or, with frames > 1,
@@ -65,7 +77,9 @@ class FlockPolicy(nn.Module):
         img = obs.reshape(-1, *obs.shape[len(lead):])
         if hasattr(self, "image_mean"):  # centred strips, still on the 0..255 scale
             img = img.float() - self.image_mean + 127.5
-        x = self.frontend(img)
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16):
+            x = self.frontend(img)
+        x = x.float()
         if self.feature_norm is not None:
             x = self.feature_norm(x)
         return x.reshape(*lead, -1)
