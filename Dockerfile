@@ -20,6 +20,7 @@ COPY pyproject.toml README.md ./
 COPY vgai_world ./vgai_world
 COPY vgai_agent ./vgai_agent
 COPY vgai_train ./vgai_train
+COPY vgai ./vgai
 RUN pip install . && mkdir -p /app/recordings
 
 # Every service overrides this with its own `vgai <command>` line.

@@ -7,8 +7,8 @@
 #
 # Agent ids: the replicas are identical; each agent runs `vgai agent --id auto`, which claims an
 # id 0..N-1 from the world's allocator (a Zenoh queryable on vgai/@v1/<run>/world/ids, see
-# vgai_world/id_claim.py): one process hands them out, so no two agents share one, and an agent
-# that restarts gets a free id back. The world starts once the recorder is subscribed (its
+# vgai_world/runtime/id_claim.py): one process hands them out, so no two agents share one, and
+# an agent that restarts gets a free id back. The world starts once the recorder is subscribed (its
 # healthcheck waits for the ready file `vgai record --ready-file` writes) and waits for all N
 # agents and the recorder (Zenoh liveliness, --wait-recorder) before step 0.
 # init: true forwards Ctrl-C / SIGTERM to vgai, and the grace period lets the recorder finish

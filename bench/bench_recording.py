@@ -15,10 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from vgai_world import protocol as P
-from vgai_world.controller import AgentObs
+from vgai_world.core.controller import AgentObs
 from vgai_world.recording.writer import RunWriter
-from vgai_world.render import PRESETS
+from vgai_world.render.renderer import PRESETS
+from vgai_world.runtime import protocol as P
 
 
 def main() -> None:
@@ -37,9 +37,9 @@ def main() -> None:
     base = np.linspace(0, 255, h * 4 * w * 3).reshape(h, 4 * w, 3).astype(np.uint8)
     rendered = None
     if a.rendered:
-        from vgai_world.config import FlockConfig
-        from vgai_world.init import sample_initial_state
-        from vgai_world.render import RenderConfig, make_image_source
+        from vgai_world.core.config import FlockConfig
+        from vgai_world.core.init import sample_initial_state
+        from vgai_world.render.renderer import RenderConfig, make_image_source
 
         cfg = FlockConfig(n=a.n)
         t0 = time.perf_counter()

@@ -20,17 +20,17 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 # before mujoco loads (naive uses mujoco.Renderer, whose backend mujoco fixes on import);
-# the same defaults as vgai_world/glenv.py
+# the same defaults as vgai_world/render/glenv.py
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("LP_NUM_THREADS", "2")
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from vgai_world.config import FlockConfig  # noqa: E402
-from vgai_world.init import sample_initial_state  # noqa: E402
-from vgai_world.render import PRESETS, RenderConfig, SwarmRenderer  # noqa: E402
-from vgai_world.scene import CAMERA_ORDER, apply_procedural_textures, build_mjcf  # noqa: E402
+from vgai_world.core.config import FlockConfig  # noqa: E402
+from vgai_world.core.init import sample_initial_state  # noqa: E402
+from vgai_world.render.renderer import PRESETS, RenderConfig, SwarmRenderer  # noqa: E402
+from vgai_world.render.scene import CAMERA_ORDER, apply_procedural_textures, build_mjcf  # noqa: E402
 
 
 def trajectory(n: int, steps: int, seed: int = 0) -> list[np.ndarray]:

@@ -15,10 +15,10 @@ import math
 import platform
 import time
 
-from vgai_world.config import FlockConfig
-from vgai_world.expert import CentralizedController
-from vgai_world.init import sample_initial_state
-from vgai_world.rollout import rollout
+from vgai_world.core.config import FlockConfig
+from vgai_world.core.expert import CentralizedController
+from vgai_world.core.init import sample_initial_state
+from vgai_world.core.rollout import rollout
 
 
 def main() -> None:

@@ -27,10 +27,10 @@ from pathlib import Path
 import numpy as np
 
 from vgai_agent.local import LocalController
-from vgai_world.config import FlockConfig
-from vgai_world.init import sample_initial_state
-from vgai_world.radio import Radio
-from vgai_world.rollout import rollout
+from vgai_world.core.config import FlockConfig
+from vgai_world.core.init import sample_initial_state
+from vgai_world.core.rollout import rollout
+from vgai_world.runtime.radio import Radio
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -46,7 +46,7 @@ def inproc(cfg: FlockConfig, make, images, repeats: int) -> float:
 
 
 def swarm(cfg: FlockConfig, controller: str, hosts: int, ckpt: Path | None) -> dict:
-    argv = [sys.executable, "-m", "vgai_train.cli", "swarm", "--n", str(cfg.n), "--steps",
+    argv = [sys.executable, "-m", "vgai", "swarm", "--n", str(cfg.n), "--steps",
             str(cfg.steps), "--seed", "0", "--controller", controller, "--hosts", str(hosts),
             "--json"]
     if ckpt is not None:
@@ -73,7 +73,7 @@ def vision_checkpoint(tmp: Path, render_ci: bool) -> Path:
 
     from vgai_agent.models.policy import build_policy
     from vgai_train.config import preset
-    from vgai_world.render import RenderConfig, make_image_source
+    from vgai_world.render.renderer import RenderConfig, make_image_source
 
     flock, train, render = preset("ci", "vis-grnn")
     if not render_ci:
@@ -122,8 +122,8 @@ def main() -> None:
                 def make(cfg=cfg):
                     return LocalController(cfg.rho, cfg.potential, cfg.ts)
             else:
-                from vgai_agent.learned import make_images
                 from vgai_agent.registry import make_controller
+                from vgai_train.checkpoint import make_images
 
                 def make(cfg=cfg, ckpt=ckpt, name=name):
                     return make_controller(name, cfg, checkpoint=ckpt)

@@ -11,9 +11,9 @@ import time
 import numpy as np
 from scipy.sparse.csgraph import connected_components
 
-from vgai_world.config import FlockConfig
-from vgai_world.graph import disk_graph
-from vgai_world.init import sample_initial_state
+from vgai_world.core.config import FlockConfig
+from vgai_world.core.graph import disk_graph
+from vgai_world.core.init import sample_initial_state
 
 
 def main() -> None:

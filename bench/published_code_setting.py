@@ -15,10 +15,10 @@ import argparse
 import numpy as np
 
 from vgai_agent.local import LocalController
-from vgai_world.config import FlockConfig
-from vgai_world.cost import velocity_spread
-from vgai_world.expert import CentralizedController
-from vgai_world.rollout import rollout
+from vgai_world.core.config import FlockConfig
+from vgai_world.core.cost import velocity_spread
+from vgai_world.core.expert import CentralizedController
+from vgai_world.core.rollout import rollout
 
 
 class Scaled:

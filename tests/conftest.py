@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from vgai_train.cli import main
+from vgai.cli import main
 
 
 @pytest.fixture(scope="session")

@@ -25,11 +25,11 @@ import torch
 from vgai_agent.models.policy import FlockPolicy, FrameHistory, build_policy
 from vgai_agent.neighbour_state import STATE_LEN, encode_state, neighbour_states
 from vgai_agent.registry import register
-from vgai_world.config import ConfigError, FlockConfig
-from vgai_world.controller import AgentObs, Message, StepInput
-from vgai_world.expert import relative_features, relative_features_one
-from vgai_world.graph import link_weight, shift_operator
-from vgai_world.physics import saturate
+from vgai_world.core.config import ConfigError, FlockConfig
+from vgai_world.core.controller import AgentObs, Message, StepInput
+from vgai_world.core.dynamics import saturate
+from vgai_world.core.expert import relative_features, relative_features_one
+from vgai_world.core.graph import link_weight, shift_operator
 
 log = logging.getLogger(__name__)
 
@@ -148,16 +148,6 @@ def _factory(arch: str):
         return LearnedController(policy, arch, gso, cfg.ts, meta)
 
     return make
-
-
-def make_images(controller: LearnedController, cfg: FlockConfig, **render_overrides: Any):
-    """An ImageSource rendering the strips a vision checkpoint was trained on (``env=``,
-    ``gray=`` ... override RenderConfig fields, e.g. env='mountain' for Section VI-F)."""
-    from vgai_world.render import RenderConfig, make_image_source
-
-    rc = dict(controller.render_config or {})
-    rc.update(render_overrides)
-    return make_image_source(cfg, RenderConfig(**rc))
 
 
 for _arch in ("dagnn", "grnn", "vis-dagnn", "vis-grnn"):

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from vgai_agent.neighbour_state import encode_state, neighbour_states
-from vgai_world.controller import AgentObs, Message, StepInput
-from vgai_world.expert import local_action, local_action_one
-from vgai_world.physics import saturate
+from vgai_world.core.controller import AgentObs, Message, StepInput
+from vgai_world.core.dynamics import saturate
+from vgai_world.core.expert import local_action, local_action_one
 
 
 class LocalController:

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from vgai_world.constants import T_S
-from vgai_world.controller import Message
+from vgai_world.core.constants import T_S
+from vgai_world.core.controller import Message
 
 STATE_LEN = 6
 

@@ -21,9 +21,9 @@ from collections.abc import Sequence
 import numpy as np
 import zenoh
 
-from vgai_world import protocol as P
-from vgai_world.controller import AgentObs, AgentPolicy, Message
-from vgai_world.transport import publisher_options
+from vgai_world.core.controller import AgentObs, AgentPolicy, Message
+from vgai_world.runtime import protocol as P
+from vgai_world.runtime.transport import publisher_options
 
 log = logging.getLogger(__name__)
 

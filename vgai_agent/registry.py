@@ -1,7 +1,7 @@
 """Controllers by name: what ``--controller`` accepts in ``vgai eval`` and ``vgai swarm``.
 
-Each entry builds a ``Controller`` (vgai_world.controller) from the flock config and, for learned
-controllers, a checkpoint directory. Learned entries are registered by vgai_agent.learned.
+Each entry builds a ``Controller`` (vgai_world.core.controller) from the flock config and, for
+learned controllers, a checkpoint directory. Learned entries are registered by vgai_agent.learned.
 """
 
 from __future__ import annotations
@@ -12,9 +12,9 @@ from typing import Any
 
 import numpy as np
 
-from vgai_world.config import ConfigError, FlockConfig
-from vgai_world.controller import Controller
-from vgai_world.expert import CentralizedController
+from vgai_world.core.config import ConfigError, FlockConfig
+from vgai_world.core.controller import Controller
+from vgai_world.core.expert import CentralizedController
 
 Factory = Callable[..., Controller]
 """factory(cfg, checkpoint=None, **options) -> Controller."""

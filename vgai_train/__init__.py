@@ -1,1 +1,1 @@
-"""vgai_train: imitation learning (DAgger), evaluation and the vgai command line."""
+"""vgai_train: imitation learning (DAgger), checkpoints and evaluation (driven by the vgai app)."""

@@ -1,18 +1,22 @@
-"""Checkpoints in the layout ``vgai train`` writes (config.json + model.pt), made without
-training: for tests and benchmarks whose result must not depend on the weights (the two
-drivers agree, replay reproduces, timing)."""
+"""Checkpoints in the layout ``vgai train`` writes (config.json + model.pt): the images a
+loaded vision checkpoint needs (``make_images``), and checkpoints made without training, for
+tests and benchmarks whose result must not depend on the weights (the two drivers agree,
+replay reproduces, timing)."""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import torch
 
+from vgai_agent.learned import LearnedController
 from vgai_agent.models.policy import build_policy
 from vgai_train.config import preset
-from vgai_world.init import sample_initial_state
-from vgai_world.render import RenderConfig, make_image_source
+from vgai_world.core.config import FlockConfig
+from vgai_world.core.init import sample_initial_state
+from vgai_world.render.renderer import RenderConfig, SwarmImageSource, make_image_source
 
 
 def untrained_checkpoint(arch: str, out: Path, preset_name: str = "ci", seed: int = 0) -> Path:
@@ -31,3 +35,12 @@ def untrained_checkpoint(arch: str, out: Path, preset_name: str = "ci", seed: in
          "image_shape": shape}))
     torch.save(policy.state_dict(), out / "model.pt")
     return out
+
+
+def make_images(controller: LearnedController, cfg: FlockConfig, **render_overrides: Any
+                ) -> SwarmImageSource:
+    """An ImageSource rendering the strips a vision checkpoint was trained on (``env=``,
+    ``gray=`` ... override RenderConfig fields, e.g. env='mountain' for Section VI-F)."""
+    rc = dict(controller.render_config or {})
+    rc.update(render_overrides)
+    return make_image_source(cfg, RenderConfig(**rc))

@@ -1,7 +1,7 @@
 """Training configuration (one typed, validated dataclass) and the ``paper`` / ``ci`` presets.
 
 A training run is fully described by three sections saved together in ``DIR/config.json``:
-``flock`` (vgai_world.config.FlockConfig), ``train`` (TrainConfig, below) and, for the vision
+``flock`` (vgai_world.core.config.FlockConfig), ``train`` (TrainConfig, below) and, for the vision
 architectures, ``render`` (vgai_world.render.RenderConfig).
 """
 
@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from vgai_world.config import ConfigError, FlockConfig, known_fields
+from vgai_world.core.config import ConfigError, FlockConfig, known_fields
 
 ARCHS = ("dagnn", "grnn", "vis-dagnn", "vis-grnn")
 PRESETS = ("paper", "ci")

@@ -22,12 +22,12 @@ import numpy as np
 import torch
 
 from vgai_train.progress import Progress
-from vgai_world.config import FlockConfig
-from vgai_world.controller import Controller, StepInput
-from vgai_world.expert import CentralizedController, centralized_action, relative_features
-from vgai_world.graph import shift_operator
-from vgai_world.physics import saturate
-from vgai_world.rollout import ImageSource, rollout
+from vgai_world.core.config import FlockConfig
+from vgai_world.core.controller import Controller, StepInput
+from vgai_world.core.dynamics import saturate
+from vgai_world.core.expert import CentralizedController, centralized_action, relative_features
+from vgai_world.core.graph import shift_operator
+from vgai_world.core.rollout import ImageSource, rollout
 
 log = logging.getLogger(__name__)
 

@@ -1,6 +1,6 @@
 """Evaluate controllers on shared initial states and report normalized cost (paper Section VI).
 
-What we report: for each seed, a controller's cost (eq. 2, see vgai_world.cost) divided by the
+What we report: for each seed, a controller's cost (eq. 2, see vgai_world.core.cost) divided by the
 centralized expert's cost on the same initial state; the table gives the mean and standard
 deviation of that ratio over seeds (the paper's "normalized cost"), the mean raw cost, the mean
 final velocity spread (RMS deviation from the flock's mean velocity at the last step, m/s) and the
@@ -17,11 +17,11 @@ from pathlib import Path
 import numpy as np
 
 from vgai_train.progress import Progress
-from vgai_world.config import FlockConfig
-from vgai_world.controller import Controller
-from vgai_world.cost import velocity_spread
-from vgai_world.init import sample_initial_state
-from vgai_world.rollout import ImageSource, Trajectory, rollout
+from vgai_world.core.config import FlockConfig
+from vgai_world.core.controller import Controller
+from vgai_world.core.cost import velocity_spread
+from vgai_world.core.init import sample_initial_state
+from vgai_world.core.rollout import ImageSource, Trajectory, rollout
 
 log = logging.getLogger(__name__)
 
@@ -76,7 +76,7 @@ def evaluate(
     source's degradation stream restarts at every seed, so a seed's images do not depend on
     which seeds ran before it.
     """
-    from vgai_world.expert import CentralizedController
+    from vgai_world.core.expert import CentralizedController
 
     expert = CentralizedController(cfg.rho, cfg.potential)
     summaries = {c.name: ControllerSummary(c.name) for c in controllers}

@@ -29,7 +29,7 @@ from vgai_agent.models.policy import FlockPolicy, build_policy, stack_window
 from vgai_train.config import TrainConfig
 from vgai_train.data import Dataset, build_dataset, generate_round, round_seeds
 from vgai_train.plotting import line_plot
-from vgai_world.config import ConfigError, FlockConfig
+from vgai_world.core.config import ConfigError, FlockConfig
 
 log = logging.getLogger(__name__)
 
@@ -40,7 +40,7 @@ EVAL_SEED0 = 1000
 def image_source(flock: FlockConfig, render: dict[str, Any] | None):
     if render is None:
         return None
-    from vgai_world.render import RenderConfig, make_image_source
+    from vgai_world.render.renderer import RenderConfig, make_image_source
 
     return make_image_source(flock, RenderConfig(**render))
 
@@ -49,7 +49,7 @@ def resolve_render(render: dict[str, Any] | None) -> dict[str, Any]:
     """Full RenderConfig fields (defaults filled in) for config.json."""
     import dataclasses
 
-    from vgai_world.render import RenderConfig
+    from vgai_world.render.renderer import RenderConfig
 
     return dataclasses.asdict(RenderConfig(**(render or {})))
 
@@ -179,7 +179,7 @@ def train_run(out: Path, flock: FlockConfig, train: TrainConfig,
     images = image_source(flock, render)
     image_shape = None
     if images is not None:
-        from vgai_world.init import sample_initial_state
+        from vgai_world.core.init import sample_initial_state
 
         image_shape = list(images(sample_initial_state(flock, 0).positions).shape[1:])
     meta = {"flock": flock.to_dict(), "train": train.to_dict(), "render": render,

@@ -1,19 +1,13 @@
-"""vgai_world: the flocking problem's physics (MuJoCo), expert, link models, cost and rendering."""
+"""vgai_world: the flocking problem, in four layers (docs/ARCHITECTURE.md).
 
-# first: picks MUJOCO_GL before physics imports mujoco (see vgai_world/glenv.py)
-import vgai_world.glenv  # noqa: F401
-from vgai_world.config import ConfigError, FlockConfig
-from vgai_world.controller import AgentObs, AgentPolicy, Controller, Message, StepInput
-from vgai_world.cost import trajectory_cost, velocity_spread
-from vgai_world.expert import CentralizedController, centralized_action
-from vgai_world.graph import delivered, reachable, shift_operator
-from vgai_world.init import InitialState, sample_initial_state
-from vgai_world.physics import SwarmPhysics, saturate
-from vgai_world.rollout import Trajectory, rollout
+- ``vgai_world.core``: config, constants, eq. (1) physics (MuJoCo), initial states, link models,
+  the expert, the cost, the controller contract and the in-process rollout;
+- ``vgai_world.render``: the cameras (MuJoCo's offscreen renderer), scenes and degradations;
+- ``vgai_world.runtime``: the Zenoh wire contract, transport, radio and world process;
+- ``vgai_world.recording``: MCAP recording, replay and Rerun viz of distributed runs.
 
-__all__ = [
-    "AgentObs", "AgentPolicy", "CentralizedController", "ConfigError", "Controller",
-    "FlockConfig", "InitialState", "Message", "StepInput", "SwarmPhysics", "Trajectory",
-    "centralized_action", "delivered", "reachable", "rollout", "sample_initial_state",
-    "saturate", "shift_operator", "trajectory_cost", "velocity_spread",
-]
+Importing this package imports no engine (MuJoCo, scipy, torch) and sets no environment
+variable: an agent process that needs only the contracts stays light.
+"""
+
+__all__ = ["core", "recording", "render", "runtime"]

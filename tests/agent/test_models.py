@@ -10,10 +10,10 @@ from vgai_agent.learned import LearnedController
 from vgai_agent.models.cnn import make_cnn
 from vgai_agent.models.gnn import DAGNN, GRNN, GraphPolicy, delayed_aggregation
 from vgai_agent.models.policy import FrameHistory, build_policy, stack_window
-from vgai_world.config import FlockConfig
-from vgai_world.controller import AgentObs, Message, StepInput
-from vgai_world.graph import shift_operator
-from vgai_world.rollout import rollout
+from vgai_world.core.config import FlockConfig
+from vgai_world.core.controller import AgentObs, Message, StepInput
+from vgai_world.core.graph import shift_operator
+from vgai_world.core.rollout import rollout
 
 MODEL = {"cnn": "dronet", "features": 5, "taps": 3, "mlp": [32, 32], "hidden": 8,
          "c_taps": 2, "readout": [16]}

@@ -12,9 +12,9 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from vgai_world.config import FlockConfig
-from vgai_world.processes import stop_all
-from vgai_world.transport import Endpoints, free_port, open_session
+from vgai_world.core.config import FlockConfig
+from vgai_world.runtime.processes import stop_all
+from vgai_world.runtime.transport import Endpoints, free_port, open_session
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -31,7 +31,7 @@ class Topology:
     def spawn(self, argv: list[str], log: Path, cwd: Path | None = None) -> subprocess.Popen:
         env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
         with open(log, "wb") as f:
-            p = subprocess.Popen([sys.executable, "-m", "vgai_train.cli", *argv],
+            p = subprocess.Popen([sys.executable, "-m", "vgai", *argv],
                                  cwd=cwd or ROOT, stdout=f, stderr=subprocess.STDOUT, env=env,
                                  start_new_session=True)
         self.procs.append(p)
@@ -88,5 +88,5 @@ def record_run(topo: Topology, d: Path, run: str = "rec", n: int = 4, steps: int
 def vgai(*argv: str, timeout: float = 180, cwd: Path | None = None) -> subprocess.CompletedProcess:
     """Run a ``vgai`` command to completion (stdout and stderr captured as text)."""
     env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
-    return subprocess.run([sys.executable, "-m", "vgai_train.cli", *argv], cwd=cwd or ROOT,
+    return subprocess.run([sys.executable, "-m", "vgai", *argv], cwd=cwd or ROOT,
                           capture_output=True, text=True, timeout=timeout, env=env)

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from vgai_world import protocol as P
-from vgai_world.controller import AgentObs, Message
+from vgai_world.core.controller import AgentObs, Message
 from vgai_world.recording import codec
 from vgai_world.recording.reader import Recording, iter_messages, read_recording
 from vgai_world.recording.writer import RunWriter
+from vgai_world.runtime import protocol as P
 
 
 def _payloads(n: int = 3, t: int = 2, image: bool = True) -> dict[str, bytes]:
@@ -133,7 +133,7 @@ def test_an_existing_recording_is_kept_not_overwritten(tmp_path):
 @pytest.mark.parametrize("cmd", [["viz"], ["replay", "--replace", "world", "--check"],
                                  ["replay", "--speed", "0"]])
 def test_commands_reject_a_file_that_is_not_a_recording(tmp_path, capsys, cmd):
-    from vgai_train.cli import main
+    from vgai.cli import main
 
     bad = tmp_path / "notes.mcap"
     bad.write_bytes(b"this is not an MCAP file at all\n" * 10)

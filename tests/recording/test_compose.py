@@ -18,10 +18,10 @@ import pytest
 import yaml
 from recording_harness import ROOT
 
-from vgai_train.cli import COMMANDS, build_parser
-from vgai_world.processes import stop_all
+from vgai.cli import COMMANDS, build_parser
 from vgai_world.recording import load_run
-from vgai_world.transport import free_port
+from vgai_world.runtime.processes import stop_all
+from vgai_world.runtime.transport import free_port
 
 _SPECS = [Path(os.environ.get("VGAI_COMPOSE_SPEC", "/nonexistent")),
           ROOT.parent / "shared" / "schemas" / "compose-spec.json",
@@ -106,7 +106,7 @@ def test_compose_topology_runs_without_docker(tmp_path, ids):
     def start(argv: list[str], log: str) -> subprocess.Popen:
         penv = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
         with open(tmp_path / log, "wb") as f:
-            p = subprocess.Popen([sys.executable, "-m", "vgai_train.cli", *argv], cwd=tmp_path,
+            p = subprocess.Popen([sys.executable, "-m", "vgai", *argv], cwd=tmp_path,
                                  stdout=f, stderr=subprocess.STDOUT, env=penv,
                                  start_new_session=True)
         procs.append(p)

@@ -6,8 +6,8 @@ import threading
 
 import pytest
 
-from vgai_world.id_claim import IdAllocator, claim_id
-from vgai_world.transport import Endpoints, open_session
+from vgai_world.runtime.id_claim import IdAllocator, claim_id
+from vgai_world.runtime.transport import Endpoints, open_session
 
 
 def test_claimants_get_distinct_ids_then_a_clear_error(topology):

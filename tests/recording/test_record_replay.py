@@ -19,9 +19,9 @@ from mcap.reader import make_reader
 from mcap.writer import Writer
 from recording_harness import vgai
 
-from vgai_world import protocol as P
+from vgai_world.core.rollout import Trajectory
 from vgai_world.recording import codec, load_run, read_recording
-from vgai_world.rollout import Trajectory
+from vgai_world.runtime import protocol as P
 
 
 def test_round_trip_counts_schemas_and_positions(recorded):
@@ -216,7 +216,7 @@ def test_sigterm_finishes_the_file_and_malformed_payloads_are_kept(topology, tmp
 def test_recorder_process_with_a_world_that_waits_for_it(topology, tmp_path):
     """The `vgai swarm --record` wiring: world (--wait-recorder) first, then the recorder child,
     then the agents; nothing is lost although nobody waited for the recorder by hand."""
-    from vgai_world.config import FlockConfig
+    from vgai_world.core.config import FlockConfig
     from vgai_world.recording.launch import RecorderProcess
 
     cfg = FlockConfig(n=3, steps=8, seed=2)
@@ -243,7 +243,7 @@ def test_recorder_process_with_a_world_that_waits_for_it(topology, tmp_path):
 def test_camera_images_are_foxglove_raw_images_and_reach_viz(topology, tmp_path):
     from rerun.chunk import RrdReader
 
-    from vgai_world.config import FlockConfig
+    from vgai_world.core.config import FlockConfig
     from vgai_world.recording.launch import RecorderProcess
 
     n, steps = 3, 4
@@ -288,7 +288,7 @@ def test_replay_check_reproduces_a_recurrent_vision_controller(topology, tmp_pat
     """vis-grnn: camera images in, hidden state carried across steps; the spawned agents get
     the recorded controller and checkpoint from the recording's config and must match it bit
     for bit."""
-    from vgai_world.config import FlockConfig
+    from vgai_world.core.config import FlockConfig
     from vgai_world.recording.launch import RecorderProcess
 
     ckpt = _random_checkpoint("vis-grnn", tmp_path / "ckpt")
@@ -313,7 +313,7 @@ def test_a_recorder_killed_mid_run_leaves_a_readable_file(topology, tmp_path):
     """kill -9 (no chance to finish): the chunks flushed so far read back, with a warning."""
     import signal
 
-    from vgai_world.config import FlockConfig
+    from vgai_world.core.config import FlockConfig
 
     cfg = FlockConfig(n=3, steps=400, seed=3)
     (tmp_path / "c.json").write_text(json.dumps(cfg.to_dict()))

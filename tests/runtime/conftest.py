@@ -20,10 +20,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vgai_world.config import FlockConfig
-from vgai_world.processes import stop_all
-from vgai_world.rollout import Trajectory
-from vgai_world.transport import Endpoints, free_port, open_session
+from vgai_world.core.config import FlockConfig
+from vgai_world.core.rollout import Trajectory
+from vgai_world.runtime.processes import stop_all
+from vgai_world.runtime.transport import Endpoints, free_port, open_session
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -80,7 +80,7 @@ class Swarm:
     def _spawn(self, argv: list[str], log: Path) -> subprocess.Popen:
         env = dict(os.environ, PYTHONPATH=str(ROOT))
         with open(log, "wb") as f:
-            p = subprocess.Popen([sys.executable, "-m", "vgai_train.cli", *argv], cwd=ROOT,
+            p = subprocess.Popen([sys.executable, "-m", "vgai", *argv], cwd=ROOT,
                                  stdout=f, stderr=subprocess.STDOUT, env=env,
                                  start_new_session=True)
         self.procs.append(p)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vgai_world import protocol as P
-from vgai_world.controller import AgentObs, Message
+from vgai_world.core.controller import AgentObs, Message
+from vgai_world.runtime import protocol as P
 
 
 def test_key_layout():

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from vgai_world.config import FlockConfig
-from vgai_world.graph import delivered, reachable
-from vgai_world.protocol import LinkStatus
-from vgai_world.radio import Radio
+from vgai_world.core.config import FlockConfig
+from vgai_world.core.graph import delivered, reachable
+from vgai_world.runtime.protocol import LinkStatus
+from vgai_world.runtime.radio import Radio
 
 POS = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [10.0, 0.0]])  # chain 0-1-2, 3 alone
 

@@ -15,10 +15,10 @@ import pytest
 import zenoh
 
 from vgai_agent.local import LocalController
-from vgai_world import protocol as P
-from vgai_world.graph import delivered, reachable
-from vgai_world.protocol import LinkStatus
-from vgai_world.rollout import rollout
+from vgai_world.core.graph import delivered, reachable
+from vgai_world.core.rollout import rollout
+from vgai_world.runtime import protocol as P
+from vgai_world.runtime.protocol import LinkStatus
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -216,7 +216,7 @@ def test_world_times_out_clearly_without_agents(swarm):
 def test_vgai_swarm_command_json_and_record(tmp_path):
     mcap = tmp_path / "run.mcap"
     out = subprocess.run(
-        [sys.executable, "-m", "vgai_train.cli", "swarm", "--n", "4", "--steps", "15", "--seed",
+        [sys.executable, "-m", "vgai", "swarm", "--n", "4", "--steps", "15", "--seed",
          "1", "--hosts", "2", "--check", "--json", "--record", str(mcap)],
         cwd=ROOT, capture_output=True, text=True, timeout=90)
     assert out.returncode == 0, out.stderr[-3000:]
@@ -249,8 +249,8 @@ def test_trained_ci_controller_same_trajectory_as_rollout(swarm, ci_run):
 
 @pytest.mark.parametrize("arch", ["dagnn", "vis-grnn"])
 def test_learned_controller_same_trajectory_as_rollout(swarm, tmp_path, arch):
-    from vgai_agent.learned import make_images
     from vgai_agent.registry import make_controller
+    from vgai_train.checkpoint import make_images
 
     ckpt = _random_checkpoint(arch, tmp_path / f"ckpt_{arch}")
     h = swarm.start(run=f"l{arch.replace('-', '')}", n=4, steps=15, seed=2, hosts=[[0, 1], [2, 3]],

@@ -5,12 +5,12 @@ import sys
 
 import numpy as np
 
-from vgai_world.render import RenderConfig
-from vgai_world.rollout import Trajectory
+from vgai_world.core.rollout import Trajectory
+from vgai_world.render.renderer import RenderConfig
 
 
 def test_eval_save_images_stores_compact_uint8_strips(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "vgai_train.cli", "eval", "--controller", "local",
+    r = subprocess.run([sys.executable, "-m", "vgai", "eval", "--controller", "local",
                         "--n", "4", "--steps", "3", "--seeds", "0:1", "--save", str(tmp_path),
                         "--images"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
@@ -24,6 +24,6 @@ def test_eval_save_images_stores_compact_uint8_strips(tmp_path):
 
 
 def test_images_without_save_is_a_clear_error():
-    r = subprocess.run([sys.executable, "-m", "vgai_train.cli", "eval", "--images", "--seeds",
+    r = subprocess.run([sys.executable, "-m", "vgai", "eval", "--images", "--seeds",
                         "0:1"], capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "--save" in r.stderr

@@ -9,17 +9,17 @@ import numpy as np
 import pytest
 import torch
 
+from vgai.cli import main
 from vgai_agent.learned import LearnedController, load_checkpoint
 from vgai_agent.models.policy import build_policy
 from vgai_agent.registry import make_controller
 from vgai_train import trainer
-from vgai_train.cli import main
 from vgai_train.config import TrainConfig, preset
 from vgai_train.data import collect_episode, mixed_action, round_seeds
 from vgai_train.evaluate import evaluate
-from vgai_world.config import ConfigError, FlockConfig
-from vgai_world.expert import centralized_action
-from vgai_world.physics import saturate
+from vgai_world.core.config import ConfigError, FlockConfig
+from vgai_world.core.dynamics import saturate
+from vgai_world.core.expert import centralized_action
 
 SEEDS = list(range(1000, 1006))
 
@@ -123,8 +123,8 @@ def test_grnn_ci_trains(tmp_path):
 
 
 def test_vision_ci_pipeline_end_to_end(tmp_path):
-    pytest.importorskip("vgai_world.render")
-    from vgai_agent.learned import make_images
+    pytest.importorskip("vgai_world.render.renderer")
+    from vgai_train.checkpoint import make_images
     from vgai_train.data import load_episode
 
     out = tmp_path / "vis"

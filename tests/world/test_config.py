@@ -7,7 +7,7 @@ import sys
 import pytest
 
 from vgai_agent.registry import make_controller
-from vgai_world.config import ConfigError, FlockConfig
+from vgai_world.core.config import ConfigError, FlockConfig
 
 
 @pytest.mark.parametrize(
@@ -36,7 +36,7 @@ def test_unknown_keys_and_controllers_are_rejected():
 
 
 def _vgai(*args):
-    return subprocess.run([sys.executable, "-m", "vgai_train.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "vgai", *args], capture_output=True,
                           text=True, timeout=120)
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.ndimage import uniform_filter
 
-from vgai_world.degrade import NOISE_VARIANCE, add_noise, box_blur, degrade
+from vgai_world.render.degrade import NOISE_VARIANCE, add_noise, box_blur, degrade
 
 
 def test_noise_has_the_requested_variance_and_zero_mean():

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from vgai_world.expert import (
+from vgai_world.core.expert import (
     centralized_action,
     local_action,
     local_action_one,

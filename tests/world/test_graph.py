@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from vgai_world.graph import delivered, disk_graph, knn_graph, link_uniform, shift_operator
+from vgai_world.core.graph import delivered, disk_graph, knn_graph, link_uniform, shift_operator
 
 
 @pytest.fixture

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from vgai_world.config import ConfigError, FlockConfig
-from vgai_world.graph import disk_graph
-from vgai_world.init import sample_initial_state
+from vgai_world.core.config import ConfigError, FlockConfig
+from vgai_world.core.graph import disk_graph
+from vgai_world.core.init import sample_initial_state
 
 
 @pytest.mark.parametrize("disc", ["quarter_n", "sqrt_n"])

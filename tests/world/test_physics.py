@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from vgai_world.physics import SwarmPhysics, closed_form_step, saturate
+from vgai_world.core.physics import SwarmPhysics, closed_form_step, saturate
 
 
 def test_mujoco_matches_closed_form_over_many_steps():

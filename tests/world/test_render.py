@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
-import vgai_world  # noqa: F401  (MUJOCO_GL default before mujoco loads)
-from vgai_world.config import ConfigError, FlockConfig
-from vgai_world.render import RenderConfig, SwarmRenderer, make_image_source, project
-from vgai_world.scene import CAMERA_ORDER, quadrotor_mesh
+import vgai_world.render  # noqa: F401  (MUJOCO_GL default before mujoco loads)
+from vgai_world.core.config import ConfigError, FlockConfig
+from vgai_world.render.renderer import RenderConfig, SwarmRenderer, make_image_source, project
+from vgai_world.render.scene import CAMERA_ORDER, quadrotor_mesh
 
 H, W = 72, 128
 
@@ -179,8 +179,8 @@ def test_culling_is_conservative(env, spread, monkeypatch):
 
 
 def test_image_source_in_a_rollout():
-    from vgai_world.expert import CentralizedController
-    from vgai_world.rollout import rollout
+    from vgai_world.core.expert import CentralizedController
+    from vgai_world.core.rollout import rollout
 
     cfg = FlockConfig(n=4, steps=3, min_degree=1)
     with make_image_source(cfg, RenderConfig(width=32, height=18)) as src:
@@ -190,7 +190,7 @@ def test_image_source_in_a_rollout():
 
 
 def test_degradation_inside_the_renderer():
-    from vgai_world.degrade import box_blur
+    from vgai_world.render.degrade import box_blur
 
     pos = np.array([[0.0, 0.0], [1.0, 0.3]])
     rc = RenderConfig(width=64, height=36)
@@ -229,7 +229,7 @@ def test_positions_shape_is_checked(pair):
 def test_render_command_writes_a_contact_sheet(tmp_path):
     import cv2
 
-    from vgai_train.cli import main
+    from vgai.cli import main
 
     out = tmp_path / "sheet.png"
     assert main(["render", "--n", "6", "--seed", "1", "--agent", "2", "--preset", "tiny",
@@ -241,7 +241,7 @@ def test_render_command_writes_a_contact_sheet(tmp_path):
 
 
 def test_several_passes_when_the_framebuffer_is_too_small(monkeypatch):
-    import vgai_world.render as render_mod
+    import vgai_world.render.renderer as render_mod
 
     rng = np.random.default_rng(11)
     pos = rng.uniform(-1.5, 1.5, (5, 2))

@@ -4,13 +4,13 @@ controller driven over an in-process message bus reproduces the batched one."""
 import numpy as np
 
 from vgai_agent.local import LocalController
-from vgai_world.config import FlockConfig
-from vgai_world.controller import AgentObs, Message
-from vgai_world.expert import CentralizedController
-from vgai_world.graph import reachable
-from vgai_world.init import sample_initial_state
-from vgai_world.physics import SwarmPhysics
-from vgai_world.rollout import Trajectory, rollout
+from vgai_world.core.config import FlockConfig
+from vgai_world.core.controller import AgentObs, Message
+from vgai_world.core.expert import CentralizedController
+from vgai_world.core.graph import reachable
+from vgai_world.core.init import sample_initial_state
+from vgai_world.core.physics import SwarmPhysics
+from vgai_world.core.rollout import Trajectory, rollout
 
 
 def test_same_seed_and_config_same_trajectory():

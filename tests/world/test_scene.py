@@ -6,9 +6,9 @@ import mujoco
 import numpy as np
 import pytest
 
-import vgai_world  # noqa: F401
-from vgai_world.constants import ALTITUDE
-from vgai_world.scene import (
+from vgai_world.core.constants import ALTITUDE
+from vgai_world.core.physics import SwarmPhysics
+from vgai_world.render.scene import (
     CAMERA_ORDER,
     ENVIRONMENTS,
     NEAR_CLIP,
@@ -75,3 +75,24 @@ def test_terrain_has_a_valley_and_ridges():
 def test_unknown_environment_is_rejected():
     with pytest.raises(ValueError, match="plain"):
         build_mjcf(2, env="moon")
+
+
+@pytest.mark.parametrize("env", ENVIRONMENTS)
+def test_scene_and_physics_models_share_the_state_layout(env):
+    """The physics compiles its own minimal model; the scene's drones must mean the same qpos,
+    ctrl and dynamics, so the renderer can draw the physics' positions."""
+    n = 4
+    scene = mujoco.MjModel.from_xml_string(build_mjcf(n, 64, 36, env))
+    phys = SwarmPhysics(n).model
+
+    def names(m, obj, count):
+        return [mujoco.mj_id2name(m, obj, k) for k in range(count)]
+
+    for obj, count in ((mujoco.mjtObj.mjOBJ_JOINT, "njnt"), (mujoco.mjtObj.mjOBJ_ACTUATOR, "nu")):
+        assert names(scene, obj, getattr(scene, count)) == names(phys, obj, getattr(phys, count))
+    assert np.array_equal(scene.jnt_qposadr, phys.jnt_qposadr)
+    drones = [mujoco.mj_name2id(scene, mujoco.mjtObj.mjOBJ_BODY, f"drone{i}") for i in range(n)]
+    assert np.array_equal(scene.body_mass[drones], phys.body_mass[1:])
+    assert np.array_equal(scene.actuator_gear, phys.actuator_gear)
+    # the physics model carries no cameras, geoms, textures or lights
+    assert phys.ncam == phys.ngeom == phys.ntex == phys.nlight == phys.nmesh == 0

@@ -20,7 +20,7 @@ from torch import nn
 
 from vgai_agent.models.cnn import make_cnn
 from vgai_agent.models.gnn import DAGNN, GRNN, GraphPolicy
-from vgai_world.constants import U_MAX
+from vgai_world.core.constants import U_MAX
 
 STATE_FEATURES = 6
 """The perfect-state front-end's input: the 6 relative-state sums of expert.relative_features."""

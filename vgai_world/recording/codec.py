@@ -1,12 +1,13 @@
 """Wire message <-> MCAP JSON document, and the JSON Schema of every recorded message type.
 
-Each runtime payload (``vgai_world.protocol``: a typed envelope of named arrays) is recorded as
-one JSON document whose fields are the message's arrays under their names, plus ``_arrays``,
-the exact dtype and shape of each array in wire order, so ``to_wire(to_doc(p)) == p`` byte for
-byte (float64 goes through JSON's shortest round-trip repr; float32 values are exact in float64).
-Camera strips (uint8 arrays of an ``obs``) are split off into a ``foxglove.RawImage`` document
-on a sibling channel (``<key>/image``) so Foxglove/Lichtblick show them; the ``obs`` document
-keeps ``image_shape`` and replay joins the two again (``to_wire(doc, image=...)``).
+Each runtime payload (``vgai_world.runtime.protocol``: a typed envelope of named arrays) is
+recorded as one JSON document whose fields are the message's arrays under their names, plus
+``_arrays``, the exact dtype and shape of each array in wire order, so ``to_wire(to_doc(p)) ==
+p`` byte for byte (float64 goes through JSON's shortest round-trip repr; float32 values are
+exact in float64). Camera strips (uint8 arrays of an ``obs``) are split off into a
+``foxglove.RawImage`` document on a sibling channel (``<key>/image``) so Foxglove/Lichtblick
+show them; the ``obs`` document keeps ``image_shape`` and replay joins the two again
+(``to_wire(doc, image=...)``).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from vgai_world import protocol
+from vgai_world.runtime import protocol
 
 RAW_IMAGE = "foxglove.RawImage"
 """Schema name Foxglove/Lichtblick recognise for uncompressed images."""

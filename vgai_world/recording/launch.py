@@ -54,7 +54,7 @@ class RecorderProcess:
     def __enter__(self) -> RecorderProcess:
         logf = open(self.log_path, "wb") if self.log_path else subprocess.DEVNULL
         try:
-            self.proc = subprocess.Popen([sys.executable, "-m", "vgai_train.cli", *self.argv],
+            self.proc = subprocess.Popen([sys.executable, "-m", "vgai", *self.argv],
                                          stdout=logf, stderr=subprocess.STDOUT,
                                          env=dict(os.environ, OMP_NUM_THREADS="1"))
         finally:

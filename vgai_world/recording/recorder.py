@@ -21,8 +21,8 @@ from typing import Any
 
 import zenoh
 
-from vgai_world import protocol
 from vgai_world.recording.writer import CONFIG_SCHEMA, SUMMARY_SCHEMA, RunWriter
+from vgai_world.runtime import protocol
 
 log = logging.getLogger(__name__)
 

@@ -24,9 +24,9 @@ from pathlib import Path
 import numpy as np
 import zenoh
 
-from vgai_world import protocol as P
 from vgai_world.recording import codec
 from vgai_world.recording.reader import Recording, iter_messages
+from vgai_world.runtime import protocol as P
 
 log = logging.getLogger(__name__)
 

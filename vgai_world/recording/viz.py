@@ -23,9 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
-from vgai_world import protocol as P
-from vgai_world.cost import velocity_spread
+from vgai_world.core.cost import velocity_spread
 from vgai_world.recording.reader import RunData
+from vgai_world.runtime import protocol as P
 
 log = logging.getLogger(__name__)
 

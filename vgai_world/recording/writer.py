@@ -14,8 +14,8 @@ from typing import Any
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 
-from vgai_world import protocol
 from vgai_world.recording import codec
+from vgai_world.runtime import protocol
 
 log = logging.getLogger(__name__)
 

@@ -1,0 +1,87 @@
+"""The ``vgai`` command line: one subcommand per job, each in its own module, imported on use.
+
+    vgai eval --controller centralized,local --n 50 --seeds 0:20
+    vgai <command> --help
+    vgai --version
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+
+COMMANDS: dict[str, tuple[str, str]] = {
+    "eval": ("vgai.commands.eval_cmd", "roll controllers out in-process and compare costs"),
+    "render": ("vgai.commands.render_cmd", "contact sheet of one drone's camera views + map"),
+    "swarm": ("vgai.commands.swarm_cmd",
+              "run a distributed swarm (world, radio, agent processes over Zenoh) on loopback"),
+    "world": ("vgai.commands.world_cmd", "run the world process (physics, radio) of a run"),
+    "agent": ("vgai.commands.agent_cmd", "run one or more agents of a run in this process"),
+    "router": ("vgai.commands.router_cmd", "run a Zenoh router for multi-host runs/compose"),
+    "train": ("vgai.commands.train_cmd", "train a DAGNN / GRNN / VGAI controller (DAgger)"),
+    "plot": ("vgai.commands.plot_cmd", "draw one test trajectory per controller (Fig. 8)"),
+    "record": ("vgai.commands.record_cmd", "record every message of a run to MCAP"),
+    "replay": ("vgai.commands.replay_cmd",
+               "republish an MCAP recording, or re-drive live agents and --check their actions"),
+    "viz": ("vgai.commands.viz_cmd", "turn an MCAP recording into a Rerun .rrd (and a PNG)"),
+}
+"""name -> (module with add_arguments(parser) and run(args) -> int, one-line help)."""
+
+
+def build_parser(name: str) -> tuple[argparse.ArgumentParser, object]:
+    module_name, help_text = COMMANDS[name]
+    module = importlib.import_module(module_name)
+    parser = argparse.ArgumentParser(prog=f"vgai {name}", description=module.__doc__ or help_text,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    module.add_arguments(parser)
+    return parser, module
+
+
+def version() -> str:
+    """The installed distribution's version (pyproject.toml)."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as dist_version
+
+    try:
+        return dist_version("vgai")
+    except PackageNotFoundError:  # running from a source tree that was never installed
+        return "unknown"
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["--version"]:
+        print(f"vgai {version()}")
+        return 0
+    if not argv or argv[0] in ("-h", "--help"):
+        lines = ["usage: vgai <command> [options]", "", "commands:"]
+        lines += [f"  {k:<10} {h}" for k, (_, h) in COMMANDS.items()]
+        lines += ["", "vgai <command> --help shows a command's options.",
+                  "vgai --version shows the version."]
+        print("\n".join(lines))
+        return 0 if argv else 2
+    name, rest = argv[0], argv[1:]
+    if name not in COMMANDS:
+        print(f"vgai: unknown command {name!r}; known: {', '.join(COMMANDS)}", file=sys.stderr)
+        return 2
+    parser, module = build_parser(name)
+    args = parser.parse_args(rest)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
+                        format="%(asctime)s %(levelname)s %(name)s: %(message)s", stream=sys.stderr)
+    from vgai_world.core.config import ConfigError
+
+    try:
+        return int(module.run(args) or 0)
+    except ConfigError as e:
+        print(f"vgai {name}: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"vgai {name}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,1 @@
+"""The ``vgai`` subcommands: one module each, with ``add_arguments(parser)`` and ``run(args)``."""

@@ -1,0 +1,107 @@
+"""Run one or more agents of a distributed run in this OS process (one shared Zenoh session).
+
+    vgai agent --run r1 --id 3 --n 8 --connect tcp/127.0.0.1:7447
+    vgai agent --run r1 --ids 0:25 --config runs/r1/config.json --controller dagnn \\
+        --checkpoint runs/ci/dagnn --connect tcp/router:7447
+    vgai agent --run r1 --id auto --config world --connect tcp/router:7447   # compose replica
+
+Each agent subscribes only to its own obs and inbox keys and publishes only its action and
+outbox (docs/RUNTIME.md). The process exits when the world finishes or goes away.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+from pathlib import Path
+
+from vgai.cli_config import add_config_args, print_config
+from vgai.commands.runtime_args import add_config_file_arg, flock_config
+from vgai_world.core.config import ConfigError, FlockConfig
+from vgai_world.runtime.protocol import ProtocolError, check_run
+from vgai_world.runtime.transport import add_endpoint_args, endpoints_from_args, open_session
+
+log = logging.getLogger(__name__)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    ids = p.add_mutually_exclusive_group(required=True)
+    ids.add_argument("--id", default=None,
+                     help="the agent index I, or 'auto': claim a free one from the world "
+                          "(docker compose replicas)")
+    ids.add_argument("--ids", default=None, help="agent ids: START:STOP or a comma list")
+    p.add_argument("--run", default="vgai", help="run id (the world's --run)")
+    p.add_argument("--controller", default="local",
+                   help="local, dagnn, grnn, vis-dagnn or vis-grnn (decentralized controllers)")
+    p.add_argument("--checkpoint", type=Path, default=None, help="learned controller's DIR")
+    p.add_argument("--world-timeout", type=float, default=120.0,
+                   help="seconds to wait for the world before giving up (default 120)")
+    p.add_argument("--quiet", action="store_true", help="log warnings and errors only")
+    add_config_file_arg(p)
+    add_endpoint_args(p, default_mode="client")
+    add_config_args(p, FlockConfig)
+
+
+def run(args: argparse.Namespace) -> int:
+    # One thread per agent process: set before anything imports torch.
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+    from vgai_agent.node import fetch_world_config, parse_ids, pin_torch_threads
+    from vgai_agent.registry import make_controller
+
+    if args.quiet:
+        logging.getLogger().setLevel(logging.WARNING)
+    from_world = args.config is not None and str(args.config) == "world"
+    if from_world:
+        args.config = None
+    cfg = flock_config(args)
+    if args.print_config and not from_world:
+        print_config(cfg)
+        return 0
+    auto = args.id == "auto"
+    try:
+        check_run(args.run)
+        if not auto:
+            parse_ids(args.id if args.id is not None else args.ids)
+    except (ValueError, ProtocolError) as e:
+        raise ConfigError(str(e)) from None
+    if not args.listen and not args.connect:
+        args.connect = ["tcp/127.0.0.1:7447"]
+    ep = endpoints_from_args(args, default_mode="client")
+    with open_session(ep) as session:
+        if from_world:
+            doc = fetch_world_config(session, args.run, timeout=args.world_timeout)
+            cfg = flock_config(args, base=doc["flock"])
+            log.info("using the world's config of run %s (n=%d)", args.run, cfg.n)
+            if args.print_config:
+                print_config(cfg)
+                return 0
+        try:
+            ids = [] if auto else parse_ids(args.id if args.id is not None else args.ids, cfg.n)
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
+        ctrl = make_controller(args.controller, cfg, checkpoint=args.checkpoint)
+        if not getattr(ctrl, "decentralized", False) or not hasattr(ctrl, "agent_policy"):
+            raise ConfigError(f"controller {args.controller!r} has no per-agent form "
+                              f"(agent_policy); the distributed runtime runs decentralized "
+                              f"controllers only")
+        ctrl.reset(cfg.n)
+        pin_torch_threads()
+        if auto:
+            from vgai_world.runtime.id_claim import claim_id
+
+            ids = [claim_id(session, args.run, timeout=args.world_timeout)]
+            log.info("claimed agent id %d of run %s", ids[0], args.run)
+        policies = {i: ctrl.agent_policy(i) for i in ids}
+        return _serve(session, args, policies)
+
+
+def _serve(session, args: argparse.Namespace, policies: dict) -> int:
+    from vgai_agent.node import AgentHost
+
+    ids = sorted(policies)
+    with AgentHost(session, args.run, policies) as host:
+        log.info("agents %s of run %s up (%s)", ids, args.run, args.controller)
+        host.serve(world_timeout=args.world_timeout)
+    return 0 if host.stop_reason.startswith("world finished") else 1

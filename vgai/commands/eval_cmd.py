@@ -1,0 +1,90 @@
+"""Roll controllers out in-process on shared initial states and print normalized costs.
+
+    vgai eval --controller centralized,local --n 50 --seeds 0:20
+    vgai eval --controller centralized,local --seeds 0:20 --json > eval.json
+    vgai eval --controller local --seeds 0:3 --save runs/eval   # trajectory .npz files
+    vgai eval --controller local --n 8 --seeds 0:1 --save runs/img --images   # + camera strips
+    vgai eval --controller centralized,local,vis-grnn --checkpoint runs/vis_grnn \
+        --seeds 1000:1020 --env mountain --degrade noise
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from vgai.cli_config import add_config_args, config_from_args, parse_seeds, print_config
+from vgai_agent.registry import LEARNED, make_controller
+from vgai_train.evaluate import evaluate, format_table, to_json
+from vgai_world.core.config import ConfigError, FlockConfig
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--controller", default="centralized,local",
+                   help="comma-separated controller names (centralized, local, zero, dagnn, "
+                        "grnn, vis-dagnn, vis-grnn); all share the same initial states")
+    p.add_argument("--checkpoint", type=Path, action="append", default=[],
+                   help="checkpoint DIR of a learned controller (repeat, in the order the learned "
+                        "controllers are listed)")
+    p.add_argument("--seeds", type=parse_seeds, default=parse_seeds("0:20"),
+                   help="START:STOP or a comma list (default 0:20)")
+    p.add_argument("--save", type=Path, default=None, help="write trajectory .npz files here")
+    p.add_argument("--images", action="store_true",
+                   help="with --save, store each step's rendered camera strips (uint8, compressed)")
+    p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+    p.add_argument("--env", choices=("plain", "mountain"), default=None,
+                   help="rendered environment for vision controllers and --images (default: "
+                        "the checkpoint's, else plain)")
+    p.add_argument("--degrade", choices=("none", "noise", "blur"), default=None,
+                   help="test-time visual degradation (paper VI-E): N(0, 100) noise or 5x5 blur")
+    add_config_args(p, FlockConfig, skip=("seed",))
+
+
+def image_sources(cfg: FlockConfig, controllers: list, env: str | None, degrade: str | None,
+                  keep_images: bool) -> dict:
+    """One renderer factory per controller that needs images: a vision checkpoint renders the
+    strips it was trained on (size, gray) in the requested environment and degradation; with
+    --images every controller's trajectory keeps the default preset's strips."""
+    from vgai_world.render.renderer import RenderConfig, make_image_source
+
+    overrides = {k: v for k, v in (("env", env), ("degrade", degrade)) if v is not None}
+    out = {}
+    for c in controllers:
+        if not (c.needs_images or keep_images):
+            continue
+        fields = dict(getattr(c, "render_config", None) or {}) if c.needs_images else {}
+        fields.update(overrides)
+        rc = RenderConfig(**fields)
+        out[c.name] = (lambda rc=rc: make_image_source(cfg, rc))
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    cfg = config_from_args(args, FlockConfig)
+    if args.print_config:
+        print_config(cfg)
+        return 0
+    names = [s.strip() for s in args.controller.split(",") if s.strip()]
+    if not names:
+        raise ConfigError("--controller is empty; name at least one, e.g. centralized,local")
+    if len(set(names)) != len(names):
+        raise ConfigError(f"--controller lists a name twice: {names}")
+    checkpoints = list(args.checkpoint)
+    controllers = []
+    for name in names:
+        ckpt = checkpoints.pop(0) if name in LEARNED and checkpoints else None
+        controllers.append(make_controller(name, cfg, checkpoint=ckpt))
+    if checkpoints:
+        raise ConfigError(f"{len(checkpoints)} --checkpoint left over with no learned controller")
+    if args.images and args.save is None:
+        raise ConfigError("--images stores images in trajectory files: add --save DIR")
+    sources = image_sources(cfg, controllers, env=args.env, degrade=args.degrade,
+                            keep_images=args.images)
+    summaries = evaluate(cfg, controllers, args.seeds, save_dir=args.save,
+                         keep_images=args.images, sources=sources)
+    if args.json:
+        print(json.dumps(to_json(summaries, cfg), indent=1))
+    else:
+        print(format_table(summaries, cfg, len(args.seeds)))
+    return 0

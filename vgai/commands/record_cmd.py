@@ -1,0 +1,114 @@
+"""Record every message of a distributed run to MCAP (docs/RECORDING.md).
+
+    vgai record --run r1 --connect tcp/127.0.0.1:7447 --out recordings/r1/run.mcap
+    vgai record --run r1 --connect tcp/router:7447 --config runs/r1/config.json
+
+Subscribes to vgai/@v1/<run>/** and writes one MCAP channel per key (JSON + JSON Schema, camera
+strips as foxglove.RawImage, zstd chunks). It stops after the world's end message (or on
+SIGTERM / SIGINT / --timeout), always finishing the file, and prints what it received against
+what the world reports sending. Exit status 1 if anything the world reports is missing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import signal
+import sys
+from pathlib import Path
+
+from vgai_world.core.config import ConfigError, FlockConfig
+from vgai_world.core.constants import T_S
+from vgai_world.runtime.protocol import ProtocolError, check_run
+from vgai_world.runtime.transport import add_endpoint_args, endpoints_from_args, open_session
+
+log = logging.getLogger(__name__)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--run", required=True, help="run id to record (the world's --run)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="MCAP file to write (default recordings/<run>/run.mcap)")
+    p.add_argument("--config", default=None, metavar="JSON",
+                   help="the run's resolved FlockConfig (a JSON file or string); the world's "
+                        "published config is used when this is not given")
+    p.add_argument("--compression", choices=("zstd", "lz4", "none"), default="zstd",
+                   help="chunk compression (default zstd)")
+    p.add_argument("--chunk-size", type=int, default=1 << 20,
+                   help="bytes per MCAP chunk before compression (default 1 MiB)")
+    p.add_argument("--flush-every", type=float, default=0.5,
+                   help="seconds between chunk flushes, i.e. the most a crash can lose")
+    p.add_argument("--linger", type=float, default=0.5,
+                   help="quiet seconds to wait after the world's end message (default 0.5)")
+    p.add_argument("--timeout", type=float, default=None,
+                   help="stop after this many seconds even if the run has not ended")
+    p.add_argument("--ready-file", type=Path, default=None,
+                   help="create this file once subscribed (a compose healthcheck waits on it); "
+                        "removed when the recorder stops")
+    p.add_argument("--json", action="store_true", help="print the report as JSON on stdout")
+    add_endpoint_args(p, default_mode="client")
+
+
+def _config(spec: str | None) -> dict | None:
+    if spec is None:
+        return None
+    try:
+        text = Path(spec).read_text() if not spec.lstrip().startswith("{") else spec
+        data = json.loads(text)
+    except (OSError, json.JSONDecodeError) as e:
+        raise ConfigError(f"--config {spec}: cannot read it as JSON ({e})") from None
+    flock = data.get("flock", data)
+    FlockConfig.from_dict(flock)  # validate: unknown keys and bad values are errors
+    return data
+
+
+def run(args: argparse.Namespace) -> int:
+    from vgai_world.recording.recorder import Recorder, format_report
+    from vgai_world.recording.writer import RunWriter
+
+    try:
+        check_run(args.run)
+    except ProtocolError as e:
+        raise ConfigError(f"--run: {e}") from None
+    cfg = _config(args.config)
+    out = args.out or Path("recordings") / args.run / "run.mcap"
+    if not args.listen and not args.connect:
+        args.connect = ["tcp/127.0.0.1:7447"]
+    try:
+        ep = endpoints_from_args(args, default_mode="client")
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+    ts = float((cfg or {}).get("flock", cfg or {}).get("ts", T_S))
+    with RunWriter(out, args.run, ts, chunk_size=args.chunk_size, compression=args.compression,
+                   flush_every_s=args.flush_every) as writer:
+        try:
+            session = open_session(ep)
+        except ConnectionError as e:
+            raise ConfigError(str(e)) from None
+        with session, Recorder(session, args.run, writer, cfg) as rec:
+            def _stop(signum: int, _frame: object) -> None:
+                log.info("recorder: %s, finishing %s", signal.Signals(signum).name, out)
+                rec.stop()
+
+            old = {s: signal.signal(s, _stop) for s in (signal.SIGTERM, signal.SIGINT)}
+            print(f"recording run {args.run} to {out}", file=sys.stderr, flush=True)
+            if args.ready_file is not None:
+                args.ready_file.parent.mkdir(parents=True, exist_ok=True)
+                args.ready_file.write_text(f"{args.run}\n")
+            try:
+                reason = rec.serve(linger=args.linger, timeout=args.timeout)
+            finally:
+                for s, h in old.items():
+                    signal.signal(s, h)
+                if args.ready_file is not None:
+                    args.ready_file.unlink(missing_ok=True)
+            rep = rec.finish()
+    log.info("recorder stopped: %s", reason)
+    if args.json:
+        print(json.dumps(dict(rep, out=str(out), reason=reason), indent=1))
+    else:
+        print(f"recorded {out} ({reason})")
+        print(format_report(rep))
+    missing = any(rep["received"].get(k, 0) < v for k, v in rep["expected"].items())
+    return 1 if missing else 0

@@ -1,0 +1,108 @@
+"""Run the world process (physics, observations, the radio) of one distributed run.
+
+    vgai world --run r1 --n 8 --steps 100 --listen tcp/127.0.0.1:7447 --out runs/r1
+    vgai world --run r1 --config runs/r1/config.json --connect tcp/router:7447 --out /data/r1
+
+It waits for agents 0..N-1 (``vgai agent``) to appear, runs the lockstep protocol of
+docs/RUNTIME.md, writes trajectory.npz, links.npz and summary.json to --out, and exits.
+Exit status 3: the agents did not appear within --wait-timeout.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import time
+from pathlib import Path
+
+from vgai.cli_config import add_config_args, print_config
+from vgai.commands.runtime_args import (
+    add_config_file_arg,
+    add_runtime_args,
+    flock_config,
+    runtime_config,
+)
+from vgai_world.core.config import ConfigError, FlockConfig
+from vgai_world.runtime.transport import add_endpoint_args, endpoints_from_args, open_session
+
+log = logging.getLogger(__name__)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--controller", default="remote",
+                   help="name of the agents' controller, recorded in the trajectory; a vis-* "
+                        "name turns on --images")
+    p.add_argument("--checkpoint", type=Path, default=None,
+                   help="a vision checkpoint DIR: render with the RenderConfig it was trained on "
+                        "(read from DIR/config.json; no weights are loaded)")
+    p.add_argument("--render", default=None, metavar="JSON",
+                   help='RenderConfig fields as JSON, e.g. \'{"width": 16, "height": 12}\' '
+                        "(over the checkpoint's)")
+    p.add_argument("--out", type=Path, default=None, help="write the run's files here")
+    p.add_argument("--summary-json", action="store_true",
+                   help="print the run summary as one JSON document on stdout")
+    add_config_file_arg(p)
+    add_endpoint_args(p, default_mode="router")
+    add_runtime_args(p)
+    add_config_args(p, FlockConfig)
+
+
+def image_source(cfg: FlockConfig, checkpoint: Path | None, render: str | None):
+    """The world's camera renderer, configured like the checkpoint's training run."""
+    from vgai_world.render.renderer import RenderConfig, make_image_source
+
+    fields: dict = {}
+    if checkpoint is not None:
+        try:
+            fields.update(json.loads((checkpoint / "config.json").read_text()).get("render") or {})
+        except (OSError, json.JSONDecodeError) as e:
+            raise ConfigError(f"--checkpoint {checkpoint}: cannot read config.json ({e})") from None
+    if render:
+        try:
+            fields.update(json.loads(render))
+        except json.JSONDecodeError as e:
+            raise ConfigError(f"--render {render!r} is not JSON ({e})") from None
+    return make_image_source(cfg, RenderConfig(**fields))
+
+
+def run(args: argparse.Namespace) -> int:
+    from vgai_world.runtime.world_node import AgentsMissing, WorldNode
+
+    cfg = flock_config(args)
+    rcfg = runtime_config(args, images=True if args.controller.startswith("vis-") else None)
+    if args.print_config:
+        print_config(cfg)
+        return 0
+    if not args.listen and not args.connect:
+        args.listen = ["tcp/127.0.0.1:7447"]
+    ep = endpoints_from_args(args, default_mode="router")
+    images = image_source(cfg, args.checkpoint, args.render) if rcfg.images else None
+    t_start = time.perf_counter()
+
+    def progress(t: int, total: int) -> None:
+        if t == total or t % max(1, total // 10) == 0:
+            rate = t / (time.perf_counter() - t_run)
+            log.info("run %s: step %d/%d (%.1f steps/s)", rcfg.run, t, total, rate)
+
+    with open_session(ep) as session:
+        with WorldNode(session, cfg, rcfg, controller=args.controller, images=images,
+                       checkpoint=None if args.checkpoint is None else str(args.checkpoint),
+                       progress=progress) as world:
+            log.info("world of run %s up (%s %s); waiting for %d agents", rcfg.run, ep.mode,
+                     ep.listen or ep.connect, cfg.n)
+            try:
+                world.wait_for_agents()
+            except AgentsMissing as e:
+                log.error("%s", e)
+                return 3
+            t_run = time.perf_counter()
+            result = world.run()
+    summary = dict(result.summary(), wall_s=time.perf_counter() - t_start,
+                   run_s=time.perf_counter() - t_run)
+    log.info("run %s done: cost %.4g, counters %s", rcfg.run, summary["cost"], result.counters)
+    if args.out is not None:
+        result.save(args.out, cfg, rcfg)
+    if args.summary_json:
+        print(json.dumps(summary))
+    return 0

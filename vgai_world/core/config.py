@@ -1,0 +1,165 @@
+"""The flocking problem's configuration: one typed, validated dataclass shared by every driver."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from vgai_world.core.constants import T_S
+
+COMM_MODELS = ("disk", "knn")
+KNN_SYMMETRY = ("none", "union", "mutual")
+GSO_KINDS = ("adjacency", "mean")
+POTENTIALS = ("paper", "tanner")
+INIT_DISCS = ("sqrt_n", "quarter_n")
+
+
+class ConfigError(ValueError):
+    """A configuration value is wrong; the message says which and how to fix it."""
+
+
+@dataclass
+class FlockConfig:
+    """Everything that defines a flocking episode: team, dynamics, initial state, radio graph."""
+
+    n: int = 50
+    """Number of agents N (paper default 50)."""
+    steps: int = 100
+    """Control steps per episode (paper: 100)."""
+    ts: float = T_S
+    """Sampling interval T_s in seconds (paper: 0.01)."""
+    v_init: float = 3.0
+    """Maximum initial speed per axis in m/s (paper default 3.0)."""
+    comm: str = "disk"
+    """Communication model: 'disk' (radius R) or 'knn' (K_NN nearest)."""
+    radius: float = 1.5
+    """Disk model radius R in metres (paper default 1.5)."""
+    k_nn: int = 10
+    """Number of neighbours in the KNN model (paper default 10)."""
+    knn_symmetry: str = "none"
+    """How KNN links are symmetrized: 'none' (agent i hears exactly its K_NN nearest, the paper's
+    wording), 'union' (a link if either end picks the other), 'mutual' (only if both do)."""
+    gso: str = "mean"
+    """Graph shift operator: 'mean' (row-normalised adjacency, s_ij = 1/|N_i|) or 'adjacency'
+    (s_ij = 1). Both are computable by agent i alone from the messages it received, which the
+    distributed runtime needs; 'mean' keeps every tap on the scale of x for any degree, which is
+    what lets a controller trained at N = 50 run at N' = 75."""
+    rho: float = 1.0
+    """Cut-off rho of the collision-avoidance potential, eq. (4), in metres. The paper gives no
+    value. 1.0 m: below the disk radius R = 1.5 m, so the spacing the repulsion settles at stays
+    inside radio range, and equal to the minimum of the Tanner variant (1/r^2 + log r^2 has its
+    minimum at r = 1), so that variant's force is continuous at the cut-off."""
+    potential: str = "paper"
+    """Potential U: 'paper' (1/r^2 - log r^2, eq. 4 as printed) or 'tanner' (1/r^2 + log r^2,
+    the published code's and Tanner et al.'s)."""
+    init_disc: str = "quarter_n"
+    """Initial-position disc: 'sqrt_n' (radius sqrt(N), the paper's text) or 'quarter_n' (radius
+    N^(1/4), what the published code's radius = sqrt(U(0, sqrt N)) draws). See docs/INIT.md."""
+    min_degree: int = 2
+    """Initial states need every agent to have at least this many disk-model neighbours."""
+    min_dist: float = 0.2
+    """Initial states need every pair at least this far apart, in metres (paper: 0.2)."""
+    max_redraws: int = 100_000
+    """Upper bound on single-agent redraws while sampling an initial state."""
+    seed: int = 0
+    """Seed of the episode: initial state and any link loss derive from it."""
+    loss: float = 0.0
+    """Per-link packet-loss probability of the radio (0 reproduces the paper)."""
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        """Raise ConfigError with an actionable message for the first bad value."""
+        if not isinstance(self.n, int) or self.n < 2:
+            raise ConfigError(f"n={self.n!r}: a swarm needs at least 2 agents; pass --n 2 or more")
+        if not isinstance(self.steps, int) or self.steps < 1:
+            raise ConfigError(f"steps={self.steps!r}: need at least 1 step; pass --steps 1 or more")
+        if not (self.ts > 0 and math.isfinite(self.ts)):
+            raise ConfigError(f"ts={self.ts!r}: the sampling interval must be a positive number")
+        if not (self.v_init >= 0 and math.isfinite(self.v_init)):
+            raise ConfigError(f"v_init={self.v_init!r}: must be a non-negative speed in m/s")
+        if self.comm not in COMM_MODELS:
+            raise ConfigError(f"comm={self.comm!r}: unknown link model; use one of {COMM_MODELS}")
+        if not (self.radius > 0 and math.isfinite(self.radius)):
+            raise ConfigError(f"radius={self.radius!r}: the disk radius must be positive (metres)")
+        if not isinstance(self.k_nn, int) or self.k_nn < 1:
+            raise ConfigError(f"k_nn={self.k_nn!r}: must be a positive integer")
+        if self.comm == "knn" and self.k_nn >= self.n:
+            raise ConfigError(
+                f"k_nn={self.k_nn} with n={self.n}: an agent has only n-1={self.n - 1} others; "
+                f"pass --k-nn below {self.n}"
+            )
+        if self.knn_symmetry not in KNN_SYMMETRY:
+            raise ConfigError(f"knn_symmetry={self.knn_symmetry!r}: use one of {KNN_SYMMETRY}")
+        if self.gso not in GSO_KINDS:
+            raise ConfigError(f"gso={self.gso!r}: use one of {GSO_KINDS}")
+        if not (self.rho > 0 and math.isfinite(self.rho)):
+            raise ConfigError(f"rho={self.rho!r}: the potential cut-off must be positive (metres)")
+        if self.potential not in POTENTIALS:
+            raise ConfigError(f"potential={self.potential!r}: use one of {POTENTIALS}")
+        if self.init_disc not in INIT_DISCS:
+            raise ConfigError(f"init_disc={self.init_disc!r}: use one of {INIT_DISCS}")
+        if not isinstance(self.min_degree, int) or not 0 <= self.min_degree < self.n:
+            raise ConfigError(
+                f"min_degree={self.min_degree!r}: must be an integer in [0, n-1={self.n - 1}]"
+            )
+        if not self.min_dist >= 0:
+            raise ConfigError(f"min_dist={self.min_dist!r}: must be >= 0 metres")
+        if not 0.0 <= self.loss < 1.0:
+            raise ConfigError(f"loss={self.loss!r}: a packet-loss probability must be in [0, 1)")
+        if not isinstance(self.seed, int) or self.seed < 0:
+            raise ConfigError(f"seed={self.seed!r}: seeds are non-negative integers")
+
+    @property
+    def disc_radius(self) -> float:
+        """Radius of the disc the initial positions are drawn from."""
+        return math.sqrt(self.n) if self.init_disc == "sqrt_n" else self.n**0.25
+
+    def replace(self, **changes: Any) -> FlockConfig:
+        """A validated copy with some fields changed."""
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> FlockConfig:
+        """Build from a dict, rejecting unknown keys (a typo must not silently fall back)."""
+        return cls(**known_fields(cls, data, "config"))
+
+
+def known_fields(cls: type, data: dict[str, Any], label: str) -> dict[str, Any]:
+    """``data`` unchanged if every key is a field of dataclass ``cls``; else a ConfigError
+    naming the unknown keys and the known ones."""
+    known = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise ConfigError(f"unknown {label} keys {unknown}; known keys are {sorted(known)}")
+    return data
+
+
+def field_docs(cls: type) -> dict[str, str]:
+    """Field docstrings of a config dataclass, for CLI help (read from the source)."""
+    import ast
+    import inspect
+    import textwrap
+
+    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+    docs: dict[str, str] = {}
+    body = tree.body[0].body  # type: ignore[attr-defined]
+    for prev, node in zip(body, body[1:], strict=False):
+        if (
+            isinstance(prev, ast.AnnAssign)
+            and isinstance(prev.target, ast.Name)
+            and isinstance(node, ast.Expr)
+            and isinstance(node.value, ast.Constant)
+            and isinstance(node.value.value, str)
+        ):
+            docs[prev.target.id] = " ".join(node.value.value.split())
+    return docs
+
+
+__all__ = ["ConfigError", "FlockConfig", "field_docs", "known_fields"]

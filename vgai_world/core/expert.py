@@ -1,0 +1,145 @@
+"""The collision-avoidance potential, eq. (4), the centralized expert, eq. (3), and its one-hop
+restriction (the position-based controller of Tanner et al. 2003), plus the relative-state
+features the perfect-state GNNs consume. Pure numpy, no transport.
+
+With r_ij = r_i - r_j and d = |r_ij| < rho:
+  paper:  U = 1/d^2 - log d^2,  -grad_{r_i} U = 2 r_ij (1/d^4 + 1/d^2)   (always repulsive)
+  tanner: U = 1/d^2 + log d^2,  -grad_{r_i} U = 2 r_ij (1/d^4 - 1/d^2)   (zero at d = 1)
+and U is constant (zero force) for d > rho.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+_SIGN = {"paper": 1.0, "tanner": -1.0}
+
+
+def potential(d: np.ndarray, rho: float, kind: str = "paper") -> np.ndarray:
+    """U as a function of distance d (metres), eq. (4) or the Tanner variant."""
+    d = np.asarray(d, dtype=np.float64)
+    dc = np.minimum(d, rho)
+    return 1.0 / dc**2 - _SIGN[kind] * np.log(dc**2)
+
+
+def repulsion(
+    positions: np.ndarray, rho: float, kind: str = "paper", adj: np.ndarray | None = None
+) -> np.ndarray:
+    """-sum_j grad_{r_i} U(r_i, r_j) over pairs closer than rho (restricted to adj if given).
+
+    Only pairs within rho contribute, so a KD-tree keeps this O(N log N + pairs).
+    """
+    n = len(positions)
+    out = np.zeros((n, 2))
+    from scipy.spatial import cKDTree  # lazy: agent hosts import this module, not scipy
+    pairs = cKDTree(positions).query_pairs(rho, output_type="ndarray")
+    if len(pairs) == 0:
+        return out
+    i, j = pairs[:, 0], pairs[:, 1]
+    rij = positions[i] - positions[j]
+    d2 = np.einsum("ij,ij->i", rij, rij)
+    # Coincident agents give no defined direction; treat the pair as exerting no force.
+    d2 = np.where(d2 > 0, d2, np.inf)
+    f = 2.0 * rij * (1.0 / d2**2 + _SIGN[kind] / d2)[:, None]
+    if adj is None:
+        np.add.at(out, i, f)
+        np.add.at(out, j, -f)
+    else:
+        wi = adj[i, j]  # i hears j: the force of j on i counts at i
+        wj = adj[j, i]
+        np.add.at(out, i[wi], f[wi])
+        np.add.at(out, j[wj], -f[wj])
+    return out
+
+
+def centralized_action(
+    positions: np.ndarray, velocities: np.ndarray, rho: float, kind: str = "paper"
+) -> np.ndarray:
+    """Eq. (3): u_i = -sum_j (v_i - v_j) - sum_j grad U, over all agents (unsaturated)."""
+    n = len(velocities)
+    consensus = -(n * velocities - velocities.sum(axis=0, keepdims=True))
+    return consensus + repulsion(positions, rho, kind)
+
+
+def local_action(
+    positions: np.ndarray,
+    velocities: np.ndarray,
+    adj: np.ndarray,
+    rho: float,
+    kind: str = "paper",
+) -> np.ndarray:
+    """Eq. (3) restricted to one-hop neighbours: agent i sums only over j with adj[i, j]."""
+    a = adj.astype(np.float64)
+    consensus = -(a.sum(axis=1, keepdims=True) * velocities - a @ velocities)
+    return consensus + repulsion(positions, rho, kind, adj=adj)
+
+
+def local_action_one(
+    r_i: np.ndarray,
+    v_i: np.ndarray,
+    r_nbrs: np.ndarray,
+    v_nbrs: np.ndarray,
+    rho: float,
+    kind: str = "paper",
+) -> np.ndarray:
+    """The position-based controller as agent i computes it from its neighbours' states."""
+    u = -(len(v_nbrs) * v_i - v_nbrs.sum(axis=0)) if len(v_nbrs) else np.zeros(2)
+    if len(r_nbrs):
+        rij = r_i - r_nbrs
+        d = np.sqrt(np.einsum("ij,ij->i", rij, rij))
+        close = (d <= rho) & (d > 0)
+        d2 = d[close] ** 2
+        u = u + (2.0 * rij[close] * (1.0 / d2**2 + _SIGN[kind] / d2)[:, None]).sum(axis=0)
+    return u
+
+
+def relative_features(
+    positions: np.ndarray, velocities: np.ndarray, adj: np.ndarray
+) -> np.ndarray:
+    """The 6 perfect-state features per agent (Tolstaya et al.): sums over neighbours j of
+    v_i - v_j, r_ij/|r_ij|^4 and r_ij/|r_ij|^2, each per axis. Returns (N, 6)."""
+    n = len(positions)
+    rij = positions[:, None, :] - positions[None, :, :]
+    d2 = np.einsum("ijk,ijk->ij", rij, rij)
+    a = adj & (d2 > 0)
+    inv2 = np.divide(1.0, d2, out=np.zeros_like(d2), where=a)
+    dv = (velocities[:, None, :] - velocities[None, :, :]) * a[..., None]
+    out = np.empty((n, 6))
+    out[:, 0:2] = dv.sum(axis=1)
+    out[:, 2:4] = (rij * (inv2**2)[..., None]).sum(axis=1)
+    out[:, 4:6] = (rij * inv2[..., None]).sum(axis=1)
+    return out
+
+
+def relative_features_one(
+    r_i: np.ndarray, v_i: np.ndarray, r_nbrs: np.ndarray, v_nbrs: np.ndarray
+) -> np.ndarray:
+    """The same 6 features as agent i computes them from its neighbours' states."""
+    out = np.zeros(6)
+    if len(r_nbrs) == 0:
+        return out
+    rij = r_i - r_nbrs
+    d2 = np.einsum("ij,ij->i", rij, rij)
+    ok = d2 > 0
+    rij, d2 = rij[ok], d2[ok]
+    out[0:2] = (v_i - v_nbrs[ok]).sum(axis=0)
+    out[2:4] = (rij / (d2**2)[:, None]).sum(axis=0)
+    out[4:6] = (rij / d2[:, None]).sum(axis=0)
+    return out
+
+
+class CentralizedController:
+    """The expert, eq. (3): sees every agent's state (the one documented exception)."""
+
+    name = "centralized"
+    needs_images = False
+    decentralized = False
+
+    def __init__(self, rho: float, kind: str = "paper") -> None:
+        self.rho, self.kind = rho, kind
+
+    def reset(self, n: int) -> None:
+        pass
+
+    def act(self, step) -> np.ndarray:  # step: StepInput
+        return centralized_action(step.positions, step.velocities, self.rho, self.kind)

@@ -1,0 +1,32 @@
+"""Choose mujoco's GL backend before mujoco is imported (``import vgai_world.render`` runs it).
+
+mujoco reads MUJOCO_GL once, when it is imported, and its default (GLFW) needs a display. So,
+unless the user set it: EGL if libEGL loads (Mesa llvmpipe on a CPU machine, the GPU's driver
+where there is one), else OSMesa if libOSMesa loads, else EGL (whose error then says what to
+install). PyOpenGL is bound to one platform per process, hence no fallback later on.
+llvmpipe reads LP_NUM_THREADS when its first context starts; 2 threads render fastest on our
+2-core machines (docs/RENDERING.md).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+
+LIBS = (("egl", "libEGL.so.1"), ("osmesa", "libOSMesa.so.8"))
+
+
+def default_backend() -> str:
+    """The first backend whose library loads, 'egl' if none does."""
+    for backend, lib in LIBS:
+        try:
+            ctypes.CDLL(lib)
+            return backend
+        except OSError:
+            continue
+    return "egl"
+
+
+if not os.environ.get("MUJOCO_GL"):
+    os.environ["MUJOCO_GL"] = default_backend()
+os.environ.setdefault("LP_NUM_THREADS", "2")

@@ -1,0 +1,386 @@
+"""Fast offscreen rendering of every drone's four camera views with MuJoCo's own renderer.
+
+One GL context and one offscreen framebuffer hold all N x 4 views of a step as viewports
+(agent i's strip is row i, cameras left to right in CAMERA_ORDER); each viewport is one
+``mjr_render`` and the whole step is one ``mjr_readPixels``, so nothing waits for the
+rasteriser until the end. Each viewport draws only what its camera can see:
+
+- drones: the scene's drone geoms are slots, filled per viewport with the drones whose
+  bounding sphere reaches into the camera's 90-degree wedge, and ``scn.ngeom`` is cut to the
+  static geoms plus those slots (all drones look alike and never rotate, so a slot differs
+  from another only in its position);
+- terrain: each camera direction has its own scene, holding only the terrain wedges its
+  cameras can see;
+- sky: not drawn at all; it is one flat colour, put into the undrawn (black) pixels after
+  read-back.
+
+All of it is conservative, so the pixels are those of one ``mujoco.Renderer`` per camera up to
+sub-pixel edge shifts from the viewport offsets (tests/world/test_render.py checks this).
+The GL backend follows MUJOCO_GL, defaulted by ``vgai_world/render/glenv.py`` (docs/RENDERING.md).
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+import math
+import os
+
+import mujoco  # after vgai_world/render/glenv.py, which the package import runs first
+import numpy as np
+
+from vgai_world.core.config import FlockConfig
+from vgai_world.render.render_config import PRESETS, RenderConfig
+from vgai_world.render.scene import (
+    CAMERA_ORDER,
+    CAMERA_YAW_DEG,
+    DRONE_PARTS,
+    apply_procedural_textures,
+    build_mjcf,
+)
+from vgai_world.render.terrain import TERRAIN_INNER, TERRAIN_WEDGES, wedge_azimuths
+
+log = logging.getLogger(__name__)
+
+MAX_FRAMEBUFFER = 16384
+"""Cap on the offscreen framebuffer's height (px); more agents than fit take several passes."""
+
+DRONE_RADIUS = 0.23
+"""Bounding radius of the drone mesh (m), with margin, for frustum culling."""
+
+
+def project(rel: np.ndarray, width: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where points at world offsets ``rel`` (M, 2) from a drone land in its strip.
+
+    Returns (camera index into CAMERA_ORDER, column in that view in pixels from its left edge
+    as a continuous coordinate in [0, width], depth along that camera's axis in metres). The
+    camera is the one whose axis is nearest the bearing. Column = width/2 * (1 + right/depth):
+    a 90-degree view has its focal length equal to half its width.
+    """
+    rel = np.atleast_2d(np.asarray(rel, dtype=np.float64))
+    yaws = np.radians([CAMERA_YAW_DEG[c] for c in CAMERA_ORDER])
+    fwd = rel @ np.stack([np.cos(yaws), np.sin(yaws)])  # (M, 4)
+    right = rel @ np.stack([np.sin(yaws), -np.cos(yaws)])
+    k = np.argmax(fwd, axis=1)
+    m = np.arange(len(rel))
+    depth = fwd[m, k]
+    return k, width / 2 * (1 + right[m, k] / depth), depth
+
+
+def gl_context_class() -> type:
+    """The GLContext class of the backend MUJOCO_GL names now ('egl' when unset).
+
+    Imported here rather than taken from ``mujoco.GLContext``, which mujoco fixes at its own
+    import time: whoever imported mujoco first, with MUJOCO_GL unset, would otherwise get GLFW,
+    which needs a display.
+    """
+    backend = os.environ.get("MUJOCO_GL", "egl").lower() or "egl"
+    if backend not in ("egl", "osmesa", "glfw"):
+        raise RuntimeError(f"MUJOCO_GL={backend!r}: vgai renders with egl, osmesa or glfw")
+    try:
+        return importlib.import_module(f"mujoco.{backend}").GLContext
+    except ImportError as e:
+        raise RuntimeError(
+            f"cannot load the {backend!r} GL backend ({e}); install the system packages listed "
+            f"in docs/RENDERING.md or set MUJOCO_GL=osmesa / egl before starting Python") from e
+
+
+class SwarmRenderer:
+    """Renders all drones' camera strips of an N-drone swarm; use as a context manager.
+
+    ``render(positions)`` -> (N, H, 4W) uint8 if gray else (N, H, 4W, 3), views in
+    CAMERA_ORDER; ``render_agent(positions, i)`` -> one strip (H, 4W[, 3]).
+    """
+
+    def __init__(self, n: int, rc: RenderConfig | None = None) -> None:
+        self.n, self.rc = n, rc or RenderConfig()
+        h, w = self.rc.height, self.rc.width
+        self.model = mujoco.MjModel.from_xml_string(build_mjcf(n, w, h, self.rc.env))
+        apply_procedural_textures(self.model, self.rc.env)
+        self._gl = gl_context_class()(4 * w, h)
+        self._gl.make_current()
+        from OpenGL import GL
+
+        max_fb = min(int(GL.glGetIntegerv(GL.GL_MAX_RENDERBUFFER_SIZE)), MAX_FRAMEBUFFER)
+        # Agents per pass: all of them if the framebuffer allows (one readback per step).
+        self.rows = max(1, min(n, max_fb // h))
+        self.model.vis.global_.offwidth = 4 * w
+        self.model.vis.global_.offheight = self.rows * h
+        self._con = mujoco.MjrContext(self.model, mujoco.mjtFontScale.mjFONTSCALE_100)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._con)
+        self._data = mujoco.MjData(self.model)
+        self._init_ids()
+        # One scene per camera direction, each with the static geoms that direction can see
+        # (terrain wedges behind it are left out), then the drone slots.
+        self._scenes = [mujoco.MjvScene(self.model, maxgeom=self.model.ngeom + 8)
+                        for _ in CAMERA_ORDER]
+        self._layouts: list[tuple[int, list]] = [(0, [])] * 4
+        self._seen: list[frozenset | None] = [None] * 4
+        self._rgb = np.empty((self.rows * h, 4 * w, 3), np.uint8)
+        self._gray = np.empty((self.rows * h, 4 * w), np.uint8)
+        self._init_sky()
+        self._degrade_calls = 0
+        log.info("SwarmRenderer: n=%d, %dx%d per camera, env=%s, gray=%s, backend=%s, "
+                 "%s, %d agents per pass", n, h, w, self.rc.env, self.rc.gray,
+                 os.environ.get("MUJOCO_GL", "egl"),
+                 GL.glGetString(GL.GL_RENDERER).decode(), self.rows)
+
+    def _init_ids(self) -> None:
+        m = self.model
+        self._gid = np.array([[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"drone{i}_{part}")
+                               for part in DRONE_PARTS] for i in range(self.n)])  # (N, parts)
+        self._camid = np.array([[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA,
+                                                   f"drone{i}_cam{c}") for c in CAMERA_ORDER]
+                                for i in range(self.n)])
+        self._cam = mujoco.MjvCamera()
+        self._cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self._cam.fixedcamid = 0
+        self._yaw = [CAMERA_YAW_DEG[c] for c in CAMERA_ORDER]
+        self._fwd = np.array([[math.cos(math.radians(a)), math.sin(math.radians(a))]
+                              for a in self._yaw])  # (4, 2)
+        self._wedges = []  # (geom id, centre azimuth, half width), degrees
+        for w in range(TERRAIN_WEDGES):
+            g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"terrain{w}")
+            if g >= 0:
+                a0, a1 = wedge_azimuths(w)
+                self._wedges.append((g, (a0 + a1) / 2, (a1 - a0) / 2))
+
+    def _init_sky(self) -> None:
+        """The sky is one flat colour behind everything, so it is not drawn: mjr_render clears
+        each view to black (0, 0, 0), and after read-back a lookup table turns channel value 0
+        into the sky's. No lit surface of the scene has a channel at 0 (every material is lit
+        by >= 0.35 ambient), so only undrawn pixels change, and the result equals drawing
+        the sky (tested against mujoco.Renderer)."""
+        import cv2
+
+        m = self.model
+        self._sky = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "sky")
+        tid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_TEXTURE, "sky")
+        self._lut_rgb = self._lut_gray = None
+        if self._sky < 0 or tid < 0:
+            return
+        rgb = m.tex_data[m.tex_adr[tid]:m.tex_adr[tid] + 3].astype(np.uint8)  # as uploaded
+        self._lut_rgb = np.repeat(np.arange(256, dtype=np.uint8)[:, None, None], 3, axis=2)
+        self._lut_rgb[0, 0] = rgb
+        self._lut_gray = np.arange(256, dtype=np.uint8)
+        self._lut_gray[0] = cv2.cvtColor(rgb[None, None], cv2.COLOR_RGB2GRAY)[0, 0]
+
+    def wedges_seen(self, positions: np.ndarray) -> list[frozenset]:
+        """Per camera direction, the terrain wedges some drone's camera of it may see.
+
+        A wedge point is at least TERRAIN_INNER (less the chords' sagitta) from the origin,
+        so seen from a drone within c of the origin its azimuth moves by at most asin(c / r):
+        widen each wedge by that and intersect with the camera's 90-degree azimuth range.
+        """
+        every = frozenset(g for g, _, _ in self._wedges)
+        cmax = float(np.hypot(positions[:, 0], positions[:, 1]).max()) if len(positions) else 0
+        r = 0.99 * TERRAIN_INNER
+        if not self._wedges or cmax >= 0.9 * r:
+            return [every] * 4
+        margin = 45.0 + math.degrees(math.asin(cmax / r)) + 0.5
+        return [frozenset(g for g, c, half in self._wedges
+                          if abs((c - yaw + 180.0) % 360.0 - 180.0) < half + margin)
+                for yaw in self._yaw]
+
+    def _scene(self, k: int, seen: frozenset) -> tuple[mujoco.MjvScene, int, list]:
+        """Scene of camera direction k with these wedges (rebuilt only when they change)."""
+        scn = self._scenes[k]
+        if self._seen[k] != seen:
+            m = self.model
+            hidden = [g for g, _, _ in self._wedges if g not in seen]
+            hidden += [self._sky] if self._lut_rgb is not None else []
+            old = m.geom_group[hidden].copy()
+            m.geom_group[hidden] = 3  # a group MjvOption hides by default
+            try:
+                mujoco.mjv_updateScene(m, self._data, mujoco.MjvOption(), None, self._cam,
+                                       mujoco.mjtCatBit.mjCAT_ALL, scn)
+            finally:
+                m.geom_group[hidden] = old
+            self._layouts[k] = self._layout(scn)
+            self._seen[k] = seen
+        return scn, *self._layouts[k]
+
+    def _layout(self, scn: mujoco.MjvScene) -> tuple[int, list]:
+        """(number of static geoms, live views of the drone slots' positions): after the static
+        geoms come the drones' part geoms, drone by drone, parts in DRONE_PARTS order."""
+        drones = set(self._gid.ravel().tolist())
+        geoms = scn.geoms[:scn.ngeom]
+        kinds = [g.objtype == mujoco.mjtObj.mjOBJ_GEOM and g.objid in drones for g in geoms]
+        nstatic = kinds.index(True)
+        if [g.objid for g in geoms[nstatic:]] != self._gid.ravel().tolist():
+            raise RuntimeError("scene layout changed: expected static geoms, then the drones")
+        return nstatic, [g.pos for g in geoms[nstatic:]]
+
+    def visible(self, positions: np.ndarray) -> np.ndarray:
+        """(N, 4, N) bool: drone j can appear in camera k of drone i (never i itself).
+
+        A drone is kept when its bounding sphere reaches past the near plane and inside both
+        45-degree side planes of the camera; all drones fly at the cameras' height, so the
+        vertical planes never cull.
+        """
+        p = np.asarray(positions, dtype=np.float64)
+        rel = p[None, :, :] - p[:, None, :]  # (i, j, 2)
+        f = np.einsum("ijd,kd->ikj", rel, self._fwd)
+        side = np.einsum("ijd,kd->ikj", rel, self._fwd[:, ::-1] * (-1.0, 1.0))
+        near = self.model.vis.map.znear * self.model.stat.extent
+        vis = (f > near - DRONE_RADIUS) & (np.abs(side) - f < DRONE_RADIUS * math.sqrt(2))
+        vis[np.arange(len(p)), :, np.arange(len(p))] = False
+        return vis
+
+    def _draw(self, positions: np.ndarray, agents: list[int]) -> np.ndarray:
+        """Render the strips of ``agents`` (at most self.rows) in one pass: the (k*H, 4W, 3)
+        RGB buffer as GL reads it, bottom row first (agent order and images upside down)."""
+        h, w = self.rc.height, self.rc.width
+        p = np.asarray(positions, dtype=np.float64)
+        vis = self.visible(p)
+        m, d = self.model, self._data
+        # MuJoCo's own kinematics place cameras and geoms, so every number matches what one
+        # mujoco.Renderer per camera would use, to the last bit.
+        d.qpos[:] = p.reshape(-1)
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_camlight(m, d)
+        world = d.geom_xpos[self._gid]  # (N, parts, 3)
+        npart = self._gid.shape[1]
+        con, cam = self._con, self._cam
+        rows = len(agents)
+        seen = self.wedges_seen(p)
+        self._gl.make_current()
+        for k in range(4):
+            scn, nstatic, slot_pos = self._scene(k, seen[k])
+            for r, i in enumerate(agents):
+                cam.fixedcamid = self._camid[i, k]
+                mujoco.mjv_updateCamera(m, d, cam, scn)
+                js = np.flatnonzero(vis[i, k])
+                for s, j in enumerate(js):  # slot s (npart geoms) shows drone j
+                    for q in range(npart):
+                        slot_pos[s * npart + q][:] = world[j, q]
+                scn.ngeom = nstatic + npart * len(js)
+                # GL rows count from the bottom: agent r goes to row block rows-1-r
+                mujoco.mjr_render(mujoco.MjrRect(k * w, (rows - 1 - r) * h, w, h), scn, con)
+        buf = self._rgb[: rows * h]
+        mujoco.mjr_readPixels(buf, None, mujoco.MjrRect(0, 0, 4 * w, rows * h), con)
+        return buf
+
+    def _finish(self, buf: np.ndarray, out: np.ndarray) -> None:
+        """The read-back buffer into ``out`` (contiguous, top-down): flipped, gray or RGB, then
+        degraded. Gray is converted before the flip, so the flip moves a third of the bytes."""
+        import cv2
+
+        if self.rc.gray:
+            gray = self._gray[: len(buf)]
+            cv2.cvtColor(buf, cv2.COLOR_RGB2GRAY, dst=gray)
+            if self._lut_gray is not None:  # undrawn pixels (0) become the sky
+                cv2.LUT(gray, self._lut_gray, dst=gray)
+            np.copyto(out, gray[::-1])
+        else:
+            if self._lut_rgb is not None:
+                cv2.LUT(buf, self._lut_rgb, dst=buf)
+            cv2.flip(buf, 0, dst=out)
+        if self.rc.degrade != "none":
+            from vgai_world.render.degrade import degrade
+
+            # per strip: (k*H, 4W[, 3]) rows of k agents -> (k, H, 4W[, 3]), so that the blur
+            # never mixes two agents' images
+            strips = out.reshape(-1, self.rc.height, *out.shape[1:])
+            strips[...] = degrade(strips, self.rc.degrade, self.rc.degrade_seed,
+                                  self._degrade_calls)
+            self._degrade_calls += 1
+
+    def _shape(self, k: int) -> tuple[int, ...]:
+        h, w = self.rc.height, self.rc.width
+        return (k, h, 4 * w) if self.rc.gray else (k, h, 4 * w, 3)
+
+    def render(self, positions: np.ndarray) -> np.ndarray:
+        """Camera strips of all drones at ``positions`` (N, 2): a new uint8 array."""
+        p = np.asarray(positions, dtype=np.float64)
+        if p.shape != (self.n, 2):
+            raise ValueError(f"positions shape {p.shape}; this renderer has n={self.n}")
+        h = self.rc.height
+        out = np.empty(self._shape(self.n), np.uint8)
+        flat = out.reshape(self.n * h, *out.shape[2:])
+        for a in range(0, self.n, self.rows):
+            agents = list(range(a, min(self.n, a + self.rows)))
+            rgb = self._draw(p, agents)
+            self._finish(rgb, flat[a * h:(a + len(agents)) * h])
+        return out
+
+    def render_agent(self, positions: np.ndarray, i: int) -> np.ndarray:
+        """Camera strip (H, 4W[, 3]) of drone ``i`` only."""
+        p = np.asarray(positions, dtype=np.float64)
+        if p.shape != (self.n, 2) or not 0 <= i < self.n:
+            raise ValueError(f"positions {p.shape}, agent {i}: need ({self.n}, 2) and 0 <= i < n")
+        out = np.empty(self._shape(1), np.uint8)
+        self._finish(self._draw(p, [i]), out[0])
+        return out[0]
+
+    def reset_degradation(self, seed: int | None = None) -> None:
+        """Restart the noise stream (frame 0), optionally with a new seed: call it at the
+        start of each episode so that an episode's noise does not depend on earlier ones."""
+        if seed is not None:
+            self.rc = self.rc.replace(degrade_seed=seed)
+        self._degrade_calls = 0
+
+    def close(self) -> None:
+        """Free the GL resources (idempotent)."""
+        if getattr(self, "_con", None) is not None:
+            self._gl.make_current()
+            self._con.free()
+            self._con = None
+        if getattr(self, "_gl", None) is not None:
+            self._gl.free()
+            self._gl = None
+
+    def __enter__(self) -> SwarmRenderer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:  # interpreter shutdown: GL libraries may already be gone
+            pass
+
+
+class SwarmImageSource:
+    """A rollout ImageSource: ``source(positions) -> images``; ``close()`` frees the renderer.
+
+    The renderer starts on first use, so building one is free when no image is ever asked for.
+    """
+
+    def __init__(self, n: int, rc: RenderConfig) -> None:
+        self.n, self.rc = n, rc
+        self._renderer: SwarmRenderer | None = None
+
+    def __call__(self, positions: np.ndarray) -> np.ndarray:
+        if self._renderer is None:
+            self._renderer = SwarmRenderer(self.n, self.rc)
+        return self._renderer.render(positions)
+
+    def reset_degradation(self, seed: int | None = None) -> None:
+        """See SwarmRenderer.reset_degradation."""
+        if seed is not None:
+            self.rc = self.rc.replace(degrade_seed=seed)
+        if self._renderer is not None:
+            self._renderer.reset_degradation(seed)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __enter__(self) -> SwarmImageSource:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def make_image_source(cfg: FlockConfig, rc: RenderConfig | None = None) -> SwarmImageSource:
+    """An ImageSource for rollout(..., images=...) of episodes of ``cfg`` (uses cfg.n)."""
+    return SwarmImageSource(cfg.n, rc or RenderConfig())
+
+
+__all__ = ["PRESETS", "RenderConfig", "SwarmImageSource", "SwarmRenderer", "gl_context_class",
+           "make_image_source", "project"]

@@ -1,0 +1,373 @@
+"""Wire contract of the distributed runtime: Zenoh key layout and binary message schemas.
+
+Key layout (everything under one versioned root and a run id, so two runs never meet)::
+
+    vgai/@v1/<run>/world/alive        liveliness token of the world process (hosts the radio)
+    vgai/@v1/<run>/world/config       JSON   world -> any   resolved configs, before step 0
+                                      (also a queryable on the same key, for late joiners)
+    vgai/@v1/<run>/world/ids          queryable: agent ids for ``vgai agent --id auto``
+    vgai/@v1/<run>/world/state        "state"  world -> any   per step t: r(t), v(t), u(t), fallback
+    vgai/@v1/<run>/world/links        "links"  radio -> any   per step t: link status matrix
+    vgai/@v1/<run>/world/end          "end"    world -> any   final state and counters; run over
+    vgai/@v1/<run>/agent/<i>/alive    liveliness token of agent i (declared by its host)
+    vgai/@v1/<run>/agent/<i>/obs      "obs"    world -> i     own r(t), v(t) [, camera strip]
+    vgai/@v1/<run>/agent/<i>/inbox    "inbox"  radio -> i     neighbours' outboxes of t-1
+    vgai/@v1/<run>/agent/<i>/action   "action" i -> world     u_i(t)
+    vgai/@v1/<run>/agent/<i>/outbox   "outbox" i -> radio     what i broadcasts at t
+    vgai/@v1/<run>/recorder/alive     liveliness token of a recorder (``vgai record``)
+
+``<run>`` matches ``[A-Za-z0-9_-]{1,64}``; ``<i>`` is the decimal agent index. An agent host
+subscribes to its agents' ``obs`` and ``inbox`` keys only and publishes only their ``action`` and
+``outbox``: the radio is the only path between agents.
+
+``world/config`` is the one JSON payload: ``{"type": "config", "version": 1, "flock": {...},
+"runtime": {...}, "controller": name, "checkpoint": path or null}``. Every other payload is one
+self-describing little-endian message (never pickle)::
+
+    header  "<4sBB"  magic b"VGAI", version (1), length L of the type name
+            L bytes  type name, ASCII ("obs", "inbox", "action", "outbox", "state", "links", "end")
+            "<iIH"   t (int32 step), agent (uint32; 0xFFFFFFFF for world-wide messages),
+                     number of arrays K
+    K x     "<BB"    dtype code (1 uint8, 2 float32, 3 float64, 4 uint32, 5 int32, 6 uint64), ndim
+            ndim x "<I" shape, then the raw C-order little-endian bytes of the array
+
+Arrays per type (shapes checked on decode; N agents, M messages):
+
+    obs     position f64 (2,), velocity f64 (2,) [, image uint8 (H, 4W) or (H, 4W, C)]
+    inbox   senders u32 (M,), sent_t i32 (M,), then M payloads f32|f64 (P_k,)
+    action  action f64 (2,)                     (unsaturated is fine; the world saturates)
+    outbox  payload f32|f64 (P,)               (P <= MAX_PAYLOAD)
+    state   positions f64 (N, 2), velocities f64 (N, 2), applied f64 (N, 2), fallback u8 (N,),
+            cost f64 (1,): eq. (2) so far, after u(t): the spread of v(1..t+1) summed
+    links   status u8 (N, N); status[i, j] for the message j -> i, codes in ``LinkStatus``
+    end     positions f64 (N, 2), velocities f64 (N, 2) at t = T, counters u64 (len COUNTERS,)
+
+Decoding is strict: a wrong magic, version, type, dtype, shape, non-finite float, truncated or
+trailing byte raises ``ProtocolError`` with the reason; receivers log it, count it as malformed
+and carry on. docs/RUNTIME.md has the step protocol and timing built on this.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import struct
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+
+from vgai_world.core.controller import AgentObs, Message
+
+VERSION = 1
+ROOT = f"vgai/@v{VERSION}"
+MAGIC = b"VGAI"
+WORLD = 0xFFFFFFFF
+"""Agent field of world-wide messages (state, links, end)."""
+MAX_PAYLOAD = 1 << 16
+"""Largest outbox payload, in elements."""
+AGENT_LEAVES = ("alive", "obs", "inbox", "action", "outbox")
+WORLD_LEAVES = ("alive", "config", "ids", "state", "links", "end")
+TYPES = ("obs", "inbox", "action", "outbox", "state", "links", "end")
+COUNTERS = ("steps", "sent", "delivered", "dropped_loss", "dropped_budget", "late", "absent",
+            "malformed", "stale", "published_obs", "published_inbox", "published_state",
+            "published_links", "received_action", "received_outbox")
+"""Runtime counters, in the order the ``end`` message carries them (see docs/RUNTIME.md)."""
+
+_RUN_RE = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
+_HEAD = struct.Struct("<4sBB")
+_BODY = struct.Struct("<iIH")
+_ARR = struct.Struct("<BB")
+_SHAPES = [struct.Struct(f"<{k}I") for k in range(5)]
+_DTYPES = {1: np.dtype("<u1"), 2: np.dtype("<f4"), 3: np.dtype("<f8"), 4: np.dtype("<u4"),
+           5: np.dtype("<i4"), 6: np.dtype("<u8")}
+_CODES = {v: k for k, v in _DTYPES.items()}
+_FLOATS = (np.dtype("<f4"), np.dtype("<f8"))
+
+
+class ProtocolError(ValueError):
+    """A payload or key does not follow the wire contract; the message says what is wrong."""
+
+
+class LinkStatus(IntEnum):
+    """What happened at step t to the message sender j sent at t-1 towards receiver i."""
+
+    NO_LINK = 0
+    """j is not a neighbour of i in the graph at t (or i == j)."""
+    DELIVERED = 1
+    LOST = 2
+    """The seeded loss model dropped it."""
+    OVER_BUDGET = 3
+    """i's per-step byte budget was full."""
+    SILENT = 4
+    """The link was up but j sent nothing at t-1 (t = 0, a late or dead agent)."""
+
+
+# ---------------------------------------------------------------------------------------- keys
+
+
+def check_run(run: str) -> str:
+    if not isinstance(run, str) or not _RUN_RE.match(run):
+        raise ProtocolError(f"run id {run!r}: use 1-64 characters from [A-Za-z0-9_-]")
+    return run
+
+
+def agent_key(run: str, i: int, leaf: str) -> str:
+    """``vgai/@v1/<run>/agent/<i>/<leaf>``."""
+    if leaf not in AGENT_LEAVES:
+        raise ProtocolError(f"agent key leaf {leaf!r}: use one of {AGENT_LEAVES}")
+    return f"{ROOT}/{check_run(run)}/agent/{int(i)}/{leaf}"
+
+
+def agents_wildcard(run: str, leaf: str) -> str:
+    """``vgai/@v1/<run>/agent/*/<leaf>``: every agent's ``leaf`` key."""
+    if leaf not in AGENT_LEAVES:
+        raise ProtocolError(f"agent key leaf {leaf!r}: use one of {AGENT_LEAVES}")
+    return f"{ROOT}/{check_run(run)}/agent/*/{leaf}"
+
+
+def world_key(run: str, leaf: str) -> str:
+    """``vgai/@v1/<run>/world/<leaf>``."""
+    if leaf not in WORLD_LEAVES:
+        raise ProtocolError(f"world key leaf {leaf!r}: use one of {WORLD_LEAVES}")
+    return f"{ROOT}/{check_run(run)}/world/{leaf}"
+
+
+def recorder_key(run: str) -> str:
+    """``vgai/@v1/<run>/recorder/alive``: a recorder's liveliness token."""
+    return f"{ROOT}/{check_run(run)}/recorder/alive"
+
+
+def parse_agent_key(key: str, run: str, leaf: str) -> int:
+    """The agent index of ``vgai/@v1/<run>/agent/<i>/<leaf>``; ProtocolError otherwise."""
+    prefix, suffix = f"{ROOT}/{run}/agent/", f"/{leaf}"
+    if not (key.startswith(prefix) and key.endswith(suffix)):
+        raise ProtocolError(f"key {key!r} is not {prefix}<i>{suffix}")
+    mid = key[len(prefix):-len(suffix)]
+    if not mid.isdigit() or (len(mid) > 1 and mid[0] == "0"):
+        raise ProtocolError(f"key {key!r}: agent index {mid!r} is not a decimal integer")
+    return int(mid)
+
+
+# ------------------------------------------------------------------------------------ envelope
+
+
+@dataclass(frozen=True)
+class Envelope:
+    """A decoded message before its type-specific checks."""
+
+    type: str
+    t: int
+    agent: int
+    arrays: tuple[np.ndarray, ...]
+
+
+def encode(type_: str, t: int, agent: int, arrays: list[np.ndarray] | tuple[np.ndarray, ...]
+           ) -> bytes:
+    """Serialize one message; arrays must already have a wire dtype."""
+    if type_ not in TYPES:
+        raise ProtocolError(f"message type {type_!r}: use one of {TYPES}")
+    name = type_.encode()
+    parts = [_HEAD.pack(MAGIC, VERSION, len(name)), name, _BODY.pack(t, agent, len(arrays))]
+    for a in arrays:
+        a = np.ascontiguousarray(a)
+        code = _CODES.get(a.dtype.newbyteorder("<") if a.dtype.byteorder == ">" else a.dtype)
+        if code is None:
+            raise ProtocolError(f"dtype {a.dtype} cannot go on the wire; use {list(_CODES)}")
+        parts.append(_ARR.pack(code, a.ndim))
+        parts.append(struct.pack(f"<{a.ndim}I", *a.shape))
+        parts.append(a.astype(_DTYPES[code], copy=False).tobytes())
+    return b"".join(parts)
+
+
+def decode(buf: bytes | bytearray | memoryview, expect: str | None = None) -> Envelope:
+    """Parse the envelope strictly; ``expect`` checks the type name."""
+    mv = memoryview(buf).cast("B")
+    n = len(mv)
+    if n < _HEAD.size:
+        raise ProtocolError(f"{n} bytes is shorter than the {_HEAD.size}-byte header")
+    magic, version, name_len = _HEAD.unpack_from(mv, 0)
+    if magic != MAGIC:
+        raise ProtocolError(f"bad magic {bytes(magic)!r}, expected {MAGIC!r}")
+    if version != VERSION:
+        raise ProtocolError(f"message version {version}; this build speaks version {VERSION}")
+    off = _HEAD.size
+    if off + name_len + _BODY.size > n:
+        raise ProtocolError("truncated header")
+    try:
+        type_ = bytes(mv[off:off + name_len]).decode("ascii")
+    except UnicodeDecodeError:
+        raise ProtocolError("type name is not ASCII") from None
+    if type_ not in TYPES:
+        raise ProtocolError(f"unknown message type {type_!r}")
+    if expect is not None and type_ != expect:
+        raise ProtocolError(f"got a {type_!r} message where {expect!r} was expected")
+    off += name_len
+    t, agent, k = _BODY.unpack_from(mv, off)
+    off += _BODY.size
+    arrays = []
+    for idx in range(k):
+        if off + _ARR.size > n:
+            raise ProtocolError(f"truncated before array {idx}")
+        code, ndim = _ARR.unpack_from(mv, off)
+        off += _ARR.size
+        if code not in _DTYPES:
+            raise ProtocolError(f"array {idx}: unknown dtype code {code}")
+        if ndim > 4:
+            raise ProtocolError(f"array {idx}: ndim {ndim} > 4")
+        if off + 4 * ndim > n:
+            raise ProtocolError(f"array {idx}: truncated shape")
+        shape = _SHAPES[ndim].unpack_from(mv, off)
+        off += 4 * ndim
+        dt = _DTYPES[code]
+        size = math.prod(shape) * dt.itemsize
+        if off + size > n:
+            raise ProtocolError(f"array {idx}: shape {shape} needs {size} bytes, {n - off} left")
+        arr = np.frombuffer(mv, dtype=dt, count=size // dt.itemsize, offset=off).reshape(shape)
+        # a finite sum proves every element finite; only a non-finite sum needs the full check
+        if code in (2, 3) and not math.isfinite(arr.sum()) and not np.isfinite(arr).all():
+            raise ProtocolError(f"array {idx}: non-finite values")
+        arrays.append(arr)
+        off += size
+    if off != n:
+        raise ProtocolError(f"{n - off} trailing bytes after {k} arrays")
+    return Envelope(type_, t, agent, tuple(arrays))
+
+
+def _need(env: Envelope, idx: int, dtypes: tuple[np.dtype, ...], shape: tuple[int | None, ...]
+          ) -> np.ndarray:
+    a = env.arrays[idx]
+    if a.dtype not in dtypes:
+        raise ProtocolError(f"{env.type} array {idx}: dtype {a.dtype}, expected "
+                            f"{' or '.join(str(d) for d in dtypes)}")
+    if a.ndim != len(shape) or any(s is not None and s != d for s, d in zip(shape, a.shape,
+                                                                         strict=True)):
+        raise ProtocolError(f"{env.type} array {idx}: shape {a.shape}, expected {shape}")
+    return a
+
+
+def _count(env: Envelope, *allowed: int) -> None:
+    if len(env.arrays) not in allowed:
+        raise ProtocolError(f"{env.type}: {len(env.arrays)} arrays, expected "
+                            f"{' or '.join(map(str, allowed))}")
+
+
+_F8 = (np.dtype("<f8"),)
+_U1 = (np.dtype("<u1"),)
+
+# ------------------------------------------------------------------------------ typed messages
+
+
+def encode_obs(obs: AgentObs) -> bytes:
+    arrays = [np.asarray(obs.position, "<f8"), np.asarray(obs.velocity, "<f8")]
+    if obs.image is not None:
+        arrays.append(np.asarray(obs.image, np.uint8))
+    return encode("obs", obs.t, obs.agent, arrays)
+
+
+def decode_obs(buf: bytes) -> AgentObs:
+    env = decode(buf, "obs")
+    _count(env, 2, 3)
+    img = None
+    if len(env.arrays) == 3:
+        img = env.arrays[2].copy()
+        if img.dtype != np.uint8 or img.ndim not in (2, 3):
+            raise ProtocolError(f"obs image: {img.dtype} {img.shape}, expected uint8 (H, W[, C])")
+    return AgentObs(env.t, env.agent, _need(env, 0, _F8, (2,)).copy(),
+                    _need(env, 1, _F8, (2,)).copy(), img)
+
+
+def encode_inbox(t: int, agent: int, inbox: list[Message]) -> bytes:
+    arrays = [np.array([m.sender for m in inbox], "<u4"), np.array([m.t for m in inbox], "<i4")]
+    arrays += [_payload(m.payload) for m in inbox]
+    return encode("inbox", t, agent, arrays)
+
+
+def decode_inbox(buf: bytes) -> tuple[int, int, list[Message]]:
+    env = decode(buf, "inbox")
+    if len(env.arrays) < 2:
+        raise ProtocolError(f"inbox: {len(env.arrays)} arrays, expected at least 2")
+    senders = _need(env, 0, (np.dtype("<u4"),), (None,))
+    sent = _need(env, 1, (np.dtype("<i4"),), (len(senders),))
+    if len(env.arrays) != 2 + len(senders):
+        raise ProtocolError(f"inbox: {len(senders)} senders but {len(env.arrays) - 2} payloads")
+    msgs = [Message(int(s), int(ts), _need(env, 2 + k, _FLOATS, (None,)).copy())
+            for k, (s, ts) in enumerate(zip(senders, sent, strict=True))]
+    return env.t, env.agent, msgs
+
+
+def encode_action(t: int, agent: int, action: np.ndarray) -> bytes:
+    return encode("action", t, agent, [np.asarray(action, "<f8").reshape(2)])
+
+
+def decode_action(buf: bytes) -> tuple[int, int, np.ndarray]:
+    env = decode(buf, "action")
+    _count(env, 1)
+    return env.t, env.agent, _need(env, 0, _F8, (2,)).copy()
+
+
+def encode_outbox(t: int, agent: int, payload: np.ndarray) -> bytes:
+    return encode("outbox", t, agent, [_payload(payload)])
+
+
+def decode_outbox(buf: bytes) -> tuple[int, int, np.ndarray]:
+    env = decode(buf, "outbox")
+    _count(env, 1)
+    p = _need(env, 0, _FLOATS, (None,))
+    if len(p) > MAX_PAYLOAD:
+        raise ProtocolError(f"outbox payload of {len(p)} elements > MAX_PAYLOAD={MAX_PAYLOAD}")
+    return env.t, env.agent, p.copy()
+
+
+def encode_state(t: int, positions: np.ndarray, velocities: np.ndarray, applied: np.ndarray,
+                 fallback: np.ndarray, cost: float = 0.0) -> bytes:
+    return encode("state", t, WORLD, [np.asarray(positions, "<f8"), np.asarray(velocities, "<f8"),
+                                      np.asarray(applied, "<f8"), np.asarray(fallback, np.uint8),
+                                      np.array([cost], "<f8")])
+
+
+def decode_state(buf: bytes
+                 ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    """(t, positions, velocities, applied, fallback, cost so far)."""
+    env = decode(buf, "state")
+    _count(env, 5)
+    n = env.arrays[0].shape[0] if env.arrays[0].ndim == 2 else -1
+    return (env.t, _need(env, 0, _F8, (n, 2)), _need(env, 1, _F8, (n, 2)),
+            _need(env, 2, _F8, (n, 2)), _need(env, 3, _U1, (n,)).astype(bool),
+            float(_need(env, 4, _F8, (1,))[0]))
+
+
+def encode_links(t: int, status: np.ndarray) -> bytes:
+    return encode("links", t, WORLD, [np.asarray(status, np.uint8)])
+
+
+def decode_links(buf: bytes) -> tuple[int, np.ndarray]:
+    env = decode(buf, "links")
+    _count(env, 1)
+    n = env.arrays[0].shape[0] if env.arrays[0].ndim == 2 else -1
+    status = _need(env, 0, _U1, (n, n))
+    if status.max(initial=0) > max(LinkStatus):
+        raise ProtocolError(f"links: unknown status code {int(status.max())}")
+    return env.t, status
+
+
+def encode_end(t: int, positions: np.ndarray, velocities: np.ndarray,
+               counters: dict[str, int]) -> bytes:
+    c = np.array([counters.get(k, 0) for k in COUNTERS], "<u8")
+    return encode("end", t, WORLD, [np.asarray(positions, "<f8"), np.asarray(velocities, "<f8"), c])
+
+
+def decode_end(buf: bytes) -> tuple[int, np.ndarray, np.ndarray, dict[str, int]]:
+    env = decode(buf, "end")
+    _count(env, 3)
+    n = env.arrays[0].shape[0] if env.arrays[0].ndim == 2 else -1
+    c = _need(env, 2, (np.dtype("<u8"),), (len(COUNTERS),))
+    return (env.t, _need(env, 0, _F8, (n, 2)), _need(env, 1, _F8, (n, 2)),
+            {k: int(v) for k, v in zip(COUNTERS, c, strict=True)})
+
+
+def _payload(p: np.ndarray) -> np.ndarray:
+    p = np.asarray(p).reshape(-1)
+    if p.dtype not in (np.float32, np.float64):
+        raise ProtocolError(f"message payload dtype {p.dtype}: use float32 or float64")
+    return p

@@ -1,0 +1,64 @@
+"""Configuration of the distributed runtime (world, radio, agent hosts): one validated dataclass."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from vgai_world.core.config import ConfigError, known_fields
+from vgai_world.runtime.protocol import ProtocolError, check_run
+
+FALLBACKS = ("zero", "hold")
+
+
+@dataclass
+class RuntimeConfig:
+    """How the world runs the lockstep protocol; the flocking problem itself is FlockConfig."""
+
+    run: str = "vgai"
+    """Run id: the key prefix vgai/@v1/<run>/, so runs on the same router never meet."""
+    deadline: float = 5.0
+    """Seconds the world waits each step for every live agent's action and outbox."""
+    fallback: str = "zero"
+    """Action of an agent that missed its deadline or is gone: 'zero' (no acceleration) or
+    'hold' (its last applied action)."""
+    wait_timeout: float = 60.0
+    """Seconds the world waits at start for all agents' liveliness tokens."""
+    budget_bytes: int = 0
+    """Per-agent receive budget of the radio in payload bytes per step (0: unlimited, the
+    paper)."""
+    images: bool = False
+    """Serve each agent its camera strip in the observation (vision controllers)."""
+    publish_records: bool = True
+    """Publish world/state and world/links every step (for recorders and monitors)."""
+    wait_recorder: bool = False
+    """Also wait (up to wait_timeout) for a recorder's liveliness token vgai/@v1/<run>/recorder/
+    alive before step 0, so nothing goes unrecorded when start order is not controlled."""
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        try:
+            check_run(self.run)
+        except ProtocolError as e:
+            raise ConfigError(f"run={self.run!r}: {e}; e.g. --run swarm_01") from None
+        if not (self.deadline > 0 and math.isfinite(self.deadline)):
+            raise ConfigError(f"deadline={self.deadline!r}: give a positive number of seconds")
+        if self.fallback not in FALLBACKS:
+            raise ConfigError(f"fallback={self.fallback!r}: use one of {FALLBACKS}")
+        if not (self.wait_timeout > 0 and math.isfinite(self.wait_timeout)):
+            raise ConfigError(f"wait_timeout={self.wait_timeout!r}: give a positive number of "
+                              f"seconds, e.g. --wait-timeout 60")
+        if not isinstance(self.budget_bytes, int) or self.budget_bytes < 0:
+            raise ConfigError(f"budget_bytes={self.budget_bytes!r}: use 0 (unlimited) or a "
+                              f"positive byte count, e.g. --budget-bytes 480")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> RuntimeConfig:
+        return cls(**known_fields(cls, data, "runtime config"))
