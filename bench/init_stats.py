@@ -1,4 +1,4 @@
-"""Statistics of the initial-state sampler for both discs (the table in docs/CORE.md).
+"""Statistics of the initial-state sampler for both discs (the table in docs/INIT.md).
 
     .venv/bin/python bench/init_stats.py --seeds 20
 """
