@@ -65,6 +65,16 @@ class TrainConfig:
     the CNN front-end (and feature norm) from; the CNN is still trained jointly here. Empty:
     He-normal init. Our CNN + DAGNN needed it: from scratch its 4 x 1024 ReLU MLP died while
     the CNN had nothing to offer yet (RESULTS.md)."""
+    aux_state: float = 0.0
+    """Vision, training only ("learning by cheating"): weight of an auxiliary L1 loss that makes
+    the first 6 CNN features regress the agent's 6 perfect-state features (relative velocity
+    and position sums over its radio neighbours, scaled as the perfect-state front-end scales
+    them), computed from the simulator's ground truth. The deployed controller still sees
+    only its camera strips and its neighbours' messages. 0 = the paper's recipe."""
+    init_gnn: str = ""
+    """Vision: a perfect-state run's weights file (e.g. checkpoints/dagnn-disk/model.pt) to
+    start the GNN from; needs features = 6 and the same GNN sizes. With aux_state the CNN then
+    learns to feed that GNN the features it was trained on, and imitation fine-tunes both."""
     center: bool = False
     """Vision: subtract the training set's mean strip (per pixel, fixed) before the CNN, so the
     background every agent sees alike does not swamp the few pixels of the drones."""

@@ -121,6 +121,7 @@ class Dataset:
     obs: torch.Tensor  # (E, T, N, 6) float32 features, or (E, T, N, H, W[, 3]) uint8 images
     gso: torch.Tensor  # (E, T, N, N) float32 S(t)
     expert: torch.Tensor  # (E, T, N, 2) float32 labels
+    state: torch.Tensor | None = None  # (E, T, N, 6) perfect-state features (vision + aux)
 
     @property
     def episodes(self) -> int:
@@ -132,19 +133,27 @@ class Dataset:
 
 
 def build_dataset(paths: list[Path], gso: str, vision: bool,
-                  loader: Callable[[Path], Episode] = load_episode) -> Dataset:
-    obs, ss, us = [], [], []
+                  loader: Callable[[Path], Episode] = load_episode,
+                  with_state: bool = False) -> Dataset:
+    """Stack episodes; ``with_state`` also keeps the perfect-state features of a vision run
+    (privileged training targets, TrainConfig.aux_state)."""
+    obs, ss, us, st = [], [], [], []
     for p in paths:
         ep = loader(p)
         t_len = ep.expert.shape[0]
+        f = None
+        if not vision or with_state:
+            f = torch.from_numpy(np.stack([
+                relative_features(ep.positions[t], ep.velocities[t], ep.adj[t])
+                for t in range(t_len)])).float()
+            st.append(f)
         if vision:
             if ep.images is None:
                 raise ValueError(f"{p} has no images: it was generated for a perfect-state run")
             obs.append(torch.from_numpy(ep.images))
         else:
-            f = np.stack([relative_features(ep.positions[t], ep.velocities[t], ep.adj[t])
-                          for t in range(t_len)])
-            obs.append(torch.from_numpy(f).float())
+            obs.append(f)
         ss.append(torch.from_numpy(np.stack([shift_operator(a, gso) for a in ep.adj])).float())
         us.append(torch.from_numpy(ep.expert).float())
-    return Dataset(torch.stack(obs), torch.stack(ss), torch.stack(us))
+    return Dataset(torch.stack(obs), torch.stack(ss), torch.stack(us),
+                   torch.stack(st) if vision and with_state else None)

@@ -70,8 +70,10 @@ def resolve_precision(precision: str) -> str:
 
 
 def window_loss(policy: FlockPolicy, data: Dataset, idx: torch.Tensor, t0: torch.Tensor,
-                win: int, train: TrainConfig, gen: torch.Generator) -> torch.Tensor:
-    """Mean L1 error (units of action_scale) over the counted steps of the batch's windows."""
+                win: int, train: TrainConfig, gen: torch.Generator,
+                aux_scale: torch.Tensor | None = None) -> torch.Tensor:
+    """Mean L1 error (units of action_scale) over the counted steps of the batch's windows,
+    plus ``train.aux_state`` times the privileged feature loss when ``aux_scale`` is given."""
     sl = [torch.arange(int(a), int(a) + win) for a in t0]
     obs = torch.stack([stack_window(data.obs[e], s, policy.frames)
                        for e, s in zip(idx, sl, strict=True)])
@@ -80,17 +82,42 @@ def window_loss(policy: FlockPolicy, data: Dataset, idx: torch.Tensor, t0: torch
     tgt = tgt / policy.action_scale
     k = train.taps
     mask = (torch.arange(win)[None, :] >= k - 1) | (t0[:, None] == 0)  # (B, W)
+    x = policy.features(obs)  # (B, W, N, F)
+    aux = x.new_zeros(())
+    if aux_scale is not None:
+        state = torch.stack([data.state[e, s] for e, s in zip(idx, sl, strict=True)])
+        aux = (x[..., : state.shape[-1]] - state / aux_scale).abs().mean()
     if isinstance(policy.gnn, DAGNN):
-        z = delayed_aggregation(policy.features(obs), gso, k).flatten(-2)  # (B, W, N, KF)
+        z = delayed_aggregation(x, gso, k).flatten(-2)  # (B, W, N, KF)
         z, tgt = z[mask].flatten(0, 1), tgt[mask].flatten(0, 1)
         if train.max_rows and len(z) > train.max_rows:
             pick = torch.randperm(len(z), generator=gen)[: train.max_rows]
             z, tgt = z[pick], tgt[pick]
         pred = policy.gnn.net(z)
     else:
-        pred = policy.forward_seq(obs, gso, train.tbptt or k)[mask]
+        pred = policy.gnn.forward_seq(x, gso, train.tbptt or k)[mask]
         tgt = tgt[mask]
-    return (pred - tgt).abs().mean()
+    return (pred - tgt).abs().mean() + train.aux_state * aux
+
+
+def load_gnn(policy: FlockPolicy, weights: Path) -> torch.Tensor:
+    """Start ``policy``'s GNN from a perfect-state run's weights; returns that run's feature
+    scales (its StateFrontEnd.scale), the units the privileged targets are given in."""
+    if not weights.is_file():
+        raise ConfigError(f"init_gnn={weights}: no such weights file (e.g. the model.pt of a "
+                          f"finished dagnn or grnn run)")
+    state = torch.load(weights, map_location="cpu", weights_only=True)
+    if "frontend.scale" not in state:
+        raise ConfigError(f"init_gnn={weights}: not a perfect-state (dagnn / grnn) model")
+    gnn = {k.removeprefix("gnn."): v for k, v in state.items() if k.startswith("gnn.")}
+    try:
+        policy.gnn.load_state_dict(gnn)
+    except RuntimeError as e:
+        raise ConfigError(f"init_gnn={weights}: its GNN does not fit this run's (same GNN "
+                          f"kind, --taps, --mlp / --hidden / --readout and --features 6 "
+                          f"needed): {e}") from None
+    log.info("GNN initialised from %s", weights)
+    return state["frontend.scale"].float()
 
 
 FRONT_END = ("frontend.", "feature_norm.")
@@ -190,6 +217,9 @@ def train_run(out: Path, flock: FlockConfig, train: TrainConfig,
     policy.set_precision(resolve_precision(train.precision))
     if train.init_cnn:
         load_frontend(policy, Path(train.init_cnn))
+    aux_scale = load_gnn(policy, Path(train.init_gnn)) if train.init_gnn else None
+    if train.aux_state and not train.vision:
+        raise ConfigError("aux_state is for the vision architectures")
     opt = torch.optim.Adam(policy.parameters(), lr=train.lr,
                            betas=(train.adam_beta1, train.adam_beta2))
     gen = torch.Generator().manual_seed(train.seed)
@@ -221,7 +251,9 @@ def train_run(out: Path, flock: FlockConfig, train: TrainConfig,
         if phase > rnd:
             continue
         wall += time.monotonic() - t_gen
-        data = build_dataset(paths, flock.gso, train.vision)
+        data = build_dataset(paths, flock.gso, train.vision, with_state=train.aux_state > 0)
+        if train.aux_state and aux_scale is None:
+            aux_scale = data.state.flatten(0, 2).std(dim=0).clamp_min(1e-3)
         if rnd == 0 and update == 0 and not train.vision:
             feats = data.obs.flatten(0, 2)
             policy.frontend.scale.copy_(feats.std(dim=0).clamp_min(1e-3))
@@ -236,7 +268,8 @@ def train_run(out: Path, flock: FlockConfig, train: TrainConfig,
         while update < train.updates:
             idx, t0 = sample_windows(gen, train.batch, data.episodes, data.steps, win,
                                      train.early_frac)
-            loss = window_loss(policy, data, idx, t0, win, train, gen)
+            loss = window_loss(policy, data, idx, t0, win, train, gen,
+                               aux_scale if train.aux_state else None)
             opt.zero_grad()
             loss.backward()
             opt.step()
