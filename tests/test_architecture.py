@@ -103,7 +103,7 @@ def test_imports_point_down_the_stack() -> None:
 
 @pytest.mark.parametrize("module, source", [
     ("vgai_world.core.physics", "from vgai_world.render.scene import build_mjcf"),
-    ("vgai_world.core.rollout", "def f():\n    import vgai_world.runtime.radio\n"),
+    ("vgai_world.core.rollout", "def f():\n    import vgai_world.runtime.protocol\n"),
     ("vgai_world.render.renderer", "from vgai_world.runtime import protocol"),
     ("vgai_world.runtime.world_node", "from vgai_world.recording import codec"),
     ("vgai_world.recording.launch", "import vgai.cli"),

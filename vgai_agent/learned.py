@@ -50,6 +50,9 @@ class LearnedController:
         the same camera strips (size, gray) for the checkpoint to make sense."""
         self._sent = self._hidden = None
         self._frames = FrameHistory(policy.frames, policy.strip_ndim)
+        msg_dim = policy.gnn.msg_dim
+        self.payload_nbytes = msg_dim * 4 if policy.vision else (STATE_LEN + msg_dim) * 8
+        """Bytes of one agent's outbox (``LearnedAgent.step``; see the module docstring)."""
 
     def reset(self, n: int) -> None:
         self._sent, self._hidden = self.policy.gnn.initial_state(n)

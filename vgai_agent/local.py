@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vgai_agent.neighbour_state import encode_state, neighbour_states
+from vgai_agent.neighbour_state import STATE_LEN, encode_state, neighbour_states
 from vgai_world.core.controller import AgentObs, Message, StepInput
 from vgai_world.core.dynamics import saturate
 from vgai_world.core.expert import local_action, local_action_one
@@ -16,6 +16,8 @@ class LocalController:
     name = "local"
     needs_images = False
     decentralized = True
+    payload_nbytes = STATE_LEN * 8
+    """Each agent broadcasts its float64 [r, v, u_applied]."""
 
     def __init__(self, rho: float, kind: str = "paper", ts: float = 0.01) -> None:
         self.rho, self.kind, self.ts = rho, kind, ts

@@ -2,14 +2,13 @@
 controller driven over an in-process message bus reproduces the batched one."""
 
 import numpy as np
+import pytest
 
 from vgai_agent.local import LocalController
+from vgai_world.core.bus import run_agents
 from vgai_world.core.config import FlockConfig
-from vgai_world.core.controller import AgentObs, Message
 from vgai_world.core.expert import CentralizedController
 from vgai_world.core.graph import reachable
-from vgai_world.core.init import sample_initial_state
-from vgai_world.core.physics import SwarmPhysics
 from vgai_world.core.rollout import Trajectory, rollout
 
 
@@ -44,23 +43,27 @@ def test_centralized_flocks_and_trajectory_file_round_trips(tmp_path):
     np.testing.assert_array_equal(back.adj, tr.adj)
 
 
-def test_per_agent_local_over_message_bus_equals_batched_rollout():
-    cfg = FlockConfig(n=9, steps=60, loss=0.2)
-    ref = rollout(cfg, LocalController(cfg.rho), seed=2)
-    init = sample_initial_state(cfg, 2)
-    phys = SwarmPhysics(cfg.n)
-    phys.set_state(init.positions, init.velocities)
-    agents = [LocalController(cfg.rho).agent_policy(i) for i in range(cfg.n)]
-    outbox: dict[int, np.ndarray] = {}
-    for t in range(cfg.steps):
-        pos, vel = phys.positions, phys.velocities
-        np.testing.assert_allclose(pos, ref.positions[t], atol=1e-9)
-        adj = ref.adj[t]  # delivered links of step t (loss included)
-        u = np.zeros((cfg.n, 2))
-        new_out = {}
-        for i, agent in enumerate(agents):
-            inbox = [Message(j, t - 1, outbox[j]) for j in np.flatnonzero(adj[i])]
-            u[i], new_out[i] = agent.step(AgentObs(t, i, pos[i], vel[i]), inbox)
-        outbox = new_out
-        phys.step(u)
-    np.testing.assert_allclose(phys.positions, ref.positions[-1], atol=1e-9)
+@pytest.mark.parametrize("loss,budget", [(0.0, 0), (0.2, 0), (0.0, 100), (0.3, 60)])
+def test_per_agent_local_over_message_bus_equals_batched_rollout(loss, budget):
+    """Same links (loss and byte budget included) and the same trajectory in both forms."""
+    cfg = FlockConfig(n=9, steps=60, loss=loss)
+    ctrl = LocalController(cfg.rho)
+    ref = rollout(cfg, ctrl, seed=2, budget_bytes=budget)
+    bus = run_agents(cfg, [ctrl.agent_policy(i) for i in range(cfg.n)], seed=2,
+                     budget_bytes=budget)
+    assert (bus.trajectory.adj == ref.adj).all() and (bus.trajectory.reach == ref.reach).all()
+    assert all(p.nbytes == ctrl.payload_nbytes for out in bus.outboxes for p in out)
+    if budget:
+        assert bus.counters["dropped_budget"] > 0
+        assert (ref.adj.sum(axis=2) <= budget // ctrl.payload_nbytes).all()
+    if loss:
+        assert bus.counters["dropped_loss"] > 0
+    np.testing.assert_allclose(bus.trajectory.positions, ref.positions, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(bus.trajectory.actions, ref.actions, rtol=0, atol=1e-9)
+
+
+def test_budget_changes_the_links_of_the_batched_rollout():
+    cfg = FlockConfig(n=9, steps=20)
+    free = rollout(cfg, LocalController(cfg.rho), seed=1)
+    capped = rollout(cfg, LocalController(cfg.rho), seed=1, budget_bytes=48)
+    assert (capped.adj.sum(axis=2) <= 1).all() and free.adj.sum() > capped.adj.sum()

@@ -208,6 +208,7 @@ def _report(args: argparse.Namespace, cfg: FlockConfig, out: Path, wall: float) 
             from vgai.commands.world_cmd import image_source
 
             images = image_source(cfg, args.checkpoint, None)
-        ref = rollout(cfg, ctrl, seed=cfg.seed, images=images)
+        ref = rollout(cfg, ctrl, seed=cfg.seed, images=images,
+                      budget_bytes=summary["runtime"]["budget_bytes"])
         doc["max_position_diff"] = float(np.abs(ref.positions - traj.positions).max())
     return doc

@@ -13,7 +13,11 @@ Two forms of one policy:
   the form the distributed runtime runs over real messages.
 
 A decentralized ``Controller`` provides ``agent_policy(i)`` returning agent i's ``AgentPolicy``,
-and the two forms must produce the same actions for the same run (tested for every controller).
+and the two forms must produce the same actions for the same run (tested for every controller,
+over the in-process message bus ``vgai_world.core.bus``). The batched form sends no messages,
+but the radio's byte budget depends on their size: a controller whose agents send declares
+``payload_nbytes``, the bytes of one agent's outbox per step, and the in-process rollout submits
+that many bytes per agent to the radio (``outbox_nbytes``), so both forms see the same links.
 """
 
 from __future__ import annotations
@@ -89,3 +93,9 @@ class Controller(Protocol):
     def act(self, step: StepInput) -> np.ndarray:
         """(N, 2) accelerations before saturation."""
         ...
+
+
+def outbox_nbytes(controller: Controller) -> int:
+    """Bytes one agent of ``controller`` broadcasts per step: its optional ``payload_nbytes``
+    (the size of its per-agent form's outbox), else 0 (it sends nothing)."""
+    return int(getattr(controller, "payload_nbytes", 0))

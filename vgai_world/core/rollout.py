@@ -1,7 +1,9 @@
 """The in-process driver: roll a controller out on the MuJoCo physics and keep the trajectory.
 
-Timing per step t = 0..T-1 (the same contract as the distributed runtime, docs/RUNTIME.md):
-1. graph at t from positions at t; links delivered by the seeded loss model (none at t = 0);
+Timing per step t = 0..T-1 is the step loop's (``core.episode``, the same code as the
+distributed runtime, docs/RUNTIME.md):
+1. the radio's graph at t from positions at t; links delivered by the seeded loss model and the
+   byte budget (none at t = 0);
 2. images at t rendered if the controller needs them;
 3. u(t) = saturate(controller.act(...)); physics advances to t+1.
 """
@@ -17,16 +19,14 @@ from pathlib import Path
 import numpy as np
 
 from vgai_world.core.config import FlockConfig
-from vgai_world.core.controller import Controller, StepInput
+from vgai_world.core.controller import Controller, StepInput, outbox_nbytes
 from vgai_world.core.cost import trajectory_cost, velocity_spread
-from vgai_world.core.graph import delivered, reachable
-from vgai_world.core.init import InitialState, sample_initial_state
-from vgai_world.core.physics import SwarmPhysics, saturate
+from vgai_world.core.episode import Episode, ImageSource
+from vgai_world.core.init import InitialState
 
 log = logging.getLogger(__name__)
 
-ImageSource = Callable[[np.ndarray], np.ndarray]
-"""Renders (N, H, W[, 3]) uint8 camera strips from (N, 2) positions."""
+__all__ = ["ImageSource", "Trajectory", "rollout"]
 
 
 @dataclass
@@ -85,15 +85,6 @@ class Trajectory:
         return traj, FlockConfig.from_dict(meta["config"])
 
 
-def step_graph(cfg: FlockConfig, positions: np.ndarray, t: int, seed: int
-               ) -> tuple[np.ndarray, np.ndarray]:
-    """(reachable, delivered) links at step t; nothing is delivered at t = 0."""
-    reach = reachable(positions, cfg)
-    if t == 0:
-        return reach, np.zeros_like(reach)
-    return reach, delivered(reach, seed, t, cfg.loss)
-
-
 def rollout(
     cfg: FlockConfig,
     controller: Controller,
@@ -102,36 +93,32 @@ def rollout(
     images: ImageSource | None = None,
     keep_images: bool = False,
     action_hook: Callable[[int, StepInput, np.ndarray], np.ndarray] | None = None,
+    budget_bytes: int = 0,
 ) -> Trajectory:
-    """Run one episode. ``action_hook(t, step, u)`` may replace the applied action (DAgger
-    mixing uses it); it sees the controller's unsaturated action."""
-    seed = cfg.seed if seed is None else seed
-    init = init if init is not None else sample_initial_state(cfg, seed)
+    """Run one episode of the batched ``controller`` on the step loop (``core.episode``).
+
+    ``action_hook(t, step, u)`` may replace the applied action (DAgger mixing uses it); it sees
+    the controller's unsaturated action. ``budget_bytes`` is the radio's per-receiver byte
+    budget (``RuntimeConfig.budget_bytes``): every agent submits ``outbox_nbytes(controller)``
+    bytes per step, so the links match a run of the per-agent form."""
     if controller.needs_images and images is None:
         raise ValueError(f"controller {controller.name!r} needs camera images; pass images=")
-    phys = SwarmPhysics(cfg.n, cfg.ts)
-    phys.set_state(init.positions, init.velocities)
+    render = controller.needs_images or keep_images
+    ep = Episode(cfg, seed, init, budget_bytes, images if render else None)
     controller.reset(cfg.n)
-    T, n = cfg.steps, cfg.n
-    pos = np.empty((T + 1, n, 2))
-    vel = np.empty((T + 1, n, 2))
-    act = np.empty((T, n, 2))
-    adj_all = np.empty((T, n, n), dtype=bool)
-    reach_all = np.empty((T, n, n), dtype=bool)
+    # the batched form sends no messages: a placeholder of the per-agent size stands for them
+    placeholder = np.zeros(outbox_nbytes(controller), np.uint8)
     kept: list[np.ndarray] = []
-    pos[0], vel[0] = phys.positions, phys.velocities
-    for t in range(T):
-        reach, adj = step_graph(cfg, pos[t], t, seed)
-        img = images(pos[t]) if images is not None and (
-            controller.needs_images or keep_images) else None
-        if keep_images and img is not None:
-            kept.append(img)
-        step = StepInput(t, pos[t], vel[t], adj, img if controller.needs_images else None)
+    while not ep.done:
+        relay, obs = ep.deliver(), ep.observe()
+        if keep_images and obs.images is not None:
+            kept.append(obs.images)
+        step = StepInput(obs.t, obs.positions, obs.velocities, relay.delivered,
+                         obs.images if controller.needs_images else None)
         u = controller.act(step)
         if action_hook is not None:
-            u = action_hook(t, step, u)
-        act[t] = phys.step(saturate(u))
-        pos[t + 1], vel[t + 1] = phys.positions, phys.velocities
-        adj_all[t], reach_all[t] = adj, reach
-    return Trajectory(pos, vel, act, adj_all, reach_all, seed, controller.name,
-                      np.stack(kept) if kept else None)
+            u = action_hook(obs.t, step, u)
+        for i in range(cfg.n):
+            ep.submit(i, placeholder)
+        ep.apply(u)
+    return ep.trajectory(controller.name, np.stack(kept) if kept else None)

@@ -27,6 +27,8 @@ import zenoh
 from vgai_world.recording import codec
 from vgai_world.recording.reader import Recording, iter_messages
 from vgai_world.runtime import protocol as P
+from vgai_world.runtime.lockstep import Lockstep
+from vgai_world.runtime.transport import publisher_options
 
 log = logging.getLogger(__name__)
 
@@ -100,8 +102,7 @@ def republish(session: zenoh.Session, path: Path | str, speed: float = 1.0,
                 if delay > 0:
                     time.sleep(delay)  # pacing to the recorded clock, not waiting for luck
             if key not in pubs:
-                pubs[key] = session.declare_publisher(
-                    key, congestion_control=zenoh.CongestionControl.BLOCK)
+                pubs[key] = session.declare_publisher(key, **publisher_options())
             pubs[key].put(m.payload)
             count += 1
     finally:
@@ -145,40 +146,6 @@ class CheckResult:
         return self.divergences[0] if self.divergences else None
 
 
-class _Collector:
-    """Live agents' actions/outboxes of the step in progress."""
-
-    def __init__(self) -> None:
-        self.cv = threading.Condition()
-        self.t = -1
-        self.actions: dict[int, np.ndarray] = {}
-        self.outboxes: dict[int, np.ndarray] = {}
-        self.alive: set[int] = set()
-
-    def on_action(self, s: zenoh.Sample) -> None:
-        self._put(s, P.decode_action, self.actions)
-
-    def on_outbox(self, s: zenoh.Sample) -> None:
-        self._put(s, P.decode_outbox, self.outboxes)
-
-    def _put(self, s: zenoh.Sample, dec, into: dict) -> None:
-        try:
-            t, i, a = dec(s.payload.to_bytes())
-        except P.ProtocolError as e:
-            log.warning("malformed reply on %s: %s", s.key_expr, e)
-            return
-        with self.cv:
-            if t == self.t:
-                into[i] = a
-                self.cv.notify_all()
-
-    def on_alive(self, s: zenoh.Sample) -> None:
-        i = int(str(s.key_expr).split("/")[-2])
-        with self.cv:
-            (self.alive.add if s.kind == zenoh.SampleKind.PUT else self.alive.discard)(i)
-            self.cv.notify_all()
-
-
 def check(session: zenoh.Session, path: Path | str, as_run: str, deadline: float = 10.0,
           wait_timeout: float = 60.0, atol: float = 0.0, ready: threading.Event | None = None
           ) -> CheckResult:
@@ -197,16 +164,9 @@ def check(session: zenoh.Session, path: Path | str, as_run: str, deadline: float
         raise ValueError(f"{path}: no agent messages to replay"
                          + (f" (truncated: {rec.problem})" if rec.truncated else ""))
     agents = sorted({i for s in steps.values() for i in s.get("obs", {})})
-    col = _Collector()
-    cb = zenoh.handlers.Callback
-    decls = [session.declare_subscriber(P.agents_wildcard(as_run, "action"),
-                                        cb(col.on_action, indirect=False)),
-             session.declare_subscriber(P.agents_wildcard(as_run, "outbox"),
-                                        cb(col.on_outbox, indirect=False)),
-             session.liveliness().declare_subscriber(P.agents_wildcard(as_run, "alive"),
-                                                     cb(col.on_alive, indirect=False),
-                                                     history=True)]
-    pub = dict(congestion_control=zenoh.CongestionControl.BLOCK, express=True)
+    col = Lockstep(as_run, max(agents) + 1)
+    decls = col.declare(session)
+    pub = publisher_options()
     pubs = {(i, leaf): session.declare_publisher(P.agent_key(as_run, i, leaf), **pub)
             for i in agents for leaf in ("obs", "inbox")}
     end_pub = session.declare_publisher(P.world_key(as_run, "end"), **pub)
@@ -214,47 +174,12 @@ def check(session: zenoh.Session, path: Path | str, as_run: str, deadline: float
     if ready is not None:
         ready.set()
     try:
-        t_wait = time.monotonic() + wait_timeout
-        with col.cv:
-            while not set(agents) <= col.alive:
-                left = t_wait - time.monotonic()
-                if left <= 0:
-                    raise TimeoutError(
-                        f"live agents {sorted(set(agents) - col.alive)} of run {as_run!r} did not "
-                        f"appear within {wait_timeout:g} s")
-                col.cv.wait(left)
+        if not col.wait_until(lambda: set(agents) <= col.alive, wait_timeout):
+            raise TimeoutError(
+                f"live agents {sorted(set(agents) - col.alive)} of run {as_run!r} did not "
+                f"appear within {wait_timeout:g} s")
         for t in sorted(steps):
-            s = steps[t]
-            with col.cv:
-                col.t, col.actions, col.outboxes = t, {}, {}
-            for i in agents:
-                if i in s.get("inbox", {}) and i in s.get("obs", {}):
-                    pubs[(i, "inbox")].put(s["inbox"][i])
-                    pubs[(i, "obs")].put(s["obs"][i])
-            want = sorted(s.get("action", {}))
-            t_end = time.monotonic() + deadline
-            with col.cv:
-                while not all(i in col.actions and i in col.outboxes for i in want):
-                    left = t_end - time.monotonic()
-                    if left <= 0:
-                        break
-                    col.cv.wait(left)
-                got_a, got_o = dict(col.actions), dict(col.outboxes)
-            res.steps += 1
-            for i in want:
-                rec_a = P.decode_action(s["action"][i])[2]
-                if i not in got_a:
-                    res.divergences.append(Divergence(t, i, "missing", rec_a, None))
-                    continue
-                res.compared += 1
-                if not _same(rec_a, got_a[i], atol):
-                    res.divergences.append(Divergence(t, i, "action", rec_a, got_a[i]))
-                if i in s.get("outbox", {}) and i in got_o:
-                    rec_o = P.decode_outbox(s["outbox"][i])[2]
-                    if not _same(rec_o, got_o[i], atol):
-                        res.divergences.append(Divergence(t, i, "outbox", rec_o, got_o[i]))
-            if res.divergences and res.divergences[0].t == t and len(res.divergences) == 1:
-                log.warning("first divergence: %s", res.divergences[0])
+            _check_step(res, t, steps[t], agents, pubs, col, deadline, atol)
         last = max(steps) + 1
         end_pub.put(end if end is not None else P.encode_end(
             last, np.zeros((len(agents), 2)), np.zeros((len(agents), 2)), {}))
@@ -265,6 +190,33 @@ def check(session: zenoh.Session, path: Path | str, as_run: str, deadline: float
             except Exception:  # session closed under us
                 pass
     return res
+
+
+def _check_step(res: CheckResult, t: int, s: dict[str, dict[int, bytes]], agents: list[int],
+                pubs: dict, col: Lockstep, deadline: float, atol: float) -> None:
+    """Publish step t's recorded inputs, collect the live agents' replies, compare."""
+    col.begin(t)
+    for i in agents:
+        if i in s.get("inbox", {}) and i in s.get("obs", {}):
+            pubs[(i, "inbox")].put(s["inbox"][i])
+            pubs[(i, "obs")].put(s["obs"][i])
+    want = sorted(s.get("action", {}))
+    got_a, got_o, _ = col.collect(deadline, want)
+    res.steps += 1
+    for i in want:
+        rec_a = P.decode_action(s["action"][i])[2]
+        if i not in got_a:
+            res.divergences.append(Divergence(t, i, "missing", rec_a, None))
+            continue
+        res.compared += 1
+        if not _same(rec_a, got_a[i], atol):
+            res.divergences.append(Divergence(t, i, "action", rec_a, got_a[i]))
+        if i in s.get("outbox", {}) and i in got_o:
+            rec_o = P.decode_outbox(s["outbox"][i])[2]
+            if not _same(rec_o, got_o[i], atol):
+                res.divergences.append(Divergence(t, i, "outbox", rec_o, got_o[i]))
+    if res.divergences and res.divergences[0].t == t and len(res.divergences) == 1:
+        log.warning("first divergence: %s", res.divergences[0])
 
 
 def _same(a: np.ndarray, b: np.ndarray, atol: float) -> bool:

@@ -1,5 +1,5 @@
 """The distributed runtime: the Zenoh wire contract (``protocol``), sessions and endpoints
-(``transport``), agent id claims, the radio broker, the world process and its config
+(``transport``), agent id claims, the world process (which hosts the core's radio) and its config
 (docs/RUNTIME.md).
 
 Names load on first use: an agent host imports ``protocol`` and ``transport`` (zenoh, numpy)
@@ -12,7 +12,6 @@ _EXPORTS = {
     "IdAllocator": "id_claim", "claim_id": "id_claim",
     "stop_all": "processes",
     "ProtocolError": "protocol", "check_run": "protocol",
-    "Radio": "radio",
     "RuntimeConfig": "runtime_config",
     "Endpoints": "transport", "free_port": "transport", "open_session": "transport",
     "publisher_options": "transport",

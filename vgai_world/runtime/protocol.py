@@ -53,11 +53,11 @@ import math
 import re
 import struct
 from dataclasses import dataclass
-from enum import IntEnum
 
 import numpy as np
 
 from vgai_world.core.controller import AgentObs, Message
+from vgai_world.core.radio import LinkStatus  # the link status codes are defined by the radio
 
 VERSION = 1
 ROOT = f"vgai/@v{VERSION}"
@@ -87,20 +87,6 @@ _FLOATS = (np.dtype("<f4"), np.dtype("<f8"))
 
 class ProtocolError(ValueError):
     """A payload or key does not follow the wire contract; the message says what is wrong."""
-
-
-class LinkStatus(IntEnum):
-    """What happened at step t to the message sender j sent at t-1 towards receiver i."""
-
-    NO_LINK = 0
-    """j is not a neighbour of i in the graph at t (or i == j)."""
-    DELIVERED = 1
-    LOST = 2
-    """The seeded loss model dropped it."""
-    OVER_BUDGET = 3
-    """i's per-step byte budget was full."""
-    SILENT = 4
-    """The link was up but j sent nothing at t-1 (t = 0, a late or dead agent)."""
 
 
 # ---------------------------------------------------------------------------------------- keys

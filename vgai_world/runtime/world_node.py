@@ -1,6 +1,8 @@
-"""The world process: steps the MuJoCo physics, serves observations and hosts the radio, over Zenoh.
+"""The world process: the core's step loop (``core.episode``: physics and radio) over Zenoh.
 
-Lockstep protocol, per step t = 0..T-1 (docs/RUNTIME.md):
+``WorldNode`` is an adapter that only moves bytes: the step loop decides what each agent
+receives, the lockstep collector (``runtime.lockstep``) gathers what agents send. Per step
+t = 0..T-1 (docs/RUNTIME.md):
 1. the radio relays the outboxes of t-1 over the graph of positions at t and the world publishes
    ``agent/<i>/inbox`` (t) and ``agent/<i>/obs`` (t) to every agent, then ``world/links`` (t);
 2. it waits until every live agent has sent ``action`` (t) and ``outbox`` (t), or the per-step
@@ -16,7 +18,6 @@ from __future__ import annotations
 
 import json
 import logging
-import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -26,14 +27,12 @@ import numpy as np
 import zenoh
 
 from vgai_world.core.config import FlockConfig
-from vgai_world.core.controller import AgentObs
-from vgai_world.core.cost import velocity_spread
+from vgai_world.core.episode import Episode, ImageSource
 from vgai_world.core.init import InitialState, sample_initial_state
-from vgai_world.core.physics import SwarmPhysics, saturate
-from vgai_world.core.rollout import ImageSource, Trajectory
+from vgai_world.core.rollout import Trajectory
 from vgai_world.runtime import protocol as P
 from vgai_world.runtime.id_claim import IdAllocator
-from vgai_world.runtime.radio import Radio
+from vgai_world.runtime.lockstep import Lockstep
 from vgai_world.runtime.runtime_config import RuntimeConfig
 from vgai_world.runtime.transport import publisher_options
 
@@ -85,7 +84,7 @@ class WorldResult:
 
 
 class WorldNode:
-    """Owns the physics and the radio; a context manager over its Zenoh declarations."""
+    """Owns the step loop (physics and radio); a context manager over its Zenoh declarations."""
 
     def __init__(self, session: zenoh.Session, cfg: FlockConfig, rcfg: RuntimeConfig,
                  controller: str = "remote", images: ImageSource | None = None,
@@ -96,14 +95,9 @@ class WorldNode:
         self.session, self.cfg, self.rcfg = session, cfg, rcfg
         self.controller, self.images, self.progress = controller, images, progress
         self.init = init if init is not None else sample_initial_state(cfg, cfg.seed)
-        self.radio = Radio(cfg, cfg.seed, rcfg.budget_bytes)
-        self._cv = threading.Condition()
-        self._alive: set[int] = set()
-        self._t = -1
-        self._open = False
-        self._actions: dict[int, np.ndarray] = {}
-        self._outboxes: dict[int, np.ndarray] = {}
         self.counters = {k: 0 for k in P.COUNTERS}
+        self.lockstep = Lockstep(rcfg.run, cfg.n, self.counters)
+        self._cv = self.lockstep.cv
         self._recorder = False
         self._decls: list = []
         self.config_doc = json.dumps({
@@ -128,12 +122,7 @@ class WorldNode:
             s.liveliness().declare_subscriber(P.recorder_key(run), cb(self._on_recorder,
                                                                       indirect=False),
                                               history=True),
-            s.declare_subscriber(P.agents_wildcard(run, "action"),
-                                 cb(self._on_action, indirect=False)),
-            s.declare_subscriber(P.agents_wildcard(run, "outbox"),
-                                 cb(self._on_outbox, indirect=False)),
-            s.liveliness().declare_subscriber(P.agents_wildcard(run, "alive"),
-                                              cb(self._on_alive, indirect=False), history=True),
+            *self.lockstep.declare(s),
         ]
         self._token = s.liveliness().declare_token(P.world_key(run, "alive"))
         return self
@@ -148,11 +137,6 @@ class WorldNode:
                 pass
 
     # ---------------------------------------------------------------------------- callbacks
-    def _malformed(self, key: str, why: object) -> None:
-        with self._cv:
-            self.counters["malformed"] += 1
-        log.warning("rejected malformed message on %s: %s", key, why)
-
     def _on_config_query(self, query: zenoh.Query) -> None:
         query.reply(P.world_key(self.rcfg.run, "config"), self.config_doc)
 
@@ -165,180 +149,97 @@ class WorldNode:
         pub.put(payload, timestamp=self.session.new_timestamp())
         self.counters[counter] += 1
 
-    def _on_alive(self, sample: zenoh.Sample) -> None:
-        key = str(sample.key_expr)
-        try:
-            i = P.parse_agent_key(key, self.rcfg.run, "alive")
-        except P.ProtocolError as e:
-            log.warning("ignoring liveliness token %s: %s", key, e)
-            return
-        with self._cv:
-            if sample.kind == zenoh.SampleKind.PUT:
-                self._alive.add(i)
-            else:
-                self._alive.discard(i)
-                if 0 <= self._t < self.cfg.steps:
-                    log.warning("agent %d left (liveliness token gone) at step %d", i, self._t)
-            self._cv.notify_all()
-
-    def _accept(self, sample: zenoh.Sample, leaf: str, decode: Callable
-                ) -> tuple[int, int, np.ndarray] | None:
-        key = str(sample.key_expr)
-        try:
-            i = P.parse_agent_key(key, self.rcfg.run, leaf)
-            if i >= self.cfg.n:
-                raise P.ProtocolError(f"agent {i} outside 0..{self.cfg.n - 1}")
-            t, agent, arr = decode(sample.payload.to_bytes())
-            if agent != i:
-                raise P.ProtocolError(f"agent field {agent} on agent {i}'s key")
-        except P.ProtocolError as e:
-            self._malformed(key, e)
-            return None
-        return i, t, arr
-
-    def _store(self, into: dict[int, np.ndarray], leaf: str, got: tuple | None) -> None:
-        if got is None:
-            return
-        i, t, arr = got
-        with self._cv:
-            if t == self._t and self._open:
-                if i not in into:
-                    into[i] = arr
-                    self.counters[f"received_{leaf}"] += 1
-                    self._cv.notify_all()
-                return
-            if t > self._t:
-                self.counters["malformed"] += 1
-                why = f"{leaf} for step {t} while the world is at step {self._t}"
-                log.warning("rejected malformed message from agent %d: %s", i, why)
-                return
-            self.counters["stale"] += 1
-        log.info("stale %s from agent %d for step %d (world at %d)", leaf, i, t, self._t)
-
-    def _on_action(self, sample: zenoh.Sample) -> None:
-        self._store(self._actions, "action", self._accept(sample, "action", P.decode_action))
-
-    def _on_outbox(self, sample: zenoh.Sample) -> None:
-        self._store(self._outboxes, "outbox", self._accept(sample, "outbox", P.decode_outbox))
-
     # ---------------------------------------------------------------------------------- run
     def wait_for_agents(self) -> None:
         """Block until every agent 0..N-1 holds a liveliness token (and a recorder, with
         ``wait_recorder``); AgentsMissing otherwise."""
-        n, timeout = self.cfg.n, self.rcfg.wait_timeout
-        t_end = time.monotonic() + timeout
+        n, timeout, run = self.cfg.n, self.rcfg.wait_timeout, self.rcfg.run
+        alive = self.lockstep.alive
+        if self.lockstep.wait_until(lambda: len(alive) >= n and (
+                self._recorder or not self.rcfg.wait_recorder), timeout):
+            log.info("all %d agents present", n)
+            return
         with self._cv:
-            while len(self._alive) < n or (self.rcfg.wait_recorder and not self._recorder):
-                left = t_end - time.monotonic()
-                if left <= 0 and len(self._alive) == n:
-                    raise AgentsMissing(
-                        f"no recorder for run {self.rcfg.run!r} under "
-                        f"{P.recorder_key(self.rcfg.run)} within {timeout:g} s; start `vgai record "
-                        f"--run {self.rcfg.run}` or drop --wait-recorder")
-                if left <= 0:
-                    missing = sorted(set(range(n)) - self._alive)
-                    raise AgentsMissing(
-                        f"agents {missing} of run {self.rcfg.run!r} did not appear under "
-                        f"{P.agents_wildcard(self.rcfg.run, 'alive')} within {timeout:g} s; start "
-                        f"them with `vgai agent --run {self.rcfg.run} --ids 0:{n} --connect "
-                        f"<this router>` or raise --wait-timeout")
-                self._cv.wait(left)
-        log.info("all %d agents present", n)
+            missing = sorted(set(range(n)) - alive)
+        if not missing:
+            raise AgentsMissing(
+                f"no recorder for run {run!r} under {P.recorder_key(run)} within {timeout:g} s; "
+                f"start `vgai record --run {run}` or drop --wait-recorder")
+        raise AgentsMissing(
+            f"agents {missing} of run {run!r} did not appear under "
+            f"{P.agents_wildcard(run, 'alive')} within {timeout:g} s; start them with "
+            f"`vgai agent --run {run} --ids 0:{n} --connect <this router>` or raise "
+            f"--wait-timeout")
 
     def run(self) -> WorldResult:
-        cfg, rcfg = self.cfg, self.rcfg
-        T, n = cfg.steps, cfg.n
-        phys = SwarmPhysics(n, cfg.ts)
-        phys.set_state(self.init.positions, self.init.velocities)
-        self.radio.reset()
-        pos, vel = np.empty((T + 1, n, 2)), np.empty((T + 1, n, 2))
-        act = np.empty((T, n, 2))
-        adj, reach = np.empty((T, n, n), bool), np.empty((T, n, n), bool)
-        status = np.empty((T, n, n), np.uint8)
-        fallback = np.zeros((T, n), bool)
-        step_times, relay_times = np.empty(T), np.empty(T)
-        obs_times, wait_times = np.empty(T), np.empty(T)
-        pos[0], vel[0] = phys.positions, phys.velocities
-        last = np.zeros((n, 2))
-        cost = 0.0  # eq. (2) so far, grown by one state per step
+        """Drive the episode in lockstep with the agents; see the module docstring."""
+        T = self.cfg.steps
+        ep = Episode(self.cfg, self.cfg.seed, self.init, self.rcfg.budget_bytes,
+                     self.images if self.rcfg.images else None)
+        times = {k: np.empty(T) for k in ("step", "relay", "obs", "wait")}
         self._config.put(self.config_doc, timestamp=self.session.new_timestamp())
-        for t in range(T):
+        last = np.zeros((self.cfg.n, 2))
+        while not ep.done:
             t0 = time.perf_counter()
-            with self._cv:
-                self._t, self._open = t, True
-                self._actions, self._outboxes = {}, {}
-            relay = self.radio.relay(t, pos[t])
-            for i in range(n):
-                self._put(self._inbox[i], "published_inbox", P.encode_inbox(t, i, relay.inboxes[i]))
-            t1 = time.perf_counter()
-            relay_times[t] = t1 - t0
-            img = self.images(pos[t]) if rcfg.images else None
-            for i in range(n):
-                obs = AgentObs(t, i, pos[t, i], vel[t, i], None if img is None else img[i])
-                self._put(self._obs[i], "published_obs", P.encode_obs(obs))
-            if rcfg.publish_records:
-                self._put(self._links, "published_links", P.encode_links(t, relay.status))
-            t2 = time.perf_counter()
-            obs_times[t] = t2 - t1
-            actions, outboxes, alive = self._collect(t)
-            wait_times[t] = time.perf_counter() - t2
-            u = np.zeros((n, 2)) if rcfg.fallback == "zero" else last.copy()
-            for i in range(n):
-                if i in outboxes:
-                    self.radio.submit(i, t, outboxes[i])
-                if i in actions:
-                    u[i] = actions[i]
-                else:
-                    fallback[t, i] = True
-                    self.counters["late" if i in alive else "absent"] += 1
-            if fallback[t].any():
-                log.warning("step %d: fallback (%s) for agents %s", t, rcfg.fallback,
-                            np.flatnonzero(fallback[t]).tolist())
-            act[t] = last = phys.step(saturate(u))
-            pos[t + 1], vel[t + 1] = phys.positions, phys.velocities
-            cost += float(velocity_spread(vel[t + 1]))
-            adj[t], reach[t], status[t] = relay.delivered, relay.reach, relay.status
-            if rcfg.publish_records:
-                self._put(self._state, "published_state",
-                          P.encode_state(t, pos[t], vel[t], act[t], fallback[t], cost))
-            self.counters["steps"] = t + 1
-            step_times[t] = time.perf_counter() - t0
+            last = self._step(ep, last, times)
+            self.counters["steps"] = ep.t
+            times["step"][ep.t - 1] = time.perf_counter() - t0
             if self.progress is not None:
-                self.progress(t + 1, T)
-        rc = self.radio.counters.as_dict()
+                self.progress(ep.t, T)
+        return self._finish(ep, times)
+
+    def _step(self, ep: Episode, last: np.ndarray, times: dict[str, np.ndarray]) -> np.ndarray:
+        """One lockstep step t; returns the applied actions (the ``hold`` fallback's)."""
+        t, n, rcfg = ep.t, self.cfg.n, self.rcfg
+        t0 = time.perf_counter()
+        self.lockstep.begin(t)
+        relay = ep.deliver()
+        for i in range(n):
+            self._put(self._inbox[i], "published_inbox", P.encode_inbox(t, i, relay.inboxes[i]))
+        t1 = time.perf_counter()
+        obs = ep.observe()
+        for i in range(n):
+            self._put(self._obs[i], "published_obs", P.encode_obs(obs.agent(i)))
+        if rcfg.publish_records:
+            self._put(self._links, "published_links", P.encode_links(t, relay.status))
+        t2 = time.perf_counter()
+        actions, outboxes, alive = self.lockstep.collect(rcfg.deadline)
+        times["relay"][t], times["obs"][t] = t1 - t0, t2 - t1
+        times["wait"][t] = time.perf_counter() - t2
+        u = np.zeros((n, 2)) if rcfg.fallback == "zero" else last.copy()
+        fallback = np.zeros(n, bool)
+        for i in range(n):
+            if i in outboxes:
+                ep.submit(i, outboxes[i])
+            if i in actions:
+                u[i] = actions[i]
+            else:
+                fallback[i] = True
+                self.counters["late" if i in alive else "absent"] += 1
+        if fallback.any():
+            log.warning("step %d: fallback (%s) for agents %s", t, rcfg.fallback,
+                        np.flatnonzero(fallback).tolist())
+        applied = ep.apply(u, fallback)
+        if rcfg.publish_records:
+            self._put(self._state, "published_state",
+                      P.encode_state(t, ep.positions[t], ep.velocities[t], applied, fallback,
+                                     ep.cost))
+        return applied
+
+    def _finish(self, ep: Episode, times: dict[str, np.ndarray]) -> WorldResult:
+        T = self.cfg.steps
+        self.lockstep.finish(T)
         with self._cv:
-            self._open = False
-            self._t = T
-            self.counters.update(rc)
+            self.counters.update(ep.radio.counters.as_dict())
             counters = dict(self.counters)
-        self._end.put(P.encode_end(T, pos[T], vel[T], counters),
+        self._end.put(P.encode_end(T, ep.positions[T], ep.velocities[T], counters),
                       timestamp=self.session.new_timestamp())
         self._wait_agents_leave(timeout=2.0)
-        traj = Trajectory(pos, vel, act, adj, reach, cfg.seed, self.controller)
-        return WorldResult(traj, status, fallback, counters, step_times, relay_times, obs_times,
-                           wait_times)
+        return WorldResult(ep.trajectory(self.controller), ep.status, ep.fallback, counters,
+                           times["step"], times["relay"], times["obs"], times["wait"])
 
     def _wait_agents_leave(self, timeout: float) -> None:
         """After ``end``: give hosts a moment to receive it and drop their tokens, so closing
         this session (the router, in ``vgai swarm``) does not cut the message off."""
-        t_end = time.monotonic() + timeout
-        with self._cv:
-            while self._alive and (left := t_end - time.monotonic()) > 0:
-                self._cv.wait(left)
-
-    def _collect(self, t: int) -> tuple[dict, dict, set[int]]:
-        """Wait for step t's actions and outboxes from every live agent, up to the deadline."""
-        t_end = time.monotonic() + self.rcfg.deadline
-        with self._cv:
-            while True:
-                waiting = [i for i in self._alive
-                           if i not in self._actions or i not in self._outboxes]
-                left = t_end - time.monotonic()
-                if not waiting or left <= 0:
-                    break
-                self._cv.wait(left)
-            if waiting:
-                log.warning("step %d: deadline %.3g s passed waiting for agents %s", t,
-                            self.rcfg.deadline, sorted(waiting))
-            self._open = False
-            return dict(self._actions), dict(self._outboxes), set(self._alive)
+        alive = self.lockstep.alive
+        self.lockstep.wait_until(lambda: not alive, timeout)

@@ -6,8 +6,7 @@ import numpy as np
 
 from vgai_world.core.config import FlockConfig
 from vgai_world.core.graph import delivered, reachable
-from vgai_world.runtime.protocol import LinkStatus
-from vgai_world.runtime.radio import Radio
+from vgai_world.core.radio import LinkStatus, Radio
 
 POS = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [10.0, 0.0]])  # chain 0-1-2, 3 alone
 

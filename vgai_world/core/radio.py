@@ -1,8 +1,10 @@
-"""The emulated radio: pure relay logic, no transport (the world process hosts it over Zenoh).
+"""The emulated radio: pure relay logic, no transport. Every driver steps it (``core.episode``):
+the in-process rollout, the in-process message bus and the world process, which hosts it over
+Zenoh; so loss, byte budget and any later link effect agree in all of them by construction.
 
 Once per step t the radio takes the outboxes the agents sent at t-1 and delivers, to each
 receiver i, the message of every sender j with a link j -> i in the graph of positions at t
-(``vgai_world.core.rollout.step_graph``: the core's disk/KNN model and its seeded per-link loss),
+(``step_graph``: the core's disk/KNN model and its seeded per-link loss),
 then applies receiver i's byte budget. Every decision is a pure function of (run seed, t, j, i),
 so the in-process rollout, the distributed run and a replay drop the same packets.
 
@@ -14,16 +16,40 @@ does not fit is dropped (``LinkStatus.OVER_BUDGET``); smaller later ones may sti
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import IntEnum
 
 import numpy as np
 
 from vgai_world.core.config import FlockConfig
 from vgai_world.core.controller import Message
-from vgai_world.core.graph import link_uniform
-from vgai_world.core.rollout import step_graph
-from vgai_world.runtime.protocol import LinkStatus
+from vgai_world.core.graph import delivered, link_uniform, reachable
 
 _BUDGET_SALT = 0x4255_4447  # "BUDG": a priority stream independent of the loss draws
+
+
+class LinkStatus(IntEnum):
+    """What happened at step t to the message sender j sent at t-1 towards receiver i (the
+    codes of the ``links`` wire message, docs/RUNTIME.md)."""
+
+    NO_LINK = 0
+    """j is not a neighbour of i in the graph at t (or i == j)."""
+    DELIVERED = 1
+    LOST = 2
+    """The seeded loss model dropped it."""
+    OVER_BUDGET = 3
+    """i's per-step byte budget was full."""
+    SILENT = 4
+    """The link was up but j sent nothing at t-1 (t = 0, a late or dead agent)."""
+
+
+def step_graph(cfg: FlockConfig, positions: np.ndarray, t: int, seed: int
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """(reachable, passed) links at step t: the link model's graph of ``positions`` and the
+    links the seeded loss lets through; nothing passes at t = 0 (nothing was sent at t-1)."""
+    reach = reachable(positions, cfg)
+    if t == 0:
+        return reach, np.zeros_like(reach)
+    return reach, delivered(reach, seed, t, cfg.loss)
 
 
 @dataclass

@@ -1,0 +1,64 @@
+"""The in-process message bus: per-agent policies exchanging ``Message``s through the radio.
+
+``run_agents(cfg, policies)`` is the distributed run without Zenoh: the same step loop
+(``core.episode``) as the world process, with agent i's ``AgentPolicy.step(obs, inbox)`` called
+in-process on its own observation and the inbox the radio delivered (what its neighbours sent at
+t-1 over the graph of t, after loss and byte budget). Write a new controller in its per-agent
+form and test it against its batched form with::
+
+    bus = run_agents(cfg, [ctrl.agent_policy(i) for i in range(cfg.n)], seed=3)
+    ref = rollout(cfg, ctrl, seed=3)        # batched form, same links
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from vgai_world.core.config import FlockConfig
+from vgai_world.core.controller import AgentPolicy
+from vgai_world.core.episode import Episode, ImageSource
+from vgai_world.core.init import InitialState
+from vgai_world.core.rollout import Trajectory
+
+
+@dataclass
+class BusRun:
+    """A finished in-process run of per-agent policies."""
+
+    trajectory: Trajectory
+    status: np.ndarray
+    """(T, N, N) uint8 ``LinkStatus`` of every link at every step."""
+    outboxes: list[list[np.ndarray]]
+    """outboxes[t][i]: the payload agent i sent at t."""
+    counters: dict[str, int]
+    """The radio's counters (``RadioCounters.as_dict``)."""
+
+
+def run_agents(cfg: FlockConfig, policies: Sequence[AgentPolicy] | Mapping[int, AgentPolicy],
+               seed: int | None = None, init: InitialState | None = None,
+               images: ImageSource | None = None, budget_bytes: int = 0,
+               name: str = "agents") -> BusRun:
+    """One episode of ``policies[i]`` (i = 0..N-1) over the radio. ``images`` renders every
+    agent's camera strip into its ``AgentObs.image`` (vision policies need it)."""
+    if len(policies) != cfg.n:
+        raise ValueError(f"{len(policies)} policies for n={cfg.n} agents; give one per agent")
+    ep = Episode(cfg, seed, init, budget_bytes, images)
+    agents = [policies[i] for i in range(cfg.n)]
+    for a in agents:
+        a.reset()
+    sent: list[list[np.ndarray]] = []
+    while not ep.done:
+        relay, obs = ep.deliver(), ep.observe()
+        u = np.empty((cfg.n, 2))
+        out = []
+        for i, agent in enumerate(agents):
+            u[i], payload = agent.step(obs.agent(i), relay.inboxes[i])
+            out.append(payload)
+        for i, payload in enumerate(out):  # after every step(): nobody hears a message of t at t
+            ep.submit(i, payload)
+        sent.append(out)
+        ep.apply(u)
+    return BusRun(ep.trajectory(name), ep.status.copy(), sent, ep.radio.counters.as_dict())

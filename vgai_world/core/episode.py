@@ -1,0 +1,134 @@
+"""The one step loop every driver runs: physics, radio and the episode's record; no transport.
+
+Per step t = 0..T-1 a driver calls, in this order (docs/RUNTIME.md, "Step protocol"):
+
+1. ``deliver()``: the radio relays the outboxes of t-1 over the graph of positions at t (link
+   model, seeded loss, byte budget) and returns the ``Relay`` of t: every receiver's inbox and
+   every link's status. At t = 0 every inbox is empty.
+2. ``observe()``: the team's ``Observation`` at t (own positions, velocities and, when the
+   episode has an image source, the camera strips rendered at r(t)); ``Observation.agent(i)`` is
+   agent i's share of it.
+3. ``submit(i, payload)`` for every outbox of t (delivered at t+1), then ``apply(u)``: the
+   actions are saturated and applied, the physics advances to t+1.
+
+The in-process rollout (``core.rollout``), the in-process message bus (``core.bus``) and the
+world process (``runtime.world_node``) are adapters around this class: they only differ in where
+actions and outboxes come from, so link effects agree between them by construction.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from vgai_world.core.config import FlockConfig
+from vgai_world.core.controller import AgentObs
+from vgai_world.core.cost import velocity_spread
+from vgai_world.core.init import InitialState, sample_initial_state
+from vgai_world.core.physics import SwarmPhysics, saturate
+from vgai_world.core.radio import LinkStatus, Radio, Relay
+
+if TYPE_CHECKING:
+    from vgai_world.core.rollout import Trajectory
+
+ImageSource = Callable[[np.ndarray], np.ndarray]
+"""Renders (N, H, W[, 3]) uint8 camera strips from (N, 2) positions."""
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What the world observes for the team at step t; row i is agent i's own observation."""
+
+    t: int
+    positions: np.ndarray
+    """(N, 2) metres, r(t)."""
+    velocities: np.ndarray
+    """(N, 2) m/s, v(t)."""
+    images: np.ndarray | None = None
+    """(N, H, W[, 3]) uint8 camera strips at r(t), or None when nothing is rendered."""
+
+    def agent(self, i: int) -> AgentObs:
+        """Agent i's observation: its own row of every field."""
+        return AgentObs(self.t, i, self.positions[i], self.velocities[i],
+                        None if self.images is None else self.images[i])
+
+
+class Episode:
+    """One episode's step loop; see the module docstring for the call order."""
+
+    def __init__(self, cfg: FlockConfig, seed: int | None = None,
+                 init: InitialState | None = None, budget_bytes: int = 0,
+                 images: ImageSource | None = None) -> None:
+        self.cfg = cfg
+        self.seed = cfg.seed if seed is None else seed
+        init = init if init is not None else sample_initial_state(cfg, self.seed)
+        self.images = images
+        self.radio = Radio(cfg, self.seed, budget_bytes)
+        self.phys = SwarmPhysics(cfg.n, cfg.ts)
+        self.phys.set_state(init.positions, init.velocities)
+        T, n = cfg.steps, cfg.n
+        self.positions = np.empty((T + 1, n, 2))
+        self.velocities = np.empty((T + 1, n, 2))
+        self.actions = np.empty((T, n, 2))
+        """(T, N, 2) saturated actions, as applied."""
+        self.status = np.empty((T, n, n), np.uint8)
+        """(T, N, N) ``LinkStatus`` of every link at every step."""
+        self.reach = np.empty((T, n, n), bool)
+        self.fallback = np.zeros((T, n), bool)
+        """(T, N) bool: the driver marked agent i's action at t as a fallback."""
+        self.cost = 0.0
+        """Eq. (2) so far: the spread of v(1..t) summed, grown by one state per applied step."""
+        self.positions[0], self.velocities[0] = self.phys.positions, self.phys.velocities
+        self.t = 0
+        self._relay: Relay | None = None
+        self._obs: Observation | None = None
+
+    @property
+    def done(self) -> bool:
+        return self.t >= self.cfg.steps
+
+    def deliver(self) -> Relay:
+        """The radio's output at t (once per step, before ``submit`` and ``apply``)."""
+        if self._relay is None:
+            self._relay = self.radio.relay(self.t, self.positions[self.t])
+        return self._relay
+
+    def observe(self) -> Observation:
+        """The team's observation at t; images are rendered once per step, if at all."""
+        if self._obs is None:
+            t = self.t
+            img = self.images(self.positions[t]) if self.images is not None else None
+            self._obs = Observation(t, self.positions[t], self.velocities[t], img)
+        return self._obs
+
+    def submit(self, sender: int, payload: np.ndarray) -> bool:
+        """Queue ``sender``'s outbox of t for delivery at t+1; False for a second one."""
+        return self.radio.submit(sender, self.t, payload)
+
+    def apply(self, u: np.ndarray, fallback: np.ndarray | None = None) -> np.ndarray:
+        """Saturate and apply the (N, 2) actions of t, advance to t+1; returns what was applied.
+        ``fallback`` (N,) bool only marks which rows the driver filled in itself."""
+        t = self.t
+        if self.done:
+            raise RuntimeError(f"episode over: all {self.cfg.steps} steps applied")
+        relay = self.deliver()
+        self.actions[t] = applied = self.phys.step(saturate(u))
+        self.positions[t + 1], self.velocities[t + 1] = self.phys.positions, self.phys.velocities
+        self.cost += float(velocity_spread(self.velocities[t + 1]))
+        self.status[t], self.reach[t] = relay.status, relay.reach
+        if fallback is not None:
+            self.fallback[t] = fallback
+        self.t, self._relay, self._obs = t + 1, None, None
+        return applied
+
+    def trajectory(self, controller: str, images: np.ndarray | None = None) -> Trajectory:
+        """The episode so far as a ``Trajectory`` (``adj`` = links actually delivered)."""
+        from vgai_world.core.rollout import Trajectory  # rollout imports this module
+
+        T = self.t
+        return Trajectory(self.positions[:T + 1], self.velocities[:T + 1], self.actions[:T],
+                          self.status[:T] == LinkStatus.DELIVERED, self.reach[:T], self.seed,
+                          controller, images)

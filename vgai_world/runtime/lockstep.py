@@ -1,0 +1,165 @@
+"""The lockstep collector: agents' ``action`` and ``outbox`` of the step in progress, over Zenoh.
+
+Shared by the world process (``world_node``) and ``vgai replay --replace world --check``
+(``recording.replay``), which stands in for the world. Contract (docs/RUNTIME.md, "Step
+protocol" and "Faults"):
+
+- ``begin(t)`` opens step t; the first decodable ``action`` / ``outbox`` of t from agent i on
+  agent i's own key is kept (``received_action`` / ``received_outbox``), later copies are ignored;
+- ``collect(deadline)`` waits until every agent it waits for (default: every live one, i.e.
+  holding its liveliness token) has sent both, or the deadline passes, then closes the step;
+- a message for a step already closed is ``stale``; one for a future step, on a wrong key, with a
+  mismatched agent field or undecodable is ``malformed``; each is logged with the reason, counted
+  and dropped.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable, Iterable
+
+import numpy as np
+import zenoh
+
+from vgai_world.runtime import protocol as P
+
+log = logging.getLogger(__name__)
+
+COUNTED = ("malformed", "stale", "received_action", "received_outbox")
+"""The counters (names of ``protocol.COUNTERS``) the collector increments."""
+
+
+class Lockstep:
+    """Collects step t's replies of agents 0..n-1 of run ``run``; ``cv`` guards every field."""
+
+    def __init__(self, run: str, n: int, counters: dict[str, int] | None = None) -> None:
+        self.run, self.n = P.check_run(run), n
+        self.cv = threading.Condition()
+        self.counters = counters if counters is not None else {k: 0 for k in COUNTED}
+        self.alive: set[int] = set()
+        self.t = -1
+        self.open = False
+        self.running = False
+        """True between the first ``begin`` and ``finish``: an agent leaving then is logged."""
+        self.actions: dict[int, np.ndarray] = {}
+        self.outboxes: dict[int, np.ndarray] = {}
+
+    def declare(self, session: zenoh.Session) -> list:
+        """Subscribe to the run's actions, outboxes and agents' liveliness; returns the
+        declarations (the caller undeclares them)."""
+        cb = zenoh.handlers.Callback
+        return [
+            session.declare_subscriber(P.agents_wildcard(self.run, "action"),
+                                       cb(self.on_action, indirect=False)),
+            session.declare_subscriber(P.agents_wildcard(self.run, "outbox"),
+                                       cb(self.on_outbox, indirect=False)),
+            session.liveliness().declare_subscriber(P.agents_wildcard(self.run, "alive"),
+                                                    cb(self.on_alive, indirect=False),
+                                                    history=True),
+        ]
+
+    # ---------------------------------------------------------------------------- callbacks
+    def malformed(self, key: str, why: object) -> None:
+        with self.cv:
+            self.counters["malformed"] += 1
+        log.warning("rejected malformed message on %s: %s", key, why)
+
+    def on_alive(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        try:
+            i = P.parse_agent_key(key, self.run, "alive")
+        except P.ProtocolError as e:
+            log.warning("ignoring liveliness token %s: %s", key, e)
+            return
+        with self.cv:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self.alive.add(i)
+            else:
+                self.alive.discard(i)
+                if self.running:
+                    log.warning("agent %d left (liveliness token gone) at step %d", i, self.t)
+            self.cv.notify_all()
+
+    def on_action(self, sample: zenoh.Sample) -> None:
+        self._store(self.actions, "action", self._accept(sample, "action", P.decode_action))
+
+    def on_outbox(self, sample: zenoh.Sample) -> None:
+        self._store(self.outboxes, "outbox", self._accept(sample, "outbox", P.decode_outbox))
+
+    def _accept(self, sample: zenoh.Sample, leaf: str, decode: Callable
+                ) -> tuple[int, int, np.ndarray] | None:
+        key = str(sample.key_expr)
+        try:
+            i = P.parse_agent_key(key, self.run, leaf)
+            if i >= self.n:
+                raise P.ProtocolError(f"agent {i} outside 0..{self.n - 1}")
+            t, agent, arr = decode(sample.payload.to_bytes())
+            if agent != i:
+                raise P.ProtocolError(f"agent field {agent} on agent {i}'s key")
+        except P.ProtocolError as e:
+            self.malformed(key, e)
+            return None
+        return i, t, arr
+
+    def _store(self, into: dict[int, np.ndarray], leaf: str, got: tuple | None) -> None:
+        if got is None:
+            return
+        i, t, arr = got
+        with self.cv:
+            if t == self.t and self.open:
+                if i not in into:
+                    into[i] = arr
+                    self.counters[f"received_{leaf}"] += 1
+                    self.cv.notify_all()
+                return
+            if t > self.t:
+                self.counters["malformed"] += 1
+                why = f"{leaf} for step {t} while the world is at step {self.t}"
+                log.warning("rejected malformed message from agent %d: %s", i, why)
+                return
+            self.counters["stale"] += 1
+        log.info("stale %s from agent %d for step %d (world at %d)", leaf, i, t, self.t)
+
+    # -------------------------------------------------------------------------------- steps
+    def wait_until(self, done: Callable[[], bool], timeout: float) -> bool:
+        """Wait (holding ``cv`` while testing) until ``done()``; False on timeout."""
+        t_end = time.monotonic() + timeout
+        with self.cv:
+            while not done():
+                left = t_end - time.monotonic()
+                if left <= 0:
+                    return False
+                self.cv.wait(left)
+        return True
+
+    def begin(self, t: int) -> None:
+        """Open step t with nothing received yet."""
+        with self.cv:
+            self.t, self.open, self.running = t, True, True
+            self.actions, self.outboxes = {}, {}
+
+    def collect(self, deadline: float, ids: Iterable[int] | None = None
+                ) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray], set[int]]:
+        """Wait for the open step's action and outbox of every agent in ``ids`` (default: the
+        live ones), up to ``deadline`` seconds; close the step and return (actions, outboxes,
+        agents alive at the close)."""
+        want = None if ids is None else set(ids)
+
+        def waiting() -> list[int]:
+            pool = self.alive if want is None else want
+            return [i for i in pool if i not in self.actions or i not in self.outboxes]
+
+        self.wait_until(lambda: not waiting(), deadline)
+        with self.cv:
+            if late := waiting():
+                log.warning("step %d: deadline %.3g s passed waiting for agents %s", self.t,
+                            deadline, sorted(late))
+            self.open = False
+            return dict(self.actions), dict(self.outboxes), set(self.alive)
+
+    def finish(self, t_end: int) -> None:
+        """The run is over at ``t_end``: every later reply is stale."""
+        with self.cv:
+            self.t, self.open, self.running = t_end, False, False
