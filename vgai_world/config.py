@@ -13,7 +13,12 @@ COMM_MODELS = ("disk", "knn")
 KNN_SYMMETRY = ("none", "union", "mutual")
 GSO_KINDS = ("adjacency", "mean")
 POTENTIALS = ("paper", "tanner")
-INIT_DISCS = ("sqrt_n", "quarter_n")
+INIT_DISCS = ("sqrt_n", "quarter_n", "constant_density")
+"""Initial-position discs (``FlockConfig.init_disc``). 'sqrt_n' and 'quarter_n' are the paper's
+text and its published code; 'constant_density' keeps the N = 50 'quarter_n' density at every N,
+because the N^(1/4) disc's density N / (pi sqrt(N)) grows as sqrt(N): at N = 10,000 it is 32
+agents per m^2, and a 0.2 m spacing would need a packing fraction of ~0.98 (above a hexagonal
+packing's 0.907), so the min_dist rule cannot be met at all."""
 
 
 class ConfigError(ValueError):
@@ -55,8 +60,12 @@ class FlockConfig:
     """Potential U: 'paper' (1/r^2 - log r^2, eq. 4 as printed) or 'tanner' (1/r^2 + log r^2,
     the published code's and Tanner et al.'s)."""
     init_disc: str = "quarter_n"
-    """Initial-position disc: 'sqrt_n' (radius sqrt(N), the paper's text) or 'quarter_n' (radius
-    N^(1/4), what the published code's radius = sqrt(U(0, sqrt N)) draws). See docs/INIT.md."""
+    """Initial-position disc: 'sqrt_n' (radius sqrt(N), the paper's text), 'quarter_n' (radius
+    N^(1/4), what the published code's radius = sqrt(U(0, sqrt N)) draws) or 'constant_density'
+    (radius 50^(1/4) sqrt(N/50): the N = 50 'quarter_n' disc's 2.25 agents per m^2 at every N,
+    the same disc at N = 50). The N^(1/4) disc's density N / (pi sqrt(N)) grows as sqrt(N); at
+    N = 10,000 (32 per m^2) a 0.2 m spacing cannot be packed, so large swarms need this option.
+    See docs/CORE.md, "Initial states"."""
     min_degree: int = 2
     """Initial states need every agent to have at least this many disk-model neighbours."""
     min_dist: float = 0.2
@@ -116,7 +125,11 @@ class FlockConfig:
     @property
     def disc_radius(self) -> float:
         """Radius of the disc the initial positions are drawn from."""
-        return math.sqrt(self.n) if self.init_disc == "sqrt_n" else self.n**0.25
+        if self.init_disc == "sqrt_n":
+            return math.sqrt(self.n)
+        if self.init_disc == "constant_density":
+            return 50**0.25 * math.sqrt(self.n / 50)
+        return self.n**0.25
 
     def replace(self, **changes: Any) -> FlockConfig:
         """A validated copy with some fields changed."""

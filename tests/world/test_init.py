@@ -1,11 +1,93 @@
 """Initial states honour the paper's rejection rules, in bounded time, deterministically."""
 
+import math
+
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from vgai_world.config import ConfigError, FlockConfig
 from vgai_world.graph import disk_graph
-from vgai_world.init import sample_initial_state
+from vgai_world.init import (
+    _sample_initial_state_reference,
+    _Violations,
+    sample_initial_state,
+    violations,
+)
+
+
+def _assert_same_draws(cfg, seeds):
+    for seed in seeds:
+        ref = _sample_initial_state_reference(cfg, seed)
+        new = sample_initial_state(cfg, seed)
+        assert new.redraws == ref.redraws, (cfg, seed)
+        # bit for bit: the raw float64 bytes (stricter than ==, which equates -0.0 and 0.0)
+        assert new.positions.tobytes() == ref.positions.tobytes(), (cfg, seed)
+        assert new.velocities.tobytes() == ref.velocities.tobytes(), (cfg, seed)
+
+
+@pytest.mark.parametrize("min_dist", [0.2, 0.0])
+@pytest.mark.parametrize("disc", ["quarter_n", "sqrt_n"])
+@pytest.mark.parametrize("n", [8, 20, 50, 60, 75])
+def test_incremental_sampler_makes_the_reference_draws(n, disc, min_dist):
+    _assert_same_draws(FlockConfig(n=n, radius=1.5, init_disc=disc, min_dist=min_dist),
+                       range(12))
+
+
+def test_training_and_eval_seeds_are_unchanged():
+    # N = 50, default rules: the seeds of our training (0..19) and evaluation (1000..1019) runs
+    _assert_same_draws(FlockConfig(n=50), [*range(20), *range(1000, 1020)])
+
+
+@pytest.mark.parametrize("changes", [
+    dict(n=60, init_disc="sqrt_n", min_degree=5),  # degree rule: ~500-800 redraws
+    dict(n=100, min_dist=0.4),  # spacing rule: ~450-630 redraws
+    dict(n=200, init_disc="constant_density"),
+])
+def test_incremental_sampler_matches_over_many_redraws(changes):
+    cfg = FlockConfig(**changes)
+    assert sample_initial_state(cfg, 0).redraws >= 20
+    _assert_same_draws(cfg, range(3))
+
+
+def test_incremental_offenders_match_the_whole_swarm_check_at_exact_ties():
+    # Lattice points: ~250 pairs at exactly the radius (dx*dx + dy*dy == r*r), pairs at exactly
+    # min_dist and coincident ones, the cases where < versus <= and the distance arithmetic
+    # decide. After every move the incremental offender set must equal the whole-swarm check's.
+    cfg = FlockConfig(n=60, radius=1.5, min_dist=0.2, min_degree=3)
+    grid = np.array([(0.3 * a, 0.4 * b) for a in range(-5, 6) for b in range(-4, 5)])
+    grid = np.concatenate([grid, [(0.12, 0.16), (0.2, 0.0), (1.5, 0.0), (0.9, 1.2)]])
+    rng = np.random.default_rng(0)
+    pos = grid[rng.choice(len(grid), cfg.n)].copy()
+    state = _Violations(pos, cfg, disc_radius=2.5)
+    for _ in range(300):
+        np.testing.assert_array_equal(state.offenders(), violations(pos, cfg))
+        state.move(int(rng.integers(cfg.n)), grid[rng.integers(len(grid))].copy())
+
+
+def test_constant_density_disc():
+    base = FlockConfig(n=50)
+    # the same disc (and draws) as quarter_n at N = 50, the same density at every N
+    assert base.replace(init_disc="constant_density").disc_radius == base.disc_radius
+    s, t = (sample_initial_state(base.replace(init_disc=d), 3) for d in
+            ("quarter_n", "constant_density"))
+    assert s.positions.tobytes() == t.positions.tobytes()
+    for n in (200, 1000, 10_000):
+        cfg = FlockConfig(n=n, init_disc="constant_density")
+        assert n / (math.pi * cfg.disc_radius**2) == pytest.approx(
+            50 / (math.pi * base.disc_radius**2), rel=1e-12)
+
+
+def test_large_constant_density_state_satisfies_the_rules():
+    cfg = FlockConfig(n=3000, init_disc="constant_density")
+    s = sample_initial_state(cfg, 1)
+    tree = cKDTree(s.positions)
+    deg = np.bincount(tree.query_pairs(cfg.radius, output_type="ndarray").ravel(),
+                      minlength=cfg.n)
+    assert deg.min() >= cfg.min_degree
+    d, _ = tree.query(s.positions, k=2)
+    assert d[:, 1].min() >= cfg.min_dist
+    assert len(violations(s.positions, cfg)) == 0
 
 
 @pytest.mark.parametrize("disc", ["quarter_n", "sqrt_n"])
