@@ -8,10 +8,11 @@ import torch
 
 from vgai_agent.learned import LearnedController
 from vgai_agent.models.cnn import make_cnn
-from vgai_agent.models.gnn import DAGNN, GRNN, GraphPolicy, delayed_aggregation
+from vgai_agent.models.gnn import DAGNN, GRNN, delayed_aggregation
 from vgai_agent.models.policy import FrameHistory, build_policy, stack_window
 from vgai_world.core.config import FlockConfig
-from vgai_world.core.controller import AgentObs, Message, StepInput
+from vgai_world.core.bus import run_agents
+from vgai_world.core.controller import StepInput
 from vgai_world.core.graph import shift_operator
 from vgai_world.core.rollout import rollout
 
@@ -53,36 +54,57 @@ def test_aggregation_sequence_on_three_node_graph():
     assert torch.allclose(z[2, 1, 2], s1x0[0])
 
 
-@pytest.mark.parametrize("gnn", [DAGNN(4, 4, (16,)), GRNN(4, 6, 3, 2, (8,))])
-def test_vectorized_equals_step_by_step(gnn):
+def filter_taps(hist: list[torch.Tensor], s: torch.Tensor, t: int, k: int) -> torch.Tensor:
+    """Taps 0..k-1 of signal ``hist`` at t straight from the definition (eqs. 7, 10):
+    tap j = S(t) S(t-1) ... S(t-j+1) y(t-j), zero where t - j < 0. s: (T, N, N)."""
+    taps = []
+    for j in range(k):
+        if t - j < 0:
+            taps.append(torch.zeros_like(hist[0]))
+            continue
+        v = hist[t - j]
+        for m in range(t - j + 1, t + 1):  # S(t-j+1) first, S(t) last
+            v = s[m] @ v
+        taps.append(v)
+    return torch.cat(taps, dim=-1)
+
+
+def reference_forward(gnn, x: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
+    """DAGNN (eq. 9) and GRNN (eqs. 10-12) by their definitions, one episode and step at a
+    time, without the models' shift registers or vectorized aggregation."""
+    out = []
+    for b in range(x.shape[0]):
+        xs = [x[b, t] for t in range(x.shape[1])]
+        us, zs = [], []
+        for t in range(len(xs)):
+            if isinstance(gnn, DAGNN):
+                us.append(gnn.net(filter_taps(xs, s[b], t, gnn.k)))
+                continue
+            z_prev = [torch.zeros(x.shape[2], gnn.hidden_dim)] + zs  # Z(t-1) for t = 0..
+            z = torch.tanh(gnn.a(filter_taps(xs, s[b], t, gnn.k))
+                           + gnn.b(filter_taps(z_prev, s[b], t, gnn.k)))
+            zs.append(z)
+            us.append(gnn.c(filter_taps(zs, s[b], t, gnn.c_taps)))
+        out.append(torch.stack(us))
+    return torch.stack(out)
+
+
+@pytest.mark.parametrize("gnn", [DAGNN(4, 4, (16,)), GRNN(4, 6, 3, 2, (8,)),
+                                 GRNN(4, 5, 2, 3, ())])
+def test_batched_forms_equal_the_definitions(gnn):
+    """forward_seq (vectorized DAGNN; GRNN's step-by-step shift registers) against the
+    filter definitions computed independently."""
     torch.manual_seed(0)
     x = torch.randn(2, 7, 5, 4)
     adj = torch.rand(2, 7, 5, 5) < 0.5
     adj[:, 0] = False
     s = torch.from_numpy(np.stack([[shift_operator(a.numpy(), "mean") for a in b]
                                    for b in adj])).float()
-    ref = GraphPolicy.forward_seq(gnn, x, s)
-    assert torch.allclose(gnn.forward_seq(x, s), ref, atol=1e-6)
-
-
-def per_agent_actions(ctrl: LearnedController, traj, images) -> np.ndarray:
-    """Run the per-agent form over explicit messages along a recorded trajectory."""
-    n = traj.positions.shape[1]
-    agents = [ctrl.agent_policy(i) for i in range(n)]
-    out = np.zeros_like(traj.actions)
-    prev: list[np.ndarray] = [np.zeros(0)] * n
-    for t in range(traj.actions.shape[0]):
-        pos, vel = traj.positions[t], traj.velocities[t]
-        img = images(pos) if images is not None else None
-        sent = []
-        for i, ag in enumerate(agents):
-            inbox = [Message(j, t - 1, prev[j]) for j in np.flatnonzero(traj.adj[t, i])]
-            obs = AgentObs(t, i, pos[i], vel[i], None if img is None else img[i])
-            u, payload = ag.step(obs, inbox)
-            out[t, i] = u
-            sent.append(payload)
-        prev = sent
-    return out
+    with torch.no_grad():
+        ref = reference_forward(gnn, x, s)
+        got = gnn.forward_seq(x, s)
+    assert ref.abs().max() > 1e-3
+    assert torch.allclose(got, ref, atol=1e-5), float((got - ref).abs().max())
 
 
 @pytest.mark.parametrize("arch,frames,norm", [
@@ -98,8 +120,10 @@ def test_per_agent_equals_batched(arch, frames, norm):
     images = fake_images if policy.vision else None
     traj = rollout(cfg, ctrl, images=images)
     assert traj.adj[1:].any()
-    got = per_agent_actions(ctrl, traj, images)
-    np.testing.assert_allclose(got, traj.actions, rtol=1e-4, atol=1e-4)
+    bus = run_agents(cfg, [ctrl.agent_policy(i) for i in range(cfg.n)], images=images)
+    assert (bus.trajectory.adj == traj.adj).all()
+    assert all(p.nbytes == ctrl.payload_nbytes for out in bus.outboxes for p in out)
+    np.testing.assert_allclose(bus.trajectory.actions, traj.actions, rtol=1e-4, atol=1e-4)
     assert np.abs(traj.actions).max() > 1e-3  # not trivially zero
 
 

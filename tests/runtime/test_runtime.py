@@ -101,6 +101,29 @@ def test_byte_budget_caps_what_each_agent_receives(swarm):
     assert ((res.status == LinkStatus.DELIVERED).sum(axis=2) <= 1).all()
     for i, (t, _, msgs) in tap_in.got:
         assert not {m.sender for m in msgs} & set(np.flatnonzero(over[t, i]))
+    ref = rollout(h.cfg, _local(h.cfg), seed=0, budget_bytes=48)  # same budget in-process
+    assert (res.traj.adj == ref.adj).all()
+    np.testing.assert_allclose(res.traj.positions, ref.positions, rtol=0, atol=1e-9)
+
+
+def test_budget_and_loss_same_links_and_trajectory_in_every_driver(swarm):
+    """Distributed run, batched rollout and in-process message bus share one step loop: with a
+    byte budget and packet loss they deliver the same links and fly the same trajectory."""
+    from vgai_world.core.bus import run_agents
+
+    h = swarm.start(run="budloss", n=6, steps=25, seed=5, budget_bytes=100, flock={"loss": 0.3})
+    res = h.wait()
+    c = res.counters
+    assert c["dropped_budget"] > 0 and c["dropped_loss"] > 0
+    ctrl = _local(h.cfg)
+    ref = rollout(h.cfg, ctrl, seed=5, budget_bytes=100)
+    bus = run_agents(h.cfg, [ctrl.agent_policy(i) for i in range(h.cfg.n)], seed=5,
+                     budget_bytes=100)
+    assert (bus.status == res.status).all()
+    assert bus.counters == {k: c[k] for k in bus.counters}
+    for tr in (ref, bus.trajectory):
+        assert (tr.adj == res.traj.adj).all() and (tr.reach == res.traj.reach).all()
+        np.testing.assert_allclose(res.traj.positions, tr.positions, rtol=0, atol=1e-9)
 
 
 def test_killed_agent_gets_its_fallback_and_the_run_finishes(swarm):
@@ -247,18 +270,23 @@ def test_trained_ci_controller_same_trajectory_as_rollout(swarm, ci_run):
     assert res.counters["late"] == res.counters["absent"] == 0
 
 
-@pytest.mark.parametrize("arch", ["dagnn", "vis-grnn"])
-def test_learned_controller_same_trajectory_as_rollout(swarm, tmp_path, arch):
+@pytest.mark.parametrize("arch,budget,loss", [("dagnn", 0, 0.0), ("vis-grnn", 0, 0.0),
+                                               ("dagnn", 400, 0.2)])
+def test_learned_controller_same_trajectory_as_rollout(swarm, tmp_path, arch, budget, loss):
     from vgai_agent.registry import make_controller
     from vgai_train.checkpoint import make_images
 
     ckpt = _random_checkpoint(arch, tmp_path / f"ckpt_{arch}")
-    h = swarm.start(run=f"l{arch.replace('-', '')}", n=4, steps=15, seed=2, hosts=[[0, 1], [2, 3]],
-                    controller=arch, checkpoint=ckpt, flock={"k_nn": 3})
+    h = swarm.start(run=f"l{arch.replace('-', '')}{budget}", n=4, steps=15, seed=2,
+                    hosts=[[0, 1], [2, 3]], controller=arch, checkpoint=ckpt,
+                    budget_bytes=budget, flock={"k_nn": 3, "loss": loss})
     res = h.wait(timeout=90)
     ctrl = make_controller(arch, h.cfg, checkpoint=ckpt)
     images = make_images(ctrl, h.cfg) if ctrl.needs_images else None
-    ref = rollout(h.cfg, ctrl, seed=2, images=images)
+    ref = rollout(h.cfg, ctrl, seed=2, images=images, budget_bytes=budget)
+    assert (res.traj.adj == ref.adj).all()
+    if budget:
+        assert res.counters["dropped_budget"] > 0 and res.counters["dropped_loss"] > 0
     # float32 networks: the per-agent and batched forms sum in different orders
     np.testing.assert_allclose(res.traj.positions, ref.positions, rtol=0, atol=1e-6)
     assert res.counters["late"] == res.counters["absent"] == 0
