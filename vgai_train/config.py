@@ -94,6 +94,9 @@ class TrainConfig:
     """DAgger mixing: applied u = beta * expert + (1 - beta) * learner (paper: 0.33)."""
     updates: int = 2000
     """Optimizer updates per training phase (phase 0 on the expert data, then one per round)."""
+    dagger_updates: int = 0
+    """Optimizer updates in each DAgger phase (after round r >= 1, warm-started from the
+    previous phase); 0 = ``updates``. A warm start needs fewer updates than phase 0."""
     batch: int = 2
     """Windows (consecutive steps of one trajectory, all N agents) per update."""
     window: int = 0
@@ -140,7 +143,8 @@ class TrainConfig:
             raise ConfigError(f"arch={self.arch!r}: use one of {ARCHS}")
         at_least = {1: ("features", "frames", "taps", "hidden", "c_taps", "updates", "batch",
                         "threads", "log_every", "n_expert"),
-                    0: ("n_dagger", "rounds", "window", "max_rows", "tbptt", "seed", "data_seed",
+                    0: ("dagger_updates", "n_dagger", "rounds", "window", "max_rows", "tbptt",
+                        "seed", "data_seed",
                         "eval_seeds")}
         for minimum, names in at_least.items():
             for name in names:
@@ -166,6 +170,10 @@ class TrainConfig:
     @property
     def vision(self) -> bool:
         return self.arch.startswith("vis-")
+
+    def phase_updates(self, phase: int) -> int:
+        """Optimizer updates of training phase ``phase`` (0: expert data only)."""
+        return self.updates if phase == 0 or not self.dagger_updates else self.dagger_updates
 
     @property
     def total_trajectories(self) -> int:

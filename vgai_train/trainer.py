@@ -265,7 +265,8 @@ def train_run(out: Path, flock: FlockConfig, train: TrainConfig,
         if win > data.steps:
             raise ConfigError(f"window={win} > episode steps={data.steps}")
         t_last, losses = time.monotonic(), []
-        while update < train.updates:
+        n_updates = train.phase_updates(rnd)
+        while update < n_updates:
             idx, t0 = sample_windows(gen, train.batch, data.episodes, data.steps, win,
                                      train.early_frac)
             loss = window_loss(policy, data, idx, t0, win, train, gen,
@@ -275,17 +276,18 @@ def train_run(out: Path, flock: FlockConfig, train: TrainConfig,
             opt.step()
             update += 1
             losses.append(float(loss.detach()) * policy.action_scale)
-            if update % train.log_every == 0 or update == train.updates:
+            if update % train.log_every == 0 or update == n_updates:
                 now = time.monotonic()
                 wall += now - t_last
                 t_last = now
-                curve.append({"phase": rnd, "update": update, "step": rnd * train.updates + update,
+                done = sum(train.phase_updates(p) for p in range(rnd))
+                curve.append({"phase": rnd, "update": update, "step": done + update,
                               "loss": float(np.mean(losses)), "wall_s": round(wall, 2)})
                 losses = []
                 spread = (f", CNN feature spread {feature_spread(policy, data):.3f}"
                           if policy.vision else "")
                 log.info("phase %d update %d/%d L1 %.3f m/s^2 (%.0f s)%s", rnd, update,
-                         train.updates, curve[-1]["loss"], wall, spread)
+                         n_updates, curve[-1]["loss"], wall, spread)
                 save(rnd, update)
         torch.save(policy.state_dict(), out / f"phase{rnd}.pt")
         phase, update = rnd + 1, 0
