@@ -1,0 +1,168 @@
+"""``LinkModelConfig`` (every link model's section, all off by default) and ``LinkModel.fates``:
+one (N, N) ``LinkCode`` matrix per relay step, the one call the Radio makes per step.
+
+``fates(positions at t, t, seed, sizes, sent, reach, passed)`` decides, for the frames senders
+sent at t-1, in this order (the first cause wins, as ``LinkCode`` lists):
+
+1. NO_LINK: not in ``reach`` (the graph of ``FlockConfig.comm``), or beyond the path-loss
+   cut-off;
+2. SENDER_DOWN / SILENT: j's radio is off at t-1 (failure schedule) / j sent nothing;
+3. RECEIVER_DOWN: i's radio is off at t-1;
+4. COLLIDED: shared-medium contention among the frames on the air;
+5. LOST: ``passed`` (the existing ``--loss`` draw) is False, or the path-loss PER draw fails;
+6. IN_FLIGHT if the link's delay d > 1, else DELIVERED.
+
+With every section off, the result equals the current Radio's status (budget 0): NO_LINK,
+SILENT, LOST from ``passed``, DELIVERED (tested). Every draw is keyed by (seed, t, j, i) in its
+own stream (``draws``), so fates do not depend on evaluation order or on the driver.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from vgai_world.core.config import ConfigError, known_fields
+from vgai_world.core.constants import T_S
+from vgai_world.core.links.codes import LinkCode
+from vgai_world.core.links.delay import DelayConfig, link_delays
+from vgai_world.core.links.failures import FailureConfig, FailureSchedule
+from vgai_world.core.links.medium import Medium, MediumConfig
+from vgai_world.core.links.pathloss import PathLoss, PathLossConfig
+
+_SECTIONS: dict[str, type] = {"pathloss": PathLossConfig, "medium": MediumConfig,
+                              "delay": DelayConfig, "failures": FailureConfig}
+
+
+@dataclass
+class LinkModelConfig:
+    """The radio's link models; every section is off by default (current behaviour)."""
+
+    bitrate_bps: float = 2e6
+    """Air bit rate R_b in bit/s (2 Mbit/s: the nRF24L01+'s fastest mode); sets Eb/N0 for path
+    loss and the airtime of a frame for the medium."""
+    overhead_bytes: int = 9
+    """Framing bytes added to every payload on the air: nRF24 Enhanced ShockBurst's preamble
+    (1), address (5), control field (9 bits, ~1) and CRC (2)."""
+    pathloss: PathLossConfig = field(default_factory=PathLossConfig)
+    """Log-distance path loss, shadowing, PER (``pathloss.py``)."""
+    medium: MediumConfig = field(default_factory=MediumConfig)
+    """Slotted-ALOHA contention (``medium.py``)."""
+    delay: DelayConfig = field(default_factory=DelayConfig)
+    """Per-link delays and the inbox policy (``delay.py``)."""
+    failures: FailureConfig = field(default_factory=FailureConfig)
+    """Dropouts and radio silence (``failures.py``)."""
+
+    def __post_init__(self) -> None:
+        if not (self.bitrate_bps > 0 and math.isfinite(self.bitrate_bps)):
+            raise ConfigError(f"bitrate_bps={self.bitrate_bps!r}: must be a positive rate in "
+                              "bit/s (2e6 for 2 Mbit/s)")
+        if not isinstance(self.overhead_bytes, int) or self.overhead_bytes < 0:
+            raise ConfigError(f"overhead_bytes={self.overhead_bytes!r}: use an integer >= 0")
+        for name, cls in _SECTIONS.items():
+            if not isinstance(getattr(self, name), cls):
+                raise ConfigError(f"{name}: expected a {cls.__name__}; build it with "
+                                  f"LinkModelConfig.from_dict")
+
+    @property
+    def enabled(self) -> bool:
+        """True if any model is on (else ``fates`` reproduces the current radio)."""
+        return (self.pathloss.enabled or self.medium.enabled or self.delay.enabled
+                or self.failures.enabled)
+
+    def to_dict(self) -> dict[str, Any]:
+        out = dataclasses.asdict(self)
+        out["failures"] = self.failures.to_dict()
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> LinkModelConfig:
+        """Build from a (JSON) dict, rejecting unknown keys at every level."""
+        data = dict(known_fields(cls, data, "link model"))
+        for name, sec in _SECTIONS.items():
+            if name in data and isinstance(data[name], dict):
+                data[name] = sec(**known_fields(sec, data[name], f"link model {name}"))
+        return cls(**data)
+
+
+@dataclass
+class LinkFates:
+    """The link models' decisions at relay step t for the frames of t-1."""
+
+    t: int
+    status: np.ndarray
+    """(N, N) uint8 ``LinkCode``, [receiver i, sender j]."""
+    delay: np.ndarray = field(repr=False)
+    """(N, N) int64 steps from sending to arrival where the frame got through, else 0."""
+
+    @property
+    def through(self) -> np.ndarray:
+        """(N, N) bool: DELIVERED or IN_FLIGHT (reaches i at (t-1) + delay)."""
+        return (self.status == LinkCode.DELIVERED) | (self.status == LinkCode.IN_FLIGHT)
+
+
+class LinkModel:
+    """The configured link models for a team of ``n`` with step ``ts`` seconds."""
+
+    def __init__(self, cfg: LinkModelConfig, n: int, ts: float = T_S) -> None:
+        self.cfg, self.n, self.ts = cfg, n, ts
+        self.pathloss = PathLoss(cfg.pathloss, cfg.bitrate_bps, cfg.overhead_bytes)
+        self.medium = Medium(cfg.medium, cfg.bitrate_bps, cfg.overhead_bytes, ts)
+        self.schedule = FailureSchedule(cfg.failures, n)
+
+    def acts(self, i: int, t: int) -> bool:
+        """Whether the world applies agent i's action of step t."""
+        return self.schedule.acts(i, t)
+
+    def fates(self, positions: np.ndarray, t: int, seed: int, sizes: np.ndarray,
+              reach: np.ndarray, sent: np.ndarray | None = None,
+              passed: np.ndarray | None = None) -> LinkFates:
+        """Fates at relay step t of the frames sent at t-1 (see the module docstring).
+
+        positions (N, 2) at t; sizes (N,) payload bytes of j's frame; reach (N, N) bool graph at
+        t; sent (N,) bool, who sent a frame at t-1 (None: everyone); passed (N, N) bool, links
+        the existing ``--loss`` draw let through (``step_graph``'s second output; None: reach).
+        """
+        n = self.n
+        pos = np.asarray(positions, dtype=np.float64)
+        sizes = np.asarray(sizes, dtype=np.int64)
+        if pos.shape != (n, 2) or sizes.shape != (n,) or np.shape(reach) != (n, n):
+            raise ValueError(f"fates: need positions ({n}, 2), sizes ({n},), reach ({n}, {n}); "
+                             f"got {pos.shape}, {sizes.shape}, {np.shape(reach)}")
+        sent = np.ones(n, dtype=bool) if sent is None else np.asarray(sent, dtype=bool)
+        link = np.asarray(reach, dtype=bool) & ~np.eye(n, dtype=bool)
+        ok = link if passed is None else link & np.asarray(passed, dtype=bool)
+        if self.cfg.pathloss.enabled:
+            in_range, pl_ok = self.pathloss.passes(pos, t, seed, sizes)
+            link, ok = link & in_range, ok & pl_ok
+        tx = self.schedule.transmitting(t - 1, pos)
+        rx = self.schedule.receiving(t - 1, pos)
+        on_air = sent & tx
+        status = np.full((n, n), LinkCode.NO_LINK, dtype=np.uint8)
+        status[link] = LinkCode.DELIVERED
+        rest = link & on_air[None, :] & rx[:, None]  # still undecided after steps 1-3
+        if self.cfg.medium.enabled:
+            hit = self.medium.collided(pos, t, seed, on_air, sizes, link)
+            status[rest & hit] = LinkCode.COLLIDED
+            rest &= ~hit
+        status[rest & ~ok] = LinkCode.LOST
+        rest &= ok
+        delay = np.where(rest, link_delays(self.cfg.delay, pos, t, seed), 0)
+        status[rest & (delay > 1)] = LinkCode.IN_FLIGHT
+        # causes 1-3 last, so each overwrites the later ones: the first cause wins
+        status[link & ~rx[:, None]] = LinkCode.RECEIVER_DOWN
+        status[link & ~sent[None, :]] = LinkCode.SILENT
+        status[link & ~tx[None, :]] = LinkCode.SENDER_DOWN
+        return LinkFates(t, status, delay)
+
+
+def link_fates(cfg: LinkModelConfig, positions: np.ndarray, t: int, seed: int,
+               sizes: np.ndarray, reach: np.ndarray, sent: np.ndarray | None = None,
+               passed: np.ndarray | None = None, ts: float = T_S) -> LinkFates:
+    """``LinkModel(cfg, len(positions), ts).fates(...)`` in one call."""
+    return LinkModel(cfg, len(positions), ts).fates(positions, t, seed, sizes, reach, sent,
+                                                    passed)
