@@ -13,6 +13,7 @@ from vgai.cli import main
 from vgai_agent.learned import LearnedController, load_checkpoint
 from vgai_agent.models.policy import build_policy
 from vgai_agent.registry import make_controller
+from vgai_world.render import renderer  # noqa: F401  (hard import: a broken renderer fails here)
 from vgai_train import trainer
 from vgai_train.config import TrainConfig, preset
 from vgai_train.data import collect_episode, mixed_action, round_seeds
@@ -64,11 +65,18 @@ def test_ci_run_writes_checkpoint(ci_run: Path):
 
 
 def test_eval_command_runs_the_checkpoint(ci_run: Path, capsys):
-    rc = main(["eval", "--controller", "centralized,local,dagnn", "--checkpoint", str(ci_run),
-               "--n", "8", "--steps", "30", "--seeds", "1000:1003"])
+    """`vgai eval --json` reports the same per-seed costs as evaluating in-process, and the
+    trained ci DAGNN beats doing nothing (the zero controller) on the same seeds."""
+    rc = main(["eval", "--controller", "centralized,zero,dagnn", "--checkpoint", str(ci_run),
+               "--n", "8", "--steps", "30", "--seeds", "1000:1006", "--json"])
     assert rc == 0
-    out = capsys.readouterr().out
-    assert "dagnn" in out and "local" in out
+    doc = json.loads(capsys.readouterr().out)["controllers"]
+    flock = FlockConfig(n=8, steps=30)
+    (want,) = evaluate(flock, [make_controller("dagnn", flock, ci_run)], SEEDS, progress=False)
+    assert [r["cost"] for r in doc["dagnn"]["per_seed"]] == pytest.approx(
+        [r.cost for r in want.per_seed], rel=1e-12)
+    assert doc["dagnn"]["aggregate"]["normalized_mean"] < doc["zero"]["aggregate"][
+        "normalized_mean"] - 0.2
 
 
 def test_learned_beats_untrained(ci_run: Path):
@@ -118,12 +126,18 @@ def test_grnn_ci_trains(tmp_path):
     out = tmp_path / "grnn"
     assert main(["train", "--arch", "grnn", "--preset", "ci", "--out", str(out),
                  "--updates", "40", "--eval-seeds", "2"]) == 0
+    phase0 = [float(r.split(",")[3]) for r in (out / "curve.csv").read_text().splitlines()[1:]
+              if r.startswith("0,")]
+    assert len(phase0) >= 2 and phase0[-1] < phase0[0]  # the imitation loss went down
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["eval"]["grnn"]["aggregate"]["normalized_mean"] > 0
+    flock = FlockConfig.from_dict(json.loads((out / "config.json").read_text())["flock"])
+    seeds = [r["seed"] for r in summary["eval"]["grnn"]["per_seed"]]
+    (again,) = evaluate(flock, [make_controller("grnn", flock, out)], seeds, progress=False)
+    assert [r["cost"] for r in summary["eval"]["grnn"]["per_seed"]] == pytest.approx(
+        [r.cost for r in again.per_seed], rel=1e-12)
 
 
 def test_vision_ci_pipeline_end_to_end(tmp_path):
-    pytest.importorskip("vgai_world.render.renderer")
     from vgai_train.checkpoint import make_images
     from vgai_train.data import load_episode
 
@@ -139,6 +153,10 @@ def test_vision_ci_pipeline_end_to_end(tmp_path):
     res = evaluate(flock, [ctrl], [1000], image_source=lambda: make_images(ctrl, flock),
                    progress=False)
     assert np.isfinite(res[0].aggregate()["normalized_mean"])
+    assert ep.images.std() > 1  # rendered strips, not a blank stand-in
+    phase0 = [float(r.split(",")[3]) for r in (out / "curve.csv").read_text().splitlines()[1:]
+              if r.startswith("0,")]
+    assert phase0[-1] < phase0[0]  # the CNN + GNN learned something from the expert
 
 
 def test_plot_command_writes_png(ci_run: Path, tmp_path):
