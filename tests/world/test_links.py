@@ -33,9 +33,8 @@ from vgai_world.core.links import (
     link_fates,
 )
 from vgai_world.core.links.draws import pair_ids, uniform
-from vgai_world.core.rollout import step_graph
+from vgai_world.core.radio import Radio, step_graph
 from vgai_world.runtime.protocol import LinkStatus
-from vgai_world.runtime.radio import Radio
 
 Z = 4.0  # standard errors allowed in every statistical check
 
