@@ -121,3 +121,23 @@ def test_random_bytes_never_escape_as_other_errors():
             except P.ProtocolError:
                 rejected += 1
     assert rejected > 500  # most corrupted or cut buffers are caught, not decoded as garbage
+
+
+def test_obs_fields_are_named_and_keep_the_documented_wire_order():
+    """``obs`` carries one array per ``OBS_FIELDS`` entry, in order: the bytes equal the
+    positional layout recordings hold, and an absent optional field decodes as None."""
+    pos, vel = np.array([1.0, 2.0]), np.array([-0.5, 0.25])
+    img = np.arange(24, dtype=np.uint8).reshape(2, 12)
+    assert [f.name for f in P.OBS_FIELDS] == ["position", "velocity", "image"]
+    with_img = P.encode_obs(AgentObs(3, 1, pos, vel, img))
+    assert with_img == P.encode("obs", 3, 1, [pos, vel, img])
+    without = P.encode_obs(AgentObs(3, 1, pos, vel))
+    assert without == P.encode("obs", 3, 1, [pos, vel])
+    back = P.decode_obs(with_img)
+    np.testing.assert_array_equal(back.image, img)
+    np.testing.assert_array_equal(back.velocity, vel)
+    assert P.decode_obs(without).image is None
+    placeholder = P.encode("obs", 3, 1, [pos, vel, np.zeros(0, np.uint8)])
+    assert P.decode_obs(placeholder).image is None
+    with pytest.raises(P.ProtocolError, match="image"):
+        P.decode_obs(P.encode("obs", 3, 1, [pos, vel, np.zeros((2, 2), np.float64)]))

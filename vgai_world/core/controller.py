@@ -47,7 +47,9 @@ class StepInput:
 
 @dataclass(frozen=True)
 class AgentObs:
-    """Agent i's own observation at step t (world -> agent)."""
+    """Agent i's own observation at step t (world -> agent). Its sensor fields travel as the
+    ``obs`` message, one array per field in ``vgai_world.runtime.protocol.OBS_FIELDS`` order:
+    a new sensor is a new (optional) field here and there."""
 
     t: int
     agent: int

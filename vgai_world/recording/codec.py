@@ -28,7 +28,7 @@ _DT = {"u1": np.dtype("<u1"), "f4": np.dtype("<f4"), "f8": np.dtype("<f8"),
 _DT_NAME = {v: k for k, v in _DT.items()}
 
 FIELDS: dict[str, tuple[tuple[str, ...], str | None]] = {
-    "obs": (("position", "velocity"), "image"),
+    "obs": (tuple(f.name for f in protocol.OBS_FIELDS if not f.optional), "image"),
     "inbox": (("senders", "sent_t"), "payloads"),
     "action": (("action",), None),
     "outbox": (("payload",), None),

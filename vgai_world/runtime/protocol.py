@@ -33,7 +33,8 @@ self-describing little-endian message (never pickle)::
 
 Arrays per type (shapes checked on decode; N agents, M messages):
 
-    obs     position f64 (2,), velocity f64 (2,) [, image uint8 (H, 4W) or (H, 4W, C)]
+    obs     one array per field of ``OBS_FIELDS``, in its order (named ``AgentObs`` fields):
+            position f64 (2,), velocity f64 (2,) [, image uint8 (H, 4W) or (H, 4W, C)]
     inbox   senders u32 (M,), sent_t i32 (M,), then M payloads f32|f64 (P_k,)
     action  action f64 (2,)                     (unsaturated is fine; the world saturates)
     outbox  payload f32|f64 (P,)               (P <= MAX_PAYLOAD)
@@ -244,23 +245,60 @@ _U1 = (np.dtype("<u1"),)
 # ------------------------------------------------------------------------------ typed messages
 
 
+@dataclass(frozen=True)
+class ObsField:
+    """One named field of the ``obs`` message: an ``AgentObs`` attribute and its wire array."""
+
+    name: str
+    """The ``AgentObs`` attribute (and the recorded document's field)."""
+    dtype: np.dtype
+    shapes: tuple[tuple[int | None, ...], ...]
+    """Accepted shapes (None: any size along that axis)."""
+    optional: bool = False
+    """None in ``AgentObs`` when the world does not serve it (e.g. no camera)."""
+
+
+OBS_FIELDS = (
+    ObsField("position", np.dtype("<f8"), ((2,),)),
+    ObsField("velocity", np.dtype("<f8"), ((2,),)),
+    ObsField("image", np.dtype("<u1"), ((None, None), (None, None, None)), optional=True),
+)
+"""The ``obs`` schema: its arrays in this order, one per field. A sensor is added by appending
+a field here and to ``AgentObs`` (optional ones after the required ones). An absent optional
+field is left out at the end of the message, and sent as an empty array when a later one is
+present, so messages written before a field existed still decode (the field is None)."""
+
+
 def encode_obs(obs: AgentObs) -> bytes:
-    arrays = [np.asarray(obs.position, "<f8"), np.asarray(obs.velocity, "<f8")]
-    if obs.image is not None:
-        arrays.append(np.asarray(obs.image, np.uint8))
+    values = [getattr(obs, f.name) for f in OBS_FIELDS]
+    while values and values[-1] is None and OBS_FIELDS[len(values) - 1].optional:
+        values.pop()  # absent trailing optional fields are not sent
+    arrays = []
+    for f, v in zip(OBS_FIELDS, values, strict=False):
+        if v is None and not f.optional:
+            raise ProtocolError(f"obs field {f.name!r} is required")
+        arrays.append(np.zeros(0, f.dtype) if v is None else np.asarray(v, f.dtype))
     return encode("obs", obs.t, obs.agent, arrays)
 
 
 def decode_obs(buf: bytes) -> AgentObs:
     env = decode(buf, "obs")
-    _count(env, 2, 3)
-    img = None
-    if len(env.arrays) == 3:
-        img = env.arrays[2].copy()
-        if img.dtype != np.uint8 or img.ndim not in (2, 3):
-            raise ProtocolError(f"obs image: {img.dtype} {img.shape}, expected uint8 (H, W[, C])")
-    return AgentObs(env.t, env.agent, _need(env, 0, _F8, (2,)).copy(),
-                    _need(env, 1, _F8, (2,)).copy(), img)
+    n_required = sum(not f.optional for f in OBS_FIELDS)
+    _count(env, *range(n_required, len(OBS_FIELDS) + 1))
+    values: dict[str, np.ndarray | None] = {f.name: None for f in OBS_FIELDS}
+    for k, (f, a) in enumerate(zip(OBS_FIELDS, env.arrays, strict=False)):
+        if f.optional and a.size == 0 and a.ndim == 1:
+            continue  # placeholder of an absent field
+        if a.dtype != f.dtype or not any(_fits(a.shape, s) for s in f.shapes):
+            raise ProtocolError(f"obs array {k} ({f.name}): {a.dtype} {a.shape}, expected "
+                                f"{f.dtype} of shape {' or '.join(map(str, f.shapes))}")
+        values[f.name] = a.copy()
+    return AgentObs(env.t, env.agent, **values)
+
+
+def _fits(shape: tuple[int, ...], want: tuple[int | None, ...]) -> bool:
+    return len(shape) == len(want) and all(w is None or w == d for w, d in zip(want, shape,
+                                                                                strict=True))
 
 
 def encode_inbox(t: int, agent: int, inbox: list[Message]) -> bytes:
