@@ -29,8 +29,8 @@ import numpy as np
 from vgai_agent.local import LocalController
 from vgai_world.core.config import FlockConfig
 from vgai_world.core.init import sample_initial_state
-from vgai_world.core.rollout import rollout
 from vgai_world.core.radio import Radio
+from vgai_world.core.rollout import rollout
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -10,8 +10,8 @@ from vgai_agent.learned import LearnedController
 from vgai_agent.models.cnn import make_cnn
 from vgai_agent.models.gnn import DAGNN, GRNN, delayed_aggregation
 from vgai_agent.models.policy import FrameHistory, build_policy, stack_window
-from vgai_world.core.config import FlockConfig
 from vgai_world.core.bus import run_agents
+from vgai_world.core.config import FlockConfig
 from vgai_world.core.controller import StepInput
 from vgai_world.core.graph import shift_operator
 from vgai_world.core.rollout import rollout

@@ -13,7 +13,6 @@ from vgai.cli import main
 from vgai_agent.learned import LearnedController, load_checkpoint
 from vgai_agent.models.policy import build_policy
 from vgai_agent.registry import make_controller
-from vgai_world.render import renderer  # noqa: F401  (hard import: a broken renderer fails here)
 from vgai_train import trainer
 from vgai_train.config import TrainConfig, preset
 from vgai_train.data import collect_episode, mixed_action, round_seeds
@@ -21,6 +20,7 @@ from vgai_train.evaluate import evaluate
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.core.dynamics import saturate
 from vgai_world.core.expert import centralized_action
+from vgai_world.render import renderer  # noqa: F401  (hard import: a broken renderer fails here)
 
 SEEDS = list(range(1000, 1006))
 
