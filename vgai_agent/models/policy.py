@@ -65,8 +65,9 @@ class FlockPolicy(nn.Module):
         if precision not in ("fp32", "bf16"):
             raise ValueError(f"precision={precision!r}: use fp32 or bf16")
         self.bf16 = self.vision and precision == "bf16"
-        if self.bf16:
-            self.frontend.to(memory_format=torch.channels_last)
+        if self.vision:
+            fmt = torch.channels_last if self.bf16 else torch.contiguous_format
+            self.frontend.to(memory_format=fmt)
 
     def features(self, obs: torch.Tensor) -> torch.Tensor:
         """obs: (..., 6) state features, (..., H, W[, 3]) uint8 strips or, with frames > 1,
