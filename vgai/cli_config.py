@@ -7,7 +7,7 @@ import dataclasses
 import json
 from typing import Any
 
-from vgai_world.core.config import field_docs
+from vgai_world.core.config import field_docs, parse_index_list
 
 
 def add_config_args(parser: argparse.ArgumentParser, cls: type, skip: tuple[str, ...] = ()
@@ -48,14 +48,7 @@ def _bool(s: str) -> bool:
 def parse_seeds(spec: str) -> list[int]:
     """'0:20' -> 0..19, '3' -> [3], '1,4,7' -> [1, 4, 7], '100:120' for held-out seeds."""
     try:
-        if ":" in spec:
-            a, b = spec.split(":")
-            seeds = list(range(int(a), int(b)))
-        else:
-            seeds = [int(x) for x in spec.split(",") if x]
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"seeds {spec!r}: use START:STOP (e.g. 0:20) or a comma list (e.g. 1,4,7)") from None
-    if not seeds or min(seeds) < 0:
-        raise argparse.ArgumentTypeError(f"seeds {spec!r}: need at least one non-negative seed")
-    return seeds
+        return parse_index_list(spec, "seeds", "START:STOP (e.g. 0:20) or a comma list "
+                                "(e.g. 1,4,7)")
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None

@@ -24,7 +24,7 @@ import torch
 
 from vgai_agent.models.policy import FlockPolicy, FrameHistory, build_policy
 from vgai_agent.neighbour_state import STATE_LEN, encode_state, neighbour_states
-from vgai_agent.registry import register
+from vgai_agent.registry import LEARNED, register
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.core.controller import AgentObs, Message, StepInput
 from vgai_world.core.dynamics import saturate
@@ -153,5 +153,5 @@ def _factory(arch: str):
     return make
 
 
-for _arch in ("dagnn", "grnn", "vis-dagnn", "vis-grnn"):
+for _arch in LEARNED:
     register(_arch, _factory(_arch))

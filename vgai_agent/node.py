@@ -21,6 +21,7 @@ from collections.abc import Sequence
 import numpy as np
 import zenoh
 
+from vgai_world.core.config import parse_index_list
 from vgai_world.core.controller import AgentObs, AgentPolicy, Message
 from vgai_world.runtime import protocol as P
 from vgai_world.runtime.transport import publisher_options
@@ -216,17 +217,6 @@ def _ids(ids: Sequence[int]) -> str:
 
 
 def parse_ids(spec: str, n: int | None = None) -> list[int]:
-    """'3' -> [3]; '0:4' -> 0..3; '1,5,7' -> [1, 5, 7]."""
-    try:
-        if ":" in spec:
-            a, b = spec.split(":")
-            ids = list(range(int(a), int(b)))
-        else:
-            ids = [int(x) for x in spec.split(",") if x]
-    except ValueError:
-        raise ValueError(f"agent ids {spec!r}: use I, START:STOP or a comma list") from None
-    if not ids or min(ids) < 0 or len(set(ids)) != len(ids):
-        raise ValueError(f"agent ids {spec!r}: need distinct non-negative ids")
-    if n is not None and max(ids) >= n:
-        raise ValueError(f"agent ids {spec!r}: the swarm has agents 0..{n - 1}")
-    return ids
+    """'3' -> [3]; '0:4' -> 0..3; '1,5,7' -> [1, 5, 7]; distinct, below ``n`` if given."""
+    return parse_index_list(spec, "agent ids", "I, START:STOP or a comma list", n,
+                            distinct=True)

@@ -21,6 +21,13 @@ Factory = Callable[..., Controller]
 
 _REGISTRY: dict[str, Factory] = {}
 LEARNED = ("dagnn", "grnn", "vis-dagnn", "vis-grnn")
+"""The learned architectures: the one list of their names (``vgai train --arch``, checkpoints,
+``--controller``); ``vis-`` ones see camera strips (``is_vision``)."""
+
+
+def is_vision(arch: str) -> bool:
+    """True for the vision architectures (CNN front-end on camera strips)."""
+    return arch.startswith("vis-")
 
 
 def register(name: str, factory: Factory) -> None:

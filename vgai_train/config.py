@@ -12,9 +12,11 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from vgai_agent.registry import LEARNED
 from vgai_world.core.config import ConfigError, FlockConfig, known_fields
 
-ARCHS = ("dagnn", "grnn", "vis-dagnn", "vis-grnn")
+ARCHS = LEARNED
+"""Trainable architectures: the learned controllers of ``vgai_agent.registry``."""
 PRESETS = ("paper", "ci")
 
 
@@ -164,8 +166,10 @@ class TrainConfig:
             raise ConfigError("adam betas must be in [0, 1), e.g. 0.9 and 0.999")
         if self.precision not in ("auto", "bf16", "fp32"):
             raise ConfigError(f"precision={self.precision!r}: use auto, bf16 or fp32")
-        if self.cnn not in ("dronet", "vgg"):
-            raise ConfigError(f"cnn={self.cnn!r}: use dronet or vgg")
+        from vgai_agent.models.cnn import CNN_REGISTRY  # torch: only when a config is built
+
+        if self.cnn not in CNN_REGISTRY:
+            raise ConfigError(f"cnn={self.cnn!r}: use one of {tuple(sorted(CNN_REGISTRY))}")
 
     @property
     def vision(self) -> bool:

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from vgai.cli_config import add_config_args
 from vgai_train.config import ARCHS, PRESETS, TrainConfig, preset
-from vgai_world.core.config import ConfigError
+from vgai_world.core.config import COMM_MODELS, ConfigError
 
 FLOCK_FLAGS = {"n": int, "steps": int, "v_init": float, "radius": float, "k_nn": int,
                "gso": str, "loss": float, "knn_symmetry": str}
@@ -29,7 +29,7 @@ RENDER_FLAGS = {"width": int, "height": int, "env": str, "gray": str}
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--arch", required=True, choices=ARCHS, help="controller to train")
-    p.add_argument("--comm", default="disk", choices=("disk", "knn"), help="link model")
+    p.add_argument("--comm", default="disk", choices=COMM_MODELS, help="link model")
     p.add_argument("--preset", default="paper", choices=PRESETS,
                    help="paper: the paper's setting; ci: tiny, about a minute on a CPU")
     p.add_argument("--out", type=Path, required=True, help="output (and resume) directory")

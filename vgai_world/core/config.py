@@ -176,3 +176,24 @@ def field_docs(cls: type) -> dict[str, str]:
 
 
 __all__ = ["ConfigError", "FlockConfig", "field_docs", "known_fields"]
+
+
+def parse_index_list(spec: str, what: str, examples: str, n: int | None = None,
+                     distinct: bool = False) -> list[int]:
+    """Parse the command line's index lists (seeds, agent ids): 'START:STOP' -> START..STOP-1,
+    'I' -> [I], 'I,J,K' -> [I, J, K]. At least one index, none negative; ``distinct`` refuses
+    repeats, ``n`` indices >= n. ValueError names ``what`` and shows ``examples``."""
+    try:
+        if ":" in spec:
+            a, b = spec.split(":")
+            out = list(range(int(a), int(b)))
+        else:
+            out = [int(x) for x in spec.split(",") if x]
+    except ValueError:
+        raise ValueError(f"{what} {spec!r}: use {examples}") from None
+    if not out or min(out) < 0 or (distinct and len(set(out)) != len(out)):
+        raise ValueError(f"{what} {spec!r}: need at least one, all "
+                         f"{'distinct and ' if distinct else ''}non-negative")
+    if n is not None and max(out) >= n:
+        raise ValueError(f"{what} {spec!r}: the swarm has agents 0..{n - 1}")
+    return out

@@ -63,13 +63,13 @@ class Recorder:
             self._set_config(config)
 
     def __enter__(self) -> Recorder:
-        root = f"{protocol.ROOT}/{self.run}"
         self._sub = self.session.declare_subscriber(
-            f"{root}/**", zenoh.handlers.Callback(self._on_sample, indirect=False))
-        self._token = self.session.liveliness().declare_token(f"{root}/recorder/alive")
+            f"{protocol.run_root(self.run)}/**",
+            zenoh.handlers.Callback(self._on_sample, indirect=False))
+        self._token = self.session.liveliness().declare_token(protocol.recorder_key(self.run))
         # A world that is already up serves its config on request.
         try:
-            for reply in self.session.get(f"{root}/world/{CONFIG_LEAF}", timeout=1.0):
+            for reply in self.session.get(protocol.world_key(self.run, CONFIG_LEAF), timeout=1.0):
                 if reply.ok is not None:
                     self._q.put((str(reply.ok.key_expr), reply.ok.payload.to_bytes(),
                                  time.time_ns(), None))
@@ -193,7 +193,7 @@ class Recorder:
     def finish(self) -> dict[str, Any]:
         """Write the summary document and return the report (the caller closes the writer)."""
         rep = self.report()
-        topic = f"{protocol.ROOT}/{self.run}/recorder/summary"
+        topic = protocol.recorder_key(self.run, "summary")
         self.writer.write_doc(topic, "vgai.recorder_summary", SUMMARY_SCHEMA, rep)
         self.writer.add_metadata("vgai.recorder", {k: json.dumps(v) for k, v in rep.items()})
         return rep

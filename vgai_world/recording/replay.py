@@ -75,10 +75,10 @@ def rekey(key: str, run: str, new_run: str | None) -> str:
     """``key`` moved from run ``run`` to ``new_run`` (unchanged if new_run is None)."""
     if new_run is None:
         return key
-    prefix = f"{P.ROOT}/{run}/"
+    prefix = P.run_root(run) + "/"
     if not key.startswith(prefix):
         raise ValueError(f"key {key!r} is not under {prefix}")
-    return f"{P.ROOT}/{P.check_run(new_run)}/{key[len(prefix):]}"
+    return f"{P.run_root(new_run)}/{key[len(prefix):]}"
 
 
 def run_of(key: str) -> str:

@@ -122,7 +122,7 @@ class RunWriter:
         except protocol.ProtocolError as e:
             self.malformed += 1
             log.warning("malformed payload on %s (%s); kept raw in the recording", key, e)
-            topic = f"{protocol.ROOT}/{self.run}/recorder/malformed"
+            topic = protocol.recorder_key(self.run, "malformed")
             cid = self._channel(topic, "vgai.malformed", MALFORMED_SCHEMA)
             import base64
 

@@ -21,11 +21,9 @@ from vgai_world.runtime import protocol as P
 
 log = logging.getLogger(__name__)
 
-IDS_LEAF = "ids"
-
-
 def ids_key(run: str) -> str:
-    return f"{P.ROOT}/{P.check_run(run)}/world/{IDS_LEAF}"
+    """``vgai/@v1/<run>/world/ids`` (``protocol.world_key``)."""
+    return P.world_key(run, "ids")
 
 
 class IdAllocator:

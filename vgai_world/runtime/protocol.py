@@ -120,9 +120,21 @@ def world_key(run: str, leaf: str) -> str:
     return f"{ROOT}/{check_run(run)}/world/{leaf}"
 
 
-def recorder_key(run: str) -> str:
-    """``vgai/@v1/<run>/recorder/alive``: a recorder's liveliness token."""
-    return f"{ROOT}/{check_run(run)}/recorder/alive"
+def run_root(run: str) -> str:
+    """``vgai/@v1/<run>``: the key space of one run (``run_root(run) + "/**"`` is all of it)."""
+    return f"{ROOT}/{check_run(run)}"
+
+
+RECORDER_LEAVES = ("alive", "summary", "malformed")
+
+
+def recorder_key(run: str, leaf: str = "alive") -> str:
+    """``vgai/@v1/<run>/recorder/<leaf>``: a recorder's liveliness token (``alive``) or the
+    topic of its summary document (``summary``) or of payloads it could not decode
+    (``malformed``) in the recording."""
+    if leaf not in RECORDER_LEAVES:
+        raise ProtocolError(f"recorder key leaf {leaf!r}: use one of {RECORDER_LEAVES}")
+    return f"{run_root(run)}/recorder/{leaf}"
 
 
 def parse_agent_key(key: str, run: str, leaf: str) -> int:
