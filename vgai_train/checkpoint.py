@@ -6,6 +6,7 @@ replay reproduces, timing)."""
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -14,7 +15,7 @@ import torch
 from vgai_agent.learned import LearnedController
 from vgai_agent.models.policy import build_policy
 from vgai_train.config import preset
-from vgai_world.core.config import FlockConfig
+from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.core.init import sample_initial_state
 from vgai_world.render.renderer import RenderConfig, SwarmImageSource, make_image_source
 
@@ -37,10 +38,29 @@ def untrained_checkpoint(arch: str, out: Path, preset_name: str = "ci", seed: in
     return out
 
 
-def make_images(controller: LearnedController, cfg: FlockConfig, **render_overrides: Any
-                ) -> SwarmImageSource:
+def render_config(source: Path | Mapping[str, Any] | LearnedController | None = None,
+                  **overrides: Any) -> RenderConfig:
+    """The one answer to "which renderer does this checkpoint need": the RenderConfig its
+    training run saved (``config.json``'s ``render`` section of a checkpoint directory, a
+    loaded controller's ``render_config``, or that section as a mapping), with ``overrides``
+    (e.g. env='mountain', degrade='noise') on top; the defaults where there is none."""
+    if isinstance(source, Path):
+        try:
+            fields = dict(json.loads((source / "config.json").read_text()).get("render") or {})
+        except (OSError, json.JSONDecodeError) as e:
+            raise ConfigError(f"checkpoint {source}: cannot read config.json ({e})") from None
+    elif isinstance(source, Mapping):
+        fields = dict(source)
+    elif source is not None:
+        fields = dict(getattr(source, "render_config", None) or {})
+    else:
+        fields = {}
+    fields.update(overrides)
+    return RenderConfig(**fields)
+
+
+def make_images(controller: LearnedController | Path | None, cfg: FlockConfig,
+                **render_overrides: Any) -> SwarmImageSource:
     """An ImageSource rendering the strips a vision checkpoint was trained on (``env=``,
     ``gray=`` ... override RenderConfig fields, e.g. env='mountain' for Section VI-F)."""
-    rc = dict(controller.render_config or {})
-    rc.update(render_overrides)
-    return make_image_source(cfg, RenderConfig(**rc))
+    return make_image_source(cfg, render_config(controller, **render_overrides))

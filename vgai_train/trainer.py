@@ -40,9 +40,10 @@ EVAL_SEED0 = 1000
 def image_source(flock: FlockConfig, render: dict[str, Any] | None):
     if render is None:
         return None
-    from vgai_world.render.renderer import RenderConfig, make_image_source
+    from vgai_train.checkpoint import render_config
+    from vgai_world.render.renderer import make_image_source
 
-    return make_image_source(flock, RenderConfig(**render))
+    return make_image_source(flock, render_config(render))
 
 
 def resolve_render(render: dict[str, Any] | None) -> dict[str, Any]:

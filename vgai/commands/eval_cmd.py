@@ -46,16 +46,15 @@ def image_sources(cfg: FlockConfig, controllers: list, env: str | None, degrade:
     """One renderer factory per controller that needs images: a vision checkpoint renders the
     strips it was trained on (size, gray) in the requested environment and degradation; with
     --images every controller's trajectory keeps the default preset's strips."""
-    from vgai_world.render.renderer import RenderConfig, make_image_source
+    from vgai_train.checkpoint import render_config
+    from vgai_world.render.renderer import make_image_source
 
     overrides = {k: v for k, v in (("env", env), ("degrade", degrade)) if v is not None}
     out = {}
     for c in controllers:
         if not (c.needs_images or keep_images):
             continue
-        fields = dict(getattr(c, "render_config", None) or {}) if c.needs_images else {}
-        fields.update(overrides)
-        rc = RenderConfig(**fields)
+        rc = render_config(c if c.needs_images else None, **overrides)
         out[c.name] = (lambda rc=rc: make_image_source(cfg, rc))
     return out
 

@@ -205,9 +205,9 @@ def _report(args: argparse.Namespace, cfg: FlockConfig, out: Path, wall: float) 
         ctrl = make_controller(args.controller, cfg, checkpoint=args.checkpoint)
         images = None
         if ctrl.needs_images:
-            from vgai.commands.world_cmd import image_source
+            from vgai_train.checkpoint import make_images
 
-            images = image_source(cfg, args.checkpoint, None)
+            images = make_images(ctrl, cfg)
         ref = rollout(cfg, ctrl, seed=cfg.seed, images=images,
                       budget_bytes=summary["runtime"]["budget_bytes"])
         doc["max_position_diff"] = float(np.abs(ref.positions - traj.positions).max())

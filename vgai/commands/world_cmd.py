@@ -49,21 +49,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def image_source(cfg: FlockConfig, checkpoint: Path | None, render: str | None):
-    """The world's camera renderer, configured like the checkpoint's training run."""
-    from vgai_world.render.renderer import RenderConfig, make_image_source
+    """The world's camera renderer, configured like the checkpoint's training run
+    (``vgai_train.checkpoint.render_config``), with ``--render`` JSON fields on top."""
+    from vgai_train.checkpoint import make_images
 
-    fields: dict = {}
-    if checkpoint is not None:
-        try:
-            fields.update(json.loads((checkpoint / "config.json").read_text()).get("render") or {})
-        except (OSError, json.JSONDecodeError) as e:
-            raise ConfigError(f"--checkpoint {checkpoint}: cannot read config.json ({e})") from None
-    if render:
-        try:
-            fields.update(json.loads(render))
-        except json.JSONDecodeError as e:
-            raise ConfigError(f"--render {render!r} is not JSON ({e})") from None
-    return make_image_source(cfg, RenderConfig(**fields))
+    try:
+        overrides = json.loads(render) if render else {}
+    except json.JSONDecodeError as e:
+        raise ConfigError(f"--render {render!r} is not JSON ({e})") from None
+    return make_images(checkpoint, cfg, **overrides)
 
 
 def run(args: argparse.Namespace) -> int:
