@@ -25,6 +25,7 @@ import tempfile
 from pathlib import Path
 
 from vgai_world.core.config import ConfigError, FlockConfig
+from vgai_world.runtime.processes import stop_all
 from vgai_world.runtime.protocol import ProtocolError, check_run
 from vgai_world.runtime.transport import (
     Endpoints,
@@ -178,12 +179,7 @@ def _check(args: argparse.Namespace) -> int:
             res = check(session, args.recording, as_run, deadline=args.deadline,
                         wait_timeout=args.wait_timeout, atol=args.atol)
         finally:
-            for p in procs:
-                try:
-                    p.wait(timeout=15)
-                except subprocess.TimeoutExpired:
-                    p.terminate()
-                    p.wait(timeout=10)
+            stop_all(procs, grace=10, wait_first=15)
     note = " (truncated recording: checked its complete chunks)" if res.truncated else ""
     if res.ok:
         print(f"replay check passed: {res.compared} actions over {res.steps} steps equal the "

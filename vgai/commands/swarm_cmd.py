@@ -171,8 +171,7 @@ def _launch(args: argparse.Namespace, cfg: FlockConfig, rcfg, out: Path, port: i
                                 recorder.returncode)
             except subprocess.TimeoutExpired:
                 log.warning("the recorder is still running 30 s after the run; stopping it")
-                recorder.terminate()
-                recorder.wait(timeout=10)
+                stop_all([recorder], grace=10)
         for p in hostp:
             try:
                 p.wait(timeout=10)

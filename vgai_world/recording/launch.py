@@ -22,6 +22,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from vgai_world.runtime.processes import stop_all
+
 log = logging.getLogger(__name__)
 
 
@@ -78,17 +80,8 @@ class RecorderProcess:
         p = self.proc
         if p is None:
             return
-        try:
-            self.returncode = p.wait(timeout=self.finish_timeout)
-        except subprocess.TimeoutExpired:
-            log.warning("recorder still running after %g s; sending SIGTERM (finishes %s)",
-                        self.finish_timeout, self.out)
-            p.terminate()
-            try:
-                self.returncode = p.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                self.returncode = p.wait()
+        # SIGTERM makes the recorder finish its file (self.out) before it exits
+        (self.returncode,) = stop_all([p], grace=30, wait_first=self.finish_timeout)
         self._tmp.cleanup()
 
     @property

@@ -3,13 +3,25 @@ only after a grace period. Used by ``vgai swarm`` and the multi-process test har
 
 from __future__ import annotations
 
+import logging
 import subprocess
 from collections.abc import Iterable
 
+log = logging.getLogger(__name__)
 
-def stop_all(procs: Iterable[subprocess.Popen], grace: float = 5.0) -> None:
-    """Terminate every process still running, wait up to ``grace`` s each, then kill."""
+
+def stop_all(procs: Iterable[subprocess.Popen], grace: float = 5.0, wait_first: float = 0.0
+             ) -> list[int]:
+    """Give every process ``wait_first`` s to exit by itself, then SIGTERM those still
+    running, wait up to ``grace`` s each, then SIGKILL; returns their exit statuses."""
     procs = list(procs)
+    for p in procs:
+        if wait_first > 0:
+            try:
+                p.wait(timeout=wait_first)
+            except subprocess.TimeoutExpired:
+                log.warning("process %s still running after %g s; sending SIGTERM",
+                            " ".join(map(str, p.args))[:120], wait_first)
     for p in procs:
         if p.poll() is None:
             p.terminate()
@@ -19,3 +31,4 @@ def stop_all(procs: Iterable[subprocess.Popen], grace: float = 5.0) -> None:
         except subprocess.TimeoutExpired:
             p.kill()
             p.wait()
+    return [p.returncode for p in procs]
