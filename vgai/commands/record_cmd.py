@@ -4,7 +4,8 @@
     vgai record --run r1 --connect tcp/router:7447 --config runs/r1/config.json
 
 Subscribes to vgai/@v1/<run>/** and writes one MCAP channel per key (JSON + JSON Schema, camera
-strips as foxglove.RawImage, zstd chunks). It stops after the world's end message (or on
+strips as foxglove.RawImage, zstd chunks) plus Foxglove-native channels of the swarm (/tf,
+/swarm/drones, /swarm/links, ...). It stops after the world's end message (or on
 SIGTERM / SIGINT / --timeout), always finishing the file, and prints what it received against
 what the world reports sending. Exit status 1 if anything the world reports is missing.
 """
@@ -46,6 +47,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ready-file", type=Path, default=None,
                    help="create this file once subscribed (a compose healthcheck waits on it); "
                         "removed when the recorder stops")
+    p.add_argument("--log-time", choices=("wall", "sim"), default="wall",
+                   help="MCAP log_time clock: wall = the run's start + t x T_s, so players show "
+                        "the run in real time (default); sim = t x T_s from 0 (starts in 1970)")
+    p.add_argument("--foxglove", choices=("true", "false"), default="true",
+                   help="also write the Foxglove-native channels (/tf, /swarm/..., default true)")
     p.add_argument("--json", action="store_true", help="print the report as JSON on stdout")
     add_endpoint_args(p, default_mode="client")
 
@@ -81,7 +87,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(str(e)) from None
     ts = float((cfg or {}).get("flock", cfg or {}).get("ts", T_S))
     with RunWriter(out, args.run, ts, chunk_size=args.chunk_size, compression=args.compression,
-                   flush_every_s=args.flush_every) as writer:
+                   flush_every_s=args.flush_every, log_time=args.log_time,
+                   foxglove=args.foxglove == "true") as writer:
         try:
             session = open_session(ep)
         except ConnectionError as e:

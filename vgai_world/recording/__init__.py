@@ -10,11 +10,16 @@ Contract (docs/RECORDING.md has the long form):
   sibling channel ``<key>/image`` as ``foxglove.RawImage``. The recorder adds
   ``vgai/@v1/<run>/recorder/summary`` (what it received vs what the world reports) and, if any
   payload failed to decode, ``vgai/@v1/<run>/recorder/malformed`` (raw bytes kept, base64).
-- Timing: ``log_time`` = step t x T_s in ns (simulation time, so the file orders by step; the
-  ``end`` message sits at T x T_s); ``publish_time`` = the sender's Zenoh timestamp (UNIX ns);
-  ``sequence`` = per-channel count from 0 (or the sender's own, if it attaches one).
-- Metadata: ``vgai.run`` {run, config (resolved FlockConfig JSON), full}; ``vgai.recorder``
-  {received, expected, reported} at the end.
+- Foxglove channels (``foxglove``): ``/tf`` (FrameTransforms), ``/swarm/drones``,
+  ``/swarm/links``, ``/swarm/link_radius`` (SceneUpdate), ``/agent_<i>/<camera>/calibration``
+  (CameraCalibration), ``/swarm/metrics`` and ``/run/counters`` (flat numbers), derived from the
+  vgai documents; readers and replay ignore them.
+- Timing: ``log_time`` = the run's start (UNIX ns, on the world's clock) + t x T_s, so a player
+  at 1x shows the run in real time (``--log-time sim``: t x T_s from 0); the ``end`` message
+  sits at T x T_s; ``publish_time`` = the sender's Zenoh timestamp (UNIX ns); ``sequence`` =
+  per-channel count from 0 (or the sender's own, if it attaches one).
+- Metadata: one ``vgai.run`` {run, config (resolved FlockConfig JSON), full, log_time,
+  start_ns}; ``vgai.recorder`` {received, expected, reported} at the end.
 - Exactness: every document carries ``_arrays`` (dtype, shape) so ``codec.to_wire`` rebuilds
   the original payload byte for byte; replay republishes those bytes.
 """

@@ -31,7 +31,7 @@ class Recorded:
     topic: str
     schema: str
     log_time: int
-    """Simulation time t x T_s in ns."""
+    """The run's start + t x T_s in UNIX ns (``sim`` recordings and older files: t x T_s)."""
     publish_time: int
     """Sender's time in ns (Zenoh timestamp, else the recorder's receive time)."""
     sequence: int

@@ -59,6 +59,7 @@ class Recorder:
         self.n: int | None = None
         self.config: dict[str, Any] = {}
         self._last = time.monotonic()
+        self._meta_written = False
         if config:
             self._set_config(config)
 
@@ -96,11 +97,20 @@ class Recorder:
     def _set_config(self, cfg: dict[str, Any]) -> None:
         self.config = cfg
         flock = cfg.get("flock", cfg)
-        if "ts" in flock:
-            self.writer.ts = float(flock["ts"])
+        self.writer.set_config(flock)
         self.n = flock.get("n", self.n)
-        self.writer.add_metadata("vgai.run", {"run": self.run, "config": json.dumps(flock),
-                                              "full": json.dumps(cfg)})
+
+    def _write_run_metadata(self) -> None:
+        """The one ``vgai.run`` record: written at the first step message once the world's own
+        config is known (it is published before step 0), else at ``finish()``."""
+        if self._meta_written:
+            return
+        self._meta_written = True
+        flock = self.config.get("flock", self.config)
+        w = self.writer
+        self.writer.add_metadata("vgai.run", {
+            "run": self.run, "config": json.dumps(flock), "full": json.dumps(self.config),
+            "log_time": w.log_time_mode, "start_ns": "" if w.start_ns is None else w.start_ns})
 
     def stop(self) -> None:
         """Ask ``serve`` to finish (safe from a signal handler)."""
@@ -161,6 +171,8 @@ class Recorder:
             return
         typ = self.writer.write(key, payload, pub_ns, seq)
         self.received[typ] = self.received.get(typ, 0) + 1
+        if typ != "malformed" and "flock" in self.config:
+            self._write_run_metadata()
         if typ == "end":
             try:
                 t, pos, _, counters = protocol.decode_end(payload)
@@ -192,6 +204,7 @@ class Recorder:
 
     def finish(self) -> dict[str, Any]:
         """Write the summary document and return the report (the caller closes the writer)."""
+        self._write_run_metadata()
         rep = self.report()
         topic = f"{protocol.ROOT}/{self.run}/recorder/summary"
         self.writer.write_doc(topic, "vgai.recorder_summary", SUMMARY_SCHEMA, rep)

@@ -1,6 +1,7 @@
 """MCAP writer of a run: one channel per Zenoh key, JSON documents with JSON Schemas, zstd chunks.
 
-See ``vgai_world.recording`` for the recording contract (channels, schemas, timing).
+See ``vgai_world.recording`` for the recording contract (channels, schemas, timing). Besides the
+vgai channels it writes the Foxglove-native ones derived from them (``recording.foxglove``).
 """
 
 from __future__ import annotations
@@ -15,6 +16,8 @@ from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 
 from vgai_world.recording import codec
+from vgai_world.recording.foxglove import SCHEMAS as FOXGLOVE_SCHEMAS
+from vgai_world.recording.foxglove import FoxgloveChannels
 from vgai_world.runtime import protocol
 
 log = logging.getLogger(__name__)
@@ -44,8 +47,13 @@ SUMMARY_SCHEMA: dict[str, Any] = {
 }
 
 
+LOG_TIMES = ("wall", "sim")
+"""``log_time`` clocks: ``wall`` = the run's start (UNIX ns) + t x T_s, so a player plays the
+run in real time at 1x; ``sim`` = t x T_s from 0 (the old behaviour: the file starts in 1970)."""
+
+
 def sim_time_ns(t: int, ts: float) -> int:
-    """log_time of step ``t``: t x T_s in nanoseconds (negative steps clamp to 0)."""
+    """Simulation time of step ``t``: t x T_s in nanoseconds (negative steps clamp to 0)."""
     return max(0, round(t * ts * 1e9))
 
 
@@ -55,12 +63,24 @@ class RunWriter:
     ``write(key, payload, publish_ns)`` decodes the payload with the wire contract; a payload
     that does not decode is kept whole (base64) on ``<root>/<run>/recorder/malformed`` with the
     reason, so nothing received is lost.
+
+    ``log_time`` (``log_time='wall'``, the default): ``start_ns`` + t x T_s, where ``start_ns``
+    is fixed by the first step message written, as its sender's timestamp minus t x T_s (the
+    run's start on the world's clock); ``'sim'``: t x T_s. ``foxglove`` (default true) adds the
+    Foxglove-native channels of ``recording.foxglove``.
     """
 
     def __init__(self, path: Path | str, run: str, ts: float, *, chunk_size: int = 1 << 20,
-                 compression: str = "zstd", flush_every_s: float = 0.5) -> None:
+                 compression: str = "zstd", flush_every_s: float = 0.5,
+                 log_time: str = "wall", foxglove: bool = True) -> None:
         if compression not in COMPRESSIONS:
             raise ValueError(f"compression {compression!r}: use one of {sorted(COMPRESSIONS)}")
+        if log_time not in LOG_TIMES:
+            raise ValueError(f"log_time {log_time!r}: use one of {LOG_TIMES}")
+        self.log_time_mode = log_time
+        self.start_ns: int | None = None
+        """UNIX ns of step 0 in ``wall`` mode, once the first step message was written."""
+        self.foxglove = FoxgloveChannels(ts) if foxglove else None
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         if self.path.exists():  # never overwrite a recording: keep the old one beside it
@@ -86,6 +106,29 @@ class RunWriter:
         self._last_flush = time.monotonic()
         self._last_log_time = 0
         self._closed = False
+
+    def set_config(self, flock: dict[str, Any]) -> None:
+        """Use the run's resolved FlockConfig (a dict): its T_s, and the Foxglove link radius."""
+        if "ts" in flock:
+            self.ts = float(flock["ts"])
+        if self.foxglove is not None:
+            self.foxglove.configure(flock)
+
+    def log_time_of(self, t: int, publish_ns: int) -> int:
+        """The ``log_time`` of a message of step ``t`` sent at ``publish_ns`` (fixes the
+        anchor on the first call in ``wall`` mode)."""
+        sim = sim_time_ns(t, self.ts)
+        if self.log_time_mode == "sim":
+            return sim
+        if self.start_ns is None:
+            self.start_ns = max(0, int(publish_ns) - sim)
+        return self.start_ns + sim
+
+    def _log_time_now(self, publish_ns: int) -> int:
+        """log_time for a message without a step: the last one written, else its send time."""
+        if self._last_log_time or self.log_time_mode == "sim":
+            return self._last_log_time
+        return int(publish_ns)
 
     # -------------------------------------------------------------------------------- channels
     def _schema(self, name: str, schema: dict[str, Any]) -> int:
@@ -128,10 +171,10 @@ class RunWriter:
 
             self._add(cid, topic, {"key": key, "reason": str(e),
                                    "payload": base64.b64encode(bytes(payload)).decode()},
-                      self._last_log_time, publish_ns, None)
+                      self._log_time_now(publish_ns), publish_ns, None)
             self._maybe_flush()
             return "malformed"
-        log_time = sim_time_ns(env.t, self.ts)
+        log_time = self.log_time_of(env.t, publish_ns)
         doc, image = codec.to_doc(env)
         if image is not None:
             itopic = f"{key}/image"
@@ -142,6 +185,10 @@ class RunWriter:
         cid = self._channel(key, f"vgai.{env.type}", codec.json_schema(env.type),
                             {"type": env.type})
         self._add(cid, key, doc, log_time, publish_ns, seq)
+        if self.foxglove is not None:
+            for d in self.foxglove.derive(key, doc, log_time):
+                dcid = self._channel(d.topic, d.schema, FOXGLOVE_SCHEMAS[d.schema], d.metadata)
+                self._add(dcid, d.topic, d.doc, log_time, publish_ns, None)
         self._maybe_flush()
         return env.type
 
@@ -149,12 +196,16 @@ class RunWriter:
                   doc: dict[str, Any], log_time: int | None = None) -> None:
         """Record a document of the recorder's own (e.g. its end-of-run summary)."""
         cid = self._channel(topic, schema_name, schema)
-        lt = self._last_log_time if log_time is None else log_time
-        self._add(cid, topic, doc, lt, time.time_ns(), None)
+        now = time.time_ns()
+        lt = self._log_time_now(now) if log_time is None else log_time
+        self._add(cid, topic, doc, lt, now, None)
 
     def write_json(self, topic: str, schema_name: str, schema: dict[str, Any], data: bytes,
-                   publish_ns: int, log_time: int = 0) -> None:
-        """Record a sample whose payload is already a JSON document (e.g. world/config)."""
+                   publish_ns: int, log_time: int | None = None) -> None:
+        """Record a sample whose payload is already a JSON document (e.g. world/config);
+        ``log_time`` defaults to 0 (``sim``) or ``publish_ns`` (``wall``)."""
+        if log_time is None:
+            log_time = 0 if self.log_time_mode == "sim" else int(publish_ns)
         cid = self._channel(topic, schema_name, schema)
         self._w.add_message(channel_id=cid, log_time=log_time, data=bytes(data),
                             publish_time=publish_ns, sequence=self._seq.get(cid, 0))
@@ -162,6 +213,7 @@ class RunWriter:
         self.counts[topic] = self.counts.get(topic, 0) + 1
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """One MCAP metadata record (values converted with ``str``)."""
         self._w.add_metadata(name, {k: str(v) for k, v in data.items()})
 
     def _maybe_flush(self) -> None:
@@ -196,4 +248,4 @@ class RunWriter:
         self.close()
 
 
-__all__ = ["COMPRESSIONS", "CONFIG_SCHEMA", "PROFILE", "RunWriter", "sim_time_ns"]
+__all__ = ["COMPRESSIONS", "CONFIG_SCHEMA", "LOG_TIMES", "PROFILE", "RunWriter", "sim_time_ns"]
