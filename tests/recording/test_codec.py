@@ -59,9 +59,9 @@ def test_obs_without_its_image_is_an_error_not_a_silent_loss():
         codec.to_wire(doc)
 
 
-def _write(path, steps: int = 40, chunk_size: int = 2048, malformed: bool = False):
+def _write(path, steps: int = 40, chunk_size: int = 2048, malformed: bool = False, **kw):
     written = []
-    with RunWriter(path, "unit", 0.01, chunk_size=chunk_size) as w:
+    with RunWriter(path, "unit", 0.01, chunk_size=chunk_size, **kw) as w:
         w.add_metadata("vgai.run", {"run": "unit", "config": '{"n": 3, "ts": 0.01}'})
         for t in range(steps):
             for name, wire in _payloads(t=t).items():
@@ -75,7 +75,7 @@ def _write(path, steps: int = 40, chunk_size: int = 2048, malformed: bool = Fals
 
 def test_file_is_standard_mcap_with_sim_time_and_sequences(tmp_path):
     path = tmp_path / "r.mcap"
-    _write(path, steps=5, malformed=True)
+    _write(path, steps=5, malformed=True, log_time="sim")
     with open(path, "rb") as f:
         reader = make_reader(f)
         summary = reader.get_summary()
@@ -127,7 +127,8 @@ def test_an_existing_recording_is_kept_not_overwritten(tmp_path):
     _write(path, steps=3)
     kept = sorted(p for p in tmp_path.glob("run.*.mcap"))
     assert len(kept) == 2 and first in (kept[0].read_bytes(), kept[1].read_bytes())
-    assert len(read_recording(path)[1]) == 3 * (len(_payloads()) + 1)  # + the obs image
+    vgai = [m for m in read_recording(path)[1] if not m.topic.startswith("/")]  # not Foxglove's
+    assert len(vgai) == 3 * (len(_payloads()) + 1)  # + the obs image
 
 
 @pytest.mark.parametrize("cmd", [["viz"], ["replay", "--replace", "world", "--check"],

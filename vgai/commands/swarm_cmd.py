@@ -3,6 +3,8 @@
     vgai swarm --n 8 --controller local --steps 100 --seed 0
     vgai swarm --n 50 --controller local --hosts 4 --loss 0.1 --json
     vgai swarm --n 8 --controller dagnn --checkpoint runs/ci/dagnn --check
+    vgai swarm --n 8 --steps 500 --viz                        # live view in a Rerun viewer
+    vgai swarm --n 8 --steps 500 --viz serve:9877   # rerun rerun+http://127.0.0.1:9877/proxy
 
 The world opens a Zenoh router on a free loopback port; ``--hosts`` agent-host processes connect
 to it as clients, each running a contiguous block of agents. At the end it prints the cost, the
@@ -47,6 +49,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--record", nargs="?", const="", default=None, metavar="MCAP",
                    help="also record every message with `vgai record` (default "
                         "recordings/<run>/run.mcap); the world waits for the recorder")
+    p.add_argument("--viz", nargs="?", const="spawn", default=None, metavar="SINK",
+                   help="stream the run live to Rerun from a subscriber process (`vgai viz "
+                        "--live`): spawn (default: open the viewer; needs a display), "
+                        "serve[:PORT] (gRPC server on 127.0.0.1, default port 9877), or a "
+                        "viewer URL such as rerun+http://127.0.0.1:9876/proxy")
     p.add_argument("--check", action="store_true",
                    help="also roll out in-process and report the max position difference")
     p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
@@ -67,6 +74,7 @@ def run(args: argparse.Namespace) -> int:
     if args.print_config:
         print_config(cfg)
         return 0
+    viz_argv = viz_sink_argv(args.viz)
     hosts = min(cfg.n, args.hosts if args.hosts is not None else (os.cpu_count() or 2))
     if hosts < 1:
         raise ConfigError(f"--hosts {args.hosts}: need at least one agent host")
@@ -76,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
         (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2))
         port = args.port or free_port()
         t0 = time.perf_counter()
-        rc = _launch(args, cfg, rcfg, out, port, hosts)
+        rc = _launch(args, cfg, rcfg, out, port, hosts, viz_argv)
         wall = time.perf_counter() - t0
         if rc != 0:
             return rc
@@ -105,12 +113,35 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def viz_sink_argv(spec: str | None) -> list[str] | None:
+    """``vgai viz --live`` sink flags of ``--viz SPEC`` (None: no live view); ConfigError with
+    the fix for a bad SPEC, or for ``spawn`` without a display."""
+    if spec is None:
+        return None
+    if spec == "spawn":
+        from vgai_world.recording.live import NO_DISPLAY, has_display
+
+        if not has_display():
+            raise ConfigError(f"--viz spawn: {NO_DISPLAY}".replace(" --serve PORT",
+                                                                   " --viz serve:PORT"))
+        return ["--spawn"]
+    if spec == "serve" or spec.startswith("serve:"):
+        port = spec.partition(":")[2] or "9877"
+        if not port.isdigit() or not 0 < int(port) < 65536:
+            raise ConfigError(f"--viz {spec}: the port must be a number, e.g. serve:9877")
+        return ["--serve", port]
+    if spec.startswith(("rerun://", "rerun+http://", "rerun+https://")):
+        return ["--viewer", spec]
+    raise ConfigError(f"--viz {spec!r}: use spawn, serve[:PORT] or a viewer URL "
+                      f"(rerun+http://HOST:PORT/proxy)")
+
+
 def _mcap_path(args: argparse.Namespace, rcfg) -> Path:
     return Path(args.record) if args.record else Path("recordings") / rcfg.run / "run.mcap"
 
 
 def _launch(args: argparse.Namespace, cfg: FlockConfig, rcfg, out: Path, port: int,
-            hosts: int) -> int:
+            hosts: int, viz_argv: list[str] | None = None) -> int:
     ep = f"tcp/127.0.0.1:{port}"
     cli = [sys.executable, "-m", "vgai"]
     verbose = ["-v"] if args.verbose else []
@@ -140,6 +171,20 @@ def _launch(args: argparse.Namespace, cfg: FlockConfig, rcfg, out: Path, port: i
             # a single document.
             recorder = subprocess.Popen(record_cmd, stdout=sys.stderr)
             log.info("recording to %s", record_cmd[record_cmd.index("--out") + 1])
+        viz = None
+        if viz_argv is not None:  # subscribed before the agents start, so before step 0
+            ready = out / "viz.ready"
+            viz = subprocess.Popen([*cli, "viz", "--live", *verbose, "--run", rcfg.run,
+                                    "--connect", ep, "--ready-file", str(ready), *viz_argv],
+                                   stdout=sys.stderr)
+            procs.append(viz)
+            t_ready = time.monotonic() + 60
+            while not ready.exists() and viz.poll() is None and time.monotonic() < t_ready:
+                time.sleep(0.05)  # poll the ready file until its deadline
+            if not ready.exists():
+                log.error("the live viewer did not start (status %s); see its output above",
+                          viz.poll())
+                return 1
         hostp: list[subprocess.Popen] = []
         for block in host_blocks(cfg.n, hosts):
             ids = f"{block.start}:{block.stop}"
@@ -173,6 +218,11 @@ def _launch(args: argparse.Namespace, cfg: FlockConfig, rcfg, out: Path, port: i
                 log.warning("the recorder is still running 30 s after the run; stopping it")
                 recorder.terminate()
                 recorder.wait(timeout=10)
+        if viz is not None:
+            try:
+                viz.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                log.warning("the live viewer is still running 30 s after the run; stopping it")
         for p in hostp:
             try:
                 p.wait(timeout=10)

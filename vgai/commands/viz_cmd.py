@@ -1,42 +1,81 @@
-"""Turn an MCAP recording into a Rerun recording (.rrd, with a blueprint) and a PNG figure.
+"""Turn an MCAP recording into a Rerun recording (.rrd, with a blueprint) and a PNG figure, or
+stream a run to a Rerun viewer while it goes (--live).
 
     vgai viz recordings/r1/run.mcap --out recordings/r1/run.rrd
     vgai viz recordings/r1/run.mcap --out run.rrd --png run.png
     vgai viz recordings/r1/run.mcap --spawn          # open the viewer (needs a display)
+    rerun recordings/r1/run.rrd                      # ... or later, with rerun-sdk's viewer
+    vgai viz --live --run r1 --connect tcp/127.0.0.1:7447 --serve 9877   # then, anywhere:
+    rerun rerun+http://127.0.0.1:9877/proxy
+    vgai viz --live --run r1 --connect tcp/127.0.0.1:7447 --viewer rerun+http://127.0.0.1:9876/proxy
 
-The .rrd holds the swarm in 2-D (agents, trails, velocity arrows), each step's radio links
-(delivered green, dropped red), camera images if recorded, the cost curve and message counters,
-on a `step` timeline (entities listed in vgai_world/recording/viz.py). A truncated recording is
-shown up to its last complete chunk, with a warning.
+The .rrd holds the swarm in 2-D (agents, trails, velocity arrows) and 3-D (agents at their
+altitude, camera frusta), each step's radio links (delivered green, dropped red), camera images
+if recorded, the cost curve and message counters, on a `step` timeline (entities listed in
+vgai_world/recording/viz.py). A truncated recording is shown up to its last complete chunk,
+with a warning. --live subscribes to the run's world outputs over Zenoh (a process of its own,
+like the recorder) and logs the same entities as the run goes (vgai_world/recording/live.py).
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import signal
 import subprocess
 import sys
 from pathlib import Path
 
 from vgai_world.core.config import ConfigError
+from vgai_world.runtime.transport import add_endpoint_args, endpoints_from_args, open_session
 
 log = logging.getLogger(__name__)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("recording", type=Path, help="recordings/<run>/run.mcap")
+    p.add_argument("recording", type=Path, nargs="?", default=None,
+                   help="recordings/<run>/run.mcap (not with --live)")
     p.add_argument("--out", type=Path, default=None,
-                   help="the .rrd to write (default: next to the recording, run.rrd)")
+                   help="the .rrd to write (default: next to the recording, run.rrd; with "
+                        "--live: only if given)")
     p.add_argument("--spawn", action="store_true",
-                   help="open the written .rrd in the Rerun viewer (python -m rerun)")
+                   help="open the Rerun viewer (the `rerun` binary of rerun-sdk; needs a "
+                        "display, else exit 2)")
     p.add_argument("--png", type=Path, default=None,
                    help="also write a static trajectory figure here (no viewer needed)")
+    live = p.add_argument_group("live view")
+    live.add_argument("--live", action="store_true",
+                      help="stream run --run to Rerun while it goes, from its Zenoh messages")
+    live.add_argument("--run", default=None, help="run id to show live (the world's --run)")
+    live.add_argument("--serve", type=int, default=None, metavar="PORT",
+                      help="serve the stream over gRPC on --bind:PORT (viewers connect with "
+                           "`rerun rerun+http://HOST:PORT/proxy`)")
+    live.add_argument("--bind", default="127.0.0.1",
+                      help="address the --serve server listens on (default 127.0.0.1)")
+    live.add_argument("--viewer", default=None, metavar="URL",
+                      help="push the stream to a running viewer, e.g. "
+                           "rerun+http://127.0.0.1:9876/proxy (what a plain `rerun` listens on)")
+    live.add_argument("--images", action="store_true",
+                      help="also subscribe to the agents' observations to show their cameras")
+    live.add_argument("--linger", type=float, default=1.0,
+                      help="seconds to keep going after the run's end (default 1; a --serve "
+                           "server stops with the process, connected viewers keep the data)")
+    live.add_argument("--timeout", type=float, default=None,
+                      help="stop after this many seconds even if the run has not ended")
+    live.add_argument("--ready-file", type=Path, default=None,
+                      help="create this file once subscribed; removed at exit")
+    add_endpoint_args(p, default_mode="client")
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.live:
+        return _live(args)
+    from vgai_world.recording.live import NO_DISPLAY, has_display
     from vgai_world.recording.reader import load_run
     from vgai_world.recording.viz import write_png, write_rrd
 
+    if args.recording is None:
+        raise ConfigError("give a recording (recordings/<run>/run.mcap), or --live --run RUN")
     if not args.recording.is_file():
         raise ConfigError(f"{args.recording}: no such recording; record one with `vgai record` "
                           f"or `vgai swarm --record`")
@@ -53,10 +92,60 @@ def run(args: argparse.Namespace) -> int:
         write_png(data, args.png)
         print(f"wrote {args.png}")
     if args.spawn:
+        if not has_display():
+            raise ConfigError(NO_DISPLAY.replace("FILE.rrd", str(out)))
         try:
             subprocess.Popen([sys.executable, "-m", "rerun", str(out)], start_new_session=True)
         except OSError as e:
-            log.error("could not start the Rerun viewer (%s); open %s with `rerun %s`", e, out,
-                      out)
-            return 1
+            raise ConfigError(f"could not start the Rerun viewer ({e}); open {out} with "
+                              f"`rerun {out}`") from None
+    return 0
+
+
+def _live(args: argparse.Namespace) -> int:
+    from vgai_world.recording.live import LiveViewer, make_stream
+    from vgai_world.runtime.protocol import ProtocolError, check_run
+
+    if args.run is None:
+        raise ConfigError("--live needs --run RUN (the world's run id)")
+    try:
+        check_run(args.run)
+    except ProtocolError as e:
+        raise ConfigError(f"--run: {e}") from None
+    if args.serve is None and args.viewer is None and not args.spawn and args.out is None:
+        raise ConfigError("--live needs a sink: --serve PORT, --viewer URL, --spawn or --out "
+                          "FILE.rrd")
+    if not args.listen and not args.connect:
+        args.connect = ["tcp/127.0.0.1:7447"]
+    try:
+        ep = endpoints_from_args(args, default_mode="client")
+        rec, url = make_stream(args.run, serve=args.serve, bind=args.bind, connect=args.viewer,
+                               spawn=args.spawn, save=args.out)
+    except (ValueError, RuntimeError) as e:
+        raise ConfigError(str(e)) from None
+    try:
+        session = open_session(ep)
+    except ConnectionError as e:
+        raise ConfigError(str(e)) from None
+    with session, LiveViewer(session, args.run, rec, images=args.images) as viewer:
+        def _stop(signum: int, _frame: object) -> None:
+            log.info("live view: %s, stopping", signal.Signals(signum).name)
+            viewer.stop()
+
+        old = {s: signal.signal(s, _stop) for s in (signal.SIGTERM, signal.SIGINT)}
+        if url is not None:
+            print(f"live view of run {args.run}: rerun {url}", file=sys.stderr, flush=True)
+        if args.ready_file is not None:
+            args.ready_file.parent.mkdir(parents=True, exist_ok=True)
+            args.ready_file.write_text(f"{args.run}\n")
+        try:
+            reason = viewer.serve(linger=args.linger, timeout=args.timeout)
+        finally:
+            for s, h in old.items():
+                signal.signal(s, h)
+            if args.ready_file is not None:
+                args.ready_file.unlink(missing_ok=True)
+    rec.flush()
+    rec.disconnect()
+    print(f"live view of run {args.run}: {len(viewer.steps)} steps ({reason})")
     return 0

@@ -1,12 +1,19 @@
-"""Visualise a recorded run: a Rerun .rrd with a blueprint, and a static PNG trajectory figure.
+"""Visualise a run in Rerun (from a recording, or live) and as a static PNG trajectory figure.
 
-Entities of the .rrd (timeline ``step``; positions in metres, world x/y as recorded):
+Entities (timeline ``step``; positions in metres, world x/y as recorded; ``RunLogger`` logs
+them, for ``write_rrd`` and for the live view of ``recording.live``):
 
     swarm/agents            Points2D, one per agent, labelled with its index
     swarm/trails            LineStrips2D, each agent's path from step 0 to t
     swarm/velocity          Arrows2D, v(t) x 0.25 s from each agent
     swarm/links/delivered   LineStrips2D, links whose message got through at t (green)
     swarm/links/dropped     LineStrips2D, links up at t whose message was lost or over budget (red)
+    world3d/agents          Points3D, the agents at (x, y, altitude 40 m), labelled
+    world3d/velocity        Arrows3D, v(t) x 0.25 s
+    world3d/links/delivered, world3d/links/dropped   LineStrips3D, as in 2-D, at altitude
+    world3d/agent_<i>       Transform3D, agent i's position (only if images were recorded)
+    world3d/agent_<i>/<cam> Transform3D + Pinhole (static): the 4 cameras' optical frames and
+                            frusta (90 deg HFOV, f = W/2 px, RDF)
     camera/agent_<i>        Image, agent i's camera strip at t (only if the run recorded images)
     metrics/cost            Scalars, the cost so far: eq. (2) over the states 1..t+1
     metrics/spread          Scalars, the velocity spread at t
@@ -20,27 +27,20 @@ from __future__ import annotations
 import json
 import logging
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from vgai_world.core.constants import ALTITUDE
 from vgai_world.core.cost import velocity_spread
+from vgai_world.recording.foxglove import ARROW_S, CAMERAS, optical_rotation, palette
 from vgai_world.recording.reader import RunData
 from vgai_world.runtime import protocol as P
 
 log = logging.getLogger(__name__)
 
-ARROW_S = 0.25
-"""Velocity arrows show the distance covered in this many seconds."""
 _DELIVERED = (40, 190, 60)
 _DROPPED = (220, 40, 40)
-
-
-def palette(n: int) -> np.ndarray:
-    """(n, 3) uint8 distinct colours (HSV wheel)."""
-    import colorsys
-
-    return np.array([[int(255 * c) for c in colorsys.hsv_to_rgb(i / max(n, 1), 0.75, 0.95)]
-                     for i in range(n)], np.uint8)
 
 
 def cost_so_far(run: RunData) -> np.ndarray:
@@ -69,6 +69,7 @@ def _segments(pos: np.ndarray, mask: np.ndarray) -> list[np.ndarray]:
 
 
 def blueprint(n_cameras: int):
+    """The default layout: 2-D swarm | 3-D swarm | cost, counters, cameras, summary."""
     import rerun.blueprint as rrb
 
     right = [rrb.TimeSeriesView(origin="/metrics", name="cost"),
@@ -79,8 +80,105 @@ def blueprint(n_cameras: int):
                                 for i in range(min(n_cameras, 8))], name="cameras"))
     right.append(rrb.TextDocumentView(origin="/summary", name="summary"))
     return rrb.Blueprint(rrb.Horizontal(rrb.Spatial2DView(origin="/swarm", name="swarm"),
-                                        rrb.Vertical(*right), column_shares=[3, 2]),
+                                        rrb.Spatial3DView(origin="/world3d", name="swarm 3-D"),
+                                        rrb.Vertical(*right), column_shares=[3, 3, 2]),
                          collapse_panels=False)
+
+
+class RunLogger:
+    """Logs a run to a Rerun recording stream one step at a time (the entities listed above).
+
+    ``log_step`` may be called with any subset of a step's data; steps should come in order
+    (trails grow with every call). Needs nothing but the stream: the offline ``write_rrd`` and
+    the live viewer (``recording.live``) both use it, so the two show the same entities.
+    """
+
+    def __init__(self, rec: Any, n: int, altitude: float = ALTITUDE) -> None:
+        self.rec, self.n, self.altitude = rec, n, altitude
+        self.colors = palette(n)
+        self.labels = [str(i) for i in range(n)]
+        self._trail: list[np.ndarray] = []
+        self._cameras: set[int] = set()
+
+    def _z(self, pos: np.ndarray) -> np.ndarray:
+        return np.column_stack([pos, np.full(len(pos), self.altitude)])
+
+    def log_summary(self, summary: dict[str, Any]) -> None:
+        """The static summary text (JSON of ``summary``)."""
+        import rerun as rr
+
+        self.rec.log("summary", rr.TextDocument(json.dumps(summary, indent=1)), static=True)
+
+    def log_state(self, t: int, pos: np.ndarray, vel: np.ndarray, cost: float | None = None
+                  ) -> None:
+        """Agents, trails and velocities (2-D and 3-D), spread and cost of step ``t``."""
+        import rerun as rr
+
+        rec = self.rec
+        rec.set_time("step", sequence=int(t))
+        self._trail.append(np.asarray(pos))
+        trail = np.stack(self._trail)
+        rec.log("swarm/agents", rr.Points2D(pos, radii=0.06, colors=self.colors,
+                                            labels=self.labels))
+        rec.log("swarm/trails", rr.LineStrips2D([trail[:, i] for i in range(self.n)],
+                                                colors=self.colors, radii=0.015))
+        rec.log("swarm/velocity", rr.Arrows2D(origins=pos, vectors=vel * ARROW_S,
+                                              colors=self.colors))
+        p3 = self._z(pos)
+        rec.log("world3d/agents", rr.Points3D(p3, radii=0.15, colors=self.colors,
+                                              labels=self.labels))
+        v3 = np.column_stack([vel * ARROW_S, np.zeros(len(vel))])
+        rec.log("world3d/velocity", rr.Arrows3D(origins=p3, vectors=v3, colors=self.colors))
+        for i in sorted(self._cameras):
+            rec.log(f"world3d/agent_{i}", rr.Transform3D(translation=p3[i]))
+        if cost is not None and np.isfinite(cost):
+            rec.log("metrics/cost", rr.Scalars(float(cost)))
+        rec.log("metrics/spread", rr.Scalars(float(velocity_spread(vel))))
+
+    def log_links(self, t: int, pos: np.ndarray, status: np.ndarray) -> None:
+        """Delivered and dropped links of step ``t`` (drawn between the positions at t)."""
+        import rerun as rr
+
+        rec = self.rec
+        rec.set_time("step", sequence=int(t))
+        ok = status == P.LinkStatus.DELIVERED
+        bad = (status == P.LinkStatus.LOST) | (status == P.LinkStatus.OVER_BUDGET)
+        seg_ok, seg_bad = _segments(pos, ok), _segments(pos, bad)
+        rec.log("swarm/links/delivered", rr.LineStrips2D(seg_ok, colors=_DELIVERED, radii=0.008))
+        rec.log("swarm/links/dropped", rr.LineStrips2D(seg_bad, colors=_DROPPED, radii=0.012))
+        rec.log("world3d/links/delivered", rr.LineStrips3D([self._z(s) for s in seg_ok],
+                                                           colors=_DELIVERED, radii=0.01))
+        rec.log("world3d/links/dropped", rr.LineStrips3D([self._z(s) for s in seg_bad],
+                                                         colors=_DROPPED, radii=0.015))
+        rec.log("counters/delivered", rr.Scalars(float(ok.sum())))
+        rec.log("counters/dropped", rr.Scalars(float(bad.sum())))
+
+    def log_image(self, t: int, i: int, img: np.ndarray, pos: np.ndarray | None = None) -> None:
+        """Agent i's camera strip at t; the first one also logs its 4 camera frusta."""
+        import rerun as rr
+
+        rec = self.rec
+        rec.set_time("step", sequence=int(t))
+        if i not in self._cameras:
+            self._cameras.add(i)
+            h, w = img.shape[0], img.shape[1] // len(CAMERAS)
+            for name, az in CAMERAS:
+                ent = f"world3d/agent_{i}/{name}"
+                rec.log(ent, rr.Transform3D(mat3x3=optical_rotation(az)), static=True)
+                rec.log(ent, rr.Pinhole(focal_length=w / 2, width=w, height=h,
+                                        camera_xyz=rr.ViewCoordinates.RDF,
+                                        image_plane_distance=0.4), static=True)
+            if pos is not None:
+                rec.log(f"world3d/agent_{i}", rr.Transform3D(translation=self._z(pos)[i]))
+        rec.log(f"camera/agent_{i}", rr.Image(img))
+
+    def log_counts(self, t: int, counts: dict[str, int]) -> None:
+        """Messages of each type recorded at step ``t``."""
+        import rerun as rr
+
+        self.rec.set_time("step", sequence=int(t))
+        for typ, c in sorted(counts.items()):
+            self.rec.log(f"counters/{typ}", rr.Scalars(float(c)))
 
 
 def write_rrd(run: RunData, out: Path) -> None:
@@ -89,45 +187,26 @@ def write_rrd(run: RunData, out: Path) -> None:
 
     n_cams = len({i for imgs in run.images.values() for i in imgs})
     rec = rr.RecordingStream("vgai", recording_id=f"vgai-{run.run}")
-    bp = blueprint(n_cams)
     out.parent.mkdir(parents=True, exist_ok=True)
-    rec.save(out, default_blueprint=bp)
-    colors = palette(run.n)
-    labels = [str(i) for i in range(run.n)]
+    rec.save(out, default_blueprint=blueprint(n_cams))
+    lg = RunLogger(rec, run.n)
     cost = cost_so_far(run)
-    spread = velocity_spread(run.velocities)
     end = run.end or {}
-    summary = {"run": run.run, "n": run.n, "steps recorded": int(len(run.steps)),
-               "ts": run.ts, "final cost": _last(cost),
-               "truncated": run.recording.truncated,
-               "world counters": dict(zip(end.get("counter_names", []), end.get("counters", []),
-                                          strict=False)),
-               "messages per topic": len(run.counts)}
-    rec.log("summary", rr.TextDocument(json.dumps(summary, indent=1)), static=True)
+    lg.log_summary({"run": run.run, "n": run.n, "steps recorded": int(len(run.steps)),
+                    "ts": run.ts, "final cost": _last(cost),
+                    "truncated": run.recording.truncated,
+                    "world counters": dict(zip(end.get("counter_names", []),
+                                               end.get("counters", []), strict=False)),
+                    "messages per topic": len(run.counts)})
     for k, t in enumerate(run.steps):
-        rec.set_time("step", sequence=int(t))
-        pos, vel = run.positions[k], run.velocities[k]
-        rec.log("swarm/agents", rr.Points2D(pos, radii=0.06, colors=colors, labels=labels))
-        rec.log("swarm/trails", rr.LineStrips2D([run.positions[:k + 1, i] for i in range(run.n)],
-                                                colors=colors, radii=0.015))
-        rec.log("swarm/velocity", rr.Arrows2D(origins=pos, vectors=vel * ARROW_S, colors=colors))
-        if run.links is not None:
-            st = run.links[k]
-            ok = st == P.LinkStatus.DELIVERED
-            bad = (st == P.LinkStatus.LOST) | (st == P.LinkStatus.OVER_BUDGET)
-            rec.log("swarm/links/delivered", rr.LineStrips2D(_segments(pos, ok), colors=_DELIVERED,
-                                                             radii=0.008))
-            rec.log("swarm/links/dropped", rr.LineStrips2D(_segments(pos, bad), colors=_DROPPED,
-                                                           radii=0.012))
-            rec.log("counters/delivered", rr.Scalars(float(ok.sum())))
-            rec.log("counters/dropped", rr.Scalars(float(bad.sum())))
+        pos = run.positions[k]
         for i, img in sorted(run.images.get(int(t), {}).items()):
-            rec.log(f"camera/agent_{i}", rr.Image(img))
-        if np.isfinite(cost[k]):
-            rec.log("metrics/cost", rr.Scalars(float(cost[k])))
-        rec.log("metrics/spread", rr.Scalars(float(spread[k])))
-        for typ, per in sorted((k, v) for k, v in run.per_step.items() if k != "end"):
-            rec.log(f"counters/{typ}", rr.Scalars(float(per[k])))
+            lg.log_image(int(t), i, img, pos)
+        lg.log_state(int(t), pos, run.velocities[k], float(cost[k]))
+        if run.links is not None:
+            lg.log_links(int(t), pos, run.links[k])
+        lg.log_counts(int(t), {typ: int(per[k]) for typ, per in run.per_step.items()
+                               if typ != "end"})
     rec.flush()
     rec.disconnect()
 
@@ -173,4 +252,4 @@ def write_png(run: RunData, out: Path, size: int = 900) -> None:
         raise OSError(f"could not write {out}")
 
 
-__all__ = ["blueprint", "cost_so_far", "palette", "write_png", "write_rrd"]
+__all__ = ["RunLogger", "blueprint", "cost_so_far", "palette", "write_png", "write_rrd"]

@@ -1,0 +1,118 @@
+"""The live view: a subscriber process streams a running swarm to Rerun (served over gRPC on a
+loopback port, or pushed to a viewer), read back by rerun's own CLI saving the stream to an .rrd,
+whose entities and steps are checked; without a display, --spawn fails with exit 2."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from recording_harness import vgai
+
+from vgai_world.core.config import FlockConfig
+from vgai_world.runtime.transport import free_port
+
+RERUN = shutil.which("rerun", path=str(Path(sys.executable).parent)) or shutil.which("rerun")
+"""The viewer/CLI binary that ships with rerun-sdk."""
+LIVE_ENTITIES = {"/swarm/agents", "/swarm/trails", "/swarm/velocity", "/swarm/links/delivered",
+                 "/world3d/agents", "/world3d/velocity", "/world3d/links/delivered",
+                 "/metrics/cost", "/metrics/spread", "/counters/delivered", "/summary"}
+pytestmark = pytest.mark.skipif(RERUN is None, reason="the rerun binary of rerun-sdk is missing")
+
+
+def _rerun(argv: list[str], log: Path) -> subprocess.Popen:
+    """A ``rerun`` CLI process (no display: it only receives and saves)."""
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    with open(log, "wb") as f:
+        return subprocess.Popen([RERUN, *argv], stdout=f, stderr=subprocess.STDOUT, env=env,
+                                start_new_session=True)
+
+
+def _steps_and_entities(rrd: Path) -> tuple[set[str], set[int]]:
+    from rerun.chunk import RrdReader
+
+    chunks = list(RrdReader(rrd).stream())
+    steps = set()
+    for c in chunks:
+        if c.entity_path == "/swarm/agents":
+            steps |= set(c.to_record_batch().column("step").to_pylist())
+    return {c.entity_path for c in chunks}, steps
+
+
+def _wait_file(path: Path, proc: subprocess.Popen, timeout: float = 60) -> None:
+    t_end = time.monotonic() + timeout
+    while not path.exists():
+        assert proc.poll() is None, f"exited with {proc.returncode} before it was ready"
+        assert time.monotonic() < t_end, f"{path} did not appear within {timeout} s"
+        time.sleep(0.05)  # poll the ready file until its deadline
+
+
+def test_live_view_serves_every_step_to_a_connected_client(topology, tmp_path):
+    n, steps, run = 4, 10, "lv"
+    cfg = tmp_path / "c.json"
+    cfg.write_text(json.dumps(FlockConfig(n=n, steps=steps, seed=4).to_dict()))
+    port = free_port()
+    ready = tmp_path / "viz.ready"
+    viz = topology.spawn(["viz", "--live", "--run", run, "--connect", topology.endpoint,
+                          "--serve", str(port), "--ready-file", str(ready), "--timeout", "120"],
+                         tmp_path / "viz.log")
+    _wait_file(ready, viz)
+    topology.wait_token(f"vgai/@v1/{run}/viewer/alive")
+    out = tmp_path / "client.rrd"
+    client = _rerun(["--save", str(out), "--bind", "127.0.0.1", "--port", str(free_port()),
+                     f"rerun+http://127.0.0.1:{port}/proxy"], tmp_path / "client.log")
+    topology.procs.append(client)
+    world = topology.spawn(["world", "--run", run, "--config", str(cfg), "--connect",
+                            topology.endpoint, "--controller", "local"], tmp_path / "world.log")
+    topology.spawn(["agent", "--run", run, "--ids", f"0:{n}", "--config", str(cfg), "--connect",
+                    topology.endpoint, "--controller", "local"], tmp_path / "agents.log")
+    assert world.wait(timeout=120) == 0, (tmp_path / "world.log").read_text()[-2000:]
+    assert viz.wait(timeout=60) == 0, (tmp_path / "viz.log").read_text()[-2000:]
+    assert f"{steps} steps (run ended)" in (tmp_path / "viz.log").read_text()
+    client.wait(timeout=30)  # the stream ends with the server: the client saves and exits
+    entities, logged = _steps_and_entities(out)
+    assert LIVE_ENTITIES <= entities, LIVE_ENTITIES - entities
+    assert logged == set(range(steps))
+
+
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")  # `rerun --save` stopped by SIGINT
+def test_swarm_viz_streams_to_a_viewer_url(tmp_path):
+    port = free_port()
+    out = tmp_path / "viewer.rrd"
+    viewer = _rerun(["--save", str(out), "--bind", "127.0.0.1", "--port", str(port)],
+                    tmp_path / "viewer.log")
+    try:
+        time.sleep(1.0)  # let it bind; the SDK's gRPC sink also retries until it can connect
+        r = vgai("swarm", "--n", "4", "--steps", "10", "--controller", "local", "--run", "sv",
+                 "--viz", f"rerun+http://127.0.0.1:{port}/proxy", cwd=tmp_path, timeout=300)
+        assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+        assert "live view of run sv: 10 steps (run ended)" in r.stderr, r.stderr[-2000:]
+        viewer.send_signal(signal.SIGINT)  # a listening `rerun --save` runs until Ctrl-C
+        viewer.wait(timeout=30)
+    finally:
+        if viewer.poll() is None:
+            viewer.terminate()
+            viewer.wait(timeout=10)
+    entities, logged = _steps_and_entities(out)
+    assert LIVE_ENTITIES <= entities and logged == set(range(10))
+
+
+def test_spawn_without_a_display_is_a_one_line_error(recorded, tmp_path):
+    env_cmd = ["viz", str(recorded.mcap), "--out", str(tmp_path / "r.rrd"), "--spawn"]
+    saved = {k: os.environ.pop(k) for k in ("DISPLAY", "WAYLAND_DISPLAY") if k in os.environ}
+    try:
+        r = vgai(*env_cmd)
+        s = vgai("swarm", "--n", "4", "--steps", "2", "--viz", cwd=tmp_path)
+    finally:
+        os.environ.update(saved)
+    assert r.returncode == 2 and (tmp_path / "r.rrd").is_file(), r.stderr
+    err = [ln for ln in r.stderr.splitlines() if ln.startswith("vgai viz:")]
+    assert len(err) == 1 and "no display" in err[0]
+    assert s.returncode == 2 and "no display" in s.stderr and "--viz serve:PORT" in s.stderr

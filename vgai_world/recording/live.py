@@ -1,0 +1,210 @@
+"""Live view of a run in Rerun: a Zenoh subscriber of the world's outputs, not the step loop.
+
+The viewer is its own process (``vgai viz --live``, started by ``vgai swarm --viz``), like the
+recorder: it subscribes to ``vgai/@v1/<run>/world/{state,links,end,config}`` (and, with
+``images``, ``agent/*/obs`` for the camera strips) with direct callbacks that only enqueue, and
+its main thread logs each step with ``viz.RunLogger``, so the Rerun view holds the same
+entities as ``vgai viz`` makes from a recording. The world never waits for it; a slow viewer
+only delays its own view. It declares ``vgai/@v1/<run>/viewer/alive`` once subscribed.
+
+Sinks (``make_stream``; any combination): ``serve`` = a gRPC server on ``bind:port`` that
+viewers connect to (``rerun rerun+http://127.0.0.1:PORT/proxy``; it buffers for late viewers);
+``connect`` = push to a running viewer's URL; ``spawn`` = start the native ``rerun`` viewer
+(needs a display: ``has_display``); ``save`` = also write the stream to an .rrd.
+It stops ``linger`` seconds after the world's ``end`` message, on ``stop()`` (SIGTERM/SIGINT),
+or at ``timeout``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import queue
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from vgai_world.recording import codec
+from vgai_world.recording.viz import RunLogger, blueprint
+from vgai_world.runtime import protocol as P
+
+log = logging.getLogger(__name__)
+
+VIEWER_LEAF = "viewer/alive"
+"""Liveliness token of a live viewer, under ``vgai/@v1/<run>/``."""
+
+
+def has_display() -> bool:
+    """Whether a native viewer window can open here (X11 or Wayland on Linux)."""
+    if sys.platform != "linux":
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+NO_DISPLAY = ("no display to open the Rerun viewer on (DISPLAY and WAYLAND_DISPLAY are unset); "
+              "open the .rrd on a machine with one (`rerun FILE.rrd`), or stream with --serve "
+              "PORT and connect a viewer (`rerun rerun+http://HOST:PORT/proxy`)")
+"""The one-line error of ``--spawn`` without a display."""
+SPAWN_PORT = 9876
+"""Port of a viewer started by ``spawn`` (the Rerun viewer's default)."""
+
+
+def make_stream(run: str, *, serve: int | None = None, bind: str = "127.0.0.1",
+                connect: str | None = None, spawn: bool = False, save: Path | None = None,
+                n_cameras: int = 0) -> tuple[Any, str | None]:
+    """A Rerun recording stream of run ``run`` with the requested sinks (see the module
+    docstring) and the default blueprint; returns (stream, URL viewers connect to or None).
+    ``spawn`` without a display raises RuntimeError(NO_DISPLAY)."""
+    import rerun as rr
+
+    if spawn and not has_display():
+        raise RuntimeError(NO_DISPLAY)
+    rec = rr.RecordingStream("vgai", recording_id=f"vgai-{run}")
+    bp = blueprint(n_cameras)
+    sinks: list[Any] = []
+    url = None
+    if serve is not None:
+        sinks.append(rr.GrpcServerSink(bind_ip=bind, port=serve))
+        url = f"rerun+http://{'127.0.0.1' if bind in ('0.0.0.0', '::') else bind}:{serve}/proxy"
+    if connect is not None:
+        sinks.append(rr.GrpcSink(connect))
+    if save is not None:
+        save.parent.mkdir(parents=True, exist_ok=True)
+        sinks.append(rr.FileSink(str(save)))
+    if spawn:  # the native viewer listens on its default port; stream to it like any viewer
+        rr.spawn(port=SPAWN_PORT, connect=False)
+        sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{SPAWN_PORT}/proxy"))
+    if not sinks:
+        raise ValueError("no Rerun sink: give serve, connect, spawn or save")
+    rec.set_sinks(*sinks, default_blueprint=bp)
+    return rec, url
+
+
+class LiveViewer:
+    """Streams one run to a Rerun recording stream while it runs; a context manager over its
+    Zenoh declarations. ``serve()`` logs until the run ends and returns why it stopped."""
+
+    def __init__(self, session: zenoh.Session, run: str, rec: Any, images: bool = False) -> None:
+        self.session, self.run, self.rec, self.images = session, P.check_run(run), rec, images
+        self._q: queue.SimpleQueue[tuple[str, bytes] | None] = queue.SimpleQueue()
+        self._stop = threading.Event()
+        self.ended = False
+        self.steps: list[int] = []
+        """Steps logged so far (their state arrived)."""
+        self._logger: RunLogger | None = None
+        self._pos: dict[int, Any] = {}
+        self._links: dict[int, Any] = {}
+        self._images: dict[int, dict[int, Any]] = {}
+        self._last = time.monotonic()
+        self._decls: list[Any] = []
+
+    def __enter__(self) -> LiveViewer:
+        root = f"{P.ROOT}/{self.run}"
+        keys = [f"{root}/world/{leaf}" for leaf in ("state", "links", "end", "config")]
+        if self.images:
+            keys.append(f"{root}/agent/*/obs")
+        for k in keys:
+            self._decls.append(self.session.declare_subscriber(
+                k, zenoh.handlers.Callback(self._on_sample, indirect=False)))
+        try:  # a world that is already up serves its config on request
+            for reply in self.session.get(f"{root}/world/config", timeout=1.0):
+                if reply.ok is not None:
+                    self._q.put((str(reply.ok.key_expr), reply.ok.payload.to_bytes()))
+        except zenoh.ZError as e:
+            log.debug("config query: %s", e)
+        self._decls.append(self.session.liveliness().declare_token(f"{root}/{VIEWER_LEAF}"))
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for d in reversed(self._decls):
+            try:
+                d.undeclare()
+            except Exception:  # session already closed
+                pass
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        self._q.put((str(sample.key_expr), sample.payload.to_bytes()))
+
+    def stop(self) -> None:
+        """Ask ``serve`` to finish (safe from a signal handler)."""
+        self._stop.set()
+        self._q.put(None)
+
+    def serve(self, linger: float = 0.5, timeout: float | None = None) -> str:
+        """Log until the run's end (+ ``linger`` quiet seconds), ``stop()`` or ``timeout``."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while not self._stop.is_set():
+            if deadline is not None and time.monotonic() > deadline:
+                return "timeout"
+            if self.ended and time.monotonic() - self._last >= linger:
+                return "run ended"
+            try:
+                item = self._q.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            if item is not None:
+                self._handle(*item)
+        return "stopped"
+
+    def _handle(self, key: str, payload: bytes) -> None:
+        self._last = time.monotonic()
+        if key.endswith("/world/config"):
+            try:
+                cfg = json.loads(payload)
+            except ValueError:
+                return
+            if self._logger is None:
+                self._summary(cfg)
+            return
+        try:
+            env = P.decode(payload)
+        except P.ProtocolError as e:
+            log.warning("live view: malformed payload on %s (%s)", key, e)
+            return
+        doc, image = codec.to_doc(env)
+        t = env.t
+        if env.type == "state":
+            pos, vel = codec.array(doc, "positions"), codec.array(doc, "velocities")
+            lg = self._ensure_logger(len(pos))
+            for i, img in sorted(self._images.pop(t, {}).items()):
+                lg.log_image(t, i, img, pos)
+            lg.log_state(t, pos, vel, float(codec.array(doc, "cost")[0]))
+            self._pos[t] = pos
+            self.steps.append(t)
+        elif env.type == "links":
+            self._links[t] = codec.array(doc, "status")
+        elif env.type == "obs" and image is not None:
+            self._images.setdefault(t, {})[doc["agent"]] = image
+        elif env.type == "end":
+            self.ended = True
+            if self._logger is not None:
+                names = doc.get("counter_names", [])
+                self._logger.log_summary({"run": self.run, "n": self._logger.n,
+                                          "steps": len(self.steps), "live": True,
+                                          "world counters": dict(zip(
+                                              names, doc["counters"], strict=False))})
+        for s in [s for s in self._links if s in self._pos]:  # links of t need r(t)
+            self._ensure_logger(len(self._pos[s])).log_links(s, self._pos[s], self._links.pop(s))
+        for s in [s for s in self._pos if s < t - 1]:
+            del self._pos[s]
+
+    def _ensure_logger(self, n: int) -> RunLogger:
+        if self._logger is None:
+            self._logger = RunLogger(self.rec, n)
+        return self._logger
+
+    def _summary(self, cfg: dict[str, Any]) -> None:
+        import rerun as rr
+
+        flock = cfg.get("flock", cfg)
+        doc = {"run": self.run, "n": flock.get("n"), "steps": flock.get("steps"), "live": True,
+               "controller": cfg.get("controller")}
+        self.rec.log("summary", rr.TextDocument(json.dumps(doc, indent=1)), static=True)
+
+
+__all__ = ["NO_DISPLAY", "VIEWER_LEAF", "LiveViewer", "has_display", "make_stream"]
