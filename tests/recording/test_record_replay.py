@@ -139,7 +139,8 @@ def test_replay_republishes_every_message_byte_for_byte(recorded, topology):
 EXPECTED_ENTITIES = {"/swarm/agents", "/swarm/trails", "/swarm/velocity",
                      "/swarm/links/delivered", "/swarm/links/dropped", "/metrics/cost",
                      "/metrics/spread", "/counters/obs", "/counters/action",
-                     "/counters/delivered", "/counters/dropped", "/summary"}
+                     "/counters/delivered", "/counters/dropped", "/summary",
+                     "/world3d/agents", "/world3d/velocity", "/world3d/links/delivered"}
 
 
 def test_viz_writes_an_rrd_the_rerun_reader_opens(recorded, tmp_path):
@@ -273,6 +274,7 @@ def test_camera_images_are_foxglove_raw_images_and_reach_viz(topology, tmp_path)
     assert r.returncode == 0, r.stderr
     ents = {c.entity_path for c in RrdReader(tmp_path / "img.rrd").stream()}
     assert {f"/camera/agent_{i}" for i in range(n)} <= ents
+    assert {f"/world3d/agent_{i}/front" for i in range(n)} <= ents  # the cameras' frusta
     r = vgai("replay", str(out), "--replace", "world", "--check")  # obs rebuilt with images
     assert r.returncode == 0 and "passed" in r.stdout, r.stdout + r.stderr
 
