@@ -16,7 +16,11 @@ from __future__ import annotations
 import csv
 import json
 import logging
+import signal
+import threading
 import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -192,11 +196,72 @@ def _write_config(out: Path, meta: dict[str, Any]) -> None:
     path.write_text(json.dumps(meta, indent=2))
 
 
+@dataclass
+class TrainState:
+    """What a run resumes from (``train_state.pt``): the model, the optimizer, the batch
+    generator, where training stands and the curve so far."""
+
+    policy: FlockPolicy
+    opt: torch.optim.Optimizer
+    gen: torch.Generator
+    path: Path
+    phase: int = 0
+    update: int = 0
+    curve: list[dict[str, Any]] = field(default_factory=list)
+    wall: float = 0.0
+
+    def load(self) -> None:
+        st = torch.load(self.path, map_location="cpu", weights_only=False)
+        self.policy.load_state_dict(st["model"])
+        self.opt.load_state_dict(st["opt"])
+        self.gen.set_state(st["gen"])
+        self.phase, self.update, self.curve, self.wall = (st["phase"], st["update"], st["curve"],
+                                                          st["wall"])
+
+    def save(self, phase: int, update: int) -> None:
+        tmp = self.path.with_suffix(".tmp")
+        torch.save({"model": self.policy.state_dict(), "opt": self.opt.state_dict(),
+                    "gen": self.gen.get_state(), "phase": phase, "update": update,
+                    "curve": self.curve, "wall": self.wall}, tmp)
+        tmp.replace(self.path)
+
+
 def train_run(out: Path, flock: FlockConfig, train: TrainConfig,
               render: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Generate data, train all phases and score the result; resumes what ``out`` holds."""
+    """Generate data, train all phases and score the result; resumes what ``out`` holds.
+    Ctrl-C during training finishes the current update, saves the state and raises
+    KeyboardInterrupt: the same call then resumes there."""
     out = Path(out)
     torch.set_num_threads(train.threads)
+    meta, images = _setup(out, flock, train, render)
+    st, aux_scale = _init_state(out, train, meta)
+    paths: list[Path] = []
+    for rnd in range(train.rounds + 1):
+        seeds = round_seeds(train.data_seed, train.n_expert, train.n_dagger, rnd)
+        learner = None
+        if rnd > 0 and st.phase <= rnd:
+            learner = LearnedController(st.policy, train.arch, flock.gso, flock.ts, meta)
+        t_gen = time.monotonic()
+        paths += generate_round(out / "data", flock, seeds, rnd, learner, train.beta, images,
+                                keep_images=train.vision)
+        if st.phase > rnd:
+            continue
+        st.wall += time.monotonic() - t_gen
+        data = build_dataset(paths, flock.gso, train.vision, with_state=train.aux_state > 0)
+        if train.aux_state and aux_scale is None:
+            aux_scale = data.state.flatten(0, 2).std(dim=0).clamp_min(1e-3)
+        _train_phase(st, data, train, rnd, aux_scale if train.aux_state else None)
+        torch.save(st.policy.state_dict(), out / f"phase{rnd}.pt")
+        st.phase, st.update = rnd + 1, 0
+        st.save(st.phase, st.update)
+    torch.save(st.policy.state_dict(), out / "model.pt")
+    _write_curve(out, st.curve)
+    return {"wall_s": st.wall, "curve": st.curve, "meta": meta}
+
+
+def _setup(out: Path, flock: FlockConfig, train: TrainConfig, render: dict[str, Any] | None
+           ) -> tuple[dict[str, Any], Any]:
+    """Check the config, write (or check against) ``out``/config.json; (meta, image source)."""
     if train.data_seed + train.total_trajectories > EVAL_SEED0:
         raise ConfigError(f"training seeds reach {train.data_seed + train.total_trajectories - 1}"
                           f": keep them below the evaluation seeds ({EVAL_SEED0}+)")
@@ -213,8 +278,16 @@ def train_run(out: Path, flock: FlockConfig, train: TrainConfig,
     meta = {"flock": flock.to_dict(), "train": train.to_dict(), "render": render,
             "image_shape": image_shape}
     _write_config(out, meta)
+    return meta, images
+
+
+def _init_state(out: Path, train: TrainConfig, meta: dict[str, Any]
+                ) -> tuple[TrainState, torch.Tensor | None]:
+    """The policy (seeded, optionally started from other runs' weights), Adam and the batch
+    generator, resumed from ``out``/train_state.pt if there is one; and the aux-loss scales."""
     torch.manual_seed(train.seed)
-    policy = build_policy(train.arch, train.model_dict(), tuple(image_shape or ()) or None)
+    shape = tuple(meta["image_shape"] or ()) or None
+    policy = build_policy(train.arch, train.model_dict(), shape)
     policy.set_precision(resolve_precision(train.precision))
     if train.init_cnn:
         load_frontend(policy, Path(train.init_cnn))
@@ -223,79 +296,82 @@ def train_run(out: Path, flock: FlockConfig, train: TrainConfig,
         raise ConfigError("aux_state is for the vision architectures")
     opt = torch.optim.Adam(policy.parameters(), lr=train.lr,
                            betas=(train.adam_beta1, train.adam_beta2))
-    gen = torch.Generator().manual_seed(train.seed)
-    state_path = out / "train_state.pt"
-    phase, update, curve, wall = 0, 0, [], 0.0
-    if state_path.exists():
-        st = torch.load(state_path, map_location="cpu", weights_only=False)
-        policy.load_state_dict(st["model"])
-        opt.load_state_dict(st["opt"])
-        gen.set_state(st["gen"])
-        phase, update, curve, wall = st["phase"], st["update"], st["curve"], st["wall"]
-        log.info("resuming %s at phase %d, update %d", out, phase, update)
+    st = TrainState(policy, opt, torch.Generator().manual_seed(train.seed),
+                    out / "train_state.pt")
+    if st.path.exists():
+        st.load()
+        log.info("resuming %s at phase %d, update %d", out, st.phase, st.update)
+    return st, aux_scale
 
-    def save(ph: int, up: int) -> None:
-        tmp = state_path.with_suffix(".tmp")
-        torch.save({"model": policy.state_dict(), "opt": opt.state_dict(), "gen": gen.get_state(),
-                    "phase": ph, "update": up, "curve": curve, "wall": wall}, tmp)
-        tmp.replace(state_path)
 
-    paths: list[Path] = []
-    for rnd in range(train.rounds + 1):
-        seeds = round_seeds(train.data_seed, train.n_expert, train.n_dagger, rnd)
-        learner = None
-        if rnd > 0 and phase <= rnd:
-            learner = LearnedController(policy, train.arch, flock.gso, flock.ts, meta)
-        t_gen = time.monotonic()
-        paths += generate_round(out / "data", flock, seeds, rnd, learner, train.beta, images,
-                                keep_images=train.vision)
-        if phase > rnd:
-            continue
-        wall += time.monotonic() - t_gen
-        data = build_dataset(paths, flock.gso, train.vision, with_state=train.aux_state > 0)
-        if train.aux_state and aux_scale is None:
-            aux_scale = data.state.flatten(0, 2).std(dim=0).clamp_min(1e-3)
-        if rnd == 0 and update == 0 and not train.vision:
-            feats = data.obs.flatten(0, 2)
-            policy.frontend.scale.copy_(feats.std(dim=0).clamp_min(1e-3))
-        if rnd == 0 and update == 0 and hasattr(policy, "image_mean"):
-            mean = sum(ep.flatten(0, 1).double().mean(0) for ep in data.obs) / data.episodes
-            policy.image_mean.copy_(mean.float())
-        policy.train()
-        win = train.window or data.steps
-        if win > data.steps:
-            raise ConfigError(f"window={win} > episode steps={data.steps}")
-        t_last, losses = time.monotonic(), []
-        n_updates = train.phase_updates(rnd)
-        while update < n_updates:
-            idx, t0 = sample_windows(gen, train.batch, data.episodes, data.steps, win,
+def _train_phase(st: TrainState, data: Dataset, train: TrainConfig, rnd: int,
+                 aux_scale: torch.Tensor | None) -> None:
+    """Phase ``rnd``'s updates on ``data`` from where ``st`` stands; a curve row and a resumable
+    state every ``log_every`` updates (and at a Ctrl-C, after the update it interrupted)."""
+    policy = st.policy
+    if rnd == 0 and st.update == 0 and not policy.vision:
+        policy.frontend.scale.copy_(data.obs.flatten(0, 2).std(dim=0).clamp_min(1e-3))
+    if rnd == 0 and st.update == 0 and hasattr(policy, "image_mean"):
+        mean = sum(ep.flatten(0, 1).double().mean(0) for ep in data.obs) / data.episodes
+        policy.image_mean.copy_(mean.float())
+    policy.train()
+    win = train.window or data.steps
+    if win > data.steps:
+        raise ConfigError(f"window={win} > episode steps={data.steps}")
+    t_last, losses = time.monotonic(), []
+    n_updates = train.phase_updates(rnd)
+    with deferred_sigint() as sigint:
+        while st.update < n_updates:
+            idx, t0 = sample_windows(st.gen, train.batch, data.episodes, data.steps, win,
                                      train.early_frac)
-            loss = window_loss(policy, data, idx, t0, win, train, gen,
-                               aux_scale if train.aux_state else None)
-            opt.zero_grad()
+            loss = window_loss(policy, data, idx, t0, win, train, st.gen, aux_scale)
+            st.opt.zero_grad()
             loss.backward()
-            opt.step()
-            update += 1
+            st.opt.step()
+            st.update += 1
             losses.append(float(loss.detach()) * policy.action_scale)
-            if update % train.log_every == 0 or update == n_updates:
+            if st.update % train.log_every == 0 or st.update == n_updates:
                 now = time.monotonic()
-                wall += now - t_last
+                st.wall += now - t_last
                 t_last = now
                 done = sum(train.phase_updates(p) for p in range(rnd))
-                curve.append({"phase": rnd, "update": update, "step": done + update,
-                              "loss": float(np.mean(losses)), "wall_s": round(wall, 2)})
+                st.curve.append({"phase": rnd, "update": st.update, "step": done + st.update,
+                                 "loss": float(np.mean(losses)), "wall_s": round(st.wall, 2)})
                 losses = []
                 spread = (f", CNN feature spread {feature_spread(policy, data):.3f}"
                           if policy.vision else "")
-                log.info("phase %d update %d/%d L1 %.3f m/s^2 (%.0f s)%s", rnd, update,
-                         n_updates, curve[-1]["loss"], wall, spread)
-                save(rnd, update)
-        torch.save(policy.state_dict(), out / f"phase{rnd}.pt")
-        phase, update = rnd + 1, 0
-        save(phase, update)
-    torch.save(policy.state_dict(), out / "model.pt")
-    _write_curve(out, curve)
-    return {"wall_s": wall, "curve": curve, "meta": meta}
+                log.info("phase %d update %d/%d L1 %.3f m/s^2 (%.0f s)%s", rnd, st.update,
+                         n_updates, st.curve[-1]["loss"], st.wall, spread)
+                st.save(rnd, st.update)
+            if sigint.requested:
+                st.wall += time.monotonic() - t_last
+                st.save(rnd, st.update)
+                raise KeyboardInterrupt
+
+
+class _Sigint:
+    requested = False
+
+
+@contextmanager
+def deferred_sigint():
+    """Within the block a Ctrl-C (SIGINT) only sets ``.requested`` (a second one interrupts at
+    once); outside it, and off the main thread, nothing changes."""
+    flag = _Sigint()
+    if threading.current_thread() is not threading.main_thread():
+        yield flag
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        if flag.requested:
+            raise KeyboardInterrupt
+        flag.requested = True
+
+    old = signal.signal(signal.SIGINT, handler)
+    try:
+        yield flag
+    finally:
+        signal.signal(signal.SIGINT, old)
 
 
 def _write_curve(out: Path, curve: list[dict[str, Any]]) -> None:
