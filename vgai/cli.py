@@ -35,7 +35,8 @@ def build_parser(name: str) -> tuple[argparse.ArgumentParser, object]:
     module = importlib.import_module(module_name)
     parser = argparse.ArgumentParser(prog=f"vgai {name}", description=module.__doc__ or help_text,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    parser.add_argument("-v", "--verbose", action=argparse.BooleanOptionalAction, default=False,
+                        help="debug logging")
     module.add_arguments(parser)
     return parser, module
 
@@ -68,7 +69,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"vgai: unknown command {name!r}; known: {', '.join(COMMANDS)}", file=sys.stderr)
         return 2
     parser, module = build_parser(name)
-    args = parser.parse_args(rest)
+    from vgai.cli_config import normalize_bool_flags
+
+    args = parser.parse_args(normalize_bool_flags(parser, rest))
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s", stream=sys.stderr)
     from vgai_world.core.config import ConfigError

@@ -18,6 +18,8 @@ from vgai_world.core.config import ConfigError, FlockConfig, known_fields
 ARCHS = LEARNED
 """Trainable architectures: the learned controllers of ``vgai_agent.registry``."""
 PRESETS = ("paper", "ci")
+PRECISIONS = ("auto", "bf16", "fp32")
+"""TrainConfig.precision values."""
 
 
 def _int_tuple(value: Any, name: str) -> tuple[int, ...]:
@@ -164,8 +166,8 @@ class TrainConfig:
             raise ConfigError(f"lr={self.lr!r}: must be a positive learning rate")
         if not (0 <= self.adam_beta1 < 1 and 0 <= self.adam_beta2 < 1):
             raise ConfigError("adam betas must be in [0, 1), e.g. 0.9 and 0.999")
-        if self.precision not in ("auto", "bf16", "fp32"):
-            raise ConfigError(f"precision={self.precision!r}: use auto, bf16 or fp32")
+        if self.precision not in PRECISIONS:
+            raise ConfigError(f"precision={self.precision!r}: use one of {PRECISIONS}")
         from vgai_agent.models.cnn import CNN_REGISTRY  # torch: only when a config is built
 
         if self.cnn not in CNN_REGISTRY:

@@ -16,8 +16,7 @@ import logging
 import os
 from pathlib import Path
 
-from vgai.cli_config import add_config_args, print_config
-from vgai.commands.runtime_args import add_config_file_arg, flock_config
+from vgai.cli_config import add_config_args, add_config_file_args, flock_config, print_config
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.runtime.protocol import ProtocolError, check_run
 from vgai_world.runtime.transport import add_endpoint_args, endpoints_from_args, open_session
@@ -37,8 +36,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--checkpoint", type=Path, default=None, help="learned controller's DIR")
     p.add_argument("--world-timeout", type=float, default=120.0,
                    help="seconds to wait for the world before giving up (default 120)")
-    p.add_argument("--quiet", action="store_true", help="log warnings and errors only")
-    add_config_file_arg(p)
+    p.add_argument("--quiet", action=argparse.BooleanOptionalAction, default=False,
+                   help="log warnings and errors only")
+    add_config_file_args(p, ("flock",), ignore=("train", "render", "image_shape", "runtime"),
+                         help="config FILE (TOML or JSON; a [flock] section, e.g. a run's "
+                              "config.json, or FlockConfig fields); flags override its values. "
+                              "`--config world` asks the world for it (world/config)")
     add_endpoint_args(p, default_mode="client")
     add_config_args(p, FlockConfig)
 

@@ -14,31 +14,44 @@ import argparse
 import json
 from pathlib import Path
 
-from vgai.cli_config import add_config_args, config_from_args, parse_seeds, print_config
-from vgai_agent.registry import LEARNED, make_controller
+from vgai.cli_config import (
+    add_config_args,
+    add_config_file_args,
+    field_choices,
+    flock_config,
+    parse_seeds,
+    print_config,
+    warn_smoke_test,
+)
+from vgai_agent.registry import LEARNED, known_controllers, make_controller
 from vgai_train.evaluate import evaluate, format_table, to_json
 from vgai_world.core.config import ConfigError, FlockConfig
+from vgai_world.render.render_config import RenderConfig
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", default="centralized,local",
-                   help="comma-separated controller names (centralized, local, zero, dagnn, "
-                        "grnn, vis-dagnn, vis-grnn); all share the same initial states")
+                   help=f"comma-separated controller names ({', '.join(known_controllers())}); "
+                        f"all share the same initial states")
     p.add_argument("--checkpoint", type=Path, action="append", default=[],
                    help="checkpoint DIR of a learned controller (repeat, in the order the learned "
                         "controllers are listed)")
     p.add_argument("--seeds", type=parse_seeds, default=parse_seeds("0:20"),
                    help="START:STOP or a comma list (default 0:20)")
     p.add_argument("--save", type=Path, default=None, help="write trajectory .npz files here")
-    p.add_argument("--images", action="store_true",
+    p.add_argument("--images", action=argparse.BooleanOptionalAction, default=False,
                    help="with --save, store each step's rendered camera strips (uint8, compressed)")
-    p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
-    p.add_argument("--env", choices=("plain", "mountain"), default=None,
+    p.add_argument("--json", action=argparse.BooleanOptionalAction, default=False,
+                   help="print one JSON document on stdout")
+    render = field_choices(RenderConfig)
+    p.add_argument("--env", choices=render["env"], default=None,
                    help="rendered environment for vision controllers and --images (default: "
                         "the checkpoint's, else plain)")
-    p.add_argument("--degrade", choices=("none", "noise", "blur"), default=None,
+    p.add_argument("--degrade", choices=render["degrade"], default=None,
                    help="test-time visual degradation (paper VI-E): N(0, 100) noise or 5x5 blur")
-    add_config_args(p, FlockConfig, skip=("seed",))
+    add_config_file_args(p, ("flock",), ignore=("train", "render", "image_shape"))
+    add_config_args(p, FlockConfig, skip=("seed",),
+                    defaults="the first checkpoint's, else the paper's")
 
 
 def image_sources(cfg: FlockConfig, controllers: list, env: str | None, degrade: str | None,
@@ -60,7 +73,7 @@ def image_sources(cfg: FlockConfig, controllers: list, env: str | None, degrade:
 
 
 def run(args: argparse.Namespace) -> int:
-    cfg = config_from_args(args, FlockConfig)
+    cfg = flock_config(args, checkpoint=next(iter(args.checkpoint), None))
     if args.print_config:
         print_config(cfg)
         return 0
@@ -74,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
     for name in names:
         ckpt = checkpoints.pop(0) if name in LEARNED and checkpoints else None
         controllers.append(make_controller(name, cfg, checkpoint=ckpt))
+        warn_smoke_test(name, ckpt)
     if checkpoints:
         raise ConfigError(f"{len(checkpoints)} --checkpoint left over with no learned controller")
     if args.images and args.save is None:

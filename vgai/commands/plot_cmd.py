@@ -5,43 +5,48 @@
     vgai plot --controller local,dagnn --checkpoint runs/dagnn --instants 0,10,50,100
 
 Learned controllers take their --checkpoint in the order they are listed; the flock config
-(N, link model, ...) is the first checkpoint's unless overridden with the usual flags.
+(N, link model, ...) is the first checkpoint's (as for ``vgai eval``), then --config FILE's, then
+the flags': a flag given on the command line always wins, even when it equals the default.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
-from vgai.cli_config import add_config_args, config_from_args
-from vgai_agent.registry import LEARNED, make_controller
+from vgai.cli_config import (
+    add_config_args,
+    add_config_file_args,
+    flock_config,
+    print_config,
+    warn_smoke_test,
+)
+from vgai_agent.registry import LEARNED, known_controllers, make_controller
 from vgai_train.plotting import trajectory_snapshots
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.core.rollout import rollout
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--controller", default="local", help="comma-separated controller names")
+    p.add_argument("--controller", default="local",
+                   help=f"comma-separated controller names ({', '.join(known_controllers())})")
     p.add_argument("--checkpoint", type=Path, action="append", default=[],
                    help="checkpoint DIR per learned controller, in order")
     p.add_argument("--seed", type=int, default=1000, help="episode seed (default 1000, held out)")
     p.add_argument("--instants", default="0,10,50,100", help="steps to draw, comma list")
     p.add_argument("--out", type=Path, required=True, help="PNG path")
-    add_config_args(p, FlockConfig, skip=("seed",))
+    add_config_file_args(p, ("flock",), ignore=("train", "render", "image_shape"))
+    add_config_args(p, FlockConfig, skip=("seed",),
+                    defaults="the first checkpoint's, else the paper's")
 
 
 def run(args: argparse.Namespace) -> int:
     names = [s.strip() for s in args.controller.split(",") if s.strip()]
     ckpts = list(args.checkpoint)
-    base = {}
-    if ckpts:
-        base = json.loads((ckpts[0] / "config.json").read_text())["flock"]
-        base.pop("seed", None)
-    given = config_from_args(args, FlockConfig).to_dict()
-    defaults = FlockConfig().to_dict()
-    changed = {k: v for k, v in given.items() if v != defaults[k]}
-    cfg = FlockConfig(**{**base, **changed})
+    cfg = flock_config(args, checkpoint=next(iter(ckpts), None))
+    if args.print_config:
+        print_config(cfg)
+        return 0
     instants = [int(x) for x in args.instants.split(",") if x]
     if not instants or max(instants) > cfg.steps or min(instants) < 0:
         raise ConfigError(f"--instants {args.instants}: steps in [0, {cfg.steps}]")
@@ -51,13 +56,14 @@ def run(args: argparse.Namespace) -> int:
         if name in LEARNED and ckpt is None:
             raise ConfigError(f"{name} needs a --checkpoint")
         ctrl = make_controller(name, cfg, checkpoint=ckpt)
+        warn_smoke_test(name, ckpt)
         images = None
         if ctrl.needs_images:
             from vgai_train.checkpoint import make_images
 
             images = make_images(ctrl, cfg)
         traj = rollout(cfg, ctrl, args.seed, images=images)
-        panels[f"{name} ({traj.cost:.0f})"] = (traj.positions, traj.velocities)
+        panels[f"{name}, cost {traj.cost:.4g}"] = (traj.positions, traj.velocities)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     trajectory_snapshots(args.out, panels, instants)
     print(f"wrote {args.out}")

@@ -50,9 +50,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--log-time", choices=("wall", "sim"), default="wall",
                    help="MCAP log_time clock: wall = the run's start + t x T_s, so players show "
                         "the run in real time (default); sim = t x T_s from 0 (starts in 1970)")
-    p.add_argument("--foxglove", choices=("true", "false"), default="true",
-                   help="also write the Foxglove-native channels (/tf, /swarm/..., default true)")
-    p.add_argument("--json", action="store_true", help="print the report as JSON on stdout")
+    p.add_argument("--foxglove", action=argparse.BooleanOptionalAction, default=True,
+                   help="also write the Foxglove-native channels (/tf, /swarm/...)")
+    p.add_argument("--json", action=argparse.BooleanOptionalAction, default=False,
+                   help="print the report as JSON on stdout")
     add_endpoint_args(p, default_mode="client")
 
 
@@ -88,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
     ts = float((cfg or {}).get("flock", cfg or {}).get("ts", T_S))
     with RunWriter(out, args.run, ts, chunk_size=args.chunk_size, compression=args.compression,
                    flush_every_s=args.flush_every, log_time=args.log_time,
-                   foxglove=args.foxglove == "true") as writer:
+                   foxglove=args.foxglove) as writer:
         try:
             session = open_session(ep)
         except ConnectionError as e:

@@ -18,8 +18,15 @@ from pathlib import Path
 
 import numpy as np
 
-from vgai.cli_config import add_config_args, config_from_args, print_config
+from vgai.cli_config import (
+    add_config_args,
+    add_config_file_args,
+    config_from_args,
+    flock_config,
+    print_config,
+)
 from vgai_world.core.config import ConfigError, FlockConfig
+from vgai_world.render.render_config import PRESETS, RenderConfig
 
 # BGR colours of the cameras, in CAMERA_ORDER (front_left, front, front_right, rear)
 CAM_COLORS = ((60, 160, 255), (60, 200, 60), (230, 120, 40), (200, 60, 200))
@@ -28,31 +35,38 @@ MAP_SIZE = 640
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--agent", type=int, default=0, help="which drone's views (default 0)")
-    parser.add_argument("--env", default="plain", help="environment: plain or mountain")
-    parser.add_argument("--degrade", default="none", help="none, noise (N(0,100)) or blur (5x5)")
-    parser.add_argument("--preset", default="paper",
-                        help="resolution preset: paper (144x256), default (72x128), tiny")
-    parser.add_argument("--gray", action="store_true", help="grayscale views, as the CNN sees")
+    sizes = ", ".join(f"{k} ({h}x{w})" for k, (h, w) in PRESETS.items())
+    parser.add_argument("--preset", default="paper", choices=tuple(PRESETS),
+                        help=f"camera resolution preset, height x width per camera. Default: "
+                             f"paper (144x256, the paper's). Presets: {sizes}; the one named "
+                             f"'default' is RenderConfig's CPU default, not this command's. "
+                             f"--width / --height override it")
     parser.add_argument("--mark-radius", type=float, default=2.5,
                         help="tick neighbours within this many metres above the views")
     parser.add_argument("--out", type=Path, default=Path("views.png"), help="PNG to write")
+    add_config_file_args(parser, ("flock", "render"), ignore=("train", "image_shape"))
     add_config_args(parser, FlockConfig)
+    add_config_args(parser, RenderConfig, title="RenderConfig ([render] section of --config)",
+                    defaults={"width": "--preset's", "height": "--preset's",
+                              "gray": "false: colour, --gray for what the CNN sees",
+                              "degrade_seed": "--seed"})
 
 
 def run(args: argparse.Namespace) -> int:
     import cv2
 
     from vgai_world.core.init import sample_initial_state
-    from vgai_world.render.renderer import RenderConfig, SwarmRenderer
+    from vgai_world.render.renderer import SwarmRenderer
 
-    cfg = config_from_args(args, FlockConfig)
+    cfg = flock_config(args)
+    h, w = PRESETS[args.preset]
+    rc = config_from_args(args, RenderConfig, base={"width": w, "height": h, "gray": False,
+                                                    "degrade_seed": cfg.seed})
     if args.print_config:
-        print_config(cfg)
+        print_config(cfg, rc)
         return 0
     if not 0 <= args.agent < cfg.n:
         raise ConfigError(f"agent={args.agent}: pick a drone in [0, n-1={cfg.n - 1}]")
-    rc = RenderConfig.preset(args.preset, env=args.env, gray=args.gray, degrade=args.degrade,
-                             degrade_seed=cfg.seed)
     pos = sample_initial_state(cfg).positions
     with SwarmRenderer(cfg.n, rc) as r:
         strip = r.render_agent(pos, args.agent)

@@ -20,11 +20,11 @@ import json
 import logging
 import os
 import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
 from vgai_world.core.config import ConfigError, FlockConfig
+from vgai_world.runtime.command_line import vgai_command
 from vgai_world.runtime.processes import stop_all
 from vgai_world.runtime.protocol import ProtocolError, check_run
 from vgai_world.runtime.transport import (
@@ -47,7 +47,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "defaults to <run>_check so it never meets the recorded run)")
     p.add_argument("--replace", choices=("world",), default=None,
                    help="stand in for this node instead of republishing everything")
-    p.add_argument("--check", action="store_true",
+    p.add_argument("--check", action=argparse.BooleanOptionalAction, default=False,
                    help="with --replace world: compare the live agents' outputs with the recording")
     p.add_argument("--agents", choices=("spawn", "external"), default="spawn",
                    help="--check: start the agents here (default) or wait for running ones")
@@ -165,14 +165,10 @@ def _check(args: argparse.Namespace) -> int:
         if args.agents == "spawn":
             cfg_path = Path(tmp) / "config.json"
             cfg_path.write_text(json.dumps(flock))
-            cmd = [sys.executable, "-m", "vgai", "agent", "--run", as_run,
-                   "--ids", f"0:{flock['n']}", "--config", str(cfg_path),
-                   "--controller", controller, "--quiet", "--world-timeout",
-                   str(args.wait_timeout)]
-            if args.checkpoint is not None:
-                cmd += ["--checkpoint", str(args.checkpoint)]
-            for c in connect:
-                cmd += ["--connect", c]
+            cmd = vgai_command("agent", run=as_run, ids=f"0:{flock['n']}", config=cfg_path,
+                               controller=controller, quiet=True,
+                               world_timeout=args.wait_timeout, checkpoint=args.checkpoint,
+                               connect=list(connect))
             log.info("spawning agents: %s", " ".join(cmd))
             procs.append(subprocess.Popen(cmd, env=dict(os.environ, OMP_NUM_THREADS="1")))
         try:

@@ -16,6 +16,7 @@ position difference (the two drivers must agree).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import os
@@ -24,13 +25,24 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from vgai.cli_config import add_config_args, config_from_args, print_config
-from vgai.commands.runtime_args import add_runtime_args, runtime_argv, runtime_config
+from vgai.cli_config import (
+    add_config_args,
+    add_config_file_args,
+    config_from_args,
+    config_values,
+    flock_config,
+    print_config,
+    warn_smoke_test,
+)
 from vgai_world.core.config import ConfigError, FlockConfig
+from vgai_world.recording.launch import recorder_argv
+from vgai_world.runtime.command_line import vgai_command
 from vgai_world.runtime.processes import stop_all
+from vgai_world.runtime.runtime_config import RuntimeConfig
 from vgai_world.runtime.transport import free_port
 
 log = logging.getLogger(__name__)
@@ -54,10 +66,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "--live`): spawn (default: open the viewer; needs a display), "
                         "serve[:PORT] (gRPC server on 127.0.0.1, default port 9877), or a "
                         "viewer URL such as rerun+http://127.0.0.1:9876/proxy")
-    p.add_argument("--check", action="store_true",
+    p.add_argument("--check", action=argparse.BooleanOptionalAction, default=False,
                    help="also roll out in-process and report the max position difference")
-    p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
-    add_runtime_args(p)
+    p.add_argument("--json", action=argparse.BooleanOptionalAction, default=False,
+                   help="print one JSON document on stdout")
+    add_config_file_args(p, ("flock", "runtime"), ignore=("train", "render", "image_shape"))
+    add_config_args(p, RuntimeConfig)
     add_config_args(p, FlockConfig)
 
 
@@ -68,12 +82,15 @@ def host_blocks(n: int, hosts: int) -> list[range]:
 
 
 def run(args: argparse.Namespace) -> int:
-    cfg = config_from_args(args, FlockConfig)
-    rcfg = runtime_config(args, run=args.run or f"swarm_{int(time.time() * 1000) % 10**9}",
-                          images=True if args.controller.startswith("vis-") else None)
+    cfg = flock_config(args)
+    run_id = config_values(args, RuntimeConfig).get("run")
+    rcfg = config_from_args(args, RuntimeConfig,
+                            run=run_id or f"swarm_{int(time.time() * 1000) % 10**9}",
+                            images=True if args.controller.startswith("vis-") else None)
     if args.print_config:
-        print_config(cfg)
+        print_config(cfg, rcfg)
         return 0
+    warn_smoke_test(args.controller, args.checkpoint)
     viz_argv = viz_sink_argv(args.viz)
     hosts = min(cfg.n, args.hosts if args.hosts is not None else (os.cpu_count() or 2))
     if hosts < 1:
@@ -140,97 +157,116 @@ def _mcap_path(args: argparse.Namespace, rcfg) -> Path:
     return Path(args.record) if args.record else Path("recordings") / rcfg.run / "run.mcap"
 
 
+def _commands(args: argparse.Namespace, cfg: FlockConfig, rcfg: RuntimeConfig, out: Path,
+              port: int, hosts: int, viz_argv: list[str] | None) -> dict[str, Any]:
+    """The command lines of the world, the agent hosts and, with --record / --viz, the recorder
+    and the live viewer."""
+    ep, config = f"tcp/127.0.0.1:{port}", out / "config.json"
+    verbose = args.verbose or None
+    cmds: dict[str, Any] = {"record": None, "viz": None}
+    if args.record is not None:
+        cmds["record"] = recorder_argv(rcfg.run, ep, _mcap_path(args, rcfg), config=cfg.to_dict(),
+                                       timeout=rcfg.wait_timeout + cfg.steps * rcfg.deadline + 30,
+                                       verbose=verbose)
+        rcfg = dataclasses.replace(rcfg, wait_recorder=True)
+    if viz_argv is not None:
+        cmds["viz"] = vgai_command("viz", *viz_argv, live=True, verbose=verbose, run=rcfg.run,
+                                   connect=ep, ready_file=out / "viz.ready")
+    cmds["world"] = vgai_command("world", configs=[rcfg], config=config, listen=ep,
+                                 controller=args.controller, out=out,
+                                 checkpoint=args.checkpoint, verbose=verbose)
+    cmds["agents"] = [vgai_command("agent", config=config, connect=ep, run=rcfg.run,
+                                   controller=args.controller, checkpoint=args.checkpoint,
+                                   verbose=verbose, quiet=not args.verbose or None,
+                                   ids=f"{block.start}:{block.stop}")
+                      for block in host_blocks(cfg.n, hosts)]
+    return cmds
+
+
 def _launch(args: argparse.Namespace, cfg: FlockConfig, rcfg, out: Path, port: int,
             hosts: int, viz_argv: list[str] | None = None) -> int:
-    ep = f"tcp/127.0.0.1:{port}"
-    cli = [sys.executable, "-m", "vgai"]
-    verbose = ["-v"] if args.verbose else []
-    world_cmd = [*cli, "world", *verbose, "--config", str(out / "config.json"), "--listen", ep,
-                 "--controller", args.controller, "--out", str(out), *runtime_argv(rcfg)]
-    agent_base = [*cli, "agent", *verbose, "--config", str(out / "config.json"), "--connect", ep,
-                  "--run", rcfg.run, "--controller", args.controller]
-    if args.checkpoint is not None:
-        agent_base += ["--checkpoint", str(args.checkpoint)]
-        world_cmd += ["--checkpoint", str(args.checkpoint)]
-    record_cmd = None
-    if args.record is not None:
-        mcap = _mcap_path(args, rcfg)
-        record_cmd = [*cli, "record", *verbose, "--run", rcfg.run, "--connect", ep, "--out",
-                      str(mcap), "--config", str(out / "config.json"), "--timeout",
-                      str(rcfg.wait_timeout + cfg.steps * rcfg.deadline + 30)]
-        world_cmd += ["--wait-recorder", "true"]
-    if not args.verbose:
-        agent_base.append("--quiet")
+    cmds = _commands(args, cfg, rcfg, out, port, hosts, viz_argv)
     procs: list[subprocess.Popen] = []
     try:
-        world = subprocess.Popen(world_cmd, stdout=subprocess.DEVNULL)
+        world = subprocess.Popen(cmds["world"], stdout=subprocess.DEVNULL)
         procs.append(world)
-        recorder = None
-        if record_cmd is not None:
+        recorder = viz = None
+        if cmds["record"] is not None:
             # The recorder's received-vs-reported table goes to stderr, keeping --json's stdout
             # a single document.
-            recorder = subprocess.Popen(record_cmd, stdout=sys.stderr)
-            log.info("recording to %s", record_cmd[record_cmd.index("--out") + 1])
-        viz = None
-        if viz_argv is not None:  # subscribed before the agents start, so before step 0
-            ready = out / "viz.ready"
-            viz = subprocess.Popen([*cli, "viz", "--live", *verbose, "--run", rcfg.run,
-                                    "--connect", ep, "--ready-file", str(ready), *viz_argv],
-                                   stdout=sys.stderr)
+            recorder = subprocess.Popen(cmds["record"], stdout=sys.stderr)
+            log.info("recording to %s", _mcap_path(args, rcfg))
+        if cmds["viz"] is not None:  # subscribed before the agents start, so before step 0
+            viz = subprocess.Popen(cmds["viz"], stdout=sys.stderr)
             procs.append(viz)
-            t_ready = time.monotonic() + 60
-            while not ready.exists() and viz.poll() is None and time.monotonic() < t_ready:
-                time.sleep(0.05)  # poll the ready file until its deadline
-            if not ready.exists():
-                log.error("the live viewer did not start (status %s); see its output above",
-                          viz.poll())
+            if not _wait_ready(viz, out / "viz.ready"):
                 return 1
-        hostp: list[subprocess.Popen] = []
-        for block in host_blocks(cfg.n, hosts):
-            ids = f"{block.start}:{block.stop}"
-            hostp.append(subprocess.Popen([*agent_base, "--ids", ids], stdout=subprocess.DEVNULL))
+        hostp = [subprocess.Popen(cmd, stdout=subprocess.DEVNULL) for cmd in cmds["agents"]]
         procs += hostp + ([recorder] if recorder is not None else [])
-        limit = rcfg.wait_timeout + cfg.steps * rcfg.deadline + 30
-        t_end = time.monotonic() + limit
-        while True:
-            try:
-                rc = world.wait(timeout=0.2)
-                break
-            except subprocess.TimeoutExpired:
-                pass
-            for p in hostp:
-                if p.poll() not in (None, 0) and world.poll() is None:
-                    log.error("agent host %s exited with status %s; stopping the run",
-                              p.args[-1], p.returncode)
-                    return 1
-            if time.monotonic() > t_end:
-                log.error("the world did not finish within %.0f s; stopping the run", limit)
-                return 1
+        rc = _supervise(world, hostp, rcfg.wait_timeout + cfg.steps * rcfg.deadline + 30)
         if rc != 0:
-            log.error("the world process exited with status %d", rc)
             return rc
-        if recorder is not None:
-            try:
-                if recorder.wait(timeout=30) != 0:
-                    log.warning("the recorder exited with status %d (see its report above)",
-                                recorder.returncode)
-            except subprocess.TimeoutExpired:
-                log.warning("the recorder is still running 30 s after the run; stopping it")
-                stop_all([recorder], grace=10)
-        if viz is not None:
-            try:
-                viz.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                log.warning("the live viewer is still running 30 s after the run; stopping it")
-        for p in hostp:
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                log.warning("agent host %s did not exit after the run; terminating it",
-                            p.args[-1])
+        _wait_children(recorder, viz, hostp)
         return 0
     finally:
         stop_all(procs)
+
+
+def _wait_ready(viz: subprocess.Popen, ready: Path) -> bool:
+    t_ready = time.monotonic() + 60
+    while not ready.exists() and viz.poll() is None and time.monotonic() < t_ready:
+        time.sleep(0.05)  # poll the ready file until its deadline
+    if not ready.exists():
+        log.error("the live viewer did not start (status %s); see its output above", viz.poll())
+        return False
+    return True
+
+
+def _supervise(world: subprocess.Popen, hostp: list[subprocess.Popen], limit: float) -> int:
+    """Wait for the world to finish; 1 if an agent host fails first or it takes over
+    ``limit`` seconds, else the world's exit status."""
+    t_end = time.monotonic() + limit
+    while True:
+        try:
+            rc = world.wait(timeout=0.2)
+            break
+        except subprocess.TimeoutExpired:
+            pass
+        for p in hostp:
+            if p.poll() not in (None, 0) and world.poll() is None:
+                log.error("agent host %s exited with status %s; stopping the run",
+                          p.args[-1], p.returncode)
+                return 1
+        if time.monotonic() > t_end:
+            log.error("the world did not finish within %.0f s; stopping the run", limit)
+            return 1
+    if rc != 0:
+        log.error("the world process exited with status %d", rc)
+    return rc
+
+
+def _wait_children(recorder: subprocess.Popen | None, viz: subprocess.Popen | None,
+                   hostp: list[subprocess.Popen]) -> None:
+    """After the world: let the recorder, the live viewer and the agent hosts exit by themselves
+    (the caller's stop_all ends whatever is left)."""
+    if recorder is not None:
+        try:
+            if recorder.wait(timeout=30) != 0:
+                log.warning("the recorder exited with status %d (see its report above)",
+                            recorder.returncode)
+        except subprocess.TimeoutExpired:
+            log.warning("the recorder is still running 30 s after the run; stopping it")
+            stop_all([recorder], grace=10)
+    if viz is not None:
+        try:
+            viz.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            log.warning("the live viewer is still running 30 s after the run; stopping it")
+    for p in hostp:
+        try:
+            p.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            log.warning("agent host %s did not exit after the run; terminating it", p.args[-1])
 
 
 def _report(args: argparse.Namespace, cfg: FlockConfig, out: Path, wall: float) -> dict:

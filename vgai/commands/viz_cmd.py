@@ -38,13 +38,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, default=None,
                    help="the .rrd to write (default: next to the recording, run.rrd; with "
                         "--live: only if given)")
-    p.add_argument("--spawn", action="store_true",
+    p.add_argument("--spawn", action=argparse.BooleanOptionalAction, default=False,
                    help="open the Rerun viewer (the `rerun` binary of rerun-sdk; needs a "
                         "display, else exit 2)")
     p.add_argument("--png", type=Path, default=None,
                    help="also write a static trajectory figure here (no viewer needed)")
     live = p.add_argument_group("live view")
-    live.add_argument("--live", action="store_true",
+    live.add_argument("--live", action=argparse.BooleanOptionalAction, default=False,
                       help="stream run --run to Rerun while it goes, from its Zenoh messages")
     live.add_argument("--run", default=None, help="run id to show live (the world's --run)")
     live.add_argument("--serve", type=int, default=None, metavar="PORT",
@@ -55,7 +55,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     live.add_argument("--viewer", default=None, metavar="URL",
                       help="push the stream to a running viewer, e.g. "
                            "rerun+http://127.0.0.1:9876/proxy (what a plain `rerun` listens on)")
-    live.add_argument("--images", action="store_true",
+    live.add_argument("--images", action=argparse.BooleanOptionalAction, default=False,
                       help="also subscribe to the agents' observations to show their cameras")
     live.add_argument("--linger", type=float, default=1.0,
                       help="seconds to keep going after the run's end (default 1; a --serve "

@@ -16,14 +16,15 @@ import logging
 import time
 from pathlib import Path
 
-from vgai.cli_config import add_config_args, print_config
-from vgai.commands.runtime_args import (
-    add_config_file_arg,
-    add_runtime_args,
+from vgai.cli_config import (
+    add_config_args,
+    add_config_file_args,
+    config_from_args,
     flock_config,
-    runtime_config,
+    print_config,
 )
 from vgai_world.core.config import ConfigError, FlockConfig
+from vgai_world.runtime.runtime_config import RuntimeConfig
 from vgai_world.runtime.transport import add_endpoint_args, endpoints_from_args, open_session
 
 log = logging.getLogger(__name__)
@@ -40,11 +41,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help='RenderConfig fields as JSON, e.g. \'{"width": 16, "height": 12}\' '
                         "(over the checkpoint's)")
     p.add_argument("--out", type=Path, default=None, help="write the run's files here")
-    p.add_argument("--summary-json", action="store_true",
+    p.add_argument("--summary-json", action=argparse.BooleanOptionalAction, default=False,
                    help="print the run summary as one JSON document on stdout")
-    add_config_file_arg(p)
+    add_config_file_args(p, ("flock", "runtime"), ignore=("train", "render", "image_shape"))
     add_endpoint_args(p, default_mode="router")
-    add_runtime_args(p)
+    add_config_args(p, RuntimeConfig)
     add_config_args(p, FlockConfig)
 
 
@@ -64,9 +65,10 @@ def run(args: argparse.Namespace) -> int:
     from vgai_world.runtime.world_node import AgentsMissing, WorldNode
 
     cfg = flock_config(args)
-    rcfg = runtime_config(args, images=True if args.controller.startswith("vis-") else None)
+    rcfg = config_from_args(args, RuntimeConfig,
+                            images=True if args.controller.startswith("vis-") else None)
     if args.print_config:
-        print_config(cfg)
+        print_config(cfg, rcfg)
         return 0
     if not args.listen and not args.connect:
         args.listen = ["tcp/127.0.0.1:7447"]

@@ -16,28 +16,24 @@ import json
 import logging
 import os
 import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
+from vgai_world.runtime.command_line import vgai_command
 from vgai_world.runtime.processes import stop_all
 
 log = logging.getLogger(__name__)
 
 
 def recorder_argv(run: str, connect: str, out: Path, config: dict[str, Any] | None = None,
-                  ready_file: Path | None = None, timeout: float | None = None) -> list[str]:
-    """The ``vgai record`` command line (without the interpreter)."""
-    argv = ["record", "--run", run, "--connect", connect, "--out", str(out)]
-    if config is not None:
-        argv += ["--config", json.dumps(config)]
-    if ready_file is not None:
-        argv += ["--ready-file", str(ready_file)]
-    if timeout is not None:
-        argv += ["--timeout", str(timeout)]
-    return argv
+                  ready_file: Path | None = None, timeout: float | None = None,
+                  verbose: bool | None = None) -> list[str]:
+    """The ``python -m vgai record`` command line (``vgai_command``)."""
+    return vgai_command("record", run=run, connect=connect, out=out,
+                        config=None if config is None else json.dumps(config),
+                        ready_file=ready_file, timeout=timeout, verbose=verbose)
 
 
 class RecorderProcess:
@@ -56,7 +52,7 @@ class RecorderProcess:
     def __enter__(self) -> RecorderProcess:
         logf = open(self.log_path, "wb") if self.log_path else subprocess.DEVNULL
         try:
-            self.proc = subprocess.Popen([sys.executable, "-m", "vgai", *self.argv],
+            self.proc = subprocess.Popen(self.argv,
                                          stdout=logf, stderr=subprocess.STDOUT,
                                          env=dict(os.environ, OMP_NUM_THREADS="1"))
         finally:
