@@ -13,82 +13,98 @@ seeds 1000, 1001, ...). Re-running the same command on the same DIR resumes an i
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
+import sys
 import time
 from pathlib import Path
 
-from vgai.cli_config import add_config_args
+from vgai.cli_config import (
+    add_config_args,
+    add_config_file_args,
+    config_from_args,
+    config_values,
+    print_config,
+)
 from vgai_train.config import ARCHS, PRESETS, TrainConfig, preset
-from vgai_world.core.config import COMM_MODELS, ConfigError
-
-FLOCK_FLAGS = {"n": int, "steps": int, "v_init": float, "radius": float, "k_nn": int,
-               "gso": str, "loss": float, "knn_symmetry": str}
-RENDER_FLAGS = {"width": int, "height": int, "env": str, "gray": str}
+from vgai_world.core.config import ConfigError, FlockConfig
+from vgai_world.render.render_config import RenderConfig
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--arch", required=True, choices=ARCHS, help="controller to train")
-    p.add_argument("--comm", default="disk", choices=COMM_MODELS, help="link model")
     p.add_argument("--preset", default="paper", choices=PRESETS,
-                   help="paper: the paper's setting; ci: tiny, about a minute on a CPU")
+                   help="paper: the paper's setting; ci: tiny, about a minute on a CPU "
+                        "(default paper); --config and flags override its values")
     p.add_argument("--out", type=Path, required=True, help="output (and resume) directory")
-    p.add_argument("--no-eval", action="store_true", help="skip the held-out summary table")
-    g = p.add_argument_group("flock overrides (FlockConfig)")
-    for name, typ in FLOCK_FLAGS.items():
-        g.add_argument(f"--{name.replace('_', '-')}", dest=f"flock_{name}", type=typ)
-    g = p.add_argument_group("render overrides (RenderConfig, vision archs)")
-    for name, typ in RENDER_FLAGS.items():
-        g.add_argument(f"--{name}", dest=f"render_{name}", type=typ)
-    add_config_args(p, TrainConfig, skip=("arch",))
+    p.add_argument("--eval", action=argparse.BooleanOptionalAction, default=True,
+                   help="score the result on held-out seeds and print the summary table "
+                        "(default; --no-eval skips it)")
+    add_config_file_args(p, ("flock", "train", "render"), ignore=("image_shape",))
+    add_config_args(p, TrainConfig, defaults="the preset's",
+                    title="TrainConfig ([train] section of --config; --arch is required "
+                          "unless the file gives it)")
+    add_config_args(p, FlockConfig, skip=("seed",), defaults="the preset's",
+                    title="FlockConfig ([flock]; the episode seeds are --data-seed's)")
+    add_config_args(p, RenderConfig, skip=("degrade", "degrade_seed"), defaults="the preset's",
+                    title="RenderConfig ([render]; vision archs; degradations are for vgai eval)")
 
 
-def resolve(args: argparse.Namespace):
-    flock, train, render = preset(args.preset, args.arch, args.comm)
-    fl = {k: getattr(args, f"flock_{k}") for k in FLOCK_FLAGS
-          if getattr(args, f"flock_{k}") is not None}
-    flock = flock.replace(**fl)
-    tr = {f.name: getattr(args, f.name) for f in dataclasses.fields(TrainConfig)
-          if f.name != "arch" and getattr(args, f.name, None) is not None}
-    train = dataclasses.replace(train, **tr)
-    for k in RENDER_FLAGS:
-        v = getattr(args, f"render_{k}")
-        if v is not None:
-            render[k] = v if k != "gray" else v.lower() in ("1", "true", "yes")
+def resolve(args: argparse.Namespace) -> tuple[FlockConfig, TrainConfig, dict]:
+    """(flock, train, render overrides): the preset's, then --config FILE's, then the flags."""
+    arch = config_values(args, TrainConfig).get("arch")
+    if arch is None:
+        raise ConfigError(f"give --arch (one of {', '.join(ARCHS)}), or a --config file with "
+                          f"[train] arch")
+    comm = config_values(args, FlockConfig).get("comm", "disk")
+    flock, train, render = preset(args.preset, arch, comm)
+    flock = config_from_args(args, FlockConfig, base=flock.to_dict())
+    train = config_from_args(args, TrainConfig, base=train.to_dict())
+    render = config_values(args, RenderConfig, base=render)
     return flock, train, render
 
 
 def run(args: argparse.Namespace) -> int:
     flock, train, render = resolve(args)
-    from vgai_train.trainer import EVAL_SEED0, image_source, resolve_render, train_run
+    from vgai_train.run_lock import RunLock
+    from vgai_train.trainer import resolve_render, train_run
 
     if args.print_config:
-        print(json.dumps({"flock": flock.to_dict(), "train": train.to_dict(),
-                          "render": resolve_render(render) if train.vision else None}, indent=2))
+        print_config(flock, train, render=resolve_render(render) if train.vision else None)
         return 0
-
     t0 = time.monotonic()
-    res = train_run(args.out, flock, train, render)
-    summary = {"arch": train.arch, "preset": args.preset, "train_wall_s": round(res["wall_s"], 1),
-               "command_wall_s": round(time.monotonic() - t0, 1),
-               "final_train_l1": res["curve"][-1]["loss"] if res["curve"] else None}
-    print(f"trained {train.arch} ({args.preset}, {flock.comm}, N={flock.n}) in "
-          f"{res['wall_s']:.0f} s -> {args.out}/model.pt")
-    if not args.no_eval and train.eval_seeds:
-        from vgai_agent.registry import make_controller
-        from vgai_train.evaluate import evaluate, format_table, to_json
-
-        seeds = list(range(EVAL_SEED0, EVAL_SEED0 + train.eval_seeds))
-        ctrls = [make_controller("local", flock), make_controller(train.arch, flock, args.out)]
-        meta = res["meta"]
-
-        def source():
-            return image_source(flock, meta["render"])
-        sums = evaluate(flock, ctrls, seeds, image_source=source if train.vision else None)
-        print(format_table(sums, flock, len(seeds)))
-        summary["eval"] = to_json(sums, flock)["controllers"]
-    (args.out / "summary.json").write_text(json.dumps(summary, indent=1))
+    with RunLock(args.out):
+        try:
+            res = train_run(args.out, flock, train, render)
+        except KeyboardInterrupt:
+            print(f"interrupted: rerun the same command to resume (state saved in {args.out})",
+                  file=sys.stderr)
+            return 130
+        summary = {"arch": train.arch, "preset": args.preset,
+                   "train_wall_s": round(res["wall_s"], 1),
+                   "command_wall_s": round(time.monotonic() - t0, 1),
+                   "final_train_l1": res["curve"][-1]["loss"] if res["curve"] else None}
+        print(f"trained {train.arch} ({args.preset}, {flock.comm}, N={flock.n}) in "
+              f"{res['wall_s']:.0f} s -> {args.out}/model.pt")
+        if args.eval and train.eval_seeds:
+            summary["eval"] = _summary_table(args.out, flock, train, res["meta"])
+        (args.out / "summary.json").write_text(json.dumps(summary, indent=1))
     return 0
 
 
-__all__ = ["ConfigError", "add_arguments", "run"]
+def _summary_table(out: Path, flock: FlockConfig, train: TrainConfig, meta: dict) -> dict:
+    """Score the centralized expert (the reference, normalized cost 1), the local controller
+    and the trained one on the held-out seeds; print the table, return its JSON."""
+    from vgai_agent.registry import make_controller
+    from vgai_train.evaluate import evaluate, format_table, to_json
+    from vgai_train.trainer import EVAL_SEED0, image_source
+
+    seeds = list(range(EVAL_SEED0, EVAL_SEED0 + train.eval_seeds))
+    ctrls = [make_controller(name, flock) for name in ("centralized", "local")]
+    ctrls.append(make_controller(train.arch, flock, out))
+
+    def source():
+        return image_source(flock, meta["render"])
+    sums = evaluate(flock, ctrls, seeds, image_source=source if train.vision else None)
+    print(format_table(sums, flock, len(seeds)))
+    return to_json(sums, flock)["controllers"]
+
+__all__ = ["ConfigError", "add_arguments", "resolve", "run"]
