@@ -61,12 +61,18 @@ def line_plot(path: Path, series: dict[str, tuple[np.ndarray, np.ndarray]], xlab
     cv2.imwrite(str(path), img)
 
 
+ARROW_PX_PER_MPS = 12
+"""Velocity arrows of trajectory_snapshots: pixels per m/s (the legend shows one)."""
+
+
 def trajectory_snapshots(path: Path, panels: dict[str, tuple[np.ndarray, np.ndarray]],
                          instants: list[int], cell: int = 360) -> None:
     """One row per controller: positions (dots) and velocity arrows at ``instants``.
 
-    panels[label] = (positions (T+1, N, 2), velocities (T+1, N, 2)); each panel is centred on
-    the flock's mean position; all panels share one scale."""
+    panels[label] = (positions (T+1, N, 2), velocities (T+1, N, 2)); label names the
+    controller and its cost. Each panel is centred on the flock's mean position, with x and y
+    in metres (a scale bar) and a legend arrow for the velocities; all panels share one
+    scale."""
     rows = []
     font = cv2.FONT_HERSHEY_SIMPLEX
     span = max(float(np.abs(pos[t] - pos[t].mean(0)).max())
@@ -80,16 +86,30 @@ def trajectory_snapshots(path: Path, panels: dict[str, tuple[np.ndarray, np.ndar
             p = (pos[t] - c) * scale * np.array([1, -1]) + cell / 2
             for (u, v), d in zip(p, vel[t] * np.array([1, -1]), strict=True):
                 q = (int(u), int(v))
-                tip = (int(u + d[0] * 12), int(v + d[1] * 12))
+                tip = (int(u + d[0] * ARROW_PX_PER_MPS), int(v + d[1] * ARROW_PX_PER_MPS))
                 cv2.arrowedLine(img, q, tip, (30, 120, 220), 1, cv2.LINE_AA, tipLength=0.3)
                 cv2.circle(img, q, 3, (200, 80, 30), -1, cv2.LINE_AA)
             cv2.putText(img, f"{label}  t={t}", (6, 16), font, 0.45, (0, 0, 0), 1)
-            cv2.putText(img, f"half-width {cell / 2 / scale:.1f} m", (6, cell - 8), font, 0.4,
-                        (90, 90, 90), 1)
+            _legend(img, scale, cell)
             cv2.rectangle(img, (0, 0), (cell - 1, cell - 1), (180, 180, 180), 1)
             tiles.append(img)
         rows.append(np.concatenate(tiles, axis=1))
     cv2.imwrite(str(path), np.concatenate(rows, axis=0))
+
+
+def _legend(img: np.ndarray, scale: float, cell: int) -> None:
+    """Axes (x right, y up, metres from the flock's centre), a scale bar and a velocity arrow."""
+    font, grey = cv2.FONT_HERSHEY_SIMPLEX, (90, 90, 90)
+    half = cell / 2 / scale
+    bar = float(10 ** np.floor(np.log10(max(half, 1e-6))))
+    y = cell - 12
+    cv2.line(img, (8, y), (8 + int(bar * scale), y), (0, 0, 0), 2)
+    cv2.putText(img, f"{bar:g} m", (10, y - 6), font, 0.38, (0, 0, 0), 1)
+    cv2.putText(img, f"x, y in m (+-{half:.1f} m about the centre)", (6, 32), font, 0.35, grey, 1)
+    x0 = cell - 100
+    cv2.arrowedLine(img, (x0, y), (x0 + 2 * ARROW_PX_PER_MPS, y), (30, 120, 220), 1,
+                    cv2.LINE_AA, tipLength=0.3)
+    cv2.putText(img, "v: 2 m/s", (x0 + 2 * ARROW_PX_PER_MPS + 6, y + 4), font, 0.38, grey, 1)
 
 
 def smooth(y: np.ndarray, k: int) -> np.ndarray:

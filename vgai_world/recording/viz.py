@@ -243,7 +243,17 @@ def write_png(run: RunData, out: Path, size: int = 900) -> None:
     cv2.line(img, (margin, y), (margin + int(bar_m * scale), y), (0, 0, 0), 2)
     cv2.putText(img, f"{bar_m:g} m", (margin, y - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1,
                 cv2.LINE_AA)
-    title = (f"run {run.run}: N={run.n}, {len(run.steps)} steps, cost {_last(cost_so_far(run)):.4g}"
+    cv2.putText(img, "x right, y up, in metres; ring: start, dot: end", (margin, size - 8),
+                cv2.FONT_HERSHEY_SIMPLEX, 0.4, (90, 90, 90), 1, cv2.LINE_AA)
+    # legend arrow: a speed whose ARROW_S seconds of travel is at least 30 px
+    ref = float(max(1, np.ceil(30 / (ARROW_S * scale))))
+    x0 = size - margin - 230
+    cv2.arrowedLine(img, (x0, y), (x0 + int(ref * ARROW_S * scale), y), (0, 0, 0), 1,
+                    cv2.LINE_AA, tipLength=0.25)
+    cv2.putText(img, f"final velocity, {ref:g} m/s (arrow: {ARROW_S:g} s of travel)",
+                (x0, y - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    title = (f"run {run.run}: N={run.n}, {len(run.steps)} steps, cost (velocity spread) "
+             f"{_last(cost_so_far(run)):.4g}"
              + (" (truncated)" if run.recording.truncated else ""))
     cv2.putText(img, title, (margin, 30), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1,
                 cv2.LINE_AA)
