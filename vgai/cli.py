@@ -30,11 +30,22 @@ COMMANDS: dict[str, tuple[str, str]] = {
 """name -> (module with add_arguments(parser) and run(args) -> int, one-line help)."""
 
 
+class Parser(argparse.ArgumentParser):
+    """A command's parser: boolean flags are ``--flag`` / ``--no-flag`` and also take the older
+    ``--flag true|false`` (vgai.cli_config.normalize_bool_flags)."""
+
+    def parse_known_args(self, args=None, namespace=None):
+        from vgai.cli_config import normalize_bool_flags
+
+        argv = list(sys.argv[1:] if args is None else args)
+        return super().parse_known_args(normalize_bool_flags(self, argv), namespace)
+
+
 def build_parser(name: str) -> tuple[argparse.ArgumentParser, object]:
     module_name, help_text = COMMANDS[name]
     module = importlib.import_module(module_name)
-    parser = argparse.ArgumentParser(prog=f"vgai {name}", description=module.__doc__ or help_text,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = Parser(prog=f"vgai {name}", description=module.__doc__ or help_text,
+                    formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("-v", "--verbose", action=argparse.BooleanOptionalAction, default=False,
                         help="debug logging")
     module.add_arguments(parser)
@@ -69,9 +80,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"vgai: unknown command {name!r}; known: {', '.join(COMMANDS)}", file=sys.stderr)
         return 2
     parser, module = build_parser(name)
-    from vgai.cli_config import normalize_bool_flags
-
-    args = parser.parse_args(normalize_bool_flags(parser, rest))
+    args = parser.parse_args(rest)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s", stream=sys.stderr)
     from vgai_world.core.config import ConfigError

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from vgai.cli import build_parser, main
-from vgai.cli_config import dest, normalize_bool_flags
+from vgai.cli_config import dest
 from vgai_agent.registry import LEARNED
 from vgai_train.config import TrainConfig
 from vgai_world.core.config import COMM_MODELS, FlockConfig
@@ -72,10 +72,10 @@ def test_boolean_flags_one_spelling_old_one_still_accepted():
     for argv, want in ((["--wait-recorder"], True), (["--no-wait-recorder"], False),
                        (["--wait-recorder", "true"], True), (["--wait-recorder", "false"], False),
                        (["--wait-recorder=no"], False), ([], None)):
-        args = parser.parse_args(normalize_bool_flags(parser, argv))
+        args = parser.parse_args(argv)
         assert getattr(args, dest(RuntimeConfig, "wait_recorder")) is want, argv
     rec = build_parser("record")[0]
-    args = rec.parse_args(normalize_bool_flags(rec, ["--run", "r", "--foxglove", "false"]))
+    args = rec.parse_args(["--run", "r", "--foxglove", "false"])
     assert args.foxglove is False
 
 
@@ -98,7 +98,7 @@ def test_swarm_child_command_lines_parse_with_the_children_parsers(tmp_path):
     for argv in lines:
         assert argv[:3] == [sys.executable, "-m", "vgai"]
         child = build_parser(argv[3])[0]
-        ns = child.parse_args(normalize_bool_flags(child, argv[4:]))
+        ns = child.parse_args(argv[4:])
         if argv[3] == "world":
             assert getattr(ns, dest(RuntimeConfig, "wait_recorder")) is True
             assert getattr(ns, dest(RuntimeConfig, "budget_bytes")) == 480
