@@ -144,6 +144,12 @@ def _factory(arch: str):
         if trained != arch:
             raise ConfigError(f"checkpoint {checkpoint} holds a {trained!r} controller; "
                               f"use --controller {trained}")
+        from vgai_agent.zoo import trained_differently
+
+        diffs = trained_differently(meta, cfg.to_dict())
+        if diffs:
+            log.warning("%s was trained under a different config (%s); evaluating it here "
+                        "measures generalization", checkpoint, "; ".join(diffs))
         gso = meta["flock"]["gso"]
         if gso != cfg.gso:
             log.warning("%s was trained with gso=%s; using it (eval config says %s)",

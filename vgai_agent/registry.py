@@ -6,6 +6,7 @@ learned controllers, a checkpoint directory. Learned entries are registered by v
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -15,6 +16,8 @@ import numpy as np
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.core.controller import Controller
 from vgai_world.core.expert import CentralizedController
+
+log = logging.getLogger(__name__)
 
 Factory = Callable[..., Controller]
 """factory(cfg, checkpoint=None, **options) -> Controller."""
@@ -68,22 +71,43 @@ register("zero", _zero)
 
 
 def known_controllers() -> list[str]:
+    """Registered controller names, then the shipped checkpoints' names (vgai_agent.zoo)."""
+    from vgai_agent import zoo
+
     _load_learned()
-    return sorted(_REGISTRY)
+    return sorted(_REGISTRY) + [n for n in zoo.shipped() if n not in _REGISTRY]
 
 
 def make_controller(
-    name: str, cfg: FlockConfig, checkpoint: Path | None = None, **options: Any
+    name: str, cfg: FlockConfig, checkpoint: Path | str | None = None, **options: Any
 ) -> Controller:
-    """Build controller ``name``; unknown names and missing checkpoints are clear errors."""
+    """Build controller ``name``; unknown names and missing checkpoints are clear errors.
+
+    ``name`` is a registered controller or a shipped checkpoint's name (``vis-grnn-disk``: the
+    architecture comes from its config). A learned controller takes ``checkpoint`` (a
+    directory or a shipped name), and without one the shipped checkpoint for its architecture
+    and ``cfg.comm`` (``zoo.default_checkpoint``)."""
+    from vgai_agent import zoo
+
     if name in LEARNED:
         _load_learned()
+    if name not in _REGISTRY and name in zoo.shipped():
+        if checkpoint is not None:
+            raise ConfigError(f"controller {name!r} is a shipped checkpoint already; drop its "
+                              f"--checkpoint {checkpoint}")
+        ckpt = zoo.resolve(name)
+        ctrl = make_controller(zoo.arch_of(ckpt), cfg, checkpoint=ckpt, **options)
+        ctrl.name = name
+        return ctrl
     if name not in _REGISTRY:
         raise ConfigError(
             f"unknown controller {name!r}; known: {', '.join(known_controllers())}"
         )
-    if name in LEARNED and checkpoint is None:
-        raise ConfigError(f"controller {name!r} is learned: pass --checkpoint DIR from vgai train")
+    if name in LEARNED:
+        if checkpoint is None:
+            checkpoint = zoo.default_checkpoint(name, cfg.comm)
+            log.info("%s: using the shipped checkpoint %s", name, checkpoint)
+        checkpoint = zoo.resolve(checkpoint)
     return _REGISTRY[name](cfg, checkpoint=checkpoint, **options)
 
 

@@ -1,0 +1,118 @@
+"""The model zoo: trained controllers shipped in the repository, loadable by name.
+
+Layout: ``checkpoints/<name>/`` at the repository root (or ``$VGAI_CHECKPOINTS/<name>/``, as in
+the container image), one folder per controller:
+
+- ``model.pt``: the weights (a state_dict; floating tensors stored in half precision when
+  that leaves the evaluation unchanged within the tolerance the card states);
+- ``config.json``: the training run's resolved config (``flock``, ``train``, ``render``,
+  ``image_shape``), exactly as ``vgai train`` wrote it;
+- ``card.json`` and ``README.md``: the training command, seed, wall time, machine, and the
+  held-out result table the checkpoint earned (``vgai_train.ship`` writes them).
+
+Names are ``<arch>-<comm>`` (``vis-grnn-disk``, ``dagnn-knn``, ...). ``--checkpoint`` accepts a
+name or a directory; a learned controller named without a checkpoint uses the shipped one for
+its architecture and the run's link model (``default_checkpoint``). Pure pathlib/json: the agent
+host resolves names without loading any engine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from vgai_world.core.config import ConfigError
+
+ENV = "VGAI_CHECKPOINTS"
+"""Environment variable naming the zoo folder (overrides the repository's ``checkpoints/``)."""
+
+
+def zoo_dir() -> Path:
+    """Where shipped checkpoints live: $VGAI_CHECKPOINTS, else the source tree's checkpoints/,
+    else ./checkpoints."""
+    if os.environ.get(ENV):
+        return Path(os.environ[ENV])
+    repo = Path(__file__).resolve().parents[1] / "checkpoints"
+    return repo if repo.is_dir() else Path.cwd() / "checkpoints"
+
+
+def shipped() -> dict[str, Path]:
+    """name -> folder of every shipped checkpoint (a folder with card.json and model.pt)."""
+    root = zoo_dir()
+    if not root.is_dir():
+        return {}
+    return {p.name: p for p in sorted(root.iterdir())
+            if (p / "card.json").is_file() and (p / "model.pt").is_file()}
+
+
+def resolve(value: str | Path) -> Path:
+    """A checkpoint directory from a directory path or a shipped checkpoint's name."""
+    path = Path(value)
+    if path.is_dir():
+        return path
+    zoo = shipped()
+    if str(value) in zoo:
+        return zoo[str(value)]
+    known = ", ".join(zoo) or f"none in {zoo_dir()}"
+    raise ConfigError(f"checkpoint {str(value)!r}: no such directory and no shipped checkpoint of "
+                      f"that name (shipped: {known}); pass a vgai train output DIR or a name")
+
+
+def checkpoint_arg(value: str) -> Path:
+    """argparse ``type=`` for --checkpoint: a shipped name or a directory."""
+    try:
+        return resolve(value)
+    except ConfigError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def default_checkpoint(arch: str, comm: str) -> Path:
+    """The shipped checkpoint a learned controller named without --checkpoint uses."""
+    name = f"{arch}-{comm}"
+    zoo = shipped()
+    if name in zoo:
+        return zoo[name]
+    raise ConfigError(f"controller {arch!r} is learned and no checkpoint {name!r} is shipped "
+                      f"(shipped: {', '.join(zoo) or 'none'}); pass --checkpoint NAME or a "
+                      f"vgai train output DIR")
+
+
+def read_config(checkpoint: Path) -> dict[str, Any]:
+    """A checkpoint's config.json, with a clear error when it is missing or not JSON."""
+    path = Path(checkpoint) / "config.json"
+    try:
+        meta = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{checkpoint}: no config.json (not a vgai train output directory)"
+                          ) from None
+    except (OSError, json.JSONDecodeError) as e:
+        raise ConfigError(f"{path}: unreadable ({e}); restore it from the run or retrain"
+                          ) from None
+    if not isinstance(meta, dict) or not isinstance(meta.get("train"), dict) \
+            or "arch" not in meta["train"]:
+        raise ConfigError(f"{path}: not a vgai train config (needs a 'train' section with "
+                          f"'arch')")
+    return meta
+
+
+def arch_of(checkpoint: Path) -> str:
+    """The architecture a checkpoint was trained as (its config's train.arch)."""
+    return str(read_config(checkpoint)["train"]["arch"])
+
+
+def trained_differently(meta: dict[str, Any], flock: dict[str, Any],
+                        render: dict[str, Any] | None = None) -> list[str]:
+    """Settings that differ between a checkpoint's training run and this run: N, steps, the
+    link model (comm, radius / k_nn) and, for vision, the camera image size."""
+    trained = meta.get("flock") or {}
+    keys = ["n", "steps", "comm", "radius" if flock.get("comm") == "disk" else "k_nn"]
+    out = [f"{k}: trained {trained.get(k)!r}, now {flock.get(k)!r}" for k in keys
+           if k in trained and k in flock and trained[k] != flock[k]]
+    if render and meta.get("render"):
+        for k in ("width", "height", "gray"):
+            if k in render and meta["render"].get(k) != render[k]:
+                out.append(f"render.{k}: trained {meta['render'].get(k)!r}, now {render[k]!r}")
+    return out

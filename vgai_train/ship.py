@@ -1,0 +1,219 @@
+"""Ship a finished training run into the model zoo (``checkpoints/<name>/``, vgai_agent.zoo).
+
+    .venv/bin/python -m vgai_train.ship runs/vis-grnn-disk vis-grnn-disk \\
+        --command "vgai train --arch vis-grnn ..." --recipe paper --seeds 1000:1020
+
+Copies the run's config.json, stores the weights in half precision when the held-out rollouts
+of the fp16 and the fp32 weights agree within ``--tolerance`` (else in fp32), evaluates the
+shipped weights on the held-out seeds beside the centralized expert and the position-based
+controller, and writes ``card.json`` + ``README.md`` with the training command, seed, wall
+time, machine and that result table. The same table comes back from
+``vgai eval --controller centralized,local,<name> --seeds ...`` (tests/train/test_zoo.py
+checks the shipped cards on a few of their seeds).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import platform
+import shutil
+import sys
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from vgai_agent.registry import make_controller
+from vgai_agent.zoo import read_config
+from vgai_train.evaluate import ControllerSummary, evaluate
+from vgai_world.core.config import ConfigError, FlockConfig, parse_index_list
+
+
+def _seeds(spec: str) -> list[int]:
+    try:
+        return parse_index_list(spec, "seeds", "START:STOP, e.g. 1000:1020")
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+log = logging.getLogger(__name__)
+
+MAX_BYTES = 10 * 1024 * 1024
+"""Largest model.pt the zoo takes (git-friendly)."""
+
+
+def half_state(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """Floating tensors in fp16 (the loader's load_state_dict copies them back to fp32)."""
+    return {k: v.half() if v.is_floating_point() else v for k, v in state.items()}
+
+
+def machine() -> dict[str, Any]:
+    """What trained / evaluated this: CPU model, cores, Python and torch versions."""
+    cpu = platform.processor()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
+            "torch": torch.__version__, "platform": platform.platform()}
+
+
+def _evaluate(cfg: FlockConfig, entries: list[tuple[str, str, Path | None]], seeds: list[int]
+              ) -> list[ControllerSummary]:
+    """Roll out (label, controller name, checkpoint) entries on the same seeds."""
+    from vgai_train.checkpoint import make_images
+
+    ctrls = [make_controller(n, cfg, checkpoint=c) for _, n, c in entries]
+    for c, (label, _, _) in zip(ctrls, entries, strict=True):
+        c.name = label
+    sources = {c.name: (lambda c=c: make_images(c, cfg)) for c in ctrls if c.needs_images}
+    return evaluate(cfg, ctrls, seeds, sources=sources)
+
+
+def precision_check(src: Path, dest: Path, cfg: FlockConfig, seeds: list[int]
+                    ) -> dict[str, Any]:
+    """Normalized costs of the fp32 (run) and fp16 (shipped) weights on the same seeds."""
+    arch = read_config(src)["train"]["arch"]
+    res = _evaluate(cfg, [("fp32", arch, src), ("fp16", arch, dest)], seeds)
+    fp32 = {r.seed: r.normalized for r in res[0].per_seed}
+    fp16 = {r.seed: r.normalized for r in res[1].per_seed}
+    diff = max(abs(fp32[s] - fp16[s]) / fp32[s] for s in seeds)
+    log.info("%s: fp16 vs fp32 normalized cost, max relative difference %.2e", arch, diff)
+    return {"seeds": seeds, "fp32": [fp32[s] for s in seeds], "fp16": [fp16[s] for s in seeds],
+            "max_rel_diff": diff}
+
+
+def result_table(summaries: list[ControllerSummary]) -> dict[str, Any]:
+    return {s.name: {**s.aggregate(),
+                     "per_seed": [round(r.normalized, 6) for r in s.per_seed]}
+            for s in summaries}
+
+
+def ship(src: Path, name: str, command: str, recipe: str, seeds: list[int],
+         tolerance: float = 1e-3, check_seeds: int = 2, notes: str = "",
+         root: Path | None = None) -> Path:
+    """Write ``checkpoints/<name>/`` from the finished run ``src``; returns the folder."""
+    from vgai_agent.zoo import zoo_dir
+
+    meta = read_config(src)
+    if not (src / "model.pt").is_file():
+        raise ConfigError(f"{src}: no model.pt (the run has not finished)")
+    dest = (root or zoo_dir()) / name
+    if dest.exists():
+        raise ConfigError(f"{dest} exists: remove it first to re-ship {name}")
+    dest.mkdir(parents=True)
+    try:
+        return _ship_into(src, dest, name, meta, command, recipe, seeds, tolerance,
+                          check_seeds, notes)
+    except BaseException:
+        shutil.rmtree(dest, ignore_errors=True)  # no half-shipped checkpoint
+        raise
+
+
+def _ship_into(src: Path, dest: Path, name: str, meta: dict[str, Any], command: str,
+               recipe: str, seeds: list[int], tolerance: float, check_seeds: int, notes: str
+               ) -> Path:
+    shutil.copy2(src / "config.json", dest / "config.json")
+    state = torch.load(src / "model.pt", map_location="cpu", weights_only=True)
+    torch.save(half_state(state), dest / "model.pt")
+    cfg = FlockConfig.from_dict({**meta["flock"]})
+    check = precision_check(src, dest, cfg, seeds[:check_seeds])
+    stored = "fp16"
+    if check["max_rel_diff"] > tolerance:
+        log.warning("fp16 changes the held-out cost by %.2e > %.0e: shipping fp32",
+                    check["max_rel_diff"], tolerance)
+        torch.save(state, dest / "model.pt")
+        stored = "fp32"
+    size = (dest / "model.pt").stat().st_size
+    if size > MAX_BYTES:
+        raise ConfigError(f"{name}: model.pt is {size / 2**20:.1f} MiB > 10 MiB; the zoo keeps "
+                          f"small models only")
+    summary = json.loads((src / "summary.json").read_text()) if (src / "summary.json"
+                                                                  ).is_file() else {}
+    results = _evaluate(cfg, [("centralized", "centralized", None), ("local", "local", None),
+                              (name, meta["train"]["arch"], dest)], seeds)
+    card = {
+        "name": name, "arch": meta["train"]["arch"], "comm": meta["flock"]["comm"],
+        "recipe": recipe, "notes": notes,
+        "train_command": command, "train_seed": meta["train"]["seed"],
+        "data_seeds": [meta["train"]["data_seed"],
+                       meta["train"]["data_seed"] + meta["train"]["n_expert"]
+                       + meta["train"]["rounds"] * meta["train"]["n_dagger"]],
+        "train_wall_s": summary.get("train_wall_s"), "machine": machine(),
+        "weights": {"stored": stored, "bytes": size, "precision_check": check},
+        "eval": {"n": cfg.n, "comm": cfg.comm, "steps": cfg.steps, "seeds": seeds,
+                 "command": f"vgai eval --controller centralized,local,{name} --seeds "
+                            f"{seeds[0]}:{seeds[-1] + 1}",
+                 "normalized_cost": result_table(results)},
+    }
+    (dest / "card.json").write_text(json.dumps(card, indent=1) + "\n")
+    (dest / "README.md").write_text(card_markdown(card))
+    log.info("shipped %s (%s weights, %.1f MiB)", dest, stored, size / 2**20)
+    return dest
+
+
+def card_markdown(card: dict[str, Any]) -> str:
+    ev = card["eval"]
+    rows = "\n".join(
+        f"| {n} | {r['normalized_mean']:.2f} ± {r['normalized_std']:.2f} | "
+        f"{r['final_spread_mean']:.2f} m/s | {r['converged_fraction']:.0%} |"
+        for n, r in ev["normalized_cost"].items())
+    wall = card["train_wall_s"]
+    m = card["machine"]
+    return f"""# {card['name']}
+
+{card['arch']} controller, {card['comm']} links, recipe: {card['recipe']}. {card['notes']}
+
+Train (seed {card['train_seed']}, episodes {card['data_seeds'][0]}..{card['data_seeds'][1] - 1}):
+
+```bash
+{card['train_command']}
+```
+
+Training wall time: {f"{wall / 60:.0f} min" if wall else "n/a"} on {m['cpu']} ({m['cores']} \
+cores), torch {m['torch']}. Weights stored in {card['weights']['stored']} \
+({card['weights']['bytes'] / 2**20:.1f} MiB; held-out cost relative difference fp16 vs fp32 \
+{card['weights']['precision_check']['max_rel_diff']:.1e}).
+
+Held-out result (N = {ev['n']}, {ev['steps']} steps, seeds {ev['seeds'][0]}..{ev['seeds'][-1]}; \
+normalized cost = cost / centralized cost per seed):
+
+| controller | normalized cost | final velocity spread | converged |
+|---|---|---|---|
+{rows}
+
+Reproduce: `{ev['command']}`
+"""
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m vgai_train.ship", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("run", type=Path, help="finished vgai train output directory")
+    ap.add_argument("name", help="zoo name, <arch>-<comm> (e.g. vis-grnn-disk)")
+    ap.add_argument("--command", required=True, help="the exact training command")
+    ap.add_argument("--recipe", default="paper", help="paper | privileged | ...")
+    ap.add_argument("--notes", default="")
+    ap.add_argument("--seeds", type=_seeds, default=_seeds("1000:1020"))
+    ap.add_argument("--tolerance", type=float, default=1e-3,
+                    help="largest relative change of a held-out normalized cost fp16 may cause")
+    ap.add_argument("--root", type=Path, default=None, help="zoo folder (default: checkpoints/)")
+    a = ap.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: "
+                                                   "%(message)s")
+    try:
+        ship(a.run, a.name, a.command, a.recipe, list(a.seeds), a.tolerance, notes=a.notes,
+             root=a.root)
+    except ConfigError as e:
+        print(f"ship: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
