@@ -14,10 +14,17 @@ from __future__ import annotations
 import argparse
 import logging
 import os
-from pathlib import Path
+import threading
 
 from vgai.cli_config import add_config_args, print_config
-from vgai.commands.runtime_args import add_config_file_arg, flock_config
+from vgai.commands.runtime_args import (
+    add_config_file_arg,
+    add_exit_delay_arg,
+    catch_stop_signals,
+    checkpoint_arg,
+    flock_config,
+    hold,
+)
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.runtime.protocol import ProtocolError, check_run
 from vgai_world.runtime.transport import add_endpoint_args, endpoints_from_args, open_session
@@ -34,10 +41,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--run", default="vgai", help="run id (the world's --run)")
     p.add_argument("--controller", default="local",
                    help="local, dagnn, grnn, vis-dagnn or vis-grnn (decentralized controllers)")
-    p.add_argument("--checkpoint", type=Path, default=None, help="learned controller's DIR")
+    p.add_argument("--checkpoint", type=checkpoint_arg, default=None,
+                   help="learned controller's DIR, or the name of a shipped checkpoint "
+                        "(checkpoints/<name>)")
     p.add_argument("--world-timeout", type=float, default=120.0,
                    help="seconds to wait for the world before giving up (default 120)")
     p.add_argument("--quiet", action="store_true", help="log warnings and errors only")
+    add_exit_delay_arg(p)
     add_config_file_arg(p)
     add_endpoint_args(p, default_mode="client")
     add_config_args(p, FlockConfig)
@@ -94,14 +104,19 @@ def run(args: argparse.Namespace) -> int:
             ids = [claim_id(session, args.run, timeout=args.world_timeout)]
             log.info("claimed agent id %d of run %s", ids[0], args.run)
         policies = {i: ctrl.agent_policy(i) for i in ids}
-        return _serve(session, args, policies)
+        stop = threading.Event()
+        rc = _serve(session, args, policies, stop)
+    hold(args.exit_delay, stop)
+    return rc
 
 
-def _serve(session, args: argparse.Namespace, policies: dict) -> int:
+def _serve(session, args: argparse.Namespace, policies: dict, stop: threading.Event) -> int:
     from vgai_agent.node import AgentHost
 
     ids = sorted(policies)
     with AgentHost(session, args.run, policies) as host:
         log.info("agents %s of run %s up (%s)", ids, args.run, args.controller)
         host.serve(world_timeout=args.world_timeout)
+        if args.exit_delay > 0:
+            catch_stop_signals(stop)  # the run is over: leave it cleanly, then hold
     return 0 if host.stop_reason.startswith("world finished") else 1

@@ -5,7 +5,8 @@
 
 Subscribes to vgai/@v1/<run>/** and writes one MCAP channel per key (JSON + JSON Schema, camera
 strips as foxglove.RawImage, zstd chunks). It stops after the world's end message (or on
-SIGTERM / SIGINT / --timeout), always finishing the file, and prints what it received against
+SIGTERM / SIGINT / --timeout), always finishing the file before it drops its liveliness token
+(a world run with --wait-recorder true waits for that), and prints what it received against
 what the world reports sending. Exit status 1 if anything the world reports is missing.
 """
 
@@ -16,8 +17,10 @@ import json
 import logging
 import signal
 import sys
+import threading
 from pathlib import Path
 
+from vgai.commands.runtime_args import add_exit_delay_arg, hold
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.core.constants import T_S
 from vgai_world.runtime.protocol import ProtocolError, check_run
@@ -47,6 +50,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="create this file once subscribed (a compose healthcheck waits on it); "
                         "removed when the recorder stops")
     p.add_argument("--json", action="store_true", help="print the report as JSON on stdout")
+    add_exit_delay_arg(p)
     add_endpoint_args(p, default_mode="client")
 
 
@@ -64,7 +68,7 @@ def _config(spec: str | None) -> dict | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vgai_world.recording.recorder import Recorder, format_report
+    from vgai_world.recording.recorder import Recorder
     from vgai_world.recording.writer import RunWriter
 
     try:
@@ -80,35 +84,55 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as e:
         raise ConfigError(str(e)) from None
     ts = float((cfg or {}).get("flock", cfg or {}).get("ts", T_S))
-    with RunWriter(out, args.run, ts, chunk_size=args.chunk_size, compression=args.compression,
-                   flush_every_s=args.flush_every) as writer:
-        try:
-            session = open_session(ep)
-        except ConnectionError as e:
-            raise ConfigError(str(e)) from None
-        with session, Recorder(session, args.run, writer, cfg) as rec:
-            def _stop(signum: int, _frame: object) -> None:
-                log.info("recorder: %s, finishing %s", signal.Signals(signum).name, out)
-                rec.stop()
+    stop = threading.Event()
+    rec: Recorder | None = None
 
-            old = {s: signal.signal(s, _stop) for s in (signal.SIGTERM, signal.SIGINT)}
-            print(f"recording run {args.run} to {out}", file=sys.stderr, flush=True)
-            if args.ready_file is not None:
-                args.ready_file.parent.mkdir(parents=True, exist_ok=True)
-                args.ready_file.write_text(f"{args.run}\n")
+    def _stop(signum: int, _frame: object) -> None:
+        if not stop.is_set():
+            log.info("recorder: %s, finishing %s", signal.Signals(signum).name, out)
+        stop.set()
+        if rec is not None:
+            rec.stop()
+
+    # Installed for the whole run: a stop signal while the file is being finished is noted, not
+    # fatal, and ends --exit-delay's wait.
+    old = {s: signal.signal(s, _stop) for s in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        with RunWriter(out, args.run, ts, chunk_size=args.chunk_size,
+                       compression=args.compression, flush_every_s=args.flush_every) as writer:
             try:
-                reason = rec.serve(linger=args.linger, timeout=args.timeout)
-            finally:
-                for s, h in old.items():
-                    signal.signal(s, h)
+                session = open_session(ep)
+            except ConnectionError as e:
+                raise ConfigError(str(e)) from None
+            with session, Recorder(session, args.run, writer, cfg) as rec:
+                if stop.is_set():  # a stop signal came while connecting
+                    rec.stop()
+                print(f"recording run {args.run} to {out}", file=sys.stderr, flush=True)
                 if args.ready_file is not None:
-                    args.ready_file.unlink(missing_ok=True)
-            rep = rec.finish()
+                    args.ready_file.parent.mkdir(parents=True, exist_ok=True)
+                    args.ready_file.write_text(f"{args.run}\n")
+                try:
+                    reason = rec.serve(linger=args.linger, timeout=args.timeout)
+                finally:
+                    if args.ready_file is not None:
+                        args.ready_file.unlink(missing_ok=True)
+                rep = rec.finish()
+                writer.close()  # the file is complete before the liveliness token goes
+        _report(args, out, reason, rep)
+        hold(args.exit_delay, stop)
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+    missing = any(rep["received"].get(k, 0) < v for k, v in rep["expected"].items())
+    return 1 if missing else 0
+
+
+def _report(args: argparse.Namespace, out: Path, reason: str, rep: dict) -> None:
+    from vgai_world.recording.recorder import format_report
+
     log.info("recorder stopped: %s", reason)
     if args.json:
         print(json.dumps(dict(rep, out=str(out), reason=reason), indent=1))
     else:
         print(f"recorded {out} ({reason})")
-        print(format_report(rep))
-    missing = any(rep["received"].get(k, 0) < v for k, v in rep["expected"].items())
-    return 1 if missing else 0
+        print(format_report(rep), flush=True)

@@ -24,6 +24,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from vgai.commands.runtime_args import checkpoint_arg
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.runtime.protocol import ProtocolError, check_run
 from vgai_world.runtime.transport import (
@@ -53,7 +54,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", default=None,
                    help="--check: controller of the spawned agents (default: the recorded one, "
                         "else local)")
-    p.add_argument("--checkpoint", type=Path, default=None, help="learned controller's DIR")
+    p.add_argument("--checkpoint", type=checkpoint_arg, default=None,
+                   help="learned controller's DIR, or a shipped checkpoint's name")
     p.add_argument("--config", type=Path, default=None, metavar="JSON",
                    help="FlockConfig for the spawned agents if the recording has none")
     p.add_argument("--atol", type=float, default=0.0,

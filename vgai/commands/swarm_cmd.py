@@ -26,7 +26,12 @@ from pathlib import Path
 import numpy as np
 
 from vgai.cli_config import add_config_args, config_from_args, print_config
-from vgai.commands.runtime_args import add_runtime_args, runtime_argv, runtime_config
+from vgai.commands.runtime_args import (
+    add_runtime_args,
+    checkpoint_arg,
+    runtime_argv,
+    runtime_config,
+)
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.runtime.processes import stop_all
 from vgai_world.runtime.transport import free_port
@@ -37,7 +42,8 @@ log = logging.getLogger(__name__)
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", default="local",
                    help="local, dagnn, grnn, vis-dagnn or vis-grnn (default local)")
-    p.add_argument("--checkpoint", type=Path, default=None, help="learned controller's DIR")
+    p.add_argument("--checkpoint", type=checkpoint_arg, default=None,
+                   help="learned controller's DIR, or a shipped checkpoint's name")
     p.add_argument("--hosts", type=int, default=None,
                    help="agent-host processes (default: min(N, CPU cores)); each runs a block "
                         "of agents on one Zenoh session")
@@ -105,6 +111,11 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _start_s(rcfg) -> float:
+    """The longest the world may wait for its agents with one agent per wait_timeout."""
+    return (rcfg.start_timeout or rcfg.wait_timeout) + rcfg.wait_timeout
+
+
 def _mcap_path(args: argparse.Namespace, rcfg) -> Path:
     return Path(args.record) if args.record else Path("recordings") / rcfg.run / "run.mcap"
 
@@ -126,7 +137,7 @@ def _launch(args: argparse.Namespace, cfg: FlockConfig, rcfg, out: Path, port: i
         mcap = _mcap_path(args, rcfg)
         record_cmd = [*cli, "record", *verbose, "--run", rcfg.run, "--connect", ep, "--out",
                       str(mcap), "--config", str(out / "config.json"), "--timeout",
-                      str(rcfg.wait_timeout + cfg.steps * rcfg.deadline + 30)]
+                      str(_start_s(rcfg) + cfg.steps * rcfg.deadline + 30)]
         world_cmd += ["--wait-recorder", "true"]
     if not args.verbose:
         agent_base.append("--quiet")
@@ -145,7 +156,7 @@ def _launch(args: argparse.Namespace, cfg: FlockConfig, rcfg, out: Path, port: i
             ids = f"{block.start}:{block.stop}"
             hostp.append(subprocess.Popen([*agent_base, "--ids", ids], stdout=subprocess.DEVNULL))
         procs += hostp + ([recorder] if recorder is not None else [])
-        limit = rcfg.wait_timeout + cfg.steps * rcfg.deadline + 30
+        limit = _start_s(rcfg) + cfg.steps * rcfg.deadline + 30
         t_end = time.monotonic() + limit
         while True:
             try:

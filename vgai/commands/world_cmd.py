@@ -5,7 +5,8 @@
 
 It waits for agents 0..N-1 (``vgai agent``) to appear, runs the lockstep protocol of
 docs/RUNTIME.md, writes trajectory.npz, links.npz and summary.json to --out, and exits.
-Exit status 3: the agents did not appear within --wait-timeout.
+Exit status 3: the agents did not appear in time (--start-timeout for the first one, then
+--wait-timeout without a new one).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from vgai.cli_config import add_config_args, print_config
 from vgai.commands.runtime_args import (
     add_config_file_arg,
     add_runtime_args,
+    checkpoint_arg,
     flock_config,
     runtime_config,
 )
@@ -33,9 +35,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", default="remote",
                    help="name of the agents' controller, recorded in the trajectory; a vis-* "
                         "name turns on --images")
-    p.add_argument("--checkpoint", type=Path, default=None,
-                   help="a vision checkpoint DIR: render with the RenderConfig it was trained on "
-                        "(read from DIR/config.json; no weights are loaded)")
+    p.add_argument("--checkpoint", type=checkpoint_arg, default=None,
+                   help="a vision checkpoint DIR or a shipped checkpoint's name: render with the "
+                        "RenderConfig it was trained on (read from DIR/config.json; no weights "
+                        "are loaded)")
     p.add_argument("--render", default=None, metavar="JSON",
                    help='RenderConfig fields as JSON, e.g. \'{"width": 16, "height": 12}\' '
                         "(over the checkpoint's)")

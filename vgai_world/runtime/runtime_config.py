@@ -25,7 +25,12 @@ class RuntimeConfig:
     """Action of an agent that missed its deadline or is gone: 'zero' (no acceleration) or
     'hold' (its last applied action)."""
     wait_timeout: float = 60.0
-    """Seconds the world waits at start for all agents' liveliness tokens."""
+    """Seconds the world waits at start for the next agent's liveliness token: once the first
+    agent is up (see start_timeout) it gives up when this long passes without a new one
+    appearing, so a slow but steady start of many agents is not held against the swarm."""
+    start_timeout: float = 0.0
+    """Seconds the world waits at start for the first agent (0: wait_timeout). Raise it where
+    agents take long to appear, e.g. containers that are still being created."""
     budget_bytes: int = 0
     """Per-agent receive budget of the radio in payload bytes per step (0: unlimited, the
     paper)."""
@@ -35,7 +40,9 @@ class RuntimeConfig:
     """Publish world/state and world/links every step (for recorders and monitors)."""
     wait_recorder: bool = False
     """Also wait (up to wait_timeout) for a recorder's liveliness token vgai/@v1/<run>/recorder/
-    alive before step 0, so nothing goes unrecorded when start order is not controlled."""
+    alive before step 0, so nothing goes unrecorded when start order is not controlled; and,
+    after the end message, for that token to go (the recorder has finished its file), so the
+    world exits last of the run's work (docker compose --exit-code-from world stops the rest)."""
 
     def __post_init__(self) -> None:
         self.validate()
@@ -52,6 +59,9 @@ class RuntimeConfig:
         if not (self.wait_timeout > 0 and math.isfinite(self.wait_timeout)):
             raise ConfigError(f"wait_timeout={self.wait_timeout!r}: give a positive number of "
                               f"seconds, e.g. --wait-timeout 60")
+        if not (self.start_timeout >= 0 and math.isfinite(self.start_timeout)):
+            raise ConfigError(f"start_timeout={self.start_timeout!r}: give 0 (= wait_timeout) or "
+                              f"a positive number of seconds, e.g. --start-timeout 600")
         if not isinstance(self.budget_bytes, int) or self.budget_bytes < 0:
             raise ConfigError(f"budget_bytes={self.budget_bytes!r}: use 0 (unlimited) or a "
                               f"positive byte count, e.g. --budget-bytes 480")

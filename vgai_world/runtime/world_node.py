@@ -39,6 +39,11 @@ from vgai_world.runtime.transport import publisher_options
 
 log = logging.getLogger(__name__)
 
+LOG_EVERY_S = 10.0
+"""While waiting for agents at start, log how many are up this often."""
+RECORDER_FINISH_S = 30.0
+"""After the end message, wait at most this long for the recorder to finish its file."""
+
 
 class AgentsMissing(TimeoutError):
     """Not every agent's liveliness token appeared in time."""
@@ -224,25 +229,42 @@ class WorldNode:
     # ---------------------------------------------------------------------------------- run
     def wait_for_agents(self) -> None:
         """Block until every agent 0..N-1 holds a liveliness token (and a recorder, with
-        ``wait_recorder``); AgentsMissing otherwise."""
-        n, timeout = self.cfg.n, self.rcfg.wait_timeout
-        t_end = time.monotonic() + timeout
+        ``wait_recorder``); AgentsMissing otherwise. The first agent may take
+        ``start_timeout`` seconds (``wait_timeout`` when 0); after that the world gives up when
+        ``wait_timeout`` seconds pass without a new agent appearing."""
+        n, rc = self.cfg.n, self.rcfg
+        first = rc.start_timeout or rc.wait_timeout
+        now = time.monotonic()
+        t_end, best, t_log = now + first, 0, now + LOG_EVERY_S
         with self._cv:
-            while len(self._alive) < n or (self.rcfg.wait_recorder and not self._recorder):
-                left = t_end - time.monotonic()
+            while len(self._alive) < n or (rc.wait_recorder and not self._recorder):
+                now = time.monotonic()
+                if len(self._alive) > best:  # progress: the inactivity clock starts again
+                    best = len(self._alive)
+                    t_end = now + rc.wait_timeout
+                left = t_end - now
                 if left <= 0 and len(self._alive) == n:
                     raise AgentsMissing(
-                        f"no recorder for run {self.rcfg.run!r} under "
-                        f"{P.recorder_key(self.rcfg.run)} within {timeout:g} s; start `vgai record "
-                        f"--run {self.rcfg.run}` or drop --wait-recorder")
+                        f"no recorder for run {rc.run!r} under {P.recorder_key(rc.run)} within "
+                        f"{rc.wait_timeout:g} s of the last agent; start `vgai record --run "
+                        f"{rc.run}` or drop --wait-recorder")
                 if left <= 0:
                     missing = sorted(set(range(n)) - self._alive)
+                    why = (f"within {first:g} s (--start-timeout, or --wait-timeout when 0)"
+                           if best == 0 else
+                           f"within {rc.wait_timeout:g} s of the last agent that did "
+                           f"(--wait-timeout)")
                     raise AgentsMissing(
-                        f"agents {missing} of run {self.rcfg.run!r} did not appear under "
-                        f"{P.agents_wildcard(self.rcfg.run, 'alive')} within {timeout:g} s; start "
-                        f"them with `vgai agent --run {self.rcfg.run} --ids 0:{n} --connect "
-                        f"<this router>` or raise --wait-timeout")
-                self._cv.wait(left)
+                        f"agents {missing} of run {rc.run!r} did not appear under "
+                        f"{P.agents_wildcard(rc.run, 'alive')} {why}; start them with `vgai "
+                        f"agent --run {rc.run} --ids 0:{n} --connect <this router>` or raise "
+                        f"the timeout")
+                if now >= t_log:
+                    t_log = now + LOG_EVERY_S
+                    log.info("waiting for agents of run %s: %d/%d up%s", rc.run,
+                             len(self._alive), n, "" if self._recorder or not rc.wait_recorder
+                             else ", no recorder yet")
+                self._cv.wait(min(left, max(t_log - now, 0.01)))
         log.info("all %d agents present", n)
 
     def run(self) -> WorldResult:
@@ -314,6 +336,8 @@ class WorldNode:
         self._end.put(P.encode_end(T, pos[T], vel[T], counters),
                       timestamp=self.session.new_timestamp())
         self._wait_agents_leave(timeout=2.0)
+        if rcfg.wait_recorder:
+            self._wait_recorder_leaves(timeout=RECORDER_FINISH_S)
         traj = Trajectory(pos, vel, act, adj, reach, cfg.seed, self.controller)
         return WorldResult(traj, status, fallback, counters, step_times, relay_times, obs_times,
                            wait_times)
@@ -325,6 +349,17 @@ class WorldNode:
         with self._cv:
             while self._alive and (left := t_end - time.monotonic()) > 0:
                 self._cv.wait(left)
+
+    def _wait_recorder_leaves(self, timeout: float) -> None:
+        """After ``end``: wait until the recorder has finished its file and dropped its token,
+        so a supervisor that stops everything when the world exits cuts nothing off."""
+        t_end = time.monotonic() + timeout
+        with self._cv:
+            while self._recorder and (left := t_end - time.monotonic()) > 0:
+                self._cv.wait(left)
+            if self._recorder:
+                log.warning("the recorder of run %s is still up %g s after the end message",
+                            self.rcfg.run, timeout)
 
     def _collect(self, t: int) -> tuple[dict, dict, set[int]]:
         """Wait for step t's actions and outboxes from every live agent, up to the deadline."""
