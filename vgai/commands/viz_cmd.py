@@ -7,7 +7,8 @@
 The .rrd holds the swarm in 2-D (agents, trails, velocity arrows), each step's radio links
 (delivered green, dropped red), camera images if recorded, the cost curve and message counters,
 on a `step` timeline (entities listed in vgai_world/recording/viz.py). A truncated recording is
-shown up to its last complete chunk, with a warning.
+shown up to its last complete chunk, with a warning. Needs the Rerun SDK, an optional extra:
+`pip install 'vgai[viz]'` (the dev install has it; the container image does not).
 """
 
 from __future__ import annotations
@@ -34,6 +35,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    try:
+        import rerun  # noqa: F401  (optional: the [viz] extra)
+    except ImportError:
+        raise ConfigError("needs the Rerun SDK, which is not installed: pip install "
+                          "'vgai[viz]'") from None
     from vgai_world.recording.reader import load_run
     from vgai_world.recording.viz import write_png, write_rrd
 
