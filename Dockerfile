@@ -1,9 +1,20 @@
-# The vgai image: world, agents, recorder, replay and viz all run from it (docker-compose.yml).
+# The vgai runtime image: world, agents, recorder, router and replay run from it
+# (docker-compose.yml). `vgai viz` needs the [viz] extra, which this image leaves out.
 #   docker build -t vgai .
-FROM python:3.11-slim
+#   docker build -t vgai --build-arg BASE_IMAGE=mirror/python:3.11-slim \
+#     --build-arg PIP_INDEX_URL=https://mirror/simple --build-arg TORCH_INDEX=https://mirror/cpu .
+ARG BASE_IMAGE=python:3.11-slim
+FROM ${BASE_IMAGE}
+
+# Package indexes: PIP_INDEX_URL for everything, TORCH_INDEX for the CPU build of torch (the
+# public index's torch is the CUDA build, GBs of nvidia-* wheels).
+ARG PIP_INDEX_URL=https://pypi.org/simple
+ARG TORCH_INDEX=https://download.pytorch.org/whl/cpu
 
 ENV PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 PIP_NO_CACHE_DIR=1 \
-    MUJOCO_GL=egl PYOPENGL_PLATFORM=egl OMP_NUM_THREADS=1
+    PIP_DISABLE_PIP_VERSION_CHECK=1 PIP_INDEX_URL=${PIP_INDEX_URL} \
+    MUJOCO_GL=egl PYOPENGL_PLATFORM=egl OMP_NUM_THREADS=1 \
+    HOME=/tmp VGAI_CHECKPOINTS=/checkpoints:/app/checkpoints
 
 # Mesa EGL/llvmpipe (and OSMesa as a fallback) for MuJoCo's offscreen camera rendering.
 RUN apt-get update \
@@ -12,16 +23,22 @@ RUN apt-get update \
  && rm -rf /var/lib/apt/lists/*
 
 WORKDIR /app
-# torch first and pinned to the CPU build: an unpinned resolve pulls a multi-GB CUDA wheel.
-ARG TORCH_INDEX=https://download.pytorch.org/whl/cpu
-RUN pip install "torch==2.13.0" --index-url "${TORCH_INDEX}"
+# Exact versions (constraints.txt): torch alone from the CPU index, then vgai's runtime
+# dependencies (read from pyproject.toml; a layer of its own, so code changes rebuild fast).
+COPY constraints.txt pyproject.toml ./
+RUN pip install --no-deps --index-url "${TORCH_INDEX}" "$(grep -E '^torch==' constraints.txt)" \
+ && python -c "import tomllib; print('\n'.join(tomllib.load(open('pyproject.toml', 'rb'))['project']['dependencies']))" > /tmp/deps.txt \
+ && pip install -c constraints.txt -r /tmp/deps.txt && rm /tmp/deps.txt
 
-COPY pyproject.toml README.md ./
+COPY README.md ./
 COPY vgai_world ./vgai_world
 COPY vgai_agent ./vgai_agent
 COPY vgai_train ./vgai_train
 COPY vgai ./vgai
-RUN pip install . && mkdir -p /app/recordings
+RUN pip install --no-deps -c constraints.txt . && rm -rf build *.egg-info \
+ && mkdir -p /app/recordings /checkpoints && chmod 1777 /app/recordings
+# Shipped trained controllers: `--checkpoint NAME` finds checkpoints/NAME here ($VGAI_CHECKPOINTS).
+COPY checkpoints ./checkpoints
 
 # Every service overrides this with its own `vgai <command>` line.
 CMD ["vgai", "--help"]

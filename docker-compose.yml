@@ -1,27 +1,55 @@
 # A vgai swarm in containers: a Zenoh router, the world (physics + radio), the MCAP recorder and
 # N agent replicas, all on one Compose network; the recording lands in ./recordings/<run>/.
+# Compose v2 (`docker compose`). The run ends by itself with the world's exit status:
 #
-#   docker compose up --build                       # N = 8, local controller, 100 steps
-#   VGAI_N=16 VGAI_RUN=big docker compose up        # replicas follow VGAI_N
-#   vgai viz recordings/compose/run.mcap --out run.rrd --png run.png
+#   docker compose up --build --exit-code-from world       # N = 8, local controller, 100 steps
+#   VGAI_N=16 VGAI_RUN=big docker compose up --exit-code-from world      # replicas follow VGAI_N
+#   VGAI_CONTROLLER=vis-grnn VGAI_CHECKPOINT=<name> docker compose up --exit-code-from world
+#   vgai viz recordings/compose/run.mcap --out run.rrd --png run.png     # on the host ([viz])
+#
+# Knobs (environment or .env): VGAI_N, VGAI_STEPS, VGAI_SEED, VGAI_RUN; VGAI_CONTROLLER and
+# VGAI_CHECKPOINT (a shipped checkpoint's name, found in ./checkpoints mounted at /checkpoints or
+# the image's /app/checkpoints, or a path inside the container); VGAI_WAIT (seconds the world
+# waits for the next agent) and VGAI_START_WAIT (for the first); VGAI_UID / VGAI_GID (who owns
+# the recordings: your `id -u` / `id -g`); build: BASE_IMAGE, PIP_INDEX_URL, TORCH_INDEX (see the
+# Dockerfile) and ZENOH_IMAGE (the router's image), for building behind a mirror.
+#
+# How the run ends: --exit-code-from world stops every container as soon as the first one exits
+# and returns the world's status, so the world must be the first to exit. It is: after the end
+# message the world waits for the agents to leave and for the recorder to finish its file and
+# drop its liveliness token (--wait-recorder true), then writes its files and exits; agents and
+# recorder, their work done, stay up (--exit-delay) until compose stops them, and exit 0 (the
+# recorder: 1 if messages are missing). A world that fails (e.g. exit 3, agents missing) ends
+# the run the same way, with its status and its error in the log.
 #
 # Agent ids: the replicas are identical; each agent runs `vgai agent --id auto`, which claims an
 # id 0..N-1 from the world's allocator (a Zenoh queryable on vgai/@v1/<run>/world/ids, see
 # vgai_world/runtime/id_claim.py): one process hands them out, so no two agents share one, and
-# an agent that restarts gets a free id back. The world starts once the recorder is subscribed (its
-# healthcheck waits for the ready file `vgai record --ready-file` writes) and waits for all N
-# agents and the recorder (Zenoh liveliness, --wait-recorder) before step 0.
+# an agent that restarts gets a free id back. The world starts once the recorder is subscribed
+# (its healthcheck waits for the ready file `vgai record --ready-file` writes) and waits for all
+# N agents and the recorder (Zenoh liveliness) before step 0.
 # init: true forwards Ctrl-C / SIGTERM to vgai, and the grace period lets the recorder finish
 # its MCAP file before Docker kills anything.
 name: vgai
 
+# The controller of every run unless VGAI_CONTROLLER / VGAI_CHECKPOINT say otherwise. Making a
+# shipped controller the default is this one line, e.g. "...:-vis-grnn}" and "...:-vis-grnn-disk}".
+x-controller: {controller: &controller "${VGAI_CONTROLLER:-local}", checkpoint: &checkpoint "${VGAI_CHECKPOINT:-}"}
+
 x-vgai: &vgai
   image: vgai:latest
-  build: .
+  build:
+    context: .
+    args:  # taken from the environment when set, else the Dockerfile's defaults
+      - BASE_IMAGE
+      - PIP_INDEX_URL
+      - TORCH_INDEX
   init: true
   stop_grace_period: 30s
+  user: "${VGAI_UID:-1000}:${VGAI_GID:-1000}"
   volumes:
     - ./recordings:/app/recordings
+    - ./checkpoints:/checkpoints:ro
   environment:
     OMP_NUM_THREADS: "1"
   depends_on:
@@ -29,7 +57,7 @@ x-vgai: &vgai
 
 services:
   router:
-    image: eclipse/zenoh:1.10.2
+    image: ${ZENOH_IMAGE:-eclipse/zenoh:1.10.2}
     init: true
     stop_grace_period: 10s
     command: ["--listen", "tcp/0.0.0.0:7447", "--no-multicast-scouting"]
@@ -42,20 +70,22 @@ services:
               "--connect", "tcp/router:7447",
               "--config", '{"n": ${VGAI_N:-8}, "steps": ${VGAI_STEPS:-100}, "seed": ${VGAI_SEED:-0}}',
               "--out", "recordings/${VGAI_RUN:-compose}/run.mcap",
-              "--ready-file", "/tmp/vgai-recorder.ready"]
+              "--ready-file", "/tmp/vgai-recorder.ready", "--exit-delay", "120"]
     healthcheck:
       test: ["CMD", "test", "-f", "/tmp/vgai-recorder.ready"]
       interval: 1s
       timeout: 1s
       retries: 60
-      start_period: 60s
+      start_period: 300s
 
   world:
     <<: *vgai
     command: ["vgai", "world", "--run", "${VGAI_RUN:-compose}",
               "--connect", "tcp/router:7447",
               "--n", "${VGAI_N:-8}", "--steps", "${VGAI_STEPS:-100}", "--seed", "${VGAI_SEED:-0}",
-              "--controller", "${VGAI_CONTROLLER:-local}", "--wait-recorder", "true",
+              "--controller", *controller, "--checkpoint", *checkpoint,
+              "--wait-recorder", "true",
+              "--wait-timeout", "${VGAI_WAIT:-120}", "--start-timeout", "${VGAI_START_WAIT:-600}",
               "--out", "recordings/${VGAI_RUN:-compose}/world"]
     depends_on:
       router:
@@ -68,7 +98,8 @@ services:
     command: ["vgai", "agent", "--run", "${VGAI_RUN:-compose}", "--id", "auto",
               "--connect", "tcp/router:7447",
               "--n", "${VGAI_N:-8}", "--steps", "${VGAI_STEPS:-100}", "--seed", "${VGAI_SEED:-0}",
-              "--controller", "${VGAI_CONTROLLER:-local}"]
+              "--controller", *controller, "--checkpoint", *checkpoint,
+              "--world-timeout", "${VGAI_START_WAIT:-600}", "--exit-delay", "120"]
     deploy:
       replicas: ${VGAI_N:-8}
     depends_on:

@@ -1,6 +1,9 @@
 """docker-compose.yml: valid against the Compose specification, every service command a real
-``vgai`` subcommand whose arguments parse, and the same topology run without Docker (a Python
-router session in place of the eclipse/zenoh image, processes instead of containers)."""
+``vgai`` subcommand whose arguments parse (knobs set or not), the same topology run without
+Docker (a Python router session in place of the eclipse/zenoh image, processes instead of
+containers) ending the way ``--exit-code-from world`` needs, the image's build context and
+build arguments; and, where a Docker engine with Compose v2 is reachable, the real thing
+(scripts/compose_smoke.sh, marked ``docker``)."""
 
 from __future__ import annotations
 
@@ -8,6 +11,8 @@ import json
 import os
 import re
 import shlex
+import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -19,6 +24,7 @@ import yaml
 from recording_harness import ROOT
 
 from vgai.cli import COMMANDS, build_parser
+from vgai.commands.runtime_args import checkpoint_arg
 from vgai_world.recording import load_run
 from vgai_world.runtime.processes import stop_all
 from vgai_world.runtime.transport import free_port
@@ -54,14 +60,35 @@ def test_compose_file_matches_the_compose_specification():
     jsonschema.Draft7Validator(json.loads(SPEC.read_text())).validate(doc)
     services = doc["services"]
     assert {"router", "world", "recorder", "agent"} <= set(services)
-    assert services["router"]["image"].startswith("eclipse/zenoh")
+    assert interpolate(services["router"]["image"], {}).startswith("eclipse/zenoh:")
+    assert interpolate(services["router"]["image"], {"ZENOH_IMAGE": "m/z:1"}) == "m/z:1"
     for name, svc in services.items():
         assert svc.get("init") is True, name
         assert svc.get("stop_grace_period"), name
     for name in ("world", "recorder", "agent"):
-        assert "./recordings:/app/recordings" in services[name]["volumes"]
+        svc = services[name]
+        assert "./recordings:/app/recordings" in svc["volumes"]
+        assert "./checkpoints:/checkpoints:ro" in svc["volumes"]
+        assert interpolate(svc["user"], {}) == "1000:1000", name
+        assert interpolate(svc["user"], {"VGAI_UID": "501", "VGAI_GID": "20"}) == "501:20"
+        assert set(svc["build"]["args"]) == {"BASE_IMAGE", "PIP_INDEX_URL", "TORCH_INDEX"}
     assert services["agent"]["deploy"]["replicas"]
     assert (ROOT / "Dockerfile").is_file()
+
+
+def test_dockerfile_takes_mirror_arguments_and_the_context_leaves_bulk_out():
+    text = (ROOT / "Dockerfile").read_text()
+    for arg in ("BASE_IMAGE", "PIP_INDEX_URL", "TORCH_INDEX"):
+        assert re.search(rf"^ARG {arg}=\S+", text, re.M), arg
+    assert re.search(r"^FROM \$\{BASE_IMAGE\}", text, re.M)
+    assert "-c constraints.txt" in text and "COPY checkpoints" in text
+    assert "[viz]" not in text.split("CMD")[0].replace("# (docker-compose.yml). `vgai viz` "
+                                                        "needs the [viz] extra", "")
+    ignored = {ln.strip().rstrip("/") for ln in (ROOT / ".dockerignore").read_text().splitlines()
+               if ln.strip() and not ln.startswith("#")}
+    assert {".git", ".venv", "runs", "recordings"} <= ignored
+    assert not any(p.startswith("checkpoints") for p in ignored), "checkpoints/ ships in the image"
+    assert (ROOT / "checkpoints").is_dir()
 
 
 def _vgai_services(env: dict[str, str]) -> dict[str, list[str]]:
@@ -75,21 +102,85 @@ def _vgai_services(env: dict[str, str]) -> dict[str, list[str]]:
     return out
 
 
-def test_every_service_command_is_a_vgai_subcommand_whose_arguments_parse():
-    services = _vgai_services({})
+def _knobs(tmp_path: Path) -> dict[str, str]:
+    """Every knob the file documents, set to something other than its default."""
+    ckpt = tmp_path / "ckpt"
+    ckpt.mkdir()
+    (ckpt / "config.json").write_text("{}")
+    return {"VGAI_N": "16", "VGAI_STEPS": "30", "VGAI_SEED": "3", "VGAI_RUN": "big",
+            "VGAI_CONTROLLER": "vis-grnn", "VGAI_CHECKPOINT": str(ckpt), "VGAI_WAIT": "30",
+            "VGAI_START_WAIT": "900"}
+
+
+@pytest.mark.parametrize("knobs", [False, True])
+def test_every_service_command_is_a_vgai_subcommand_whose_arguments_parse(tmp_path, knobs):
+    env = _knobs(tmp_path) if knobs else {}
+    services = _vgai_services(env)
     assert set(services) == {"world", "recorder", "agent"}
+    parsed = {}
     for name, argv in services.items():
         assert argv[0] in COMMANDS, f"service {name}: {argv[0]!r} is not a vgai subcommand"
         parser, _ = build_parser(argv[0])
         try:
-            parser.parse_args(argv[1:])
+            parsed[name] = parser.parse_args(argv[1:])
         except SystemExit as e:
             pytest.fail(f"service {name}: `vgai {' '.join(argv)}` does not parse ({e})")
+    world, agent, recorder = parsed["world"], parsed["agent"], parsed["recorder"]
+    assert world.wait_recorder is True
+    assert agent.exit_delay > 0 and recorder.exit_delay > 0, "the world must exit first"
+    if knobs:
+        assert (world.n, world.steps, world.seed, world.run) == (16, 30, 3, "big")
+        assert world.controller == agent.controller == "vis-grnn"
+        assert world.checkpoint == agent.checkpoint == Path(env["VGAI_CHECKPOINT"])
+        assert (world.wait_timeout, world.start_timeout) == (30.0, 900.0)
+        assert interpolate(_compose()["services"]["agent"]["deploy"]["replicas"], env) == "16"
+    else:
+        assert world.controller == agent.controller == "local"
+        assert world.checkpoint is agent.checkpoint is None
+        assert world.wait_timeout > 60 and world.start_timeout >= 300
+
+
+def test_checkpoints_by_name(tmp_path, monkeypatch):
+    mounted, shipped = tmp_path / "mounted", tmp_path / "shipped"
+    for d in (mounted / "mine", shipped / "mine", shipped / "vis-grnn-disk"):
+        d.mkdir(parents=True)
+        (d / "config.json").write_text("{}")
+    monkeypatch.setenv("VGAI_CHECKPOINTS", os.pathsep.join([str(mounted), str(shipped)]))
+    assert checkpoint_arg("vis-grnn-disk") == shipped / "vis-grnn-disk"
+    assert checkpoint_arg("mine") == mounted / "mine"  # the mounted directory comes first
+    assert checkpoint_arg(str(shipped / "mine")) == shipped / "mine"
+    assert checkpoint_arg("") is None
+    with pytest.raises(Exception, match=r"shipped: \['mine', 'vis-grnn-disk'\]"):
+        checkpoint_arg("nope")
+
+
+def test_viz_without_rerun_says_how_to_install_it(tmp_path):
+    code = ("import sys; sys.modules['rerun'] = None; from vgai.cli import main; "
+            "sys.exit(main(['viz', 'x.mcap']))")
+    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
+                       text=True, timeout=60, env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    assert r.returncode == 2
+    assert r.stderr.strip().count("\n") == 0 and "pip install 'vgai[viz]'" in r.stderr
+
+
+def test_world_start_wait_is_separate_from_the_wait_between_agents(tmp_path):
+    """No agent at all: the world gives up after --start-timeout, not --wait-timeout."""
+    argv = [sys.executable, "-m", "vgai", "world", "--run", "slowstart", "--n", "3", "--steps",
+            "2", "--listen", f"tcp/127.0.0.1:{free_port()}", "--wait-timeout", "0.5",
+            "--start-timeout", "3"]
+    t0 = time.monotonic()
+    r = subprocess.run(argv, cwd=tmp_path, capture_output=True, text=True, timeout=60,
+                       env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    assert r.returncode == 3 and time.monotonic() - t0 >= 3.0, r.stderr[-2000:]
+    assert "agents [0, 1, 2] of run 'slowstart' did not appear" in r.stderr
+    assert "within 3 s (--start-timeout" in r.stderr
 
 
 @pytest.mark.parametrize("ids", ["auto", "explicit"])
 def test_compose_topology_runs_without_docker(tmp_path, ids):
-    """router -> recorder (healthy = ready file) -> world -> N agent replicas, as in the file."""
+    """router -> recorder (healthy = ready file) -> world -> N agent replicas, as in the file;
+    then what ``docker compose up --exit-code-from world`` does: the first process to exit
+    (it must be the world, with status 0) stops all the others, which must exit 0."""
     n, steps, run = 3, 10, "composetest"
     env = {"VGAI_N": str(n), "VGAI_STEPS": str(steps), "VGAI_RUN": run}
     port = free_port()
@@ -125,15 +216,50 @@ def test_compose_topology_runs_without_docker(tmp_path, ids):
         recorder = start(local(services["recorder"]), "recorder.log")
         wait_for(ready.exists, "recorder healthy (ready file)")
         world = start(local(services["world"]), "world.log")
+        agents = []
         for k in range(n):
             argv = local(services["agent"])
             if ids == "explicit":
                 argv[argv.index("--id") + 1] = str(k)
-            start(argv, f"agent{k}.log")
+            agents.append(start(argv, f"agent{k}.log"))
         assert world.wait(timeout=120) == 0, (tmp_path / "world.log").read_text()[-2000:]
-        assert recorder.wait(timeout=60) == 0, (tmp_path / "recorder.log").read_text()[-2000:]
+        time.sleep(0.5)  # compose reacts to the world's exit; nobody else may have exited first
+        rest = [recorder, *agents]
+        assert [p.poll() for p in rest] == [None] * len(rest), "the world was not first out"
+        for p in rest:
+            p.send_signal(signal.SIGTERM)
+        assert recorder.wait(timeout=30) == 0, (tmp_path / "recorder.log").read_text()[-2000:]
+        assert [p.wait(timeout=30) for p in agents] == [0] * n
         data = load_run(tmp_path / "recordings" / run / "run.mcap")
         assert data.n == n and len(data.steps) == steps and data.end is not None
         assert all(len(data.actions[t]) == n for t in range(steps))
     finally:
         stop_all(procs)
+
+
+def _docker_compose_v2() -> str | None:
+    """Why the real compose run cannot happen here, or None when it can."""
+    if shutil.which("docker") is None:
+        return "no docker command"
+    for cmd, what in ((["docker", "info"], "no Docker engine reachable"),
+                      (["docker", "compose", "version"], "no Compose v2 (docker compose)")):
+        try:
+            if subprocess.run(cmd, capture_output=True, timeout=20).returncode != 0:
+                return what
+        except (OSError, subprocess.TimeoutExpired):
+            return what
+    return None
+
+
+@pytest.mark.docker
+def test_compose_smoke_for_real(tmp_path):
+    """scripts/compose_smoke.sh: build, N = 4 x 30 steps through `docker compose up
+    --exit-code-from world`, the MCAP decoded, every container's exit status, teardown."""
+    why = _docker_compose_v2()
+    if why:
+        pytest.skip(why)
+    r = subprocess.run(["bash", str(ROOT / "scripts" / "compose_smoke.sh")], cwd=ROOT,
+                       capture_output=True, text=True, timeout=1800,
+                       env=dict(os.environ, PYTHON=sys.executable, PYTHONPATH=str(ROOT)))
+    assert r.returncode == 0, (r.stdout[-3000:], r.stderr[-3000:])
+    assert "compose smoke: ok" in r.stdout

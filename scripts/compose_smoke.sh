@@ -1,0 +1,75 @@
+#!/usr/bin/env bash
+# Compose smoke test, for real: build the image, run N = 4 agents for 30 steps with
+# `docker compose up --exit-code-from world`, decode the MCAP with vgai's reader, check every
+# container's exit status, tear down, and print the timings. Needs a Docker engine and Compose v2.
+#   bash scripts/compose_smoke.sh            # VGAI_N / VGAI_STEPS / VGAI_RUN override the run
+# Machine-specific settings (mirrors, a local base image) belong in docker-compose.override.yml,
+# which compose picks up by itself. PYTHON: the interpreter that decodes the MCAP (default .venv).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+export VGAI_N=${VGAI_N:-4} VGAI_STEPS=${VGAI_STEPS:-30} VGAI_RUN=${VGAI_RUN:-smoke}
+export VGAI_UID=${VGAI_UID:-$(id -u)} VGAI_GID=${VGAI_GID:-$(id -g)}
+export COMPOSE_PROJECT_NAME=${COMPOSE_PROJECT_NAME:-vgai-smoke}
+PY=${PYTHON:-.venv/bin/python}
+MCAP=recordings/$VGAI_RUN/run.mcap
+LOG=$(mktemp -t vgai-compose-smoke.XXXXXX.log)
+now() { date +%s.%N; }
+secs() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.1f", b - a }'; }
+fail() { echo "compose smoke: FAILED: $*" >&2; echo "(compose log: $LOG)" >&2; exit 1; }
+
+docker compose version >/dev/null 2>&1 || fail "needs Compose v2 (docker compose)"
+down() { docker compose down --remove-orphans --timeout 10 >/dev/null 2>&1 || true; }
+trap down EXIT
+down
+rm -rf "recordings/$VGAI_RUN"
+mkdir -p recordings checkpoints
+
+t0=$(now)
+docker compose build >>"$LOG" 2>&1 || fail "build"
+t1=$(now)
+# Containers first, then the run: creating many is slow on some storage drivers, and the run's
+# own timing should not include it.
+docker compose create >>"$LOG" 2>&1 || fail "create"
+t2=$(now)
+set +e
+docker compose up --exit-code-from world >>"$LOG" 2>&1
+rc=$?
+set -e
+t3=$(now)
+[ "$rc" -eq 0 ] || { tail -40 "$LOG" >&2; fail "docker compose up exited $rc (the world's status)"; }
+grep -q "Aborting on container exit" "$LOG" || fail "compose did not end the run on the world's exit"
+
+# Every container's exit status: the world's decides the run, but none may have failed.
+bad=0
+for id in $(docker compose ps -a -q); do
+  read -r name code < <(docker inspect -f '{{.Name}} {{.State.ExitCode}}' "$id")
+  echo "  ${name#/}: exit $code"
+  [ "$code" -eq 0 ] || bad=1
+done
+[ "$bad" -eq 0 ] || fail "a container exited non-zero"
+
+# The recording, decoded with vgai's reader: N agents, every step, the end message, all actions.
+[ -s "$MCAP" ] || fail "no recording at $MCAP"
+[ "$(stat -c %u "$MCAP")" = "$VGAI_UID" ] || fail "$MCAP is not owned by uid $VGAI_UID"
+"$PY" - "$MCAP" "$VGAI_N" "$VGAI_STEPS" <<'EOF' || fail "recording check"
+import sys
+from vgai_world.recording import load_run
+
+path, n, steps = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+run = load_run(path)
+assert not run.recording.truncated, run.recording.problem
+assert run.n == n and len(run.steps) == steps and run.end is not None, (run.n, len(run.steps))
+assert all(len(run.actions[t]) == n for t in range(steps)), "missing actions"
+print(f"  {path}: N={run.n}, {len(run.steps)} steps, end message present")
+EOF
+
+t4=$(now)
+down
+trap - EXIT
+t5=$(now)
+size=$(docker image inspect -f '{{.Size}}' vgai:latest | awk '{ printf "%.2f GB", $1 / 1e9 }')
+echo "compose smoke: ok (N=$VGAI_N, $VGAI_STEPS steps)"
+echo "  build $(secs "$t0" "$t1") s, create $(secs "$t1" "$t2") s, up to the world's exit" \
+     "$(secs "$t2" "$t3") s, down $(secs "$t4" "$t5") s; image vgai:latest $size"
+rm -f "$LOG"
