@@ -27,25 +27,38 @@ from typing import Any
 from vgai_world.core.config import ConfigError
 
 ENV = "VGAI_CHECKPOINTS"
-"""Environment variable naming the zoo folder (overrides the repository's ``checkpoints/``)."""
+"""Environment variable naming the zoo folder (overrides the repository's ``checkpoints/``); an
+os.pathsep-separated list is searched in order (the image: ``/checkpoints:/app/checkpoints``,
+a mounted folder before the shipped one)."""
+
+
+def zoo_dirs() -> list[Path]:
+    """Every zoo folder, first match wins: the entries of $VGAI_CHECKPOINTS, else ``zoo_dir()``."""
+    dirs = [Path(d) for d in os.environ.get(ENV, "").split(os.pathsep) if d]
+    return dirs or [zoo_dir()]
 
 
 def zoo_dir() -> Path:
-    """Where shipped checkpoints live: $VGAI_CHECKPOINTS, else the source tree's checkpoints/,
-    else ./checkpoints."""
-    if os.environ.get(ENV):
-        return Path(os.environ[ENV])
+    """Where shipped checkpoints live (``vgai_train.ship`` writes here): the first entry of
+    $VGAI_CHECKPOINTS, else the source tree's checkpoints/, else ./checkpoints."""
+    dirs = [d for d in os.environ.get(ENV, "").split(os.pathsep) if d]
+    if dirs:
+        return Path(dirs[0])
     repo = Path(__file__).resolve().parents[1] / "checkpoints"
     return repo if repo.is_dir() else Path.cwd() / "checkpoints"
 
 
 def shipped() -> dict[str, Path]:
-    """name -> folder of every shipped checkpoint (a folder with card.json and model.pt)."""
-    root = zoo_dir()
-    if not root.is_dir():
-        return {}
-    return {p.name: p for p in sorted(root.iterdir())
-            if (p / "card.json").is_file() and (p / "model.pt").is_file()}
+    """name -> folder of every shipped checkpoint (a folder with card.json and model.pt), over
+    ``zoo_dirs()`` (an earlier folder's checkpoint shadows a later one of the same name)."""
+    out: dict[str, Path] = {}
+    for root in zoo_dirs():
+        if not root.is_dir():
+            continue
+        for p in sorted(root.iterdir()):
+            if (p / "card.json").is_file() and (p / "model.pt").is_file():
+                out.setdefault(p.name, p)
+    return dict(sorted(out.items()))
 
 
 def resolve(value: str | Path) -> Path:
@@ -56,17 +69,26 @@ def resolve(value: str | Path) -> Path:
     zoo = shipped()
     if str(value) in zoo:
         return zoo[str(value)]
-    known = ", ".join(zoo) or f"none in {zoo_dir()}"
+    known = ", ".join(zoo) or f"none in {os.pathsep.join(map(str, zoo_dirs()))}"
     raise ConfigError(f"checkpoint {str(value)!r}: no such directory and no shipped checkpoint of "
                       f"that name (shipped: {known}); pass a vgai train output DIR or a name")
 
 
-def checkpoint_arg(value: str) -> Path:
-    """argparse ``type=`` for --checkpoint: a shipped name or a directory."""
+def checkpoint_arg(value: str) -> Path | None:
+    """argparse ``type=`` for --checkpoint: a shipped name or a directory, checked at once; ''
+    means none (compose passes an unset knob that way)."""
+    if not value:
+        return None
     try:
         return resolve(value)
     except ConfigError as e:
         raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def checkpoint_spec(value: str) -> Path | None:
+    """argparse ``type=`` for the runtime commands' --checkpoint: the DIR or name as given,
+    resolved (``resolve``) where it is used, so command lines parse anywhere; '' means none."""
+    return Path(value) if value else None
 
 
 def default_checkpoint(arch: str, comm: str) -> Path:

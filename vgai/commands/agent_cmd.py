@@ -14,10 +14,12 @@ from __future__ import annotations
 import argparse
 import logging
 import os
-from pathlib import Path
+import threading
 
 from vgai.cli_config import add_config_args, add_config_file_args, flock_config, print_config
+from vgai_agent.zoo import checkpoint_spec
 from vgai_world.core.config import ConfigError, FlockConfig
+from vgai_world.runtime.processes import EXIT_DELAY_HELP, catch_stop_signals, hold
 from vgai_world.runtime.protocol import ProtocolError, check_run
 from vgai_world.runtime.transport import add_endpoint_args, endpoints_from_args, open_session
 
@@ -33,7 +35,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--run", default="vgai", help="run id (the world's --run)")
     p.add_argument("--controller", default="local",
                    help="local, dagnn, grnn, vis-dagnn or vis-grnn (decentralized controllers)")
-    p.add_argument("--checkpoint", type=Path, default=None, help="learned controller's DIR")
+    p.add_argument("--checkpoint", type=checkpoint_spec, default=None,
+                   help="learned controller's DIR, or the name of a shipped checkpoint "
+                        "(checkpoints/<name>)")
     p.add_argument("--world-timeout", type=float, default=120.0,
                    help="seconds to wait for the world before giving up (default 120)")
     p.add_argument("--quiet", action=argparse.BooleanOptionalAction, default=False,
@@ -42,6 +46,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                          help="config FILE (TOML or JSON; a [flock] section, e.g. a run's "
                               "config.json, or FlockConfig fields); flags override its values. "
                               "`--config world` asks the world for it (world/config)")
+    p.add_argument("--exit-delay", type=float, default=0.0, metavar="SECONDS",
+                   help=EXIT_DELAY_HELP)
     add_endpoint_args(p, default_mode="client")
     add_config_args(p, FlockConfig)
 
@@ -97,14 +103,19 @@ def run(args: argparse.Namespace) -> int:
             ids = [claim_id(session, args.run, timeout=args.world_timeout)]
             log.info("claimed agent id %d of run %s", ids[0], args.run)
         policies = {i: ctrl.agent_policy(i) for i in ids}
-        return _serve(session, args, policies)
+        stop = threading.Event()
+        rc = _serve(session, args, policies, stop)
+    hold(args.exit_delay, stop)
+    return rc
 
 
-def _serve(session, args: argparse.Namespace, policies: dict) -> int:
+def _serve(session, args: argparse.Namespace, policies: dict, stop: threading.Event) -> int:
     from vgai_agent.node import AgentHost
 
     ids = sorted(policies)
     with AgentHost(session, args.run, policies) as host:
         log.info("agents %s of run %s up (%s)", ids, args.run, args.controller)
         host.serve(world_timeout=args.world_timeout)
+        if args.exit_delay > 0:
+            catch_stop_signals(stop)  # the run is over: leave it cleanly, then hold
     return 0 if host.stop_reason.startswith("world finished") else 1

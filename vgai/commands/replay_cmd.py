@@ -23,6 +23,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
+from vgai_agent.zoo import checkpoint_spec
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.runtime.command_line import vgai_command
 from vgai_world.runtime.processes import stop_all
@@ -54,7 +55,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", default=None,
                    help="--check: controller of the spawned agents (default: the recorded one, "
                         "else local)")
-    p.add_argument("--checkpoint", type=Path, default=None, help="learned controller's DIR")
+    p.add_argument("--checkpoint", type=checkpoint_spec, default=None,
+                   help="learned controller's DIR, or a shipped checkpoint's name")
     p.add_argument("--config", type=Path, default=None, metavar="JSON",
                    help="FlockConfig for the spawned agents if the recording has none")
     p.add_argument("--atol", type=float, default=0.0,

@@ -38,6 +38,7 @@ from vgai.cli_config import (
     print_config,
     warn_smoke_test,
 )
+from vgai_agent.zoo import checkpoint_spec
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.recording.launch import recorder_argv
 from vgai_world.runtime.command_line import vgai_command
@@ -51,7 +52,8 @@ log = logging.getLogger(__name__)
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", default="local",
                    help="local, dagnn, grnn, vis-dagnn or vis-grnn (default local)")
-    p.add_argument("--checkpoint", type=Path, default=None, help="learned controller's DIR")
+    p.add_argument("--checkpoint", type=checkpoint_spec, default=None,
+                   help="learned controller's DIR, or a shipped checkpoint's name")
     p.add_argument("--hosts", type=int, default=None,
                    help="agent-host processes (default: min(N, CPU cores)); each runs a block "
                         "of agents on one Zenoh session")
@@ -153,6 +155,11 @@ def viz_sink_argv(spec: str | None) -> list[str] | None:
                       f"(rerun+http://HOST:PORT/proxy)")
 
 
+def _start_s(rcfg: RuntimeConfig) -> float:
+    """The longest the world may wait for its agents with one agent per wait_timeout."""
+    return (rcfg.start_timeout or rcfg.wait_timeout) + rcfg.wait_timeout
+
+
 def _mcap_path(args: argparse.Namespace, rcfg) -> Path:
     return Path(args.record) if args.record else Path("recordings") / rcfg.run / "run.mcap"
 
@@ -166,7 +173,7 @@ def _commands(args: argparse.Namespace, cfg: FlockConfig, rcfg: RuntimeConfig, o
     cmds: dict[str, Any] = {"record": None, "viz": None}
     if args.record is not None:
         cmds["record"] = recorder_argv(rcfg.run, ep, _mcap_path(args, rcfg), config=cfg.to_dict(),
-                                       timeout=rcfg.wait_timeout + cfg.steps * rcfg.deadline + 30,
+                                       timeout=_start_s(rcfg) + cfg.steps * rcfg.deadline + 30,
                                        verbose=verbose)
         rcfg = dataclasses.replace(rcfg, wait_recorder=True)
     if viz_argv is not None:
@@ -203,7 +210,7 @@ def _launch(args: argparse.Namespace, cfg: FlockConfig, rcfg, out: Path, port: i
                 return 1
         hostp = [subprocess.Popen(cmd, stdout=subprocess.DEVNULL) for cmd in cmds["agents"]]
         procs += hostp + ([recorder] if recorder is not None else [])
-        rc = _supervise(world, hostp, rcfg.wait_timeout + cfg.steps * rcfg.deadline + 30)
+        rc = _supervise(world, hostp, _start_s(rcfg) + cfg.steps * rcfg.deadline + 30)
         if rc != 0:
             return rc
         _wait_children(recorder, viz, hostp)

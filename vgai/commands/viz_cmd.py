@@ -15,6 +15,8 @@ if recorded, the cost curve and message counters, on a `step` timeline (entities
 vgai_world/recording/viz.py). A truncated recording is shown up to its last complete chunk,
 with a warning. --live subscribes to the run's world outputs over Zenoh (a process of its own,
 like the recorder) and logs the same entities as the run goes (vgai_world/recording/live.py).
+Needs the Rerun SDK, an optional extra: `pip install 'vgai[viz]'` (the dev install has it; the
+container image does not).
 """
 
 from __future__ import annotations
@@ -68,6 +70,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    try:
+        import rerun  # noqa: F401  (optional: the [viz] extra)
+    except ImportError:
+        raise ConfigError("needs the Rerun SDK, which is not installed: pip install "
+                          "'vgai[viz]'") from None
     if args.live:
         return _live(args)
     from vgai_world.recording.live import NO_DISPLAY, has_display

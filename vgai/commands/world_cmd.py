@@ -5,7 +5,8 @@
 
 It waits for agents 0..N-1 (``vgai agent``) to appear, runs the lockstep protocol of
 docs/RUNTIME.md, writes trajectory.npz, links.npz and summary.json to --out, and exits.
-Exit status 3: the agents did not appear within --wait-timeout.
+Exit status 3: the agents did not appear in time (--start-timeout for the first one, then
+--wait-timeout without a new one).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from vgai.cli_config import (
     flock_config,
     print_config,
 )
+from vgai_agent.zoo import checkpoint_spec
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.runtime.runtime_config import RuntimeConfig
 from vgai_world.runtime.transport import add_endpoint_args, endpoints_from_args, open_session
@@ -34,9 +36,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", default="remote",
                    help="name of the agents' controller, recorded in the trajectory; a vis-* "
                         "name turns on --images")
-    p.add_argument("--checkpoint", type=Path, default=None,
-                   help="a vision checkpoint DIR: render with the RenderConfig it was trained on "
-                        "(read from DIR/config.json; no weights are loaded)")
+    p.add_argument("--checkpoint", type=checkpoint_spec, default=None,
+                   help="a vision checkpoint DIR or a shipped checkpoint's name: render with the "
+                        "RenderConfig it was trained on (read from DIR/config.json; no weights "
+                        "are loaded)")
     p.add_argument("--render", default=None, metavar="JSON",
                    help='RenderConfig fields as JSON, e.g. \'{"width": 16, "height": 12}\' '
                         "(over the checkpoint's)")
@@ -62,8 +65,11 @@ def image_source(cfg: FlockConfig, checkpoint: Path | None, render: str | None):
 
 
 def run(args: argparse.Namespace) -> int:
+    from vgai_agent.zoo import resolve
     from vgai_world.runtime.world_node import AgentsMissing, WorldNode
 
+    if args.checkpoint is not None:  # a shipped checkpoint's name or a DIR
+        args.checkpoint = resolve(args.checkpoint)
     cfg = flock_config(args)
     rcfg = config_from_args(args, RuntimeConfig,
                             images=True if args.controller.startswith("vis-") else None)

@@ -4,7 +4,9 @@ only after a grace period. Used by ``vgai swarm`` and the multi-process test har
 from __future__ import annotations
 
 import logging
+import signal
 import subprocess
+import threading
 from collections.abc import Iterable
 
 log = logging.getLogger(__name__)
@@ -32,3 +34,24 @@ def stop_all(procs: Iterable[subprocess.Popen], grace: float = 5.0, wait_first: 
             p.kill()
             p.wait()
     return [p.returncode for p in procs]
+
+
+def catch_stop_signals(stop: threading.Event) -> None:
+    """From now on SIGTERM and SIGINT set ``stop`` instead of ending the process (main thread
+    only): what is left to do (finishing a file, closing a session) is not cut short."""
+    for s in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(s, lambda *_: stop.set())
+
+
+def hold(seconds: float, stop: threading.Event) -> None:
+    """--exit-delay: wait up to ``seconds``, or until ``stop`` is set (a stop signal)."""
+    if seconds > 0 and not stop.is_set():
+        log.info("run over; waiting up to %g s to be stopped (--exit-delay)", seconds)
+        stop.wait(seconds)
+
+
+EXIT_DELAY_HELP = ("once the run is over, stay up this long or until SIGTERM / SIGINT before "
+                   "exiting (status unchanged), so that under `docker compose up "
+                   "--exit-code-from world` the world exits first and decides the run's status "
+                   "(default 0)")
+"""Help of the --exit-delay flag of `vgai agent` and `vgai record`."""
