@@ -3,11 +3,16 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from vgai_world.core.constants import T_S
+
+if TYPE_CHECKING:
+    from vgai_world.core.links.model import LinkModelConfig
 
 COMM_MODELS = ("disk", "knn")
 KNN_SYMMETRY = ("none", "union", "mutual")
@@ -76,8 +81,13 @@ class FlockConfig:
     """Seed of the episode: initial state and any link loss derive from it."""
     loss: float = 0.0
     """Per-link packet-loss probability of the radio (0 reproduces the paper)."""
+    link_model: LinkModelConfig = field(default_factory=lambda: _link_model({}))
+    """The radio's link models (path loss, shared medium, delays, failures; docs/RUNTIME.md,
+    "Link models"), all off by default (the paper's radio). On the command line: a JSON object,
+    a JSON file, or dotted assignments, e.g. 'delay.enabled=true,delay.base_steps=3'."""
 
     def __post_init__(self) -> None:
+        self.link_model = _link_model(self.link_model)
         self.validate()
 
     def validate(self) -> None:
@@ -121,6 +131,10 @@ class FlockConfig:
             raise ConfigError(f"loss={self.loss!r}: a packet-loss probability must be in [0, 1)")
         if not isinstance(self.seed, int) or self.seed < 0:
             raise ConfigError(f"seed={self.seed!r}: seeds are non-negative integers")
+        if self.link_model.failures.enabled:
+            from vgai_world.core.links.failures import FailureSchedule
+
+            FailureSchedule(self.link_model.failures, self.n)  # agent ids must exist
 
     @property
     def disc_radius(self) -> float:
@@ -136,12 +150,84 @@ class FlockConfig:
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        """JSON-ready dict. ``link_model`` is left out while every link model is off (it then
+        changes nothing), so configs, trajectories and recordings of the paper's radio are
+        unchanged; ``from_dict`` fills the default back in."""
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        if self.link_model.enabled:
+            out["link_model"] = self.link_model.to_dict()
+        else:
+            del out["link_model"]
+        return out
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> FlockConfig:
         """Build from a dict, rejecting unknown keys (a typo must not silently fall back)."""
         return cls(**known_fields(cls, data, "config"))
+
+
+def _link_model(value: Any) -> LinkModelConfig:
+    """A ``LinkModelConfig`` from itself, a dict, or a string: JSON text, a JSON file's path, or
+    dotted assignments 'section.key=value,...' (values parsed as JSON, else kept as strings)."""
+    from vgai_world.core.links.model import LinkModelConfig  # lazy: config is imported first
+
+    if isinstance(value, LinkModelConfig):
+        return value
+    if isinstance(value, str):
+        value = _parse_link_model(value)
+    if not isinstance(value, dict):
+        raise ConfigError(f"link_model={value!r}: give a JSON object, a JSON file or "
+                          "'section.key=value,...'")
+    return LinkModelConfig.from_dict(value)
+
+
+def _parse_link_model(text: str) -> dict[str, Any]:
+    text = text.strip()
+    if text.startswith("{"):
+        try:
+            return json.loads(text)
+        except json.JSONDecodeError as e:
+            raise ConfigError(f"--link-model: not valid JSON ({e})") from None
+    if "=" not in text:
+        try:
+            return json.loads(Path(text).read_text())
+        except (OSError, json.JSONDecodeError) as e:
+            raise ConfigError(f"--link-model {text}: cannot read it as a JSON file ({e}); or "
+                              "give JSON or 'delay.enabled=true,...'") from None
+    out: dict[str, Any] = {}
+    for item in filter(None, (x.strip() for x in _split_top(text))):
+        key, sep, raw = item.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"--link-model item {item!r}: use section.key=value")
+        try:
+            val: Any = json.loads(raw)
+        except json.JSONDecodeError:
+            val = raw
+        *path, leaf = key.split(".")
+        node = out
+        for part in path:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"--link-model item {item!r}: {part} is not a section")
+        node[leaf] = val
+    return out
+
+
+def _split_top(text: str) -> list[str]:
+    """Split on commas outside brackets, braces and double quotes (JSON values may hold them)."""
+    parts, depth, quoted, start = [], 0, False, 0
+    for k, ch in enumerate(text):
+        if ch == '"' and (k == 0 or text[k - 1] != "\\"):
+            quoted = not quoted
+        elif not quoted and ch in "[{":
+            depth += 1
+        elif not quoted and ch in "]}":
+            depth -= 1
+        elif not quoted and depth == 0 and ch == ",":
+            parts.append(text[start:k])
+            start = k + 1
+    parts.append(text[start:])
+    return parts
 
 
 def known_fields(cls: type, data: dict[str, Any], label: str) -> dict[str, Any]:
