@@ -103,6 +103,11 @@ def run(args: argparse.Namespace) -> int:
               f"{c['dropped_loss'] + c['dropped_budget']} (loss {c['dropped_loss']}, budget "
               f"{c['dropped_budget']})  late {c['late']}  absent {c['absent']}  malformed "
               f"{c['malformed']}  stale {c['stale']}")
+        if cfg.link_model.enabled:
+            print(f"  link models: collided {c['dropped_collided']}  sender down "
+                  f"{c['sender_down']}  receiver down {c['receiver_down']}  in flight "
+                  f"{c['in_flight']}  delivered late {c['delivered_late']}  dropped stale "
+                  f"{c['dropped_stale']}")
         print(f"  {doc['steps_per_s']:.1f} steps/s in the step loop ({doc['step_ms_mean']:.2f} "
               f"ms/step, radio {doc['relay_ms_mean']:.3f} ms/step), {doc['wall_s']:.1f} s wall")
         if "recording" in doc:
@@ -257,7 +262,16 @@ def _report(args: argparse.Namespace, cfg: FlockConfig, out: Path, wall: float) 
             from vgai_train.checkpoint import make_images
 
             images = make_images(ctrl, cfg)
-        ref = rollout(cfg, ctrl, seed=cfg.seed, images=images,
-                      budget_bytes=summary["runtime"]["budget_bytes"])
+        budget, fallback = summary["runtime"]["budget_bytes"], summary["runtime"]["fallback"]
+        if cfg.link_model.delay.enabled:
+            # delayed messages carry old state: only the per-agent form sees their contents
+            from vgai_world.core.bus import run_agents
+
+            policies = [ctrl.agent_policy(i) for i in range(cfg.n)]
+            ref = run_agents(cfg, policies, seed=cfg.seed, images=images, budget_bytes=budget,
+                             fallback=fallback).trajectory
+        else:
+            ref = rollout(cfg, ctrl, seed=cfg.seed, images=images, budget_bytes=budget,
+                          fallback=fallback)
         doc["max_position_diff"] = float(np.abs(ref.positions - traj.positions).max())
     return doc

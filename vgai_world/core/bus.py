@@ -40,12 +40,14 @@ class BusRun:
 def run_agents(cfg: FlockConfig, policies: Sequence[AgentPolicy] | Mapping[int, AgentPolicy],
                seed: int | None = None, init: InitialState | None = None,
                images: ImageSource | None = None, budget_bytes: int = 0,
-               name: str = "agents") -> BusRun:
+               name: str = "agents", fallback: str = "zero") -> BusRun:
     """One episode of ``policies[i]`` (i = 0..N-1) over the radio. ``images`` renders every
-    agent's camera strip into its ``AgentObs.image`` (vision policies need it)."""
+    agent's camera strip into its ``AgentObs.image`` (vision policies need it); ``fallback``
+    is the action of an agent the failure schedule stops ('zero' or 'hold'). Every policy is
+    stepped every step, as agent processes are (a dropped-out agent's action is discarded)."""
     if len(policies) != cfg.n:
         raise ValueError(f"{len(policies)} policies for n={cfg.n} agents; give one per agent")
-    ep = Episode(cfg, seed, init, budget_bytes, images)
+    ep = Episode(cfg, seed, init, budget_bytes, images, fallback)
     agents = [policies[i] for i in range(cfg.n)]
     for a in agents:
         a.reset()

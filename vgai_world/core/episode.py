@@ -8,8 +8,11 @@ Per step t = 0..T-1 a driver calls, in this order (docs/RUNTIME.md, "Step protoc
 2. ``observe()``: the team's ``Observation`` at t (own positions, velocities and, when the
    episode has an image source, the camera strips rendered at r(t)); ``Observation.agent(i)`` is
    agent i's share of it.
-3. ``submit(i, payload)`` for every outbox of t (delivered at t+1), then ``apply(u)``: the
-   actions are saturated and applied, the physics advances to t+1.
+3. ``submit(i, payload)`` for every outbox of t (delivered at t+1, or later with link delays),
+   then ``apply(u)``: the actions are saturated and applied, the physics advances to t+1. An
+   agent the failure schedule (``FlockConfig.link_model.failures``) says does not act at t gets
+   the episode's fallback action instead ('zero', or 'hold' its last applied one), in every
+   driver alike.
 
 The in-process rollout (``core.rollout``), the in-process message bus (``core.bus``) and the
 world process (``runtime.world_node``) are adapters around this class: they only differ in where
@@ -29,7 +32,7 @@ from vgai_world.core.controller import AgentObs
 from vgai_world.core.cost import velocity_spread
 from vgai_world.core.init import InitialState, sample_initial_state
 from vgai_world.core.physics import SwarmPhysics, saturate
-from vgai_world.core.radio import LinkStatus, Radio, Relay
+from vgai_world.core.radio import Radio, Relay
 
 if TYPE_CHECKING:
     from vgai_world.core.rollout import Trajectory
@@ -61,8 +64,12 @@ class Episode:
 
     def __init__(self, cfg: FlockConfig, seed: int | None = None,
                  init: InitialState | None = None, budget_bytes: int = 0,
-                 images: ImageSource | None = None) -> None:
+                 images: ImageSource | None = None, fallback: str = "zero") -> None:
+        if fallback not in ("zero", "hold"):
+            raise ValueError(f"fallback={fallback!r}: use 'zero' or 'hold'")
         self.cfg = cfg
+        self.fallback_mode = fallback
+        """Action of an agent that does not act: 'zero' or 'hold' (its last applied action)."""
         self.seed = cfg.seed if seed is None else seed
         init = init if init is not None else sample_initial_state(cfg, self.seed)
         self.images = images
@@ -77,6 +84,8 @@ class Episode:
         self.status = np.empty((T, n, n), np.uint8)
         """(T, N, N) ``LinkStatus`` of every link at every step."""
         self.reach = np.empty((T, n, n), bool)
+        self.heard = np.empty((T, n, n), bool)
+        """(T, N, N) bool: heard[t, i, j] iff i's inbox at t held a message of j (any age)."""
         self.fallback = np.zeros((T, n), bool)
         """(T, N) bool: the driver marked agent i's action at t as a fallback."""
         self.cost = 0.0
@@ -108,27 +117,43 @@ class Episode:
         """Queue ``sender``'s outbox of t for delivery at t+1; False for a second one."""
         return self.radio.submit(sender, self.t, payload)
 
+    def fallback_action(self, u: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """``u`` with ``rows`` (N,) bool replaced by the fallback: zero, or with 'hold' the
+        agent's last applied action (zero at t = 0)."""
+        u = np.array(u, dtype=np.float64, copy=True)
+        if self.fallback_mode == "hold" and self.t > 0:
+            u[rows] = self.actions[self.t - 1][rows]
+        else:
+            u[rows] = 0.0
+        return u
+
     def apply(self, u: np.ndarray, fallback: np.ndarray | None = None) -> np.ndarray:
         """Saturate and apply the (N, 2) actions of t, advance to t+1; returns what was applied.
-        ``fallback`` (N,) bool only marks which rows the driver filled in itself."""
+        ``fallback`` (N,) bool only marks which rows the driver filled in itself; rows of agents
+        that do not act at t (failure schedule) are replaced by ``fallback_action`` and marked."""
         t = self.t
         if self.done:
             raise RuntimeError(f"episode over: all {self.cfg.steps} steps applied")
         relay = self.deliver()
+        mark = np.zeros(self.cfg.n, bool) if fallback is None else np.asarray(fallback, bool)
+        if self.cfg.link_model.failures.enabled:
+            down = ~self.radio.acting(t)
+            if down.any():
+                u, mark = self.fallback_action(u, down), mark | down
         self.actions[t] = applied = self.phys.step(saturate(u))
         self.positions[t + 1], self.velocities[t + 1] = self.phys.positions, self.phys.velocities
         self.cost += float(velocity_spread(self.velocities[t + 1]))
-        self.status[t], self.reach[t] = relay.status, relay.reach
-        if fallback is not None:
-            self.fallback[t] = fallback
+        self.status[t], self.reach[t], self.heard[t] = relay.status, relay.reach, relay.delivered
+        self.fallback[t] = mark
         self.t, self._relay, self._obs = t + 1, None, None
         return applied
 
     def trajectory(self, controller: str, images: np.ndarray | None = None) -> Trajectory:
-        """The episode so far as a ``Trajectory`` (``adj`` = links actually delivered)."""
+        """The episode so far as a ``Trajectory`` (``adj`` = links actually heard, late
+        arrivals included)."""
         from vgai_world.core.rollout import Trajectory  # rollout imports this module
 
         T = self.t
         return Trajectory(self.positions[:T + 1], self.velocities[:T + 1], self.actions[:T],
-                          self.status[:T] == LinkStatus.DELIVERED, self.reach[:T], self.seed,
+                          self.heard[:T].copy(), self.reach[:T], self.seed,
                           controller, images)

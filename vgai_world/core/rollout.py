@@ -94,17 +94,24 @@ def rollout(
     keep_images: bool = False,
     action_hook: Callable[[int, StepInput, np.ndarray], np.ndarray] | None = None,
     budget_bytes: int = 0,
+    fallback: str = "zero",
 ) -> Trajectory:
     """Run one episode of the batched ``controller`` on the step loop (``core.episode``).
 
     ``action_hook(t, step, u)`` may replace the applied action (DAgger mixing uses it); it sees
     the controller's unsaturated action. ``budget_bytes`` is the radio's per-receiver byte
     budget (``RuntimeConfig.budget_bytes``): every agent submits ``outbox_nbytes(controller)``
-    bytes per step, so the links match a run of the per-agent form."""
+    bytes per step, so the links match a run of the per-agent form. ``fallback`` ('zero' or
+    'hold') is the action of an agent the failure schedule stops (``RuntimeConfig.fallback``).
+
+    Link delays (``cfg.link_model.delay``): the batched form only sees *who* it heard at t
+    (``StepInput.adj``, late arrivals included), not how old the message is; a controller whose
+    messages carry state must run in its per-agent form (``core.bus.run_agents``) to see the
+    delayed contents."""
     if controller.needs_images and images is None:
         raise ValueError(f"controller {controller.name!r} needs camera images; pass images=")
     render = controller.needs_images or keep_images
-    ep = Episode(cfg, seed, init, budget_bytes, images if render else None)
+    ep = Episode(cfg, seed, init, budget_bytes, images if render else None, fallback)
     controller.reset(cfg.n)
     # the batched form sends no messages: a placeholder of the per-agent size stands for them
     placeholder = np.zeros(outbox_nbytes(controller), np.uint8)

@@ -58,7 +58,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vgai_world.core.controller import AgentObs, Message
-from vgai_world.core.radio import LinkStatus  # the link status codes are defined by the radio
+from vgai_world.core.links.codes import LinkStatus  # one enum: radio, link models, wire
 
 VERSION = 1
 ROOT = f"vgai/@v{VERSION}"
@@ -72,8 +72,14 @@ WORLD_LEAVES = ("alive", "config", "ids", "state", "links", "end")
 TYPES = ("obs", "inbox", "action", "outbox", "state", "links", "end")
 COUNTERS = ("steps", "sent", "delivered", "dropped_loss", "dropped_budget", "late", "absent",
             "malformed", "stale", "published_obs", "published_inbox", "published_state",
-            "published_links", "received_action", "received_outbox")
-"""Runtime counters, in the order the ``end`` message carries them (see docs/RUNTIME.md)."""
+            "published_links", "received_action", "received_outbox",
+            "dropped_collided", "sender_down", "receiver_down", "in_flight", "delivered_late",
+            "dropped_stale", "late_actions")
+"""Runtime counters, in the order the ``end`` message carries them (see docs/RUNTIME.md). New
+counters are appended: an ``end`` message with only a prefix of them (an older world) decodes,
+the missing ones read 0."""
+COUNTERS_V1 = 15
+"""Number of counters the first ``end`` messages carried (the shortest prefix accepted)."""
 
 _RUN_RE = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
 _HEAD = struct.Struct("<4sBB")
@@ -397,9 +403,12 @@ def decode_end(buf: bytes) -> tuple[int, np.ndarray, np.ndarray, dict[str, int]]
     env = decode(buf, "end")
     _count(env, 3)
     n = env.arrays[0].shape[0] if env.arrays[0].ndim == 2 else -1
-    c = _need(env, 2, (np.dtype("<u8"),), (len(COUNTERS),))
+    c = _need(env, 2, (np.dtype("<u8"),), (None,))
+    if not COUNTERS_V1 <= len(c) <= len(COUNTERS):
+        raise ProtocolError(f"end: {len(c)} counters, expected {COUNTERS_V1} to {len(COUNTERS)}")
+    got = dict(zip(COUNTERS, c.tolist(), strict=False))
     return (env.t, _need(env, 0, _F8, (n, 2)), _need(env, 1, _F8, (n, 2)),
-            {k: int(v) for k, v in zip(COUNTERS, c, strict=True)})
+            {k: int(got.get(k, 0)) for k in COUNTERS})
 
 
 def _payload(p: np.ndarray) -> np.ndarray:

@@ -11,7 +11,7 @@ Every random decision is a pure function of (run seed, stream, t, sender, receiv
 from vgai_world.core.exports import lazy_exports
 
 _EXPORTS = {
-    "GOT_THROUGH": "codes", "LinkCode": "codes",
+    "GOT_THROUGH": "codes", "LinkCode": "codes", "LinkStatus": "codes",
     "Arrival": "delay", "DelayConfig": "delay", "DelayLine": "delay", "link_delays": "delay",
     "Dropout": "failures", "FailureConfig": "failures", "FailureSchedule": "failures",
     "Silence": "failures",

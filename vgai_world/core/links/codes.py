@@ -1,9 +1,10 @@
-"""Link fate codes of the link models: ``protocol.LinkStatus`` (0-4) plus the new ones (5-8).
+"""Link status codes: the one enum of the radio, the link models and the ``links`` wire message.
 
-To be merged into ``vgai_world.runtime.protocol.LinkStatus`` when the Radio adopts the link
-models; until then this enum is their source of truth (the core may not import the runtime, and
-the wire decoder still rejects codes above 4). Codes 0-4 keep their value and meaning exactly
-(tested against ``LinkStatus``), so a ``links`` message that uses no new model is unchanged.
+``LinkStatus`` is defined here (the core may not import the runtime) and re-exported as
+``vgai_world.core.radio.LinkStatus`` and ``vgai_world.runtime.protocol.LinkStatus``; ``LinkCode``
+is the same enum under the link models' name. Codes 0-4 are the original radio's, with their value
+and meaning unchanged, so a ``links`` message that uses no link model is byte-identical; 5-8
+came with the link models (issue 15).
 
 ``status[i, j]`` is the fate, decided at relay step t, of the message sender j sent at t-1
 towards receiver i. When several causes apply, the first one in this order is reported:
@@ -16,9 +17,9 @@ from __future__ import annotations
 from enum import IntEnum
 
 
-class LinkCode(IntEnum):
-    """What happened at relay step t to j's message of t-1 towards i (to be merged into
-    ``protocol.LinkStatus``)."""
+class LinkStatus(IntEnum):
+    """What happened at relay step t to j's message of t-1 towards i (the codes of the ``links``
+    wire message, docs/RUNTIME.md)."""
 
     NO_LINK = 0
     """j is not a neighbour of i in the graph at t, beyond the radio's range cut-off, or i == j."""
@@ -39,6 +40,9 @@ class LinkCode(IntEnum):
     RECEIVER_DOWN = 8
     """i's radio is off by the failure schedule (dropout, radio silence), so it heard nothing."""
 
+
+LinkCode = LinkStatus
+"""The link models' name for ``LinkStatus`` (one enum)."""
 
 GOT_THROUGH = (LinkCode.DELIVERED, LinkCode.IN_FLIGHT)
 """Fates whose message reaches i, now or later."""
