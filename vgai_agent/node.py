@@ -7,6 +7,10 @@ that runs their policies. When both the observation and the inbox of step t have
 runs ``policy.step(obs, inbox)`` and publishes its outbox, then its action, for t. The host
 declares one liveliness token per agent after its subscribers, and stops when the world
 publishes ``world/end``, when the world's token goes away, or when no world shows up in time.
+
+With ``newest_only`` (the world's real-time mode) an agent that fell behind acts on its newest
+complete step only: a step whose observation and inbox arrived while a newer complete one is
+waiting is skipped (no action, no outbox for it).
 """
 
 from __future__ import annotations
@@ -46,9 +50,12 @@ def pin_torch_threads() -> None:
 class AgentHost:
     """Hosts ``policies[i]`` for the agent ids given; a context manager over its declarations."""
 
-    def __init__(self, session: zenoh.Session, run: str, policies: dict[int, AgentPolicy]
-                 ) -> None:
+    def __init__(self, session: zenoh.Session, run: str, policies: dict[int, AgentPolicy],
+                 newest_only: bool = False) -> None:
         self.session, self.run, self.policies = session, P.check_run(run), policies
+        self.newest_only = newest_only
+        self.skipped = 0
+        """Steps skipped by ``newest_only``."""
         self.ids: Sequence[int] = sorted(policies)
         self._lock = threading.Lock()
         self._obs: dict[int, dict[int, AgentObs]] = {i: {} for i in self.ids}
@@ -168,6 +175,10 @@ class AgentHost:
 
     def _step(self, i: int, t: int) -> None:
         with self._lock:
+            if self.newest_only and any(k > t and k in self._inbox[i] for k in self._obs[i]):
+                self._obs[i].pop(t, None), self._inbox[i].pop(t, None)
+                self.skipped += 1
+                return
             obs = self._obs[i].pop(t, None)
             inbox = self._inbox[i].pop(t, None)
             for d in (self._obs[i], self._inbox[i]):  # anything older is never going to run

@@ -38,6 +38,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--world-timeout", type=float, default=120.0,
                    help="seconds to wait for the world before giving up (default 120)")
     p.add_argument("--quiet", action="store_true", help="log warnings and errors only")
+    p.add_argument("--newest-only", action="store_true",
+                   help="act on the newest complete step only, skipping any backlog (the "
+                        "world's --realtime mode; vgai swarm --realtime passes it)")
     add_config_file_arg(p)
     add_endpoint_args(p, default_mode="client")
     add_config_args(p, FlockConfig)
@@ -101,7 +104,7 @@ def _serve(session, args: argparse.Namespace, policies: dict) -> int:
     from vgai_agent.node import AgentHost
 
     ids = sorted(policies)
-    with AgentHost(session, args.run, policies) as host:
+    with AgentHost(session, args.run, policies, newest_only=args.newest_only) as host:
         log.info("agents %s of run %s up (%s)", ids, args.run, args.controller)
         host.serve(world_timeout=args.world_timeout)
     return 0 if host.stop_reason.startswith("world finished") else 1

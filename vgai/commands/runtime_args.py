@@ -42,8 +42,9 @@ def add_runtime_args(p: argparse.ArgumentParser, skip: tuple[str, ...] = ()) -> 
         if f.name in skip:
             continue
         typ = {"int": int, "float": float, "str": str, "bool": _bool}[str(f.type)]
+        flag = {"nargs": "?", "const": True} if typ is _bool else {}  # bare --realtime: true
         g.add_argument(f"--{f.name.replace('_', '-')}", dest=f.name, type=typ, default=None,
-                       help=f"{docs.get(f.name, '')} (default: {f.default})")
+                       help=f"{docs.get(f.name, '')} (default: {f.default})", **flag)
 
 
 def runtime_config(args: argparse.Namespace, **overrides: object) -> RuntimeConfig:

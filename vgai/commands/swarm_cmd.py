@@ -110,6 +110,10 @@ def run(args: argparse.Namespace) -> int:
                   f"{c['dropped_stale']}")
         print(f"  {doc['steps_per_s']:.1f} steps/s in the step loop ({doc['step_ms_mean']:.2f} "
               f"ms/step, radio {doc['relay_ms_mean']:.3f} ms/step), {doc['wall_s']:.1f} s wall")
+        if "late_fraction" in doc:
+            print(f"  real time (x{rcfg.time_scale:g}): {100 * doc['late_fraction']:.1f} % of "
+                  f"actions late (fallback {rcfg.fallback}), max lateness "
+                  f"{doc['lateness_max']} steps, world overruns {c['overruns']}")
         if "recording" in doc:
             print(f"  recording: {doc['recording']}  (vgai viz {doc['recording']} --out run.rrd)")
         if "max_position_diff" in doc:
@@ -166,6 +170,8 @@ def _launch(args: argparse.Namespace, cfg: FlockConfig, rcfg, out: Path, port: i
         world_cmd += ["--wait-recorder", "true"]
     if not args.verbose:
         agent_base.append("--quiet")
+    if rcfg.realtime:
+        agent_base.append("--newest-only")
     procs: list[subprocess.Popen] = []
     try:
         world = subprocess.Popen(world_cmd, stdout=subprocess.DEVNULL)
@@ -252,8 +258,13 @@ def _report(args: argparse.Namespace, cfg: FlockConfig, out: Path, wall: float) 
            "steps_per_s": summary["steps_per_s"], "step_ms_mean": summary["step_ms_mean"],
            "relay_ms_mean": summary["relay_ms_mean"], "obs_ms_mean": summary["obs_ms_mean"],
            "wait_ms_mean": summary["wait_ms_mean"],
-           "fallback_agents": summary["fallback_agents"], "wall_s": wall}
-    if args.check:
+           "fallback_agents": summary["fallback_agents"], "wall_s": wall,
+           **{k: summary[k] for k in ("late_fraction", "lateness_max") if k in summary}}
+    if args.check and summary["runtime"].get("realtime"):
+        log.warning("--check: a real-time run depends on timing, so no in-process rollout "
+                    "can match it; check its recording with `vgai replay --replace world "
+                    "--check` instead")
+    elif args.check:
         from vgai_agent.registry import make_controller
 
         ctrl = make_controller(args.controller, cfg, checkpoint=args.checkpoint)

@@ -32,11 +32,13 @@ FIELDS: dict[str, tuple[tuple[str, ...], str | None]] = {
     "inbox": (("senders", "sent_t"), "payloads"),
     "action": (("action",), None),
     "outbox": (("payload",), None),
-    "state": (("positions", "velocities", "applied", "fallback", "cost"), None),
+    "state": (("positions", "velocities", "applied", "fallback", "cost", "lateness"), None),
     "links": (("status",), None),
     "end": (("positions", "velocities", "counters"), None),
 }
 """type -> (names of the leading arrays, name of the list collecting any further arrays)."""
+OPTIONAL = {"state": ("lateness",)}
+"""Leading arrays a message may leave off its end (not required in the schema)."""
 GENERIC = ((), "arrays")
 """Layout of a message type this build does not know (recorded as-is, still decodable)."""
 
@@ -62,7 +64,8 @@ _FIELD_SCHEMAS: dict[str, dict[str, Any]] = {
     "senders": _nested(1, _INT), "sent_t": _nested(1, _INT),
     "payloads": _nested(2, _NUM), "action": _nested(1, _NUM), "payload": _nested(1, _NUM),
     "positions": _nested(2, _NUM), "velocities": _nested(2, _NUM), "applied": _nested(2, _NUM),
-    "fallback": _nested(1, _INT), "status": _nested(2, _INT), "counters": _nested(1, _INT),
+    "fallback": _nested(1, _INT), "lateness": _nested(1, _INT), "status": _nested(2, _INT),
+    "counters": _nested(1, _INT),
     "arrays": {"type": "array", "items": _ARRAY_ANY},
     "image_shape": _nested(1, _INT),
 }
@@ -90,7 +93,8 @@ def json_schema(type_: str) -> dict[str, Any]:
         props["counter_names"] = {"type": "array", "items": {"type": "string"}}
     return {"$schema": "https://json-schema.org/draft/2020-12/schema",
             "title": f"vgai.{type_}", "type": "object",
-            "required": ["type", "version", "t", "agent", "_arrays", *names],
+            "required": ["type", "version", "t", "agent", "_arrays",
+                         *(k for k in names if k not in OPTIONAL.get(type_, ()))],
             "properties": props}
 
 

@@ -8,8 +8,10 @@
   ``obs`` of every agent (the world's and radio's outputs), waits for the live agents' ``action``
   and ``outbox`` of t, and compares them with the recorded ones (exactly, or within ``atol``).
   Inputs come from the recording, not from the live agents, so a divergence at t does not
-  cascade into later steps' inputs. At the end it publishes the recorded ``end`` so the agents
-  stop. Replay as a test of determinism, not just playback.
+  cascade into later steps' inputs. An agent is driven only on the steps it recorded an action
+  for, so a real-time run (agents skipping to their newest observation) replays exactly. At
+  the end it publishes the recorded ``end`` so the agents stop. Replay as a test of
+  determinism, not just playback.
 """
 
 from __future__ import annotations
@@ -197,7 +199,9 @@ def _check_step(res: CheckResult, t: int, s: dict[str, dict[int, bytes]], agents
     """Publish step t's recorded inputs, collect the live agents' replies, compare."""
     col.begin(t)
     for i in agents:
-        if i in s.get("inbox", {}) and i in s.get("obs", {}):
+        # only the steps an agent acted on: a real-time agent that skipped a step to act on a
+        # newer one (or a dead one) must not be stepped here either, or its state would differ
+        if i in s.get("inbox", {}) and i in s.get("obs", {}) and i in s.get("action", {}):
             pubs[(i, "inbox")].put(s["inbox"][i])
             pubs[(i, "obs")].put(s["obs"][i])
     want = sorted(s.get("action", {}))

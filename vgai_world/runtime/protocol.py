@@ -40,6 +40,7 @@ Arrays per type (shapes checked on decode; N agents, M messages):
     outbox  payload f32|f64 (P,)               (P <= MAX_PAYLOAD)
     state   positions f64 (N, 2), velocities f64 (N, 2), applied f64 (N, 2), fallback u8 (N,),
             cost f64 (1,): eq. (2) so far, after u(t): the spread of v(1..t+1) summed
+            [, lateness u32 (N,): real-time mode only, steps since agent i's last on-time action]
     links   status u8 (N, N); status[i, j] for the message j -> i, codes in ``LinkStatus``
     end     positions f64 (N, 2), velocities f64 (N, 2) at t = T, counters u64 (len COUNTERS,)
 
@@ -74,7 +75,7 @@ COUNTERS = ("steps", "sent", "delivered", "dropped_loss", "dropped_budget", "lat
             "malformed", "stale", "published_obs", "published_inbox", "published_state",
             "published_links", "received_action", "received_outbox",
             "dropped_collided", "sender_down", "receiver_down", "in_flight", "delivered_late",
-            "dropped_stale", "late_actions")
+            "dropped_stale", "overruns")
 """Runtime counters, in the order the ``end`` message carries them (see docs/RUNTIME.md). New
 counters are appended: an ``end`` message with only a prefix of them (an older world) decodes,
 the missing ones read 0."""
@@ -362,21 +363,36 @@ def decode_outbox(buf: bytes) -> tuple[int, int, np.ndarray]:
 
 
 def encode_state(t: int, positions: np.ndarray, velocities: np.ndarray, applied: np.ndarray,
-                 fallback: np.ndarray, cost: float = 0.0) -> bytes:
-    return encode("state", t, WORLD, [np.asarray(positions, "<f8"), np.asarray(velocities, "<f8"),
-                                      np.asarray(applied, "<f8"), np.asarray(fallback, np.uint8),
-                                      np.array([cost], "<f8")])
+                 fallback: np.ndarray, cost: float = 0.0, lateness: np.ndarray | None = None
+                 ) -> bytes:
+    """``lateness`` (N,) steps (real-time mode only; left off otherwise): 0 if agent i's action
+    of t was in by the tick, else t minus the step of its last action that was."""
+    arrays = [np.asarray(positions, "<f8"), np.asarray(velocities, "<f8"),
+              np.asarray(applied, "<f8"), np.asarray(fallback, np.uint8), np.array([cost], "<f8")]
+    if lateness is not None:
+        arrays.append(np.asarray(lateness, "<u4"))
+    return encode("state", t, WORLD, arrays)
 
 
 def decode_state(buf: bytes
                  ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
-    """(t, positions, velocities, applied, fallback, cost so far)."""
+    """(t, positions, velocities, applied, fallback, cost so far); ``state_lateness`` has the
+    optional sixth array."""
     env = decode(buf, "state")
-    _count(env, 5)
+    _count(env, 5, 6)
     n = env.arrays[0].shape[0] if env.arrays[0].ndim == 2 else -1
+    if len(env.arrays) == 6:
+        _need(env, 5, (np.dtype("<u4"),), (n,))
     return (env.t, _need(env, 0, _F8, (n, 2)), _need(env, 1, _F8, (n, 2)),
             _need(env, 2, _F8, (n, 2)), _need(env, 3, _U1, (n,)).astype(bool),
             float(_need(env, 4, _F8, (1,))[0]))
+
+
+def state_lateness(buf: bytes) -> np.ndarray | None:
+    """The (N,) uint32 lateness of a real-time ``state`` message, None in lockstep."""
+    env = decode(buf, "state")
+    decode_state(buf)  # validates every array
+    return env.arrays[5].copy() if len(env.arrays) == 6 else None
 
 
 def encode_links(t: int, status: np.ndarray) -> bytes:

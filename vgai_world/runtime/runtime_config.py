@@ -36,6 +36,13 @@ class RuntimeConfig:
     wait_recorder: bool = False
     """Also wait (up to wait_timeout) for a recorder's liveliness token vgai/@v1/<run>/recorder/
     alive before step 0, so nothing goes unrecorded when start order is not controlled."""
+    realtime: bool = False
+    """Step on a wall clock (one step every ts * time_scale seconds) instead of waiting for
+    every agent: an action not in by the tick gets the fallback and its lateness is recorded
+    (docs/RUNTIME.md, "Real-time mode"). Off: the lockstep protocol."""
+    time_scale: float = 1.0
+    """Real-time mode: wall seconds per simulated second (1: real time, T_s = 10 ms per step;
+    2: half speed, for slow machines)."""
 
     def __post_init__(self) -> None:
         self.validate()
@@ -52,6 +59,9 @@ class RuntimeConfig:
         if not (self.wait_timeout > 0 and math.isfinite(self.wait_timeout)):
             raise ConfigError(f"wait_timeout={self.wait_timeout!r}: give a positive number of "
                               f"seconds, e.g. --wait-timeout 60")
+        if not (self.time_scale > 0 and math.isfinite(self.time_scale)):
+            raise ConfigError(f"time_scale={self.time_scale!r}: give a positive factor, e.g. "
+                              "--time-scale 1 (real time) or 5 (five times slower)")
         if not isinstance(self.budget_bytes, int) or self.budget_bytes < 0:
             raise ConfigError(f"budget_bytes={self.budget_bytes!r}: use 0 (unlimited) or a "
                               f"positive byte count, e.g. --budget-bytes 480")

@@ -12,6 +12,12 @@ t = 0..T-1 (docs/RUNTIME.md):
    world publishes ``world/state`` (t); after T steps it publishes ``world/end``.
 Messages for a step already closed are ``stale``; undecodable ones are ``malformed``; both are
 logged with the reason, counted and ignored.
+
+Real-time mode (``RuntimeConfig.realtime``): step t closes at the wall-clock tick
+t0 + (t+1) T_s S (S = ``time_scale``) instead of when every agent has answered; an action not in
+by then gets the fallback (counted ``late``), and ``lateness[t, i]`` (steps since agent i's last
+on-time action, 0 if on time) goes into ``world/state`` and ``links.npz``. A step whose own work
+ran past its tick is an ``overrun`` (it then closes at once).
 """
 
 from __future__ import annotations
@@ -61,6 +67,8 @@ class WorldResult:
     """(T,) seconds per step spent rendering (vision) and publishing observations."""
     wait_times: np.ndarray
     """(T,) seconds per step spent waiting for the agents' actions and outboxes."""
+    lateness: np.ndarray | None = None
+    """(T, N) uint32, real-time mode: steps since agent i's last on-time action (0: on time)."""
 
     def summary(self) -> dict:
         tr = self.trajectory
@@ -70,15 +78,19 @@ class WorldResult:
                 "relay_ms_mean": float(self.relay_times.mean() * 1e3),
                 "obs_ms_mean": float(self.obs_times.mean() * 1e3),
                 "wait_ms_mean": float(self.wait_times.mean() * 1e3),
-                "fallback_agents": sorted({int(i) for i in np.flatnonzero(self.fallback.any(0))})}
+                "fallback_agents": sorted({int(i) for i in np.flatnonzero(self.fallback.any(0))}),
+                **({} if self.lateness is None else {
+                    "late_fraction": float((self.lateness > 0).mean()),
+                    "lateness_max": int(self.lateness.max(initial=0))})}
 
     def save(self, out: Path, cfg: FlockConfig, rcfg: RuntimeConfig) -> None:
         """out/trajectory.npz (Trajectory.save), out/links.npz, out/summary.json."""
         out.mkdir(parents=True, exist_ok=True)
         self.trajectory.save(out / "trajectory.npz", cfg)
+        extra = {} if self.lateness is None else {"lateness": self.lateness}
         np.savez_compressed(out / "links.npz", status=self.status, fallback=self.fallback,
                             step_times=self.step_times, relay_times=self.relay_times,
-                            obs_times=self.obs_times, wait_times=self.wait_times)
+                            obs_times=self.obs_times, wait_times=self.wait_times, **extra)
         doc = dict(self.summary(), config=cfg.to_dict(), runtime=rcfg.to_dict())
         (out / "summary.json").write_text(json.dumps(doc, indent=2))
 
@@ -179,6 +191,9 @@ class WorldNode:
         times = {k: np.empty(T) for k in ("step", "relay", "obs", "wait")}
         self._config.put(self.config_doc, timestamp=self.session.new_timestamp())
         last = np.zeros((self.cfg.n, 2))
+        self._lateness = np.zeros((T, self.cfg.n), np.uint32) if self.rcfg.realtime else None
+        self._on_time = np.full(self.cfg.n, -1)  # last step each agent's action was in time
+        self._t0 = time.perf_counter()
         while not ep.done:
             t0 = time.perf_counter()
             last = self._step(ep, last, times)
@@ -203,7 +218,10 @@ class WorldNode:
         if rcfg.publish_records:
             self._put(self._links, "published_links", P.encode_links(t, relay.status))
         t2 = time.perf_counter()
-        actions, outboxes, alive = self.lockstep.collect(rcfg.deadline)
+        if rcfg.realtime:
+            actions, outboxes, alive = self._collect_on_clock(t)
+        else:
+            actions, outboxes, alive = self.lockstep.collect(rcfg.deadline)
         times["relay"][t], times["obs"][t] = t1 - t0, t2 - t1
         times["wait"][t] = time.perf_counter() - t2
         u = np.zeros((n, 2)) if rcfg.fallback == "zero" else last.copy()
@@ -217,14 +235,34 @@ class WorldNode:
                 fallback[i] = True
                 self.counters["late" if i in alive else "absent"] += 1
         if fallback.any():
-            log.warning("step %d: fallback (%s) for agents %s", t, rcfg.fallback,
-                        np.flatnonzero(fallback).tolist())
+            log.log(logging.INFO if rcfg.realtime else logging.WARNING,
+                    "step %d: fallback (%s) for agents %s", t, rcfg.fallback,
+                    np.flatnonzero(fallback).tolist())
+        lateness = None
+        if self._lateness is not None:
+            self._on_time[~fallback] = t
+            lateness = self._lateness[t] = np.where(fallback, t - self._on_time, 0)
         applied = ep.apply(u, fallback)
         if rcfg.publish_records:
             self._put(self._state, "published_state",
                       P.encode_state(t, ep.positions[t], ep.velocities[t], applied, fallback,
-                                     ep.cost))
+                                     ep.cost, lateness))
         return applied
+
+    def _collect_on_clock(self, t: int) -> tuple[dict, dict, set[int]]:
+        """Real-time mode: close step t at its wall-clock tick, t0 + (t+1) T_s S, returning
+        early only in the sense that nothing more can arrive once every live agent answered
+        (the world then waits out the tick: it steps on the clock, not on the agents)."""
+        tick = self._t0 + (t + 1) * self.cfg.ts * self.rcfg.time_scale
+        left = tick - time.perf_counter()
+        if left <= 0:
+            self.counters["overruns"] += 1
+            log.info("step %d: the world overran its tick by %.1f ms", t, -left * 1e3)
+        got = self.lockstep.collect(max(left, 0.0))
+        rest = tick - time.perf_counter()
+        if rest > 0:
+            time.sleep(rest)  # pacing to the wall clock
+        return got
 
     def _finish(self, ep: Episode, times: dict[str, np.ndarray]) -> WorldResult:
         T = self.cfg.steps
@@ -236,7 +274,8 @@ class WorldNode:
                       timestamp=self.session.new_timestamp())
         self._wait_agents_leave(timeout=2.0)
         return WorldResult(ep.trajectory(self.controller), ep.status, ep.fallback, counters,
-                           times["step"], times["relay"], times["obs"], times["wait"])
+                           times["step"], times["relay"], times["obs"], times["wait"],
+                           self._lateness)
 
     def _wait_agents_leave(self, timeout: float) -> None:
         """After ``end``: give hosts a moment to receive it and drop their tokens, so closing

@@ -1,0 +1,47 @@
+"""Real-time mode over real processes and real Zenoh: the world steps on a wall clock, late
+actions get the fallback with their lateness recorded, and the recording replays exactly."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from vgai_world.recording import codec
+from vgai_world.recording.reader import iter_messages
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _vgai(*argv: str, timeout: float = 240) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "vgai", *argv], cwd=ROOT, capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def test_realtime_run_records_lateness_and_replays_with_check(tmp_path):
+    mcap, out = tmp_path / "rt.mcap", tmp_path / "out"
+    # 2 ms ticks: on a loaded machine agents fall behind, skip to their newest observation and
+    # miss ticks; whatever the timing, every action they did send must replay exactly
+    run = _vgai("swarm", "--n", "4", "--steps", "40", "--seed", "2", "--hosts", "2",
+                "--realtime", "--time-scale", "0.2", "--fallback", "hold", "--json",
+                "--record", str(mcap), "--out", str(out),
+                "--link-model", "delay.enabled=true,delay.jitter=uniform")
+    assert run.returncode == 0, run.stderr[-3000:]
+    doc = json.loads(run.stdout)
+    c = doc["counters"]
+    with np.load(out / "links.npz") as z:
+        lateness, fallback = z["lateness"], z["fallback"]
+    assert lateness.shape == (40, 4) and c["late"] + c["absent"] == int(fallback.sum())
+    assert ((lateness > 0) == fallback).all() and doc["late_fraction"] == (lateness > 0).mean()
+    recorded = {}
+    for m in iter_messages(mcap):
+        if m.schema == "vgai.state":
+            recorded[m.doc["t"]] = codec.array(m.doc, "lateness")
+    assert sorted(recorded) == list(range(40))
+    assert (np.stack([recorded[t] for t in range(40)]) == lateness).all()
+    check = _vgai("replay", str(mcap), "--replace", "world", "--check")
+    assert check.returncode == 0, check.stdout + check.stderr[-3000:]
+    assert "replay check passed" in check.stdout + check.stderr
