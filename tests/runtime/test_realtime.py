@@ -12,6 +12,7 @@ import numpy as np
 
 from vgai_world.recording import codec
 from vgai_world.recording.reader import iter_messages
+from vgai_world.runtime.protocol import LinkStatus
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -36,12 +37,22 @@ def test_realtime_run_records_lateness_and_replays_with_check(tmp_path):
         lateness, fallback = z["lateness"], z["fallback"]
     assert lateness.shape == (40, 4) and c["late"] + c["absent"] == int(fallback.sum())
     assert ((lateness > 0) == fallback).all() and doc["late_fraction"] == (lateness > 0).mean()
-    recorded = {}
+    recorded, in_flight = {}, 0
     for m in iter_messages(mcap):
         if m.schema == "vgai.state":
             recorded[m.doc["t"]] = codec.array(m.doc, "lateness")
+        elif m.schema == "vgai.links":  # the link models' fates are in the recording
+            in_flight += int((codec.array(m.doc, "status") == LinkStatus.IN_FLIGHT).sum())
+    assert in_flight == c["in_flight"] > 0
     assert sorted(recorded) == list(range(40))
     assert (np.stack([recorded[t] for t in range(40)]) == lateness).all()
     check = _vgai("replay", str(mcap), "--replace", "world", "--check")
     assert check.returncode == 0, check.stdout + check.stderr[-3000:]
     assert "replay check passed" in check.stdout + check.stderr
+    rrd = tmp_path / "rt.rrd"  # vgai viz draws the delayed links in their own colour
+    viz = _vgai("viz", str(mcap), "--out", str(rrd))
+    assert viz.returncode == 0, viz.stderr[-3000:]
+    from rerun.chunk import RrdReader
+
+    entities = {ch.entity_path for ch in RrdReader(rrd).stream()}
+    assert {"/swarm/links/in_flight", "/counters/in_flight"} <= entities

@@ -10,7 +10,11 @@ them, for ``write_rrd`` and for the live view of ``recording.live``):
     swarm/links/dropped     LineStrips2D, links up at t whose message was lost or over budget (red)
     world3d/agents          Points3D, the agents at (x, y, altitude 40 m), labelled
     world3d/velocity        Arrows3D, v(t) x 0.25 s
-    world3d/links/delivered, world3d/links/dropped   LineStrips3D, as in 2-D, at altitude
+    swarm/links/<class>     LineStrips2D, the link models' other fates (``LINK_CLASSES``), logged
+                            once a run has shown one: in_flight (blue: delayed, arrives later),
+                            collided (orange: shared medium), down (grey: sender's or
+                            receiver's radio off by the failure schedule)
+    world3d/links/<class>   LineStrips3D, as in 2-D, at altitude
     world3d/agent_<i>       Transform3D, agent i's position (only if images were recorded)
     world3d/agent_<i>/<cam> Transform3D + Pinhole (static): the 4 cameras' optical frames and
                             frusta (90 deg HFOV, f = W/2 px, RDF)
@@ -18,7 +22,7 @@ them, for ``write_rrd`` and for the live view of ``recording.live``):
     metrics/cost            Scalars, the cost so far: eq. (2) over the states 1..t+1
     metrics/spread          Scalars, the velocity spread at t
     counters/<type>         Scalars, messages of that type recorded at step t
-    counters/delivered, counters/dropped   Scalars, links per outcome at t
+    counters/delivered, counters/dropped, counters/<class>   Scalars, links per outcome at t
     summary                 TextDocument (static): run, N, steps, the world's end counters
 """
 
@@ -41,6 +45,15 @@ log = logging.getLogger(__name__)
 
 _DELIVERED = (40, 190, 60)
 _DROPPED = (220, 40, 40)
+LINK_CLASSES: dict[str, tuple[tuple[int, ...], tuple[int, int, int], float]] = {
+    "delivered": ((P.LinkStatus.DELIVERED,), _DELIVERED, 0.008),
+    "dropped": ((P.LinkStatus.LOST, P.LinkStatus.OVER_BUDGET), _DROPPED, 0.012),
+    "in_flight": ((P.LinkStatus.IN_FLIGHT,), (60, 120, 230), 0.010),
+    "collided": ((P.LinkStatus.COLLIDED,), (245, 150, 20), 0.012),
+    "down": ((P.LinkStatus.SENDER_DOWN, P.LinkStatus.RECEIVER_DOWN), (140, 140, 140), 0.006),
+}
+"""Link entity -> (``LinkStatus`` codes drawn, RGB colour, 2-D line radius in metres); the
+first two are always logged, the others from the first step that shows one."""
 
 
 def cost_so_far(run: RunData) -> np.ndarray:
@@ -99,6 +112,8 @@ class RunLogger:
         self.labels = [str(i) for i in range(n)]
         self._trail: list[np.ndarray] = []
         self._cameras: set[int] = set()
+        self._link_classes = {"delivered", "dropped"}
+        """Link entities logged so far (``LINK_CLASSES``): once shown, logged every step."""
 
     def _z(self, pos: np.ndarray) -> np.ndarray:
         return np.column_stack([pos, np.full(len(pos), self.altitude)])
@@ -136,22 +151,22 @@ class RunLogger:
         rec.log("metrics/spread", rr.Scalars(float(velocity_spread(vel))))
 
     def log_links(self, t: int, pos: np.ndarray, status: np.ndarray) -> None:
-        """Delivered and dropped links of step ``t`` (drawn between the positions at t)."""
+        """Links of step ``t`` by fate (``LINK_CLASSES``), drawn between the positions at t."""
         import rerun as rr
 
         rec = self.rec
         rec.set_time("step", sequence=int(t))
-        ok = status == P.LinkStatus.DELIVERED
-        bad = (status == P.LinkStatus.LOST) | (status == P.LinkStatus.OVER_BUDGET)
-        seg_ok, seg_bad = _segments(pos, ok), _segments(pos, bad)
-        rec.log("swarm/links/delivered", rr.LineStrips2D(seg_ok, colors=_DELIVERED, radii=0.008))
-        rec.log("swarm/links/dropped", rr.LineStrips2D(seg_bad, colors=_DROPPED, radii=0.012))
-        rec.log("world3d/links/delivered", rr.LineStrips3D([self._z(s) for s in seg_ok],
-                                                           colors=_DELIVERED, radii=0.01))
-        rec.log("world3d/links/dropped", rr.LineStrips3D([self._z(s) for s in seg_bad],
-                                                         colors=_DROPPED, radii=0.015))
-        rec.log("counters/delivered", rr.Scalars(float(ok.sum())))
-        rec.log("counters/dropped", rr.Scalars(float(bad.sum())))
+        shown = self._link_classes
+        for name, (codes, colour, radius) in LINK_CLASSES.items():
+            sel = np.isin(status, codes)
+            if name not in shown and not sel.any():
+                continue
+            shown.add(name)
+            seg = _segments(pos, sel)
+            rec.log(f"swarm/links/{name}", rr.LineStrips2D(seg, colors=colour, radii=radius))
+            rec.log(f"world3d/links/{name}", rr.LineStrips3D([self._z(x) for x in seg],
+                                                             colors=colour, radii=radius * 1.25))
+            rec.log(f"counters/{name}", rr.Scalars(float(sel.sum())))
 
     def log_image(self, t: int, i: int, img: np.ndarray, pos: np.ndarray | None = None) -> None:
         """Agent i's camera strip at t; the first one also logs its 4 camera frusta."""
