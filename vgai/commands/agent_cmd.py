@@ -48,6 +48,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                               "`--config world` asks the world for it (world/config)")
     p.add_argument("--exit-delay", type=float, default=0.0, metavar="SECONDS",
                    help=EXIT_DELAY_HELP)
+    p.add_argument("--newest-only", action=argparse.BooleanOptionalAction, default=False,
+                   help="act on the newest complete step only, skipping any backlog (the "
+                        "world's --realtime mode; vgai swarm --realtime passes it)")
     add_endpoint_args(p, default_mode="client")
     add_config_args(p, FlockConfig)
 
@@ -113,7 +116,7 @@ def _serve(session, args: argparse.Namespace, policies: dict, stop: threading.Ev
     from vgai_agent.node import AgentHost
 
     ids = sorted(policies)
-    with AgentHost(session, args.run, policies) as host:
+    with AgentHost(session, args.run, policies, newest_only=args.newest_only) as host:
         log.info("agents %s of run %s up (%s)", ids, args.run, args.controller)
         host.serve(world_timeout=args.world_timeout)
         if args.exit_delay > 0:

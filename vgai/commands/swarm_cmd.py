@@ -122,8 +122,17 @@ def run(args: argparse.Namespace) -> int:
               f"{c['dropped_loss'] + c['dropped_budget']} (loss {c['dropped_loss']}, budget "
               f"{c['dropped_budget']})  late {c['late']}  absent {c['absent']}  malformed "
               f"{c['malformed']}  stale {c['stale']}")
+        if cfg.link_model.enabled:
+            print(f"  link models: collided {c['dropped_collided']}  sender down "
+                  f"{c['sender_down']}  receiver down {c['receiver_down']}  in flight "
+                  f"{c['in_flight']}  delivered late {c['delivered_late']}  dropped stale "
+                  f"{c['dropped_stale']}")
         print(f"  {doc['steps_per_s']:.1f} steps/s in the step loop ({doc['step_ms_mean']:.2f} "
               f"ms/step, radio {doc['relay_ms_mean']:.3f} ms/step), {doc['wall_s']:.1f} s wall")
+        if "late_fraction" in doc:
+            print(f"  real time (x{rcfg.time_scale:g}): {100 * doc['late_fraction']:.1f} % of "
+                  f"actions late (fallback {rcfg.fallback}), max lateness "
+                  f"{doc['lateness_max']} steps, world overruns {c['overruns']}")
         if "recording" in doc:
             print(f"  recording: {doc['recording']}  (vgai viz {doc['recording']} --out run.rrd)")
         if "max_position_diff" in doc:
@@ -185,6 +194,7 @@ def _commands(args: argparse.Namespace, cfg: FlockConfig, rcfg: RuntimeConfig, o
     cmds["agents"] = [vgai_command("agent", config=config, connect=ep, run=rcfg.run,
                                    controller=args.controller, checkpoint=args.checkpoint,
                                    verbose=verbose, quiet=not args.verbose or None,
+                                   newest_only=rcfg.realtime or None,
                                    ids=f"{block.start}:{block.stop}")
                       for block in host_blocks(cfg.n, hosts)]
     return cmds
@@ -290,8 +300,13 @@ def _report(args: argparse.Namespace, cfg: FlockConfig, out: Path, wall: float) 
            "steps_per_s": summary["steps_per_s"], "step_ms_mean": summary["step_ms_mean"],
            "relay_ms_mean": summary["relay_ms_mean"], "obs_ms_mean": summary["obs_ms_mean"],
            "wait_ms_mean": summary["wait_ms_mean"],
-           "fallback_agents": summary["fallback_agents"], "wall_s": wall}
-    if args.check:
+           "fallback_agents": summary["fallback_agents"], "wall_s": wall,
+           **{k: summary[k] for k in ("late_fraction", "lateness_max") if k in summary}}
+    if args.check and summary["runtime"].get("realtime"):
+        log.warning("--check: a real-time run depends on timing, so no in-process rollout "
+                    "can match it; check its recording with `vgai replay --replace world "
+                    "--check` instead")
+    elif args.check:
         from vgai_agent.registry import make_controller
 
         ctrl = make_controller(args.controller, cfg, checkpoint=args.checkpoint)
@@ -300,7 +315,16 @@ def _report(args: argparse.Namespace, cfg: FlockConfig, out: Path, wall: float) 
             from vgai_train.checkpoint import make_images
 
             images = make_images(ctrl, cfg)
-        ref = rollout(cfg, ctrl, seed=cfg.seed, images=images,
-                      budget_bytes=summary["runtime"]["budget_bytes"])
+        budget, fallback = summary["runtime"]["budget_bytes"], summary["runtime"]["fallback"]
+        if cfg.link_model.delay.enabled:
+            # delayed messages carry old state: only the per-agent form sees their contents
+            from vgai_world.core.bus import run_agents
+
+            policies = [ctrl.agent_policy(i) for i in range(cfg.n)]
+            ref = run_agents(cfg, policies, seed=cfg.seed, images=images, budget_bytes=budget,
+                             fallback=fallback).trajectory
+        else:
+            ref = rollout(cfg, ctrl, seed=cfg.seed, images=images, budget_bytes=budget,
+                          fallback=fallback)
         doc["max_position_diff"] = float(np.abs(ref.positions - traj.positions).max())
     return doc

@@ -43,6 +43,13 @@ class RuntimeConfig:
     alive before step 0, so nothing goes unrecorded when start order is not controlled; and,
     after the end message, for that token to go (the recorder has finished its file), so the
     world exits last of the run's work (docker compose --exit-code-from world stops the rest)."""
+    realtime: bool = False
+    """Step on a wall clock (one step every ts * time_scale seconds) instead of waiting for
+    every agent: an action not in by the tick gets the fallback and its lateness is recorded
+    (docs/RUNTIME.md, "Real-time mode"). Off: the lockstep protocol."""
+    time_scale: float = 1.0
+    """Real-time mode: wall seconds per simulated second (1: real time, T_s = 10 ms per step;
+    2: half speed, for slow machines)."""
 
     def __post_init__(self) -> None:
         self.validate()
@@ -62,6 +69,9 @@ class RuntimeConfig:
         if not (self.start_timeout >= 0 and math.isfinite(self.start_timeout)):
             raise ConfigError(f"start_timeout={self.start_timeout!r}: give 0 (= wait_timeout) or "
                               f"a positive number of seconds, e.g. --start-timeout 600")
+        if not (self.time_scale > 0 and math.isfinite(self.time_scale)):
+            raise ConfigError(f"time_scale={self.time_scale!r}: give a positive factor, e.g. "
+                              "--time-scale 1 (real time) or 5 (five times slower)")
         if not isinstance(self.budget_bytes, int) or self.budget_bytes < 0:
             raise ConfigError(f"budget_bytes={self.budget_bytes!r}: use 0 (unlimited) or a "
                               f"positive byte count, e.g. --budget-bytes 480")
