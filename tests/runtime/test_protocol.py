@@ -87,7 +87,7 @@ GOOD = P.encode_action(1, 2, np.array([1.0, 2.0]))
     (P.encode("action", 1, 2, [np.array([np.nan, 0.0])]), "non-finite"),
     (P.encode("action", 1, 2, [np.zeros(3)]), "shape"),
     (P.encode("action", 1, 2, [np.zeros(2, np.float32)]), "dtype"),
-    (P.encode("action", 1, 2, []), "arrays"),
+    (P.encode("action", 1, 2, [np.zeros(2), np.zeros(2)]), "arrays"),
     (P.encode_outbox(1, 2, np.zeros(2)), "where 'action' was expected"),
     (GOOD[:6] + b"xction" + GOOD[12:], "unknown message type"),
     (b"\xff" * 40, "magic"),

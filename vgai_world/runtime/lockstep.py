@@ -5,7 +5,15 @@ Shared by the world process (``world_node``) and ``vgai replay --replace world -
 protocol" and "Faults"):
 
 - ``begin(t)`` opens step t; the first decodable ``action`` / ``outbox`` of t from agent i on
-  agent i's own key is kept (``received_action`` / ``received_outbox``), later copies are ignored;
+  agent i's own key is kept (``received_action`` / ``received_outbox``); a second one for the
+  open step is counted ``duplicate``, logged and dropped (it is either a retransmission or a
+  second sender on the key: a spoofer, or two hosts serving one id, which is also logged by the
+  senders' Zenoh timestamp ids);
+- an ``action`` without an array (``protocol.encode_policy_error``) means the agent's policy
+  raised: the agent counts as done for the step, its action is None (the caller applies the
+  fallback and counts ``policy_error``);
+- liveliness tokens of ids outside 0..n-1 are ``stray``: logged and counted once per id, never
+  taken for a present agent;
 - ``collect(deadline)`` waits until every agent it waits for (default: every live one, i.e.
   holding its liveliness token) has sent both, or the deadline passes, then closes the step;
 - a message for a step already closed is ``stale``; one for a future step, on a wrong key, with a
@@ -27,7 +35,7 @@ from vgai_world.runtime import protocol as P
 
 log = logging.getLogger(__name__)
 
-COUNTED = ("malformed", "stale", "received_action", "received_outbox")
+COUNTED = ("malformed", "stale", "received_action", "received_outbox", "duplicate", "stray")
 """The counters (names of ``protocol.COUNTERS``) the collector increments."""
 
 
@@ -39,6 +47,11 @@ class Lockstep:
         self.cv = threading.Condition()
         self.counters = counters if counters is not None else {k: 0 for k in COUNTED}
         self.alive: set[int] = set()
+        """Agents 0..n-1 whose liveliness token is up (each id once, however many tokens)."""
+        self.strays: set[int] = set()
+        """Ids outside 0..n-1 that declared a liveliness token (a mis-configured host)."""
+        self.sources: dict[int, str] = {}
+        """Agent -> Zenoh timestamp id of its first action: a second id is a second sender."""
         self.t = -1
         self.open = False
         self.running = False
@@ -73,6 +86,16 @@ class Lockstep:
         except P.ProtocolError as e:
             log.warning("ignoring liveliness token %s: %s", key, e)
             return
+        if i >= self.n:
+            with self.cv:
+                new = i not in self.strays and sample.kind == zenoh.SampleKind.PUT
+                if new:
+                    self.strays.add(i)
+                    self.counters["stray"] = self.counters.get("stray", 0) + 1
+            if new:
+                log.error("a host declared agent %d, outside 0..%d of run %s: it is not counted "
+                          "as present; check that host's --ids and --n", i, self.n - 1, self.run)
+            return
         with self.cv:
             if sample.kind == zenoh.SampleKind.PUT:
                 self.alive.add(i)
@@ -89,7 +112,7 @@ class Lockstep:
         self._store(self.outboxes, "outbox", self._accept(sample, "outbox", P.decode_outbox))
 
     def _accept(self, sample: zenoh.Sample, leaf: str, decode: Callable
-                ) -> tuple[int, int, np.ndarray] | None:
+                ) -> tuple[int, int, np.ndarray | None, str] | None:
         key = str(sample.key_expr)
         try:
             i = P.parse_agent_key(key, self.run, leaf)
@@ -101,26 +124,37 @@ class Lockstep:
         except P.ProtocolError as e:
             self.malformed(key, e)
             return None
-        return i, t, arr
+        ts = sample.timestamp
+        return i, t, arr, "" if ts is None else str(ts.get_id())
 
-    def _store(self, into: dict[int, np.ndarray], leaf: str, got: tuple | None) -> None:
+    def _store(self, into: dict[int, np.ndarray | None], leaf: str, got: tuple | None) -> None:
         if got is None:
             return
-        i, t, arr = got
+        i, t, arr, source = got
         with self.cv:
             if t == self.t and self.open:
                 if i not in into:
                     into[i] = arr
                     self.counters[f"received_{leaf}"] += 1
                     self.cv.notify_all()
-                return
-            if t > self.t:
+                    first = self.sources.setdefault(i, source) if source else ""
+                    if leaf == "action" and source and first != source:
+                        log.error("agent %d's action comes from two Zenoh sessions (%s, then %s): "
+                                  "two hosts serve agent %d, or someone spoofs it", i, first,
+                                  source, i)
+                    return
+                self.counters["duplicate"] = self.counters.get("duplicate", 0) + 1
+                why = f"a second {leaf} of agent {i} for step {t} (from session {source or '?'})"
+            elif t > self.t:
                 self.counters["malformed"] += 1
                 why = f"{leaf} for step {t} while the world is at step {self.t}"
-                log.warning("rejected malformed message from agent %d: %s", i, why)
-                return
-            self.counters["stale"] += 1
-        log.info("stale %s from agent %d for step %d (world at %d)", leaf, i, t, self.t)
+            else:
+                self.counters["stale"] += 1
+                why = ""
+        if why:
+            log.warning("rejected message from agent %d: %s", i, why)
+        else:
+            log.info("stale %s from agent %d for step %d (world at %d)", leaf, i, t, self.t)
 
     # -------------------------------------------------------------------------------- steps
     def wait_until(self, done: Callable[[], bool], timeout: float) -> bool:
@@ -144,12 +178,15 @@ class Lockstep:
                 ) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray], set[int]]:
         """Wait for the open step's action and outbox of every agent in ``ids`` (default: the
         live ones), up to ``deadline`` seconds; close the step and return (actions, outboxes,
-        agents alive at the close)."""
+        agents alive at the close). An action is None where the agent reported a policy
+        error."""
         want = None if ids is None else set(ids)
 
         def waiting() -> list[int]:
             pool = self.alive if want is None else want
-            return [i for i in pool if i not in self.actions or i not in self.outboxes]
+            # an agent whose policy failed (action None) sends no outbox for the step
+            return [i for i in pool if i not in self.actions
+                    or (i not in self.outboxes and self.actions[i] is not None)]
 
         self.wait_until(lambda: not waiting(), deadline)
         with self.cv:

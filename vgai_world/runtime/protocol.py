@@ -72,8 +72,13 @@ WORLD_LEAVES = ("alive", "config", "ids", "state", "links", "end")
 TYPES = ("obs", "inbox", "action", "outbox", "state", "links", "end")
 COUNTERS = ("steps", "sent", "delivered", "dropped_loss", "dropped_budget", "late", "absent",
             "malformed", "stale", "published_obs", "published_inbox", "published_state",
-            "published_links", "received_action", "received_outbox")
-"""Runtime counters, in the order the ``end`` message carries them (see docs/RUNTIME.md)."""
+            "published_links", "received_action", "received_outbox", "duplicate", "policy_error",
+            "stray", "rejected")
+"""Runtime counters, in the order the ``end`` message carries them (see docs/RUNTIME.md).
+New counters are only ever appended: an ``end`` message carrying a prefix of this tuple (an
+older world or recording) still decodes, the missing counters read 0."""
+_FIRST_COUNTERS = 15
+"""Length of ``COUNTERS`` in the first version-1 worlds (through ``received_outbox``)."""
 
 _RUN_RE = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
 _HEAD = struct.Struct("<4sBB")
@@ -336,9 +341,18 @@ def encode_action(t: int, agent: int, action: np.ndarray) -> bytes:
     return encode("action", t, agent, [np.asarray(action, "<f8").reshape(2)])
 
 
-def decode_action(buf: bytes) -> tuple[int, int, np.ndarray]:
+def encode_policy_error(t: int, agent: int) -> bytes:
+    """An ``action`` with no array: agent ``agent``'s policy raised at step t, so the world
+    applies the fallback now (counted ``policy_error``) instead of waiting for the deadline."""
+    return encode("action", t, agent, [])
+
+
+def decode_action(buf: bytes) -> tuple[int, int, np.ndarray | None]:
+    """(t, agent, u); u is None for ``encode_policy_error``'s message."""
     env = decode(buf, "action")
-    _count(env, 1)
+    _count(env, 0, 1)
+    if not env.arrays:
+        return env.t, env.agent, None
     return env.t, env.agent, _need(env, 0, _F8, (2,)).copy()
 
 
@@ -397,9 +411,13 @@ def decode_end(buf: bytes) -> tuple[int, np.ndarray, np.ndarray, dict[str, int]]
     env = decode(buf, "end")
     _count(env, 3)
     n = env.arrays[0].shape[0] if env.arrays[0].ndim == 2 else -1
-    c = _need(env, 2, (np.dtype("<u8"),), (len(COUNTERS),))
-    return (env.t, _need(env, 0, _F8, (n, 2)), _need(env, 1, _F8, (n, 2)),
-            {k: int(v) for k, v in zip(COUNTERS, c, strict=True)})
+    c = _need(env, 2, (np.dtype("<u8"),), (None,))
+    if not _FIRST_COUNTERS <= len(c) <= len(COUNTERS):
+        raise ProtocolError(f"end: {len(c)} counters, expected {_FIRST_COUNTERS}.."
+                            f"{len(COUNTERS)}")
+    counters = {k: 0 for k in COUNTERS}
+    counters.update({k: int(v) for k, v in zip(COUNTERS, c, strict=False)})
+    return env.t, _need(env, 0, _F8, (n, 2)), _need(env, 1, _F8, (n, 2)), counters
 
 
 def _payload(p: np.ndarray) -> np.ndarray:
