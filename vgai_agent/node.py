@@ -7,6 +7,17 @@ that runs their policies. When both the observation and the inbox of step t have
 runs ``policy.step(obs, inbox)`` and publishes its outbox, then its action, for t. The host
 declares one liveliness token per agent after its subscribers, and stops when the world
 publishes ``world/end``, when the world's token goes away, or when no world shows up in time.
+
+Inputs are checked before they touch a policy (defence in depth under the router's access
+control, docs/RUNTIME.md "Trust model"): agent i runs step t only if t is the step after the
+last one it ran (the world starts every agent at 0 and publishes every step to every agent, in
+order); an observation or inbox for an earlier step is ``stale``, one more than ``AHEAD`` steps
+ahead is ``rejected``, a second copy for a step is a ``duplicate``; an inbox must hold distinct
+senders in 0..n-1 other than i, each sent before t, each payload of the size this controller
+sends (``payload_nbytes``). A rejected input is counted and logged, never reaches the policy
+(a recurrent policy's hidden state does not move) and never evicts the genuine pending input. A
+policy that raises is reported to the world (``protocol.encode_policy_error``: counted
+``policy_error``, fallback at once) instead of letting the deadline pass.
 """
 
 from __future__ import annotations
@@ -43,12 +54,28 @@ def pin_torch_threads() -> None:
         pass
 
 
-class AgentHost:
-    """Hosts ``policies[i]`` for the agent ids given; a context manager over its declarations."""
+AHEAD = 8
+"""Steps ahead of the next one an input may arrive and be held (a backlog after a stall)."""
+HOST_COUNTERS = ("malformed", "stale", "rejected", "duplicate", "policy_error")
 
-    def __init__(self, session: zenoh.Session, run: str, policies: dict[int, AgentPolicy]
-                 ) -> None:
+
+class IdsTaken(RuntimeError):
+    """Another host already serves some of these agent ids in this run."""
+
+
+class AgentHost:
+    """Hosts ``policies[i]`` for the agent ids given; a context manager over its declarations.
+
+    ``n`` (agents in the run) and ``payload_nbytes`` (bytes of one outbox of this controller; 0:
+    unchecked) bound what an inbox may contain."""
+
+    def __init__(self, session: zenoh.Session, run: str, policies: dict[int, AgentPolicy],
+                 n: int | None = None, payload_nbytes: int = 0) -> None:
         self.session, self.run, self.policies = session, P.check_run(run), policies
+        self.n, self.payload_nbytes = n, payload_nbytes
+        self.next_t = {i: 0 for i in policies}
+        """Agent -> the only step it may run next."""
+        self.counters = {k: 0 for k in HOST_COUNTERS}
         self.ids: Sequence[int] = sorted(policies)
         self._lock = threading.Lock()
         self._obs: dict[int, dict[int, AgentObs]] = {i: {} for i in self.ids}
@@ -63,6 +90,11 @@ class AgentHost:
 
     def __enter__(self) -> AgentHost:
         s, run = self.session, self.run
+        taken = served_ids(s, run, self.ids)
+        if taken:
+            raise IdsTaken(f"agent ids {taken} of run {run!r} are already served by another "
+                           f"host ({P.agents_wildcard(run, 'alive')} is up); two hosts for one "
+                           f"agent would both act for it: give this host other --ids")
         cb = zenoh.handlers.Callback
         pub = publisher_options()
         self._action = {i: s.declare_publisher(P.agent_key(run, i, "action"), **pub)
@@ -90,10 +122,29 @@ class AgentHost:
                 pass
 
     # ---------------------------------------------------------------------------- callbacks
-    def _reject(self, key: str, why: object) -> None:
+    def _reject(self, key: str, why: object, counter: str = "malformed") -> None:
         with self._lock:
-            self.malformed += 1
-        log.warning("rejected malformed message on %s: %s", key, why)
+            self.counters[counter] += 1
+            if counter == "malformed":
+                self.malformed += 1
+        log.warning("rejected %s message on %s: %s", counter, key, why)
+
+    def _check_inbox(self, i: int, t: int, msgs: list[Message]) -> None:
+        """ProtocolError unless ``msgs`` could come from the radio for agent i at step t."""
+        senders = [m.sender for m in msgs]
+        if len(set(senders)) != len(senders):
+            raise P.ProtocolError(f"inbox of agent {i} at step {t} repeats a sender: {senders}")
+        for m in msgs:
+            if m.sender == i or (self.n is not None and m.sender >= self.n):
+                raise P.ProtocolError(f"inbox of agent {i}: sender {m.sender} is not another "
+                                      f"agent of 0..{(self.n or 0) - 1}")
+            if not m.t < t:
+                raise P.ProtocolError(f"inbox of agent {i} at step {t}: a message sent at step "
+                                      f"{m.t}, not before")
+            if self.payload_nbytes and m.payload.nbytes != self.payload_nbytes:
+                raise P.ProtocolError(f"inbox of agent {i}: sender {m.sender}'s payload has "
+                                      f"{m.payload.nbytes} bytes, this controller sends "
+                                      f"{self.payload_nbytes}")
 
     def _obs_cb(self, i: int):
         def on_obs(sample: zenoh.Sample) -> None:
@@ -104,7 +155,7 @@ class AgentHost:
             except P.ProtocolError as e:
                 self._reject(str(sample.key_expr), e)
                 return
-            self._arrived(i, obs.t, self._obs, obs)
+            self._arrived(i, obs.t, self._obs, obs, str(sample.key_expr))
         return on_obs
 
     def _inbox_cb(self, i: int):
@@ -113,17 +164,29 @@ class AgentHost:
                 t, agent, msgs = P.decode_inbox(sample.payload.to_bytes())
                 if agent != i:
                     raise P.ProtocolError(f"inbox for agent {agent} on agent {i}'s key")
+                self._check_inbox(i, t, msgs)
             except P.ProtocolError as e:
                 self._reject(str(sample.key_expr), e)
                 return
-            self._arrived(i, t, self._inbox, msgs)
+            self._arrived(i, t, self._inbox, msgs, str(sample.key_expr))
         return on_inbox
 
-    def _arrived(self, i: int, t: int, into: dict, item: object) -> None:
+    def _arrived(self, i: int, t: int, into: dict, item: object, key: str) -> None:
         with self._lock:
-            into[i][t] = item
-            ready = t in self._obs[i] and t in self._inbox[i]
-        if ready:
+            nxt = self.next_t[i]
+            if t < nxt:
+                why, counter = f"step {t} already ran (next is {nxt})", "stale"
+            elif t > nxt + AHEAD:
+                why, counter = f"step {t} is more than {AHEAD} steps ahead of {nxt}", "rejected"
+            elif t in into[i]:
+                why, counter = f"a second copy for step {t}; kept the first", "duplicate"
+            else:
+                into[i][t] = item
+                why, counter = "", ""
+            ready = not why and t in self._obs[i] and t in self._inbox[i]
+        if why:
+            self._reject(key, why, counter)
+        elif ready:
             self._ready.put((i, t))
 
     def _on_end(self, sample: zenoh.Sample) -> None:
@@ -162,30 +225,56 @@ class AgentHost:
             if item is None:
                 break
             self._step(*item)
-        log.info("agents %s stop: %s (%d steps, %d malformed)", _ids(self.ids), self.stop_reason,
-                 sum(self.steps.values()), self.malformed)
+        log.info("agents %s stop: %s (%d steps; %s)", _ids(self.ids), self.stop_reason,
+                 sum(self.steps.values()), ", ".join(f"{k} {v}" for k, v in self.counters.items()))
         return sum(self.steps.values())
 
     def _step(self, i: int, t: int) -> None:
-        with self._lock:
-            obs = self._obs[i].pop(t, None)
-            inbox = self._inbox[i].pop(t, None)
-            for d in (self._obs[i], self._inbox[i]):  # anything older is never going to run
-                for old in [k for k in d if k < t]:
-                    del d[old]
-        if obs is None or inbox is None:
-            return
+        """Run agent i's step t, and then every held later step that is complete, in order;
+        a step that is not the next one waits (it is queued again when its turn comes)."""
+        while True:
+            with self._lock:
+                if t != self.next_t[i] or t not in self._obs[i] or t not in self._inbox[i]:
+                    return
+                obs, inbox = self._obs[i].pop(t), self._inbox[i].pop(t)
+                self.next_t[i] = t + 1
+            self._run_policy(i, t, obs, inbox)
+            t += 1
+
+    def _run_policy(self, i: int, t: int, obs: AgentObs, inbox: list[Message]) -> None:
+        ts = self.session.new_timestamp
         try:
             u, payload = self.policies[i].step(obs, inbox)
         except Exception:
-            log.exception("agent %d: policy failed at step %d; the world will use its fallback",
-                          i, t)
+            log.exception("agent %d: policy failed at step %d; the world applies its fallback "
+                          "(counted policy_error)", i, t)
+            with self._lock:
+                self.counters["policy_error"] += 1
+            self._action[i].put(P.encode_policy_error(t, i), timestamp=ts())
             return
-        ts = self.session.new_timestamp
         self._outbox[i].put(P.encode_outbox(t, i, np.asarray(payload)), timestamp=ts())
         self._action[i].put(P.encode_action(t, i, np.asarray(u, dtype=np.float64)),
                             timestamp=ts())
         self.steps[i] += 1
+
+
+def served_ids(session: zenoh.Session, run: str, ids: Sequence[int], timeout: float = 2.0
+               ) -> list[int]:
+    """Which of ``ids`` already have an agent liveliness token up in ``run``."""
+    want, up = set(ids), set()
+    for reply in session.liveliness().get(P.agents_wildcard(run, "alive"), timeout=timeout):
+        if reply.ok is None:
+            continue
+        try:
+            up.add(P.parse_agent_key(str(reply.ok.key_expr), run, "alive"))
+        except P.ProtocolError:
+            continue
+    return sorted(up & want)
+
+
+def config_mismatch(mine: dict, world: dict) -> list[str]:
+    """The FlockConfig fields on which an agent host's config and the world's differ."""
+    return sorted(k for k in set(mine) | set(world) if mine.get(k) != world.get(k))
 
 
 def fetch_world_config(session: zenoh.Session, run: str, timeout: float = 60.0) -> dict:

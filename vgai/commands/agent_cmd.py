@@ -12,6 +12,7 @@ outbox (docs/RUNTIME.md). The process exits when the world finishes or goes away
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import os
 from pathlib import Path
@@ -47,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     # One thread per agent process: set before anything imports torch.
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         os.environ.setdefault(var, "1")
-    from vgai_agent.node import fetch_world_config, parse_ids, pin_torch_threads
+    from vgai_agent.node import config_mismatch, fetch_world_config, parse_ids, pin_torch_threads
     from vgai_agent.registry import make_controller
 
     if args.quiet:
@@ -70,13 +71,26 @@ def run(args: argparse.Namespace) -> int:
         args.connect = ["tcp/127.0.0.1:7447"]
     ep = endpoints_from_args(args, default_mode="client")
     with open_session(ep) as session:
-        if from_world:
+        # config handshake: the world's config is the run's; a host built from another one
+        # (e.g. another N or seed) would act on a world it does not model, so it refuses
+        try:
             doc = fetch_world_config(session, args.run, timeout=args.world_timeout)
+        except TimeoutError as e:
+            raise ConfigError(str(e)) from None
+        if from_world:
             cfg = flock_config(args, base=doc["flock"])
             log.info("using the world's config of run %s (n=%d)", args.run, cfg.n)
             if args.print_config:
                 print_config(cfg)
                 return 0
+        world_cfg = json.loads(json.dumps(FlockConfig.from_dict(doc["flock"]).to_dict()))
+        diff = config_mismatch(json.loads(json.dumps(cfg.to_dict())), world_cfg)
+        if diff:
+            what = ", ".join(f"{k} (here {cfg.to_dict().get(k)!r}, world {world_cfg.get(k)!r})"
+                             for k in diff)
+            raise ConfigError(f"this host's config differs from the world's of run {args.run!r} "
+                              f"in {what}; start it with the world's --config file or "
+                              f"`--config world`")
         try:
             ids = [] if auto else parse_ids(args.id if args.id is not None else args.ids, cfg.n)
         except ValueError as e:
@@ -94,14 +108,23 @@ def run(args: argparse.Namespace) -> int:
             ids = [claim_id(session, args.run, timeout=args.world_timeout)]
             log.info("claimed agent id %d of run %s", ids[0], args.run)
         policies = {i: ctrl.agent_policy(i) for i in ids}
-        return _serve(session, args, policies)
+        return _serve(session, args, policies, cfg.n, int(getattr(ctrl, "payload_nbytes", 0)))
 
 
-def _serve(session, args: argparse.Namespace, policies: dict) -> int:
-    from vgai_agent.node import AgentHost
+def _serve(session, args: argparse.Namespace, policies: dict, n: int, payload_nbytes: int
+           ) -> int:
+    from vgai_agent.node import AgentHost, IdsTaken
 
     ids = sorted(policies)
-    with AgentHost(session, args.run, policies) as host:
+    host = AgentHost(session, args.run, policies, n=n, payload_nbytes=payload_nbytes)
+    try:
+        host.__enter__()
+    except IdsTaken as e:
+        raise ConfigError(str(e)) from None
+    try:
         log.info("agents %s of run %s up (%s)", ids, args.run, args.controller)
         host.serve(world_timeout=args.world_timeout)
+    finally:
+        host.__exit__(None, None, None)
     return 0 if host.stop_reason.startswith("world finished") else 1
+
