@@ -75,7 +75,8 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         return int(module.run(args) or 0)
-    except ConfigError as e:
+    except (ConfigError, ConnectionError) as e:
+        # a user's mistake (bad value, unreachable router): one line, no traceback
         print(f"vgai {name}: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -20,6 +20,7 @@ from pathlib import Path
 
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.core.constants import T_S
+from vgai_world.runtime.paths import check_out_file
 from vgai_world.runtime.protocol import ProtocolError, check_run
 from vgai_world.runtime.transport import add_endpoint_args, endpoints_from_args, open_session
 
@@ -80,8 +81,14 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as e:
         raise ConfigError(str(e)) from None
     ts = float((cfg or {}).get("flock", cfg or {}).get("ts", T_S))
-    with RunWriter(out, args.run, ts, chunk_size=args.chunk_size, compression=args.compression,
-                   flush_every_s=args.flush_every) as writer:
+    check_out_file(out, "--out")
+    try:
+        writer = RunWriter(out, args.run, ts, chunk_size=args.chunk_size,
+                           compression=args.compression, flush_every_s=args.flush_every)
+    except OSError as e:
+        raise ConfigError(f"--out {out}: cannot create the recording ({e.strerror}); choose a "
+                          f"writable path") from None
+    with writer:
         try:
             session = open_session(ep)
         except ConnectionError as e:

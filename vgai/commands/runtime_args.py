@@ -56,3 +56,28 @@ def runtime_argv(rcfg: RuntimeConfig) -> list[str]:
     for k, v in rcfg.to_dict().items():
         out += [f"--{k.replace('_', '-')}", str(v).lower() if isinstance(v, bool) else str(v)]
     return out
+
+
+def run_bytes(cfg: FlockConfig) -> int:
+    """Bytes the world holds for a run of ``cfg``: the dense per-step (N, N) link status and
+    reach matrices for every step (``core.episode.Episode``) plus the radio's per-step (N, N)
+    float64 distance work arrays (a few of them)."""
+    n, steps = cfg.n, cfg.steps
+    return 2 * steps * n * n + 4 * 8 * n * n
+
+
+def check_run_size(cfg: FlockConfig, fraction: float = 0.5) -> None:
+    """ConfigError if the run's dense arrays need more than ``fraction`` of this machine's RAM
+    (the world would swap or be killed by the OOM killer hours into the run)."""
+    import os
+
+    try:
+        ram = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError):  # not a POSIX system: no bound rather than a wrong one
+        return
+    need = run_bytes(cfg)
+    if need > fraction * ram:
+        n_max = int(((fraction * ram) / (2 * cfg.steps + 32)) ** 0.5)
+        raise ConfigError(f"--n {cfg.n} with --steps {cfg.steps} needs ~{need / 2**30:.1f} GiB of "
+                          f"(N, N) link matrices, more than half of this machine's "
+                          f"{ram / 2**30:.1f} GiB; use --n {n_max} or fewer, or fewer --steps")

@@ -26,8 +26,14 @@ from pathlib import Path
 import numpy as np
 
 from vgai.cli_config import add_config_args, config_from_args, print_config
-from vgai.commands.runtime_args import add_runtime_args, runtime_argv, runtime_config
+from vgai.commands.runtime_args import (
+    add_runtime_args,
+    check_run_size,
+    runtime_argv,
+    runtime_config,
+)
 from vgai_world.core.config import ConfigError, FlockConfig
+from vgai_world.runtime.paths import check_out_dir, check_out_file, keep_old
 from vgai_world.runtime.processes import stop_all
 from vgai_world.runtime.transport import free_port
 
@@ -48,7 +54,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="also record every message with `vgai record` (default "
                         "recordings/<run>/run.mcap); the world waits for the recorder")
     p.add_argument("--check", action="store_true",
-                   help="also roll out in-process and report the max position difference")
+                   help="also roll out in-process, print PASS/FAIL on the max position "
+                        "difference and exit 1 if it exceeds --atol")
+    p.add_argument("--atol", type=float, default=1e-6,
+                   help="--check: largest position difference in metres that passes "
+                        "(default 1e-6: float32 controllers agree to ~1e-8 m)")
+    p.add_argument("--fail-fast", action="store_true",
+                   help="stop the whole run when an agent host dies (default: the world "
+                        "applies the fallback to its agents, counted absent, and the run "
+                        "finishes)")
     p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
     add_runtime_args(p)
     add_config_args(p, FlockConfig)
@@ -70,19 +84,23 @@ def run(args: argparse.Namespace) -> int:
     hosts = min(cfg.n, args.hosts if args.hosts is not None else (os.cpu_count() or 2))
     if hosts < 1:
         raise ConfigError(f"--hosts {args.hosts}: need at least one agent host")
+    _preflight(args, cfg, rcfg)
     with tempfile.TemporaryDirectory(prefix="vgai_swarm_") as tmp:
         out = args.out if args.out is not None else Path(tmp)
         out.mkdir(parents=True, exist_ok=True)
+        keep_old(out / "config.json")
         (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2))
         port = args.port or free_port()
         t0 = time.perf_counter()
-        rc = _launch(args, cfg, rcfg, out, port, hosts)
+        rc, dead = _launch(args, cfg, rcfg, out, port, hosts)
         wall = time.perf_counter() - t0
         if rc != 0:
             return rc
         doc = _report(args, cfg, out, wall)
+        doc["dead_hosts"] = dead
         if args.record is not None:
             doc["recording"] = str(_mcap_path(args, rcfg))
+    failed = "max_position_diff" in doc and not doc["max_position_diff"] <= args.atol
     if args.json:
         print(json.dumps(doc, indent=1))
     else:
@@ -99,10 +117,33 @@ def run(args: argparse.Namespace) -> int:
               f"ms/step, radio {doc['relay_ms_mean']:.3f} ms/step), {doc['wall_s']:.1f} s wall")
         if "recording" in doc:
             print(f"  recording: {doc['recording']}  (vgai viz {doc['recording']} --out run.rrd)")
+        for h in doc["dead_hosts"]:
+            print(f"  agent host {h['ids']} died at {h['at_s']:.1f} s with status "
+                  f"{h['status']}: its agents got the fallback (counted absent)")
         if "max_position_diff" in doc:
             print(f"  in-process check: max |r_swarm - r_rollout| = "
-                  f"{doc['max_position_diff']:.3g} m")
-    return 0
+                  f"{doc['max_position_diff']:.3g} m (atol {args.atol:g}): "
+                  f"{'FAIL' if failed else 'PASS'}")
+    return 1 if failed else 0
+
+
+def _preflight(args: argparse.Namespace, cfg: FlockConfig, rcfg) -> None:
+    """Everything that can be checked before a process starts: the port, output paths, the
+    run's memory, the controller (and its checkpoint)."""
+    if args.port is not None and not 1 <= args.port <= 65535:
+        raise ConfigError(f"--port {args.port}: use a TCP port in 1..65535, or leave it out for "
+                          f"a free one")
+    if args.out is not None:
+        check_out_dir(args.out, "--out")
+    if args.record is not None:
+        check_out_file(_mcap_path(args, rcfg), "--record")
+    check_run_size(cfg)
+    from vgai_agent.registry import make_controller
+
+    ctrl = make_controller(args.controller, cfg, checkpoint=args.checkpoint)
+    if not getattr(ctrl, "decentralized", False) or not hasattr(ctrl, "agent_policy"):
+        raise ConfigError(f"controller {args.controller!r} has no per-agent form; vgai swarm "
+                          f"runs decentralized controllers only (local, dagnn, grnn, vis-*)")
 
 
 def _mcap_path(args: argparse.Namespace, rcfg) -> Path:
@@ -110,7 +151,8 @@ def _mcap_path(args: argparse.Namespace, rcfg) -> Path:
 
 
 def _launch(args: argparse.Namespace, cfg: FlockConfig, rcfg, out: Path, port: int,
-            hosts: int) -> int:
+            hosts: int) -> tuple[int, list[dict]]:
+    """Start world, recorder and hosts, wait for the world; (exit status, dead hosts)."""
     ep = f"tcp/127.0.0.1:{port}"
     cli = [sys.executable, "-m", "vgai"]
     verbose = ["-v"] if args.verbose else []
@@ -131,14 +173,18 @@ def _launch(args: argparse.Namespace, cfg: FlockConfig, rcfg, out: Path, port: i
     if not args.verbose:
         agent_base.append("--quiet")
     procs: list[subprocess.Popen] = []
+    dead: list[dict] = []
+    t_start = time.monotonic()
     try:
         world = subprocess.Popen(world_cmd, stdout=subprocess.DEVNULL)
         procs.append(world)
         recorder = None
+        rec_log = out / "recorder.log"
         if record_cmd is not None:
-            # The recorder's received-vs-reported table goes to stderr, keeping --json's stdout
-            # a single document.
-            recorder = subprocess.Popen(record_cmd, stdout=sys.stderr)
+            # its report table and any error go to a file, shown after the run (or when it
+            # fails), keeping --json's stdout a single document
+            with open(rec_log, "wb") as f:
+                recorder = subprocess.Popen(record_cmd, stdout=f, stderr=subprocess.STDOUT)
             log.info("recording to %s", record_cmd[record_cmd.index("--out") + 1])
         hostp: list[subprocess.Popen] = []
         for block in host_blocks(cfg.n, hosts):
@@ -154,33 +200,53 @@ def _launch(args: argparse.Namespace, cfg: FlockConfig, rcfg, out: Path, port: i
             except subprocess.TimeoutExpired:
                 pass
             for p in hostp:
-                if p.poll() not in (None, 0) and world.poll() is None:
-                    log.error("agent host %s exited with status %s; stopping the run",
-                              p.args[-1], p.returncode)
-                    return 1
+                if p.poll() not in (None, 0) and all(d["pid"] != p.pid for d in dead):
+                    dead.append({"ids": p.args[-1], "status": p.returncode, "pid": p.pid,
+                                 "at_s": time.monotonic() - t_start})
+                    if args.fail_fast:
+                        log.error("agent host %s exited with status %s; stopping the run "
+                                  "(--fail-fast)", p.args[-1], p.returncode)
+                        return 1, dead
+                    log.error("agent host %s exited with status %s; the world gives its agents "
+                              "the fallback (counted absent) and the run goes on", p.args[-1],
+                              p.returncode)
+            if recorder is not None and recorder.poll() not in (None, 0):
+                log.error("the recorder failed (status %d): %s", recorder.returncode,
+                          _last_line(rec_log))
+                return 1, dead
             if time.monotonic() > t_end:
                 log.error("the world did not finish within %.0f s; stopping the run", limit)
-                return 1
+                return 1, dead
         if rc != 0:
             log.error("the world process exited with status %d", rc)
-            return rc
+            return rc, dead
         if recorder is not None:
             try:
                 if recorder.wait(timeout=30) != 0:
-                    log.warning("the recorder exited with status %d (see its report above)",
-                                recorder.returncode)
+                    log.warning("the recorder exited with status %d: %s", recorder.returncode,
+                                _last_line(rec_log))
             except subprocess.TimeoutExpired:
                 log.warning("the recorder is still running 30 s after the run; stopping it")
                 stop_all([recorder], grace=10)
+            sys.stderr.write(rec_log.read_text(errors="replace"))
         for p in hostp:
             try:
                 p.wait(timeout=10)
             except subprocess.TimeoutExpired:
                 log.warning("agent host %s did not exit after the run; terminating it",
                             p.args[-1])
-        return 0
+        return 0, dead
     finally:
         stop_all(procs)
+
+
+def _last_line(path: Path) -> str:
+    """The last non-empty line of a child's log: its one-line error, if it printed one."""
+    try:
+        lines = [s for s in path.read_text(errors="replace").splitlines() if s.strip()]
+    except OSError:
+        return f"(no {path})"
+    return lines[-1] if lines else "(no output)"
 
 
 def _report(args: argparse.Namespace, cfg: FlockConfig, out: Path, wall: float) -> dict:

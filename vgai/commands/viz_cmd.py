@@ -40,11 +40,14 @@ def run(args: argparse.Namespace) -> int:
     if not args.recording.is_file():
         raise ConfigError(f"{args.recording}: no such recording; record one with `vgai record` "
                           f"or `vgai swarm --record`")
+    from vgai_world.runtime.paths import check_out_file, keep_old
+
+    out = check_out_file(args.out or args.recording.with_suffix(".rrd"), "--out")
     try:
         data = load_run(args.recording)
     except ValueError as e:
         raise ConfigError(str(e)) from None
-    out = args.out or args.recording.with_suffix(".rrd")
+    keep_old(out)  # an earlier .rrd is kept beside the new one, as recordings are
     write_rrd(data, out)
     note = (f" (truncated recording: {data.recording.problem}; shown up to its last complete "
             f"chunk)" if data.recording.truncated else "")

@@ -20,6 +20,7 @@ from vgai.cli_config import add_config_args, print_config
 from vgai.commands.runtime_args import (
     add_config_file_arg,
     add_runtime_args,
+    check_run_size,
     flock_config,
     runtime_config,
 )
@@ -61,13 +62,17 @@ def image_source(cfg: FlockConfig, checkpoint: Path | None, render: str | None):
 
 
 def run(args: argparse.Namespace) -> int:
-    from vgai_world.runtime.world_node import AgentsMissing, WorldNode
+    from vgai_world.runtime.paths import check_out_dir
+    from vgai_world.runtime.world_node import RunTaken, WorldNode
 
     cfg = flock_config(args)
     rcfg = runtime_config(args, images=True if args.controller.startswith("vis-") else None)
     if args.print_config:
         print_config(cfg)
         return 0
+    if args.out is not None:  # before the run, not after the episode: nothing is lost
+        check_out_dir(args.out, "--out")
+    check_run_size(cfg)
     if not args.listen and not args.connect:
         args.listen = ["tcp/127.0.0.1:7447"]
     ep = endpoints_from_args(args, default_mode="router")
@@ -76,22 +81,20 @@ def run(args: argparse.Namespace) -> int:
 
     def progress(t: int, total: int) -> None:
         if t == total or t % max(1, total // 10) == 0:
-            rate = t / (time.perf_counter() - t_run)
+            rate = t / (time.perf_counter() - node.t_run)
             log.info("run %s: step %d/%d (%.1f steps/s)", rcfg.run, t, total, rate)
 
     with open_session(ep) as session:
-        with WorldNode(session, cfg, rcfg, controller=args.controller, images=images,
-                       checkpoint=None if args.checkpoint is None else str(args.checkpoint),
-                       progress=progress) as world:
-            log.info("world of run %s up (%s %s); waiting for %d agents", rcfg.run, ep.mode,
-                     ep.listen or ep.connect, cfg.n)
-            try:
-                world.wait_for_agents()
-            except AgentsMissing as e:
-                log.error("%s", e)
-                return 3
-            t_run = time.perf_counter()
-            result = world.run()
+        node = WorldNode(session, cfg, rcfg, controller=args.controller, images=images,
+                         checkpoint=None if args.checkpoint is None else str(args.checkpoint),
+                         progress=progress)
+        try:
+            result = _drive(node, ep, rcfg, cfg)
+        except RunTaken as e:
+            raise ConfigError(str(e)) from None
+        if result is None:
+            return 3
+        t_run = node.t_run
     summary = dict(result.summary(), wall_s=time.perf_counter() - t_start,
                    run_s=time.perf_counter() - t_run)
     log.info("run %s done: cost %.4g, counters %s", rcfg.run, summary["cost"], result.counters)
@@ -100,3 +103,19 @@ def run(args: argparse.Namespace) -> int:
     if args.summary_json:
         print(json.dumps(summary))
     return 0
+
+
+def _drive(node, ep, rcfg, cfg):
+    """Declare, wait for the agents, run; the WorldResult, or None when agents are missing."""
+    from vgai_world.runtime.world_node import AgentsMissing
+
+    with node as world:
+        log.info("world of run %s up (%s %s); waiting for %d agents", rcfg.run, ep.mode,
+                 ep.listen or ep.connect, cfg.n)
+        try:
+            world.wait_for_agents()
+        except AgentsMissing as e:
+            log.error("%s", e)
+            return None
+        node.t_run = time.perf_counter()
+        return world.run()

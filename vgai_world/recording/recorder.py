@@ -4,9 +4,11 @@ It declares one subscriber on ``vgai/@v1/<run>/**`` (a direct callback that only
 Zenoh's threads never wait on the disk) and a liveliness token ``vgai/@v1/<run>/recorder/alive``
 that a world can wait for; a writer thread drains the queue into a ``RunWriter``. It stops when
 the world's ``end`` message has arrived and the queue has been quiet for ``linger`` seconds,
-when ``stop()`` is called (SIGTERM/SIGINT in ``vgai record``), or after ``timeout``; in every
-case the MCAP file is finished. At the end it compares what it received with what the senders
-report (``Recorder.report()``).
+when the world's liveliness token (``world/alive``) goes away (the world crashed, or the router
+is gone: a client session drops every remote token when its link drops), when ``stop()`` is
+called (SIGTERM/SIGINT in ``vgai record``), or after ``timeout``; in every case the MCAP
+file is finished. At the end it compares what it received with what the senders report
+(``Recorder.report()``).
 """
 
 from __future__ import annotations
@@ -53,6 +55,9 @@ class Recorder:
         self._stop = threading.Event()
         self.ended = threading.Event()
         """Set once the world's ``end`` message has been written."""
+        self.world_gone = threading.Event()
+        """Set when a world's liveliness token that was up went away."""
+        self._world_seen = False
         self.received: dict[str, int] = {}
         """Messages received per type (obs, inbox, action, ...; 'malformed')."""
         self.end_counters: dict[str, int] = {}
@@ -67,6 +72,9 @@ class Recorder:
             f"{protocol.run_root(self.run)}/**",
             zenoh.handlers.Callback(self._on_sample, indirect=False))
         self._token = self.session.liveliness().declare_token(protocol.recorder_key(self.run))
+        self._world = self.session.liveliness().declare_subscriber(
+            protocol.world_key(self.run, "alive"),
+            zenoh.handlers.Callback(self._on_world, indirect=False), history=True)
         # A world that is already up serves its config on request.
         try:
             for reply in self.session.get(protocol.world_key(self.run, CONFIG_LEAF), timeout=1.0):
@@ -78,7 +86,7 @@ class Recorder:
         return self
 
     def __exit__(self, *exc: object) -> None:
-        for d in (self._token, self._sub):
+        for d in (self._token, self._world, self._sub):
             try:
                 d.undeclare()
             except Exception:  # session already closed
@@ -92,6 +100,13 @@ class Recorder:
             if len(b) == SEQ.size:
                 seq = SEQ.unpack(b)[0]
         self._q.put((str(sample.key_expr), sample.payload.to_bytes(), publish_ns(sample), seq))
+
+    def _on_world(self, sample: zenoh.Sample) -> None:
+        if sample.kind == zenoh.SampleKind.PUT:
+            self._world_seen = True
+        elif self._world_seen:
+            self.world_gone.set()
+            self._q.put(None)  # wake serve()
 
     def _set_config(self, cfg: dict[str, Any]) -> None:
         self.config = cfg
@@ -119,7 +134,16 @@ class Recorder:
                 log.warning("recorder: --timeout reached before the run ended")
                 break
             wait = 0.1
-            if self.ended.is_set():
+            if self.world_gone.is_set() and not self.ended.is_set():
+                quiet = time.monotonic() - self._last
+                if quiet >= linger:
+                    reason = "world left before its end message"
+                    log.warning("recorder: the world of run %s left without an end message "
+                                "(crashed, or the router is gone); finishing the file",
+                                self.run)
+                    break
+                wait = linger - quiet
+            elif self.ended.is_set():
                 quiet = time.monotonic() - self._last
                 if quiet >= linger:
                     reason = "run ended"

@@ -16,6 +16,7 @@ from mcap.writer import CompressionType, Writer
 
 from vgai_world.recording import codec
 from vgai_world.runtime import protocol
+from vgai_world.runtime.paths import keep_old
 
 log = logging.getLogger(__name__)
 
@@ -63,13 +64,7 @@ class RunWriter:
             raise ValueError(f"compression {compression!r}: use one of {sorted(COMPRESSIONS)}")
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        if self.path.exists():  # never overwrite a recording: keep the old one beside it
-            stamp, k = time.strftime("%Y%m%d-%H%M%S"), 0
-            while (old := self.path.with_name(
-                    f"{self.path.stem}.{stamp}{f'.{k}' if k else ''}{self.path.suffix}")).exists():
-                k += 1
-            self.path.rename(old)
-            log.warning("%s existed; kept it as %s", self.path, old)
+        keep_old(self.path)  # never overwrite a recording: keep the old one beside it
         self.run = protocol.check_run(run)
         self.ts = ts
         self._file = open(self.path, "wb")

@@ -11,12 +11,15 @@ forward each other's traffic, so every topology here routes through exactly one 
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import logging
 import socket
 from dataclasses import dataclass, field
 
 import zenoh
+
+from vgai_world.core.config import ConfigError
 
 log = logging.getLogger(__name__)
 
@@ -37,15 +40,56 @@ class Endpoints:
     """Seconds a client keeps retrying its connect endpoints before giving up."""
 
     def __post_init__(self) -> None:
+        """ConfigError (a ValueError) for a bad mode, a missing or malformed endpoint, a port
+        outside 1..65535, or a listen address this machine does not have."""
         if self.mode not in MODES:
-            raise ValueError(f"zenoh mode {self.mode!r}: use one of {MODES}")
+            raise ConfigError(f"zenoh mode {self.mode!r}: use one of {MODES}")
         if self.mode == "client" and not self.connect:
-            raise ValueError("client mode needs --connect tcp/HOST:PORT (the router's endpoint)")
+            raise ConfigError("client mode needs --connect tcp/HOST:PORT (the router's endpoint)")
         if self.mode == "router" and not self.listen:
-            raise ValueError("router mode needs --listen tcp/HOST:PORT")
+            raise ConfigError("router mode needs --listen tcp/HOST:PORT")
         for ep in self.listen + self.connect:
-            if "/" not in ep:
-                raise ValueError(f"endpoint {ep!r}: write it as tcp/HOST:PORT")
+            check_endpoint(ep)
+        for ep in self.listen:
+            check_listen(ep)
+
+
+def check_endpoint(ep: str) -> tuple[str, str, int]:
+    """(protocol, host, port) of ``tcp/HOST:PORT`` (also udp, tls, quic; IPv6 in brackets);
+    ConfigError saying how to write it otherwise."""
+    proto, sep, addr = ep.partition("/")
+    host, colon, port = addr.split("#", 1)[0].rpartition(":")
+    if not sep or proto not in ("tcp", "udp", "tls", "quic", "ws") or not colon or not host:
+        raise ConfigError(f"endpoint {ep!r}: write it as tcp/HOST:PORT, e.g. tcp/127.0.0.1:7447")
+    if not port.isdigit() or not 1 <= int(port) <= 65535:
+        raise ConfigError(f"endpoint {ep!r}: port {port!r} is not in 1..65535")
+    return proto, host.strip("[]"), int(port)
+
+
+def check_listen(ep: str) -> None:
+    """ConfigError if this machine cannot listen on ``ep``: an address it does not have (e.g. a
+    typo, or another host's IP) or a port already in use. Only tcp endpoints are probed."""
+    proto, host, port = check_endpoint(ep)
+    if proto != "tcp":
+        return
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+    except socket.gaierror as e:
+        raise ConfigError(f"--listen {ep}: cannot resolve {host!r} ({e}); give an address of "
+                          f"this machine, e.g. tcp/127.0.0.1:{port} or tcp/0.0.0.0:{port}"
+                          ) from None
+    family, _, _, _, sockaddr = infos[0]
+    with socket.socket(family, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind(sockaddr)
+        except OSError as e:
+            if e.errno == errno.EADDRINUSE:
+                raise ConfigError(f"--listen {ep}: port {port} is already in use; pick another "
+                                  f"port or stop the process that holds it") from None
+            raise ConfigError(f"--listen {ep}: {host} is not an address of this machine "
+                              f"({e.strerror}); use tcp/127.0.0.1:{port} (this machine only) or "
+                              f"tcp/0.0.0.0:{port} (every interface)") from None
 
 
 EXPRESS = False
@@ -79,9 +123,13 @@ def open_session(ep: Endpoints) -> zenoh.Session:
     try:
         return zenoh.open(zenoh_config(ep))
     except zenoh.ZError as e:
-        raise ConnectionError(
-            f"cannot open a zenoh {ep.mode} session (listen={ep.listen}, connect={ep.connect}): "
-            f"{e}; is the router up and the port free?") from e
+        first = str(e).split("  at ")[0]  # drop zenoh's Rust source location
+        what = (f"cannot reach a Zenoh router at {', '.join(ep.connect)} within "
+                f"{ep.connect_timeout:g} s" if ep.connect else
+                f"cannot listen on {', '.join(ep.listen)}")
+        raise ConnectionError(f"{what} ({first}); start the router first (vgai router / vgai "
+                              f"world), check the address, and for an access-controlled router "
+                              f"the --credentials file") from None
 
 
 def free_port(host: str = "127.0.0.1") -> int:

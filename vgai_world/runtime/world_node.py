@@ -33,6 +33,7 @@ from vgai_world.core.rollout import Trajectory
 from vgai_world.runtime import protocol as P
 from vgai_world.runtime.id_claim import IdAllocator
 from vgai_world.runtime.lockstep import Lockstep
+from vgai_world.runtime.paths import keep_old
 from vgai_world.runtime.runtime_config import RuntimeConfig
 from vgai_world.runtime.transport import publisher_options
 
@@ -41,6 +42,17 @@ log = logging.getLogger(__name__)
 
 class AgentsMissing(TimeoutError):
     """Not every agent's liveliness token appeared in time."""
+
+
+class RunTaken(RuntimeError):
+    """Another world already serves this run id on this Zenoh network."""
+
+
+def other_world(session: zenoh.Session, run: str, timeout: float = 2.0) -> bool:
+    """True if a world's liveliness token for ``run`` is already up (two worlds of one run would
+    both drive the same agents: each agent would act on two interleaved observation streams)."""
+    key = P.world_key(run, "alive")
+    return any(r.ok is not None for r in session.liveliness().get(key, timeout=timeout))
 
 
 @dataclass
@@ -73,8 +85,11 @@ class WorldResult:
                 "fallback_agents": sorted({int(i) for i in np.flatnonzero(self.fallback.any(0))})}
 
     def save(self, out: Path, cfg: FlockConfig, rcfg: RuntimeConfig) -> None:
-        """out/trajectory.npz (Trajectory.save), out/links.npz, out/summary.json."""
+        """out/trajectory.npz (Trajectory.save), out/links.npz, out/summary.json; files of an
+        earlier run there are kept under timestamped names (``paths.keep_old``)."""
         out.mkdir(parents=True, exist_ok=True)
+        for name in ("trajectory.npz", "links.npz", "summary.json"):
+            keep_old(out / name)
         self.trajectory.save(out / "trajectory.npz", cfg)
         np.savez_compressed(out / "links.npz", status=self.status, fallback=self.fallback,
                             step_times=self.step_times, relay_times=self.relay_times,
@@ -99,6 +114,8 @@ class WorldNode:
         self.lockstep = Lockstep(rcfg.run, cfg.n, self.counters)
         self._cv = self.lockstep.cv
         self._recorder = False
+        self.t_run = time.perf_counter()
+        """perf_counter() at step 0 (set by the caller that starts the run; for progress)."""
         self._decls: list = []
         self.config_doc = json.dumps({
             "type": "config", "version": P.VERSION, "flock": cfg.to_dict(),
@@ -107,6 +124,10 @@ class WorldNode:
     # ------------------------------------------------------------------------- declarations
     def __enter__(self) -> WorldNode:
         s, run, n = self.session, self.rcfg.run, self.cfg.n
+        if other_world(s, run):
+            raise RunTaken(f"another world already runs run {run!r} on this Zenoh network "
+                           f"({P.world_key(run, 'alive')} is up); give this one another --run "
+                           f"or stop the other world")
         cb = zenoh.handlers.Callback
         pub = publisher_options()
         self._obs = [s.declare_publisher(P.agent_key(run, i, "obs"), **pub) for i in range(n)]
@@ -161,6 +182,9 @@ class WorldNode:
             return
         with self._cv:
             missing = sorted(set(range(n)) - alive)
+        strays = sorted(self.lockstep.strays)
+        if strays:
+            log.error("hosts declared agent ids %s outside 0..%d (ignored)", strays, n - 1)
         if not missing:
             raise AgentsMissing(
                 f"no recorder for run {run!r} under {P.recorder_key(run)} within {timeout:g} s; "
@@ -211,11 +235,12 @@ class WorldNode:
         for i in range(n):
             if i in outboxes:
                 ep.submit(i, outboxes[i])
-            if i in actions:
+            if actions.get(i) is not None:
                 u[i] = actions[i]
             else:
                 fallback[i] = True
-                self.counters["late" if i in alive else "absent"] += 1
+                self.counters["policy_error" if i in actions else
+                              "late" if i in alive else "absent"] += 1
         if fallback.any():
             log.warning("step %d: fallback (%s) for agents %s", t, rcfg.fallback,
                         np.flatnonzero(fallback).tolist())
