@@ -122,12 +122,50 @@ def load_checkpoint(checkpoint: Path) -> tuple[FlockPolicy, dict[str, Any]]:
     if not cfg_path.is_file() or not weights.is_file():
         raise ConfigError(f"{checkpoint}: not a finished vgai train directory (needs config.json "
                           f"and model.pt; an interrupted run resumes with the same vgai train)")
-    meta = json.loads(cfg_path.read_text())
-    train = meta["train"]
-    shape = tuple(meta["image_shape"]) if meta.get("image_shape") else None
-    policy = build_policy(train["arch"], _model_section(train), shape)
-    policy.load_state_dict(torch.load(weights, map_location="cpu", weights_only=True))
+    # Every failure below is a ConfigError (one line, exit 2), never a traceback, and never a
+    # retry with weights_only=False: that would execute whatever pickle the file holds.
+    try:
+        meta = json.loads(cfg_path.read_text())
+        train = meta["train"]
+        shape = tuple(meta["image_shape"]) if meta.get("image_shape") else None
+        section = _model_section(train)
+        known = _train_keys()
+        unknown = sorted(set(train) - known) if known else []
+        if unknown:
+            raise ConfigError(f"{cfg_path}: unknown train keys {unknown}; this vgai knows "
+                              f"{sorted(known)} (a newer or edited checkpoint?)")
+        policy = build_policy(train["arch"], section, shape)
+    except ConfigError:
+        raise
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise ConfigError(f"{cfg_path}: not a valid vgai train config ({type(e).__name__}: "
+                          f"{e}); re-run vgai train or restore the file") from None
+    try:
+        state = torch.load(weights, map_location="cpu", weights_only=True)
+    except Exception as e:  # noqa: BLE001 - torch raises many types for a damaged file
+        first = str(e).strip().splitlines()[0][:160] if str(e).strip() else type(e).__name__
+        raise ConfigError(f"{weights}: not a readable weights file ({first}); it is truncated, "
+                          f"empty or not a vgai checkpoint: re-run vgai train") from None
+    try:
+        policy.load_state_dict(state)
+    except (RuntimeError, TypeError, AttributeError) as e:
+        first = str(e).strip().splitlines()[0][:160]
+        raise ConfigError(f"{weights}: weights of another architecture than {cfg_path} "
+                          f"describes ({first}); keep model.pt and config.json of one run "
+                          f"together") from None
     return policy.eval(), meta
+
+
+def _train_keys() -> frozenset[str]:
+    """Keys a checkpoint's ``train`` section may have: TrainConfig's fields (empty, i.e. not
+    checked, where the trainer package is not installed)."""
+    try:
+        import dataclasses
+
+        from vgai_train.config import TrainConfig
+    except ImportError:
+        return frozenset()
+    return frozenset(f.name for f in dataclasses.fields(TrainConfig))
 
 
 def _model_section(train: dict[str, Any]) -> dict[str, Any]:
