@@ -1,9 +1,12 @@
 """Read a vgai MCAP recording, tolerating a file cut short (crash, kill -9, full disk).
 
-The file is read front to back with the mcap stream reader (CRCs checked), so the summary
-section is never needed: every chunk that is complete yields its messages; at the first
-incomplete or corrupt record reading stops with one warning (``Recording.truncated`` says so)
-instead of failing. ``load_run`` turns the messages into per-step arrays for viz and tests.
+The file is read front to back with the mcap stream reader, each chunk's CRC checked on its
+own, so the summary section is never needed: every chunk that decodes yields its messages; a
+chunk that does not (a flipped byte) is skipped and its log-time range is reported in
+``Recording.lost``. If the record framing itself breaks (a cut file, a damaged length), reading
+resumes from the summary's chunk index when the file has one, else stops with one warning
+(``Recording.truncated`` says so) instead of failing. ``load_run`` turns the messages into
+per-step arrays for viz and tests.
 """
 
 from __future__ import annotations
@@ -16,8 +19,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from mcap.records import Channel, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
+from mcap.reader import SeekingReader
+from mcap.records import Channel, Chunk, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
 
 from vgai_world.recording import codec
 
@@ -54,7 +58,9 @@ class Recording:
     """schema name -> JSON Schema."""
     truncated: bool = False
     problem: str = ""
-    """Why reading stopped early ('' if the file is complete)."""
+    """Why reading stopped early or what was damaged ('' if the file is complete)."""
+    lost: list[tuple[int, int]] = field(default_factory=list)
+    """(first, last) log time in ns of every chunk that could not be decoded."""
 
     @property
     def config(self) -> dict[str, Any]:
@@ -64,41 +70,124 @@ class Recording:
 
 
 def iter_messages(path: Path | str, rec: Recording | None = None) -> Iterator[Recorded]:
-    """Messages in file order; fills ``rec`` (metadata, channels, truncation) as it goes."""
+    """Messages in file order; fills ``rec`` (metadata, channels, truncation, lost ranges)."""
     rec = rec if rec is not None else Recording(Path(path))
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
+    seen: set[tuple[int, int, int]] = set()  # chunks already read or given up (time, CRC)
     count, complete = 0, False
+    from_summary: list[bool] = []
+
+    def records(r: object) -> Iterator[Recorded]:
+        nonlocal count
+        if isinstance(r, Schema):
+            schemas[r.id] = r
+            if r.encoding == "jsonschema":
+                rec.schemas[r.name] = json.loads(r.data)
+        elif isinstance(r, Channel):
+            channels[r.id] = r
+            rec.channels[r.topic] = schemas[r.schema_id].name if r.schema_id in schemas else ""
+        elif isinstance(r, Metadata):
+            rec.metadata[r.name] = dict(r.metadata)
+        elif isinstance(r, Message):
+            ch = channels.get(r.channel_id)
+            if ch is None and not from_summary:  # its Channel record was in a lost chunk
+                from_summary.append(True)
+                _summary_records(path, schemas, channels, rec)
+                ch = channels.get(r.channel_id)
+            if ch is None:
+                raise ValueError(f"message on unknown channel {r.channel_id}")
+            count += 1
+            yield Recorded(ch.topic, rec.channels[ch.topic], r.log_time, r.publish_time,
+                           r.sequence, r.data)
+
+    def chunk(c: Chunk, offset: int) -> Iterator[Recorded]:
+        key = (c.message_start_time, c.message_end_time, c.uncompressed_crc)
+        if key in seen:
+            return
+        seen.add(key)
+        try:
+            inner = breakup_chunk(c, validate_crc=True)
+        except Exception as e:  # noqa: BLE001 - a damaged chunk: skip it, keep the rest
+            rec.lost.append((c.message_start_time, c.message_end_time))
+            rec.problem = rec.problem or f"chunk at byte {offset}: {type(e).__name__}: {e}"
+            log.warning("recording %s: chunk at byte %d does not decode (%s); its messages "
+                        "(log time %d..%d ns) are lost, reading on", path, offset, e,
+                        c.message_start_time, c.message_end_time)
+            return
+        for r in inner:
+            yield from records(r)
+
     with open(path, "rb") as f:
-        reader = StreamReader(f, validate_crcs=True, record_size_limit=1 << 31)
+        reader = StreamReader(f, validate_crcs=True, emit_chunks=True, record_size_limit=1 << 31)
+        offset = 0
         try:
             for r in reader.records:
-                if isinstance(r, Schema):
-                    schemas[r.id] = r
-                    if r.encoding == "jsonschema":
-                        rec.schemas[r.name] = json.loads(r.data)
-                elif isinstance(r, Channel):
-                    channels[r.id] = r
-                    rec.channels[r.topic] = schemas[r.schema_id].name if r.schema_id in schemas \
-                        else ""
-                elif isinstance(r, Metadata):
-                    rec.metadata[r.name] = dict(r.metadata)
-                elif isinstance(r, Message):
-                    ch = channels.get(r.channel_id)
-                    if ch is None:
-                        raise ValueError(f"message on unknown channel {r.channel_id}")
-                    count += 1
-                    yield Recorded(ch.topic, rec.channels[ch.topic], r.log_time, r.publish_time,
-                                   r.sequence, r.data)
+                if isinstance(r, Chunk):
+                    yield from chunk(r, offset)
+                else:
+                    yield from records(r)
+                offset = f.tell()  # approximate (buffered): only used to name chunks
             complete = True
         except Exception as e:  # noqa: BLE001 - any decode failure means the rest is unreadable
             rec.truncated = True
             rec.problem = f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
-            log.warning("recording %s is truncated or damaged after byte %d (%s): kept the %d "
-                        "messages of its complete chunks, the rest is lost", path, f.tell(),
-                        rec.problem, count)
+            yield from _resume_from_index(f, rec, chunk, records, schemas, channels)
+            log.warning("recording %s is truncated or damaged (%s): kept the %d messages of its "
+                        "readable chunks, the rest is lost", path, rec.problem, count)
     if complete:
         rec.truncated = False
+
+
+def _summary_records(path: Path | str, schemas: dict, channels: dict, rec: Recording) -> None:
+    """Schemas and channels from the file's summary section (when it has a readable one)."""
+    try:
+        with open(path, "rb") as f:
+            summary = SeekingReader(f, validate_crcs=False).get_summary()
+    except Exception as e:  # noqa: BLE001 - no usable summary
+        log.debug("no summary: %s", e)
+        return
+    if summary is None:
+        return
+    for sid, sc in summary.schemas.items():
+        schemas.setdefault(sid, sc)
+        if sc.encoding == "jsonschema":
+            rec.schemas.setdefault(sc.name, json.loads(sc.data))
+    for cid, ch in summary.channels.items():
+        if cid not in channels:
+            channels[cid] = ch
+            rec.channels[ch.topic] = schemas[ch.schema_id].name if ch.schema_id in schemas \
+                else ""
+
+
+def _resume_from_index(f, rec: Recording, chunk, records, schemas: dict, channels: dict
+                       ) -> Iterator[Recorded]:
+    """After the stream broke: read the chunks the summary's index lists beyond the last one
+    the stream delivered (nothing if the file has no readable summary)."""
+    try:
+        summary = SeekingReader(f, validate_crcs=False).get_summary()
+    except Exception as e:  # noqa: BLE001 - no usable summary: the stream's chunks are all
+        log.debug("no summary to resume from: %s", e)
+        return
+    if summary is None:
+        return
+    for sid, sc in summary.schemas.items():  # channels defined in a lost chunk
+        schemas.setdefault(sid, sc)
+        if sc.encoding == "jsonschema":
+            rec.schemas.setdefault(sc.name, json.loads(sc.data))
+    for cid, ch in summary.channels.items():
+        if cid not in channels:
+            yield from records(ch)
+    for ix in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+        f.seek(ix.chunk_start_offset)
+        try:
+            r = next(iter(StreamReader(f, skip_magic=True, emit_chunks=True).records))
+        except Exception as e:  # noqa: BLE001
+            rec.lost.append((ix.message_start_time, ix.message_end_time))
+            log.warning("chunk at byte %d unreadable (%s)", ix.chunk_start_offset, e)
+            continue
+        if isinstance(r, Chunk):
+            yield from chunk(r, ix.chunk_start_offset)
 
 
 def read_recording(path: Path | str) -> tuple[Recording, list[Recorded]]:

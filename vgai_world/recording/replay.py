@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import json
 import logging
 import threading
 import time
@@ -170,6 +171,13 @@ def check(session: zenoh.Session, path: Path | str, as_run: str, deadline: float
     pubs = {(i, leaf): session.declare_publisher(P.agent_key(as_run, i, leaf), **pub)
             for i in agents for leaf in ("obs", "inbox")}
     end_pub = session.declare_publisher(P.world_key(as_run, "end"), **pub)
+    # agents check their config against the world's (config handshake): serve the recorded one
+    full = json.loads(rec.metadata.get("vgai.run", {}).get("full") or "{}")
+    doc = json.dumps(full if full.get("type") == "config" else
+                     {"type": "config", "version": P.VERSION, "flock": rec.config})
+    cfg_key = P.world_key(as_run, "config")
+    decls.append(session.declare_queryable(cfg_key, zenoh.handlers.Callback(
+        lambda q: q.reply(cfg_key, doc), indirect=False)))
     token = session.liveliness().declare_token(P.world_key(as_run, "alive"))
     if ready is not None:
         ready.set()

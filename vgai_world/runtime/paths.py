@@ -9,7 +9,7 @@ to ``<stem>.<YYYYmmdd-HHMMSS>[.k]<suffix>`` beside it, as the recorder always di
 from __future__ import annotations
 
 import logging
-import os
+import tempfile
 import time
 from pathlib import Path
 
@@ -34,9 +34,12 @@ def check_out_dir(path: Path | str, flag: str) -> Path:
     base = _nearest_existing(path)
     if not base.is_dir():
         raise ConfigError(f"{flag} {path}: {base} is a file, so the directory cannot be created")
-    if not os.access(base, os.W_OK | os.X_OK):
-        raise ConfigError(f"{flag} {path}: {base} is not writable by this user; choose a "
-                          f"directory you can write to")
+    try:  # a real probe: os.access says yes to root even on read-only or virtual file systems
+        with tempfile.TemporaryFile(dir=base):
+            pass
+    except OSError as e:
+        raise ConfigError(f"{flag} {path}: cannot write in {base} ({e.strerror}); choose a "
+                          f"directory you can write to") from None
     return path
 
 
@@ -48,9 +51,6 @@ def check_out_file(path: Path | str, flag: str) -> Path:
         raise ConfigError(f"{flag} {path}: is a directory; give a file path, e.g. "
                           f"{path / 'run.mcap'}")
     check_out_dir(path.parent if str(path.parent) else Path("."), flag)
-    if path.exists() and not os.access(path.parent.absolute(), os.W_OK):
-        raise ConfigError(f"{flag} {path}: cannot keep the existing file (its directory is not "
-                          f"writable)")
     return path
 
 
