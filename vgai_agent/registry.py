@@ -27,6 +27,11 @@ LEARNED = ("dagnn", "grnn", "vis-dagnn", "vis-grnn")
 """The learned architectures: the one list of their names (``vgai train --arch``, checkpoints,
 ``--controller``); ``vis-`` ones see camera strips (``is_vision``)."""
 
+TRAIN_KEYS: set[str] = set()
+"""Keys a checkpoint's ``train`` section may have: TrainConfig's fields, registered by
+``vgai_train.config`` when it is imported (the agent layer does not import the trainer; empty,
+i.e. not checked, where it is not installed)."""
+
 
 def is_vision(arch: str) -> bool:
     """True for the vision architectures (CNN front-end on camera strips)."""

@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from vgai_agent.registry import LEARNED
+from vgai_agent.registry import LEARNED, TRAIN_KEYS
 from vgai_world.core.config import ConfigError, FlockConfig, known_fields
 
 ARCHS = LEARNED
@@ -201,6 +201,9 @@ class TrainConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
         return cls(**known_fields(cls, data, "train config"))
+
+
+TRAIN_KEYS.update(f.name for f in dataclasses.fields(TrainConfig))  # load_checkpoint checks them
 
 
 def preset(name: str, arch: str, comm: str = "disk") -> tuple[FlockConfig, TrainConfig,

@@ -118,8 +118,9 @@ def _republish(args: argparse.Namespace) -> int:
     return 0
 
 
-def _recorded_setup(args: argparse.Namespace) -> tuple[dict, str, str]:
-    """(flock config dict, controller, recorded run id) for the spawned agents."""
+def _recorded_setup(args: argparse.Namespace) -> tuple[dict, str, str, bool]:
+    """(flock config dict, controller, recorded run id, whether it ran in real time) for the
+    spawned agents."""
     from vgai_world.recording.reader import Recording, iter_messages
 
     rec = Recording(args.recording)
@@ -145,7 +146,7 @@ def _recorded_setup(args: argparse.Namespace) -> tuple[dict, str, str]:
         controller = "local"
     if args.checkpoint is None and full.get("checkpoint"):
         args.checkpoint = Path(full["checkpoint"])
-    return flock, controller, run
+    return flock, controller, run, bool(full.get("runtime", {}).get("realtime"))
 
 
 def _check(args: argparse.Namespace) -> int:
@@ -153,7 +154,7 @@ def _check(args: argparse.Namespace) -> int:
 
     if not args.check:
         raise ConfigError("--replace world without --check has nothing to do; add --check")
-    flock, controller, run = _recorded_setup(args)
+    flock, controller, run, realtime = _recorded_setup(args)
     as_run = args.as_run or f"{run}_check"[:64]
     port = None
     if args.agents == "spawn" and not args.listen and not args.connect:
@@ -170,7 +171,10 @@ def _check(args: argparse.Namespace) -> int:
             cmd = vgai_command("agent", run=as_run, ids=f"0:{flock['n']}", config=cfg_path,
                                controller=controller, quiet=True,
                                world_timeout=args.wait_timeout, checkpoint=args.checkpoint,
-                               connect=list(connect))
+                               connect=list(connect),
+                               # real-time agents skip steps: the check drives only those they
+                               # acted on, which strict next-step agents would wait before
+                               newest_only=realtime or None)
             log.info("spawning agents: %s", " ".join(cmd))
             procs.append(subprocess.Popen(cmd, env=dict(os.environ, OMP_NUM_THREADS="1")))
         try:

@@ -42,8 +42,9 @@ from vgai_agent.zoo import checkpoint_spec
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.recording.launch import recorder_argv
 from vgai_world.runtime.command_line import vgai_command
+from vgai_world.runtime.paths import check_out_dir, check_out_file, keep_old
 from vgai_world.runtime.processes import stop_all
-from vgai_world.runtime.runtime_config import RuntimeConfig
+from vgai_world.runtime.runtime_config import RuntimeConfig, check_run_size
 from vgai_world.runtime.transport import free_port
 
 log = logging.getLogger(__name__)
@@ -69,7 +70,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "serve[:PORT] (gRPC server on 127.0.0.1, default port 9877), or a "
                         "viewer URL such as rerun+http://127.0.0.1:9876/proxy")
     p.add_argument("--check", action=argparse.BooleanOptionalAction, default=False,
-                   help="also roll out in-process and report the max position difference")
+                   help="also roll out in-process, print PASS/FAIL on the max position "
+                        "difference and exit 1 if it exceeds --atol")
+    p.add_argument("--atol", type=float, default=1e-6,
+                   help="--check: largest position difference in metres that passes "
+                        "(default 1e-6: float32 controllers agree to ~1e-8 m)")
+    p.add_argument("--fail-fast", action=argparse.BooleanOptionalAction, default=False,
+                   help="stop the whole run when an agent host dies (default: the world "
+                        "applies the fallback to its agents, counted absent, and the run "
+                        "finishes)")
     p.add_argument("--json", action=argparse.BooleanOptionalAction, default=False,
                    help="print one JSON document on stdout")
     add_config_file_args(p, ("flock", "runtime"), ignore=("train", "render", "image_shape"))
@@ -97,19 +106,23 @@ def run(args: argparse.Namespace) -> int:
     hosts = min(cfg.n, args.hosts if args.hosts is not None else (os.cpu_count() or 2))
     if hosts < 1:
         raise ConfigError(f"--hosts {args.hosts}: need at least one agent host")
+    _preflight(args, cfg, rcfg)
     with tempfile.TemporaryDirectory(prefix="vgai_swarm_") as tmp:
         out = args.out if args.out is not None else Path(tmp)
         out.mkdir(parents=True, exist_ok=True)
+        keep_old(out / "config.json")
         (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2))
         port = args.port or free_port()
         t0 = time.perf_counter()
-        rc = _launch(args, cfg, rcfg, out, port, hosts, viz_argv)
+        rc, dead = _launch(args, cfg, rcfg, out, port, hosts, viz_argv)
         wall = time.perf_counter() - t0
         if rc != 0:
             return rc
         doc = _report(args, cfg, out, wall)
+        doc["dead_hosts"] = dead
         if args.record is not None:
             doc["recording"] = str(_mcap_path(args, rcfg))
+    failed = "max_position_diff" in doc and not doc["max_position_diff"] <= args.atol
     if args.json:
         print(json.dumps(doc, indent=1))
     else:
@@ -135,10 +148,33 @@ def run(args: argparse.Namespace) -> int:
                   f"{doc['lateness_max']} steps, world overruns {c['overruns']}")
         if "recording" in doc:
             print(f"  recording: {doc['recording']}  (vgai viz {doc['recording']} --out run.rrd)")
+        for h in doc["dead_hosts"]:
+            print(f"  agent host {h['ids']} died at {h['at_s']:.1f} s with status "
+                  f"{h['status']}: its agents got the fallback (counted absent)")
         if "max_position_diff" in doc:
             print(f"  in-process check: max |r_swarm - r_rollout| = "
-                  f"{doc['max_position_diff']:.3g} m")
-    return 0
+                  f"{doc['max_position_diff']:.3g} m (atol {args.atol:g}): "
+                  f"{'FAIL' if failed else 'PASS'}")
+    return 1 if failed else 0
+
+
+def _preflight(args: argparse.Namespace, cfg: FlockConfig, rcfg) -> None:
+    """Everything that can be checked before a process starts: the port, output paths, the
+    run's memory, the controller (and its checkpoint)."""
+    if args.port is not None and not 1 <= args.port <= 65535:
+        raise ConfigError(f"--port {args.port}: use a TCP port in 1..65535, or leave it out for "
+                          f"a free one")
+    if args.out is not None:
+        check_out_dir(args.out, "--out")
+    if args.record is not None:
+        check_out_file(_mcap_path(args, rcfg), "--record")
+    check_run_size(cfg)
+    from vgai_agent.registry import make_controller
+
+    ctrl = make_controller(args.controller, cfg, checkpoint=args.checkpoint)
+    if not getattr(ctrl, "decentralized", False) or not hasattr(ctrl, "agent_policy"):
+        raise ConfigError(f"controller {args.controller!r} has no per-agent form; vgai swarm "
+                          f"runs decentralized controllers only (local, dagnn, grnn, vis-*)")
 
 
 def viz_sink_argv(spec: str | None) -> list[str] | None:
@@ -201,30 +237,39 @@ def _commands(args: argparse.Namespace, cfg: FlockConfig, rcfg: RuntimeConfig, o
 
 
 def _launch(args: argparse.Namespace, cfg: FlockConfig, rcfg, out: Path, port: int,
-            hosts: int, viz_argv: list[str] | None = None) -> int:
+            hosts: int, viz_argv: list[str] | None = None) -> tuple[int, list[dict]]:
+    """Start world, recorder, live viewer and hosts, wait for the world; (exit status, dead
+    hosts)."""
     cmds = _commands(args, cfg, rcfg, out, port, hosts, viz_argv)
     procs: list[subprocess.Popen] = []
+    dead: list[dict] = []
+    t_start = time.monotonic()
     try:
         world = subprocess.Popen(cmds["world"], stdout=subprocess.DEVNULL)
         procs.append(world)
         recorder = viz = None
+        rec_log = out / "recorder.log"
         if cmds["record"] is not None:
-            # The recorder's received-vs-reported table goes to stderr, keeping --json's stdout
-            # a single document.
-            recorder = subprocess.Popen(cmds["record"], stdout=sys.stderr)
+            # its report table and any error go to a file, shown after the run (or when it
+            # fails), keeping --json's stdout a single document
+            with open(rec_log, "wb") as f:
+                recorder = subprocess.Popen(cmds["record"], stdout=f, stderr=subprocess.STDOUT)
             log.info("recording to %s", _mcap_path(args, rcfg))
         if cmds["viz"] is not None:  # subscribed before the agents start, so before step 0
             viz = subprocess.Popen(cmds["viz"], stdout=sys.stderr)
             procs.append(viz)
             if not _wait_ready(viz, out / "viz.ready"):
-                return 1
+                return 1, dead
+        blocks = host_blocks(cfg.n, hosts)
         hostp = [subprocess.Popen(cmd, stdout=subprocess.DEVNULL) for cmd in cmds["agents"]]
+        labels = {p.pid: f"{b.start}:{b.stop}" for p, b in zip(hostp, blocks, strict=True)}
         procs += hostp + ([recorder] if recorder is not None else [])
-        rc = _supervise(world, hostp, _start_s(rcfg) + cfg.steps * rcfg.deadline + 30)
+        rc = _supervise(args, world, hostp, labels, recorder, rec_log, dead, t_start,
+                        _start_s(rcfg) + cfg.steps * rcfg.deadline + 30)
         if rc != 0:
-            return rc
-        _wait_children(recorder, viz, hostp)
-        return 0
+            return rc, dead
+        _wait_children(recorder, rec_log, viz, hostp, labels)
+        return 0, dead
     finally:
         stop_all(procs)
 
@@ -239,9 +284,13 @@ def _wait_ready(viz: subprocess.Popen, ready: Path) -> bool:
     return True
 
 
-def _supervise(world: subprocess.Popen, hostp: list[subprocess.Popen], limit: float) -> int:
-    """Wait for the world to finish; 1 if an agent host fails first or it takes over
-    ``limit`` seconds, else the world's exit status."""
+def _supervise(args: argparse.Namespace, world: subprocess.Popen, hostp: list[subprocess.Popen],
+               labels: dict[int, str], recorder: subprocess.Popen | None, rec_log: Path,
+               dead: list[dict], t_start: float, limit: float) -> int:
+    """Wait for the world to finish; the world's exit status, or 1 if the recorder fails, an
+    agent host dies under --fail-fast, or it takes over ``limit`` seconds. Without --fail-fast a
+    dead host is noted in ``dead`` and the run goes on (the world gives its agents the
+    fallback)."""
     t_end = time.monotonic() + limit
     while True:
         try:
@@ -250,10 +299,20 @@ def _supervise(world: subprocess.Popen, hostp: list[subprocess.Popen], limit: fl
         except subprocess.TimeoutExpired:
             pass
         for p in hostp:
-            if p.poll() not in (None, 0) and world.poll() is None:
-                log.error("agent host %s exited with status %s; stopping the run",
-                          p.args[-1], p.returncode)
-                return 1
+            if p.poll() not in (None, 0) and all(d["pid"] != p.pid for d in dead):
+                dead.append({"ids": labels[p.pid], "status": p.returncode, "pid": p.pid,
+                             "at_s": time.monotonic() - t_start})
+                if args.fail_fast:
+                    log.error("agent host %s exited with status %s; stopping the run "
+                              "(--fail-fast)", labels[p.pid], p.returncode)
+                    return 1
+                log.error("agent host %s exited with status %s; the world gives its agents "
+                          "the fallback (counted absent) and the run goes on", labels[p.pid],
+                          p.returncode)
+        if recorder is not None and recorder.poll() not in (None, 0):
+            log.error("the recorder failed (status %d): %s", recorder.returncode,
+                      _last_line(rec_log))
+            return 1
         if time.monotonic() > t_end:
             log.error("the world did not finish within %.0f s; stopping the run", limit)
             return 1
@@ -262,18 +321,20 @@ def _supervise(world: subprocess.Popen, hostp: list[subprocess.Popen], limit: fl
     return rc
 
 
-def _wait_children(recorder: subprocess.Popen | None, viz: subprocess.Popen | None,
-                   hostp: list[subprocess.Popen]) -> None:
+def _wait_children(recorder: subprocess.Popen | None, rec_log: Path,
+                   viz: subprocess.Popen | None, hostp: list[subprocess.Popen],
+                   labels: dict[int, str]) -> None:
     """After the world: let the recorder, the live viewer and the agent hosts exit by themselves
-    (the caller's stop_all ends whatever is left)."""
+    (the caller's stop_all ends whatever is left); the recorder's report goes to stderr."""
     if recorder is not None:
         try:
             if recorder.wait(timeout=30) != 0:
-                log.warning("the recorder exited with status %d (see its report above)",
-                            recorder.returncode)
+                log.warning("the recorder exited with status %d: %s", recorder.returncode,
+                            _last_line(rec_log))
         except subprocess.TimeoutExpired:
             log.warning("the recorder is still running 30 s after the run; stopping it")
             stop_all([recorder], grace=10)
+        sys.stderr.write(rec_log.read_text(errors="replace"))
     if viz is not None:
         try:
             viz.wait(timeout=30)
@@ -283,7 +344,17 @@ def _wait_children(recorder: subprocess.Popen | None, viz: subprocess.Popen | No
         try:
             p.wait(timeout=10)
         except subprocess.TimeoutExpired:
-            log.warning("agent host %s did not exit after the run; terminating it", p.args[-1])
+            log.warning("agent host %s did not exit after the run; terminating it",
+                        labels[p.pid])
+
+
+def _last_line(path: Path) -> str:
+    """The last non-empty line of a child's log: its one-line error, if it printed one."""
+    try:
+        lines = [s for s in path.read_text(errors="replace").splitlines() if s.strip()]
+    except OSError:
+        return f"(no {path})"
+    return lines[-1] if lines else "(no output)"
 
 
 def _report(args: argparse.Namespace, cfg: FlockConfig, out: Path, wall: float) -> dict:

@@ -19,6 +19,7 @@ from vgai_world.recording import codec
 from vgai_world.recording.foxglove import SCHEMAS as FOXGLOVE_SCHEMAS
 from vgai_world.recording.foxglove import FoxgloveChannels
 from vgai_world.runtime import protocol
+from vgai_world.runtime.paths import keep_old
 
 log = logging.getLogger(__name__)
 
@@ -83,13 +84,7 @@ class RunWriter:
         self.foxglove = FoxgloveChannels(ts) if foxglove else None
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        if self.path.exists():  # never overwrite a recording: keep the old one beside it
-            stamp, k = time.strftime("%Y%m%d-%H%M%S"), 0
-            while (old := self.path.with_name(
-                    f"{self.path.stem}.{stamp}{f'.{k}' if k else ''}{self.path.suffix}")).exists():
-                k += 1
-            self.path.rename(old)
-            log.warning("%s existed; kept it as %s", self.path, old)
+        keep_old(self.path)  # never overwrite a recording: keep the old one beside it
         self.run = protocol.check_run(run)
         self.ts = ts
         self._file = open(self.path, "wb")

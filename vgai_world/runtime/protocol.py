@@ -75,10 +75,10 @@ COUNTERS = ("steps", "sent", "delivered", "dropped_loss", "dropped_budget", "lat
             "malformed", "stale", "published_obs", "published_inbox", "published_state",
             "published_links", "received_action", "received_outbox",
             "dropped_collided", "sender_down", "receiver_down", "in_flight", "delivered_late",
-            "dropped_stale", "overruns")
+            "dropped_stale", "overruns", "duplicate", "policy_error", "stray", "rejected")
 """Runtime counters, in the order the ``end`` message carries them (see docs/RUNTIME.md). New
-counters are appended: an ``end`` message with only a prefix of them (an older world) decodes,
-the missing ones read 0."""
+counters are only ever appended: an ``end`` message with only a prefix of them (an older world
+or recording) decodes, the missing ones read 0."""
 COUNTERS_V1 = 15
 """Number of counters the first ``end`` messages carried (the shortest prefix accepted)."""
 
@@ -343,9 +343,18 @@ def encode_action(t: int, agent: int, action: np.ndarray) -> bytes:
     return encode("action", t, agent, [np.asarray(action, "<f8").reshape(2)])
 
 
-def decode_action(buf: bytes) -> tuple[int, int, np.ndarray]:
+def encode_policy_error(t: int, agent: int) -> bytes:
+    """An ``action`` with no array: agent ``agent``'s policy raised at step t, so the world
+    applies the fallback now (counted ``policy_error``) instead of waiting for the deadline."""
+    return encode("action", t, agent, [])
+
+
+def decode_action(buf: bytes) -> tuple[int, int, np.ndarray | None]:
+    """(t, agent, u); u is None for ``encode_policy_error``'s message."""
     env = decode(buf, "action")
-    _count(env, 1)
+    _count(env, 0, 1)
+    if not env.arrays:
+        return env.t, env.agent, None
     return env.t, env.agent, _need(env, 0, _F8, (2,)).copy()
 
 
