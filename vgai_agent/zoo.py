@@ -116,3 +116,22 @@ def trained_differently(meta: dict[str, Any], flock: dict[str, Any],
             if k in render and meta["render"].get(k) != render[k]:
                 out.append(f"render.{k}: trained {meta['render'].get(k)!r}, now {render[k]!r}")
     return out
+
+
+def resolve_controller(name: str, checkpoint: str | Path | None, comm: str,
+                       learned: tuple[str, ...]) -> tuple[str, Path | None]:
+    """(registered controller name, checkpoint DIR or None) for a command line's
+    ``--controller NAME [--checkpoint X]``: a shipped checkpoint's name becomes its
+    architecture and folder; a learned architecture without a checkpoint gets the shipped
+    default for ``comm``. The world, the agent hosts and ``swarm --check`` call this, so they
+    all load (and render for) the same weights."""
+    if name not in learned and name in shipped():
+        if checkpoint is not None:
+            raise ConfigError(f"controller {name!r} is a shipped checkpoint already; drop its "
+                              f"--checkpoint {checkpoint}")
+        path = shipped()[name]
+        return arch_of(path), path
+    if name in learned:
+        return name, resolve(checkpoint) if checkpoint is not None else \
+            default_checkpoint(name, comm)
+    return name, None if checkpoint is None else resolve(checkpoint)
