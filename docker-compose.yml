@@ -2,9 +2,10 @@
 # N agent replicas, all on one Compose network; the recording lands in ./recordings/<run>/.
 # Compose v2 (`docker compose`). The run ends by itself with the world's exit status:
 #
-#   docker compose up --build --exit-code-from world       # N = 8, local controller, 100 steps
+#   docker compose up --build --exit-code-from world       # N = 8, shipped VGAI (vis-grnn-disk), 100 steps
 #   VGAI_N=16 VGAI_RUN=big docker compose up --exit-code-from world      # replicas follow VGAI_N
-#   VGAI_CONTROLLER=vis-grnn VGAI_CHECKPOINT=<name> docker compose up --exit-code-from world
+#   VGAI_CONTROLLER=local docker compose up --exit-code-from world       # the position-based baseline
+#   VGAI_CONTROLLER=vis-grnn VGAI_CHECKPOINT=<name|path> docker compose up --exit-code-from world
 #   vgai viz recordings/compose/run.mcap --out run.rrd --png run.png     # on the host ([viz])
 #
 # Knobs (environment or .env): VGAI_N, VGAI_STEPS, VGAI_SEED, VGAI_RUN; VGAI_CONTROLLER and
@@ -32,9 +33,9 @@
 # its MCAP file before Docker kills anything.
 name: vgai
 
-# The controller of every run unless VGAI_CONTROLLER / VGAI_CHECKPOINT say otherwise. Making a
-# shipped controller the default is this one line, e.g. "...:-vis-grnn}" and "...:-vis-grnn-disk}".
-x-controller: {controller: &controller "${VGAI_CONTROLLER:-local}", checkpoint: &checkpoint "${VGAI_CHECKPOINT:-}"}
+# The controller of every run unless VGAI_CONTROLLER / VGAI_CHECKPOINT say otherwise: the shipped
+# vision controller (CNN + GRNN from the camera strips the world renders; `vgai swarm`'s default).
+x-controller: {controller: &controller "${VGAI_CONTROLLER:-vis-grnn-disk}", checkpoint: &checkpoint "${VGAI_CHECKPOINT:-}"}
 
 x-vgai: &vgai
   image: vgai:latest

@@ -288,3 +288,15 @@ def warn_smoke_test(name: str, checkpoint: Path | str | None) -> None:
     """Print ``smoke_test_warning`` to stderr, if there is one."""
     if (msg := smoke_test_warning(name, checkpoint)) is not None:
         print(msg, file=sys.stderr)
+
+
+def resolve_controller_args(args: argparse.Namespace, comm: str) -> None:
+    """Rewrite ``args.controller`` / ``args.checkpoint`` in place to (registered architecture,
+    checkpoint DIR or None) by ``vgai_agent.zoo.resolve_controller``, once, right after parsing:
+    the world (which renders for the checkpoint), the agent hosts and ``--check`` then see the
+    same weights, and child command lines carry the explicit pair."""
+    from vgai_agent.registry import LEARNED
+    from vgai_agent.zoo import resolve_controller
+
+    args.controller, args.checkpoint = resolve_controller(args.controller, args.checkpoint, comm,
+                                                          LEARNED)

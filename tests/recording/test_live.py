@@ -109,7 +109,8 @@ def test_spawn_without_a_display_is_a_one_line_error(recorded, tmp_path):
     saved = {k: os.environ.pop(k) for k in ("DISPLAY", "WAYLAND_DISPLAY") if k in os.environ}
     try:
         r = vgai(*env_cmd)
-        s = vgai("swarm", "--n", "4", "--steps", "2", "--viz", cwd=tmp_path)
+        s = vgai("swarm", "--n", "4", "--steps", "2", "--controller", "local", "--viz",
+                 cwd=tmp_path)
     finally:
         os.environ.update(saved)
     assert r.returncode == 2 and (tmp_path / "r.rrd").is_file(), r.stderr

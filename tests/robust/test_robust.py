@@ -37,7 +37,8 @@ def test_swarm_survives_a_dead_host_and_reports_it(tmp_path):
     port = free_port()
     run = "deadhost"
     p = subprocess.Popen([sys.executable, "-m", "vgai", "swarm", "--n", "4", "--hosts", "2",
-                          "--steps", "120", "--port", str(port), "--run", run, "--json",
+                          "--controller", "local", "--steps", "120", "--port", str(port),
+                          "--run", run, "--json",
                           "--deadline", "2", "--out", str(tmp_path / "o")], cwd=ROOT,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     killed = threading.Event()
@@ -100,10 +101,11 @@ def test_second_host_for_an_id_and_second_world_are_refused(swarm, tmp_path):
 
 
 def test_swarm_check_fails_beyond_atol():
-    out = vgai("swarm", "--n", "4", "--steps", "30", "--hosts", "2", "--check",
-               "--deadline", "0.0005", timeout=180)
+    out = vgai("swarm", "--n", "4", "--steps", "30", "--hosts", "2", "--controller", "local",
+               "--check", "--deadline", "0.0005", timeout=180)
     assert out.returncode == 1 and "FAIL" in out.stdout, out.stdout + out.stderr[-2000:]
-    ok = vgai("swarm", "--n", "3", "--steps", "10", "--hosts", "1", "--check", timeout=180)
+    ok = vgai("swarm", "--n", "3", "--steps", "10", "--hosts", "1", "--controller", "local",
+              "--check", timeout=180)
     assert ok.returncode == 0 and "PASS" in ok.stdout, ok.stderr[-2000:]
 
 

@@ -27,6 +27,7 @@ def test_realtime_run_records_lateness_and_replays_with_check(tmp_path):
     # 2 ms ticks: on a loaded machine agents fall behind, skip to their newest observation and
     # miss ticks; whatever the timing, every action they did send must replay exactly
     run = _vgai("swarm", "--n", "4", "--steps", "40", "--seed", "2", "--hosts", "2",
+                "--controller", "local",
                 "--realtime", "--time-scale", "0.2", "--fallback", "hold", "--json",
                 "--record", str(mcap), "--out", str(out),
                 "--link-model", "delay.enabled=true,delay.jitter=uniform")

@@ -240,7 +240,7 @@ def test_vgai_swarm_command_json_and_record(tmp_path):
     mcap = tmp_path / "run.mcap"
     out = subprocess.run(
         [sys.executable, "-m", "vgai", "swarm", "--n", "4", "--steps", "15", "--seed",
-         "1", "--hosts", "2", "--check", "--json", "--record", str(mcap)],
+         "1", "--hosts", "2", "--controller", "local", "--check", "--json", "--record", str(mcap)],
         cwd=ROOT, capture_output=True, text=True, timeout=90)
     assert out.returncode == 0, out.stderr[-3000:]
     doc = json.loads(out.stdout)

@@ -124,3 +124,23 @@ def test_zoo_dir_follows_the_environment(monkeypatch, tmp_path):
     assert zoo.zoo_dir() == tmp_path and zoo.shipped() == {}
     monkeypatch.delenv(zoo.ENV)
     assert zoo.zoo_dir() == Path(zoo.__file__).resolve().parents[1] / "checkpoints"
+
+
+def test_default_swarm_flies_the_shipped_vision_controller_and_checks():
+    """`vgai swarm` with no --controller flies the shipped CNN + GRNN over real Zenoh: the world
+    renders for its checkpoint, the agents exchange features, and the in-process per-agent run
+    of the same weights gives the same trajectory."""
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[2]
+    out = subprocess.run([sys.executable, "-m", "vgai", "swarm", "--n", "4", "--steps", "12",
+                          "--hosts", "2", "--check", "--json"], cwd=root, capture_output=True,
+                         text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    doc = json.loads(out.stdout)
+    assert doc["controller"] == "vis-grnn"
+    assert Path(doc["checkpoint"]).name == "vis-grnn-disk"
+    c = doc["counters"]
+    assert c["sent"] == 4 * 12 and c["late"] == c["absent"] == 0
+    assert doc["max_position_diff"] == 0.0

@@ -61,3 +61,23 @@ def test_degrade_dispatch():
     assert np.array_equal(degrade(img, "blur"), img)  # a constant image is blur-invariant
     with pytest.raises(ValueError, match="noise"):
         degrade(img, "fog")
+
+
+@pytest.mark.parametrize("h", [36, 72, 144])
+def test_scaled_blur_is_the_papers_box_spread_as_a_fraction_of_the_view(h):
+    """A one-pixel impulse in each view spreads with the standard deviation of the paper's 5 x 5
+    box (sqrt(2) px) times H / 144, and stays inside its view."""
+    from vgai_world.render.degrade import scaled_blur
+
+    w = 2 * h
+    img = np.zeros((1, h, 4 * w), np.uint8)
+    img[0, h // 2, [v * w + w // 2 for v in range(4)]] = 255
+    out = scaled_blur(img).astype(np.float64)[0]
+    want = np.sqrt(2.0) * h / 144
+    for v in range(4):
+        view = out[:, v * w:(v + 1) * w]
+        col = view.sum(axis=0)
+        x = np.arange(w) - w // 2
+        sd = np.sqrt((col * x ** 2).sum() / col.sum())
+        assert sd == pytest.approx(want, rel=0.03), (h, sd, want)  # uint8 rounding
+    assert degrade(img, "blur_scaled").tolist() == scaled_blur(img).tolist()

@@ -17,7 +17,13 @@ import logging
 import os
 import threading
 
-from vgai.cli_config import add_config_args, add_config_file_args, flock_config, print_config
+from vgai.cli_config import (
+    add_config_args,
+    add_config_file_args,
+    flock_config,
+    print_config,
+    resolve_controller_args,
+)
 from vgai_agent.zoo import checkpoint_spec
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.runtime.processes import EXIT_DELAY_HELP, catch_stop_signals, hold
@@ -107,6 +113,7 @@ def run(args: argparse.Namespace) -> int:
             ids = [] if auto else parse_ids(args.id if args.id is not None else args.ids, cfg.n)
         except ValueError as e:
             raise ConfigError(str(e)) from None
+        resolve_controller_args(args, cfg.comm)  # the same weights as the world renders for
         ctrl = make_controller(args.controller, cfg, checkpoint=args.checkpoint)
         if not getattr(ctrl, "decentralized", False) or not hasattr(ctrl, "agent_policy"):
             raise ConfigError(f"controller {args.controller!r} has no per-agent form "

@@ -1,5 +1,6 @@
 """Run a whole distributed swarm on this machine: world (+radio) and agent hosts as processes.
 
+    vgai swarm                                    # the shipped VGAI controller, N = 8, 100 steps
     vgai swarm --n 8 --controller local --steps 100 --seed 0
     vgai swarm --n 50 --controller local --hosts 4 --loss 0.1 --json
     vgai swarm --n 8 --controller dagnn --checkpoint runs/ci/dagnn --check
@@ -36,6 +37,7 @@ from vgai.cli_config import (
     config_values,
     flock_config,
     print_config,
+    resolve_controller_args,
     warn_smoke_test,
 )
 from vgai_agent.zoo import checkpoint_spec
@@ -49,10 +51,17 @@ from vgai_world.runtime.transport import free_port
 
 log = logging.getLogger(__name__)
 
+DEFAULT_CONTROLLER = "vis-grnn-disk"
+"""The shipped vision controller a plain ``vgai swarm`` flies (and docker-compose.yml): at the
+default N = 8, 100 steps it flocks (normalized cost 1.40 on seeds 0:4, position-based 3.70;
+RESULTS.md), which is what a first run should show."""
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--controller", default="local",
-                   help="local, dagnn, grnn, vis-dagnn or vis-grnn (default local)")
+    p.add_argument("--controller", default=DEFAULT_CONTROLLER,
+                   help="local, dagnn, grnn, vis-dagnn, vis-grnn or a shipped checkpoint's "
+                        f"name (default {DEFAULT_CONTROLLER}: the shipped CNN + GRNN that flies "
+                        "from its camera strips; the world serves images)")
     p.add_argument("--checkpoint", type=checkpoint_spec, default=None,
                    help="learned controller's DIR, or a shipped checkpoint's name")
     p.add_argument("--hosts", type=int, default=None,
@@ -94,6 +103,7 @@ def host_blocks(n: int, hosts: int) -> list[range]:
 
 def run(args: argparse.Namespace) -> int:
     cfg = flock_config(args)
+    resolve_controller_args(args, cfg.comm)  # world, hosts and --check: the same weights
     run_id = config_values(args, RuntimeConfig).get("run")
     rcfg = config_from_args(args, RuntimeConfig,
                             run=run_id or f"swarm_{int(time.time() * 1000) % 10**9}",
@@ -127,8 +137,9 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(doc, indent=1))
     else:
         c = doc["counters"]
-        print(f"run {rcfg.run}: N={cfg.n} controller={args.controller} steps={cfg.steps} "
-              f"seed={cfg.seed} hosts={hosts}")
+        weights = f" ({doc['checkpoint']})" if doc.get("checkpoint") else ""
+        print(f"run {rcfg.run}: N={cfg.n} controller={args.controller}{weights} "
+              f"steps={cfg.steps} seed={cfg.seed} hosts={hosts}")
         print(f"  cost {doc['cost']:.4f}   expert cost {doc['expert_cost']:.4f}   "
               f"normalized cost {doc['normalized_cost']:.3f}")
         print(f"  messages sent {c['sent']}  delivered {c['delivered']}  dropped "
@@ -364,7 +375,8 @@ def _report(args: argparse.Namespace, cfg: FlockConfig, out: Path, wall: float) 
     summary = json.loads((out / "summary.json").read_text())
     traj, _ = Trajectory.load(out / "trajectory.npz")
     expert = rollout(cfg, CentralizedController(cfg.rho, cfg.potential), seed=cfg.seed)
-    doc = {"controller": args.controller, "n": cfg.n, "steps": cfg.steps, "seed": cfg.seed,
+    doc = {"controller": args.controller,
+           "checkpoint": None if args.checkpoint is None else str(args.checkpoint), "n": cfg.n, "steps": cfg.steps, "seed": cfg.seed,
            "run": summary["runtime"]["run"], "cost": traj.cost, "expert_cost": expert.cost,
            "normalized_cost": traj.cost / expert.cost if expert.cost > 0 else float("nan"),
            "final_spread": traj.final_spread, "counters": summary["counters"],
@@ -387,8 +399,11 @@ def _report(args: argparse.Namespace, cfg: FlockConfig, out: Path, wall: float) 
 
             images = make_images(ctrl, cfg)
         budget, fallback = summary["runtime"]["budget_bytes"], summary["runtime"]["fallback"]
-        if cfg.link_model.delay.enabled:
-            # delayed messages carry old state: only the per-agent form sees their contents
+        if cfg.link_model.delay.enabled or ctrl.needs_images:
+            # delayed messages carry old state: only the per-agent form sees their contents;
+            # and a CNN's float arithmetic depends on its batch (oneDNN picks kernels by shape),
+            # so a batched rollout drifts ~1e-7 m a step from the hosts' one-agent inference and
+            # the flock amplifies it (1.5 cm after 100 steps): check what the hosts compute
             from vgai_world.core.bus import run_agents
 
             policies = [ctrl.agent_policy(i) for i in range(cfg.n)]

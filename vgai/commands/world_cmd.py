@@ -23,6 +23,7 @@ from vgai.cli_config import (
     config_from_args,
     flock_config,
     print_config,
+    resolve_controller_args,
 )
 from vgai_agent.zoo import checkpoint_spec
 from vgai_world.core.config import ConfigError, FlockConfig
@@ -65,13 +66,11 @@ def image_source(cfg: FlockConfig, checkpoint: Path | None, render: str | None):
 
 
 def run(args: argparse.Namespace) -> int:
-    from vgai_agent.zoo import resolve
     from vgai_world.runtime.paths import check_out_dir
     from vgai_world.runtime.world_node import RunTaken, WorldNode
 
-    if args.checkpoint is not None:  # a shipped checkpoint's name or a DIR
-        args.checkpoint = resolve(args.checkpoint)
     cfg = flock_config(args)
+    resolve_controller_args(args, cfg.comm)  # a shipped name or default: render for its weights
     rcfg = config_from_args(args, RuntimeConfig,
                             images=True if args.controller.startswith("vis-") else None)
     if args.print_config:
