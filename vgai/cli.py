@@ -20,6 +20,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "world": ("vgai.commands.world_cmd", "run the world process (physics, radio) of a run"),
     "agent": ("vgai.commands.agent_cmd", "run one or more agents of a run in this process"),
     "router": ("vgai.commands.router_cmd", "run a Zenoh router for multi-host runs/compose"),
+    "secure": ("vgai.commands.secure_cmd",
+               "write a run's Zenoh access control and per-process credentials"),
     "train": ("vgai.commands.train_cmd", "train a DAGNN / GRNN / VGAI controller (DAgger)"),
     "plot": ("vgai.commands.plot_cmd", "draw one test trajectory per controller (Fig. 8)"),
     "record": ("vgai.commands.record_cmd", "record every message of a run to MCAP"),

@@ -6,6 +6,13 @@ off everywhere, so nothing is discovered that was not named. Multi-host and comp
 (``vgai router --listen tcp/0.0.0.0:7447``, a Python session in router mode: there is no zenohd
 here) and start world and agents with ``--connect tcp/<host>:7447`` (client mode). Peers do not
 forward each other's traffic, so every topology here routes through exactly one router.
+
+Access control (``vgai_world.runtime.security``, docs/RUNTIME.md "Trust model"): a router
+started with ``Endpoints(acl=FILE)`` (``vgai router --acl``) authenticates every client by
+username and password and applies the run's rules; a client presents its own
+``credentials`` file (``--credentials``). A client whose endpoints all refuse TCP connections
+for ``refused_grace`` seconds fails at once (nothing listens there) instead of retrying for
+``connect_timeout``.
 """
 
 from __future__ import annotations
@@ -14,12 +21,16 @@ import argparse
 import errno
 import json
 import logging
+import re
 import socket
+import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import zenoh
 
 from vgai_world.core.config import ConfigError
+from vgai_world.runtime.security import check_router_config, read_credentials
 
 log = logging.getLogger(__name__)
 
@@ -38,10 +49,19 @@ class Endpoints:
     """Endpoints to connect to, e.g. tcp/10.0.0.2:7447."""
     connect_timeout: float = 30.0
     """Seconds a client keeps retrying its connect endpoints before giving up."""
+    refused_grace: float | None = None
+    """Seconds of refused TCP connections on every connect endpoint after which a client gives
+    up at once (nothing listens there); None: keep retrying for ``connect_timeout``."""
+    credentials: Path | None = None
+    """This process's ``user:password`` file for an access-controlled router (security.py)."""
+    acl: Path | None = None
+    """Router only: its access-control config (``security.write_run_secrets``'s
+    router/zenoh.json5: access_control and the usrpwd dictionary)."""
 
     def __post_init__(self) -> None:
         """ConfigError (a ValueError) for a bad mode, a missing or malformed endpoint, a port
-        outside 1..65535, or a listen address this machine does not have."""
+        outside 1..65535, a listen address this machine does not have, or an unreadable
+        credentials or access-control file."""
         if self.mode not in MODES:
             raise ConfigError(f"zenoh mode {self.mode!r}: use one of {MODES}")
         if self.mode == "client" and not self.connect:
@@ -52,6 +72,12 @@ class Endpoints:
             check_endpoint(ep)
         for ep in self.listen:
             check_listen(ep)
+        if self.credentials is not None:
+            read_credentials(self.credentials)
+        if self.acl is not None:
+            if self.mode != "router":
+                raise ConfigError(f"--acl {self.acl}: only a router enforces access control")
+            check_router_config(self.acl)
 
 
 def check_endpoint(ep: str) -> tuple[str, str, int]:
@@ -92,6 +118,10 @@ def check_listen(ep: str) -> None:
                               f"tcp/0.0.0.0:{port} (every interface)") from None
 
 
+REFUSED_GRACE_S = 3.0
+"""How long a command's client waits out refused connections (a router still starting)."""
+
+
 EXPRESS = False
 """express=True sends every sample in its own frame at once: ~30 us per put here against ~4 us
 with Zenoh's batching, which on loopback adds no measurable latency (BENCHMARKS.md)."""
@@ -103,7 +133,8 @@ def publisher_options() -> dict:
 
 
 def zenoh_config(ep: Endpoints) -> zenoh.Config:
-    conf = zenoh.Config()
+    """The session config of ``ep``: on top of the router's access-control file, if any."""
+    conf = zenoh.Config.from_file(str(ep.acl)) if ep.acl is not None else zenoh.Config()
     conf.insert_json5("mode", json.dumps(ep.mode))
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("listen/endpoints", json.dumps(ep.listen))
@@ -114,22 +145,68 @@ def zenoh_config(ep: Endpoints) -> zenoh.Config:
             {"period_init_ms": 50, "period_max_ms": 500, "period_increase_factor": 2}))
     if ep.mode == "peer":
         conf.insert_json5("scouting/gossip/enabled", "false")
+    if ep.credentials is not None:
+        user, password = read_credentials(ep.credentials)
+        conf.insert_json5("transport/auth/usrpwd/user", json.dumps(user))
+        conf.insert_json5("transport/auth/usrpwd/password", json.dumps(password))
     return conf
 
 
+_RUST_LOCATION = re.compile(r"\s+at\s+\S+\.rs:\d+\.?")
+
+
+def zenoh_reason(e: Exception) -> str:
+    """Zenoh's error message without its Rust source locations."""
+    return _RUST_LOCATION.sub("", str(e)).strip()
+
+
+def nothing_listens(ep: Endpoints) -> str | None:
+    """Which endpoint refused every TCP connection for ``ep.refused_grace`` seconds, when all of
+    ``ep.connect`` did (then nothing listens there: retrying cannot help); None as soon as one
+    accepts, or one fails otherwise (unknown host, no route: a router may still come up)."""
+    if ep.refused_grace is None or not ep.connect:
+        return None
+    targets = []
+    for e in ep.connect:
+        proto, host, port = check_endpoint(e)
+        if proto != "tcp":
+            return None
+        targets.append((e, host, port))
+    t_end = time.monotonic() + ep.refused_grace
+    while True:
+        for e, host, port in targets:
+            try:
+                socket.create_connection((host, port), timeout=1.0).close()
+                return None
+            except ConnectionRefusedError:
+                continue
+            except OSError:
+                return None
+        if time.monotonic() >= t_end:
+            return ", ".join(e for e, _, _ in targets)
+        time.sleep(0.1)  # the router may be starting: probe again until the grace is over
+
+
 def open_session(ep: Endpoints) -> zenoh.Session:
-    """Open a session (a context manager: close it when done)."""
-    log.debug("zenoh %s session listen=%s connect=%s", ep.mode, ep.listen, ep.connect)
+    """Open a session (a context manager: close it when done); ConnectionError with the reason
+    and the fix when it cannot connect or listen."""
+    log.debug("zenoh %s session listen=%s connect=%s%s", ep.mode, ep.listen, ep.connect,
+              " (authenticated)" if ep.credentials is not None else "")
+    hint = ("start the router first (vgai router / vgai world) and check the address" +
+            ("; check that --credentials is this run's (a wrong password is refused at connect)"
+             if ep.credentials is not None else
+             "; an access-controlled router (vgai swarm, vgai router --acl) needs --credentials"))
+    refused = nothing_listens(ep)
+    if refused is not None:
+        raise ConnectionError(f"nothing listens on {refused} (connection refused for "
+                              f"{ep.refused_grace:g} s); {hint}")
     try:
         return zenoh.open(zenoh_config(ep))
     except zenoh.ZError as e:
-        first = str(e).split("  at ")[0]  # drop zenoh's Rust source location
         what = (f"cannot reach a Zenoh router at {', '.join(ep.connect)} within "
                 f"{ep.connect_timeout:g} s" if ep.connect else
                 f"cannot listen on {', '.join(ep.listen)}")
-        raise ConnectionError(f"{what} ({first}); start the router first (vgai router / vgai "
-                              f"world), check the address, and for an access-controlled router "
-                              f"the --credentials file") from None
+        raise ConnectionError(f"{what} ({zenoh_reason(e)}); {hint}") from None
 
 
 def free_port(host: str = "127.0.0.1") -> int:
@@ -148,11 +225,25 @@ def add_endpoint_args(parser: argparse.ArgumentParser, default_mode: str) -> Non
                    help="listen endpoint, e.g. tcp/127.0.0.1:7447 (repeatable)")
     g.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                    help="router endpoint to connect to, e.g. tcp/host:7447 (repeatable)")
+    g.add_argument("--connect-timeout", type=float, default=30.0, metavar="SECONDS",
+                   help="seconds to keep trying to reach the router (default 30); a refused "
+                        f"connection (nothing listens) fails after {REFUSED_GRACE_S:g} s")
+    g.add_argument("--credentials", type=Path, default=None, metavar="FILE",
+                   help="this process's USER:PASSWORD file for an access-controlled router "
+                        "(written by `vgai secure init` / `vgai swarm`; mode 0600)")
 
 
 def endpoints_from_args(args: argparse.Namespace, default_mode: str) -> Endpoints:
+    """The Endpoints of a command's ``--mode/--listen/--connect/--connect-timeout/
+    --credentials`` (``add_endpoint_args``)."""
     mode = args.mode
     if mode is None:
         mode = "client" if args.connect and not args.listen else (
             "router" if args.listen and not args.connect else default_mode)
-    return Endpoints(mode=mode, listen=list(args.listen), connect=list(args.connect))
+    if not args.connect_timeout > 0:
+        raise ConfigError(f"--connect-timeout {args.connect_timeout:g}: give a positive number "
+                          f"of seconds")
+    return Endpoints(mode=mode, listen=list(args.listen), connect=list(args.connect),
+                     connect_timeout=args.connect_timeout,
+                     refused_grace=min(REFUSED_GRACE_S, args.connect_timeout),
+                     credentials=args.credentials)

@@ -1,0 +1,89 @@
+"""Write a run's Zenoh access control and per-process credentials (what ``vgai swarm`` does).
+
+    vgai secure init --run r1 --n 8 --hosts 2 --out secrets/r1       # hosts 0:4 and 4:8
+    vgai secure init --run r1 --host 0:4 --host 4:8 --out secrets/r1
+    vgai secure init --run compose --claim-ids --out /secrets --router-path /run/vgai
+
+Writes (directories 0700, files 0600; vgai_world/runtime/security.py, docs/RUNTIME.md "Trust
+model"): DIR/router/zenoh.json5 and DIR/router/users for the router (`vgai router --acl
+DIR/router/zenoh.json5`, or `zenohd -c`), and DIR/<user>/credentials for each of the world,
+every agent host (``agents-0-4`` for --ids 0:4; ``agents`` with --claim-ids: hosts that claim
+their ids with ``--id auto`` share it) and the observers (recorder, viewer): pass each process
+only its own file with ``--credentials``. New passwords on every call; none is printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from vgai_world.core.config import ConfigError
+from vgai_world.runtime.protocol import ProtocolError, check_run
+from vgai_world.runtime.security import OBSERVERS, run_principals, write_run_secrets
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("action", choices=("init",), help="init: write the run's files")
+    p.add_argument("--run", required=True, help="the run id (the world's --run)")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR",
+                   help="directory to write into (created 0700)")
+    hosts = p.add_mutually_exclusive_group(required=True)
+    hosts.add_argument("--host", action="append", default=None, metavar="IDS",
+                       help="one agent host's ids, START:STOP or a comma list (repeatable)")
+    hosts.add_argument("--hosts", type=int, default=None, metavar="H",
+                       help="H hosts with contiguous blocks of --n agents (as vgai swarm)")
+    hosts.add_argument("--claim-ids", action="store_true",
+                       help="agent hosts claim their ids (vgai agent --id auto, compose "
+                            "replicas): one shared 'agents' user that may act for any agent")
+    p.add_argument("--n", type=int, default=None, help="agents in the run (with --hosts)")
+    p.add_argument("--observers", default=",".join(OBSERVERS),
+                   help=f"observer users, a comma list of {', '.join(OBSERVERS)} or '' "
+                        f"(default both)")
+    p.add_argument("--router-path", type=Path, default=None, metavar="DIR",
+                   help="where the router will see DIR/router (e.g. its container's mount "
+                        "point); written into its config as the dictionary's path")
+    p.add_argument("--owner", default=None, metavar="UID:GID",
+                   help="chown the world's, hosts' and observers' files to UID:GID (a root "
+                        "init container handing them to the runtime's user)")
+
+
+def _hosts(args: argparse.Namespace) -> list[list[int]] | None:
+    from vgai.commands.swarm_cmd import host_blocks
+    from vgai_agent.node import parse_ids
+
+    if args.claim_ids:
+        return None
+    if args.hosts is not None:
+        if args.n is None or args.n < 1 or args.hosts < 1:
+            raise ConfigError("--hosts H needs --n N (agents in the run), both at least 1")
+        return [list(b) for b in host_blocks(args.n, min(args.hosts, args.n))]
+    try:
+        return [parse_ids(spec, args.n) for spec in args.host]
+    except ValueError as e:
+        raise ConfigError(f"--host: {e}") from None
+
+
+def _owner(spec: str | None) -> tuple[int, int] | None:
+    if spec is None:
+        return None
+    uid, colon, gid = spec.partition(":")
+    if not (uid.isdigit() and colon and gid.isdigit()):
+        raise ConfigError(f"--owner {spec!r}: write it as UID:GID, e.g. 1000:1000")
+    return int(uid), int(gid)
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        check_run(args.run)
+    except ProtocolError as e:
+        raise ConfigError(f"--run: {e}") from None
+    observers = [o for o in args.observers.split(",") if o]
+    principals = run_principals(_hosts(args), observers)
+    files = write_run_secrets(args.out, args.run, principals, router_path=args.router_path,
+                              owner=_owner(args.owner))
+    print(f"run {args.run}: router: vgai router --acl {files.router_config}")
+    for p in principals:
+        what = ("any agent" if p.role == "agents" and p.agents is None else
+                f"agents {list(p.agents)}" if p.role == "agents" else p.role)
+        print(f"  {p.name:<16} {what:<24} --credentials {files.credentials[p.name]}")
+    return 0

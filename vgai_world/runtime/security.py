@@ -1,0 +1,279 @@
+"""Per-run Zenoh access control and credentials: who may put and subscribe on which keys.
+
+Contract (docs/RUNTIME.md, "Trust model"). A run has these principals, one Zenoh username each:
+
+- ``world``: the world process; every key of the run, both ways.
+- an agent host, user ``agents-<a>-<b>`` for agents a..b-1 (``agents-1_5_7`` for a list;
+  ``agents`` for hosts that claim their ids, ``vgai agent --id auto``, which may act for any
+  agent): *puts* only its agents' ``action`` and ``outbox``, declares only their ``alive``
+  tokens; *subscribes* only to its agents' ``obs`` and ``inbox`` and to ``world/end``, watches
+  ``world/alive`` and asks who of ``agent/*/alive`` is up; queries ``world/config`` (and
+  ``world/ids``: claiming hosts only). The router also forwards it nothing but those keys.
+- an observer, ``recorder`` or ``viewer``: subscribes to every key of the run, queries
+  ``world/config``, watches ``world/alive``, declares only its own ``<name>/alive`` token (the
+  world waits for ``recorder/alive``) and puts nothing.
+
+Everything else, keys of other runs included, is denied (``default_permission: deny``). Every
+principal may learn which subscribers, queryables and tokens exist in the run (egress
+declarations on the run's keys): Zenoh needs them to route, and they carry no data.
+
+The router enforces it: ``transport.auth.usrpwd.dictionary_file`` (``user:password`` lines)
+authenticates each client at connect, and ``access_control`` applies the rules per username on
+the messages a client sends (ingress) and the router forwards to it (egress). Files written by
+``write_run_secrets`` (directories 0700, files 0600; ``vgai secure init``)::
+
+    DIR/router/zenoh.json5          the router's config: access_control + usrpwd dictionary
+                                    path (``vgai router --acl``, or ``zenohd -c``)
+    DIR/router/users                the dictionary: every principal's password (router only)
+    DIR/<principal>/credentials     one ``user:password`` line (``--credentials``)
+
+Passwords are 32 random URL-safe characters (``secrets.token_urlsafe``), new for every call,
+never logged. usrpwd authenticates a link (a challenge-response over the nonce: the password
+never crosses the wire) but does not encrypt it.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import secrets
+import stat
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from vgai_world.core.config import ConfigError
+from vgai_world.runtime import protocol as P
+
+log = logging.getLogger(__name__)
+
+OBSERVERS = ("recorder", "viewer")
+"""Observer principals and their liveliness token's leaf (``<run>/<name>/alive``)."""
+ROUTER_CONFIG = "zenoh.json5"
+USERS = "users"
+CREDENTIALS = "credentials"
+_ALL = ["put", "delete", "declare_subscriber", "query", "reply", "declare_queryable",
+        "liveliness_token", "liveliness_query", "declare_liveliness_subscriber"]
+_DECLARATIONS = ["declare_subscriber", "declare_queryable", "liveliness_token"]
+
+
+@dataclass(frozen=True)
+class Principal:
+    """One Zenoh user of a run."""
+
+    name: str
+    """The username (also the name of its directory)."""
+    role: str
+    """'world', 'agents' or 'observer'."""
+    agents: tuple[int, ...] | None = None
+    """Agents an 'agents' principal acts for; None: any agent (hosts with ``--id auto``)."""
+
+
+def host_user(ids: Sequence[int] | None) -> str:
+    """The username of the host of ``ids``: ``agents-0-4`` for 0..3, ``agents-1_5_7``, or
+    ``agents`` (None: a host that claims its ids)."""
+    if ids is None:
+        return "agents"
+    ids = sorted(ids)
+    if len(ids) > 1 and ids == list(range(ids[0], ids[-1] + 1)):
+        return f"agents-{ids[0]}-{ids[-1] + 1}"
+    return "agents-" + "_".join(map(str, ids))
+
+
+def run_principals(hosts: Iterable[Sequence[int]] | None,
+                   observers: Iterable[str] = OBSERVERS) -> list[Principal]:
+    """The world, one principal per agent host (``hosts``: the ids of each; None: one shared
+    ``agents`` principal for hosts that claim their ids) and the ``observers``."""
+    out = [Principal("world", "world")]
+    if hosts is None:
+        out.append(Principal(host_user(None), "agents", None))
+    else:
+        seen: set[int] = set()
+        for ids in hosts:
+            ids = tuple(sorted(int(i) for i in ids))
+            if not ids or seen & set(ids):
+                raise ConfigError(f"agent hosts {list(hosts)}: each needs ids, and no id may be "
+                                  f"in two hosts")
+            seen |= set(ids)
+            out.append(Principal(host_user(ids), "agents", ids))
+    for name in observers:
+        if name not in OBSERVERS:
+            raise ConfigError(f"observer {name!r}: use one of {OBSERVERS}")
+        out.append(Principal(name, "observer"))
+    return out
+
+
+def _rule(rid: str, messages: list[str], flow: str, keys: list[str]) -> dict:
+    return {"id": rid, "messages": messages, "flows": [flow], "permission": "allow",
+            "key_exprs": keys}
+
+
+def access_control(run: str, principals: Sequence[Principal]) -> dict:
+    """Zenoh's ``access_control`` section for ``run``: the rules of the module docstring."""
+    root = P.run_root(run)
+    every = f"{root}/**"
+    rules = [_rule("world", _ALL, "ingress", [every]),
+             _rule("world-out", _ALL, "egress", [every]),
+             _rule("declarations-out", _DECLARATIONS, "egress", [every])]
+    policies = [{"id": "world", "rules": ["world", "world-out"], "subjects": ["world"]}]
+    subjects = [{"id": p.name, "usernames": [p.name]} for p in principals]
+    for p in principals:
+        if p.role == "world":
+            continue
+        mine: list[tuple[str, list[str], str, list[str]]]
+        if p.role == "agents":
+            ids = ["*"] if p.agents is None else [str(i) for i in p.agents]
+            agent = lambda leaf: [f"{root}/agent/{i}/{leaf}" for i in ids]  # noqa: E731
+            queries = [P.world_key(run, "config")] + (
+                [P.world_key(run, "ids")] if p.agents is None else [])
+            mine = [
+                ("put", ["put"], "ingress", agent("action") + agent("outbox")),
+                ("sub", ["declare_subscriber"], "ingress",
+                 agent("obs") + agent("inbox") + [P.world_key(run, "end")]),
+                ("token", ["liveliness_token"], "ingress", agent("alive")),
+                ("watch", ["declare_liveliness_subscriber"], "ingress",
+                 [P.world_key(run, "alive")]),
+                ("who", ["liveliness_query"], "ingress", [P.agents_wildcard(run, "alive")]),
+                ("query", ["query"], "ingress", queries),
+                ("get", ["put"], "egress",
+                 agent("obs") + agent("inbox") + [P.world_key(run, "end")]),
+                ("replies", ["reply"], "egress", queries),
+            ]
+        elif p.role == "observer":
+            mine = [
+                ("sub", ["declare_subscriber"], "ingress", [every]),
+                ("token", ["liveliness_token"], "ingress", [f"{root}/{p.name}/alive"]),
+                ("watch", ["declare_liveliness_subscriber"], "ingress",
+                 [P.world_key(run, "alive")]),
+                ("query", ["query"], "ingress", [P.world_key(run, "config")]),
+                ("get", ["put"], "egress", [every]),
+                ("replies", ["reply"], "egress", [P.world_key(run, "config")]),
+            ]
+        else:
+            raise ConfigError(f"principal {p.name!r}: unknown role {p.role!r}")
+        names = []
+        for what, messages, flow, keys in mine:
+            rid = f"{p.name}-{what}"
+            rules.append(_rule(rid, messages, flow, keys))
+            names.append(rid)
+        policies.append({"id": p.name, "rules": [*names, "declarations-out"],
+                         "subjects": [p.name]})
+    return {"enabled": True, "default_permission": "deny", "rules": rules,
+            "subjects": subjects, "policies": policies}
+
+
+@dataclass(frozen=True)
+class RunSecrets:
+    """Where ``write_run_secrets`` put a run's files."""
+
+    root: Path
+    router_config: Path
+    """The router's config (``vgai router --acl``; ``zenohd -c``)."""
+    users: Path
+    credentials: dict[str, Path]
+    """Principal name -> its credentials file (``--credentials``)."""
+
+    def host(self, ids: Sequence[int] | None) -> Path:
+        """The credentials file of the host of ``ids`` (None: a claiming host)."""
+        return self.credentials[host_user(ids)]
+
+
+def _private_dir(path: Path) -> Path:
+    path.mkdir(mode=0o700, parents=True, exist_ok=True)
+    os.chmod(path, 0o700)  # an existing directory too: mkdir's mode only applies to new ones
+    return path
+
+
+def _private_file(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` readable by its owner only, from the first byte on."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.unlink(missing_ok=True)
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    os.replace(tmp, path)
+
+
+def write_run_secrets(out: Path, run: str, principals: Sequence[Principal],
+                      router_path: Path | None = None,
+                      owner: tuple[int, int] | None = None) -> RunSecrets:
+    """Generate every principal's password and write the run's files under ``out`` (module
+    docstring). ``router_path``: where the router will find its directory (e.g. a container's
+    mount point; default ``out/router``), written into its config as the dictionary's path.
+    ``owner`` (uid, gid): chown every principal's directory and file but the router's (a root
+    init container handing files to the runtime's user). Files of an earlier call are
+    replaced: old passwords stop working."""
+    P.check_run(run)
+    names = [p.name for p in principals]
+    if len(set(names)) != len(names) or "router" in names:
+        raise ConfigError(f"principals {names}: names must be distinct and not 'router'")
+    out = Path(out)
+    try:
+        _private_dir(out)
+        router = _private_dir(out / "router")
+        passwords = {p.name: secrets.token_urlsafe(24) for p in principals}
+        _private_file(router / USERS, "".join(f"{u}:{pw}\n" for u, pw in passwords.items()))
+        users_seen = (Path(router_path) if router_path is not None else router.resolve()) / USERS
+        config = {"access_control": access_control(run, principals),
+                  "transport": {"auth": {"usrpwd": {"dictionary_file": str(users_seen)}}}}
+        _private_file(router / ROUTER_CONFIG, json.dumps(config, indent=1) + "\n")
+        creds = {}
+        for name, pw in passwords.items():
+            d = _private_dir(out / name)
+            creds[name] = d / CREDENTIALS
+            _private_file(creds[name], f"{name}:{pw}\n")
+            if owner is not None:
+                for path in (d, creds[name]):
+                    os.chown(path, *owner)
+    except OSError as e:
+        raise ConfigError(f"cannot write the run's credentials under {out} ({e.strerror}); "
+                          f"give a writable directory") from None
+    log.info("access control for run %s: %s (passwords in %s)", run, ", ".join(names), out)
+    return RunSecrets(out, router / ROUTER_CONFIG, router / USERS, creds)
+
+
+def read_credentials(path: Path) -> tuple[str, str]:
+    """(user, password) of a credentials file: one ``user:password`` line, readable by its
+    owner only; ConfigError saying how to fix it otherwise."""
+    path = Path(path)
+    try:
+        st = path.stat()
+        text = path.read_text()
+    except OSError as e:
+        raise ConfigError(f"--credentials {path}: cannot read it ({e.strerror}); give the file "
+                          f"`vgai secure init` wrote for this process") from None
+    if st.st_mode & (stat.S_IRWXG | stat.S_IRWXO):
+        raise ConfigError(f"--credentials {path}: readable by other users (mode "
+                          f"{stat.S_IMODE(st.st_mode):04o}); run chmod 600 {path}")
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    user, colon, password = lines[0].partition(":") if len(lines) == 1 else ("", "", "")
+    if not colon or not user.strip() or not password.strip():
+        raise ConfigError(f"--credentials {path}: expected one line USER:PASSWORD (the file "
+                          f"`vgai secure init` writes)")
+    return user.strip(), password.strip()
+
+
+def check_router_config(path: Path) -> Path:
+    """ConfigError unless ``path`` is a readable JSON router config whose access control is
+    enabled and whose usrpwd dictionary exists; returns the dictionary's path."""
+    try:
+        doc = json.loads(Path(path).read_text())
+    except OSError as e:
+        raise ConfigError(f"--acl {path}: cannot read it ({e.strerror}); give the "
+                          f"router/{ROUTER_CONFIG} that `vgai secure init` wrote") from None
+    except ValueError as e:
+        raise ConfigError(f"--acl {path}: not JSON ({e})") from None
+    acl = doc.get("access_control") if isinstance(doc, dict) else None
+    users = (doc.get("transport", {}).get("auth", {}).get("usrpwd", {})
+             .get("dictionary_file") if isinstance(doc, dict) else None)
+    if not isinstance(acl, dict) or not acl.get("enabled"):
+        raise ConfigError(f"--acl {path}: no enabled access_control section")
+    if not users or not Path(users).is_file():
+        raise ConfigError(f"--acl {path}: its user dictionary {users!r} is missing; write the "
+                          f"files again with `vgai secure init`")
+    return Path(users)
+
+
+__all__ = ["OBSERVERS", "Principal", "RunSecrets", "access_control", "check_router_config",
+           "host_user", "read_credentials", "run_principals", "write_run_secrets"]
