@@ -6,11 +6,17 @@
     vgai swarm --n 8 --steps 500 --viz                        # live view in a Rerun viewer
     vgai swarm --n 8 --steps 500 --viz serve:9877   # rerun rerun+http://127.0.0.1:9877/proxy
 
-The world opens a Zenoh router on a free loopback port; ``--hosts`` agent-host processes connect
-to it as clients, each running a contiguous block of agents. At the end it prints the cost, the
-cost normalized by the in-process centralized expert on the same initial state, and the runtime
-counters; ``--check`` also rolls the same controller out in-process and reports the largest
-position difference (the two drivers must agree).
+A Zenoh router process (``vgai router --acl``) listens on a free loopback port with access
+control on: the run's credentials are generated into the run's temporary directory (0600, one
+file per process, ``vgai secure init``'s layout; ``--secrets DIR`` keeps them), and the world,
+the ``--hosts`` agent-host processes (each a contiguous block of agents) and any recorder or
+live viewer connect to it as clients with their own file: an agent host may put only its own
+agents' actions and outboxes and subscribe only to their observations and inboxes
+(docs/RUNTIME.md, "Trust model"). ``--no-secure``: the world's own session is the router, no
+authentication and no access control (one hop less; any local process can put on any key).
+At the end it prints the cost, the cost normalized by the in-process centralized expert on the
+same initial state, and the runtime counters; ``--check`` also rolls the same controller out
+in-process and reports the largest position difference (the two drivers must agree).
 """
 
 from __future__ import annotations
@@ -45,6 +51,7 @@ from vgai_world.runtime.command_line import vgai_command
 from vgai_world.runtime.paths import check_out_dir, check_out_file, keep_old
 from vgai_world.runtime.processes import stop_all
 from vgai_world.runtime.runtime_config import RuntimeConfig, check_run_size
+from vgai_world.runtime.security import RunSecrets, run_principals, write_run_secrets
 from vgai_world.runtime.transport import free_port
 
 log = logging.getLogger(__name__)
@@ -81,6 +88,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "finishes)")
     p.add_argument("--json", action=argparse.BooleanOptionalAction, default=False,
                    help="print one JSON document on stdout")
+    p.add_argument("--secure", action=argparse.BooleanOptionalAction, default=True,
+                   help="a router process with access control and per-process credentials "
+                        "(default); --no-secure: the world's session is the router, with no "
+                        "authentication and no access control")
+    p.add_argument("--secrets", type=Path, default=None, metavar="DIR",
+                   help="write the run's credentials here (to attach e.g. `vgai viz --live "
+                        "--credentials DIR/viewer/credentials`; default: the run's temporary "
+                        "directory, removed after the run)")
     add_config_file_args(p, ("flock", "runtime"), ignore=("train", "render", "image_shape"))
     add_config_args(p, RuntimeConfig)
     add_config_args(p, FlockConfig)
@@ -113,8 +128,13 @@ def run(args: argparse.Namespace) -> int:
         keep_old(out / "config.json")
         (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2))
         port = args.port or free_port()
+        secrets = None
+        if args.secure:  # mkdtemp's directory is 0700; the files are 0600 in 0700 directories
+            blocks = [list(b) for b in host_blocks(cfg.n, hosts)]
+            secrets = write_run_secrets(args.secrets or Path(tmp) / "secrets", rcfg.run,
+                                        run_principals(blocks))
         t0 = time.perf_counter()
-        rc, dead = _launch(args, cfg, rcfg, out, port, hosts, viz_argv)
+        rc, dead = _launch(args, cfg, rcfg, out, port, hosts, viz_argv, secrets, Path(tmp))
         wall = time.perf_counter() - t0
         if rc != 0:
             return rc
@@ -166,6 +186,10 @@ def _preflight(args: argparse.Namespace, cfg: FlockConfig, rcfg) -> None:
                           f"a free one")
     if args.out is not None:
         check_out_dir(args.out, "--out")
+    if args.secrets is not None and not args.secure:
+        raise ConfigError("--secrets DIR needs the access-controlled router: drop --no-secure")
+    if args.secrets is not None:
+        check_out_dir(args.secrets, "--secrets")
     if args.record is not None:
         check_out_file(_mcap_path(args, rcfg), "--record")
     check_run_size(cfg)
@@ -210,41 +234,60 @@ def _mcap_path(args: argparse.Namespace, rcfg) -> Path:
 
 
 def _commands(args: argparse.Namespace, cfg: FlockConfig, rcfg: RuntimeConfig, out: Path,
-              port: int, hosts: int, viz_argv: list[str] | None) -> dict[str, Any]:
-    """The command lines of the world, the agent hosts and, with --record / --viz, the recorder
-    and the live viewer."""
+              port: int, hosts: int, viz_argv: list[str] | None,
+              secrets: RunSecrets | None = None, tmp: Path | None = None) -> dict[str, Any]:
+    """The command lines of the router (with ``secrets``), the world, the agent hosts and, with
+    --record / --viz, the recorder and the live viewer; each gets only its own credentials."""
     ep, config = f"tcp/127.0.0.1:{port}", out / "config.json"
     verbose = args.verbose or None
-    cmds: dict[str, Any] = {"record": None, "viz": None}
+    cred = (lambda name: None) if secrets is None else secrets.credentials.get  # noqa: E731
+    cmds: dict[str, Any] = {"record": None, "viz": None, "router": None}
+    if secrets is not None:
+        cmds["router"] = vgai_command("router", listen=ep, acl=secrets.router_config,
+                                      ready_file=(tmp or out) / "router.ready", verbose=verbose)
     if args.record is not None:
         cmds["record"] = recorder_argv(rcfg.run, ep, _mcap_path(args, rcfg), config=cfg.to_dict(),
                                        timeout=_start_s(rcfg) + cfg.steps * rcfg.deadline + 30,
-                                       verbose=verbose)
+                                       verbose=verbose, credentials=cred("recorder"))
         rcfg = dataclasses.replace(rcfg, wait_recorder=True)
     if viz_argv is not None:
         cmds["viz"] = vgai_command("viz", *viz_argv, live=True, verbose=verbose, run=rcfg.run,
-                                   connect=ep, ready_file=out / "viz.ready")
-    cmds["world"] = vgai_command("world", configs=[rcfg], config=config, listen=ep,
+                                   connect=ep, ready_file=out / "viz.ready",
+                                   credentials=cred("viewer"))
+    where = {"listen": ep} if secrets is None else {"connect": ep,
+                                                    "credentials": cred("world")}
+    cmds["world"] = vgai_command("world", configs=[rcfg], config=config, **where,
                                  controller=args.controller, out=out,
                                  checkpoint=args.checkpoint, verbose=verbose)
     cmds["agents"] = [vgai_command("agent", config=config, connect=ep, run=rcfg.run,
                                    controller=args.controller, checkpoint=args.checkpoint,
                                    verbose=verbose, quiet=not args.verbose or None,
                                    newest_only=rcfg.realtime or None,
-                                   ids=f"{block.start}:{block.stop}")
+                                   ids=f"{block.start}:{block.stop}",
+                                   credentials=None if secrets is None else secrets.host(block))
                       for block in host_blocks(cfg.n, hosts)]
     return cmds
 
 
 def _launch(args: argparse.Namespace, cfg: FlockConfig, rcfg, out: Path, port: int,
-            hosts: int, viz_argv: list[str] | None = None) -> tuple[int, list[dict]]:
-    """Start world, recorder, live viewer and hosts, wait for the world; (exit status, dead
-    hosts)."""
-    cmds = _commands(args, cfg, rcfg, out, port, hosts, viz_argv)
+            hosts: int, viz_argv: list[str] | None = None, secrets: RunSecrets | None = None,
+            tmp: Path | None = None) -> tuple[int, list[dict]]:
+    """Start the router (with ``secrets``), world, recorder, live viewer and hosts, wait for
+    the world; (exit status, dead hosts)."""
+    cmds = _commands(args, cfg, rcfg, out, port, hosts, viz_argv, secrets, tmp)
     procs: list[subprocess.Popen] = []
     dead: list[dict] = []
     t_start = time.monotonic()
+    router = None
     try:
+        if cmds["router"] is not None:
+            router_log = (tmp or out) / "router.log"
+            with open(router_log, "wb") as f:
+                router = subprocess.Popen(cmds["router"], stdout=f, stderr=subprocess.STDOUT)
+            procs.append(router)
+            if not _wait_ready(router, (tmp or out) / "router.ready", "the Zenoh router",
+                               router_log):
+                return 1, dead
         world = subprocess.Popen(cmds["world"], stdout=subprocess.DEVNULL)
         procs.append(world)
         recorder = viz = None
@@ -258,35 +301,42 @@ def _launch(args: argparse.Namespace, cfg: FlockConfig, rcfg, out: Path, port: i
         if cmds["viz"] is not None:  # subscribed before the agents start, so before step 0
             viz = subprocess.Popen(cmds["viz"], stdout=sys.stderr)
             procs.append(viz)
-            if not _wait_ready(viz, out / "viz.ready"):
+            if not _wait_ready(viz, out / "viz.ready", "the live viewer"):
                 return 1, dead
         blocks = host_blocks(cfg.n, hosts)
         hostp = [subprocess.Popen(cmd, stdout=subprocess.DEVNULL) for cmd in cmds["agents"]]
         labels = {p.pid: f"{b.start}:{b.stop}" for p, b in zip(hostp, blocks, strict=True)}
         procs += hostp + ([recorder] if recorder is not None else [])
         rc = _supervise(args, world, hostp, labels, recorder, rec_log, dead, t_start,
-                        _start_s(rcfg) + cfg.steps * rcfg.deadline + 30)
+                        _start_s(rcfg) + cfg.steps * rcfg.deadline + 30, router)
         if rc != 0:
             return rc, dead
         _wait_children(recorder, rec_log, viz, hostp, labels)
         return 0, dead
     finally:
-        stop_all(procs)
+        # the router last: the others may still be finishing their work over it
+        stop_all([p for p in procs if p is not router])
+        if router is not None:
+            stop_all([router])
 
 
-def _wait_ready(viz: subprocess.Popen, ready: Path) -> bool:
+def _wait_ready(proc: subprocess.Popen, ready: Path, what: str, log_file: Path | None = None
+                ) -> bool:
+    """Wait (up to 60 s) for ``proc``'s ready file; False, logged, if it exits or is slow."""
     t_ready = time.monotonic() + 60
-    while not ready.exists() and viz.poll() is None and time.monotonic() < t_ready:
+    while not ready.exists() and proc.poll() is None and time.monotonic() < t_ready:
         time.sleep(0.05)  # poll the ready file until its deadline
     if not ready.exists():
-        log.error("the live viewer did not start (status %s); see its output above", viz.poll())
+        log.error("%s did not start (status %s): %s", what, proc.poll(),
+                  _last_line(log_file) if log_file is not None else "see its output above")
         return False
     return True
 
 
 def _supervise(args: argparse.Namespace, world: subprocess.Popen, hostp: list[subprocess.Popen],
                labels: dict[int, str], recorder: subprocess.Popen | None, rec_log: Path,
-               dead: list[dict], t_start: float, limit: float) -> int:
+               dead: list[dict], t_start: float, limit: float,
+               router: subprocess.Popen | None = None) -> int:
     """Wait for the world to finish; the world's exit status, or 1 if the recorder fails, an
     agent host dies under --fail-fast, or it takes over ``limit`` seconds. Without --fail-fast a
     dead host is noted in ``dead`` and the run goes on (the world gives its agents the
@@ -312,6 +362,10 @@ def _supervise(args: argparse.Namespace, world: subprocess.Popen, hostp: list[su
         if recorder is not None and recorder.poll() not in (None, 0):
             log.error("the recorder failed (status %d): %s", recorder.returncode,
                       _last_line(rec_log))
+            return 1
+        if router is not None and router.poll() is not None:
+            log.error("the Zenoh router exited (status %d) during the run; stopping it",
+                      router.returncode)
             return 1
         if time.monotonic() > t_end:
             log.error("the world did not finish within %.0f s; stopping the run", limit)
