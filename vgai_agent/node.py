@@ -13,12 +13,21 @@ control, docs/RUNTIME.md "Trust model"): agent i runs step t only if t is the st
 last one it ran (the world starts every agent at 0 and publishes every step to every agent, in
 order); an observation or inbox for an earlier step is ``stale``, one more than ``AHEAD`` steps
 ahead is ``rejected`` (not with ``newest_only``: a real-time agent may fall any number of
-steps behind the world's clock; there the router's access control is the defence), a second copy for a step is a ``duplicate``; an inbox must hold distinct
-senders in 0..n-1 other than i, each sent before t, each payload of the size this controller
-sends (``payload_nbytes``). A rejected input is counted and logged, never reaches the policy
-(a recurrent policy's hidden state does not move) and never evicts the genuine pending input. A
-policy that raises is reported to the world (``protocol.encode_policy_error``: counted
-``policy_error``, fallback at once) instead of letting the deadline pass.
+steps behind the world's clock; there the router's access control is the defence), a second
+copy for a step is a ``duplicate``; an inbox must hold distinct senders in 0..n-1 other than
+i, each sent before t (else it cannot come from the radio: the whole inbox is ``malformed``).
+A rejected input is counted and logged, never reaches the policy (a recurrent policy's hidden
+state does not move) and never evicts the genuine pending input. A message in an inbox whose
+payload is not the size this controller sends (``payload_nbytes``) is dropped alone and
+counted ``malformed``: the radio relays whatever a sender put on its own outbox, so a faulty
+or hostile neighbour costs its own message, never the rest of the inbox (or, since the radio
+sends one inbox per step, the whole step). A policy that raises is reported to the world
+(``protocol.encode_policy_error``: counted ``policy_error``, fallback at once) instead of
+letting the deadline pass. ``world/end`` is believed only once it is plausible: its step is
+the run's ``steps`` (when known) and every hosted agent has been given the observation of the
+step before it (the world publishes ``end`` after the last step's observations, over the same
+link); an earlier one is ``rejected`` and the agents go on (not with ``newest_only``, whose
+agents may not be given every step).
 
 With ``newest_only`` (the world's real-time mode) an agent that fell behind acts on its newest
 complete step only: a step whose observation and inbox arrived while a newer complete one is
@@ -74,19 +83,23 @@ class AgentHost:
     """Hosts ``policies[i]`` for the agent ids given; a context manager over its declarations.
 
     ``n`` (agents in the run) and ``payload_nbytes`` (bytes of one outbox of this controller; 0:
-    unchecked) bound what an inbox may contain; ``newest_only``: the world's real-time mode
-    (module docstring)."""
+    unchecked) bound what an inbox may contain; ``newest_only``: the world's real-time mode;
+    ``steps``: the run's T, which a genuine ``end`` carries (module docstring)."""
 
     def __init__(self, session: zenoh.Session, run: str, policies: dict[int, AgentPolicy],
-                 n: int | None = None, payload_nbytes: int = 0, newest_only: bool = False
-                 ) -> None:
+                 n: int | None = None, payload_nbytes: int = 0, newest_only: bool = False,
+                 steps: int | None = None) -> None:
         self.session, self.run, self.policies = session, P.check_run(run), policies
         self.newest_only = newest_only
+        self.total_steps = steps
+        """The run's steps T (FlockConfig.steps): the only step a genuine ``end`` carries."""
         self.skipped = 0
         """Steps skipped by ``newest_only``."""
         self.n, self.payload_nbytes = n, payload_nbytes
         self.next_t = {i: 0 for i in policies}
         """Agent -> the only step it may run next."""
+        self.seen_obs = {i: -1 for i in policies}
+        """Agent -> the latest step whose observation it was given (held or run)."""
         self.counters = {k: 0 for k in HOST_COUNTERS}
         self.ids: Sequence[int] = sorted(policies)
         self._lock = threading.Lock()
@@ -141,8 +154,10 @@ class AgentHost:
                 self.malformed += 1
         log.warning("rejected %s message on %s: %s", counter, key, why)
 
-    def _check_inbox(self, i: int, t: int, msgs: list[Message]) -> None:
-        """ProtocolError unless ``msgs`` could come from the radio for agent i at step t."""
+    def _check_inbox(self, i: int, t: int, msgs: list[Message]) -> list[Message]:
+        """``msgs`` without the payloads of a size this controller never sends (each dropped
+        is counted malformed); ProtocolError unless they could come from the radio for agent i
+        at step t."""
         senders = [m.sender for m in msgs]
         if len(set(senders)) != len(senders):
             raise P.ProtocolError(f"inbox of agent {i} at step {t} repeats a sender: {senders}")
@@ -153,10 +168,16 @@ class AgentHost:
             if not m.t < t:
                 raise P.ProtocolError(f"inbox of agent {i} at step {t}: a message sent at step "
                                       f"{m.t}, not before")
-            if self.payload_nbytes and m.payload.nbytes != self.payload_nbytes:
-                raise P.ProtocolError(f"inbox of agent {i}: sender {m.sender}'s payload has "
-                                      f"{m.payload.nbytes} bytes, this controller sends "
-                                      f"{self.payload_nbytes}")
+        if not self.payload_nbytes:
+            return msgs
+        keep = [m for m in msgs if m.payload.nbytes == self.payload_nbytes]
+        for m in msgs:
+            if m.payload.nbytes != self.payload_nbytes:
+                self._reject(P.agent_key(self.run, i, "inbox"),
+                             f"step {t}: dropped sender {m.sender}'s message of "
+                             f"{m.payload.nbytes} bytes (this controller sends "
+                             f"{self.payload_nbytes}); kept the other {len(keep)}")
+        return keep
 
     def _obs_cb(self, i: int):
         def on_obs(sample: zenoh.Sample) -> None:
@@ -176,7 +197,7 @@ class AgentHost:
                 t, agent, msgs = P.decode_inbox(sample.payload.to_bytes())
                 if agent != i:
                     raise P.ProtocolError(f"inbox for agent {agent} on agent {i}'s key")
-                self._check_inbox(i, t, msgs)
+                msgs = self._check_inbox(i, t, msgs)
             except P.ProtocolError as e:
                 self._reject(str(sample.key_expr), e)
                 return
@@ -197,6 +218,8 @@ class AgentHost:
             else:
                 into[i][t] = item
                 why, counter = "", ""
+                if into is self._obs:
+                    self.seen_obs[i] = max(self.seen_obs[i], t)
             ready = not why and t in self._obs[i] and t in self._inbox[i]
         if why:
             self._reject(key, why, counter)
@@ -204,11 +227,23 @@ class AgentHost:
             self._ready.put((i, t))
 
     def _on_end(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
         try:
             t, _, _, counters = P.decode_end(sample.payload.to_bytes())
         except P.ProtocolError as e:
-            self._reject(str(sample.key_expr), e)
+            self._reject(key, e)
             return
+        if not self.newest_only:
+            with self._lock:
+                behind = sorted(i for i, s in self.seen_obs.items() if s < t - 1)
+            if self.total_steps is not None and t != self.total_steps:
+                self._reject(key, f"an end after {t} steps in a run of {self.total_steps}; "
+                                  f"going on", "rejected")
+                return
+            if behind:
+                self._reject(key, f"an end after {t} steps, but agents {behind} were not given "
+                                  f"step {t - 1} yet; going on", "rejected")
+                return
         self._halt(f"world finished after {t} steps")
 
     def _on_world(self, sample: zenoh.Sample) -> None:

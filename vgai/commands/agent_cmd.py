@@ -122,18 +122,18 @@ def run(args: argparse.Namespace) -> int:
         policies = {i: ctrl.agent_policy(i) for i in ids}
         stop = threading.Event()
         rc = _serve(session, args, policies, stop, cfg.n,
-                    int(getattr(ctrl, "payload_nbytes", 0)))
+                    int(getattr(ctrl, "payload_nbytes", 0)), cfg.steps)
     hold(args.exit_delay, stop)
     return rc
 
 
 def _serve(session, args: argparse.Namespace, policies: dict, stop: threading.Event, n: int,
-           payload_nbytes: int) -> int:
+           payload_nbytes: int, steps: int) -> int:
     from vgai_agent.node import AgentHost, IdsTaken
 
     ids = sorted(policies)
     host = AgentHost(session, args.run, policies, n=n, payload_nbytes=payload_nbytes,
-                     newest_only=args.newest_only)
+                     newest_only=args.newest_only, steps=steps)
     try:
         host.__enter__()
     except IdsTaken as e:
