@@ -6,6 +6,12 @@ clients, and ``handle.wait()`` returns the world's files. The test process can w
 inject messages through ``swarm.session``. Every process started is terminated (then killed) at
 teardown, pass or fail, so no test leaves an orphan; a process that lost its world also exits by
 itself (``vgai agent`` stops when the world's liveliness token goes away).
+
+``RouterSwarm(tmp, secure)`` (fixtures ``acl_swarm`` and ``open_swarm``) is what ``vgai swarm``
+runs: ``start`` writes the run's credentials (``vgai secure init``), starts ``vgai router`` as a
+process (with ``--acl`` when secure) and gives the world and every host its own credentials;
+``swarm.session`` is then a client with the recorder's (an observer: it may watch everything
+and put nothing) and ``swarm.client(name)`` opens a session as any principal (None: none).
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ import pytest
 from vgai_world.core.config import FlockConfig
 from vgai_world.core.rollout import Trajectory
 from vgai_world.runtime.processes import stop_all
+from vgai_world.runtime.security import RunSecrets, host_user, run_principals, write_run_secrets
 from vgai_world.runtime.transport import Endpoints, free_port, open_session
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -77,6 +84,13 @@ class Swarm:
         self.session = open_session(Endpoints(mode="router", listen=[self.endpoint]))
         self.procs: list[subprocess.Popen] = []
 
+    def _prepare(self, run: str, hosts: list) -> None:
+        """Before a run's processes start (RouterSwarm: its router and credentials)."""
+
+    def _credentials(self, name: str) -> list[str]:
+        """The flags giving principal ``name`` its credentials (none here)."""
+        return []
+
     def _spawn(self, argv: list[str], log: Path) -> subprocess.Popen:
         env = dict(os.environ, PYTHONPATH=str(ROOT))
         with open(log, "wb") as f:
@@ -104,17 +118,21 @@ class Swarm:
                    for a in (f"--{k.replace('_', '-')}", str(v).lower() if isinstance(v, bool)
                              else str(v))]
         ckpt = ["--checkpoint", str(checkpoint)] if checkpoint is not None else []
+        hosts = hosts if hosts is not None else [[i] for i in range(n)]
+        self._prepare(run, hosts)
         world = self._spawn(["world", "--run", run, "--config", str(out / "config.json"),
                              "--connect", self.endpoint, "--controller", controller, *ckpt,
-                             "--out", str(out), *rt_argv], out / "world.log")
+                             "--out", str(out), *rt_argv, *self._credentials("world")],
+                            out / "world.log")
         handle = RunHandle(run, cfg, out, world)
         if agents:
-            for k, ids in enumerate(hosts if hosts is not None else [[i] for i in range(n)]):
+            for k, ids in enumerate(hosts):
                 # "auto": a compose-style replica: id and config both come from the world
                 which = (["--id", "auto", "--config", "world"] if ids == "auto" else
                          ["--ids", ",".join(map(str, ids)), "--config", str(out / "config.json")])
                 argv = ["agent", "--run", run, *which, "--connect", self.endpoint,
-                        "--controller", controller, "--world-timeout", "30"]
+                        "--controller", controller, "--world-timeout", "30",
+                        *self._credentials(host_user(None if ids == "auto" else ids))]
                 if checkpoint is not None:
                     argv += ["--checkpoint", str(checkpoint)]
                 p = self._spawn(argv, out / f"agents{k}.log")
@@ -126,6 +144,83 @@ class Swarm:
         self.session.close()
 
 
+class RouterSwarm(Swarm):
+    """A ``vgai router`` process, with the run's access control when ``secure`` (module
+    docstring); one run per instance."""
+
+    def __init__(self, tmp: Path, secure: bool) -> None:
+        self.tmp, self.secure = tmp, secure
+        self.endpoint = f"tcp/127.0.0.1:{free_port()}"
+        self.procs = []
+        self.session = None  # type: ignore[assignment]
+        self.secrets: RunSecrets | None = None
+        self.router: subprocess.Popen | None = None
+        self._sessions: list = []
+        self._prepared: str | None = None
+
+    def prepare(self, run: str, hosts: list) -> None:
+        """Credentials (one principal per host in ``hosts``) and router for ``run``
+        (``start`` calls it; call it first to connect clients, e.g. as a host that runs in the
+        test process, before the run's processes start)."""
+        self._prepare(run, hosts)
+
+    def _prepare(self, run: str, hosts: list) -> None:
+        if self.router is not None:
+            if self._prepared != run:
+                raise AssertionError("RouterSwarm runs one run; use another fixture")
+            return  # prepared (for all its hosts) before the run's processes start
+        self._prepared = run
+        claim = ["auto"] if any(h == "auto" for h in hosts) else []
+        self.secrets = write_run_secrets(
+            self.tmp / "secrets", run,
+            run_principals(None if claim else [list(h) for h in hosts]))
+        ready = self.tmp / "router.ready"
+        acl = ["--acl", str(self.secrets.router_config)] if self.secure else []
+        self.router = self._spawn(["router", "--listen", self.endpoint, "--ready-file",
+                                   str(ready), *acl], self.tmp / "router.log")
+        wait_for(ready.exists, "router listening", self.router)
+        self.session = self.client("recorder")
+
+    def _credentials(self, name: str) -> list[str]:
+        if not self.secure:
+            return []
+        assert self.secrets is not None
+        return ["--credentials", str(self.secrets.credentials[name])]
+
+    def client(self, name: str | None, connect_timeout: float = 10.0):
+        """A client session as principal ``name`` (None: without credentials); closed at
+        teardown."""
+        creds = None
+        if self.secure and name is not None:
+            assert self.secrets is not None
+            creds = self.secrets.credentials[name]
+        s = open_session(Endpoints(mode="client", connect=[self.endpoint], credentials=creds,
+                                   connect_timeout=connect_timeout))
+        self._sessions.append(s)
+        return s
+
+    def close(self) -> None:
+        stop_all([p for p in self.procs if p is not self.router])
+        for s in self._sessions:
+            s.close()
+        if self.router is not None:
+            stop_all([self.router])
+
+
+def wait_for(cond, what: str, proc: subprocess.Popen | None = None, timeout: float = 60.0
+             ) -> None:
+    """Poll ``cond()`` until true; AssertionError if ``proc`` exits first or time runs out."""
+    import time
+
+    t_end = time.monotonic() + timeout
+    while not cond():
+        if proc is not None and proc.poll() is not None:
+            raise AssertionError(f"{what}: the process exited with {proc.returncode}")
+        if time.monotonic() > t_end:
+            raise AssertionError(f"not {what} within {timeout} s")
+        time.sleep(0.05)  # poll the condition until its deadline
+
+
 def _tail(path: Path, n: int = 40) -> str:
     try:
         return "\n".join(path.read_text(errors="replace").splitlines()[-n:])
@@ -133,12 +228,27 @@ def _tail(path: Path, n: int = 40) -> str:
         return f"(no {path})"
 
 
-@pytest.fixture
-def swarm(tmp_path: Path):
-    s = Swarm(tmp_path)
+def _fixture(s: Swarm):
     try:
         yield s
     finally:
         s.close()
         leftovers = [p.pid for p in s.procs if p.poll() is None]
         assert not leftovers, f"processes still running after teardown: {leftovers}"
+
+
+@pytest.fixture
+def swarm(tmp_path: Path):
+    yield from _fixture(Swarm(tmp_path))
+
+
+@pytest.fixture
+def acl_swarm(tmp_path: Path):
+    """A router process with the run's access control; every process has its credentials."""
+    yield from _fixture(RouterSwarm(tmp_path, secure=True))
+
+
+@pytest.fixture
+def open_swarm(tmp_path: Path):
+    """The same topology without access control (what ``vgai swarm --no-secure`` protects)."""
+    yield from _fixture(RouterSwarm(tmp_path, secure=False))

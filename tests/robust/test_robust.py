@@ -36,13 +36,19 @@ def _wait_token(session: zenoh.Session, key: str, timeout: float = 60.0) -> None
 def test_swarm_survives_a_dead_host_and_reports_it(tmp_path):
     port = free_port()
     run = "deadhost"
+    secrets = tmp_path / "secrets"
     p = subprocess.Popen([sys.executable, "-m", "vgai", "swarm", "--n", "4", "--hosts", "2",
                           "--steps", "120", "--port", str(port), "--run", run, "--json",
-                          "--deadline", "2", "--out", str(tmp_path / "o")], cwd=ROOT,
+                          "--deadline", "2", "--out", str(tmp_path / "o"), "--secrets",
+                          str(secrets)], cwd=ROOT,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     killed = threading.Event()
+    creds = secrets / "recorder" / "credentials"  # an observer: it may watch the run
+    t_end = time.monotonic() + 60
+    while not creds.exists() and p.poll() is None and time.monotonic() < t_end:
+        time.sleep(0.05)  # poll for the swarm's credentials until the deadline
     sess = open_session(Endpoints(mode="client", connect=[f"tcp/127.0.0.1:{port}"],
-                                  connect_timeout=60))
+                                  connect_timeout=60, credentials=creds))
 
     def on_state(sample: zenoh.Sample) -> None:
         if P.decode_state(sample.payload.to_bytes())[0] == 10 and not killed.is_set():

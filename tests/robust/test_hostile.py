@@ -1,0 +1,325 @@
+"""Issue 12: hostile Zenoh clients against a real run (router process, world, agent host 0:2).
+
+The attacker is a compromised agent host in this process: it serves agents 2 and 3 honestly
+(their policies over its own Zenoh session, ``AgentHost``) and, at each step t, before agent 2's
+reply leaves, puts its forgeries on the same session. Zenoh keeps one session's messages in
+order, so every forgery for step t reaches the router before the world can close step t (it
+waits for agent 2): each count below is exact, with no sleeping and no race.
+
+Each attack runs twice. ``acl``: the run's access control is on (what ``vgai swarm`` does) and
+the attacker holds host 2:4's credentials; it forges at once, which would often beat the
+genuine message (``test_forgeries_win_without_access_control`` shows it does); the router
+refuses every one: the trajectory equals the in-process rollout and no receiver counts
+anything. ``open``: no access control (``vgai swarm --no-secure``); the attacker may watch the
+victim's own traffic and forges right after each genuine message: our own checks must count
+every forgery (duplicate, stale, rejected) and keep the trajectory exact. A forgery that wins
+the race with access control off is believed: docs/RUNTIME.md, "Trust model".
+"""
+
+from __future__ import annotations
+
+import re
+import threading
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+import zenoh
+
+from vgai_world.core.controller import AgentObs, Message
+from vgai_world.core.rollout import rollout
+from vgai_world.runtime import protocol as P
+
+N, T = 4, 20
+VICTIMS, MINE = [0, 1], [2, 3]
+"""Agent host 0:2 runs as a process; the attacker serves 2:4 in this process."""
+HOSTS = [VICTIMS, MINE]
+RUN = "hostile"
+
+
+@pytest.fixture(params=["acl", "open"])
+def mode(request) -> str:
+    return request.param
+
+
+@pytest.fixture
+def run_swarm(request, mode):
+    return request.getfixturevalue("acl_swarm" if mode == "acl" else "open_swarm")
+
+
+def k(i: int, leaf: str) -> str:
+    return P.agent_key(RUN, i, leaf)
+
+
+Forge = Callable[[int, dict[str, zenoh.Sample], list[Message]], list[tuple[str, bytes]]]
+"""(t, the victim's watched messages of t by key, agent 2's inbox of t) -> what to put."""
+
+
+class _Gated:
+    """Agent 2's policy: before its step t returns (and its reply is put), the attacker forges."""
+
+    def __init__(self, inner, attacker: Attacker) -> None:
+        self.inner, self.attacker = inner, attacker
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+    def step(self, obs, inbox):
+        self.attacker.forge_for(obs.t, inbox)
+        return self.inner.step(obs, inbox)
+
+
+class Attacker:
+    """Host 2:4, compromised (module docstring). ``watch``: keys of the victim's genuine
+    messages to wait for at each step before forging (open mode; remote samples only)."""
+
+    def __init__(self, swarm, mode: str, forge: Forge, watch: tuple[str, ...] = (),
+                 controller: str = "local", checkpoint: Path | None = None) -> None:
+        from vgai_agent.node import AgentHost
+        from vgai_agent.registry import make_controller
+        from vgai_world.core.config import FlockConfig
+
+        swarm.prepare(RUN, HOSTS)
+        self.session = swarm.client("agents-2-4" if mode == "acl" else None)
+        self.forge, self.watch = forge, watch
+        self.sent = 0
+        self._seen: dict[int, dict[str, zenoh.Sample]] = {}
+        self._cv = threading.Condition()
+        self._subs = [self.session.declare_subscriber(
+            key, zenoh.handlers.Callback(self._on, indirect=False),
+            allowed_origin=zenoh.Locality.REMOTE) for key in watch]
+        cfg = FlockConfig(n=N, steps=T, seed=0)
+        ctrl = make_controller(controller, cfg, checkpoint=checkpoint)
+        ctrl.reset(N)
+        policies = {i: ctrl.agent_policy(i) for i in MINE}
+        policies[MINE[0]] = _Gated(policies[MINE[0]], self)
+        self.host = AgentHost(self.session, RUN, policies, n=N, steps=T,
+                              payload_nbytes=int(getattr(ctrl, "payload_nbytes", 0)))
+        self.host.__enter__()
+        self._thread = threading.Thread(target=self.host.serve, kwargs={"world_timeout": 60},
+                                        daemon=True)
+        self._thread.start()
+
+    def _on(self, sample: zenoh.Sample) -> None:
+        t = P.decode(sample.payload.to_bytes()).t
+        with self._cv:
+            self._seen.setdefault(t, {}).setdefault(str(sample.key_expr), sample)
+            self._cv.notify_all()
+
+    def forge_for(self, t: int, inbox: list[Message]) -> None:
+        with self._cv:
+            ok = self._cv.wait_for(lambda: len(self._seen.get(t, {})) == len(self.watch), 30)
+            seen = self._seen.get(t, {})
+        assert ok, f"the victim's messages of step {t} never came"
+        for key, payload in self.forge(t, seen, inbox):
+            self.session.put(key, payload, timestamp=self.session.new_timestamp())
+            self.sent += 1
+
+    def close(self) -> dict[str, int]:
+        """Stop serving; this host's counters."""
+        self._thread.join(timeout=30)
+        self.host.__exit__(None, None, None)
+        return dict(self.host.counters)
+
+
+def run(swarm, attacker: Attacker, atol: float = 1e-12, controller: str = "local",
+        checkpoint: Path | None = None, **extra):
+    """Start the world and host 0:2, wait; assert every step ran with every action in time
+    and the trajectory is the in-process rollout's; (result, victim host's counters)."""
+    from vgai_agent.registry import make_controller
+
+    h = swarm.start(run=RUN, n=N, steps=T, hosts=[VICTIMS], controller=controller,
+                    checkpoint=checkpoint, **extra)
+    res = h.wait(timeout=120)
+    attacker.close()
+    c = res.counters
+    assert c["steps"] == T and c["late"] == c["absent"] == c["policy_error"] == 0, c
+    assert c["received_action"] == c["received_outbox"] == N * T, c
+    ref = rollout(h.cfg, make_controller(controller, h.cfg, checkpoint=checkpoint), seed=0)
+    np.testing.assert_allclose(res.traj.positions, ref.positions, rtol=0, atol=atol)
+    log = h.out / "agents0.log"
+    assert "world finished after 20 steps" in log.read_text()
+    return res, host_counters(log)
+
+
+def host_counters(log: Path) -> dict[str, int]:
+    """A host's counters from its stop line ("agents 0,1 stop: ... (40 steps; malformed 0,
+    stale 0, ...)")."""
+    m = re.search(r" stop: .*\(\d+ steps; (.*)\)\s*$", log.read_text(), re.M)
+    assert m, f"no stop line in {log}:\n{log.read_text()[-2000:]}"
+    return {kv.rsplit(" ", 1)[0]: int(kv.rsplit(" ", 1)[1]) for kv in m.group(1).split(", ")}
+
+
+def untouched(res, victim: dict[str, int]) -> None:
+    """Nothing forged reached the world or the victim's host (access control on)."""
+    c = res.counters
+    assert c["duplicate"] == c["stale"] == c["malformed"] == c["rejected"] == 0, c
+    assert not any(victim.values()), victim
+
+
+# ------------------------------------------------------------------------------------ attacks
+def test_outsiders_are_refused_at_connect(acl_swarm, tmp_path):
+    """No credentials, a wrong password, a world-readable credentials file: no session."""
+    from vgai_world.core.config import ConfigError
+    from vgai_world.runtime.transport import Endpoints, open_session
+
+    acl_swarm.prepare(RUN, HOSTS)
+    ep = acl_swarm.endpoint
+    with pytest.raises(ConnectionError, match="needs --credentials"):
+        open_session(Endpoints(mode="client", connect=[ep], connect_timeout=2.0))
+    user = acl_swarm.secrets.credentials["world"].read_text().split(":")[0]
+    wrong = tmp_path / "wrong"
+    wrong.write_text(f"{user}:not-the-password\n")
+    wrong.chmod(0o600)
+    with pytest.raises(ConnectionError, match="a wrong password is refused"):
+        open_session(Endpoints(mode="client", connect=[ep], connect_timeout=2.0,
+                               credentials=wrong))
+    wrong.chmod(0o644)
+    with pytest.raises(ConfigError, match="chmod 600"):
+        Endpoints(mode="client", connect=[ep], credentials=wrong)
+
+
+def test_the_recorder_puts_nothing(run_swarm, mode):
+    """The recorder (an observer) puts an action, an outbox, an observation and an end, then
+    declares its token on the same session: with access control the token alone arrives;
+    without, everything does (the same path, so the first result is the router's doing)."""
+    run_swarm.prepare(RUN, HOSTS)
+    world = run_swarm.client("world")
+    got: list[str] = []
+    token_up = threading.Event()
+    sub = world.declare_subscriber(f"{P.run_root(RUN)}/**", zenoh.handlers.Callback(
+        lambda s: got.append(str(s.key_expr)), indirect=False))
+    live = world.liveliness().declare_subscriber(P.recorder_key(RUN), zenoh.handlers.Callback(
+        lambda s: token_up.set(), indirect=False))
+    rec = run_swarm.client("recorder")
+    forged = {k(0, "action"): P.encode_action(0, 0, np.ones(2)),
+              k(0, "outbox"): P.encode_outbox(0, 0, np.ones(4)),
+              k(1, "obs"): P.encode_obs(AgentObs(0, 1, np.ones(2), np.ones(2))),
+              P.world_key(RUN, "end"): P.encode_end(T, np.zeros((N, 2)), np.zeros((N, 2)), {})}
+    for key, payload in forged.items():
+        rec.put(key, payload)
+    token = rec.liveliness().declare_token(P.recorder_key(RUN))
+    assert token_up.wait(30), "the recorder's own token never arrived"
+    assert sorted(got) == ([] if mode == "acl" else sorted(forged)), got
+    for d in (token, live, sub):
+        d.undeclare()
+
+
+def test_action_as_another_agent(run_swarm, mode):
+    """(a) Host 2:4 puts actions (u = [9, 9]) on agent 0's key; with access control it also
+    declares agent 0's liveliness token (the genuine host would refuse to start next to it)."""
+    a = Attacker(run_swarm, mode, lambda t, _s, _i: [
+        (k(0, "action"), P.encode_action(t, 0, np.full(2, 9.0)))],
+        watch=() if mode == "acl" else (k(0, "action"),))
+    token = a.session.liveliness().declare_token(k(0, "alive")) if mode == "acl" else None
+    res, victim = run(run_swarm, a)
+    assert a.sent == T
+    if mode == "acl":
+        token.undeclare()
+        untouched(res, victim)
+    else:
+        assert res.counters["duplicate"] == T and res.counters["stale"] == 0, res.counters
+
+
+def test_outbox_as_another_agent(run_swarm, mode):
+    """(b) Host 2:4 puts 2-element outboxes (the controller sends 4) as agent 0, and relays the
+    messages of agents 0 and 1 it heard (sent at t - 1) as their outboxes of t (a replay; open
+    mode: agent 0's only, once its genuine outbox of t is in). (Its own agents' keys are its
+    own: what a host puts for the agents it serves is believed, whatever the access
+    control.)"""
+    relayed: list[int] = []
+
+    def forge(t: int, _seen, inbox: list[Message]) -> list[tuple[str, bytes]]:
+        out = [(k(0, "outbox"), P.encode_outbox(t, 0, np.array([7.0, 7.0])))]
+        for m in inbox:
+            if m.sender in (VICTIMS if mode == "acl" else [0]):
+                out.append((k(m.sender, "outbox"), P.encode_outbox(t, m.sender, m.payload)))
+                relayed.append(m.sender)
+        return out
+
+    a = Attacker(run_swarm, mode, forge, watch=() if mode == "acl" else (k(0, "outbox"),))
+    res, victim = run(run_swarm, a)
+    assert a.sent == T + len(relayed) and relayed
+    if mode == "acl":
+        untouched(res, victim)
+    else:
+        assert res.counters["duplicate"] == a.sent and res.counters["stale"] == 0, res.counters
+
+
+def test_obs_and_inbox_straight_to_an_agent(run_swarm, mode):
+    """(c) Host 2:4 puts agent 0's observation (moved 5 m) and an inbox holding a message of
+    agent 3 that the radio never delivered (past the radio: whether or not 3 is in range)."""
+    def forge(t: int, _seen, _inbox) -> list[tuple[str, bytes]]:
+        return [(k(0, "obs"), P.encode_obs(AgentObs(t, 0, np.full(2, 5.0), np.zeros(2)))),
+                (k(0, "inbox"), P.encode_inbox(t, 0, [Message(3, t - 1, np.zeros(4))]))]
+
+    a = Attacker(run_swarm, mode, forge,
+                 watch=() if mode == "acl" else (k(0, "obs"), k(0, "inbox")))
+    res, victim = run(run_swarm, a)
+    assert a.sent == 2 * T
+    if mode == "acl":
+        untouched(res, victim)
+    else:  # each after the genuine one: a duplicate if agent 0 had not run t yet, else stale
+        assert victim["duplicate"] + victim["stale"] == 2 * T, victim
+
+
+def test_future_step_observation_to_a_recurrent_agent(run_swarm, mode, tmp_path):
+    """(d) A GRNN (hidden state carried across steps) is sent observations and inboxes of
+    future steps. With access control the attacker sends step t + 1's while agent 2 acts at t,
+    i.e. before the world can have sent it: held, it would be run instead of the world's; and
+    one 50 steps ahead (beyond the hold window, node.AHEAD) in both modes."""
+    pytest.importorskip("torch")
+    from vgai_train.checkpoint import untrained_checkpoint
+
+    ckpt = untrained_checkpoint("grnn", tmp_path / "grnn")
+
+    def forge(t: int, _seen, _inbox) -> list[tuple[str, bytes]]:
+        out = []
+        for u in ([t + 1, t + 50] if mode == "acl" else [t + 50]):
+            out += [(k(0, "obs"), P.encode_obs(AgentObs(u, 0, np.full(2, 3.0), np.ones(2)))),
+                    (k(0, "inbox"), P.encode_inbox(u, 0, []))]
+        return out
+
+    a = Attacker(run_swarm, mode, forge, watch=() if mode == "acl" else (k(0, "obs"),),
+                 controller="grnn", checkpoint=ckpt)
+    res, victim = run(run_swarm, a, atol=1e-6, controller="grnn", checkpoint=ckpt)
+    if mode == "acl":
+        assert a.sent == 4 * T
+        untouched(res, victim)
+    else:
+        assert a.sent == 2 * T and victim["rejected"] == 2 * T, victim
+
+
+def test_fake_world_end(run_swarm, mode):
+    """(e) At step 5 host 2:4 puts two ``world/end``: one after 6 steps, one after T (the
+    run's length) before any host was given step T - 1. Without access control the hosts
+    reject both (counted ``rejected``) and go on."""
+    end = lambda t: P.encode_end(t, np.zeros((N, 2)), np.zeros((N, 2)), {})  # noqa: E731
+    key = P.world_key(RUN, "end")
+    a = Attacker(run_swarm, mode, lambda t, _s, _i: [(key, end(6)), (key, end(T))] if t == 5 else [])
+    res, victim = run(run_swarm, a)
+    assert a.sent == 2
+    if mode == "acl":
+        untouched(res, victim)
+    else:
+        assert victim["rejected"] == 2, victim
+
+
+def test_forgeries_win_without_access_control(open_swarm):
+    """Why the router must refuse them: the ``acl`` attacker's next-step observation and
+    inbox, sent while agent 2 acts at t (so before the world can send step t + 1's), with no
+    access control. Agent 0 runs step t + 1 on them; the world's arrive second (counted
+    duplicate or stale) and the trajectory is not the rollout's."""
+    from vgai_agent.registry import make_controller
+
+    a = Attacker(open_swarm, "open", lambda t, _s, _i: [
+        (k(0, "obs"), P.encode_obs(AgentObs(t + 1, 0, np.full(2, 3.0), np.ones(2)))),
+        (k(0, "inbox"), P.encode_inbox(t + 1, 0, []))])
+    h = open_swarm.start(run=RUN, n=N, steps=T, hosts=[VICTIMS], deadline=0.5)
+    res = h.wait(timeout=120)
+    a.close()
+    victim = host_counters(h.out / "agents0.log")
+    assert victim["duplicate"] + victim["stale"] == 2 * (T - 1), victim
+    ref = rollout(h.cfg, make_controller("local", h.cfg), seed=0)
+    assert np.abs(res.traj.positions - ref.positions).max() > 0.1
