@@ -27,6 +27,7 @@ import numpy as np
 import pytest
 import zenoh
 
+from vgai_agent.neighbour_state import STATE_LEN
 from vgai_world.core.controller import AgentObs, Message
 from vgai_world.core.rollout import rollout
 from vgai_world.runtime import protocol as P
@@ -75,7 +76,8 @@ class Attacker:
     messages to wait for at each step before forging (open mode; remote samples only)."""
 
     def __init__(self, swarm, mode: str, forge: Forge, watch: tuple[str, ...] = (),
-                 controller: str = "local", checkpoint: Path | None = None) -> None:
+                 controller: str = "local", checkpoint: Path | None = None,
+                 tamper: Callable | None = None) -> None:
         from vgai_agent.node import AgentHost
         from vgai_agent.registry import make_controller
         from vgai_world.core.config import FlockConfig
@@ -93,6 +95,8 @@ class Attacker:
         ctrl = make_controller(controller, cfg, checkpoint=checkpoint)
         ctrl.reset(N)
         policies = {i: ctrl.agent_policy(i) for i in MINE}
+        if tamper is not None:  # agent 2's own replies, changed by its compromised host
+            policies[MINE[0]] = tamper(policies[MINE[0]])
         policies[MINE[0]] = _Gated(policies[MINE[0]], self)
         self.host = AgentHost(self.session, RUN, policies, n=N, steps=T,
                               payload_nbytes=int(getattr(ctrl, "payload_nbytes", 0)))
@@ -252,7 +256,7 @@ def test_obs_and_inbox_straight_to_an_agent(run_swarm, mode):
     agent 3 that the radio never delivered (past the radio: whether or not 3 is in range)."""
     def forge(t: int, _seen, _inbox) -> list[tuple[str, bytes]]:
         return [(k(0, "obs"), P.encode_obs(AgentObs(t, 0, np.full(2, 5.0), np.zeros(2)))),
-                (k(0, "inbox"), P.encode_inbox(t, 0, [Message(3, t - 1, np.zeros(4))]))]
+                (k(0, "inbox"), P.encode_inbox(t, 0, [Message(3, t - 1, np.zeros(STATE_LEN))]))]
 
     a = Attacker(run_swarm, mode, forge,
                  watch=() if mode == "acl" else (k(0, "obs"), k(0, "inbox")))
@@ -304,6 +308,33 @@ def test_fake_world_end(run_swarm, mode):
         untouched(res, victim)
     else:
         assert victim["rejected"] == 2, victim
+
+
+def test_a_hosts_own_bad_outbox_costs_only_its_own_messages(acl_swarm):
+    """What access control cannot stop: host 2:4 puts 2-element outboxes on its own agent 2's
+    key (its to put). The radio relays them; every receiver drops agent 2's message alone
+    (counted malformed) and runs the step on the rest, so nobody falls back (before, the
+    whole inbox was rejected: the neighbours never ran that step again)."""
+    class Short:
+        def __init__(self, inner) -> None:
+            self.inner = inner
+
+        def reset(self) -> None:
+            self.inner.reset()
+
+        def step(self, obs, inbox):
+            u, _ = self.inner.step(obs, inbox)
+            return u, np.zeros(2)
+
+    a = Attacker(acl_swarm, "acl", lambda t, _s, _i: [], tamper=Short)
+    h = acl_swarm.start(run=RUN, n=N, steps=T, hosts=[VICTIMS])
+    res = h.wait(timeout=120)
+    mine = a.close()
+    c = res.counters
+    assert c["steps"] == T and c["late"] == c["absent"] == 0 and c["sent"] == N * T, c
+    victim = host_counters(h.out / "agents0.log")
+    assert victim["malformed"] > 0, (victim, mine)
+    assert victim["stale"] == victim["duplicate"] == victim["rejected"] == 0, victim
 
 
 def test_forgeries_win_without_access_control(open_swarm):

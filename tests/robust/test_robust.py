@@ -105,6 +105,86 @@ def test_second_host_for_an_id_and_second_world_are_refused(swarm, tmp_path):
     assert res.counters["steps"] == 20 and res.counters["duplicate"] == 0
 
 
+def test_recorder_finishes_its_file_when_the_world_is_killed(swarm, tmp_path):
+    """SIGKILL the world at step 5: the recorder notices its token go, finishes the MCAP (a
+    complete file, not a truncated one) and exits by itself; so do the agent hosts."""
+    import os
+    import signal
+
+    from vgai_world.recording import load_run
+
+    mcap = tmp_path / "killed.mcap"
+    rec = swarm._spawn(["record", "--run", "wk", "--connect", swarm.endpoint, "--out",
+                        str(mcap)], tmp_path / "rec.log")
+    _wait_token(swarm.session, P.recorder_key("wk"))
+    killed = threading.Event()
+    h = None
+
+    def on_state(sample: zenoh.Sample) -> None:
+        if P.decode_state(sample.payload.to_bytes())[0] == 5 and not killed.is_set():
+            killed.set()
+            os.kill(h.world.pid, signal.SIGKILL)
+    sub = swarm.session.declare_subscriber(P.world_key("wk", "state"),
+                                           zenoh.handlers.Callback(on_state, indirect=False))
+    h = swarm.start(run="wk", n=3, steps=400, hosts=[[0, 1, 2]], wait_recorder=True)
+    assert h.world.wait(timeout=120) == -signal.SIGKILL and killed.is_set()
+    assert rec.wait(timeout=30) == 0, (tmp_path / "rec.log").read_text()[-2000:]
+    assert "world left before its end message" in (tmp_path / "rec.log").read_text()
+    assert h.agents[0].wait(timeout=30) == 1  # "world left": not a finished run
+    sub.undeclare()
+    data = load_run(mcap)
+    assert not data.recording.truncated and data.end is None
+    assert 6 <= len(data.steps) < 400
+
+
+@pytest.mark.parametrize("cmd", [["agent", "--ids", "0", "--n", "4"], ["record"],
+                                 ["world", "--n", "4"]])
+def test_connecting_to_nothing_is_one_line_exit_2_at_once(cmd):
+    t0 = time.monotonic()
+    out = vgai(*cmd, "--run", "r", "--connect", f"tcp/127.0.0.1:{free_port()}", timeout=60)
+    took = time.monotonic() - t0
+    assert out.returncode == 2 and took < 15, (took, out.stderr[-2000:])
+    lines = [ln for ln in out.stderr.splitlines() if ln.startswith("vgai ")]
+    assert len(lines) == 1 and "nothing listens on tcp/127.0.0.1:" in lines[0], out.stderr
+    assert "Traceback" not in out.stderr and ".rs:" not in out.stderr
+
+
+def test_a_policy_exception_is_policy_error_not_late(swarm):
+    """Agent 1's policy raises at step 3 (a real world process; the hosts in this process):
+    the world applies the fallback at once, counted policy_error, and never waits out the
+    30 s deadline."""
+    from vgai_agent.local import LocalController
+    from vgai_agent.node import AgentHost
+
+    class Raising:
+        def __init__(self, inner) -> None:
+            self.inner = inner
+
+        def reset(self) -> None:
+            self.inner.reset()
+
+        def step(self, obs, inbox):
+            if obs.t == 3:
+                raise RuntimeError("injected policy failure")
+            return self.inner.step(obs, inbox)
+
+    h = swarm.start(run="perr", n=4, steps=10, agents=False, deadline=30.0)
+    ctrl = LocalController(h.cfg.rho)
+    policies = {i: ctrl.agent_policy(i) for i in range(4)}
+    policies[1] = Raising(policies[1])
+    host = AgentHost(swarm.session, "perr", policies, n=4, steps=10,
+                     payload_nbytes=ctrl.payload_nbytes)
+    with host:
+        t0 = time.monotonic()
+        host.serve(world_timeout=60)
+        took = time.monotonic() - t0
+    res = h.wait(timeout=60)
+    c = res.counters
+    assert c["policy_error"] == 1 and c["late"] == c["absent"] == 0, c
+    assert host.counters["policy_error"] == 1 and res.fallback[3, 1] and res.fallback.sum() == 1
+    assert took < 30, f"the world waited for the deadline ({took:.1f} s)"
+
+
 def test_swarm_check_fails_beyond_atol():
     out = vgai("swarm", "--n", "4", "--steps", "30", "--hosts", "2", "--check",
                "--deadline", "0.0005", timeout=180)
