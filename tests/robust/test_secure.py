@@ -1,0 +1,133 @@
+"""Issue 12: a run's access control and credentials (vgai secure init, vgai swarm's default)."""
+
+from __future__ import annotations
+
+import json
+import stat
+import subprocess
+import sys
+from argparse import Namespace
+from pathlib import Path
+
+import pytest
+
+from vgai_world.core.config import ConfigError, FlockConfig
+from vgai_world.runtime.runtime_config import RuntimeConfig
+from vgai_world.runtime.security import (
+    access_control,
+    read_credentials,
+    run_principals,
+    write_run_secrets,
+)
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _mode(p: Path) -> int:
+    return stat.S_IMODE(p.stat().st_mode)
+
+
+def test_secrets_are_private_distinct_and_new_every_time(tmp_path):
+    principals = run_principals([[0, 1], [2, 3]])
+    assert [p.name for p in principals] == ["world", "agents-0-2", "agents-2-4", "recorder",
+                                            "viewer"]
+    files = write_run_secrets(tmp_path / "s", "r1", principals)
+    paths = [files.router_config, files.users, *files.credentials.values()]
+    assert all(_mode(p) == 0o600 for p in paths) and _mode(files.root) == 0o700
+    assert all(_mode(p.parent) == 0o700 for p in paths)
+    creds = {n: read_credentials(p) for n, p in files.credentials.items()}
+    assert all(user == n for n, (user, _) in creds.items())
+    assert len({pw for _, pw in creds.values()}) == len(creds)
+    dictionary = files.users.read_text().split()
+    assert sorted(dictionary) == sorted(f"{u}:{pw}" for u, pw in creds.values())
+    doc = json.loads(files.router_config.read_text())
+    assert doc["transport"]["auth"]["usrpwd"]["dictionary_file"] == str(files.users.resolve())
+    assert not any(pw in files.router_config.read_text() for _, pw in creds.values())
+    again = write_run_secrets(tmp_path / "s", "r1", principals)
+    assert read_credentials(again.credentials["world"]) != creds["world"]
+
+
+def test_a_host_may_only_put_and_hear_its_own_agents():
+    acl = access_control("r1", run_principals([[0, 1], [2, 3]]))
+    assert acl["enabled"] and acl["default_permission"] == "deny"
+    rules = {r["id"]: r for r in acl["rules"]}
+    policy = next(p for p in acl["policies"] if p["subjects"] == ["agents-0-2"])
+    mine = [rules[r] for r in policy["rules"]]
+    puts = {k for r in mine if "put" in r["messages"] and r["flows"] == ["ingress"]
+            for k in r["key_exprs"]}
+    assert puts == {f"vgai/@v1/r1/agent/{i}/{leaf}" for i in (0, 1)
+                    for leaf in ("action", "outbox")}
+    subs = {k for r in mine if "declare_subscriber" in r["messages"]
+            and r["flows"] == ["ingress"] for k in r["key_exprs"]}
+    assert subs == {f"vgai/@v1/r1/agent/{i}/{leaf}" for i in (0, 1)
+                    for leaf in ("obs", "inbox")} | {"vgai/@v1/r1/world/end"}
+    heard = {k for r in mine if "put" in r["messages"] and r["flows"] == ["egress"]
+             for k in r["key_exprs"]}
+    assert heard == subs
+    rec = next(p for p in acl["policies"] if p["subjects"] == ["recorder"])
+    assert not any("put" in rules[r]["messages"] and rules[r]["flows"] == ["ingress"]
+                   for r in rec["rules"])
+
+
+def test_bad_credentials_files_are_config_errors(tmp_path):
+    f = tmp_path / "c"
+    for text, why in (("", "one line USER:PASSWORD"), ("nocolon\n", "one line USER:PASSWORD"),
+                      ("a:b\nc:d\n", "one line USER:PASSWORD")):
+        f.write_text(text)
+        f.chmod(0o600)
+        with pytest.raises(ConfigError, match=why):
+            read_credentials(f)
+    with pytest.raises(ConfigError, match="cannot read it"):
+        read_credentials(tmp_path / "missing")
+    with pytest.raises(ConfigError, match="no id may be in two hosts"):
+        run_principals([[0, 1], [1, 2]])
+
+
+def test_swarm_gives_each_process_only_its_own_credentials(tmp_path):
+    from vgai.commands.swarm_cmd import _commands
+
+    files = write_run_secrets(tmp_path / "s", "r1", run_principals([[0, 1], [2, 3]]))
+    args = Namespace(controller="local", checkpoint=None, verbose=False, record="",
+                     out=tmp_path, secure=True)
+    cmds = _commands(args, FlockConfig(n=4), RuntimeConfig(run="r1"), tmp_path, 7447, 2,
+                     ["--serve", "9877"], files, tmp_path)
+
+    def creds(argv: list[str]) -> list[str]:
+        return [argv[i + 1] for i, a in enumerate(argv) if a == "--credentials"]
+    c = files.credentials
+    assert creds(cmds["world"]) == [str(c["world"])] and "--listen" not in cmds["world"]
+    assert [creds(a) for a in cmds["agents"]] == [[str(c["agents-0-2"])], [str(c["agents-2-4"])]]
+    assert creds(cmds["record"]) == [str(c["recorder"])]
+    assert creds(cmds["viz"]) == [str(c["viewer"])]
+    assert cmds["router"][cmds["router"].index("--acl") + 1] == str(files.router_config)
+    every = " ".join(" ".join(a) for a in [cmds["world"], cmds["record"], cmds["viz"],
+                                           cmds["router"], *cmds["agents"]])
+    assert not any(read_credentials(p)[1] in every for p in c.values())
+
+
+def test_secure_swarm_records_and_matches_the_rollout_and_logs_no_password(tmp_path):
+    secrets = tmp_path / "secrets"
+    out = subprocess.run(
+        [sys.executable, "-m", "vgai", "swarm", "--n", "4", "--steps", "15", "--hosts", "2",
+         "--check", "--json", "--verbose", "--secrets", str(secrets), "--record",
+         str(tmp_path / "run.mcap")], cwd=ROOT, capture_output=True, text=True, timeout=180)
+    assert out.returncode == 0, out.stderr[-3000:]
+    doc = json.loads(out.stdout)
+    assert doc["max_position_diff"] < 1e-9 and doc["counters"]["received_action"] == 60
+    passwords = [read_credentials(p)[1] for p in secrets.glob("*/credentials")]
+    assert len(passwords) == 5
+    assert not any(pw in out.stderr + out.stdout for pw in passwords)
+
+
+def test_secure_init_prints_paths_never_passwords(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "vgai", "secure", "init", "--run", "r1", "--n",
+                          "8", "--hosts", "3", "--out", str(tmp_path / "s")], cwd=ROOT,
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert "agents-0-3" in out.stdout and "agents-5-8" in out.stdout
+    for p in (tmp_path / "s").glob("*/credentials"):
+        assert read_credentials(p)[1] not in out.stdout + out.stderr
+    bad = subprocess.run([sys.executable, "-m", "vgai", "secure", "init", "--run", "r1",
+                          "--claim-ids", "--out", str(tmp_path / "t"), "--owner", "me"],
+                         cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "--owner 'me'" in bad.stderr and "Traceback" not in bad.stderr
