@@ -1,5 +1,6 @@
-# A vgai swarm in containers: a Zenoh router, the world (physics + radio), the MCAP recorder and
-# N agent replicas, all on one Compose network; the recording lands in ./recordings/<run>/.
+# A vgai swarm in containers: a Zenoh router with access control, the world (physics + radio),
+# the MCAP recorder and N agent replicas, all on one Compose network; the recording lands in
+# ./recordings/<run>/.
 # Compose v2 (`docker compose`). The run ends by itself with the world's exit status:
 #
 #   docker compose up --build --exit-code-from world       # N = 8, local controller, 100 steps
@@ -11,7 +12,8 @@
 # VGAI_CHECKPOINT (a shipped checkpoint's name, found in ./checkpoints mounted at /checkpoints or
 # the image's /app/checkpoints, or a path inside the container); VGAI_WAIT (seconds the world
 # waits for the next agent) and VGAI_START_WAIT (for the first); VGAI_UID / VGAI_GID (who owns
-# the recordings: your `id -u` / `id -g`); build: BASE_IMAGE, PIP_INDEX_URL, TORCH_INDEX (see the
+# the recordings: your `id -u` / `id -g`); VGAI_AGENT_UID (the agents' user, default 1001);
+# build: BASE_IMAGE, PIP_INDEX_URL, TORCH_INDEX (see the
 # Dockerfile) and ZENOH_IMAGE (the router's image), for building behind a mirror.
 #
 # How the run ends: --exit-code-from world stops every container as soon as the first one exits
@@ -30,11 +32,28 @@
 # N agents and the recorder (Zenoh liveliness) before step 0.
 # init: true forwards Ctrl-C / SIGTERM to vgai, and the grace period lets the recorder finish
 # its MCAP file before Docker kills anything.
+#
+# Access control (docs/RUNTIME.md, "Trust model"): the one-shot `credentials` service runs
+# `vgai secure init` as root into the named volume `credentials` (new passwords every `up`), and
+# exits; the router (zenohd -c router/zenoh.json5) then authenticates every client and applies
+# the run's rules: the world may use every key of the run, the recorder may watch everything
+# and put nothing, agents may put only actions and outboxes and hear only observations, inboxes
+# and the world's end, and a client without credentials is refused. The replicas are identical
+# and claim their ids, so they share one `agents` user that may act for any agent id: one agent
+# container can still forge another agent's action (vgai swarm gives every host its own user).
+# Each container mounts the volume read-only and is passed only its own file; the router's
+# password dictionary is root's, the world's and recorder's files belong to VGAI_UID and the
+# agents' to VGAI_AGENT_UID (a different user: an agent container cannot read the world's
+# credentials). Compose's per-service `secrets:` would need the files on the host before `up`,
+# and volume `subpath` mounts are checked when containers are created, before the init ran.
 name: vgai
 
 # The controller of every run unless VGAI_CONTROLLER / VGAI_CHECKPOINT say otherwise. Making a
 # shipped controller the default is this one line, e.g. "...:-vis-grnn}" and "...:-vis-grnn-disk}".
 x-controller: {controller: &controller "${VGAI_CONTROLLER:-local}", checkpoint: &checkpoint "${VGAI_CHECKPOINT:-}"}
+
+x-credentials: &credentials {type: volume, source: credentials, target: /run/vgai-secrets,
+                              read_only: true}
 
 x-vgai: &vgai
   image: vgai:latest
@@ -53,24 +72,51 @@ x-vgai: &vgai
   environment:
     OMP_NUM_THREADS: "1"
   depends_on:
-    - router
+    router:
+      condition: service_started
+
+volumes:
+  credentials: {}
 
 services:
+  credentials:
+    <<: *vgai
+    user: "0:0"
+    command: ["vgai", "secure", "init", "--run", "${VGAI_RUN:-compose}", "--claim-ids",
+              "--out", "/run/vgai-secrets", "--router-path", "/run/vgai-secrets/router",
+              "--owner", "${VGAI_UID:-1000}:${VGAI_GID:-1000}",
+              "--agents-owner", "${VGAI_AGENT_UID:-1001}:${VGAI_GID:-1000}"]
+    volumes:
+      - credentials:/run/vgai-secrets
+    depends_on: []
+    restart: "no"
+
   router:
     image: ${ZENOH_IMAGE:-eclipse/zenoh:1.10.2}
     init: true
     stop_grace_period: 10s
-    command: ["--listen", "tcp/0.0.0.0:7447", "--no-multicast-scouting"]
+    command: ["-c", "/run/vgai-secrets/router/zenoh.json5",
+              "--listen", "tcp/0.0.0.0:7447", "--no-multicast-scouting"]
+    volumes:
+      - *credentials
     ports:
       - "7447:7447"
+    depends_on:
+      credentials:
+        condition: service_completed_successfully
 
   recorder:
     <<: *vgai
     command: ["vgai", "record", "--run", "${VGAI_RUN:-compose}",
               "--connect", "tcp/router:7447",
+              "--credentials", "/run/vgai-secrets/recorder/credentials",
               "--config", '{"n": ${VGAI_N:-8}, "steps": ${VGAI_STEPS:-100}, "seed": ${VGAI_SEED:-0}}',
               "--out", "recordings/${VGAI_RUN:-compose}/run.mcap",
               "--ready-file", "/tmp/vgai-recorder.ready", "--exit-delay", "120"]
+    volumes: &volumes
+      - ./recordings:/app/recordings
+      - ./checkpoints:/checkpoints:ro
+      - *credentials
     healthcheck:
       test: ["CMD", "test", "-f", "/tmp/vgai-recorder.ready"]
       interval: 1s
@@ -82,11 +128,13 @@ services:
     <<: *vgai
     command: ["vgai", "world", "--run", "${VGAI_RUN:-compose}",
               "--connect", "tcp/router:7447",
+              "--credentials", "/run/vgai-secrets/world/credentials",
               "--n", "${VGAI_N:-8}", "--steps", "${VGAI_STEPS:-100}", "--seed", "${VGAI_SEED:-0}",
               "--controller", *controller, "--checkpoint", *checkpoint,
               "--wait-recorder", "true",
               "--wait-timeout", "${VGAI_WAIT:-120}", "--start-timeout", "${VGAI_START_WAIT:-600}",
               "--out", "recordings/${VGAI_RUN:-compose}/world"]
+    volumes: *volumes
     depends_on:
       router:
         condition: service_started
@@ -95,13 +143,18 @@ services:
 
   agent:
     <<: *vgai
+    user: "${VGAI_AGENT_UID:-1001}:${VGAI_GID:-1000}"
     command: ["vgai", "agent", "--run", "${VGAI_RUN:-compose}", "--id", "auto",
               "--connect", "tcp/router:7447",
+              "--credentials", "/run/vgai-secrets/agents/credentials",
               "--n", "${VGAI_N:-8}", "--steps", "${VGAI_STEPS:-100}", "--seed", "${VGAI_SEED:-0}",
               "--controller", *controller, "--checkpoint", *checkpoint,
               "--world-timeout", "${VGAI_START_WAIT:-600}", "--exit-delay", "120"]
+    volumes: *volumes
     deploy:
       replicas: ${VGAI_N:-8}
     depends_on:
-      - router
-      - world
+      router:
+        condition: service_started
+      world:
+        condition: service_started

@@ -72,9 +72,19 @@ def test_compose_file_matches_the_compose_specification():
         svc = services[name]
         assert "./recordings:/app/recordings" in svc["volumes"]
         assert "./checkpoints:/checkpoints:ro" in svc["volumes"]
-        assert interpolate(svc["user"], {}) == "1000:1000", name
-        assert interpolate(svc["user"], {"VGAI_UID": "501", "VGAI_GID": "20"}) == "501:20"
+        uid, default = ("VGAI_AGENT_UID", "1001") if name == "agent" else ("VGAI_UID", "1000")
+        assert interpolate(svc["user"], {}) == f"{default}:1000", name
+        assert interpolate(svc["user"], {uid: "501", "VGAI_GID": "20"}) == "501:20"
         assert set(svc["build"]["args"]) == {"BASE_IMAGE", "PIP_INDEX_URL", "TORCH_INDEX"}
+    # access control: the one-shot credentials service first; every container mounts its
+    # volume read-only, the router's config comes from it
+    mounts = [v for name in ("router", "world", "recorder", "agent")
+              for v in services[name]["volumes"] if isinstance(v, dict)]
+    assert len(mounts) == 4 and all(m["source"] == "credentials" and m["read_only"]
+                                    for m in mounts)
+    assert services["router"]["depends_on"]["credentials"]["condition"] == \
+        "service_completed_successfully"
+    assert services["credentials"]["user"] == "0:0" and "credentials" in doc["volumes"]
     assert services["agent"]["deploy"]["replicas"]
     assert (ROOT / "Dockerfile").is_file()
 
@@ -119,7 +129,7 @@ def _knobs(tmp_path: Path) -> dict[str, str]:
 def test_every_service_command_is_a_vgai_subcommand_whose_arguments_parse(tmp_path, knobs):
     env = _knobs(tmp_path) if knobs else {}
     services = _vgai_services(env)
-    assert set(services) == {"world", "recorder", "agent"}
+    assert set(services) == {"credentials", "world", "recorder", "agent"}
     parsed = {}
     for name, argv in services.items():
         assert argv[0] in COMMANDS, f"service {name}: {argv[0]!r} is not a vgai subcommand"
@@ -130,6 +140,12 @@ def test_every_service_command_is_a_vgai_subcommand_whose_arguments_parse(tmp_pa
             pytest.fail(f"service {name}: `vgai {' '.join(argv)}` does not parse ({e})")
     world, agent, recorder = parsed["world"], parsed["agent"], parsed["recorder"]
     rt = config_from_args(world, RuntimeConfig)
+    init = parsed["credentials"]
+    assert init.action == "init" and init.claim_ids and init.run == rt.run == recorder.run
+    for name, user in (("world", "world"), ("recorder", "recorder"), ("agent", "agents")):
+        assert parsed[name].credentials == init.out / user / "credentials", name
+    router_cmd = interpolate(_compose(), env)["services"]["router"]["command"]
+    assert router_cmd[router_cmd.index("-c") + 1] == str(init.router_path / "zenoh.json5")
     assert rt.wait_recorder is True
     assert agent.exit_delay > 0 and recorder.exit_delay > 0, "the world must exit first"
     if knobs:
@@ -184,8 +200,9 @@ def test_world_start_wait_is_separate_from_the_wait_between_agents(tmp_path):
 
 @pytest.mark.parametrize("ids", ["auto", "explicit"])
 def test_compose_topology_runs_without_docker(tmp_path, ids):
-    """router -> recorder (healthy = ready file) -> world -> N agent replicas, as in the file;
-    then what ``docker compose up --exit-code-from world`` does: the first process to exit
+    """credentials (done) -> router with its access control -> recorder (healthy = ready
+    file) -> world -> N agent replicas, as in the file, each with its own credentials; then
+    what ``docker compose up --exit-code-from world`` does: the first process to exit
     (it must be the world, with status 0) stops all the others, which must exit 0."""
     n, steps, run = 3, 10, "composetest"
     env = {"VGAI_N": str(n), "VGAI_STEPS": str(steps), "VGAI_RUN": run}
@@ -193,9 +210,15 @@ def test_compose_topology_runs_without_docker(tmp_path, ids):
     services = _vgai_services(env)
     ready = tmp_path / "recorder.ready"
 
+    me = f"{os.getuid()}:{os.getgid()}"  # the container users, here: this one
+
     def local(argv: list[str]) -> list[str]:
         argv = [a.replace("tcp/router:7447", f"tcp/127.0.0.1:{port}")
-                 .replace("/tmp/vgai-recorder.ready", str(ready)) for a in argv]
+                 .replace("/tmp/vgai-recorder.ready", str(ready))
+                 .replace("/run/vgai-secrets", str(tmp_path / "secrets")) for a in argv]
+        for flag in ("--owner", "--agents-owner"):
+            if flag in argv:
+                argv[argv.index(flag) + 1] = me
         return argv
 
     procs: list[subprocess.Popen] = []
@@ -218,7 +241,10 @@ def test_compose_topology_runs_without_docker(tmp_path, ids):
             time.sleep(0.05)  # poll the condition until its deadline
 
     try:
-        start(["router", "--listen", f"tcp/127.0.0.1:{port}"], "router.log")
+        init = start(local(services["credentials"]), "credentials.log")
+        assert init.wait(timeout=60) == 0, (tmp_path / "credentials.log").read_text()
+        start(["router", "--listen", f"tcp/127.0.0.1:{port}", "--acl",
+               str(tmp_path / "secrets" / "router" / "zenoh.json5")], "router.log")
         recorder = start(local(services["recorder"]), "recorder.log")
         wait_for(ready.exists, "recorder healthy (ready file)")
         world = start(local(services["world"]), "world.log")

@@ -45,6 +45,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--owner", default=None, metavar="UID:GID",
                    help="chown the world's, hosts' and observers' files to UID:GID (a root "
                         "init container handing them to the runtime's user)")
+    p.add_argument("--agents-owner", default=None, metavar="UID:GID",
+                   help="chown the agent hosts' files to UID:GID instead (agents running as "
+                        "another user then cannot read the world's credentials)")
 
 
 def _hosts(args: argparse.Namespace) -> list[list[int]] | None:
@@ -63,12 +66,12 @@ def _hosts(args: argparse.Namespace) -> list[list[int]] | None:
         raise ConfigError(f"--host: {e}") from None
 
 
-def _owner(spec: str | None) -> tuple[int, int] | None:
+def _owner(spec: str | None, flag: str = "--owner") -> tuple[int, int] | None:
     if spec is None:
         return None
     uid, colon, gid = spec.partition(":")
     if not (uid.isdigit() and colon and gid.isdigit()):
-        raise ConfigError(f"--owner {spec!r}: write it as UID:GID, e.g. 1000:1000")
+        raise ConfigError(f"{flag} {spec!r}: write it as UID:GID, e.g. 1000:1000")
     return int(uid), int(gid)
 
 
@@ -80,7 +83,8 @@ def run(args: argparse.Namespace) -> int:
     observers = [o for o in args.observers.split(",") if o]
     principals = run_principals(_hosts(args), observers)
     files = write_run_secrets(args.out, args.run, principals, router_path=args.router_path,
-                              owner=_owner(args.owner))
+                              owner=_owner(args.owner),
+                              agents_owner=_owner(args.agents_owner, "--agents-owner"))
     print(f"run {args.run}: router: vgai router --acl {files.router_config}")
     for p in principals:
         what = ("any agent" if p.role == "agents" and p.agents is None else

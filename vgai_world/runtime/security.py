@@ -197,13 +197,16 @@ def _private_file(path: Path, text: str) -> None:
 
 def write_run_secrets(out: Path, run: str, principals: Sequence[Principal],
                       router_path: Path | None = None,
-                      owner: tuple[int, int] | None = None) -> RunSecrets:
+                      owner: tuple[int, int] | None = None,
+                      agents_owner: tuple[int, int] | None = None) -> RunSecrets:
     """Generate every principal's password and write the run's files under ``out`` (module
     docstring). ``router_path``: where the router will find its directory (e.g. a container's
     mount point; default ``out/router``), written into its config as the dictionary's path.
     ``owner`` (uid, gid): chown every principal's directory and file but the router's (a root
-    init container handing files to the runtime's user). Files of an earlier call are
-    replaced: old passwords stop working."""
+    init container handing files to the runtime's user); ``agents_owner``: the agent hosts'
+    instead (default ``owner``), so that agents running as another user cannot read the
+    world's or the observers' credentials. Files of an earlier call are replaced: old
+    passwords stop working."""
     P.check_run(run)
     names = [p.name for p in principals]
     if len(set(names)) != len(names) or "router" in names:
@@ -211,6 +214,9 @@ def write_run_secrets(out: Path, run: str, principals: Sequence[Principal],
     out = Path(out)
     try:
         _private_dir(out)
+        if owner is not None or agents_owner is not None:
+            # handed to other users: each must reach its own 0700 directory, list none
+            os.chmod(out, 0o711)
         router = _private_dir(out / "router")
         passwords = {p.name: secrets.token_urlsafe(24) for p in principals}
         _private_file(router / USERS, "".join(f"{u}:{pw}\n" for u, pw in passwords.items()))
@@ -219,16 +225,18 @@ def write_run_secrets(out: Path, run: str, principals: Sequence[Principal],
                   "transport": {"auth": {"usrpwd": {"dictionary_file": str(users_seen)}}}}
         _private_file(router / ROUTER_CONFIG, json.dumps(config, indent=1) + "\n")
         creds = {}
+        roles = {p.name: p.role for p in principals}
         for name, pw in passwords.items():
             d = _private_dir(out / name)
             creds[name] = d / CREDENTIALS
             _private_file(creds[name], f"{name}:{pw}\n")
-            if owner is not None:
+            who = (agents_owner or owner) if roles[name] == "agents" else owner
+            if who is not None:
                 for path in (d, creds[name]):
-                    os.chown(path, *owner)
+                    os.chown(path, *who)
     except OSError as e:
         raise ConfigError(f"cannot write the run's credentials under {out} ({e.strerror}); "
-                          f"give a writable directory") from None
+                          f"give a writable directory (--owner: run as root)") from None
     log.info("access control for run %s: %s (passwords in %s)", run, ", ".join(names), out)
     return RunSecrets(out, router / ROUTER_CONFIG, router / USERS, creds)
 
