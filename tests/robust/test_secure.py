@@ -90,18 +90,18 @@ def test_swarm_gives_each_process_only_its_own_credentials(tmp_path):
     args = Namespace(controller="local", checkpoint=None, verbose=False, record="",
                      out=tmp_path, secure=True)
     cmds = _commands(args, FlockConfig(n=4), RuntimeConfig(run="r1"), tmp_path, 7447, 2,
-                     ["--serve", "9877"], files, tmp_path)
+                     ["--serve", "9877"], files)
 
     def creds(argv: list[str]) -> list[str]:
         return [argv[i + 1] for i, a in enumerate(argv) if a == "--credentials"]
     c = files.credentials
-    assert creds(cmds["world"]) == [str(c["world"])] and "--listen" not in cmds["world"]
+    world = cmds["world"]  # the router: its access control, no credentials of its own
+    assert world[world.index("--acl") + 1] == str(files.router_config) and not creds(world)
+    assert world[world.index("--listen") + 1] == "tcp/127.0.0.1:7447"
     assert [creds(a) for a in cmds["agents"]] == [[str(c["agents-0-2"])], [str(c["agents-2-4"])]]
     assert creds(cmds["record"]) == [str(c["recorder"])]
     assert creds(cmds["viz"]) == [str(c["viewer"])]
-    assert cmds["router"][cmds["router"].index("--acl") + 1] == str(files.router_config)
-    every = " ".join(" ".join(a) for a in [cmds["world"], cmds["record"], cmds["viz"],
-                                           cmds["router"], *cmds["agents"]])
+    every = " ".join(" ".join(a) for a in [world, cmds["record"], cmds["viz"], *cmds["agents"]])
     assert not any(read_credentials(p)[1] in every for p in c.values())
 
 

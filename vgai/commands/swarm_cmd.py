@@ -6,14 +6,14 @@
     vgai swarm --n 8 --steps 500 --viz                        # live view in a Rerun viewer
     vgai swarm --n 8 --steps 500 --viz serve:9877   # rerun rerun+http://127.0.0.1:9877/proxy
 
-A Zenoh router process (``vgai router --acl``) listens on a free loopback port with access
-control on: the run's credentials are generated into the run's temporary directory (0600, one
-file per process, ``vgai secure init``'s layout; ``--secrets DIR`` keeps them), and the world,
-the ``--hosts`` agent-host processes (each a contiguous block of agents) and any recorder or
-live viewer connect to it as clients with their own file: an agent host may put only its own
+The world's session is the Zenoh router, listening on a free loopback port with the run's
+access control on: credentials are generated into the run's temporary directory (0600, one
+file per process, ``vgai secure init``'s layout; ``--secrets DIR`` keeps them), and the
+``--hosts`` agent-host processes (each a contiguous block of agents) and any recorder or live
+viewer connect to it as clients, each with its own file: an agent host may put only its own
 agents' actions and outboxes and subscribe only to their observations and inboxes
-(docs/RUNTIME.md, "Trust model"). ``--no-secure``: the world's own session is the router, no
-authentication and no access control (one hop less; any local process can put on any key).
+(docs/RUNTIME.md, "Trust model"). ``--no-secure``: the same router without authentication or
+access control (any local process can put on any key of the run).
 At the end it prints the cost, the cost normalized by the in-process centralized expert on the
 same initial state, and the runtime counters; ``--check`` also rolls the same controller out
 in-process and reports the largest position difference (the two drivers must agree).
@@ -89,9 +89,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action=argparse.BooleanOptionalAction, default=False,
                    help="print one JSON document on stdout")
     p.add_argument("--secure", action=argparse.BooleanOptionalAction, default=True,
-                   help="a router process with access control and per-process credentials "
-                        "(default); --no-secure: the world's session is the router, with no "
-                        "authentication and no access control")
+                   help="the world's router authenticates every process and enforces the "
+                        "run's access control, each process with its own credentials "
+                        "(default); --no-secure: no authentication, no access control")
     p.add_argument("--secrets", type=Path, default=None, metavar="DIR",
                    help="write the run's credentials here (to attach e.g. `vgai viz --live "
                         "--credentials DIR/viewer/credentials`; default: the run's temporary "
@@ -134,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
             secrets = write_run_secrets(args.secrets or Path(tmp) / "secrets", rcfg.run,
                                         run_principals(blocks))
         t0 = time.perf_counter()
-        rc, dead = _launch(args, cfg, rcfg, out, port, hosts, viz_argv, secrets, Path(tmp))
+        rc, dead = _launch(args, cfg, rcfg, out, port, hosts, viz_argv, secrets)
         wall = time.perf_counter() - t0
         if rc != 0:
             return rc
@@ -187,7 +187,7 @@ def _preflight(args: argparse.Namespace, cfg: FlockConfig, rcfg) -> None:
     if args.out is not None:
         check_out_dir(args.out, "--out")
     if args.secrets is not None and not args.secure:
-        raise ConfigError("--secrets DIR needs the access-controlled router: drop --no-secure")
+        raise ConfigError("--secrets DIR needs access control: drop --no-secure")
     if args.secrets is not None:
         check_out_dir(args.secrets, "--secrets")
     if args.record is not None:
@@ -235,16 +235,14 @@ def _mcap_path(args: argparse.Namespace, rcfg) -> Path:
 
 def _commands(args: argparse.Namespace, cfg: FlockConfig, rcfg: RuntimeConfig, out: Path,
               port: int, hosts: int, viz_argv: list[str] | None,
-              secrets: RunSecrets | None = None, tmp: Path | None = None) -> dict[str, Any]:
-    """The command lines of the router (with ``secrets``), the world, the agent hosts and, with
-    --record / --viz, the recorder and the live viewer; each gets only its own credentials."""
+              secrets: RunSecrets | None = None) -> dict[str, Any]:
+    """The command lines of the world (the router: with ``secrets``, its access control), the
+    agent hosts and, with --record / --viz, the recorder and the live viewer; each client gets
+    only its own credentials."""
     ep, config = f"tcp/127.0.0.1:{port}", out / "config.json"
     verbose = args.verbose or None
     cred = (lambda name: None) if secrets is None else secrets.credentials.get  # noqa: E731
-    cmds: dict[str, Any] = {"record": None, "viz": None, "router": None}
-    if secrets is not None:
-        cmds["router"] = vgai_command("router", listen=ep, acl=secrets.router_config,
-                                      ready_file=(tmp or out) / "router.ready", verbose=verbose)
+    cmds: dict[str, Any] = {"record": None, "viz": None}
     if args.record is not None:
         cmds["record"] = recorder_argv(rcfg.run, ep, _mcap_path(args, rcfg), config=cfg.to_dict(),
                                        timeout=_start_s(rcfg) + cfg.steps * rcfg.deadline + 30,
@@ -254,9 +252,8 @@ def _commands(args: argparse.Namespace, cfg: FlockConfig, rcfg: RuntimeConfig, o
         cmds["viz"] = vgai_command("viz", *viz_argv, live=True, verbose=verbose, run=rcfg.run,
                                    connect=ep, ready_file=out / "viz.ready",
                                    credentials=cred("viewer"))
-    where = {"listen": ep} if secrets is None else {"connect": ep,
-                                                    "credentials": cred("world")}
-    cmds["world"] = vgai_command("world", configs=[rcfg], config=config, **where,
+    cmds["world"] = vgai_command("world", configs=[rcfg], config=config, listen=ep,
+                                 acl=None if secrets is None else secrets.router_config,
                                  controller=args.controller, out=out,
                                  checkpoint=args.checkpoint, verbose=verbose)
     cmds["agents"] = [vgai_command("agent", config=config, connect=ep, run=rcfg.run,
@@ -270,24 +267,15 @@ def _commands(args: argparse.Namespace, cfg: FlockConfig, rcfg: RuntimeConfig, o
 
 
 def _launch(args: argparse.Namespace, cfg: FlockConfig, rcfg, out: Path, port: int,
-            hosts: int, viz_argv: list[str] | None = None, secrets: RunSecrets | None = None,
-            tmp: Path | None = None) -> tuple[int, list[dict]]:
-    """Start the router (with ``secrets``), world, recorder, live viewer and hosts, wait for
-    the world; (exit status, dead hosts)."""
-    cmds = _commands(args, cfg, rcfg, out, port, hosts, viz_argv, secrets, tmp)
+            hosts: int, viz_argv: list[str] | None = None, secrets: RunSecrets | None = None
+            ) -> tuple[int, list[dict]]:
+    """Start world, recorder, live viewer and hosts, wait for the world; (exit status, dead
+    hosts)."""
+    cmds = _commands(args, cfg, rcfg, out, port, hosts, viz_argv, secrets)
     procs: list[subprocess.Popen] = []
     dead: list[dict] = []
     t_start = time.monotonic()
-    router = None
     try:
-        if cmds["router"] is not None:
-            router_log = (tmp or out) / "router.log"
-            with open(router_log, "wb") as f:
-                router = subprocess.Popen(cmds["router"], stdout=f, stderr=subprocess.STDOUT)
-            procs.append(router)
-            if not _wait_ready(router, (tmp or out) / "router.ready", "the Zenoh router",
-                               router_log):
-                return 1, dead
         world = subprocess.Popen(cmds["world"], stdout=subprocess.DEVNULL)
         procs.append(world)
         recorder = viz = None
@@ -308,16 +296,13 @@ def _launch(args: argparse.Namespace, cfg: FlockConfig, rcfg, out: Path, port: i
         labels = {p.pid: f"{b.start}:{b.stop}" for p, b in zip(hostp, blocks, strict=True)}
         procs += hostp + ([recorder] if recorder is not None else [])
         rc = _supervise(args, world, hostp, labels, recorder, rec_log, dead, t_start,
-                        _start_s(rcfg) + cfg.steps * rcfg.deadline + 30, router)
+                        _start_s(rcfg) + cfg.steps * rcfg.deadline + 30)
         if rc != 0:
             return rc, dead
         _wait_children(recorder, rec_log, viz, hostp, labels)
         return 0, dead
     finally:
-        # the router last: the others may still be finishing their work over it
-        stop_all([p for p in procs if p is not router])
-        if router is not None:
-            stop_all([router])
+        stop_all(procs)
 
 
 def _wait_ready(proc: subprocess.Popen, ready: Path, what: str, log_file: Path | None = None
@@ -335,8 +320,7 @@ def _wait_ready(proc: subprocess.Popen, ready: Path, what: str, log_file: Path |
 
 def _supervise(args: argparse.Namespace, world: subprocess.Popen, hostp: list[subprocess.Popen],
                labels: dict[int, str], recorder: subprocess.Popen | None, rec_log: Path,
-               dead: list[dict], t_start: float, limit: float,
-               router: subprocess.Popen | None = None) -> int:
+               dead: list[dict], t_start: float, limit: float) -> int:
     """Wait for the world to finish; the world's exit status, or 1 if the recorder fails, an
     agent host dies under --fail-fast, or it takes over ``limit`` seconds. Without --fail-fast a
     dead host is noted in ``dead`` and the run goes on (the world gives its agents the
@@ -362,10 +346,6 @@ def _supervise(args: argparse.Namespace, world: subprocess.Popen, hostp: list[su
         if recorder is not None and recorder.poll() not in (None, 0):
             log.error("the recorder failed (status %d): %s", recorder.returncode,
                       _last_line(rec_log))
-            return 1
-        if router is not None and router.poll() is not None:
-            log.error("the Zenoh router exited (status %d) during the run; stopping it",
-                      router.returncode)
             return 1
         if time.monotonic() > t_end:
             log.error("the world did not finish within %.0f s; stopping the run", limit)

@@ -2,6 +2,11 @@
 
     vgai world --run r1 --n 8 --steps 100 --listen tcp/127.0.0.1:7447 --out runs/r1
     vgai world --run r1 --config runs/r1/config.json --connect tcp/router:7447 --out /data/r1
+    vgai world --run r1 --n 8 --listen tcp/127.0.0.1:7447 --acl secrets/r1/router/zenoh.json5
+
+With ``--listen`` the world's own session is the router; ``--acl`` (the router config of
+``vgai secure init``) makes that router authenticate every client and enforce the run's access
+control (docs/RUNTIME.md, "Trust model"), as ``vgai swarm`` does by default.
 
 It waits for agents 0..N-1 (``vgai agent``) to appear, runs the lockstep protocol of
 docs/RUNTIME.md, writes trajectory.npz, links.npz and summary.json to --out, and exits.
@@ -12,6 +17,7 @@ Exit status 3: the agents did not appear in time (--start-timeout for the first 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import time
@@ -48,6 +54,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="print the run summary as one JSON document on stdout")
     add_config_file_args(p, ("flock", "runtime"), ignore=("train", "render", "image_shape"))
     add_endpoint_args(p, default_mode="router")
+    p.add_argument("--acl", type=Path, default=None, metavar="FILE",
+                   help="router mode: access control, the router/zenoh.json5 that `vgai secure "
+                        "init` writes (every client then needs its --credentials)")
     add_config_args(p, RuntimeConfig)
     add_config_args(p, FlockConfig)
 
@@ -83,6 +92,8 @@ def run(args: argparse.Namespace) -> int:
     if not args.listen and not args.connect:
         args.listen = ["tcp/127.0.0.1:7447"]
     ep = endpoints_from_args(args, default_mode="router")
+    if args.acl is not None:
+        ep = dataclasses.replace(ep, acl=args.acl)
     images = image_source(cfg, args.checkpoint, args.render) if rcfg.images else None
     t_start = time.perf_counter()
 
