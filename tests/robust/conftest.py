@@ -121,23 +121,37 @@ class Swarm:
         hosts = hosts if hosts is not None else [[i] for i in range(n)]
         self._prepare(run, hosts)
         world = self._spawn(["world", "--run", run, "--config", str(out / "config.json"),
-                             "--connect", self.endpoint, "--controller", controller, *ckpt,
-                             "--out", str(out), *rt_argv, *self._credentials("world")],
-                            out / "world.log")
+                             *self._world_endpoint(), "--controller", controller, *ckpt,
+                             "--out", str(out), *rt_argv], out / "world.log")
         handle = RunHandle(run, cfg, out, world)
+        self._world_started(handle)
         if agents:
-            for k, ids in enumerate(hosts):
-                # "auto": a compose-style replica: id and config both come from the world
-                which = (["--id", "auto", "--config", "world"] if ids == "auto" else
-                         ["--ids", ",".join(map(str, ids)), "--config", str(out / "config.json")])
-                argv = ["agent", "--run", run, *which, "--connect", self.endpoint,
-                        "--controller", controller, "--world-timeout", "30",
-                        *self._credentials(host_user(None if ids == "auto" else ids))]
-                if checkpoint is not None:
-                    argv += ["--checkpoint", str(checkpoint)]
-                p = self._spawn(argv, out / f"agents{k}.log")
-                handle.agents.update({i: p for i in ([-1 - k] if ids == "auto" else ids)})
+            self.start_hosts(handle, hosts, controller, checkpoint)
         return handle
+
+    def start_hosts(self, handle: RunHandle, hosts: list[list[int] | str],
+                    controller: str = "local", checkpoint: Path | None = None) -> None:
+        """Agent-host processes for ``handle``'s run (``start`` with ``agents=False`` first)."""
+        out, run = handle.out, handle.run
+        first = len({id(p) for p in handle.agents.values()})
+        for k, ids in enumerate(hosts, start=first):
+            # "auto": a compose-style replica: id and config both come from the world
+            which = (["--id", "auto", "--config", "world"] if ids == "auto" else
+                     ["--ids", ",".join(map(str, ids)), "--config", str(out / "config.json")])
+            argv = ["agent", "--run", run, *which, "--connect", self.endpoint,
+                    "--controller", controller, "--world-timeout", "30",
+                    *self._credentials(host_user(None if ids == "auto" else ids))]
+            if checkpoint is not None:
+                argv += ["--checkpoint", str(checkpoint)]
+            p = self._spawn(argv, out / f"agents{k}.log")
+            handle.agents.update({i: p for i in ([-1 - k] if ids == "auto" else ids)})
+
+    def _world_endpoint(self) -> list[str]:
+        """How the world joins: a client of this router."""
+        return ["--connect", self.endpoint, *self._credentials("world")]
+
+    def _world_started(self, handle: RunHandle) -> None:
+        """After the world process started, before any host."""
 
     def close(self) -> None:
         stop_all(self.procs)
@@ -146,10 +160,12 @@ class Swarm:
 
 class RouterSwarm(Swarm):
     """A ``vgai router`` process, with the run's access control when ``secure`` (module
-    docstring); one run per instance."""
+    docstring); ``world_router``: no such process, the world's own session is the router (with
+    ``--acl`` when secure: ``vgai swarm``'s topology), clients connect once the world is up.
+    One run per instance."""
 
-    def __init__(self, tmp: Path, secure: bool) -> None:
-        self.tmp, self.secure = tmp, secure
+    def __init__(self, tmp: Path, secure: bool, world_router: bool = False) -> None:
+        self.tmp, self.secure, self.world_router = tmp, secure, world_router
         self.endpoint = f"tcp/127.0.0.1:{free_port()}"
         self.procs = []
         self.session = None  # type: ignore[assignment]
@@ -165,7 +181,7 @@ class RouterSwarm(Swarm):
         self._prepare(run, hosts)
 
     def _prepare(self, run: str, hosts: list) -> None:
-        if self.router is not None:
+        if self._prepared is not None:
             if self._prepared != run:
                 raise AssertionError("RouterSwarm runs one run; use another fixture")
             return  # prepared (for all its hosts) before the run's processes start
@@ -174,12 +190,26 @@ class RouterSwarm(Swarm):
         self.secrets = write_run_secrets(
             self.tmp / "secrets", run,
             run_principals(None if claim else [list(h) for h in hosts]))
+        if self.world_router:
+            return
         ready = self.tmp / "router.ready"
-        acl = ["--acl", str(self.secrets.router_config)] if self.secure else []
         self.router = self._spawn(["router", "--listen", self.endpoint, "--ready-file",
-                                   str(ready), *acl], self.tmp / "router.log")
+                                   str(ready), *self._acl()], self.tmp / "router.log")
         wait_for(ready.exists, "router listening", self.router)
         self.session = self.client("recorder")
+
+    def _acl(self) -> list[str]:
+        assert self.secrets is not None
+        return ["--acl", str(self.secrets.router_config)] if self.secure else []
+
+    def _world_endpoint(self) -> list[str]:
+        if self.world_router:
+            return ["--listen", self.endpoint, *self._acl()]
+        return super()._world_endpoint()
+
+    def _world_started(self, handle: RunHandle) -> None:
+        if self.world_router and self.session is None:
+            self.session = self.client("recorder", connect_timeout=60)  # once it listens
 
     def _credentials(self, name: str) -> list[str]:
         if not self.secure:
@@ -246,6 +276,12 @@ def swarm(tmp_path: Path):
 def acl_swarm(tmp_path: Path):
     """A router process with the run's access control; every process has its credentials."""
     yield from _fixture(RouterSwarm(tmp_path, secure=True))
+
+
+@pytest.fixture
+def world_acl_swarm(tmp_path: Path):
+    """``vgai swarm``'s topology: the world is the router, with the run's access control."""
+    yield from _fixture(RouterSwarm(tmp_path, secure=True, world_router=True))
 
 
 @pytest.fixture

@@ -6,14 +6,15 @@ reply leaves, puts its forgeries on the same session. Zenoh keeps one session's 
 order, so every forgery for step t reaches the router before the world can close step t (it
 waits for agent 2): each count below is exact, with no sleeping and no race.
 
-Each attack runs twice. ``acl``: the run's access control is on (what ``vgai swarm`` does) and
-the attacker holds host 2:4's credentials; it forges at once, which would often beat the
-genuine message (``test_forgeries_win_without_access_control`` shows it does); the router
-refuses every one: the trajectory equals the in-process rollout and no receiver counts
-anything. ``open``: no access control (``vgai swarm --no-secure``); the attacker may watch the
-victim's own traffic and forges right after each genuine message: our own checks must count
-every forgery (duplicate, stale, rejected) and keep the trajectory exact. A forgery that wins
-the race with access control off is believed: docs/RUNTIME.md, "Trust model".
+Each attack runs three times. ``acl`` (a router process with the run's access control: compose,
+multi-host) and ``world`` (the world's own router with it: ``vgai swarm``): the attacker holds
+host 2:4's credentials and forges at once, which would often beat the genuine message
+(``test_forgeries_win_without_access_control`` shows it does); the router refuses every one:
+the trajectory equals the in-process rollout and no receiver counts anything. ``open``: no
+access control (``vgai swarm --no-secure``); the attacker may watch the victim's own traffic
+and forges right after each genuine message: our own checks must count every forgery
+(duplicate, stale, rejected) and keep the trajectory exact. A forgery that wins the race with
+access control off is believed: docs/RUNTIME.md, "Trust model".
 """
 
 from __future__ import annotations
@@ -37,16 +38,22 @@ VICTIMS, MINE = [0, 1], [2, 3]
 """Agent host 0:2 runs as a process; the attacker serves 2:4 in this process."""
 HOSTS = [VICTIMS, MINE]
 RUN = "hostile"
+FIXTURES = {"acl": "acl_swarm", "world": "world_acl_swarm", "open": "open_swarm"}
 
 
-@pytest.fixture(params=["acl", "open"])
+@pytest.fixture(params=list(FIXTURES))
 def mode(request) -> str:
     return request.param
 
 
 @pytest.fixture
 def run_swarm(request, mode):
-    return request.getfixturevalue("acl_swarm" if mode == "acl" else "open_swarm")
+    return request.getfixturevalue(FIXTURES[mode])
+
+
+@pytest.fixture(params=["acl", "world"])
+def secure_swarm(request):
+    return request.getfixturevalue(FIXTURES[request.param])
 
 
 def k(i: int, leaf: str) -> str:
@@ -82,8 +89,7 @@ class Attacker:
         from vgai_agent.registry import make_controller
         from vgai_world.core.config import FlockConfig
 
-        swarm.prepare(RUN, HOSTS)
-        self.session = swarm.client("agents-2-4" if mode == "acl" else None)
+        self.session = swarm.client(None if mode == "open" else "agents-2-4")
         self.forge, self.watch = forge, watch
         self.sent = 0
         self._seen: dict[int, dict[str, zenoh.Sample]] = {}
@@ -127,24 +133,33 @@ class Attacker:
         return dict(self.host.counters)
 
 
-def run(swarm, attacker: Attacker, atol: float = 1e-12, controller: str = "local",
-        checkpoint: Path | None = None, **extra):
-    """Start the world and host 0:2, wait; assert every step ran with every action in time
-    and the trajectory is the in-process rollout's; (result, victim host's counters)."""
+def run(swarm, mode: str, forge: Forge, watch: tuple[str, ...] = (), atol: float = 1e-12,
+        controller: str = "local", checkpoint: Path | None = None, tamper=None,
+        setup: Callable[[Attacker], object] | None = None, strict: bool = True, **extra):
+    """The world, then the attacker (host 2:4; ``setup`` is run on it), then host 0:2; wait.
+    ``strict``: assert every step ran with every action in time and the trajectory is the
+    in-process rollout's. (result, victim host's counters, attacker)."""
     from vgai_agent.registry import make_controller
 
+    swarm.prepare(RUN, HOSTS)
     h = swarm.start(run=RUN, n=N, steps=T, hosts=[VICTIMS], controller=controller,
-                    checkpoint=checkpoint, **extra)
+                    checkpoint=checkpoint, agents=False, **extra)
+    a = Attacker(swarm, mode, forge, watch, controller, checkpoint, tamper)
+    if setup is not None:
+        setup(a)
+    swarm.start_hosts(h, [VICTIMS], controller, checkpoint)
     res = h.wait(timeout=120)
-    attacker.close()
-    c = res.counters
-    assert c["steps"] == T and c["late"] == c["absent"] == c["policy_error"] == 0, c
-    assert c["received_action"] == c["received_outbox"] == N * T, c
-    ref = rollout(h.cfg, make_controller(controller, h.cfg, checkpoint=checkpoint), seed=0)
-    np.testing.assert_allclose(res.traj.positions, ref.positions, rtol=0, atol=atol)
+    a.close()
     log = h.out / "agents0.log"
     assert "world finished after 20 steps" in log.read_text()
-    return res, host_counters(log)
+    ref = rollout(h.cfg, make_controller(controller, h.cfg, checkpoint=checkpoint), seed=0)
+    if strict:
+        c = res.counters
+        assert c["steps"] == T and c["late"] == c["absent"] == c["policy_error"] == 0, c
+        assert c["received_action"] == c["received_outbox"] == N * T, c
+        np.testing.assert_allclose(res.traj.positions, ref.positions, rtol=0, atol=atol)
+    res.reference = ref
+    return res, host_counters(log), a
 
 
 def host_counters(log: Path) -> dict[str, int]:
@@ -162,17 +177,26 @@ def untouched(res, victim: dict[str, int]) -> None:
     assert not any(victim.values()), victim
 
 
+def _router_up(swarm) -> None:
+    """The run's router listening (in ``world`` mode the world's: started without hosts; the
+    fixture's teardown stops it)."""
+    swarm.prepare(RUN, HOSTS)
+    if swarm.world_router:
+        swarm.start(run=RUN, n=N, steps=T, hosts=HOSTS, agents=False, wait_timeout=120.0)
+
+
 # ------------------------------------------------------------------------------------ attacks
-def test_outsiders_are_refused_at_connect(acl_swarm, tmp_path):
+def test_outsiders_are_refused_at_connect(secure_swarm, tmp_path):
     """No credentials, a wrong password, a world-readable credentials file: no session."""
     from vgai_world.core.config import ConfigError
     from vgai_world.runtime.transport import Endpoints, open_session
 
-    acl_swarm.prepare(RUN, HOSTS)
-    ep = acl_swarm.endpoint
+    _router_up(secure_swarm)
+    ep = secure_swarm.endpoint
+    secure_swarm.client("recorder", connect_timeout=60)  # the router is up: valid ones connect
     with pytest.raises(ConnectionError, match="needs --credentials"):
         open_session(Endpoints(mode="client", connect=[ep], connect_timeout=2.0))
-    user = acl_swarm.secrets.credentials["world"].read_text().split(":")[0]
+    user = secure_swarm.secrets.credentials["world"].read_text().split(":")[0]
     wrong = tmp_path / "wrong"
     wrong.write_text(f"{user}:not-the-password\n")
     wrong.chmod(0o600)
@@ -188,13 +212,13 @@ def test_the_recorder_puts_nothing(run_swarm, mode):
     """The recorder (an observer) puts an action, an outbox, an observation and an end, then
     declares its token on the same session: with access control the token alone arrives;
     without, everything does (the same path, so the first result is the router's doing)."""
-    run_swarm.prepare(RUN, HOSTS)
-    world = run_swarm.client("world")
+    _router_up(run_swarm)
+    watcher = run_swarm.client("world", connect_timeout=60)
     got: list[str] = []
     token_up = threading.Event()
-    sub = world.declare_subscriber(f"{P.run_root(RUN)}/**", zenoh.handlers.Callback(
+    sub = watcher.declare_subscriber(f"{P.run_root(RUN)}/**", zenoh.handlers.Callback(
         lambda s: got.append(str(s.key_expr)), indirect=False))
-    live = world.liveliness().declare_subscriber(P.recorder_key(RUN), zenoh.handlers.Callback(
+    live = watcher.liveliness().declare_subscriber(P.recorder_key(RUN), zenoh.handlers.Callback(
         lambda s: token_up.set(), indirect=False))
     rec = run_swarm.client("recorder")
     forged = {k(0, "action"): P.encode_action(0, 0, np.ones(2)),
@@ -205,7 +229,7 @@ def test_the_recorder_puts_nothing(run_swarm, mode):
         rec.put(key, payload)
     token = rec.liveliness().declare_token(P.recorder_key(RUN))
     assert token_up.wait(30), "the recorder's own token never arrived"
-    assert sorted(got) == ([] if mode == "acl" else sorted(forged)), got
+    assert sorted(got) == ([] if mode != "open" else sorted(forged)), got
     for d in (token, live, sub):
         d.undeclare()
 
@@ -213,39 +237,44 @@ def test_the_recorder_puts_nothing(run_swarm, mode):
 def test_action_as_another_agent(run_swarm, mode):
     """(a) Host 2:4 puts actions (u = [9, 9]) on agent 0's key; with access control it also
     declares agent 0's liveliness token (the genuine host would refuse to start next to it)."""
-    a = Attacker(run_swarm, mode, lambda t, _s, _i: [
+    secure = mode != "open"
+    tokens: list = []
+
+    def setup(a: Attacker) -> None:
+        if secure:
+            tokens.append(a.session.liveliness().declare_token(k(0, "alive")))
+
+    res, victim, a = run(run_swarm, mode, lambda t, _s, _i: [
         (k(0, "action"), P.encode_action(t, 0, np.full(2, 9.0)))],
-        watch=() if mode == "acl" else (k(0, "action"),))
-    token = a.session.liveliness().declare_token(k(0, "alive")) if mode == "acl" else None
-    res, victim = run(run_swarm, a)
+        watch=() if secure else (k(0, "action"),), setup=setup)
     assert a.sent == T
-    if mode == "acl":
-        token.undeclare()
+    if secure:
+        tokens[0].undeclare()
         untouched(res, victim)
     else:
         assert res.counters["duplicate"] == T and res.counters["stale"] == 0, res.counters
 
 
 def test_outbox_as_another_agent(run_swarm, mode):
-    """(b) Host 2:4 puts 2-element outboxes (the controller sends 4) as agent 0, and relays the
-    messages of agents 0 and 1 it heard (sent at t - 1) as their outboxes of t (a replay; open
-    mode: agent 0's only, once its genuine outbox of t is in). (Its own agents' keys are its
-    own: what a host puts for the agents it serves is believed, whatever the access
+    """(b) Host 2:4 puts 2-element outboxes (the controller sends 6) as agent 0, and relays
+    the messages of agents 0 and 1 it heard (sent at t - 1) as their outboxes of t (a replay;
+    open mode: agent 0's only, once its genuine outbox of t is in). (Its own agents' keys are
+    its own: what a host puts for the agents it serves is believed, whatever the access
     control.)"""
+    secure = mode != "open"
     relayed: list[int] = []
 
     def forge(t: int, _seen, inbox: list[Message]) -> list[tuple[str, bytes]]:
         out = [(k(0, "outbox"), P.encode_outbox(t, 0, np.array([7.0, 7.0])))]
         for m in inbox:
-            if m.sender in (VICTIMS if mode == "acl" else [0]):
+            if m.sender in (VICTIMS if secure else [0]):
                 out.append((k(m.sender, "outbox"), P.encode_outbox(t, m.sender, m.payload)))
                 relayed.append(m.sender)
         return out
 
-    a = Attacker(run_swarm, mode, forge, watch=() if mode == "acl" else (k(0, "outbox"),))
-    res, victim = run(run_swarm, a)
+    res, victim, a = run(run_swarm, mode, forge, watch=() if secure else (k(0, "outbox"),))
     assert a.sent == T + len(relayed) and relayed
-    if mode == "acl":
+    if secure:
         untouched(res, victim)
     else:
         assert res.counters["duplicate"] == a.sent and res.counters["stale"] == 0, res.counters
@@ -254,15 +283,16 @@ def test_outbox_as_another_agent(run_swarm, mode):
 def test_obs_and_inbox_straight_to_an_agent(run_swarm, mode):
     """(c) Host 2:4 puts agent 0's observation (moved 5 m) and an inbox holding a message of
     agent 3 that the radio never delivered (past the radio: whether or not 3 is in range)."""
+    secure = mode != "open"
+
     def forge(t: int, _seen, _inbox) -> list[tuple[str, bytes]]:
         return [(k(0, "obs"), P.encode_obs(AgentObs(t, 0, np.full(2, 5.0), np.zeros(2)))),
                 (k(0, "inbox"), P.encode_inbox(t, 0, [Message(3, t - 1, np.zeros(STATE_LEN))]))]
 
-    a = Attacker(run_swarm, mode, forge,
-                 watch=() if mode == "acl" else (k(0, "obs"), k(0, "inbox")))
-    res, victim = run(run_swarm, a)
+    res, victim, a = run(run_swarm, mode, forge,
+                         watch=() if secure else (k(0, "obs"), k(0, "inbox")))
     assert a.sent == 2 * T
-    if mode == "acl":
+    if secure:
         untouched(res, victim)
     else:  # each after the genuine one: a duplicate if agent 0 had not run t yet, else stale
         assert victim["duplicate"] + victim["stale"] == 2 * T, victim
@@ -272,23 +302,23 @@ def test_future_step_observation_to_a_recurrent_agent(run_swarm, mode, tmp_path)
     """(d) A GRNN (hidden state carried across steps) is sent observations and inboxes of
     future steps. With access control the attacker sends step t + 1's while agent 2 acts at t,
     i.e. before the world can have sent it: held, it would be run instead of the world's; and
-    one 50 steps ahead (beyond the hold window, node.AHEAD) in both modes."""
+    one 50 steps ahead (beyond the hold window, node.AHEAD) in every mode."""
     pytest.importorskip("torch")
     from vgai_train.checkpoint import untrained_checkpoint
 
     ckpt = untrained_checkpoint("grnn", tmp_path / "grnn")
+    secure = mode != "open"
 
     def forge(t: int, _seen, _inbox) -> list[tuple[str, bytes]]:
         out = []
-        for u in ([t + 1, t + 50] if mode == "acl" else [t + 50]):
+        for u in ([t + 1, t + 50] if secure else [t + 50]):
             out += [(k(0, "obs"), P.encode_obs(AgentObs(u, 0, np.full(2, 3.0), np.ones(2)))),
                     (k(0, "inbox"), P.encode_inbox(u, 0, []))]
         return out
 
-    a = Attacker(run_swarm, mode, forge, watch=() if mode == "acl" else (k(0, "obs"),),
-                 controller="grnn", checkpoint=ckpt)
-    res, victim = run(run_swarm, a, atol=1e-6, controller="grnn", checkpoint=ckpt)
-    if mode == "acl":
+    res, victim, a = run(run_swarm, mode, forge, watch=() if secure else (k(0, "obs"),),
+                         atol=1e-6, controller="grnn", checkpoint=ckpt)
+    if secure:
         assert a.sent == 4 * T
         untouched(res, victim)
     else:
@@ -301,16 +331,16 @@ def test_fake_world_end(run_swarm, mode):
     reject both (counted ``rejected``) and go on."""
     end = lambda t: P.encode_end(t, np.zeros((N, 2)), np.zeros((N, 2)), {})  # noqa: E731
     key = P.world_key(RUN, "end")
-    a = Attacker(run_swarm, mode, lambda t, _s, _i: [(key, end(6)), (key, end(T))] if t == 5 else [])
-    res, victim = run(run_swarm, a)
+    res, victim, a = run(run_swarm, mode, lambda t, _s, _i: [(key, end(6)), (key, end(T))]
+                         if t == 5 else [])
     assert a.sent == 2
-    if mode == "acl":
+    if mode != "open":
         untouched(res, victim)
     else:
         assert victim["rejected"] == 2, victim
 
 
-def test_a_hosts_own_bad_outbox_costs_only_its_own_messages(acl_swarm):
+def test_a_hosts_own_bad_outbox_costs_only_its_own_messages(world_acl_swarm):
     """What access control cannot stop: host 2:4 puts 2-element outboxes on its own agent 2's
     key (its to put). The radio relays them; every receiver drops agent 2's message alone
     (counted malformed) and runs the step on the rest, so nobody falls back (before, the
@@ -326,31 +356,21 @@ def test_a_hosts_own_bad_outbox_costs_only_its_own_messages(acl_swarm):
             u, _ = self.inner.step(obs, inbox)
             return u, np.zeros(2)
 
-    a = Attacker(acl_swarm, "acl", lambda t, _s, _i: [], tamper=Short)
-    h = acl_swarm.start(run=RUN, n=N, steps=T, hosts=[VICTIMS])
-    res = h.wait(timeout=120)
-    mine = a.close()
+    res, victim, a = run(world_acl_swarm, "world", lambda t, _s, _i: [], tamper=Short,
+                         strict=False)
     c = res.counters
     assert c["steps"] == T and c["late"] == c["absent"] == 0 and c["sent"] == N * T, c
-    victim = host_counters(h.out / "agents0.log")
-    assert victim["malformed"] > 0, (victim, mine)
+    assert victim["malformed"] > 0, victim
     assert victim["stale"] == victim["duplicate"] == victim["rejected"] == 0, victim
 
 
 def test_forgeries_win_without_access_control(open_swarm):
-    """Why the router must refuse them: the ``acl`` attacker's next-step observation and
-    inbox, sent while agent 2 acts at t (so before the world can send step t + 1's), with no
-    access control. Agent 0 runs step t + 1 on them; the world's arrive second (counted
-    duplicate or stale) and the trajectory is not the rollout's."""
-    from vgai_agent.registry import make_controller
-
-    a = Attacker(open_swarm, "open", lambda t, _s, _i: [
+    """Why the router must refuse them: the secure modes' next-step observation and inbox,
+    sent while agent 2 acts at t (so before the world can send step t + 1's), with no access
+    control. Agent 0 runs step t + 1 on them; the world's arrive second (counted duplicate or
+    stale) and the trajectory is not the rollout's."""
+    res, victim, a = run(open_swarm, "open", lambda t, _s, _i: [
         (k(0, "obs"), P.encode_obs(AgentObs(t + 1, 0, np.full(2, 3.0), np.ones(2)))),
-        (k(0, "inbox"), P.encode_inbox(t + 1, 0, []))])
-    h = open_swarm.start(run=RUN, n=N, steps=T, hosts=[VICTIMS], deadline=0.5)
-    res = h.wait(timeout=120)
-    a.close()
-    victim = host_counters(h.out / "agents0.log")
+        (k(0, "inbox"), P.encode_inbox(t + 1, 0, []))], strict=False, deadline=0.5)
     assert victim["duplicate"] + victim["stale"] == 2 * (T - 1), victim
-    ref = rollout(h.cfg, make_controller("local", h.cfg), seed=0)
-    assert np.abs(res.traj.positions - ref.positions).max() > 0.1
+    assert np.abs(res.traj.positions - res.reference.positions).max() > 0.1
