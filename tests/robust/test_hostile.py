@@ -135,21 +135,31 @@ class Attacker:
 
 def run(swarm, mode: str, forge: Forge, watch: tuple[str, ...] = (), atol: float = 1e-12,
         controller: str = "local", checkpoint: Path | None = None, tamper=None,
-        setup: Callable[[Attacker], object] | None = None, strict: bool = True, **extra):
-    """The world, then the attacker (host 2:4; ``setup`` is run on it), then host 0:2; wait.
-    ``strict``: assert every step ran with every action in time and the trajectory is the
-    in-process rollout's. (result, victim host's counters, attacker)."""
+        setup: Callable[[Attacker], object] | None = None, strict: bool = True,
+        record: Path | None = None, **extra):
+    """The world (and with ``record`` a ``vgai record`` process, which the world waits for),
+    then the attacker (host 2:4; ``setup`` is run on it), then host 0:2; wait. ``strict``:
+    assert every step ran with every action in time and the trajectory is the in-process
+    rollout's. (result, victim host's counters, attacker)."""
     from vgai_agent.registry import make_controller
 
     swarm.prepare(RUN, HOSTS)
+    if record is not None:
+        extra["wait_recorder"] = True
     h = swarm.start(run=RUN, n=N, steps=T, hosts=[VICTIMS], controller=controller,
                     checkpoint=checkpoint, agents=False, **extra)
+    rec = None
+    if record is not None:
+        rec = swarm._spawn(["record", "--run", RUN, "--connect", swarm.endpoint, "--out",
+                            str(record), *swarm._credentials("recorder")], h.out / "rec.log")
     a = Attacker(swarm, mode, forge, watch, controller, checkpoint, tamper)
     if setup is not None:
         setup(a)
     swarm.start_hosts(h, [VICTIMS], controller, checkpoint)
     res = h.wait(timeout=120)
     a.close()
+    if rec is not None:
+        assert rec.wait(timeout=60) == 0, (h.out / "rec.log").read_text()[-2000:]
     log = h.out / "agents0.log"
     assert "world finished after 20 steps" in log.read_text()
     ref = rollout(h.cfg, make_controller(controller, h.cfg, checkpoint=checkpoint), seed=0)
@@ -325,15 +335,21 @@ def test_future_step_observation_to_a_recurrent_agent(run_swarm, mode, tmp_path)
         assert a.sent == 2 * T and victim["rejected"] == 2 * T, victim
 
 
-def test_fake_world_end(run_swarm, mode):
+def test_fake_world_end(run_swarm, mode, tmp_path):
     """(e) At step 5 host 2:4 puts two ``world/end``: one after 6 steps, one after T (the
     run's length) before any host was given step T - 1. Without access control the hosts
-    reject both (counted ``rejected``) and go on."""
+    reject both (counted ``rejected``) and go on, and so does the recorder (it records them
+    but stops only at the world's): its file has every step and the genuine end."""
+    from vgai_world.recording import load_run
+
     end = lambda t: P.encode_end(t, np.zeros((N, 2)), np.zeros((N, 2)), {})  # noqa: E731
     key = P.world_key(RUN, "end")
+    mcap = tmp_path / "run.mcap"
     res, victim, a = run(run_swarm, mode, lambda t, _s, _i: [(key, end(6)), (key, end(T))]
-                         if t == 5 else [])
+                         if t == 5 else [], record=mcap)
     assert a.sent == 2
+    data = load_run(mcap)
+    assert len(data.steps) == T and data.end is not None and not data.recording.truncated
     if mode != "open":
         untouched(res, victim)
     else:

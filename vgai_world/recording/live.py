@@ -180,6 +180,10 @@ class LiveViewer:
             self._links[t] = codec.array(doc, "status")
         elif env.type == "obs" and image is not None:
             self._images.setdefault(t, {})[doc["agent"]] = image
+        elif env.type == "end" and not (self.steps and self.steps[-1] >= t - 1):
+            # the world sends its end after the state of its last step: this one is not its
+            log.warning("live view: ignoring an end after %d steps (state shown up to %s)", t,
+                        self.steps[-1] if self.steps else "none")
         elif env.type == "end":
             self.ended = True
             if self._logger is not None:

@@ -3,7 +3,9 @@
 It declares one subscriber on ``vgai/@v1/<run>/**`` (a direct callback that only enqueues, so
 Zenoh's threads never wait on the disk) and a liveliness token ``vgai/@v1/<run>/recorder/alive``
 that a world can wait for; a writer thread drains the queue into a ``RunWriter``. It stops when
-the world's ``end`` message has arrived and the queue has been quiet for ``linger`` seconds,
+the world's ``end`` message has arrived (believed only if it carries the run's steps, when
+known, and the observations of the step before it were recorded: a forged early ``end`` is
+recorded but does not stop it) and the queue has been quiet for ``linger`` seconds,
 when the world's liveliness token (``world/alive``) goes away (the world crashed, or the router
 is gone: a client session drops every remote token when its link drops), when ``stop()`` is
 called (SIGTERM/SIGINT in ``vgai record``), or after ``timeout``; in every case the MCAP
@@ -200,11 +202,20 @@ class Recorder:
         if typ == "end":
             try:
                 t, pos, _, counters = protocol.decode_end(payload)
-                self.end_counters = counters
-                self.n = len(pos)
-                self.steps = t
             except protocol.ProtocolError as e:
                 log.warning("end message does not decode (%s)", e)
+                self.ended.set()
+                return
+            steps = self.config.get("flock", self.config).get("steps")
+            seen = self.writer.latest.get("obs", -1)
+            if (steps is not None and t != steps) or seen < t - 1:
+                log.warning("recorder: ignoring an end after %d steps (run of %s steps, "
+                            "observations recorded up to step %d): not the world's; recording "
+                            "on", t, steps, seen)
+                return
+            self.end_counters = counters
+            self.n = len(pos)
+            self.steps = t
             self.ended.set()
 
     def expected(self) -> dict[str, int]:

@@ -97,6 +97,8 @@ class RunWriter:
         self.counts: dict[str, int] = {}
         """Messages written per topic."""
         self.malformed = 0
+        self.latest: dict[str, int] = {}
+        """Message type -> the latest step written of that type."""
         self._flush_every = flush_every_s
         self._last_flush = time.monotonic()
         self._last_log_time = 0
@@ -170,6 +172,7 @@ class RunWriter:
             self._maybe_flush()
             return "malformed"
         log_time = self.log_time_of(env.t, publish_ns)
+        self.latest[env.type] = max(self.latest.get(env.type, env.t), env.t)
         doc, image = codec.to_doc(env)
         if image is not None:
             itopic = f"{key}/image"
