@@ -4,8 +4,9 @@
     PYTHONPATH=. python bench/faults.py -k end   # the rows whose test id contains "end"
 
 Each row is one pytest selection (a test file and a ``-k`` expression); "ok" means every test
-it selects passed. The attack rows run with access control (acl) and without (open): the
-outcome column says what each shows; docs/RUNTIME.md, "Trust model", has the same table.
+it selects passed. The attack rows run with access control (a router process, ``acl``; the
+world's router, ``world``) and without (``open``): the outcome column says what each shows;
+docs/RUNTIME.md, "Trust model", has the same table.
 """
 
 from __future__ import annotations
