@@ -124,7 +124,9 @@ def access_control(run: str, principals: Sequence[Principal]) -> dict:
         mine: list[tuple[str, list[str], str, list[str]]]
         if p.role == "agents":
             ids = ["*"] if p.agents is None else [str(i) for i in p.agents]
-            agent = lambda leaf: [f"{root}/agent/{i}/{leaf}" for i in ids]  # noqa: E731
+
+            def agent(leaf: str, ids: list[str] = ids) -> list[str]:
+                return [f"{root}/agent/{i}/{leaf}" for i in ids]
             queries = [P.world_key(run, "config")] + (
                 [P.world_key(run, "ids")] if p.agents is None else [])
             mine = [

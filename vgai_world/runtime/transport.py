@@ -174,7 +174,7 @@ def nothing_listens(ep: Endpoints) -> str | None:
         targets.append((e, host, port))
     t_end = time.monotonic() + ep.refused_grace
     while True:
-        for e, host, port in targets:
+        for _, host, port in targets:
             try:
                 socket.create_connection((host, port), timeout=1.0).close()
                 return None
