@@ -127,6 +127,7 @@ def access_control(run: str, principals: Sequence[Principal]) -> dict:
 
             def agent(leaf: str, ids: list[str] = ids) -> list[str]:
                 return [f"{root}/agent/{i}/{leaf}" for i in ids]
+
             queries = [P.world_key(run, "config")] + (
                 [P.world_key(run, "ids")] if p.agents is None else [])
             mine = [
