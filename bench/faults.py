@@ -1,6 +1,6 @@
 """Run every fault and attack test of issue 12 and print the table (fault, outcome, data lost).
 
-    PYTHONPATH=. python bench/faults.py          # ~6 min on 2 busy cores
+    PYTHONPATH=. python bench/faults.py          # ~7 min on 2 busy cores
     PYTHONPATH=. python bench/faults.py -k end   # the rows whose test id contains "end"
 
 Each row is one pytest selection (a test file and a ``-k`` expression); "ok" means every test
