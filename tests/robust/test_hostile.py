@@ -220,27 +220,53 @@ def test_outsiders_are_refused_at_connect(secure_swarm, tmp_path):
 
 def test_the_recorder_puts_nothing(run_swarm, mode):
     """The recorder (an observer) puts an action, an outbox, an observation and an end, then
-    declares its token on the same session: with access control the token alone arrives;
-    without, everything does (the same path, so the first result is the router's doing)."""
+    queries ``world/config`` (which it may) on the same session and priority: the query is a
+    fence, it reaches the watcher after anything put before it. With access control none of
+    the puts arrives; without, every one does (the same path: the first result is the
+    router's doing)."""
     _router_up(run_swarm)
     watcher = run_swarm.client("world", connect_timeout=60)
     got: list[str] = []
-    token_up = threading.Event()
-    sub = watcher.declare_subscriber(f"{P.run_root(RUN)}/**", zenoh.handlers.Callback(
-        lambda s: got.append(str(s.key_expr)), indirect=False))
-    live = watcher.liveliness().declare_subscriber(P.recorder_key(RUN), zenoh.handlers.Callback(
-        lambda s: token_up.set(), indirect=False))
+    fenced = threading.Event()
+    cfg_key = P.world_key(RUN, "config")
+
+    def on_query(q: zenoh.Query) -> None:
+        fenced.set()
+        q.reply(cfg_key, b"{}")
+    decls = [watcher.declare_subscriber(f"{P.run_root(RUN)}/**", zenoh.handlers.Callback(
+                 lambda s: got.append(str(s.key_expr)), indirect=False)),
+             watcher.declare_queryable(cfg_key, zenoh.handlers.Callback(on_query,
+                                                                        indirect=False))]
     rec = run_swarm.client("recorder")
     forged = {k(0, "action"): P.encode_action(0, 0, np.ones(2)),
               k(0, "outbox"): P.encode_outbox(0, 0, np.ones(4)),
               k(1, "obs"): P.encode_obs(AgentObs(0, 1, np.ones(2), np.ones(2))),
               P.world_key(RUN, "end"): P.encode_end(T, np.zeros((N, 2)), np.zeros((N, 2)), {})}
+    pubs = {key: rec.declare_publisher(key) for key in forged}
+    # a session puts only once it knows a subscriber matches: wait until it does, so that
+    # every put below leaves the recorder (and with access control stops at the router)
+    matching = dict.fromkeys(forged, False)
+    cv = threading.Condition()
+
+    def on_match(key: str):
+        def cb(status: zenoh.MatchingStatus) -> None:
+            with cv:
+                matching[key] = status.matching
+                cv.notify_all()
+        return cb
+    decls += [pub.declare_matching_listener(zenoh.handlers.Callback(on_match(key),
+                                                                    indirect=False))
+              for key, pub in pubs.items()]
+    with cv:
+        for key, pub in pubs.items():
+            matching[key] = matching[key] or pub.matching_status
+        assert cv.wait_for(lambda: all(matching.values()), 30), matching
     for key, payload in forged.items():
-        rec.put(key, payload)
-    token = rec.liveliness().declare_token(P.recorder_key(RUN))
-    assert token_up.wait(30), "the recorder's own token never arrived"
+        pubs[key].put(payload)
+    list(rec.get(cfg_key, target=zenoh.QueryTarget.ALL, timeout=10.0))
+    assert fenced.wait(30), "the recorder's query never reached the watcher"
     assert sorted(got) == ([] if mode != "open" else sorted(forged)), got
-    for d in (token, live, sub):
+    for d in [*decls, *pubs.values()]:
         d.undeclare()
 
 
