@@ -7,11 +7,17 @@
     vgai swarm --n 8 --steps 500 --viz                        # live view in a Rerun viewer
     vgai swarm --n 8 --steps 500 --viz serve:9877   # rerun rerun+http://127.0.0.1:9877/proxy
 
-The world opens a Zenoh router on a free loopback port; ``--hosts`` agent-host processes connect
-to it as clients, each running a contiguous block of agents. At the end it prints the cost, the
-cost normalized by the in-process centralized expert on the same initial state, and the runtime
-counters; ``--check`` also rolls the same controller out in-process and reports the largest
-position difference (the two drivers must agree).
+The world's session is the Zenoh router, listening on a free loopback port with the run's
+access control on: credentials are generated into the run's temporary directory (0600, one
+file per process, ``vgai secure init``'s layout; ``--secrets DIR`` keeps them), and the
+``--hosts`` agent-host processes (each a contiguous block of agents) and any recorder or live
+viewer connect to it as clients, each with its own file: an agent host may put only its own
+agents' actions and outboxes and subscribe only to their observations and inboxes
+(docs/RUNTIME.md, "Trust model"). ``--no-secure``: the same router without authentication or
+access control (any local process can put on any key of the run).
+At the end it prints the cost, the cost normalized by the in-process centralized expert on the
+same initial state, and the runtime counters; ``--check`` also rolls the same controller out
+in-process and reports the largest position difference (the two drivers must agree).
 """
 
 from __future__ import annotations
@@ -47,6 +53,7 @@ from vgai_world.runtime.command_line import vgai_command
 from vgai_world.runtime.paths import check_out_dir, check_out_file, keep_old
 from vgai_world.runtime.processes import stop_all
 from vgai_world.runtime.runtime_config import RuntimeConfig, check_run_size
+from vgai_world.runtime.security import RunSecrets, run_principals, write_run_secrets
 from vgai_world.runtime.transport import free_port
 
 log = logging.getLogger(__name__)
@@ -90,6 +97,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "finishes)")
     p.add_argument("--json", action=argparse.BooleanOptionalAction, default=False,
                    help="print one JSON document on stdout")
+    p.add_argument("--secure", action=argparse.BooleanOptionalAction, default=True,
+                   help="the world's router authenticates every process and enforces the "
+                        "run's access control, each process with its own credentials "
+                        "(default); --no-secure: no authentication, no access control")
+    p.add_argument("--secrets", type=Path, default=None, metavar="DIR",
+                   help="write the run's credentials here (to attach e.g. `vgai viz --live "
+                        "--credentials DIR/viewer/credentials`; default: the run's temporary "
+                        "directory, removed after the run)")
     add_config_file_args(p, ("flock", "runtime"), ignore=("train", "render", "image_shape"))
     add_config_args(p, RuntimeConfig)
     add_config_args(p, FlockConfig)
@@ -123,8 +138,13 @@ def run(args: argparse.Namespace) -> int:
         keep_old(out / "config.json")
         (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2))
         port = args.port or free_port()
+        secrets = None
+        if args.secure:  # mkdtemp's directory is 0700; the files are 0600 in 0700 directories
+            blocks = [list(b) for b in host_blocks(cfg.n, hosts)]
+            secrets = write_run_secrets(args.secrets or Path(tmp) / "secrets", rcfg.run,
+                                        run_principals(blocks))
         t0 = time.perf_counter()
-        rc, dead = _launch(args, cfg, rcfg, out, port, hosts, viz_argv)
+        rc, dead = _launch(args, cfg, rcfg, out, port, hosts, viz_argv, secrets)
         wall = time.perf_counter() - t0
         if rc != 0:
             return rc
@@ -177,6 +197,10 @@ def _preflight(args: argparse.Namespace, cfg: FlockConfig, rcfg) -> None:
                           f"a free one")
     if args.out is not None:
         check_out_dir(args.out, "--out")
+    if args.secrets is not None and not args.secure:
+        raise ConfigError("--secrets DIR needs access control: drop --no-secure")
+    if args.secrets is not None:
+        check_out_dir(args.secrets, "--secrets")
     if args.record is not None:
         check_out_file(_mcap_path(args, rcfg), "--record")
     check_run_size(cfg)
@@ -221,37 +245,44 @@ def _mcap_path(args: argparse.Namespace, rcfg) -> Path:
 
 
 def _commands(args: argparse.Namespace, cfg: FlockConfig, rcfg: RuntimeConfig, out: Path,
-              port: int, hosts: int, viz_argv: list[str] | None) -> dict[str, Any]:
-    """The command lines of the world, the agent hosts and, with --record / --viz, the recorder
-    and the live viewer."""
+              port: int, hosts: int, viz_argv: list[str] | None,
+              secrets: RunSecrets | None = None) -> dict[str, Any]:
+    """The command lines of the world (the router: with ``secrets``, its access control), the
+    agent hosts and, with --record / --viz, the recorder and the live viewer; each client gets
+    only its own credentials."""
     ep, config = f"tcp/127.0.0.1:{port}", out / "config.json"
     verbose = args.verbose or None
+    cred = (lambda name: None) if secrets is None else secrets.credentials.get  # noqa: E731
     cmds: dict[str, Any] = {"record": None, "viz": None}
     if args.record is not None:
         cmds["record"] = recorder_argv(rcfg.run, ep, _mcap_path(args, rcfg), config=cfg.to_dict(),
                                        timeout=_start_s(rcfg) + cfg.steps * rcfg.deadline + 30,
-                                       verbose=verbose)
+                                       verbose=verbose, credentials=cred("recorder"))
         rcfg = dataclasses.replace(rcfg, wait_recorder=True)
     if viz_argv is not None:
         cmds["viz"] = vgai_command("viz", *viz_argv, live=True, verbose=verbose, run=rcfg.run,
-                                   connect=ep, ready_file=out / "viz.ready")
+                                   connect=ep, ready_file=out / "viz.ready",
+                                   credentials=cred("viewer"))
     cmds["world"] = vgai_command("world", configs=[rcfg], config=config, listen=ep,
+                                 acl=None if secrets is None else secrets.router_config,
                                  controller=args.controller, out=out,
                                  checkpoint=args.checkpoint, verbose=verbose)
     cmds["agents"] = [vgai_command("agent", config=config, connect=ep, run=rcfg.run,
                                    controller=args.controller, checkpoint=args.checkpoint,
                                    verbose=verbose, quiet=not args.verbose or None,
                                    newest_only=rcfg.realtime or None,
-                                   ids=f"{block.start}:{block.stop}")
+                                   ids=f"{block.start}:{block.stop}",
+                                   credentials=None if secrets is None else secrets.host(block))
                       for block in host_blocks(cfg.n, hosts)]
     return cmds
 
 
 def _launch(args: argparse.Namespace, cfg: FlockConfig, rcfg, out: Path, port: int,
-            hosts: int, viz_argv: list[str] | None = None) -> tuple[int, list[dict]]:
+            hosts: int, viz_argv: list[str] | None = None, secrets: RunSecrets | None = None
+            ) -> tuple[int, list[dict]]:
     """Start world, recorder, live viewer and hosts, wait for the world; (exit status, dead
     hosts)."""
-    cmds = _commands(args, cfg, rcfg, out, port, hosts, viz_argv)
+    cmds = _commands(args, cfg, rcfg, out, port, hosts, viz_argv, secrets)
     procs: list[subprocess.Popen] = []
     dead: list[dict] = []
     t_start = time.monotonic()
@@ -269,7 +300,7 @@ def _launch(args: argparse.Namespace, cfg: FlockConfig, rcfg, out: Path, port: i
         if cmds["viz"] is not None:  # subscribed before the agents start, so before step 0
             viz = subprocess.Popen(cmds["viz"], stdout=sys.stderr)
             procs.append(viz)
-            if not _wait_ready(viz, out / "viz.ready"):
+            if not _wait_ready(viz, out / "viz.ready", "the live viewer"):
                 return 1, dead
         blocks = host_blocks(cfg.n, hosts)
         hostp = [subprocess.Popen(cmd, stdout=subprocess.DEVNULL) for cmd in cmds["agents"]]
@@ -285,12 +316,15 @@ def _launch(args: argparse.Namespace, cfg: FlockConfig, rcfg, out: Path, port: i
         stop_all(procs)
 
 
-def _wait_ready(viz: subprocess.Popen, ready: Path) -> bool:
+def _wait_ready(proc: subprocess.Popen, ready: Path, what: str, log_file: Path | None = None
+                ) -> bool:
+    """Wait (up to 60 s) for ``proc``'s ready file; False, logged, if it exits or is slow."""
     t_ready = time.monotonic() + 60
-    while not ready.exists() and viz.poll() is None and time.monotonic() < t_ready:
+    while not ready.exists() and proc.poll() is None and time.monotonic() < t_ready:
         time.sleep(0.05)  # poll the ready file until its deadline
     if not ready.exists():
-        log.error("the live viewer did not start (status %s); see its output above", viz.poll())
+        log.error("%s did not start (status %s): %s", what, proc.poll(),
+                  _last_line(log_file) if log_file is not None else "see its output above")
         return False
     return True
 
