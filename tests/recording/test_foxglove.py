@@ -1,20 +1,22 @@
-"""Recordings in standard viewers: the Foxglove-native channels decode and validate against
-Foxglove's own JSON Schemas, carry the recorded positions, log_time is wall-clock anchored (or
-simulation time on request) and the run's metadata is one complete record."""
+"""Recordings in standard viewers: every message of the Foxglove-native channels validates
+against the schema embedded in the file and decodes with Foxglove's official message
+definitions (foxglove-schemas-protobuf, see foxglove_official.py), the embedded schemas have
+the official fields and types, the channels carry the recorded positions, log_time is
+wall-clock anchored (or simulation time on request) and the run's metadata is one record."""
 
 from __future__ import annotations
 
 import json
 import math
-import os
 import time
 from pathlib import Path
 
 import jsonschema
 import numpy as np
 import pytest
+from foxglove_official import decode, schema_shape, shape
+from google.protobuf.json_format import ParseError
 from mcap.reader import make_reader
-from recording_harness import ROOT
 
 from vgai_world.core.constants import ALTITUDE
 from vgai_world.core.controller import AgentObs
@@ -22,24 +24,11 @@ from vgai_world.recording import codec, foxglove
 from vgai_world.recording.writer import RunWriter
 from vgai_world.runtime import protocol as P
 
-_DIRS = [Path(os.environ.get("VGAI_FOXGLOVE_SCHEMAS", "/nonexistent")),
-         ROOT.parent / "shared" / "schemas" / "foxglove",
-         ROOT / "shared" / "schemas" / "foxglove",
-         Path("/work/shared/schemas/foxglove")]
-OFFICIAL_DIR = next((p for p in _DIRS if (p / "SceneUpdate.json").is_file()), None)
-"""Foxglove's JSON Schema files (``schemas/jsonschema/*.json`` of github.com/foxglove/foxglove-sdk,
-MIT licence): SceneUpdate, FrameTransforms, CameraCalibration, RawImage. Kept outside the
-repository (shared/schemas/foxglove, or $VGAI_FOXGLOVE_SCHEMAS); without them the comparison
-with the official definitions is skipped and only the embedded schemas are checked."""
 FOXGLOVE_TOPICS = {"/tf", "/swarm/drones", "/swarm/links", "/swarm/link_radius",
                    "/swarm/metrics", "/run/counters"}
-
-
-def official(name: str) -> dict | None:
-    """Foxglove's own schema for ``foxglove.<Name>``, None if not a Foxglove type or absent."""
-    if OFFICIAL_DIR is None or not name.startswith("foxglove."):
-        return None
-    return json.loads((OFFICIAL_DIR / f"{name.removeprefix('foxglove.')}.json").read_text())
+EMBEDDED = {**{k: v for k, v in foxglove.SCHEMAS.items() if k.startswith("foxglove.")},
+            codec.RAW_IMAGE: codec.RAW_IMAGE_SCHEMA}
+"""Every Foxglove message type a recording holds, with the JSON Schema the recorder embeds."""
 
 
 def _channels(path: Path) -> dict[str, tuple[str, dict, dict, list[tuple[int, dict]]]]:
@@ -60,30 +49,32 @@ def _validator(schema: dict) -> jsonschema.protocols.Validator:
     return cls(schema)
 
 
-def _validate_all(chans: dict) -> set[str]:
-    """Validate every Foxglove-channel message; returns the schema names checked officially."""
-    checked = set()
+def _validate_all(chans: dict) -> dict[str, int]:
+    """Every message of a Foxglove channel (the derived ``/...`` topics and the camera images)
+    validated against the schema embedded in the file and decoded with Foxglove's official
+    definition of its type; returns how many messages of each type were decoded."""
+    decoded: dict[str, int] = {}
     for topic, (name, schema, meta, msgs) in chans.items():
-        if not topic.startswith("/"):
+        if topic.startswith("/"):
+            assert "@" not in topic and meta["source"].startswith(P.ROOT + "/"), (topic, meta)
+        elif not name.startswith("foxglove."):
             continue
-        assert "@" not in topic and meta["source"].startswith(P.ROOT + "/"), (topic, meta)
-        ours, ref = _validator(schema), official(name)
-        ref = _validator(ref) if ref is not None else None
+        ours = _validator(schema)
         for _, doc in msgs:
             ours.validate(doc)
-            if ref is not None:
-                ref.validate(doc)
-                checked.add(name)
-    return checked
+            if name.startswith("foxglove."):
+                decode(name, doc)
+                decoded[name] = decoded.get(name, 0) + 1
+    return decoded
 
 
 def test_recorded_run_has_foxglove_channels_matching_the_state(recorded):
     n, steps = recorded.cfg.n, recorded.cfg.steps
     chans = _channels(recorded.mcap)
     assert FOXGLOVE_TOPICS <= set(chans), FOXGLOVE_TOPICS - set(chans)
-    checked = _validate_all(chans)
-    if OFFICIAL_DIR is not None:
-        assert checked >= {"foxglove.SceneUpdate", "foxglove.FrameTransforms"}
+    decoded = _validate_all(chans)
+    assert decoded == {"foxglove.SceneUpdate": (2 + 1) * steps,  # drones, links, link radius
+                       "foxglove.FrameTransforms": steps}
     for topic in FOXGLOVE_TOPICS - {"/run/counters"}:
         assert len(chans[topic][3]) == steps, topic
     states = {d["t"]: (lt, d) for lt, d in chans[f"vgai/@v1/{recorded.run}/world/state"][3]}
@@ -152,14 +143,12 @@ def test_cameras_get_optical_frames_and_calibrations(tmp_path):
     n, h, w = 3, 8, 12
     wr = _synthetic(tmp_path / "syn.mcap", "wall", n, h, w)
     chans = _channels(tmp_path / "syn.mcap")
-    checked = _validate_all(chans)
-    if OFFICIAL_DIR is not None:
-        assert checked >= {"foxglove.SceneUpdate", "foxglove.FrameTransforms",
-                           "foxglove.CameraCalibration"}
-        for name, _, _, msgs in chans.values():
-            if name == codec.RAW_IMAGE:
-                for _, doc in msgs:
-                    jsonschema.validate(doc, official(name))
+    decoded = _validate_all(chans)
+    assert decoded == {"foxglove.SceneUpdate": 3 * 2, "foxglove.FrameTransforms": 2,
+                       "foxglove.CameraCalibration": 4 * n * 2, codec.RAW_IMAGE: n * 2}
+    img = decode(codec.RAW_IMAGE, chans["vgai/@v1/syn/agent/1/obs/image"][3][1][1])
+    assert (img.width, img.height, img.encoding, img.frame_id) == (4 * w, h, "mono8", "agent_1")
+    assert len(img.data) == img.step * img.height
     for i in range(n):
         for cam, _ in foxglove.CAMERAS:
             name, _, meta, msgs = chans[f"/agent_{i}/{cam}/calibration"]
@@ -204,15 +193,30 @@ def test_camera_names_follow_the_render_contract():
     assert tuple(name for name, _ in foxglove.CAMERAS) == CAMERA_ORDER
 
 
-@pytest.mark.skipif(OFFICIAL_DIR is None, reason="Foxglove's JSON Schema files are not here")
-@pytest.mark.parametrize("name", [k for k in foxglove.SCHEMAS if k.startswith("foxglove.")])
-def test_embedded_schemas_have_the_official_fields(name):
-    def fields(s: dict) -> dict:
-        """property name -> nested fields, for every object level."""
-        if s.get("type") == "array":
-            return fields(s.get("items", {}))
-        return {k: fields(v) for k, v in s.get("properties", {}).items()}
+@pytest.mark.parametrize("name", sorted(EMBEDDED))
+def test_embedded_schemas_have_the_official_fields_and_types(name):
+    """Field for field, at every level: the same names, JSON types, repetition and enum
+    values as Foxglove's own definition (foxglove-schemas-protobuf)."""
+    ours = EMBEDDED[name]
+    assert ours["title"] == name
+    assert schema_shape(ours) == shape(name)
 
-    ours, ref = foxglove.SCHEMAS[name], official(name)
-    assert fields(ours) == fields(ref)
-    assert ours["title"] == ref["title"] == name
+
+@pytest.mark.parametrize("name, doc, why", [
+    ("foxglove.SceneUpdate", {"entities": [{"id": "a", "colour": {}}]}, "no field named"),
+    ("foxglove.SceneUpdate", {"entities": [{"id": 3}]}, "id"),
+    ("foxglove.SceneUpdate", {"entities": [{"spheres": [{"size": {"x": "1"}}]}]}, "size.x"),
+    ("foxglove.SceneUpdate", {"entities": [{"frame_locked": 1}]}, "frame_locked"),
+    ("foxglove.SceneUpdate", {"entities": [{"lines": [{"type": 7}]}]}, "LinePrimitive.Type"),
+    ("foxglove.FrameTransforms", {"transforms": [{"timestamp": {"sec": 1, "nanosec": 0}}]},
+     "Foxglove time"),
+    ("foxglove.FrameTransforms", {"transforms": [{"timestamp": {"sec": 1, "nsec": 10**9}}]},
+     "Foxglove time"),
+    ("foxglove.FrameTransforms", {"transforms": {"child_frame_id": "a"}}, "transforms"),
+    ("foxglove.CameraCalibration", {"k": [1.0] * 9}, "no field named"),
+    ("foxglove.RawImage", {"width": 1.5}, "width"),
+])
+def test_decoding_rejects_what_foxglove_does_not_define(name, doc, why):
+    """The check above is not vacuous: a wrong field name, type, enum value or time fails."""
+    with pytest.raises((ParseError, ValueError), match=why):
+        decode(name, doc)

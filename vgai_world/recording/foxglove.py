@@ -167,7 +167,8 @@ SCHEMAS: dict[str, dict[str, Any]] = {
         "properties": {"steps": _int(0)}},
 }
 """JSON Schemas embedded in the recording: Foxglove's message definitions (their field names,
-types and required lists, written out here; the test validates against the official files)."""
+types and required lists, written out here; tests/recording/test_foxglove.py checks them
+against Foxglove's official definitions, the foxglove-schemas-protobuf package)."""
 
 
 # ----------------------------------------------------------------------------------- documents
