@@ -15,17 +15,18 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shutil
 import statistics
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
+from vgai_world.recording.live import rerun_binary
 from vgai_world.runtime.transport import free_port
 
 ROOT = Path(__file__).resolve().parents[1]
-RERUN = shutil.which("rerun", path=str(Path(sys.executable).parent)) or "rerun"
+RERUN = rerun_binary() or "rerun"
+"""The native binary, not the `rerun` wrapper script (stopping the wrapper leaves it behind)."""
 
 
 def swarm(n: int, steps: int, live: bool, tmp: Path) -> float:
@@ -48,7 +49,8 @@ def swarm(n: int, steps: int, live: bool, tmp: Path) -> float:
         try:
             client.wait(timeout=30)
         except subprocess.TimeoutExpired:
-            client.terminate()
+            client.kill()
+            client.wait()
     if p.returncode != 0:
         raise RuntimeError(err[-2000:])
     return float(json.loads(out)["steps_per_s"])

@@ -6,10 +6,8 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -17,22 +15,57 @@ import pytest
 from recording_harness import vgai
 
 from vgai_world.core.config import FlockConfig
+from vgai_world.recording.live import rerun_binary
 from vgai_world.runtime.transport import free_port
 
-RERUN = shutil.which("rerun", path=str(Path(sys.executable).parent)) or shutil.which("rerun")
-"""The viewer/CLI binary that ships with rerun-sdk."""
+RERUN = rerun_binary()
+"""The native viewer/CLI binary of rerun-sdk, started directly: the ``rerun`` console script is
+a Python wrapper around it, and signalling the wrapper left the binary behind (running after a
+SIGTERM, ``<defunct>`` after a SIGINT)."""
 LIVE_ENTITIES = {"/swarm/agents", "/swarm/trails", "/swarm/velocity", "/swarm/links/delivered",
                  "/world3d/agents", "/world3d/velocity", "/world3d/links/delivered",
                  "/metrics/cost", "/metrics/spread", "/counters/delivered", "/summary"}
 pytestmark = pytest.mark.skipif(RERUN is None, reason="the rerun binary of rerun-sdk is missing")
 
 
-def _rerun(argv: list[str], log: Path) -> subprocess.Popen:
-    """A ``rerun`` CLI process (no display: it only receives and saves)."""
+def _group_alive(pgid: int) -> bool:
+    """Whether any process (a zombie included) is left in process group ``pgid``."""
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+@pytest.fixture
+def rerun_cli():
+    """Starts ``rerun`` CLI processes (no display: they only receive and save), each in a
+    session of its own; at teardown stops those still running and checks that nothing of any
+    of them is left: not the process, nor anything it started."""
+    procs: list[subprocess.Popen] = []
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
-    with open(log, "wb") as f:
-        return subprocess.Popen([RERUN, *argv], stdout=f, stderr=subprocess.STDOUT, env=env,
-                                start_new_session=True)
+
+    def start(argv: list[str], log: Path) -> subprocess.Popen:
+        with open(log, "wb") as f:
+            p = subprocess.Popen([RERUN, *argv], stdout=f, stderr=subprocess.STDOUT, env=env,
+                                 start_new_session=True)
+        procs.append(p)
+        return p
+
+    yield start
+    for p in procs:
+        if p.poll() is None:
+            p.terminate()
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+    left = [p.args for p in procs if _group_alive(p.pid)]
+    for p in procs:
+        if _group_alive(p.pid):
+            os.killpg(p.pid, signal.SIGKILL)
+    assert not left, f"rerun processes left after the test: {left}"
 
 
 def _steps_and_entities(rrd: Path) -> tuple[set[str], set[int]]:
@@ -54,7 +87,7 @@ def _wait_file(path: Path, proc: subprocess.Popen, timeout: float = 60) -> None:
         time.sleep(0.05)  # poll the ready file until its deadline
 
 
-def test_live_view_serves_every_step_to_a_connected_client(topology, tmp_path):
+def test_live_view_serves_every_step_to_a_connected_client(topology, rerun_cli, tmp_path):
     n, steps, run = 4, 10, "lv"
     cfg = tmp_path / "c.json"
     cfg.write_text(json.dumps(FlockConfig(n=n, steps=steps, seed=4).to_dict()))
@@ -66,9 +99,8 @@ def test_live_view_serves_every_step_to_a_connected_client(topology, tmp_path):
     _wait_file(ready, viz)
     topology.wait_token(f"vgai/@v1/{run}/viewer/alive")
     out = tmp_path / "client.rrd"
-    client = _rerun(["--save", str(out), "--bind", "127.0.0.1", "--port", str(free_port()),
-                     f"rerun+http://127.0.0.1:{port}/proxy"], tmp_path / "client.log")
-    topology.procs.append(client)
+    client = rerun_cli(["--save", str(out), "--bind", "127.0.0.1", "--port", str(free_port()),
+                        f"rerun+http://127.0.0.1:{port}/proxy"], tmp_path / "client.log")
     world = topology.spawn(["world", "--run", run, "--config", str(cfg), "--connect",
                             topology.endpoint, "--controller", "local"], tmp_path / "world.log")
     topology.spawn(["agent", "--run", run, "--ids", f"0:{n}", "--config", str(cfg), "--connect",
@@ -76,30 +108,29 @@ def test_live_view_serves_every_step_to_a_connected_client(topology, tmp_path):
     assert world.wait(timeout=120) == 0, (tmp_path / "world.log").read_text()[-2000:]
     assert viz.wait(timeout=60) == 0, (tmp_path / "viz.log").read_text()[-2000:]
     assert f"{steps} steps (run ended)" in (tmp_path / "viz.log").read_text()
-    client.wait(timeout=30)  # the stream ends with the server: the client saves and exits
+    assert client.wait(timeout=30) == 0  # the stream ends with the server: it saves and exits
     entities, logged = _steps_and_entities(out)
     assert LIVE_ENTITIES <= entities, LIVE_ENTITIES - entities
     assert logged == set(range(steps))
 
 
 @pytest.mark.filterwarnings("ignore:RRD file has no footer")  # `rerun --save` stopped by SIGINT
-def test_swarm_viz_streams_to_a_viewer_url(tmp_path):
+def test_swarm_viz_streams_to_a_viewer_url(rerun_cli, tmp_path):
     port = free_port()
     out = tmp_path / "viewer.rrd"
-    viewer = _rerun(["--save", str(out), "--bind", "127.0.0.1", "--port", str(port)],
-                    tmp_path / "viewer.log")
-    try:
-        time.sleep(1.0)  # let it bind; the SDK's gRPC sink also retries until it can connect
-        r = vgai("swarm", "--n", "4", "--steps", "10", "--controller", "local", "--run", "sv",
-                 "--viz", f"rerun+http://127.0.0.1:{port}/proxy", cwd=tmp_path, timeout=300)
-        assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
-        assert "live view of run sv: 10 steps (run ended)" in r.stderr, r.stderr[-2000:]
-        viewer.send_signal(signal.SIGINT)  # a listening `rerun --save` runs until Ctrl-C
-        viewer.wait(timeout=30)
-    finally:
-        if viewer.poll() is None:
-            viewer.terminate()
-            viewer.wait(timeout=10)
+    log = tmp_path / "viewer.log"
+    viewer = rerun_cli(["--save", str(out), "--bind", "127.0.0.1", "--port", str(port)], log)
+    t_end = time.monotonic() + 30
+    while "Listening for gRPC connections" not in log.read_text(errors="replace"):
+        assert viewer.poll() is None, log.read_text()
+        assert time.monotonic() < t_end, f"rerun did not listen within 30 s: {log.read_text()}"
+        time.sleep(0.05)  # poll its log until it listens
+    r = vgai("swarm", "--n", "4", "--steps", "10", "--controller", "local", "--run", "sv",
+             "--viz", f"rerun+http://127.0.0.1:{port}/proxy", cwd=tmp_path, timeout=300)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    assert "live view of run sv: 10 steps (run ended)" in r.stderr, r.stderr[-2000:]
+    viewer.send_signal(signal.SIGINT)  # a listening `rerun --save` runs until Ctrl-C
+    assert viewer.wait(timeout=30) == -signal.SIGINT  # the binary itself: no wrapper between
     entities, logged = _steps_and_entities(out)
     assert LIVE_ENTITIES <= entities and logged == set(range(10))
 

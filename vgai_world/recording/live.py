@@ -54,6 +54,21 @@ SPAWN_PORT = 9876
 """Port of a viewer started by ``spawn`` (the Rerun viewer's default)."""
 
 
+def rerun_binary() -> str | None:
+    """Path of the native ``rerun`` viewer/CLI binary that ships with rerun-sdk
+    (``rerun_cli/rerun``), None without it. Start this, not the ``rerun`` console script, when
+    the process must be stopped again (a client saving a stream, a test, a benchmark): the
+    script is a Python wrapper that runs the binary as its child, so a SIGTERM to it leaves the
+    binary running and a SIGINT makes it kill the binary without reaping it."""
+    import importlib.util
+
+    spec = importlib.util.find_spec("rerun_cli")
+    if spec is None or spec.origin is None:
+        return None
+    exe = Path(spec.origin).parent / "rerun"
+    return str(exe) if os.access(exe, os.X_OK) else None
+
+
 def make_stream(run: str, *, serve: int | None = None, bind: str = "127.0.0.1",
                 connect: str | None = None, spawn: bool = False, save: Path | None = None,
                 n_cameras: int = 0) -> tuple[Any, str | None]:
@@ -207,4 +222,5 @@ class LiveViewer:
         self.rec.log("summary", rr.TextDocument(json.dumps(doc, indent=1)), static=True)
 
 
-__all__ = ["NO_DISPLAY", "VIEWER_LEAF", "LiveViewer", "has_display", "make_stream"]
+__all__ = ["NO_DISPLAY", "VIEWER_LEAF", "LiveViewer", "has_display", "make_stream",
+           "rerun_binary"]
