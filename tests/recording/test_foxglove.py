@@ -145,10 +145,22 @@ def test_cameras_get_optical_frames_and_calibrations(tmp_path):
     chans = _channels(tmp_path / "syn.mcap")
     decoded = _validate_all(chans)
     assert decoded == {"foxglove.SceneUpdate": 3 * 2, "foxglove.FrameTransforms": 2,
-                       "foxglove.CameraCalibration": 4 * n * 2, codec.RAW_IMAGE: n * 2}
+                       "foxglove.CameraCalibration": 4 * n * 2,
+                       codec.RAW_IMAGE: n * 2 + 4 * n * 2}  # the strips, and every view alone
     img = decode(codec.RAW_IMAGE, chans["vgai/@v1/syn/agent/1/obs/image"][3][1][1])
     assert (img.width, img.height, img.encoding, img.frame_id) == (4 * w, h, "mono8", "agent_1")
     assert len(img.data) == img.step * img.height
+    strip = np.frombuffer(img.data, np.uint8).reshape(h, 4 * w)
+    for k, (cam, _) in enumerate(foxglove.CAMERAS):  # each view on its frustum, in 3-D
+        name, _, meta, msgs = chans[f"/agent_1/{cam}/image"]
+        assert name == codec.RAW_IMAGE and meta["source"] == "vgai/@v1/syn/agent/1/obs/image"
+        view = decode(name, msgs[1][1])
+        cal = chans[f"/agent_1/{cam}/calibration"][3][1][1]
+        assert (view.frame_id, view.width, view.height) == (cal["frame_id"], cal["width"],
+                                                             cal["height"])
+        np.testing.assert_array_equal(np.frombuffer(view.data, np.uint8).reshape(h, w),
+                                      strip[:, k * w:(k + 1) * w])
+        assert msgs[1][0] == chans["vgai/@v1/syn/agent/1/obs/image"][3][1][0]  # same log_time
     for i in range(n):
         for cam, _ in foxglove.CAMERAS:
             name, _, meta, msgs = chans[f"/agent_{i}/{cam}/calibration"]

@@ -20,7 +20,7 @@ from mcap.writer import Writer
 from recording_harness import vgai
 
 from vgai_world.core.rollout import Trajectory
-from vgai_world.recording import codec, load_run, read_recording
+from vgai_world.recording import codec, foxglove, load_run, read_recording
 from vgai_world.runtime import protocol as P
 
 
@@ -267,9 +267,12 @@ def test_camera_images_are_foxglove_raw_images_and_reach_viz(topology, tmp_path)
             if channel.topic.endswith("/image"):
                 assert schema.name == "foxglove.RawImage"
                 img = codec.image_from_doc(json.loads(msg.data))
-                assert img.dtype == np.uint8 and img.size > 0 and img.std() > 0
+                assert img.dtype == np.uint8 and img.size > 0
+                assert img.std() > 0 or channel.topic.startswith("/")  # a strip is not blank
                 per_topic[channel.topic] = per_topic.get(channel.topic, 0) + 1
-    assert per_topic == {f"vgai/@v1/img/agent/{i}/obs/image": steps for i in range(n)}
+    views = {f"/agent_{i}/{cam}/image": steps for i in range(n) for cam, _ in foxglove.CAMERAS}
+    assert per_topic == {**{f"vgai/@v1/img/agent/{i}/obs/image": steps for i in range(n)},
+                         **views}  # each strip, and each of its 4 views for the 3-D panel
     r = vgai("viz", str(out), "--out", str(tmp_path / "img.rrd"))
     assert r.returncode == 0, r.stderr
     ents = {c.entity_path for c in RrdReader(tmp_path / "img.rrd").stream()}

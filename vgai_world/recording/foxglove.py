@@ -18,6 +18,9 @@ own, so Foxglove and Lichtblick decode them natively. Topics start with ``/`` an
 - ``/agent_<i>/<camera>/calibration`` (``foxglove.CameraCalibration``, ``agent/<i>/obs`` with
   an image): the pinhole of each of the 4 views (90 deg HFOV, f = W/2 px), so the 3-D panel
   draws its frustum in frame ``agent_<i>/<camera>``.
+- ``/agent_<i>/<camera>/image`` (``foxglove.RawImage``, the same): that view's W x H part of the
+  camera strip, in frame ``agent_<i>/<camera>``, so the 3-D panel shows each image on its own
+  frustum (the whole strip stays on ``agent/<i>/obs/image``, which replay reads).
 - ``/swarm/metrics`` (``vgai_metrics.Step``, ``world/state``): flat numbers per step for plots:
   t, sim_time, cost, spread, fallback, ``links_<status>``, ``msgs_<type>``.
 - ``/run/counters`` (``vgai_metrics.RunCounters``, ``world/end``): the world's runtime counters.
@@ -160,6 +163,7 @@ SCHEMAS: dict[str, dict[str, Any]] = {
         "additionalProperties": {"type": "number"},
         "properties": {"t": _int(0), "sim_time": _NUM, "cost": _NUM, "spread": _NUM,
                        "fallback": _int(0)}},
+    codec.RAW_IMAGE: codec.RAW_IMAGE_SCHEMA,
     COUNTERS_SCHEMA_NAME: {
         "$schema": _DRAFT, "title": COUNTERS_SCHEMA_NAME, "type": "object",
         "description": "the world's runtime counters at the end of the run (protocol.COUNTERS)",
@@ -188,6 +192,11 @@ def camera_frame(i: int, camera: str) -> str:
 
 def calibration_topic(i: int, camera: str) -> str:
     return f"/agent_{i}/{camera}/calibration"
+
+
+def image_topic(i: int, camera: str) -> str:
+    """A view's image beside its calibration (Foxglove pairs the two by the common prefix)."""
+    return f"/agent_{i}/{camera}/image"
 
 
 def _vec(x: float, y: float, z: float) -> dict[str, float]:
@@ -354,8 +363,10 @@ class FoxgloveChannels:
         comm = flock.get("comm", "disk")
         self.radius = float(flock["radius"]) if comm == "disk" and "radius" in flock else None
 
-    def derive(self, key: str, doc: dict[str, Any], log_time: int) -> list[Derived]:
-        """The Foxglove documents a vgai document gives rise to (often none)."""
+    def derive(self, key: str, doc: dict[str, Any], log_time: int,
+               image: np.ndarray | None = None) -> list[Derived]:
+        """The Foxglove documents a vgai document gives rise to (often none); ``image`` is an
+        ``obs`` document's camera strip (``codec.to_doc``'s second value)."""
         typ, t = doc.get("type"), doc.get("t", 0)
         ts = stamp(log_time)
         if typ in ("obs", "inbox", "action", "outbox"):
@@ -364,11 +375,18 @@ class FoxgloveChannels:
             if typ == "obs" and "image_shape" in doc:
                 self._cameras = True
                 h, w4 = doc["image_shape"][:2]
-                i = doc["agent"]
-                return [Derived(calibration_topic(i, name), "foxglove.CameraCalibration",
-                                calibration(ts, i, name, w4 // len(CAMERAS), h),
-                                {"source": f"{key}/image", "camera": name})
-                        for name, _ in CAMERAS]
+                i, w = doc["agent"], w4 // len(CAMERAS)
+                out = []
+                for k, (name, _) in enumerate(CAMERAS):
+                    meta = {"source": f"{key}/image", "camera": name}
+                    out.append(Derived(calibration_topic(i, name), "foxglove.CameraCalibration",
+                                       calibration(ts, i, name, w, h), meta))
+                    if image is not None:
+                        view = image[:, k * w:(k + 1) * w]
+                        out.append(Derived(image_topic(i, name), codec.RAW_IMAGE,
+                                           codec.image_doc(view, log_time, camera_frame(i, name)),
+                                           meta))
+                return out
             return []
         if typ == "links":
             self._links[t] = (key, codec.array(doc, "status"))
@@ -420,4 +438,5 @@ class FoxgloveChannels:
 
 
 __all__ = ["CAMERAS", "SCHEMAS", "WORLD_FRAME", "Derived", "FoxgloveChannels",
-           "calibration", "frame_transforms", "optical_rotation", "quat_from_matrix", "stamp"]
+           "calibration", "calibration_topic", "frame_transforms", "image_topic",
+           "optical_rotation", "quat_from_matrix", "stamp"]

@@ -240,7 +240,7 @@ def load_run(path: Path | str) -> RunData:
     pending: dict[str, Recorded] = {}
     for m in iter_messages(path, rec):
         counts[m.topic] = counts.get(m.topic, 0) + 1
-        if m.schema == codec.RAW_IMAGE:
+        if m.schema == codec.RAW_IMAGE and not m.topic.startswith("/"):  # not a derived view
             pending[m.topic.removesuffix("/image")] = m
             continue
         if not m.schema.startswith("vgai.") or "/recorder/" in m.topic:

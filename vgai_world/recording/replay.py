@@ -51,7 +51,7 @@ def wire_messages(path: Path | str, rec: Recording | None = None) -> Iterator[Wi
     rec = rec if rec is not None else Recording(Path(path))
     pending: dict[str, dict] = {}
     for m in iter_messages(path, rec):
-        if m.schema == codec.RAW_IMAGE:
+        if m.schema == codec.RAW_IMAGE and not m.topic.startswith("/"):  # not a derived view
             pending[m.topic.removesuffix("/image")] = m.doc
             continue
         if not m.schema.startswith("vgai.") or "/recorder/" in m.topic:

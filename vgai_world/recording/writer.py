@@ -181,7 +181,7 @@ class RunWriter:
                             {"type": env.type})
         self._add(cid, key, doc, log_time, publish_ns, seq)
         if self.foxglove is not None:
-            for d in self.foxglove.derive(key, doc, log_time):
+            for d in self.foxglove.derive(key, doc, log_time, image):
                 dcid = self._channel(d.topic, d.schema, FOXGLOVE_SCHEMAS[d.schema], d.metadata)
                 self._add(dcid, d.topic, d.doc, log_time, publish_ns, None)
         self._maybe_flush()
