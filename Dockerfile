@@ -1,5 +1,7 @@
 # The vgai runtime image: world, agents, recorder, router and replay run from it
-# (docker-compose.yml). `vgai viz` needs the [viz] extra, which this image leaves out.
+# (docker-compose.yml). `vgai viz` needs the [viz] extra, which this image leaves out unless
+# EXTRAS says otherwise (the compose file's live viewer image, vgai-viz, is built with
+# EXTRAS=viz).
 #   docker build -t vgai .
 #   docker build -t vgai --build-arg BASE_IMAGE=mirror/python:3.11-slim \
 #     --build-arg PIP_INDEX_URL=https://mirror/simple --build-arg TORCH_INDEX=https://mirror/cpu .
@@ -24,10 +26,14 @@ RUN apt-get update \
 
 WORKDIR /app
 # Exact versions (constraints.txt): torch alone from the CPU index, then vgai's runtime
-# dependencies (read from pyproject.toml; a layer of its own, so code changes rebuild fast).
+# dependencies and those of the optional extras named in EXTRAS (comma-separated, default none),
+# read from pyproject.toml; a layer of its own, so code changes rebuild fast.
+ARG EXTRAS=
 COPY constraints.txt pyproject.toml ./
 RUN pip install --no-deps --index-url "${TORCH_INDEX}" "$(grep -E '^torch==' constraints.txt)" \
- && python -c "import tomllib; print('\n'.join(tomllib.load(open('pyproject.toml', 'rb'))['project']['dependencies']))" > /tmp/deps.txt \
+ && python -c "import os, tomllib; p = tomllib.load(open('pyproject.toml', 'rb'))['project']; \
+print('\n'.join(p['dependencies'] + [d for e in os.environ['EXTRAS'].split(',') if e \
+for d in p['optional-dependencies'][e]]))" > /tmp/deps.txt \
  && pip install -c constraints.txt -r /tmp/deps.txt && rm /tmp/deps.txt
 
 COPY README.md ./

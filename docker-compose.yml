@@ -6,13 +6,22 @@
 #   VGAI_N=16 VGAI_RUN=big docker compose up --exit-code-from world      # replicas follow VGAI_N
 #   VGAI_CONTROLLER=vis-grnn VGAI_CHECKPOINT=<name> docker compose up --exit-code-from world
 #   vgai viz recordings/compose/run.mcap --out run.rrd --png run.png     # on the host ([viz])
+#   VGAI_STEPS=3000 docker compose --profile viz up --build --exit-code-from world   # live view:
+#   rerun rerun+http://127.0.0.1:9877/proxy           # ... on the host, while the run goes
 #
 # Knobs (environment or .env): VGAI_N, VGAI_STEPS, VGAI_SEED, VGAI_RUN; VGAI_CONTROLLER and
 # VGAI_CHECKPOINT (a shipped checkpoint's name, found in ./checkpoints mounted at /checkpoints or
 # the image's /app/checkpoints, or a path inside the container); VGAI_WAIT (seconds the world
 # waits for the next agent) and VGAI_START_WAIT (for the first); VGAI_UID / VGAI_GID (who owns
 # the recordings: your `id -u` / `id -g`); build: BASE_IMAGE, PIP_INDEX_URL, TORCH_INDEX (see the
-# Dockerfile) and ZENOH_IMAGE (the router's image), for building behind a mirror.
+# Dockerfile) and ZENOH_IMAGE (the router's image), for building behind a mirror; VGAI_VIZ_PORT
+# (the live viewer's port on the host, default 9877).
+#
+# Live view (the `viz` profile): a `viewer` service, `vgai viz --live` in an image with the [viz]
+# extra (vgai-viz, EXTRAS=viz), subscribes to the run like the recorder and serves it to Rerun
+# viewers over gRPC on port 9877; the world waits for it to be subscribed (healthy) when the
+# profile is on, so it shows every step, and it keeps serving after the run until compose stops
+# it. Without the profile the service and its image do not exist.
 #
 # How the run ends: --exit-code-from world stops every container as soon as the first one exits
 # and returns the world's status, so the world must be the first to exit. It is: after the end
@@ -92,6 +101,9 @@ services:
         condition: service_started
       recorder:
         condition: service_healthy
+      viewer:  # only with --profile viz
+        condition: service_healthy
+        required: false
 
   agent:
     <<: *vgai
@@ -105,3 +117,22 @@ services:
     depends_on:
       - router
       - world
+
+  viewer:
+    <<: *vgai
+    image: vgai-viz:latest
+    build:
+      context: .
+      args: [BASE_IMAGE, PIP_INDEX_URL, TORCH_INDEX, EXTRAS=viz]
+    profiles: [viz]
+    command: ["vgai", "viz", "--live", "--run", "${VGAI_RUN:-compose}",
+              "--connect", "tcp/router:7447", "--serve", "9877", "--bind", "0.0.0.0",
+              "--ready-file", "/tmp/vgai-viewer.ready", "--exit-delay", "3600"]
+    ports:
+      - "${VGAI_VIZ_PORT:-9877}:9877"
+    healthcheck:
+      test: ["CMD", "test", "-f", "/tmp/vgai-viewer.ready"]
+      interval: 1s
+      timeout: 1s
+      retries: 60
+      start_period: 300s

@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Compose smoke test, for real: build the image, run N = 4 agents for 30 steps with
 # `docker compose up --exit-code-from world`, decode the MCAP with vgai's reader, check every
-# container's exit status, tear down, and print the timings. Needs a Docker engine and Compose v2.
+# container's exit status; then a run whose world fails (no agent, VGAI_START_WAIT=5) must end
+# by itself with the world's status 3 and its error; tear down, and print the timings. Needs a
+# Docker engine and Compose v2.
 #   bash scripts/compose_smoke.sh            # VGAI_N / VGAI_STEPS / VGAI_RUN override the run
 # Machine-specific settings (mirrors, a local base image) belong in docker-compose.override.yml,
 # which compose picks up by itself. PYTHON: the interpreter that decodes the MCAP (default .venv).
@@ -19,10 +21,14 @@ secs() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.1f", b - a }'; }
 fail() { echo "compose smoke: FAILED: $*" >&2; echo "(compose log: $LOG)" >&2; exit 1; }
 
 docker compose version >/dev/null 2>&1 || fail "needs Compose v2 (docker compose)"
-down() { docker compose down --remove-orphans --timeout 10 >/dev/null 2>&1 || true; }
+FAILP=$COMPOSE_PROJECT_NAME-fail  # the failing run's own project, so it starts from nothing
+down() {
+  docker compose down --remove-orphans --timeout 10 >/dev/null 2>&1 || true
+  docker compose -p "$FAILP" down --remove-orphans --timeout 10 >/dev/null 2>&1 || true
+}
 trap down EXIT
 down
-rm -rf "recordings/$VGAI_RUN"
+rm -rf "recordings/$VGAI_RUN" "recordings/$VGAI_RUN-fail"
 mkdir -p recordings checkpoints
 
 t0=$(now)
@@ -64,12 +70,30 @@ assert all(len(run.actions[t]) == n for t in range(steps)), "missing actions"
 print(f"  {path}: N={run.n}, {len(run.steps)} steps, end message present")
 EOF
 
+# A failing world ends the run too: no agent comes, the world gives up after VGAI_START_WAIT
+# with exit 3 and says why; compose stops router and recorder and returns the world's status.
 t4=$(now)
+set +e
+VGAI_RUN=$VGAI_RUN-fail VGAI_START_WAIT=5 \
+  docker compose -p "$FAILP" up --scale agent=0 --exit-code-from world >"$LOG.fail" 2>&1
+frc=$?
+set -e
+t5=$(now)
+cat "$LOG.fail" >>"$LOG"
+[ "$frc" -eq 3 ] || { tail -40 "$LOG.fail" >&2; fail "a failing world: up exited $frc, not 3"; }
+grep -q "did not appear" "$LOG.fail" || fail "a failing world: its error is not in the log"
+echo "  a failing world (no agent, VGAI_START_WAIT=5): up exited 3 with the world's error"
+for id in $(docker compose -p "$FAILP" ps -q); do  # -q without -a: running ones
+  fail "a failing world left $(docker inspect -f '{{.Name}}' "$id") running"
+done
+
+t6=$(now)
 down
 trap - EXIT
-t5=$(now)
+t7=$(now)
 size=$(docker image inspect -f '{{.Size}}' vgai:latest | awk '{ printf "%.2f GB", $1 / 1e9 }')
 echo "compose smoke: ok (N=$VGAI_N, $VGAI_STEPS steps)"
 echo "  build $(secs "$t0" "$t1") s, create $(secs "$t1" "$t2") s, up to the world's exit" \
-     "$(secs "$t2" "$t3") s, down $(secs "$t4" "$t5") s; image vgai:latest $size"
-rm -f "$LOG"
+     "$(secs "$t2" "$t3") s, failing run $(secs "$t4" "$t5") s, down $(secs "$t6" "$t7") s;" \
+     "image vgai:latest $size"
+rm -f "$LOG" "$LOG.fail"

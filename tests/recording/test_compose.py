@@ -77,6 +77,13 @@ def test_compose_file_matches_the_compose_specification():
         assert set(svc["build"]["args"]) == {"BASE_IMAGE", "PIP_INDEX_URL", "TORCH_INDEX"}
     assert services["agent"]["deploy"]["replicas"]
     assert (ROOT / "Dockerfile").is_file()
+    viewer = services["viewer"]  # the live view: only with --profile viz, waited for then
+    assert viewer["profiles"] == ["viz"] and "EXTRAS=viz" in viewer["build"]["args"]
+    assert viewer["image"] != services["world"]["image"]  # the lean image stays lean
+    assert services["world"]["depends_on"]["viewer"] == {"condition": "service_healthy",
+                                                         "required": False}
+    assert viewer["healthcheck"]["test"][-1] in viewer["command"]  # its ready file
+    assert interpolate(viewer["ports"], {}) == ["9877:9877"]
 
 
 def test_dockerfile_takes_mirror_arguments_and_the_context_leaves_bulk_out():
@@ -85,8 +92,18 @@ def test_dockerfile_takes_mirror_arguments_and_the_context_leaves_bulk_out():
         assert re.search(rf"^ARG {arg}=\S+", text, re.M), arg
     assert re.search(r"^FROM \$\{BASE_IMAGE\}", text, re.M)
     assert "-c constraints.txt" in text and "COPY checkpoints" in text
-    assert "[viz]" not in text.split("CMD")[0].replace("# (docker-compose.yml). `vgai viz` "
-                                                        "needs the [viz] extra", "")
+    assert re.search(r"^ARG EXTRAS=$", text, re.M)  # no extra by default
+    assert "rerun" not in "".join(ln for ln in text.splitlines() if not ln.startswith("#"))
+    # The dependency list the image installs, computed by the Dockerfile's own code.
+    joined = text.replace("\\\n", "")
+    code = re.search(r'python -c "(.*?)" > /tmp/deps.txt', joined).group(1)
+    for extras, rerun in (("", False), ("viz", True)):
+        r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                           text=True, timeout=60, env=dict(os.environ, EXTRAS=extras))
+        assert r.returncode == 0, r.stderr
+        deps = r.stdout.split()
+        assert "mcap" in " ".join(deps) and any(d.startswith("torch") for d in deps)
+        assert any(d.startswith("rerun-sdk") for d in deps) is rerun, (extras, deps)
     ignored = {ln.strip().rstrip("/") for ln in (ROOT / ".dockerignore").read_text().splitlines()
                if ln.strip() and not ln.startswith("#")}
     assert {".git", ".venv", "runs", "recordings"} <= ignored
@@ -119,7 +136,7 @@ def _knobs(tmp_path: Path) -> dict[str, str]:
 def test_every_service_command_is_a_vgai_subcommand_whose_arguments_parse(tmp_path, knobs):
     env = _knobs(tmp_path) if knobs else {}
     services = _vgai_services(env)
-    assert set(services) == {"world", "recorder", "agent"}
+    assert set(services) == {"world", "recorder", "agent", "viewer"}
     parsed = {}
     for name, argv in services.items():
         assert argv[0] in COMMANDS, f"service {name}: {argv[0]!r} is not a vgai subcommand"
@@ -129,9 +146,13 @@ def test_every_service_command_is_a_vgai_subcommand_whose_arguments_parse(tmp_pa
         except SystemExit as e:
             pytest.fail(f"service {name}: `vgai {' '.join(argv)}` does not parse ({e})")
     world, agent, recorder = parsed["world"], parsed["agent"], parsed["recorder"]
+    viewer = parsed["viewer"]
     rt = config_from_args(world, RuntimeConfig)
     assert rt.wait_recorder is True
-    assert agent.exit_delay > 0 and recorder.exit_delay > 0, "the world must exit first"
+    assert min(agent.exit_delay, recorder.exit_delay, viewer.exit_delay) > 0, \
+        "the world must exit first"
+    assert viewer.live and viewer.run == rt.run and (viewer.serve, viewer.bind) == (9877,
+                                                                                    "0.0.0.0")
     if knobs:
         fl = config_from_args(world, FlockConfig)
         assert (fl.n, fl.steps, fl.seed, rt.run) == (16, 30, 3, "big")
@@ -182,20 +203,25 @@ def test_world_start_wait_is_separate_from_the_wait_between_agents(tmp_path):
     assert "within 3 s (--start-timeout" in r.stderr
 
 
-@pytest.mark.parametrize("ids", ["auto", "explicit"])
-def test_compose_topology_runs_without_docker(tmp_path, ids):
-    """router -> recorder (healthy = ready file) -> world -> N agent replicas, as in the file;
-    then what ``docker compose up --exit-code-from world`` does: the first process to exit
-    (it must be the world, with status 0) stops all the others, which must exit 0."""
+@pytest.mark.parametrize("ids, viz", [("auto", True), ("explicit", False)])
+def test_compose_topology_runs_without_docker(tmp_path, ids, viz):
+    """router -> recorder (healthy = ready file) [-> viewer of the viz profile, healthy = ready
+    file] -> world -> N agent replicas, as in the file; then what ``docker compose up
+    --exit-code-from world`` does: the first process to exit (it must be the world, with status
+    0) stops all the others, which must exit 0. The viewer served every step."""
     n, steps, run = 3, 10, "composetest"
     env = {"VGAI_N": str(n), "VGAI_STEPS": str(steps), "VGAI_RUN": run}
-    port = free_port()
+    port, viz_port = free_port(), free_port()
     services = _vgai_services(env)
-    ready = tmp_path / "recorder.ready"
+    ready, viz_ready = tmp_path / "recorder.ready", tmp_path / "viewer.ready"
 
     def local(argv: list[str]) -> list[str]:
         argv = [a.replace("tcp/router:7447", f"tcp/127.0.0.1:{port}")
-                 .replace("/tmp/vgai-recorder.ready", str(ready)) for a in argv]
+                 .replace("/tmp/vgai-recorder.ready", str(ready))
+                 .replace("/tmp/vgai-viewer.ready", str(viz_ready)) for a in argv]
+        if "--serve" in argv:  # the container's port and address, here on loopback
+            argv[argv.index("--serve") + 1] = str(viz_port)
+            argv[argv.index("--bind") + 1] = "127.0.0.1"
         return argv
 
     procs: list[subprocess.Popen] = []
@@ -221,6 +247,10 @@ def test_compose_topology_runs_without_docker(tmp_path, ids):
         start(["router", "--listen", f"tcp/127.0.0.1:{port}"], "router.log")
         recorder = start(local(services["recorder"]), "recorder.log")
         wait_for(ready.exists, "recorder healthy (ready file)")
+        viewers = []
+        if viz:
+            viewers.append(start(local(services["viewer"]), "viewer.log"))
+            wait_for(viz_ready.exists, "viewer healthy (ready file)")
         world = start(local(services["world"]), "world.log")
         agents = []
         for k in range(n):
@@ -230,12 +260,16 @@ def test_compose_topology_runs_without_docker(tmp_path, ids):
             agents.append(start(argv, f"agent{k}.log"))
         assert world.wait(timeout=120) == 0, (tmp_path / "world.log").read_text()[-2000:]
         time.sleep(0.5)  # compose reacts to the world's exit; nobody else may have exited first
-        rest = [recorder, *agents]
+        rest = [recorder, *viewers, *agents]
         assert [p.poll() for p in rest] == [None] * len(rest), "the world was not first out"
         for p in rest:
             p.send_signal(signal.SIGTERM)
         assert recorder.wait(timeout=30) == 0, (tmp_path / "recorder.log").read_text()[-2000:]
         assert [p.wait(timeout=30) for p in agents] == [0] * n
+        for p in viewers:
+            assert p.wait(timeout=30) == 0, (tmp_path / "viewer.log").read_text()[-2000:]
+            assert f"live view of run {run}: {steps} steps (run ended)" in (
+                tmp_path / "viewer.log").read_text()
         data = load_run(tmp_path / "recordings" / run / "run.mcap")
         assert data.n == n and len(data.steps) == steps and data.end is not None
         assert all(len(data.actions[t]) == n for t in range(steps))

@@ -26,9 +26,11 @@ import logging
 import signal
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 from vgai_world.core.config import ConfigError
+from vgai_world.runtime.processes import EXIT_DELAY_HELP, hold
 from vgai_world.runtime.transport import add_endpoint_args, endpoints_from_args, open_session
 
 log = logging.getLogger(__name__)
@@ -66,6 +68,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                       help="stop after this many seconds even if the run has not ended")
     live.add_argument("--ready-file", type=Path, default=None,
                       help="create this file once subscribed; removed at exit")
+    live.add_argument("--exit-delay", type=float, default=0.0, metavar="SECONDS",
+                      help=EXIT_DELAY_HELP + "; a --serve server keeps serving the run to "
+                           "viewers that connect meanwhile")
     add_endpoint_args(p, default_mode="client")
 
 
@@ -137,9 +142,11 @@ def _live(args: argparse.Namespace) -> int:
         session = open_session(ep)
     except ConnectionError as e:
         raise ConfigError(str(e)) from None
+    stopped = threading.Event()
     with session, LiveViewer(session, args.run, rec, images=args.images) as viewer:
         def _stop(signum: int, _frame: object) -> None:
             log.info("live view: %s, stopping", signal.Signals(signum).name)
+            stopped.set()
             viewer.stop()
 
         old = {s: signal.signal(s, _stop) for s in (signal.SIGTERM, signal.SIGINT)}
@@ -150,6 +157,8 @@ def _live(args: argparse.Namespace) -> int:
             args.ready_file.write_text(f"{args.run}\n")
         try:
             reason = viewer.serve(linger=args.linger, timeout=args.timeout)
+            if reason == "run ended":
+                hold(args.exit_delay, stopped)  # a --serve server keeps serving meanwhile
         finally:
             for s, h in old.items():
                 signal.signal(s, h)
