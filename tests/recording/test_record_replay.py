@@ -6,6 +6,7 @@ short still replays and visualises up to its last complete chunk, with a warning
 from __future__ import annotations
 
 import json
+import re
 import threading
 import time
 from pathlib import Path
@@ -162,6 +163,40 @@ def test_viz_writes_an_rrd_the_rerun_reader_opens(recorded, tmp_path):
     assert steps_logged == set(range(recorded.cfg.steps))
     img = cv2.imread(str(png))
     assert img is not None and img.shape[0] > 100 and (img < 250).any()
+
+
+def test_viz_png_has_axes_scale_bar_velocity_legend_and_the_cost(recorded, tmp_path,
+                                                                  monkeypatch):
+    """`vgai viz --png`: the title names the run and its cost (eq. 2, the world's own figure),
+    the axes note says what x and y are, a metre scale bar, and a velocity legend arrow drawn at
+    the agents' arrow scale (ARROW_S seconds of travel), labelled with its speed."""
+    from vgai_world.recording import viz
+
+    texts, arrows = [], []
+    put, arrow = cv2.putText, cv2.arrowedLine
+    monkeypatch.setattr(cv2, "putText", lambda img, t, *a, **k: (texts.append(t),
+                                                                 put(img, t, *a, **k))[1])
+    monkeypatch.setattr(cv2, "arrowedLine", lambda img, p, q, *a, **k: (
+        arrows.append((p, q)), arrow(img, p, q, *a, **k))[1])
+    run = load_run(recorded.mcap)
+    viz.write_png(run, tmp_path / "run.png")
+    _, msgs = read_recording(recorded.mcap)
+    last = max((m.doc for m in msgs if m.topic.endswith("/world/state")), key=lambda d: d["t"])
+    title = re.fullmatch(rf"run {recorded.run}: N={recorded.cfg.n}, {recorded.cfg.steps} "
+                         r"steps, cost \(velocity spread\) (\S+)", texts[-1])
+    assert title and float(title.group(1)) == pytest.approx(
+        float(codec.array(last, "cost")[0]), rel=1e-3)  # the world's own cost, eq. (2)
+    assert "x right, y up, in metres; ring: start, dot: end" in texts
+    assert sum(bool(re.fullmatch(r"[0-9.e+-]+ m", t)) for t in texts) == 1  # the scale bar
+    (legend,) = [t for t in texts if t.startswith("final velocity")]
+    speed = float(re.fullmatch(r"final velocity, ([0-9.]+) m/s \(arrow: 0.25 s of travel\)",
+                               legend).group(1))
+    assert len(arrows) == recorded.cfg.n + 1  # one per agent and the legend's
+    (p, q), size, margin = arrows[-1], 900, 60
+    tips = run.positions[-1] + run.velocities[-1] * viz.ARROW_S
+    pts = np.concatenate([run.positions.reshape(-1, 2), tips])
+    scale = (size - 2 * margin) / float(max(pts.max(0) - pts.min(0)))
+    assert p[1] == q[1] and q[0] - p[0] == int(speed * viz.ARROW_S * scale) >= 30
 
 
 @pytest.mark.parametrize("frac", [0.3, 0.7])
