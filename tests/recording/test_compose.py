@@ -166,6 +166,28 @@ def test_every_service_command_is_a_vgai_subcommand_whose_arguments_parse(tmp_pa
         assert rt.wait_timeout > 60 and rt.start_timeout >= 300
 
 
+@pytest.mark.parametrize("controller", ["vis-grnn-disk", "grnn", "local"])
+def test_controller_knob_takes_any_controller_without_a_checkpoint(controller):
+    """VGAI_CONTROLLER alone: a shipped checkpoint's name, a learned architecture (its shipped
+    default) or a baseline; world and agents resolve it to the same controller and weights."""
+    from vgai_agent.registry import LEARNED
+    from vgai_agent.zoo import resolve_controller, shipped
+
+    services = _vgai_services({"VGAI_CONTROLLER": controller})
+    got = []
+    for name in ("world", "agent"):
+        args = build_parser(services[name][0])[0].parse_args(services[name][1:])
+        comm = config_from_args(args, FlockConfig).comm
+        got.append(resolve_controller(args.controller, args.checkpoint, comm, LEARNED))
+    assert got[0] == got[1]
+    arch, ckpt = got[0]
+    if controller == "local":
+        assert (arch, ckpt) == ("local", None)
+    else:
+        assert arch in LEARNED and ckpt == shipped()[f"{arch}-disk" if controller == "grnn"
+                                                     else controller]
+
+
 def test_checkpoints_by_name(tmp_path, monkeypatch):
     mounted, shipped = tmp_path / "mounted", tmp_path / "shipped"
     for d in (mounted / "mine", shipped / "mine", shipped / "vis-grnn-disk"):
