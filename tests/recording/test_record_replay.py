@@ -6,6 +6,7 @@ short still replays and visualises up to its last complete chunk, with a warning
 from __future__ import annotations
 
 import json
+import re
 import threading
 import time
 from pathlib import Path
@@ -20,7 +21,7 @@ from mcap.writer import Writer
 from recording_harness import vgai
 
 from vgai_world.core.rollout import Trajectory
-from vgai_world.recording import codec, load_run, read_recording
+from vgai_world.recording import codec, foxglove, load_run, read_recording
 from vgai_world.runtime import protocol as P
 
 
@@ -164,6 +165,40 @@ def test_viz_writes_an_rrd_the_rerun_reader_opens(recorded, tmp_path):
     assert img is not None and img.shape[0] > 100 and (img < 250).any()
 
 
+def test_viz_png_has_axes_scale_bar_velocity_legend_and_the_cost(recorded, tmp_path,
+                                                                  monkeypatch):
+    """`vgai viz --png`: the title names the run and its cost (eq. 2, the world's own figure),
+    the axes note says what x and y are, a metre scale bar, and a velocity legend arrow drawn at
+    the agents' arrow scale (ARROW_S seconds of travel), labelled with its speed."""
+    from vgai_world.recording import viz
+
+    texts, arrows = [], []
+    put, arrow = cv2.putText, cv2.arrowedLine
+    monkeypatch.setattr(cv2, "putText", lambda img, t, *a, **k: (texts.append(t),
+                                                                 put(img, t, *a, **k))[1])
+    monkeypatch.setattr(cv2, "arrowedLine", lambda img, p, q, *a, **k: (
+        arrows.append((p, q)), arrow(img, p, q, *a, **k))[1])
+    run = load_run(recorded.mcap)
+    viz.write_png(run, tmp_path / "run.png")
+    _, msgs = read_recording(recorded.mcap)
+    last = max((m.doc for m in msgs if m.topic.endswith("/world/state")), key=lambda d: d["t"])
+    title = re.fullmatch(rf"run {recorded.run}: N={recorded.cfg.n}, {recorded.cfg.steps} "
+                         r"steps, cost \(velocity spread\) (\S+)", texts[-1])
+    assert title and float(title.group(1)) == pytest.approx(
+        float(codec.array(last, "cost")[0]), rel=1e-3)  # the world's own cost, eq. (2)
+    assert "x right, y up, in metres; ring: start, dot: end" in texts
+    assert sum(bool(re.fullmatch(r"[0-9.e+-]+ m", t)) for t in texts) == 1  # the scale bar
+    (legend,) = [t for t in texts if t.startswith("final velocity")]
+    speed = float(re.fullmatch(r"final velocity, ([0-9.]+) m/s \(arrow: 0.25 s of travel\)",
+                               legend).group(1))
+    assert len(arrows) == recorded.cfg.n + 1  # one per agent and the legend's
+    (p, q), size, margin = arrows[-1], 900, 60
+    tips = run.positions[-1] + run.velocities[-1] * viz.ARROW_S
+    pts = np.concatenate([run.positions.reshape(-1, 2), tips])
+    scale = (size - 2 * margin) / float(max(pts.max(0) - pts.min(0)))
+    assert p[1] == q[1] and q[0] - p[0] == int(speed * viz.ARROW_S * scale) >= 30
+
+
 @pytest.mark.parametrize("frac", [0.3, 0.7])
 def test_truncated_recording_replays_and_visualises_with_a_warning(recorded, tmp_path, frac):
     data = recorded.mcap.read_bytes()
@@ -267,9 +302,12 @@ def test_camera_images_are_foxglove_raw_images_and_reach_viz(topology, tmp_path)
             if channel.topic.endswith("/image"):
                 assert schema.name == "foxglove.RawImage"
                 img = codec.image_from_doc(json.loads(msg.data))
-                assert img.dtype == np.uint8 and img.size > 0 and img.std() > 0
+                assert img.dtype == np.uint8 and img.size > 0
+                assert img.std() > 0 or channel.topic.startswith("/")  # a strip is not blank
                 per_topic[channel.topic] = per_topic.get(channel.topic, 0) + 1
-    assert per_topic == {f"vgai/@v1/img/agent/{i}/obs/image": steps for i in range(n)}
+    views = {f"/agent_{i}/{cam}/image": steps for i in range(n) for cam, _ in foxglove.CAMERAS}
+    assert per_topic == {**{f"vgai/@v1/img/agent/{i}/obs/image": steps for i in range(n)},
+                         **views}  # each strip, and each of its 4 views for the 3-D panel
     r = vgai("viz", str(out), "--out", str(tmp_path / "img.rrd"))
     assert r.returncode == 0, r.stderr
     ents = {c.entity_path for c in RrdReader(tmp_path / "img.rrd").stream()}
