@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from vgai_world.core.edges import EdgeList, as_edges
+
 _SIGN = {"paper": 1.0, "tanner": -1.0}
 
 
@@ -23,9 +25,12 @@ def potential(d: np.ndarray, rho: float, kind: str = "paper") -> np.ndarray:
 
 
 def repulsion(
-    positions: np.ndarray, rho: float, kind: str = "paper", adj: np.ndarray | None = None
+    positions: np.ndarray, rho: float, kind: str = "paper",
+    adj: EdgeList | np.ndarray | None = None
 ) -> np.ndarray:
-    """-sum_j grad_{r_i} U(r_i, r_j) over pairs closer than rho (restricted to adj if given).
+    """-sum_j grad_{r_i} U(r_i, r_j) over pairs closer than rho (restricted to the links of
+    ``adj``, an ``EdgeList`` or a dense (N, N) bool, if given: the force of j on i counts at i
+    iff i hears j).
 
     Only pairs within rho contribute, so a KD-tree keeps this O(N log N + pairs).
     """
@@ -45,8 +50,9 @@ def repulsion(
         np.add.at(out, i, f)
         np.add.at(out, j, -f)
     else:
-        wi = adj[i, j]  # i hears j: the force of j on i counts at i
-        wj = adj[j, i]
+        edges = as_edges(adj)
+        wi = edges.contains(i, j)  # i hears j: the force of j on i counts at i
+        wj = edges.contains(j, i)
         np.add.at(out, i[wi], f[wi])
         np.add.at(out, j[wj], -f[wj])
     return out
@@ -64,14 +70,16 @@ def centralized_action(
 def local_action(
     positions: np.ndarray,
     velocities: np.ndarray,
-    adj: np.ndarray,
+    adj: EdgeList | np.ndarray,
     rho: float,
     kind: str = "paper",
 ) -> np.ndarray:
-    """Eq. (3) restricted to one-hop neighbours: agent i sums only over j with adj[i, j]."""
-    a = adj.astype(np.float64)
-    consensus = -(a.sum(axis=1, keepdims=True) * velocities - a @ velocities)
-    return consensus + repulsion(positions, rho, kind, adj=adj)
+    """Eq. (3) restricted to one-hop neighbours: agent i sums only over the senders j it hears
+    (``adj``: the delivered graph as an ``EdgeList``, or dense (N, N) bool). O(N log N + E)."""
+    edges = as_edges(adj)
+    deg = edges.in_degree().astype(np.float64)[:, None]
+    consensus = -(deg * velocities - edges.segment_sum(velocities[edges.send]))
+    return consensus + repulsion(positions, rho, kind, adj=edges)
 
 
 def local_action_one(
@@ -94,20 +102,25 @@ def local_action_one(
 
 
 def relative_features(
-    positions: np.ndarray, velocities: np.ndarray, adj: np.ndarray
+    positions: np.ndarray, velocities: np.ndarray, adj: EdgeList | np.ndarray
 ) -> np.ndarray:
     """The 6 perfect-state features per agent (Tolstaya et al.): sums over neighbours j of
-    v_i - v_j, r_ij/|r_ij|^4 and r_ij/|r_ij|^2, each per axis. Returns (N, 6)."""
+    v_i - v_j, r_ij/|r_ij|^4 and r_ij/|r_ij|^2, each per axis. Returns (N, 6) float64.
+
+    ``adj``: the delivered graph (``EdgeList``, or dense (N, N) bool); O(E) work and memory.
+    A coincident neighbour (r_ij = 0) contributes nothing."""
     n = len(positions)
-    rij = positions[:, None, :] - positions[None, :, :]
-    d2 = np.einsum("ijk,ijk->ij", rij, rij)
-    a = adj & (d2 > 0)
-    inv2 = np.divide(1.0, d2, out=np.zeros_like(d2), where=a)
-    dv = (velocities[:, None, :] - velocities[None, :, :]) * a[..., None]
+    edges = as_edges(adj)
+    i, j = edges.recv, edges.send
+    rij = positions[i] - positions[j]
+    d2 = np.einsum("ij,ij->i", rij, rij)
+    ok = d2 > 0
+    inv2 = np.divide(1.0, d2, out=np.zeros_like(d2), where=ok)
+    dv = (velocities[i] - velocities[j]) * ok[:, None]
     out = np.empty((n, 6))
-    out[:, 0:2] = dv.sum(axis=1)
-    out[:, 2:4] = (rij * (inv2**2)[..., None]).sum(axis=1)
-    out[:, 4:6] = (rij * inv2[..., None]).sum(axis=1)
+    out[:, 0:2] = edges.segment_sum(dv)
+    out[:, 2:4] = edges.segment_sum(rij * (inv2**2)[:, None])
+    out[:, 4:6] = edges.segment_sum(rij * inv2[:, None])
     return out
 
 

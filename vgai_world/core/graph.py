@@ -1,7 +1,10 @@
 """Radio link models (disk, KNN), per-link loss, and the graph shift operator.
 
 Convention: ``adj[i, j]`` is True iff the link (j, i) exists, i.e. agent i can hear agent j
-(the paper's [S]_ij != 0 iff (j, i) in E). No self-loops. Topology (``reachable``) is a pure
+(the paper's [S]_ij != 0 iff (j, i) in E). No self-loops. Graphs are built and held as
+``EdgeList`` s (``core.edges``: sorted (receiver, sender) arrays, O(E) memory, KD-tree
+construction); the ``*_graph`` / ``reachable`` / ``delivered`` / ``shift_operator`` functions
+are their dense (N, N) forms for small N and tests. Topology (``reachable``) is a pure
 function of positions; whether a message on an existing link gets through (``delivered``) is a
 separate, seeded decision that depends only on (run seed, step, sender, receiver), so every
 driver of the same run drops the same packets.
@@ -12,65 +15,90 @@ from __future__ import annotations
 import numpy as np
 
 from vgai_world.core.config import FlockConfig
+from vgai_world.core.edges import EdgeList
 
 
-def disk_graph(positions: np.ndarray, radius: float) -> np.ndarray:
-    """Agents within ``radius`` metres of each other are linked (symmetric)."""
+def disk_edges(positions: np.ndarray, radius: float) -> EdgeList:
+    """Agents within ``radius`` metres of each other are linked (symmetric), by a KD-tree:
+    O(N log N + E)."""
     n = len(positions)
-    adj = np.zeros((n, n), dtype=bool)
     from scipy.spatial import cKDTree  # lazy: agent hosts import this module, not scipy
     pairs = cKDTree(positions).query_pairs(radius, output_type="ndarray")
-    if len(pairs):
-        adj[pairs[:, 0], pairs[:, 1]] = True
-        adj[pairs[:, 1], pairs[:, 0]] = True
-    return adj
+    if not len(pairs):
+        return EdgeList.empty(n)
+    i, j = pairs[:, 0].astype(np.int64), pairs[:, 1].astype(np.int64)
+    return EdgeList.from_keys(n, np.sort(np.concatenate([i * n + j, j * n + i])))
 
 
-def knn_graph(positions: np.ndarray, k: int, symmetry: str = "none") -> np.ndarray:
+def knn_edges(positions: np.ndarray, k: int, symmetry: str = "none") -> EdgeList:
     """Agent i hears its k nearest others; ``symmetry`` 'union' or 'mutual' symmetrizes."""
     n = len(positions)
     if not 1 <= k < n:
         raise ValueError(f"k_nn={k} needs 1 <= k < n={n}")
+    if symmetry not in ("none", "union", "mutual"):
+        raise ValueError(f"knn symmetry {symmetry!r}: use none, union or mutual")
     # k + 1 because each query's own point is among its nearest; drop it (or, if coincident
     # points pushed it out of the list, drop the farthest) so every row keeps exactly k others.
     from scipy.spatial import cKDTree  # lazy: agent hosts import this module, not scipy
     _, idx = cKDTree(positions).query(positions, k=k + 1)
     keep = idx != np.arange(n)[:, None]
     keep[keep.all(axis=1), -1] = False
-    adj = np.zeros((n, n), dtype=bool)
-    adj[np.repeat(np.arange(n), k), idx[keep]] = True
+    recv = np.repeat(np.arange(n, dtype=np.int64), k)
+    send = idx[keep].astype(np.int64)
+    # each row's k senders are distinct, so the keys are unique: sort them by (recv, send)
+    edges = EdgeList.from_keys(n, np.sort(recv * n + send))
     if symmetry == "union":
-        adj = adj | adj.T
-    elif symmetry == "mutual":
-        adj = adj & adj.T
-    elif symmetry != "none":
-        raise ValueError(f"knn symmetry {symmetry!r}: use none, union or mutual")
-    return adj
+        return edges.union(edges.transpose())
+    if symmetry == "mutual":
+        return edges.intersection(edges.transpose())
+    return edges
+
+
+def reachable_edges(positions: np.ndarray, cfg: FlockConfig) -> EdgeList:
+    """The communication graph at these positions under the configured link model."""
+    if cfg.comm == "disk":
+        return disk_edges(positions, cfg.radius)
+    return knn_edges(positions, cfg.k_nn, cfg.knn_symmetry)
+
+
+def disk_graph(positions: np.ndarray, radius: float) -> np.ndarray:
+    """Dense (N, N) form of ``disk_edges`` (small N)."""
+    return disk_edges(positions, radius).dense()
+
+
+def knn_graph(positions: np.ndarray, k: int, symmetry: str = "none") -> np.ndarray:
+    """Dense (N, N) form of ``knn_edges`` (small N)."""
+    return knn_edges(positions, k, symmetry).dense()
 
 
 def reachable(positions: np.ndarray, cfg: FlockConfig) -> np.ndarray:
-    """The communication graph at these positions under the configured link model."""
-    if cfg.comm == "disk":
-        return disk_graph(positions, cfg.radius)
-    return knn_graph(positions, cfg.k_nn, cfg.knn_symmetry)
+    """Dense (N, N) form of ``reachable_edges`` (small N)."""
+    return reachable_edges(positions, cfg).dense()
 
 
 _LOSS_SALT = 0x5647_4149  # "VGAI": separates the loss stream from other uses of the seed
 
 
-def delivered(adj: np.ndarray, seed: int, step: int, loss: float) -> np.ndarray:
-    """Links of ``adj`` whose message at ``step`` gets through, each lost with prob. ``loss``.
+def delivered_mask(edges: EdgeList, seed: int, step: int, loss: float) -> np.ndarray:
+    """(E,) bool: which links of ``edges`` get their message through at ``step``, each lost
+    with prob. ``loss``.
 
     The draw for link (sender j -> receiver i) is a pure function of (seed, step, j, i): a
-    counter-based hash, so it is the same in-process, in the radio process and on replay.
+    counter-based hash, so it is the same in-process, in the radio process and on replay, and
+    the same whether the graph is held as edges or as a dense matrix.
     """
     if loss <= 0.0:
-        return adj.copy()
-    n = adj.shape[0]
-    recv, send = np.meshgrid(np.arange(n, dtype=np.uint64), np.arange(n, dtype=np.uint64),
-                             indexing="ij")
-    u = link_uniform(seed, step, send, recv)
-    return adj & (u >= loss)
+        return np.ones(len(edges), dtype=bool)
+    u = link_uniform(seed, step, edges.send.astype(np.uint64), edges.recv.astype(np.uint64))
+    return u >= loss
+
+
+def delivered(adj: np.ndarray, seed: int, step: int, loss: float) -> np.ndarray:
+    """Dense form of ``delivered_mask``: the links of ``adj`` whose message gets through."""
+    edges = EdgeList.from_dense(adj)
+    out = np.zeros_like(np.asarray(adj, dtype=bool))
+    out[edges.recv, edges.send] = delivered_mask(edges, seed, step, loss)
+    return out
 
 
 def link_uniform(seed: int, step: int, sender: np.ndarray | int, receiver: np.ndarray | int
@@ -91,8 +119,20 @@ def _mix(z: np.ndarray) -> np.ndarray:
         return z ^ (z >> np.uint64(31))
 
 
+def shift_weights(edges: EdgeList, kind: str = "mean") -> np.ndarray:
+    """(E,) float64 s_ij of the GSO S(t) at each edge of a (delivered) graph: 'adjacency' (1)
+    or row-normalised 'mean' (1 / |N_i|); the sparse form of ``shift_operator``, the same
+    numbers (``edges.scatter(shift_weights(edges)) == shift_operator(edges.dense())``)."""
+    if kind == "adjacency":
+        return np.ones(len(edges))
+    if kind == "mean":
+        return 1.0 / edges.in_degree().astype(np.float64)[edges.recv]
+    raise ValueError(f"gso {kind!r}: use adjacency or mean")
+
+
 def shift_operator(adj: np.ndarray, kind: str = "mean") -> np.ndarray:
-    """The GSO S(t) from a (delivered) adjacency: 'adjacency' or row-normalised 'mean'."""
+    """The dense (N, N) GSO S(t) from a (delivered) adjacency: 'adjacency' or row-normalised
+    'mean' (small N; ``shift_weights`` is the sparse form)."""
     s = adj.astype(np.float64)
     if kind == "adjacency":
         return s
