@@ -8,6 +8,9 @@ receiver i, the message of every sender j with a link j -> i in the graph of pos
 then applies receiver i's byte budget. Every decision is a pure function of (run seed, t, j, i),
 so the in-process rollout, the distributed run and a replay drop the same packets.
 
+Every per-step structure is sparse (``core.edges.EdgeList``: the graph's links, one status
+code per link, the delivered graph), so a step costs O(N + E), not O(N^2).
+
 Budget: with ``budget_bytes > 0``, receiver i accepts at most that many payload bytes per
 step. Candidate messages are admitted in a seeded per-(t, j, i) priority order, and a message that
 does not fit is dropped (``LinkStatus.OVER_BUDGET``); smaller later ones may still fit.
@@ -17,22 +20,25 @@ calls ``LinkModel.fates`` once for the frames of t-1 (path loss, shared medium, 
 delays), applies the byte budget to the frames that got through (``fates.through``), pushes the
 survivors into its ``DelayLine`` with their per-link delays, and builds every inbox from the
 line's arrivals at t (late ones included: ``Message.t`` is the step it was sent at, so a
-receiver's age of a message is t - ``Message.t``). ``Relay.heard`` (who is in whose inbox at t)
-is the delivered graph; ``Relay.status`` the fate of each link's frame of t-1. With every model
+receiver's age of a message is t - ``Message.t``). ``Relay.received`` (who is in whose inbox at
+t) is the delivered graph; ``Relay.codes`` the fate of each link's frame of t-1. With delays off
+the line is bypassed (every frame arrives after one step, so it would hand out exactly the
+frames that got through, in the same order). With every model
 off this is exactly the original radio (tested: same statuses, inboxes and counters).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from vgai_world.core.config import FlockConfig
 from vgai_world.core.controller import Message
-from vgai_world.core.graph import delivered, link_uniform, reachable
+from vgai_world.core.edges import EdgeList
+from vgai_world.core.graph import delivered_mask, link_uniform, reachable_edges
 from vgai_world.core.links.codes import LinkStatus
-from vgai_world.core.links.delay import DelayLine
+from vgai_world.core.links.delay import ArrivalArrays, DelayLine
 from vgai_world.core.links.model import LinkModel
 
 _BUDGET_SALT = 0x4255_4447  # "BUDG": a priority stream independent of the loss draws
@@ -40,12 +46,21 @@ _BUDGET_SALT = 0x4255_4447  # "BUDG": a priority stream independent of the loss 
 
 def step_graph(cfg: FlockConfig, positions: np.ndarray, t: int, seed: int
                ) -> tuple[np.ndarray, np.ndarray]:
-    """(reachable, passed) links at step t: the link model's graph of ``positions`` and the
-    links the seeded loss lets through; nothing passes at t = 0 (nothing was sent at t-1)."""
-    reach = reachable(positions, cfg)
+    """(reachable, passed) links at step t as dense (N, N) bool: the link model's graph of
+    ``positions`` and the links the seeded loss lets through; nothing passes at t = 0 (nothing
+    was sent at t-1). The dense form of ``step_edges`` (small N)."""
+    edges, passed = step_edges(cfg, positions, t, seed)
+    return edges.dense(), edges.scatter(passed, False, bool)
+
+
+def step_edges(cfg: FlockConfig, positions: np.ndarray, t: int, seed: int
+               ) -> tuple[EdgeList, np.ndarray]:
+    """(graph, passed): the link model's graph of ``positions`` at step t as an ``EdgeList``
+    and the (E,) bool of its links the seeded loss lets through (none at t = 0)."""
+    edges = reachable_edges(positions, cfg)
     if t == 0:
-        return reach, np.zeros_like(reach)
-    return reach, delivered(reach, seed, t, cfg.loss)
+        return edges, np.zeros(len(edges), dtype=bool)
+    return edges, delivered_mask(edges, seed, t, cfg.loss)
 
 
 @dataclass
@@ -77,26 +92,61 @@ class RadioCounters:
         return {f: getattr(self, f) for f in self.__dataclass_fields__}
 
 
-@dataclass
 class Relay:
-    """The radio's output at step t."""
+    """The radio's output at step t: the step's graph with every link's fate, the graph of who
+    heard whom, and every receiver's inbox (built on first use of ``inboxes``).
 
-    t: int
-    inboxes: list[list[Message]]
-    """inboxes[i]: messages delivered to i at t, senders ascending (then sent step ascending
-    under the 'all' inbox policy); ``Message.t`` is the step each was sent at."""
-    status: np.ndarray
-    """(N, N) uint8 ``LinkStatus``; status[i, j] is the fate of j's message of t-1 towards i."""
-    reach: np.ndarray = field(repr=False)
-    """(N, N) bool links of the graph at t (delivered or not)."""
-    heard: np.ndarray | None = field(default=None, repr=False)
-    """(N, N) bool: heard[i, j] iff a message of j is in i's inbox at t, whatever its age;
-    None: the same as status == DELIVERED (no delays)."""
+    Sparse fields (O(E), what drivers store): ``links``, ``codes``, ``received``. The dense
+    (N, N) views ``status``, ``reach``, ``delivered`` / ``heard`` are computed on demand for
+    small N and tests (O(N^2) memory each)."""
+
+    def __init__(self, t: int, links: EdgeList, codes: np.ndarray, received: EdgeList,
+                 arrivals: ArrivalArrays[Message] | None = None,
+                 inboxes: list[list[Message]] | None = None) -> None:
+        self.t = t
+        self.links = links
+        """The graph at t (``FlockConfig.comm``): the links that existed, delivered or not."""
+        self.codes = codes
+        """(E,) uint8 ``LinkStatus`` per edge of ``links``: the fate of the sender's message of
+        t-1 towards the receiver (NO_LINK where the path-loss cut-off removed the link); every
+        pair not in ``links`` is NO_LINK."""
+        self.received = received
+        """Who is in whose inbox at t (any age): the delivered graph the controllers use."""
+        self._arrivals = arrivals
+        self._inboxes = inboxes
+
+    @property
+    def inboxes(self) -> list[list[Message]]:
+        """inboxes[i]: messages delivered to i at t, senders ascending (then sent step ascending
+        under the 'all' inbox policy); ``Message.t`` is the step each was sent at."""
+        if self._inboxes is None:
+            n = self.links.n
+            boxes: list[list[Message]] = [[] for _ in range(n)]
+            a = self._arrivals
+            if a is not None:
+                for m, i in enumerate(a.recv.tolist()):
+                    boxes[i].append(a.item(m))
+            self._inboxes = boxes
+        return self._inboxes
+
+    @property
+    def status(self) -> np.ndarray:
+        """(N, N) uint8 ``LinkStatus``; status[i, j] is the fate of j's message of t-1 towards i
+        (dense view of ``links`` + ``codes``, small N)."""
+        return self.links.scatter(self.codes, LinkStatus.NO_LINK, np.uint8)
+
+    @property
+    def reach(self) -> np.ndarray:
+        """(N, N) bool links of the graph at t (delivered or not), dense view of ``links``."""
+        return self.links.dense()
 
     @property
     def delivered(self) -> np.ndarray:
-        """(N, N) bool: adj[i, j] iff i received a message from j at t (the delivered graph)."""
-        return self.status == LinkStatus.DELIVERED if self.heard is None else self.heard
+        """(N, N) bool: adj[i, j] iff i received a message from j at t (the delivered graph,
+        late arrivals included), dense view of ``received``."""
+        return self.received.dense()
+
+    heard = delivered
 
 
 class Radio:
@@ -138,53 +188,62 @@ class Radio:
 
     def relay(self, t: int, positions: np.ndarray) -> Relay:
         """Deliver the messages of t-1 (those submitted since the previous call) over the
-        graph of ``positions`` (at t), and any delayed ones due at t."""
+        graph of ``positions`` (at t), and any delayed ones due at t. O(N + E) per step."""
         pending = {s: m for s, m in self._queued.items() if m.t == t - 1}
         self._queued = {}
-        reach, passed = step_graph(self.cfg, positions, t, self.seed)
+        edges, passed = step_edges(self.cfg, positions, t, self.seed)
         n = self.n
         sent = np.zeros(n, dtype=bool)
         sizes = np.zeros(n, dtype=np.int64)
         for j, m in pending.items():
             sent[j], sizes[j] = True, m.payload.nbytes
-        fates = self.model.fates(positions, t, self.seed, sizes, reach, sent, passed)
+        fates = self.model.fates_edges(positions, t, self.seed, sizes, edges, sent, passed)
         status = fates.status
         through = fates.through
         if self.budget > 0:
-            for i in np.flatnonzero(through.any(axis=1)):
-                self._within_budget(t, int(i), np.flatnonzero(through[i]), pending, status)
+            ptr = edges.indptr
+            for i in np.flatnonzero(np.bincount(edges.recv[through], minlength=n)):
+                lo, hi = int(ptr[i]), int(ptr[i + 1])
+                rows = lo + np.flatnonzero(through[lo:hi])
+                self._within_budget(t, int(i), rows, edges.send[rows], pending, status)
             through = (status == LinkStatus.DELIVERED) | (status == LinkStatus.IN_FLIGHT)
         stale0 = self.line.dropped_stale
-        self.line.push(t - 1, pending, fates.delay, through)
-        arrivals = self.line.pop(t)
-        inboxes = [[a.item for a in arr] for arr in arrivals]
-        heard = np.zeros((n, n), dtype=bool)
-        late = 0
-        for i, arr in enumerate(arrivals):
-            for a in arr:
-                heard[i, a.sender] = True
-                late += a.age > 1
         c = self.counters
-        c.delivered += sum(len(b) for b in inboxes)
+        if self.links.delay.enabled:
+            self.line.push_edges(t - 1, pending, edges.recv[through], edges.send[through],
+                                 fates.delay[through])
+            arr = self.line.pop_arrays(t)
+            received = EdgeList.from_pairs(n, arr.recv, arr.send)
+            late = int((t - arr.t_sent > 1).sum())
+        else:
+            # every frame takes one step: the frames of t-1 that got through arrive now, in
+            # edge order (receiver, then sender), as the delay line would hand them out
+            received = edges.select(through)
+            z = np.zeros(len(received), dtype=np.int64)
+            arr = ArrivalArrays(received.recv, received.send, z + (t - 1), (pending,), z)
+            late = 0
+        c.delivered += len(arr.recv)
         c.delivered_late += late
         c.dropped_stale += self.line.dropped_stale - stale0
-        counts = np.bincount(status.ravel(), minlength=len(LinkStatus))
+        counts = np.bincount(status, minlength=len(LinkStatus))
         c.dropped_loss += int(counts[LinkStatus.LOST])
         c.dropped_budget += int(counts[LinkStatus.OVER_BUDGET])
         c.dropped_collided += int(counts[LinkStatus.COLLIDED])
         c.sender_down += int(counts[LinkStatus.SENDER_DOWN])
         c.receiver_down += int(counts[LinkStatus.RECEIVER_DOWN])
         c.in_flight += int(counts[LinkStatus.IN_FLIGHT])
-        return Relay(t, inboxes, status, reach, heard)
+        return Relay(t, edges, status, received, arr)
 
-    def _within_budget(self, t: int, i: int, senders: np.ndarray, pending: dict[int, Message],
-                       status: np.ndarray) -> None:
-        """Mark the frames towards i that do not fit i's byte budget ``OVER_BUDGET``."""
+    def _within_budget(self, t: int, i: int, rows: np.ndarray, senders: np.ndarray,
+                       pending: dict[int, Message], status: np.ndarray) -> None:
+        """Mark the frames towards i (edges ``rows``, from ``senders``) that do not fit i's
+        byte budget ``OVER_BUDGET``."""
         prio = link_uniform(self.seed ^ _BUDGET_SALT, t, senders, i)
         used = 0
-        for j in senders[np.argsort(prio, kind="stable")]:
-            size = pending[int(j)].payload.nbytes
+        order = np.argsort(prio, kind="stable")
+        for e, j in zip(rows[order].tolist(), senders[order].tolist(), strict=True):
+            size = pending[j].payload.nbytes
             if used + size <= self.budget:
                 used += size
             else:
-                status[i, j] = LinkStatus.OVER_BUDGET
+                status[e] = LinkStatus.OVER_BUDGET

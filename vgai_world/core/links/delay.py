@@ -83,18 +83,30 @@ class DelayConfig:
 
 def link_delays(cfg: DelayConfig, positions: np.ndarray, t: int, seed: int) -> np.ndarray:
     """(N, N) int64 delays d[i, j] >= 1 in steps of j's frame towards i, decided at relay step t
-    (formula in the module docstring); all 1 when the model is off."""
-    pos = np.asarray(positions, dtype=np.float64)
-    n = len(pos)
+    (formula in the module docstring); all 1 when the model is off. Dense form of
+    ``link_delays_of`` (small N)."""
+    n = len(positions)
     if not cfg.enabled:
         return np.ones((n, n), dtype=np.int64)
-    d = np.full((n, n), cfg.base_steps, dtype=np.int64)
+    recv, send = draws.pair_ids(n)
+    return link_delays_of(cfg, positions, t, seed, recv.astype(np.int64), send.astype(np.int64))
+
+
+def link_delays_of(cfg: DelayConfig, positions: np.ndarray, t: int, seed: int,
+                   recv: np.ndarray, send: np.ndarray) -> np.ndarray:
+    """int64 delays >= 1 of the links ``send -> recv`` (int arrays of any one shape, e.g. an
+    ``EdgeList``'s (E,) arrays), the same numbers as ``link_delays`` at those entries."""
+    recv = np.asarray(recv, dtype=np.int64)
+    send = np.asarray(send, dtype=np.int64)
+    if not cfg.enabled:
+        return np.ones(recv.shape, dtype=np.int64)
+    pos = np.asarray(positions, dtype=np.float64)
+    d = np.full(recv.shape, cfg.base_steps, dtype=np.int64)
     if cfg.steps_per_metre > 0:
-        dist = np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=-1)
+        dist = np.linalg.norm(pos[recv] - pos[send], axis=-1)
         d += np.floor(cfg.steps_per_metre * dist).astype(np.int64)
     if cfg.jitter != "none":
-        recv, send = draws.pair_ids(n)
-        u = draws.uniform(seed, draws.DELAY, t, send, recv)
+        u = draws.uniform(seed, draws.DELAY, t, send.astype(np.uint64), recv.astype(np.uint64))
         d += jitter_from_uniform(cfg, u)
     return np.minimum(d, cfg.max_steps)
 
@@ -121,6 +133,60 @@ class Arrival(Generic[T]):
     item: T
 
 
+class _LastGiven:
+    """Per (receiver, sender) link: the newest t_sent handed to the receiver so far, for the
+    links that ever had one (sorted int64 keys ``recv * n + send``; O(links used), not n^2)."""
+
+    NONE = -(2**62)
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self.reset()
+
+    def reset(self) -> None:
+        self._keys = np.zeros(0, dtype=np.int64)
+        self._vals = np.zeros(0, dtype=np.int64)
+
+    def get(self, recv: np.ndarray, send: np.ndarray) -> np.ndarray:
+        q = recv * self.n + send
+        if not len(self._keys):
+            return np.full(len(q), self.NONE, dtype=np.int64)
+        pos = np.minimum(np.searchsorted(self._keys, q), len(self._keys) - 1)
+        return np.where(self._keys[pos] == q, self._vals[pos], self.NONE)
+
+    def update_max(self, recv: np.ndarray, send: np.ndarray, t_sent: np.ndarray) -> None:
+        """Raise each link's entry to ``t_sent`` (max over repeated links)."""
+        if not len(recv):
+            return
+        keys = np.concatenate([self._keys, recv * self.n + send])
+        vals = np.concatenate([self._vals, t_sent])
+        order = np.lexsort((vals, keys))  # by key, then value: each key's last is its max
+        keys, vals = keys[order], vals[order]
+        last = np.ones(len(keys), dtype=bool)
+        last[:-1] = keys[1:] != keys[:-1]
+        self._keys, self._vals = keys[last], vals[last]
+
+
+@dataclass(frozen=True)
+class ArrivalArrays(Generic[T]):
+    """The arrivals of one ``DelayLine.pop_arrays``, as arrays sorted by receiver, then sender,
+    then t_sent (the order of ``pop``'s lists)."""
+
+    recv: np.ndarray
+    """(M,) int64 receiver ids."""
+    send: np.ndarray
+    """(M,) int64 sender ids."""
+    t_sent: np.ndarray
+    """(M,) int64 steps the frames were sent at."""
+    items: tuple[Mapping[int, T], ...]
+    """The ``items`` mapping each frame was pushed with: frame m is ``items[batch[m]][send[m]]``."""
+    batch: np.ndarray
+    """(M,) int64 index into ``items``."""
+
+    def item(self, m: int) -> T:
+        return self.items[int(self.batch[m])][int(self.send[m])]
+
+
 class DelayLine(Generic[T]):
     """Frames in flight, per (receiver, sender), released at their arrival step.
 
@@ -128,6 +194,8 @@ class DelayLine(Generic[T]):
     their per-link delays (d = 1 arrives in the same step's pop), pop(t) returns, per receiver,
     what arrives at t (and anything due earlier that a skipped step never popped) in a
     deterministic order: sender ascending, then t_sent ascending. Pure: no clock, no threads.
+    ``push_edges`` / ``pop_arrays`` are the same with per-link arrays instead of (N, N)
+    matrices and per-receiver lists (memory O(frames in flight + links used), not N^2).
     """
 
     def __init__(self, n: int, inbox: str = "newest") -> None:
@@ -137,11 +205,11 @@ class DelayLine(Generic[T]):
         self.dropped_stale = 0
         """Frames the 'newest' policy dropped (superseded in the same pop, or out of order)."""
         self._due: dict[int, list[tuple[np.ndarray, np.ndarray, int, Mapping[int, T]]]] = {}
-        self._newest = np.full((n, n), -(2**62), dtype=np.int64)  # last t_sent given, [i, j]
+        self._newest = _LastGiven(n)  # last t_sent given, per (i, j)
 
     def reset(self) -> None:
         self._due.clear()
-        self._newest.fill(-(2**62))
+        self._newest.reset()
         self.dropped_stale = 0
 
     def __len__(self) -> int:
@@ -153,9 +221,16 @@ class DelayLine(Generic[T]):
         """Queue ``items[j]`` towards every i with ``through[i, j]``, arriving at
         t_sent + delays[i, j] (delays >= 1 there). ``items`` must hold every such j."""
         recv, send = np.nonzero(through)
+        self.push_edges(t_sent, items, recv, send, np.asarray(delays)[recv, send])
+
+    def push_edges(self, t_sent: int, items: Mapping[int, T], recv: np.ndarray,
+                   send: np.ndarray, delays: np.ndarray) -> None:
+        """Queue ``items[send[e]]`` towards ``recv[e]``, arriving at t_sent + delays[e] (>= 1)."""
+        recv = np.asarray(recv, dtype=np.int64)
+        send = np.asarray(send, dtype=np.int64)
         if not len(recv):
             return
-        d = np.asarray(delays)[recv, send]
+        d = np.asarray(delays, dtype=np.int64)
         if (d < 1).any():
             raise ValueError("delays must be >= 1 step on every link that got through")
         missing = set(np.unique(send).tolist()) - set(items)
@@ -166,27 +241,34 @@ class DelayLine(Generic[T]):
             self._due.setdefault(t_sent + int(arrive), []).append(
                 (recv[sel], send[sel], t_sent, items))
 
-    def pop(self, t: int) -> list[list[Arrival[T]]]:
-        """inboxes[i]: the arrivals at i at step t under the inbox policy."""
+    def pop_arrays(self, t: int) -> ArrivalArrays[T]:
+        """The arrivals at step t under the inbox policy, as arrays (see ``ArrivalArrays``)."""
         batches = [b for k in sorted(k for k in self._due if k <= t) for b in self._due.pop(k)]
-        out: list[list[Arrival[T]]] = [[] for _ in range(self.n)]
         if not batches:
-            return out
+            z = np.zeros(0, dtype=np.int64)
+            return ArrivalArrays(z, z, z, (), z)
         recv = np.concatenate([b[0] for b in batches])
         send = np.concatenate([b[1] for b in batches])
         tsent = np.concatenate([np.full(len(b[0]), b[2], dtype=np.int64) for b in batches])
-        which = np.concatenate([np.full(len(b[0]), k) for k, b in enumerate(batches)])
+        which = np.concatenate([np.full(len(b[0]), k, dtype=np.int64)
+                                for k, b in enumerate(batches)])
         order = np.lexsort((tsent, send, recv))  # receiver, then sender, then t_sent
         recv, send, tsent, which = recv[order], send[order], tsent[order], which[order]
         if self.inbox == "newest":
             # last of each (i, j) run is the newest; keep it only if newer than the last given
             last = np.ones(len(recv), dtype=bool)
             last[:-1] = (recv[1:] != recv[:-1]) | (send[1:] != send[:-1])
-            keep = last & (tsent > self._newest[recv, send])
+            keep = last & (tsent > self._newest.get(recv, send))
             self.dropped_stale += int((~keep).sum())
             recv, send, tsent, which = recv[keep], send[keep], tsent[keep], which[keep]
-        np.maximum.at(self._newest, (recv, send), tsent)
-        for i, j, ts, k in zip(recv.tolist(), send.tolist(), tsent.tolist(), which.tolist(),
-                               strict=True):
-            out[i].append(Arrival(j, ts, t - ts, batches[k][3][j]))
+        self._newest.update_max(recv, send, tsent)
+        return ArrivalArrays(recv, send, tsent, tuple(b[3] for b in batches), which)
+
+    def pop(self, t: int) -> list[list[Arrival[T]]]:
+        """inboxes[i]: the arrivals at i at step t under the inbox policy."""
+        a = self.pop_arrays(t)
+        out: list[list[Arrival[T]]] = [[] for _ in range(self.n)]
+        for m, (i, j, ts) in enumerate(zip(a.recv.tolist(), a.send.tolist(), a.t_sent.tolist(),
+                                           strict=True)):
+            out[i].append(Arrival(j, ts, t - ts, a.item(m)))
         return out

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vgai_world.core.config import ConfigError
+from vgai_world.core.edges import EdgeList
 from vgai_world.core.links import draws
 
 
@@ -85,28 +86,47 @@ class Medium:
         u = draws.uniform(seed, draws.SLOT, t, np.arange(n, dtype=np.uint64), draws.BROADCAST)
         return np.minimum((u * slots).astype(np.int64), slots - 1)
 
-    def collided(self, positions: np.ndarray, t: int, seed: int, on_air: np.ndarray,
-                 nbytes: np.ndarray, links: np.ndarray) -> np.ndarray:
-        """(N, N) bool, [receiver i, sender j]: j's frame collided at i.
+    def collided_edges(self, positions: np.ndarray, t: int, seed: int, on_air: np.ndarray,
+                       nbytes: np.ndarray, links: EdgeList) -> np.ndarray:
+        """(E,) bool over the edges of ``links`` (who hears whom, after the path-loss cut):
+        the sender's frame collided at the receiver.
 
         ``on_air`` (N,) bool: senders transmitting a frame at this step (sent a message and
-        radio up); ``nbytes`` (N,) their payload sizes; ``links`` (N, N) bool: who hears whom,
-        used as the interference range unless ``interference_range_m`` is set. Only entries
-        with ``links[i, j] & on_air[j]`` are meaningful.
+        radio up); ``nbytes`` (N,) their payload sizes. The interference range is ``links``
+        itself unless ``interference_range_m`` is set (then every pair within it, by a
+        KD-tree). Only edges whose sender is on the air are meaningful. O(E + N): per receiver
+        the frames on the air in each slot are counted once, and j's frame collided at i iff
+        another one (or i's own, half duplex) shares its slot.
         """
-        n = len(on_air)
-        if not on_air.any():
-            return np.zeros((n, n), dtype=bool)
+        n, e = len(on_air), len(links)
+        if not on_air.any() or not e:
+            return np.zeros(e, dtype=bool)
         slots = self.slot_count(int(np.max(np.where(on_air, nbytes, 0))))
         slot = self.slots_of(seed, t, n, slots)
         if self.cfg.interference_range_m is None:
-            hear = links.copy()
+            hear = links
         else:
-            pos = np.asarray(positions, dtype=np.float64)
-            dist = np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=-1)
-            hear = dist <= self.cfg.interference_range_m
-        np.fill_diagonal(hear, self.cfg.half_duplex)  # i "hears" itself: it is deaf then
-        loud = (hear & on_air[None, :]).astype(np.int32)  # [i, k]: k's frame reaches i
-        same = (slot[:, None] == slot[None, :]).astype(np.int32)  # [k, j]: same slot
-        # frames in j's slot at i, minus j's own (counted iff it reaches i)
-        return (loud @ same - loud) > 0
+            from vgai_world.core.graph import disk_edges  # graph imports nothing of links
+            hear = disk_edges(np.asarray(positions, dtype=np.float64),
+                              self.cfg.interference_range_m)
+        loud = on_air[hear.send]  # hear edge (i, k): k's frame reaches i
+        r, k = hear.recv[loud], hear.send[loud]
+        if self.cfg.half_duplex:  # i "hears" itself in its own slot: it is deaf then
+            me = np.flatnonzero(on_air)
+            r, k = np.concatenate([r, me]), np.concatenate([k, me])
+        keys, counts = np.unique(r * slots + slot[k], return_counts=True)
+        q = links.recv * slots + slot[links.send]
+        pos = np.minimum(np.searchsorted(keys, q), len(keys) - 1)
+        in_slot = np.where(keys[pos] == q, counts[pos], 0)  # frames in j's slot at i
+        own = on_air[links.send]  # j's own frame, counted iff it reaches i
+        if hear is not links:
+            own &= hear.contains(links.recv, links.send)
+        return (in_slot - own) > 0
+
+    def collided(self, positions: np.ndarray, t: int, seed: int, on_air: np.ndarray,
+                 nbytes: np.ndarray, links: np.ndarray) -> np.ndarray:
+        """Dense form of ``collided_edges``: (N, N) bool, [receiver i, sender j], False off
+        the links of the dense (N, N) bool ``links`` (small N)."""
+        edges = EdgeList.from_dense(links)
+        hit = self.collided_edges(positions, t, seed, on_air, nbytes, edges)
+        return edges.scatter(hit, False, bool)

@@ -1,5 +1,6 @@
-"""``LinkModelConfig`` (every link model's section, all off by default) and ``LinkModel.fates``:
-one (N, N) ``LinkCode`` matrix per relay step, the one call the Radio makes per step.
+"""``LinkModelConfig`` (every link model's section, all off by default) and
+``LinkModel.fates_edges``: one ``LinkCode`` per link of the step's graph (``EdgeFates``, O(E)),
+the one call the Radio makes per step; ``fates`` is its dense (N, N) form for small N.
 
 ``fates(positions at t, t, seed, sizes, sent, reach, passed)`` decides, for the frames senders
 sent at t-1, in this order (the first cause wins, as ``LinkCode`` lists):
@@ -29,7 +30,8 @@ import numpy as np
 from vgai_world.core.config import ConfigError, known_fields
 from vgai_world.core.constants import T_S
 from vgai_world.core.links.codes import LinkCode
-from vgai_world.core.links.delay import DelayConfig, link_delays
+from vgai_world.core.edges import EdgeList
+from vgai_world.core.links.delay import DelayConfig, link_delays_of
 from vgai_world.core.links.failures import FailureConfig, FailureSchedule
 from vgai_world.core.links.medium import Medium, MediumConfig
 from vgai_world.core.links.pathloss import PathLoss, PathLossConfig
@@ -91,7 +93,7 @@ class LinkModelConfig:
 
 @dataclass
 class LinkFates:
-    """The link models' decisions at relay step t for the frames of t-1."""
+    """The link models' decisions at relay step t for the frames of t-1, dense (N, N)."""
 
     t: int
     status: np.ndarray
@@ -103,6 +105,31 @@ class LinkFates:
     def through(self) -> np.ndarray:
         """(N, N) bool: DELIVERED or IN_FLIGHT (reaches i at (t-1) + delay)."""
         return (self.status == LinkCode.DELIVERED) | (self.status == LinkCode.IN_FLIGHT)
+
+
+@dataclass
+class EdgeFates:
+    """The link models' decisions at relay step t for the frames of t-1, per link of the
+    graph: the sparse form of ``LinkFates`` (``dense()`` gives it back)."""
+
+    t: int
+    edges: EdgeList
+    """The graph at t (``FlockConfig.comm``); every pair not in it is ``NO_LINK``."""
+    status: np.ndarray
+    """(E,) uint8 ``LinkCode`` per edge, in ``edges`` order (NO_LINK where the path-loss
+    cut-off removed the link)."""
+    delay: np.ndarray = field(repr=False)
+    """(E,) int64 steps from sending to arrival where the frame got through, else 0."""
+
+    @property
+    def through(self) -> np.ndarray:
+        """(E,) bool: DELIVERED or IN_FLIGHT (reaches the receiver at (t-1) + delay)."""
+        return (self.status == LinkCode.DELIVERED) | (self.status == LinkCode.IN_FLIGHT)
+
+    def dense(self) -> LinkFates:
+        """The (N, N) ``LinkFates`` (small N)."""
+        return LinkFates(self.t, self.edges.scatter(self.status, LinkCode.NO_LINK, np.uint8),
+                         self.edges.scatter(self.delay, 0, np.int64))
 
 
 class LinkModel:
@@ -121,43 +148,68 @@ class LinkModel:
     def fates(self, positions: np.ndarray, t: int, seed: int, sizes: np.ndarray,
               reach: np.ndarray, sent: np.ndarray | None = None,
               passed: np.ndarray | None = None) -> LinkFates:
-        """Fates at relay step t of the frames sent at t-1 (see the module docstring).
+        """Fates at relay step t of the frames sent at t-1 (see the module docstring); the
+        dense form of ``fates_edges`` (small N).
 
         positions (N, 2) at t; sizes (N,) payload bytes of j's frame; reach (N, N) bool graph at
         t; sent (N,) bool, who sent a frame at t-1 (None: everyone); passed (N, N) bool, links
         the existing ``--loss`` draw let through (``step_graph``'s second output; None: reach).
         """
         n = self.n
+        if np.shape(reach) != (n, n):
+            raise ValueError(f"fates: need reach ({n}, {n}); got {np.shape(reach)}")
+        edges = EdgeList.from_dense(np.asarray(reach, dtype=bool))
+        ok = None if passed is None else edges.lookup(np.asarray(passed, dtype=bool))
+        return self.fates_edges(positions, t, seed, sizes, edges, sent, ok).dense()
+
+    def fates_edges(self, positions: np.ndarray, t: int, seed: int, sizes: np.ndarray,
+                    edges: EdgeList, sent: np.ndarray | None = None,
+                    passed: np.ndarray | None = None) -> EdgeFates:
+        """Fates at relay step t of the frames sent at t-1, per link of the graph ``edges``
+        (an ``EdgeList`` of the graph at t): O(E) work and memory (see the module docstring).
+
+        positions (N, 2) at t; sizes (N,) payload bytes of j's frame; sent (N,) bool, who sent a
+        frame at t-1 (None: everyone); passed (E,) bool per edge, the links the existing
+        ``--loss`` draw let through (``graph.delivered_mask``; None: all).
+        """
+        n = self.n
         pos = np.asarray(positions, dtype=np.float64)
         sizes = np.asarray(sizes, dtype=np.int64)
-        if pos.shape != (n, 2) or sizes.shape != (n,) or np.shape(reach) != (n, n):
-            raise ValueError(f"fates: need positions ({n}, 2), sizes ({n},), reach ({n}, {n}); "
-                             f"got {pos.shape}, {sizes.shape}, {np.shape(reach)}")
+        e = len(edges)
+        if pos.shape != (n, 2) or sizes.shape != (n,) or edges.n != n:
+            raise ValueError(f"fates: need positions ({n}, 2), sizes ({n},), a graph on {n} "
+                             f"agents; got {pos.shape}, {sizes.shape}, {edges.n}")
         sent = np.ones(n, dtype=bool) if sent is None else np.asarray(sent, dtype=bool)
-        link = np.asarray(reach, dtype=bool) & ~np.eye(n, dtype=bool)
-        ok = link if passed is None else link & np.asarray(passed, dtype=bool)
+        recv, send = edges.recv, edges.send
+        link = np.ones(e, dtype=bool)
+        ok = link.copy() if passed is None else np.asarray(passed, dtype=bool).copy()
+        if ok.shape != (e,):
+            raise ValueError(f"fates: passed of shape {ok.shape} for {e} edges")
         if self.cfg.pathloss.enabled:
-            in_range, pl_ok = self.pathloss.passes(pos, t, seed, sizes)
-            link, ok = link & in_range, ok & pl_ok
+            in_range, pl_ok = self.pathloss.passes_edges(pos, t, seed, sizes, edges)
+            link, ok = in_range, ok & pl_ok
         tx = self.schedule.transmitting(t - 1, pos)
         rx = self.schedule.receiving(t - 1, pos)
         on_air = sent & tx
-        status = np.full((n, n), LinkCode.NO_LINK, dtype=np.uint8)
+        status = np.full(e, LinkCode.NO_LINK, dtype=np.uint8)
         status[link] = LinkCode.DELIVERED
-        rest = link & on_air[None, :] & rx[:, None]  # still undecided after steps 1-3
+        rest = link & on_air[send] & rx[recv]  # still undecided after steps 1-3
         if self.cfg.medium.enabled:
-            hit = self.medium.collided(pos, t, seed, on_air, sizes, link)
+            heard = edges if link.all() else edges.select(link)
+            hit = np.zeros(e, dtype=bool)
+            hit[link] = self.medium.collided_edges(pos, t, seed, on_air, sizes, heard)
             status[rest & hit] = LinkCode.COLLIDED
             rest &= ~hit
         status[rest & ~ok] = LinkCode.LOST
         rest &= ok
-        delay = np.where(rest, link_delays(self.cfg.delay, pos, t, seed), 0)
+        delay = np.zeros(e, dtype=np.int64)
+        delay[rest] = link_delays_of(self.cfg.delay, pos, t, seed, recv[rest], send[rest])
         status[rest & (delay > 1)] = LinkCode.IN_FLIGHT
         # causes 1-3 last, so each overwrites the later ones: the first cause wins
-        status[link & ~rx[:, None]] = LinkCode.RECEIVER_DOWN
-        status[link & ~sent[None, :]] = LinkCode.SILENT
-        status[link & ~tx[None, :]] = LinkCode.SENDER_DOWN
-        return LinkFates(t, status, delay)
+        status[link & ~rx[recv]] = LinkCode.RECEIVER_DOWN
+        status[link & ~sent[send]] = LinkCode.SILENT
+        status[link & ~tx[send]] = LinkCode.SENDER_DOWN
+        return EdgeFates(t, edges, status, delay)
 
 
 def link_fates(cfg: LinkModelConfig, positions: np.ndarray, t: int, seed: int,

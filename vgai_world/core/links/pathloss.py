@@ -37,6 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vgai_world.core.config import ConfigError
+from vgai_world.core.edges import EdgeList
 from vgai_world.core.links import draws
 
 SPEED_OF_LIGHT = 299_792_458.0
@@ -193,25 +194,42 @@ class PathLoss:
 
     def shadowing(self, seed: int, t: int, n: int) -> np.ndarray:
         """(n, n) shadowing X in dB at step t, symmetric (one draw per unordered pair)."""
-        if self.cfg.shadowing_db == 0:
-            return np.zeros((n, n))
         recv, send = draws.pair_ids(n)
+        return self.shadowing_of(seed, t, recv, send)
+
+    def shadowing_of(self, seed: int, t: int, recv: np.ndarray, send: np.ndarray
+                     ) -> np.ndarray:
+        """Shadowing X in dB of the links ``send -> recv`` (arrays of any one shape), keyed by
+        the unordered pair, so X[i, j] == X[j, i]; the same numbers as ``shadowing``."""
+        recv = np.asarray(recv, dtype=np.uint64)
+        send = np.asarray(send, dtype=np.uint64)
+        if self.cfg.shadowing_db == 0:
+            return np.zeros(recv.shape)
         lo, hi = np.minimum(recv, send), np.maximum(recv, send)
         block = t // self.cfg.shadowing_steps
         z = draws.normal(seed, draws.SHADOW_A, draws.SHADOW_B, block, lo, hi)
         return self.cfg.shadowing_db * z
 
+    def passes_edges(self, positions: np.ndarray, t: int, seed: int, nbytes: np.ndarray,
+                     edges: EdgeList) -> tuple[np.ndarray, np.ndarray]:
+        """(in_range, passed), both (E,) bool over ``edges`` (links send -> recv): in_range =
+        within ``max_range_m``; passed = in range and the PER draw of the sender's frame of
+        ``nbytes[send]`` bytes towards the receiver at relay step t succeeded. Only the links
+        of the graph are ever drawn (the path-loss model can cut a link, never add one), so
+        this is O(E)."""
+        pos = np.asarray(positions, dtype=np.float64)
+        recv, send = edges.recv, edges.send
+        dist = np.linalg.norm(pos[recv] - pos[send], axis=-1)
+        in_range = dist <= self.cfg.max_range_m
+        per = self.per(dist, np.asarray(nbytes)[send], self.shadowing_of(seed, t, recv, send))
+        u = draws.uniform(seed, draws.PER, t, send.astype(np.uint64), recv.astype(np.uint64))
+        return in_range, in_range & (u >= per)
+
     def passes(self, positions: np.ndarray, t: int, seed: int, nbytes: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray]:
-        """(in_range, passed), both (N, N) bool indexed [receiver, sender]: in_range = within
-        ``max_range_m`` (i != j); passed = in range and the PER draw of j's frame of
-        ``nbytes[j]`` bytes towards i at relay step t succeeded."""
-        pos = np.asarray(positions, dtype=np.float64)
-        n = len(pos)
-        dist = np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=-1)
-        in_range = dist <= self.cfg.max_range_m
-        np.fill_diagonal(in_range, False)
-        per = self.per(dist, np.asarray(nbytes)[None, :], self.shadowing(seed, t, n))
-        recv, send = draws.pair_ids(n)
-        u = draws.uniform(seed, draws.PER, t, send, recv)
-        return in_range, in_range & (u >= per)
+        """Dense form of ``passes_edges`` over every pair i != j: (in_range, passed), both
+        (N, N) bool indexed [receiver, sender] (small N)."""
+        n = len(positions)
+        every = EdgeList.from_dense(~np.eye(n, dtype=bool))
+        in_range, passed = self.passes_edges(positions, t, seed, nbytes, every)
+        return every.scatter(in_range, False, bool), every.scatter(passed, False, bool)
