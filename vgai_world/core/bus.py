@@ -19,6 +19,7 @@ import numpy as np
 
 from vgai_world.core.config import FlockConfig
 from vgai_world.core.controller import AgentPolicy
+from vgai_world.core.edge_series import EdgeSeries
 from vgai_world.core.episode import Episode, ImageSource
 from vgai_world.core.init import InitialState
 from vgai_world.core.rollout import Trajectory
@@ -29,12 +30,18 @@ class BusRun:
     """A finished in-process run of per-agent policies."""
 
     trajectory: Trajectory
-    status: np.ndarray
-    """(T, N, N) uint8 ``LinkStatus`` of every link at every step."""
+    links: EdgeSeries
+    """Per step: the graph's links with their uint8 ``LinkStatus`` codes (``Episode.links``)."""
     outboxes: list[list[np.ndarray]]
     """outboxes[t][i]: the payload agent i sent at t."""
     counters: dict[str, int]
     """The radio's counters (``RadioCounters.as_dict``)."""
+
+    @property
+    def status(self) -> np.ndarray:
+        """(T, N, N) uint8 ``LinkStatus`` of every link at every step (dense view of ``links``,
+        small N)."""
+        return self.links.dense()
 
 
 def run_agents(cfg: FlockConfig, policies: Sequence[AgentPolicy] | Mapping[int, AgentPolicy],
@@ -63,4 +70,4 @@ def run_agents(cfg: FlockConfig, policies: Sequence[AgentPolicy] | Mapping[int, 
             ep.submit(i, payload)
         sent.append(out)
         ep.apply(u)
-    return BusRun(ep.trajectory(name), ep.status.copy(), sent, ep.radio.counters.as_dict())
+    return BusRun(ep.trajectory(name), ep.links, sent, ep.radio.counters.as_dict())

@@ -5,8 +5,8 @@ Two forms of one policy:
 - ``Controller`` (batched): ``act(step) -> (N, 2)`` accelerations for the whole team at once. It
   is handed the full ``StepInput`` for speed, but a decentralized controller must only use what
   its agents may see: agent i's own state (``positions[i]``, ``velocities[i]``, as GNSS/IMU give
-  them), its camera images ``images[i]``, and what arrives over the links ``adj[i, :]`` (the
-  delivered radio graph at t). The centralized expert is the one documented exception.
+  them), its camera images ``images[i]``, and what arrives over its links in ``adj`` (the
+  delivered radio graph at t, i's row: the edges with receiver i). The centralized expert is the one documented exception.
 - ``AgentPolicy`` (per agent): ``step(obs, inbox) -> (action, outbox)``. ``obs`` is agent i's own
   observation at t; ``inbox`` holds the float32 messages its neighbours sent at t-1 that the radio
   delivered over the links of the graph at t; ``outbox`` is what agent i broadcasts at t. This is
@@ -27,6 +27,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from vgai_world.core.edges import EdgeList, as_edges
+
 
 @dataclass(frozen=True)
 class StepInput:
@@ -37,12 +39,20 @@ class StepInput:
     """(N, 2) metres."""
     velocities: np.ndarray
     """(N, 2) m/s."""
-    adj: np.ndarray
-    """(N, N) bool, adj[i, j]: agent i receives at t the message agent j sent at t-1, over the
-    graph of positions at t, if the link delivered it. At t = 0 nothing has been sent yet, so
-    every row is empty; all drivers model this the same way."""
+    adj: EdgeList | np.ndarray
+    """The delivered graph: link j -> i iff agent i receives at t the message agent j sent at
+    t-1, over the graph of positions at t, if the link delivered it. The drivers give an
+    ``EdgeList`` (``core.edges``: sorted (receiver, sender) arrays, O(E)); a dense (N, N) bool
+    ``adj[i, j]`` is accepted too (small N, tests). ``edges`` is the ``EdgeList`` either way.
+    At t = 0 nothing has been sent yet, so every row is empty; all drivers model this the same
+    way."""
     images: np.ndarray | None = None
     """(N, H, W) or (N, H, W, 3) uint8 camera strips, when the controller needs them."""
+
+    @property
+    def edges(self) -> EdgeList:
+        """``adj`` as an ``EdgeList`` (converted if it was given dense)."""
+        return as_edges(self.adj)
 
 
 @dataclass(frozen=True)

@@ -30,6 +30,7 @@ import numpy as np
 from vgai_world.core.config import FlockConfig
 from vgai_world.core.controller import AgentObs
 from vgai_world.core.cost import velocity_spread
+from vgai_world.core.edge_series import EdgeSeries
 from vgai_world.core.init import InitialState, sample_initial_state
 from vgai_world.core.physics import SwarmPhysics, saturate
 from vgai_world.core.radio import Radio, Relay
@@ -81,11 +82,11 @@ class Episode:
         self.velocities = np.empty((T + 1, n, 2))
         self.actions = np.empty((T, n, 2))
         """(T, N, 2) saturated actions, as applied."""
-        self.status = np.empty((T, n, n), np.uint8)
-        """(T, N, N) ``LinkStatus`` of every link at every step."""
-        self.reach = np.empty((T, n, n), bool)
-        self.heard = np.empty((T, n, n), bool)
-        """(T, N, N) bool: heard[t, i, j] iff i's inbox at t held a message of j (any age)."""
+        self.links = EdgeSeries(n, np.uint8)
+        """Per step t: the graph at t (``Relay.links``) with every link's ``LinkStatus`` code
+        (``Relay.codes``) as its values; pairs off the graph are NO_LINK."""
+        self.received = EdgeSeries(n)
+        """Per step t: the delivered graph, i's inbox at t held a message of j (any age)."""
         self.fallback = np.zeros((T, n), bool)
         """(T, N) bool: the driver marked agent i's action at t as a fallback."""
         self.cost = 0.0
@@ -143,17 +144,36 @@ class Episode:
         self.actions[t] = applied = self.phys.step(saturate(u))
         self.positions[t + 1], self.velocities[t + 1] = self.phys.positions, self.phys.velocities
         self.cost += float(velocity_spread(self.velocities[t + 1]))
-        self.status[t], self.reach[t], self.heard[t] = relay.status, relay.reach, relay.delivered
+        self.links.append(relay.links, relay.codes)
+        self.received.append(relay.received)
         self.fallback[t] = mark
         self.t, self._relay, self._obs = t + 1, None, None
         return applied
 
+    @property
+    def status(self) -> np.ndarray:
+        """(t, N, N) uint8 ``LinkStatus`` of every link at every step so far (dense view of
+        ``links``: small N and tests only)."""
+        return self.links.dense()
+
+    @property
+    def reach(self) -> np.ndarray:
+        """(t, N, N) bool graphs so far (dense view of ``links``, small N)."""
+        return self.links.graphs().dense()
+
+    @property
+    def heard(self) -> np.ndarray:
+        """(t, N, N) bool: heard[t, i, j] iff i's inbox at t held a message of j (any age);
+        dense view of ``received`` (small N)."""
+        return self.received.dense()
+
     def trajectory(self, controller: str, images: np.ndarray | None = None) -> Trajectory:
-        """The episode so far as a ``Trajectory`` (``adj`` = links actually heard, late
-        arrivals included)."""
+        """The episode so far as a ``Trajectory`` (``heard`` = links actually heard, late
+        arrivals included; ``graph`` = the links that existed)."""
         from vgai_world.core.rollout import Trajectory  # rollout imports this module
 
         T = self.t
         return Trajectory(self.positions[:T + 1], self.velocities[:T + 1], self.actions[:T],
-                          self.heard[:T].copy(), self.reach[:T], self.seed,
+                          self.received.head(T), self.links.head(T).graphs(), self.seed,
                           controller, images)
+

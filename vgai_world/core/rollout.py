@@ -21,26 +21,47 @@ import numpy as np
 from vgai_world.core.config import FlockConfig
 from vgai_world.core.controller import Controller, StepInput, outbox_nbytes
 from vgai_world.core.cost import trajectory_cost, velocity_spread
+from vgai_world.core.edge_series import EdgeSeries
 from vgai_world.core.episode import Episode, ImageSource
 from vgai_world.core.init import InitialState
 
 log = logging.getLogger(__name__)
 
-__all__ = ["ImageSource", "Trajectory", "rollout"]
+__all__ = ["TRAJECTORY_FORMAT", "ImageSource", "Trajectory", "rollout"]
+
+
+TRAJECTORY_FORMAT = 2
+"""Version of ``Trajectory.save``'s npz layout. 1 (no ``format`` key): ``adj`` and ``reach``
+as bit-packed (T, N, ceil(N/8)) dense matrices; 2: the same graphs as edge series (keys
+``heard_*`` and ``graph_*``, ``core.edge_series``), O(edges) instead of O(T N^2). ``load``
+reads both."""
 
 
 @dataclass
 class Trajectory:
-    """One episode: states t = 0..T, actions and delivered graphs t = 0..T-1."""
+    """One episode: states t = 0..T, actions and graphs t = 0..T-1 (graphs as
+    ``EdgeSeries``, O(edges); ``adj`` / ``reach`` are their dense views for small N)."""
 
     positions: np.ndarray  # (T+1, N, 2)
     velocities: np.ndarray  # (T+1, N, 2)
     actions: np.ndarray  # (T, N, 2) saturated, as applied
-    adj: np.ndarray  # (T, N, N) bool, delivered links at each step
-    reach: np.ndarray  # (T, N, N) bool, links that existed (delivered or dropped)
+    heard: EdgeSeries
+    """Per step: the delivered links (i had j's message in its inbox at t)."""
+    graph: EdgeSeries
+    """Per step: the links that existed (delivered or dropped)."""
     seed: int
     controller: str
     images: np.ndarray | None = None  # (T, N, H, W[, 3]) uint8 if kept
+
+    @property
+    def adj(self) -> np.ndarray:
+        """(T, N, N) bool delivered links at each step (dense view of ``heard``: small N)."""
+        return self.heard.dense()
+
+    @property
+    def reach(self) -> np.ndarray:
+        """(T, N, N) bool links that existed at each step (dense view of ``graph``: small N)."""
+        return self.graph.dense()
 
     @property
     def cost(self) -> float:
@@ -52,14 +73,16 @@ class Trajectory:
         return float(np.sqrt(velocity_spread(self.velocities[-1])))
 
     def save(self, path: Path, cfg: FlockConfig) -> None:
-        """Compressed npz; the resolved config rides along as JSON."""
+        """Compressed npz (layout ``TRAJECTORY_FORMAT``); the resolved config rides along as
+        JSON."""
         path.parent.mkdir(parents=True, exist_ok=True)
         arrays = dict(
+            format=np.array(TRAJECTORY_FORMAT),
             positions=self.positions,
             velocities=self.velocities,
             actions=self.actions,
-            adj=np.packbits(self.adj, axis=-1),
-            reach=np.packbits(self.reach, axis=-1),
+            **self.heard.to_arrays("heard"),
+            **self.graph.to_arrays("graph"),
             meta=np.array(json.dumps(
                 {"seed": self.seed, "controller": self.controller, "config": cfg.to_dict()})),
         )
@@ -69,15 +92,26 @@ class Trajectory:
 
     @classmethod
     def load(cls, path: Path) -> tuple[Trajectory, FlockConfig]:
+        """Read a file of either layout (``TRAJECTORY_FORMAT``); ValueError for a newer one."""
         with np.load(path) as z:
             meta = json.loads(str(z["meta"]))
             n = z["positions"].shape[1]
+            version = int(z["format"]) if "format" in z.files else 1
+            if version == 1:
+                heard = EdgeSeries.from_dense(np.unpackbits(z["adj"], axis=-1, count=n))
+                graph = EdgeSeries.from_dense(np.unpackbits(z["reach"], axis=-1, count=n))
+            elif version == 2:
+                heard = EdgeSeries.from_arrays("heard", z, n)
+                graph = EdgeSeries.from_arrays("graph", z, n)
+            else:
+                raise ValueError(f"{path}: trajectory format {version}; this vgai reads formats "
+                                 f"1 and {TRAJECTORY_FORMAT} (a newer vgai wrote it)")
             traj = cls(
                 positions=z["positions"],
                 velocities=z["velocities"],
                 actions=z["actions"],
-                adj=np.unpackbits(z["adj"], axis=-1, count=n).astype(bool),
-                reach=np.unpackbits(z["reach"], axis=-1, count=n).astype(bool),
+                heard=heard,
+                graph=graph,
                 seed=meta["seed"],
                 controller=meta["controller"],
                 images=z["images"] if "images" in z.files else None,
@@ -105,7 +139,7 @@ def rollout(
     'hold') is the action of an agent the failure schedule stops (``RuntimeConfig.fallback``).
 
     Link delays (``cfg.link_model.delay``): the batched form only sees *who* it heard at t
-    (``StepInput.adj``, late arrivals included), not how old the message is; a controller whose
+    (``StepInput.adj``, an ``EdgeList``, late arrivals included), not how old the message is; a controller whose
     messages carry state must run in its per-agent form (``core.bus.run_agents``) to see the
     delayed contents."""
     if controller.needs_images and images is None:
@@ -120,7 +154,7 @@ def rollout(
         relay, obs = ep.deliver(), ep.observe()
         if keep_images and obs.images is not None:
             kept.append(obs.images)
-        step = StepInput(obs.t, obs.positions, obs.velocities, relay.delivered,
+        step = StepInput(obs.t, obs.positions, obs.velocities, relay.received,
                          obs.images if controller.needs_images else None)
         u = controller.act(step)
         if action_hook is not None:
