@@ -2,7 +2,8 @@
 
 ``make_controller("vis-grnn", cfg, checkpoint=DIR)`` loads ``DIR/model.pt`` and
 ``DIR/config.json`` written by ``vgai train``. The batched ``act`` folds the team's messages
-with S(t) = shift_operator(adj(t)); ``agent_policy(i)`` is the same network run by one agent
+with S(t) as a sparse CSR matrix (``models.shift.sparse_shift`` of the delivered ``EdgeList``,
+O(E), no (N, N) array); ``agent_policy(i)`` is the same network run by one agent
 over real messages:
 
 - perfect-state (dagnn, grnn) payload, float64: [r, v, u_applied (6, for exact dead
@@ -23,13 +24,14 @@ import numpy as np
 import torch
 
 from vgai_agent.models.policy import FlockPolicy, FrameHistory, build_policy
+from vgai_agent.models.shift import shift, sparse_shift
 from vgai_agent.neighbour_state import STATE_LEN, encode_state, neighbour_states
 from vgai_agent.registry import LEARNED, register
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.core.controller import AgentObs, Message, StepInput
 from vgai_world.core.dynamics import saturate
 from vgai_world.core.expert import relative_features, relative_features_one
-from vgai_world.core.graph import link_weight, shift_operator
+from vgai_world.core.graph import link_weight
 
 log = logging.getLogger(__name__)
 
@@ -61,15 +63,17 @@ class LearnedController:
     def act(self, step: StepInput) -> np.ndarray:
         if self._sent is None or self._sent.shape[0] != len(step.positions):
             self.reset(len(step.positions))
+        edges = step.edges
         if self.needs_images:
             if step.images is None:
                 raise ValueError(f"{self.name} needs camera images in StepInput.images")
             obs = torch.from_numpy(np.ascontiguousarray(self._frames.push(step.images)))
         else:
-            obs = torch.from_numpy(relative_features(step.positions, step.velocities, step.adj))
-        s = torch.from_numpy(shift_operator(step.adj, self.gso)).float()
+            obs = torch.from_numpy(relative_features(step.positions, step.velocities, edges))
+        s = sparse_shift(edges, self.gso)
         with torch.no_grad():
-            u, self._sent, self._hidden = self.policy.step(obs, s @ self._sent, self._hidden)
+            u, self._sent, self._hidden = self.policy.step(obs, shift(s, self._sent),
+                                                           self._hidden)
         return u.double().numpy()
 
     def agent_policy(self, i: int) -> LearnedAgent:
