@@ -34,8 +34,21 @@ def _payloads(n: int = 3, t: int = 2, image: bool = True) -> dict[str, bytes]:
         "outbox": P.encode_outbox(t, 0, rng.normal(size=6).astype(np.float32)),
         "state": P.encode_state(t, pos, vel, rng.normal(size=(n, 2)), np.array([0, 1, 0])),
         "links": P.encode_links(t, status),
+        "link_edges": P.encode_link_edges(t, n, *np.nonzero(status), status[status != 0]),
+        "link_edges_large": P.encode_link_edges(t, 5000, np.arange(4999), np.arange(1, 5000),
+                                                np.ones(4999, np.uint8)),
         "end": P.encode_end(15, pos, vel, {"steps": 15, "sent": 60}),
     }
+
+
+def test_link_documents_of_both_types_give_the_same_links():
+    pay = _payloads()
+    old, _ = codec.to_doc(P.decode(pay["links"]))
+    new, _ = codec.to_doc(P.decode(pay["link_edges"]))
+    a, b = codec.link_edges(old), codec.link_edges(new)
+    assert a[0] == b[0] == 3 and all((x == y).all() for x, y in zip(a[1:], b[1:], strict=True))
+    big, _ = codec.to_doc(P.decode(pay["link_edges_large"]))
+    assert isinstance(big["receivers"], dict)  # > 4096 ids: base64, not a JSON list
 
 
 @pytest.mark.parametrize("name", list(_payloads()))

@@ -22,6 +22,7 @@ import pytest
 
 from vgai_world.core.config import FlockConfig
 from vgai_world.core.rollout import Trajectory
+from vgai_world.runtime.run_files import load_links
 from vgai_world.runtime.processes import stop_all
 from vgai_world.runtime.transport import Endpoints, free_port, open_session
 
@@ -65,8 +66,8 @@ class RunResult:
     @classmethod
     def load(cls, out: Path) -> RunResult:
         traj, _ = Trajectory.load(out / "trajectory.npz")
-        with np.load(out / "links.npz") as z:
-            status, fallback = z["status"], z["fallback"]
+        links = load_links(out / "links.npz")  # either links.npz format
+        status, fallback = links["status"], links["fallback"]
         return cls(traj, status, fallback, json.loads((out / "summary.json").read_text()))
 
 

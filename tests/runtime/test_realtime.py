@@ -41,8 +41,8 @@ def test_realtime_run_records_lateness_and_replays_with_check(tmp_path):
     for m in iter_messages(mcap):
         if m.schema == "vgai.state":
             recorded[m.doc["t"]] = codec.array(m.doc, "lateness")
-        elif m.schema == "vgai.links":  # the link models' fates are in the recording
-            in_flight += int((codec.array(m.doc, "status") == LinkStatus.IN_FLIGHT).sum())
+        elif m.schema == "vgai.link_edges":  # the link models' fates are in the recording
+            in_flight += int((codec.link_edges(m.doc)[3] == LinkStatus.IN_FLIGHT).sum())
     assert in_flight == c["in_flight"] > 0
     assert sorted(recorded) == list(range(40))
     assert (np.stack([recorded[t] for t in range(40)]) == lateness).all()

@@ -108,6 +108,25 @@ def test_models_off_radio_equals_the_plain_radio():
     assert not on.link_model.enabled and on == _cfg({})
 
 
+def test_link_edges_message_is_sparse_and_reads_like_the_dense_one():
+    status = np.arange(16, dtype=np.uint8).reshape(4, 4) % len(LinkStatus)
+    np.fill_diagonal(status, 0)
+    recv, send = np.nonzero(np.ones((4, 4), bool) & ~np.eye(4, dtype=bool))
+    buf = P.encode_link_edges(3, 4, recv, send, status[recv, send])
+    t, n, r, s_, codes = P.decode_link_edges(buf)
+    assert (t, n) == (3, 4) and (codes != 0).all()  # NO_LINK entries are left out
+    assert (P.decode_links(buf)[1] == status).all()
+    t, n, r2, s2, c2 = P.decode_link_edges(P.encode_links(3, status))  # the old dense form
+    assert (r2 == r).all() and (s2 == s_).all() and (c2 == codes).all()
+    unsorted = P.encode("link_edges", 1, P.WORLD, [np.array([1, 0], "<u4"), np.array([0, 1], "<u4"),
+                                                   np.array([1, 1], np.uint8), np.array([2], "<u4")])
+    with pytest.raises(P.ProtocolError, match="sorted"):
+        P.decode_link_edges(unsorted)
+    big = P.encode_link_edges(0, 2, np.array([5]), np.array([0]), np.array([1]))
+    with pytest.raises(P.ProtocolError, match="id >= n"):
+        P.decode_link_edges(big)
+
+
 def test_wire_carries_every_status_code_and_old_end_messages():
     status = np.arange(16, dtype=np.uint8).reshape(4, 4) % len(LinkStatus)
     assert (P.decode_links(P.encode_links(3, status))[1] == status).all()

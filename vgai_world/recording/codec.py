@@ -35,6 +35,7 @@ FIELDS: dict[str, tuple[tuple[str, ...], str | None]] = {
     "state": (("positions", "velocities", "applied", "fallback", "cost", "lateness"), None),
     "links": (("status",), None),
     "end": (("positions", "velocities", "counters"), None),
+    "link_edges": (("receivers", "senders", "codes", "n"), None),
 }
 """type -> (names of the leading arrays, name of the list collecting any further arrays)."""
 OPTIONAL = {"state": ("lateness",)}
@@ -59,6 +60,11 @@ _ARRAY_ANY = {"description": "nested lists of numbers (ndim levels), or for larg
                         {"type": "object", "required": ["base64"],
                          "properties": {"base64": {"type": "string",
                                                    "contentEncoding": "base64"}}}]}
+_INTS = {"description": "a list of integers, or for more than 4096 of them {\"base64\": ...} "
+                         "of their little-endian bytes (dtype in _arrays)",
+         "anyOf": [_nested(1, _INT), {"type": "object", "required": ["base64"],
+                                      "properties": {"base64": {"type": "string",
+                                                                "contentEncoding": "base64"}}}]}
 _FIELD_SCHEMAS: dict[str, dict[str, Any]] = {
     "position": _nested(1, _NUM), "velocity": _nested(1, _NUM),
     "senders": _nested(1, _INT), "sent_t": _nested(1, _INT),
@@ -66,6 +72,7 @@ _FIELD_SCHEMAS: dict[str, dict[str, Any]] = {
     "positions": _nested(2, _NUM), "velocities": _nested(2, _NUM), "applied": _nested(2, _NUM),
     "fallback": _nested(1, _INT), "lateness": _nested(1, _INT), "status": _nested(2, _INT),
     "counters": _nested(1, _INT),
+    "receivers": _INTS, "senders": _INTS, "codes": _INTS, "n": _nested(1, _INT),
     "arrays": {"type": "array", "items": _ARRAY_ANY},
     "image_shape": _nested(1, _INT),
 }
@@ -118,8 +125,10 @@ def schema_bytes(schema: dict[str, Any]) -> bytes:
 
 
 def _arr_to_json(a: np.ndarray) -> Any:
-    if a.dtype == np.uint8 and a.size > 4096:
-        return {"base64": base64.b64encode(a.tobytes()).decode()}
+    """Nested lists, or {"base64": little-endian bytes} for an integer array of more than 4096
+    elements (camera strips, dense link matrices, large link lists): compact and exact."""
+    if a.dtype.kind in "ui" and a.size > 4096:
+        return {"base64": base64.b64encode(np.ascontiguousarray(a).tobytes()).decode()}
     return a.tolist()
 
 
@@ -193,6 +202,20 @@ def image_from_doc(doc: dict[str, Any]) -> np.ndarray:
     return a.reshape(shape)
 
 
+def link_edges(doc: dict[str, Any]) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+    """(n, receivers, senders, codes) of a world/links document of either type: ``link_edges``
+    (what worlds publish) or the older dense ``links`` (its non-NO_LINK entries, row-major).
+    Links are sorted by (receiver, sender); ids int64, codes uint8 ``LinkStatus``."""
+    if doc["type"] == "links":
+        status = array(doc, "status")
+        recv, send = np.nonzero(status)
+        return len(status), recv, send, status[recv, send]
+    if doc["type"] != "link_edges":
+        raise ValueError(f"a {doc['type']!r} document is not a world/links message")
+    return (int(array(doc, "n")[0]), array(doc, "receivers").astype(np.int64),
+            array(doc, "senders").astype(np.int64), array(doc, "codes"))
+
+
 def array(doc: dict[str, Any], name: str) -> np.ndarray:
     """Field ``name`` of a document as a numpy array of its wire dtype."""
     for spec in doc["_arrays"]:
@@ -202,4 +225,4 @@ def array(doc: dict[str, Any], name: str) -> np.ndarray:
 
 
 __all__ = ["FIELDS", "RAW_IMAGE", "RAW_IMAGE_SCHEMA", "array", "image_doc", "image_from_doc",
-           "json_schema", "schema_bytes", "to_doc", "to_wire"]
+           "json_schema", "link_edges", "schema_bytes", "to_doc", "to_wire"]

@@ -261,13 +261,13 @@ def _line_list(points: list[dict[str, float]], color: dict[str, float],
             "colors": [], "indices": []}
 
 
-def links_update(ts: dict[str, int], pos: np.ndarray, status: np.ndarray,
-                 z: float = ALTITUDE) -> dict[str, Any]:
-    """SceneUpdate: the links of one step, delivered (green) and dropped (red) line lists."""
+def links_update(ts: dict[str, int], pos: np.ndarray, recv: np.ndarray, send: np.ndarray,
+                 status: np.ndarray, z: float = ALTITUDE) -> dict[str, Any]:
+    """SceneUpdate: the links of one step, delivered (green) and dropped (red) line lists;
+    link e is ``send[e] -> recv[e]`` with code ``status[e]`` (``codec.link_edges``)."""
     def seg(mask: np.ndarray) -> list[dict[str, float]]:
-        recv, send = np.nonzero(mask)
         pts: list[dict[str, float]] = []
-        for i, j in zip(recv, send, strict=True):
+        for i, j in zip(recv[mask].tolist(), send[mask].tolist(), strict=True):
             pts += [_vec(pos[j][0], pos[j][1], z), _vec(pos[i][0], pos[i][1], z)]
         return pts
 
@@ -369,8 +369,8 @@ class FoxgloveChannels:
                                 {"source": f"{key}/image", "camera": name})
                         for name, _ in CAMERAS]
             return []
-        if typ == "links":
-            self._links[t] = (key, codec.array(doc, "status"))
+        if typ in P.LINK_TYPES:
+            self._links[t] = (key, codec.link_edges(doc)[1:])
             return []
         if typ == "state":
             return self._state(key, doc, t, ts)
@@ -404,9 +404,9 @@ class FoxgloveChannels:
         for old in [s for s in self._links if s < t]:  # links of a step whose state never came
             del self._links[old]
         if lk is not None:
-            lkey, status = lk
+            lkey, (recv, send, status) = lk
             out.append(Derived(LINKS_TOPIC, "foxglove.SceneUpdate",
-                               links_update(ts, pos, status), {"source": lkey}))
+                               links_update(ts, pos, recv, send, status), {"source": lkey}))
             for code in P.LinkStatus:
                 if code != P.LinkStatus.NO_LINK:
                     metrics[f"links_{code.name.lower()}"] = int(np.count_nonzero(status == code))

@@ -176,8 +176,8 @@ class LiveViewer:
             lg.log_state(t, pos, vel, float(codec.array(doc, "cost")[0]))
             self._pos[t] = pos
             self.steps.append(t)
-        elif env.type == "links":
-            self._links[t] = codec.array(doc, "status")
+        elif env.type in P.LINK_TYPES:
+            self._links[t] = codec.link_edges(doc)[1:]
         elif env.type == "obs" and image is not None:
             self._images.setdefault(t, {})[doc["agent"]] = image
         elif env.type == "end":
@@ -189,7 +189,8 @@ class LiveViewer:
                                           "world counters": dict(zip(
                                               names, doc["counters"], strict=False))})
         for s in [s for s in self._links if s in self._pos]:  # links of t need r(t)
-            self._ensure_logger(len(self._pos[s])).log_links(s, self._pos[s], self._links.pop(s))
+            self._ensure_logger(len(self._pos[s])).log_links(s, self._pos[s],
+                                                             *self._links.pop(s))
         for s in [s for s in self._pos if s < t - 1]:
             del self._pos[s]
 

@@ -23,6 +23,8 @@ from mcap.reader import SeekingReader
 from mcap.records import Channel, Chunk, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
+from vgai_world.core.edge_series import EdgeSeries
+from vgai_world.core.edges import EdgeList
 from vgai_world.recording import codec
 
 log = logging.getLogger(__name__)
@@ -211,8 +213,10 @@ class RunData:
     velocities: np.ndarray
     applied: np.ndarray
     """(T, N, 2) accelerations the world applied at each step (after saturation/fallback)."""
-    links: np.ndarray | None
-    """(T, N, N) uint8 link status (``protocol.LinkStatus``), None if no links messages."""
+    links: EdgeSeries | None
+    """Per row: the links whose status is not NO_LINK, with their uint8 ``protocol.LinkStatus``
+    codes as values (``core.edge_series``; ``links.dense()`` is the (T, N, N) status for small
+    N), from ``link_edges`` or older dense ``links`` messages; None if there were none."""
     actions: dict[int, dict[int, np.ndarray]]
     """step -> agent -> action as the agent published it."""
     images: dict[int, dict[int, np.ndarray]]
@@ -230,7 +234,7 @@ def load_run(path: Path | str) -> RunData:
     """Read a recording into per-step arrays (tolerates truncation, see ``iter_messages``)."""
     rec = Recording(Path(path))
     states: dict[int, dict[str, Any]] = {}
-    links: dict[int, np.ndarray] = {}
+    links: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
     actions: dict[int, dict[int, np.ndarray]] = {}
     images: dict[int, dict[int, np.ndarray]] = {}
     counts: dict[str, int] = {}
@@ -258,8 +262,8 @@ def load_run(path: Path | str) -> RunData:
         run = run or m.topic.split("/")[2]
         if typ == "state":
             states[d["t"]] = d
-        elif typ == "links":
-            links[d["t"]] = codec.array(d, "status")
+        elif typ in ("link_edges", "links"):
+            links[d["t"]] = codec.link_edges(d)[1:]
         elif typ == "action":
             actions.setdefault(d["t"], {})[d["agent"]] = codec.array(d, "action")
         elif typ == "end":
@@ -279,7 +283,11 @@ def load_run(path: Path | str) -> RunData:
     app = np.stack([codec.array(states[t], "applied") for t in steps])
     lk = None
     if links:
-        lk = np.stack([links.get(t, np.zeros((n, n), np.uint8)) for t in steps])
+        lk = EdgeSeries(n, np.uint8)
+        none = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.uint8))
+        for t in steps:
+            recv, send, codes = links.get(int(t), none)
+            lk.append(EdgeList(n, recv, send), codes)
     per_step = {typ: np.array([c.get(int(t), 0) for t in steps]) for typ, c in by_type.items()}
     return RunData(run, n, ts, steps, pos, vel, app, lk, actions, images, end, counts, per_step,
                    rec)

@@ -219,6 +219,9 @@ class Recorder:
             for prefix in ("published_", "received_"):
                 if k.startswith(prefix):
                     exp[k.removeprefix(prefix)] = v
+        if "links" in exp and "links" not in self.received:
+            # world/links carries ``link_edges`` messages (older worlds: the dense ``links``)
+            exp["link_edges"] = exp.pop("links")
         return exp
 
     def report(self) -> dict[str, Any]:

@@ -76,9 +76,9 @@ def _last(a: np.ndarray) -> float:
     return float(finite[-1]) if len(finite) else float("nan")
 
 
-def _segments(pos: np.ndarray, mask: np.ndarray) -> list[np.ndarray]:
-    recv, send = np.nonzero(mask)
-    return [np.stack([pos[j], pos[i]]) for i, j in zip(recv, send, strict=True)]
+def _segments(pos: np.ndarray, recv: np.ndarray, send: np.ndarray) -> np.ndarray:
+    """(M, 2, 2) segments sender -> receiver of the links ``send[m] -> recv[m]``."""
+    return np.stack([pos[send], pos[recv]], axis=1)
 
 
 def blueprint(n_cameras: int):
@@ -150,8 +150,11 @@ class RunLogger:
             rec.log("metrics/cost", rr.Scalars(float(cost)))
         rec.log("metrics/spread", rr.Scalars(float(velocity_spread(vel))))
 
-    def log_links(self, t: int, pos: np.ndarray, status: np.ndarray) -> None:
-        """Links of step ``t`` by fate (``LINK_CLASSES``), drawn between the positions at t."""
+    def log_links(self, t: int, pos: np.ndarray, recv: np.ndarray, send: np.ndarray,
+                  status: np.ndarray) -> None:
+        """Links of step ``t`` by fate (``LINK_CLASSES``), drawn between the positions at t:
+        link e is ``send[e] -> recv[e]`` with ``LinkStatus`` code ``status[e]`` (the
+        ``link_edges`` layout, ``codec.link_edges``)."""
         import rerun as rr
 
         rec = self.rec
@@ -162,7 +165,7 @@ class RunLogger:
             if name not in shown and not sel.any():
                 continue
             shown.add(name)
-            seg = _segments(pos, sel)
+            seg = list(_segments(pos, recv[sel], send[sel]))
             rec.log(f"swarm/links/{name}", rr.LineStrips2D(seg, colors=colour, radii=radius))
             rec.log(f"world3d/links/{name}", rr.LineStrips3D([self._z(x) for x in seg],
                                                              colors=colour, radii=radius * 1.25))
@@ -219,7 +222,8 @@ def write_rrd(run: RunData, out: Path) -> None:
             lg.log_image(int(t), i, img, pos)
         lg.log_state(int(t), pos, run.velocities[k], float(cost[k]))
         if run.links is not None:
-            lg.log_links(int(t), pos, run.links[k])
+            e = run.links.edges(k)
+            lg.log_links(int(t), pos, e.recv, e.send, run.links.values(k))
         lg.log_counts(int(t), {typ: int(per[k]) for typ, per in run.per_step.items()
                                if typ != "end"})
     rec.flush()

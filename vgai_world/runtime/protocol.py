@@ -7,7 +7,8 @@ Key layout (everything under one versioned root and a run id, so two runs never 
                                       (also a queryable on the same key, for late joiners)
     vgai/@v1/<run>/world/ids          queryable: agent ids for ``vgai agent --id auto``
     vgai/@v1/<run>/world/state        "state"  world -> any   per step t: r(t), v(t), u(t), fallback
-    vgai/@v1/<run>/world/links        "links"  radio -> any   per step t: link status matrix
+    vgai/@v1/<run>/world/links        "link_edges" radio -> any  per step t: every link's status
+                                      (older worlds: "links", the dense status matrix)
     vgai/@v1/<run>/world/end          "end"    world -> any   final state and counters; run over
     vgai/@v1/<run>/agent/<i>/alive    liveliness token of agent i (declared by its host)
     vgai/@v1/<run>/agent/<i>/obs      "obs"    world -> i     own r(t), v(t) [, camera strip]
@@ -25,7 +26,8 @@ subscribes to its agents' ``obs`` and ``inbox`` keys only and publishes only the
 self-describing little-endian message (never pickle)::
 
     header  "<4sBB"  magic b"VGAI", version (1), length L of the type name
-            L bytes  type name, ASCII ("obs", "inbox", "action", "outbox", "state", "links", "end")
+            L bytes  type name, ASCII ("obs", "inbox", "action", "outbox", "state", "links",
+                     "end", "link_edges")
             "<iIH"   t (int32 step), agent (uint32; 0xFFFFFFFF for world-wide messages),
                      number of arrays K
     K x     "<BB"    dtype code (1 uint8, 2 float32, 3 float64, 4 uint32, 5 int32, 6 uint64), ndim
@@ -41,7 +43,15 @@ Arrays per type (shapes checked on decode; N agents, M messages):
     state   positions f64 (N, 2), velocities f64 (N, 2), applied f64 (N, 2), fallback u8 (N,),
             cost f64 (1,): eq. (2) so far, after u(t): the spread of v(1..t+1) summed
             [, lateness u32 (N,): real-time mode only, steps since agent i's last on-time action]
-    links   status u8 (N, N); status[i, j] for the message j -> i, codes in ``LinkStatus``
+    link_edges  receivers u32 (E,), senders u32 (E,), codes u8 (E,), n u32 (1,): the links
+            whose status is not NO_LINK, sorted by (receiver, sender), no duplicates, no
+            i == j; codes[e] for the message senders[e] -> receivers[e], codes in
+            ``LinkStatus``; every pair not listed is NO_LINK. O(E) bytes (the world publishes
+            this one since format 2 of the links record; a 10,000-agent step is ~1.4 MB
+            where the dense matrix is 100 MB)
+    links   status u8 (N, N); status[i, j] for the message j -> i (the dense form worlds
+            published before ``link_edges``; still decoded: ``decode_link_edges`` and
+            ``decode_links`` read both)
     end     positions f64 (N, 2), velocities f64 (N, 2) at t = T, counters u64 (len COUNTERS,)
 
 Decoding is strict: a wrong magic, version, type, dtype, shape, non-finite float, truncated or
@@ -70,7 +80,9 @@ MAX_PAYLOAD = 1 << 16
 """Largest outbox payload, in elements."""
 AGENT_LEAVES = ("alive", "obs", "inbox", "action", "outbox")
 WORLD_LEAVES = ("alive", "config", "ids", "state", "links", "end")
-TYPES = ("obs", "inbox", "action", "outbox", "state", "links", "end")
+TYPES = ("obs", "inbox", "action", "outbox", "state", "links", "end", "link_edges")
+LINK_TYPES = ("link_edges", "links")
+"""Message types of the ``world/links`` key: the sparse one worlds publish, the older dense one."""
 COUNTERS = ("steps", "sent", "delivered", "dropped_loss", "dropped_budget", "late", "absent",
             "malformed", "stale", "published_obs", "published_inbox", "published_state",
             "published_links", "received_action", "received_outbox",
@@ -405,11 +417,58 @@ def state_lateness(buf: bytes) -> np.ndarray | None:
 
 
 def encode_links(t: int, status: np.ndarray) -> bytes:
+    """The dense ``links`` message (older worlds' form; small N and tests)."""
     return encode("links", t, WORLD, [np.asarray(status, np.uint8)])
 
 
+def encode_link_edges(t: int, n: int, receivers: np.ndarray, senders: np.ndarray,
+                      codes: np.ndarray) -> bytes:
+    """The ``link_edges`` message of step t: per-link codes of a graph on ``n`` agents, links
+    sorted by (receiver, sender); NO_LINK entries are left out (they are implicit)."""
+    codes = np.asarray(codes, np.uint8)
+    keep = codes != LinkStatus.NO_LINK
+    return encode("link_edges", t, WORLD, [np.asarray(receivers)[keep].astype("<u4"),
+                                           np.asarray(senders)[keep].astype("<u4"),
+                                           codes[keep], np.array([n], "<u4")])
+
+
+def decode_link_edges(buf: bytes) -> tuple[int, int, np.ndarray, np.ndarray, np.ndarray]:
+    """(t, n, receivers int64 (E,), senders int64 (E,), codes u8 (E,)) of a ``link_edges``
+    message, or of an older dense ``links`` one (its non-NO_LINK entries, row-major)."""
+    env = decode(buf)
+    if env.type == "links":
+        t, status = decode_links(buf)
+        recv, send = np.nonzero(status)
+        return t, len(status), recv, send, status[recv, send]
+    if env.type != "link_edges":
+        raise ProtocolError(f"got a {env.type!r} message where 'link_edges' was expected")
+    _count(env, 4)
+    recv = _need(env, 0, (np.dtype("<u4"),), (None,)).astype(np.int64)
+    send = _need(env, 1, (np.dtype("<u4"),), (len(recv),)).astype(np.int64)
+    codes = _need(env, 2, _U1, (len(recv),))
+    n = int(_need(env, 3, (np.dtype("<u4"),), (1,))[0])
+    if len(recv) and (max(int(recv.max()), int(send.max())) >= n):
+        raise ProtocolError(f"link_edges: agent id >= n={n}")
+    keys = recv * n + send
+    if (np.diff(keys) <= 0).any() or (recv == send).any():
+        raise ProtocolError("link_edges: links not sorted by (receiver, sender), repeated, "
+                            "or i == j")
+    if codes.max(initial=0) > max(LinkStatus):
+        raise ProtocolError(f"link_edges: unknown status code {int(codes.max())}")
+    return env.t, n, recv, send, codes.copy()
+
+
 def decode_links(buf: bytes) -> tuple[int, np.ndarray]:
-    env = decode(buf, "links")
+    """(t, status u8 (N, N)) of a dense ``links`` message, or of a ``link_edges`` one scattered
+    into the dense matrix (small N)."""
+    env = decode(buf)
+    if env.type == "link_edges":
+        t, n, recv, send, codes = decode_link_edges(buf)
+        status = np.zeros((n, n), np.uint8)
+        status[recv, send] = codes
+        return t, status
+    if env.type != "links":
+        raise ProtocolError(f"got a {env.type!r} message where 'links' was expected")
     _count(env, 1)
     n = env.arrays[0].shape[0] if env.arrays[0].ndim == 2 else -1
     status = _need(env, 0, _U1, (n, n))

@@ -84,17 +84,29 @@ class RuntimeConfig:
         return cls(**known_fields(cls, data, "runtime config"))
 
 
+def expected_degree(cfg: FlockConfig, margin: float = 2.0) -> float:
+    """Links per agent to plan memory for: K (2K for a 'union' KNN), or for the disk model the
+    initial disc's density times pi R^2, times ``margin`` (a converging flock contracts)."""
+    if cfg.comm == "knn":
+        k = cfg.k_nn * (2 if cfg.knn_symmetry == "union" else 1)
+        return float(min(cfg.n - 1, k))
+    density = cfg.n / (math.pi * cfg.disc_radius**2)
+    return float(min(cfg.n - 1, margin * density * math.pi * cfg.radius**2))
+
+
 def run_bytes(cfg: FlockConfig) -> int:
-    """Bytes the world holds for a run of ``cfg``: the dense per-step (N, N) link status and
-    reach matrices for every step (``core.episode.Episode``) plus the radio's per-step (N, N)
-    float64 distance work arrays (a few of them)."""
+    """Bytes the world holds for a run of ``cfg``: per step the states (r, v, u: 48 bytes per
+    agent) and the link record (``Episode.links`` with codes and ``Episode.received``: 17 bytes
+    per link), plus one step's per-link work arrays (~200 bytes per link: graph keys, fates,
+    delays, message folds). All O(N + E); nothing is (N, N) any more."""
     n, steps = cfg.n, cfg.steps
-    return 2 * steps * n * n + 4 * 8 * n * n
+    links = n * expected_degree(cfg)
+    return int(steps * (48 * n + 17 * links) + 200 * links + 48 * n)
 
 
 def check_run_size(cfg: FlockConfig, fraction: float = 0.5) -> None:
-    """ConfigError if the run's dense arrays need more than ``fraction`` of this machine's RAM
-    (the world would swap or be killed by the OOM killer hours into the run)."""
+    """ConfigError if the run's per-step records need more than ``fraction`` of this machine's
+    RAM (the world would swap or be killed by the OOM killer hours into the run)."""
     import os
 
     try:
@@ -103,7 +115,10 @@ def check_run_size(cfg: FlockConfig, fraction: float = 0.5) -> None:
         return
     need = run_bytes(cfg)
     if need > fraction * ram:
-        n_max = int(((fraction * ram) / (2 * cfg.steps + 32)) ** 0.5)
+        n_max = cfg.n
+        while n_max > 2 and run_bytes(cfg.replace(n=n_max)) > fraction * ram:
+            n_max = int(n_max * 0.8)
         raise ConfigError(f"--n {cfg.n} with --steps {cfg.steps} needs ~{need / 2**30:.1f} GiB of "
-                          f"(N, N) link matrices, more than half of this machine's "
-                          f"{ram / 2**30:.1f} GiB; use --n {n_max} or fewer, or fewer --steps")
+                          f"per-step states and link records, more than half of this "
+                          f"machine's {ram / 2**30:.1f} GiB; use --n {n_max} or fewer, or fewer "
+                          f"--steps")

@@ -33,6 +33,7 @@ import numpy as np
 import zenoh
 
 from vgai_world.core.config import FlockConfig
+from vgai_world.core.edge_series import EdgeSeries
 from vgai_world.core.episode import Episode, ImageSource
 from vgai_world.core.init import InitialState, sample_initial_state
 from vgai_world.core.rollout import Trajectory
@@ -40,6 +41,7 @@ from vgai_world.runtime import protocol as P
 from vgai_world.runtime.id_claim import IdAllocator
 from vgai_world.runtime.lockstep import Lockstep
 from vgai_world.runtime.paths import keep_old
+from vgai_world.runtime.run_files import LINKS_FORMAT
 from vgai_world.runtime.runtime_config import RuntimeConfig
 from vgai_world.runtime.transport import publisher_options
 
@@ -71,8 +73,8 @@ class WorldResult:
     """A finished distributed run."""
 
     trajectory: Trajectory
-    status: np.ndarray
-    """(T, N, N) uint8 LinkStatus of every link at every step."""
+    links: EdgeSeries
+    """Per step: the graph's links with their uint8 ``LinkStatus`` codes (``Episode.links``)."""
     fallback: np.ndarray
     """(T, N) bool: the agent's action at t was the fallback."""
     counters: dict[str, int]
@@ -86,6 +88,11 @@ class WorldResult:
     """(T,) seconds per step spent waiting for the agents' actions and outboxes."""
     lateness: np.ndarray | None = None
     """(T, N) uint32, real-time mode: steps since agent i's last on-time action (0: on time)."""
+
+    @property
+    def status(self) -> np.ndarray:
+        """(T, N, N) uint8 LinkStatus of every link at every step (dense view, small N)."""
+        return self.links.dense()
 
     def summary(self) -> dict:
         tr = self.trajectory
@@ -108,7 +115,8 @@ class WorldResult:
             keep_old(out / name)
         self.trajectory.save(out / "trajectory.npz", cfg)
         extra = {} if self.lateness is None else {"lateness": self.lateness}
-        np.savez_compressed(out / "links.npz", status=self.status, fallback=self.fallback,
+        np.savez_compressed(out / "links.npz", format=np.array(LINKS_FORMAT),
+                            **self.links.to_arrays("status"), fallback=self.fallback,
                             step_times=self.step_times, relay_times=self.relay_times,
                             obs_times=self.obs_times, wait_times=self.wait_times, **extra)
         doc = dict(self.summary(), config=cfg.to_dict(), runtime=rcfg.to_dict())
@@ -264,7 +272,8 @@ class WorldNode:
         for i in range(n):
             self._put(self._obs[i], "published_obs", P.encode_obs(obs.agent(i)))
         if rcfg.publish_records:
-            self._put(self._links, "published_links", P.encode_links(t, relay.status))
+            self._put(self._links, "published_links",
+                      P.encode_link_edges(t, n, relay.links.recv, relay.links.send, relay.codes))
         t2 = time.perf_counter()
         if rcfg.realtime:
             actions, outboxes, alive = self._collect_on_clock(t)
@@ -324,7 +333,7 @@ class WorldNode:
         self._wait_agents_leave(timeout=2.0)
         if self.rcfg.wait_recorder:
             self._wait_recorder_leaves(timeout=RECORDER_FINISH_S)
-        return WorldResult(ep.trajectory(self.controller), ep.status, ep.fallback, counters,
+        return WorldResult(ep.trajectory(self.controller), ep.links, ep.fallback, counters,
                            times["step"], times["relay"], times["obs"], times["wait"],
                            self._lateness)
 
