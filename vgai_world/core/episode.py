@@ -118,6 +118,11 @@ class Episode:
         """Queue ``sender``'s outbox of t for delivery at t+1; False for a second one."""
         return self.radio.submit(sender, self.t, payload)
 
+    def submit_all(self, payload: np.ndarray) -> None:
+        """Queue the same outbox of t for every agent that has not submitted one (the batched
+        rollout's placeholder): ``submit(i, payload)`` for each of them, in O(1) calls."""
+        self.radio.submit_all(self.t, payload)
+
     def fallback_action(self, u: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """``u`` with ``rows`` (N,) bool replaced by the fallback: zero, or with 'hold' the
         agent's last applied action (zero at t = 0)."""

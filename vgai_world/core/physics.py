@@ -10,6 +10,9 @@ meshes, cameras, sky or terrain); its state layout is stated there.
 
 from __future__ import annotations
 
+import copy
+import functools
+
 import mujoco
 import numpy as np
 
@@ -20,12 +23,21 @@ from vgai_world.core.mjcf import physics_mjcf
 __all__ = ["SwarmPhysics", "closed_form_step", "saturate"]
 
 
+@functools.lru_cache(maxsize=4)
+def _compiled(xml: str) -> mujoco.MjModel:
+    """The MjModel of an MJCF string, compiled once per process (callers copy it)."""
+    return mujoco.MjModel.from_xml_string(xml)
+
+
 class SwarmPhysics:
     """N planar drones in one MuJoCo model; state as (N, 2) position and velocity arrays."""
 
     def __init__(self, n: int, ts: float = T_S, xml: str | None = None) -> None:
         self.n = n
-        self.model = mujoco.MjModel.from_xml_string(xml if xml is not None else physics_mjcf(n))
+        # a copy of the compiled model: compiling N bodies is superlinear in N (~3 s at
+        # N = 4000, ~30 s at 10,000), copying it is ~1/30 of that, and every episode of a
+        # process (eval over seeds and controllers) uses the same few models
+        self.model = copy.deepcopy(_compiled(xml if xml is not None else physics_mjcf(n)))
         if self.model.nq != 2 * n or self.model.nu != 2 * n:
             raise ValueError(
                 f"scene has nq={self.model.nq}, nu={self.model.nu}; expected 2*n={2 * n} of each"

@@ -29,6 +29,7 @@ off this is exactly the original radio (tested: same statuses, inboxes and count
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -163,10 +164,12 @@ class Radio:
         self.line: DelayLine[Message] = DelayLine(self.n, self.links.delay.inbox)
         self.counters = RadioCounters()
         self._queued: dict[int, Message] = {}
+        self._shared: tuple[int, np.ndarray] | None = None  # (t, payload) of submit_all
 
     def reset(self) -> None:
         self.counters = RadioCounters()
         self._queued.clear()
+        self._shared = None
         self.line.reset()
 
     def acting(self, t: int) -> np.ndarray:
@@ -180,23 +183,32 @@ class Radio:
         decided at the relay (``SENDER_DOWN``)."""
         if not 0 <= sender < self.n:
             raise ValueError(f"sender {sender} outside 0..{self.n - 1}")
-        if sender in self._queued:
+        if sender in self._queued or (self._shared is not None and self._shared[0] == t):
             return False
         self._queued[sender] = Message(sender, t, np.asarray(payload).reshape(-1))
         self.counters.sent += 1
         return True
 
+    def submit_all(self, t: int, payload: np.ndarray) -> None:
+        """Queue the same ``payload`` as the outbox of step t of every agent that has not
+        submitted one at t (the batched rollout's stand-in for its agents' messages): the same
+        as ``submit`` for each of them, without N Python calls and N ``Message`` objects."""
+        if self._shared is not None and self._shared[0] == t:
+            return
+        self.counters.sent += self.n - sum(m.t == t for m in self._queued.values())
+        self._shared = (t, np.asarray(payload).reshape(-1))
+
     def relay(self, t: int, positions: np.ndarray) -> Relay:
         """Deliver the messages of t-1 (those submitted since the previous call) over the
         graph of ``positions`` (at t), and any delayed ones due at t. O(N + E) per step."""
-        pending = {s: m for s, m in self._queued.items() if m.t == t - 1}
-        self._queued = {}
-        edges, passed = step_edges(self.cfg, positions, t, self.seed)
         n = self.n
-        sent = np.zeros(n, dtype=bool)
-        sizes = np.zeros(n, dtype=np.int64)
-        for j, m in pending.items():
-            sent[j], sizes[j] = True, m.payload.nbytes
+        shared = self._shared[1] if self._shared is not None and self._shared[0] == t - 1 \
+            else None
+        pending = _Outboxes(n, t - 1, {s: m for s, m in self._queued.items() if m.t == t - 1},
+                            shared)
+        self._queued, self._shared = {}, None
+        edges, passed = step_edges(self.cfg, positions, t, self.seed)
+        sent, sizes = pending.sent_and_sizes()
         fates = self.model.fates_edges(positions, t, self.seed, sizes, edges, sent, passed)
         status = fates.status
         through = fates.through
@@ -205,7 +217,7 @@ class Radio:
             for i in np.flatnonzero(np.bincount(edges.recv[through], minlength=n)):
                 lo, hi = int(ptr[i]), int(ptr[i + 1])
                 rows = lo + np.flatnonzero(through[lo:hi])
-                self._within_budget(t, int(i), rows, edges.send[rows], pending, status)
+                self._within_budget(t, int(i), rows, edges.send[rows], sizes, status)
             through = (status == LinkStatus.DELIVERED) | (status == LinkStatus.IN_FLIGHT)
         stale0 = self.line.dropped_stale
         c = self.counters
@@ -235,15 +247,52 @@ class Radio:
         return Relay(t, edges, status, received, arr)
 
     def _within_budget(self, t: int, i: int, rows: np.ndarray, senders: np.ndarray,
-                       pending: dict[int, Message], status: np.ndarray) -> None:
-        """Mark the frames towards i (edges ``rows``, from ``senders``) that do not fit i's
-        byte budget ``OVER_BUDGET``."""
+                       sizes: np.ndarray, status: np.ndarray) -> None:
+        """Mark the frames towards i (edges ``rows``, from ``senders`` with payload ``sizes``
+        bytes per sender) that do not fit i's byte budget ``OVER_BUDGET``."""
         prio = link_uniform(self.seed ^ _BUDGET_SALT, t, senders, i)
         used = 0
         order = np.argsort(prio, kind="stable")
         for e, j in zip(rows[order].tolist(), senders[order].tolist(), strict=True):
-            size = pending[j].payload.nbytes
+            size = int(sizes[j])
             if used + size <= self.budget:
                 used += size
             else:
                 status[e] = LinkStatus.OVER_BUDGET
+
+
+class _Outboxes(Mapping[int, Message]):
+    """The outboxes of step t_sent: agents' own ``Message`` s, and for every other agent the
+    ``submit_all`` payload if there was one (its ``Message`` made only when looked up)."""
+
+    def __init__(self, n: int, t_sent: int, own: dict[int, Message],
+                 shared: np.ndarray | None) -> None:
+        self.n, self.t_sent, self.own, self.shared = n, t_sent, own, shared
+
+    def __getitem__(self, j: int) -> Message:
+        m = self.own.get(j)
+        if m is not None:
+            return m
+        if self.shared is None or not 0 <= j < self.n:
+            raise KeyError(j)
+        return Message(int(j), self.t_sent, self.shared)
+
+    def __contains__(self, j: object) -> bool:
+        return j in self.own or (self.shared is not None and isinstance(j, int)
+                                 and 0 <= j < self.n)
+
+    def __iter__(self) -> Iterator[int]:
+        return iter(range(self.n)) if self.shared is not None else iter(sorted(self.own))
+
+    def __len__(self) -> int:
+        return self.n if self.shared is not None else len(self.own)
+
+    def sent_and_sizes(self) -> tuple[np.ndarray, np.ndarray]:
+        """(N,) bool who sent a frame, (N,) int64 its payload bytes."""
+        sent = np.zeros(self.n, dtype=bool)
+        sizes = np.zeros(self.n, dtype=np.int64)
+        if self.shared is not None:
+            sent[:], sizes[:] = True, self.shared.nbytes
+        for j, m in self.own.items():
+            sent[j], sizes[j] = True, m.payload.nbytes
+        return sent, sizes

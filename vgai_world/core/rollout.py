@@ -159,7 +159,6 @@ def rollout(
         u = controller.act(step)
         if action_hook is not None:
             u = action_hook(obs.t, step, u)
-        for i in range(cfg.n):
-            ep.submit(i, placeholder)
+        ep.submit_all(placeholder)
         ep.apply(u)
     return ep.trajectory(controller.name, np.stack(kept) if kept else None)

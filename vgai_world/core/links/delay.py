@@ -233,7 +233,7 @@ class DelayLine(Generic[T]):
         d = np.asarray(delays, dtype=np.int64)
         if (d < 1).any():
             raise ValueError("delays must be >= 1 step on every link that got through")
-        missing = set(np.unique(send).tolist()) - set(items)
+        missing = [j for j in np.unique(send).tolist() if j not in items]
         if missing:
             raise ValueError(f"push: no item for senders {sorted(missing)}")
         for arrive in np.unique(d):
