@@ -180,8 +180,9 @@ def main(argv: list[str] | None = None) -> int:
                         traj, info = run_level(lv, ctrl, s, inits[s])
                         norm.append(subset_cost(traj, lv.survivors)
                                     / subset_cost(ref[s], lv.survivors))
-                        reach = traj.reach[1:].sum()
-                        info["delivered_fraction"] = float(traj.adj[1:].sum() / max(reach, 1))
+                        reach = traj.graph.counts()[1:].sum()
+                        info["delivered_fraction"] = float(traj.heard.counts()[1:].sum()
+                                                           / max(reach, 1))
                         extra.append(info)
                     row = {"value": value, "controller": label, "fp16": fp16,
                            "normalized_mean": float(np.mean(norm)),

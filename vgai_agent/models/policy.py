@@ -57,6 +57,8 @@ class FlockPolicy(nn.Module):
         self.action_scale = float(action_scale)
         self.bf16 = False
         """Run the CNN front-end under CPU bf16 autocast (see set_precision)."""
+        self.gnn_bf16 = False
+        """Run the graph network's layers under CPU bf16 autocast (``set_gnn_precision``)."""
 
     def set_precision(self, precision: str) -> None:
         """'fp32' or 'bf16' for the CNN front-end (the GNN always runs in fp32). bf16 runs
@@ -68,6 +70,15 @@ class FlockPolicy(nn.Module):
         if self.vision:
             fmt = torch.channels_last if self.bf16 else torch.contiguous_format
             self.frontend.to(memory_format=fmt)
+
+    def set_gnn_precision(self, precision: str) -> None:
+        """'fp32' (default, what every checkpoint was trained and evaluated with) or 'bf16':
+        the graph network's linear layers under CPU bf16 autocast in ``step``, outputs back in
+        fp32. Opt-in for large swarms, where DAGNN's 4 x 1024 MLP is the per-step cost (~4x
+        faster on AMX/AVX-512 BF16 CPUs); it changes actions at the bf16 rounding level."""
+        if precision not in ("fp32", "bf16"):
+            raise ValueError(f"precision={precision!r}: use fp32 or bf16")
+        self.gnn_bf16 = precision == "bf16"
 
     def features(self, obs: torch.Tensor) -> torch.Tensor:
         """obs: (..., 6) state features, (..., H, W[, 3]) uint8 strips or, with frames > 1,
@@ -88,7 +99,11 @@ class FlockPolicy(nn.Module):
     def step(self, obs: torch.Tensor, received: torch.Tensor, hidden: torch.Tensor
              ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """One step on rows: returns (u m/s^2, sent, hidden)."""
-        u, sent, hidden = self.gnn.local_step(self.features(obs), received, hidden)
+        x = self.features(obs)
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.gnn_bf16):
+            u, sent, hidden = self.gnn.local_step(x, received, hidden)
+        if self.gnn_bf16:
+            u, sent, hidden = u.float(), sent.float(), hidden.float()
         return u * self.action_scale, sent, hidden
 
     def forward_seq(self, obs: torch.Tensor, s: torch.Tensor, tbptt: int | None = None
