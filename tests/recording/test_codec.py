@@ -154,3 +154,14 @@ def test_commands_reject_a_file_that_is_not_a_recording(tmp_path, capsys, cmd):
     assert main([cmd[0], str(bad), *cmd[1:]]) == 2
     err = capsys.readouterr().err
     assert str(bad) in err and "Traceback" not in err
+
+
+def test_large_integer_arrays_are_base64_and_still_match_their_schema():
+    n = 5000
+    fallback, lateness = np.zeros(n, np.uint8), np.arange(n, dtype="<u4")
+    wire = P.encode_state(3, np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)), fallback,
+                          lateness=lateness)
+    doc, _ = codec.to_doc(P.decode(wire))
+    assert isinstance(doc["lateness"], dict) and isinstance(doc["fallback"], dict)
+    jsonschema.validate(doc, codec.json_schema("state"))
+    assert codec.to_wire(doc) == wire

@@ -22,8 +22,8 @@ import pytest
 
 from vgai_world.core.config import FlockConfig
 from vgai_world.core.rollout import Trajectory
-from vgai_world.runtime.run_files import load_links
 from vgai_world.runtime.processes import stop_all
+from vgai_world.runtime.run_files import load_links
 from vgai_world.runtime.transport import Endpoints, free_port, open_session
 
 ROOT = Path(__file__).resolve().parents[2]

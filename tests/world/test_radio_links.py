@@ -118,8 +118,9 @@ def test_link_edges_message_is_sparse_and_reads_like_the_dense_one():
     assert (P.decode_links(buf)[1] == status).all()
     t, n, r2, s2, c2 = P.decode_link_edges(P.encode_links(3, status))  # the old dense form
     assert (r2 == r).all() and (s2 == s_).all() and (c2 == codes).all()
-    unsorted = P.encode("link_edges", 1, P.WORLD, [np.array([1, 0], "<u4"), np.array([0, 1], "<u4"),
-                                                   np.array([1, 1], np.uint8), np.array([2], "<u4")])
+    unsorted = P.encode("link_edges", 1, P.WORLD,
+                        [np.array([1, 0], "<u4"), np.array([0, 1], "<u4"),
+                         np.array([1, 1], np.uint8), np.array([2], "<u4")])
     with pytest.raises(P.ProtocolError, match="sorted"):
         P.decode_link_edges(unsorted)
     big = P.encode_link_edges(0, 2, np.array([5]), np.array([0]), np.array([1]))

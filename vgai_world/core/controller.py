@@ -6,7 +6,8 @@ Two forms of one policy:
   is handed the full ``StepInput`` for speed, but a decentralized controller must only use what
   its agents may see: agent i's own state (``positions[i]``, ``velocities[i]``, as GNSS/IMU give
   them), its camera images ``images[i]``, and what arrives over its links in ``adj`` (the
-  delivered radio graph at t, i's row: the edges with receiver i). The centralized expert is the one documented exception.
+  delivered radio graph at t, i's row: the edges with receiver i). The centralized expert is
+  the one documented exception.
 - ``AgentPolicy`` (per agent): ``step(obs, inbox) -> (action, outbox)``. ``obs`` is agent i's own
   observation at t; ``inbox`` holds the float32 messages its neighbours sent at t-1 that the radio
   delivered over the links of the graph at t; ``outbox`` is what agent i broadcasts at t. This is

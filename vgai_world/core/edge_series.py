@@ -70,7 +70,9 @@ class EdgeSeries:
             sizes = [len(r) for r, _, _ in self._chunks]
             ptr = np.zeros(len(sizes) + 1, dtype=np.int64)
             np.cumsum(sizes, out=ptr[1:])
-            cat = (lambda xs, dt: np.concatenate(xs) if xs else np.zeros(0, dt))
+            def cat(xs: list[np.ndarray], dt: np.dtype | type) -> np.ndarray:
+                return np.concatenate(xs) if xs else np.zeros(0, dt)
+
             recv = cat([c[0] for c in self._chunks], _ID)
             send = cat([c[1] for c in self._chunks], _ID)
             vals = None if self.values_dtype is None else cat([c[2] for c in self._chunks],
@@ -143,7 +145,8 @@ class EdgeSeries:
             return False
         a, b = self._arrays(), other._arrays()
         return all((x is None and y is None) or (x is not None and y is not None
-                                                 and np.array_equal(x, y)) for x, y in zip(a, b))
+                                                 and np.array_equal(x, y))
+                   for x, y in zip(a, b, strict=True))
 
     __hash__ = None  # type: ignore[assignment]
 

@@ -139,9 +139,9 @@ def rollout(
     'hold') is the action of an agent the failure schedule stops (``RuntimeConfig.fallback``).
 
     Link delays (``cfg.link_model.delay``): the batched form only sees *who* it heard at t
-    (``StepInput.adj``, an ``EdgeList``, late arrivals included), not how old the message is; a controller whose
-    messages carry state must run in its per-agent form (``core.bus.run_agents``) to see the
-    delayed contents."""
+    (``StepInput.adj``, an ``EdgeList``, late arrivals included), not how old the message is;
+    a controller whose messages carry state must run in its per-agent form
+    (``core.bus.run_agents``) to see the delayed contents."""
     if controller.needs_images and images is None:
         raise ValueError(f"controller {controller.name!r} needs camera images; pass images=")
     render = controller.needs_images or keep_images

@@ -60,19 +60,28 @@ _ARRAY_ANY = {"description": "nested lists of numbers (ndim levels), or for larg
                         {"type": "object", "required": ["base64"],
                          "properties": {"base64": {"type": "string",
                                                    "contentEncoding": "base64"}}}]}
-_INTS = {"description": "a list of integers, or for more than 4096 of them {\"base64\": ...} "
-                         "of their little-endian bytes (dtype in _arrays)",
-         "anyOf": [_nested(1, _INT), {"type": "object", "required": ["base64"],
-                                      "properties": {"base64": {"type": "string",
-                                                                "contentEncoding": "base64"}}}]}
+
+
+def _ints(depth: int) -> dict[str, Any]:
+    """Nested lists of integers, or for more than 4096 of them ``{"base64": ...}`` of their
+    little-endian bytes (dtype and shape in ``_arrays``): see ``_arr_to_json``."""
+    return {"description": "nested lists of integers, or {\"base64\": ...} for > 4096 of them",
+            "anyOf": [_nested(depth, _INT),
+                      {"type": "object", "required": ["base64"],
+                       "properties": {"base64": {"type": "string",
+                                                 "contentEncoding": "base64"}}}]}
+
+
+_INTS = _ints(1)
+
 _FIELD_SCHEMAS: dict[str, dict[str, Any]] = {
     "position": _nested(1, _NUM), "velocity": _nested(1, _NUM),
-    "senders": _nested(1, _INT), "sent_t": _nested(1, _INT),
+    "senders": _INTS, "sent_t": _nested(1, _INT),
     "payloads": _nested(2, _NUM), "action": _nested(1, _NUM), "payload": _nested(1, _NUM),
     "positions": _nested(2, _NUM), "velocities": _nested(2, _NUM), "applied": _nested(2, _NUM),
-    "fallback": _nested(1, _INT), "lateness": _nested(1, _INT), "status": _nested(2, _INT),
+    "fallback": _INTS, "lateness": _INTS, "status": _ints(2),
     "counters": _nested(1, _INT),
-    "receivers": _INTS, "senders": _INTS, "codes": _INTS, "n": _nested(1, _INT),
+    "receivers": _INTS, "codes": _INTS, "n": _nested(1, _INT),
     "arrays": {"type": "array", "items": _ARRAY_ANY},
     "image_shape": _nested(1, _INT),
 }

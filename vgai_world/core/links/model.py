@@ -29,8 +29,8 @@ import numpy as np
 
 from vgai_world.core.config import ConfigError, known_fields
 from vgai_world.core.constants import T_S
-from vgai_world.core.links.codes import LinkCode
 from vgai_world.core.edges import EdgeList
+from vgai_world.core.links.codes import LinkCode
 from vgai_world.core.links.delay import DelayConfig, link_delays_of
 from vgai_world.core.links.failures import FailureConfig, FailureSchedule
 from vgai_world.core.links.medium import Medium, MediumConfig
