@@ -32,8 +32,11 @@ def repulsion(
     ``adj``, an ``EdgeList`` or a dense (N, N) bool, if given: the force of j on i counts at i
     iff i hears j).
 
-    Only pairs within rho contribute, so a KD-tree keeps this O(N log N + pairs).
+    Only pairs within rho contribute: over all pairs a KD-tree finds them, O(N log N + pairs);
+    restricted to ``adj`` the links themselves are the candidates, O(E) with no tree.
     """
+    if adj is not None:
+        return _repulsion_on(positions, as_edges(adj), rho, kind)
     n = len(positions)
     out = np.zeros((n, 2))
     from scipy.spatial import cKDTree  # lazy: agent hosts import this module, not scipy
@@ -46,16 +49,21 @@ def repulsion(
     # Coincident agents give no defined direction; treat the pair as exerting no force.
     d2 = np.where(d2 > 0, d2, np.inf)
     f = 2.0 * rij * (1.0 / d2**2 + _SIGN[kind] / d2)[:, None]
-    if adj is None:
-        np.add.at(out, i, f)
-        np.add.at(out, j, -f)
-    else:
-        edges = as_edges(adj)
-        wi = edges.contains(i, j)  # i hears j: the force of j on i counts at i
-        wj = edges.contains(j, i)
-        np.add.at(out, i[wi], f[wi])
-        np.add.at(out, j[wj], -f[wj])
+    np.add.at(out, i, f)
+    np.add.at(out, j, -f)
     return out
+
+
+def _repulsion_on(positions: np.ndarray, edges: EdgeList, rho: float, kind: str) -> np.ndarray:
+    """``repulsion`` over the links of ``edges``: at receiver i the force of every sender j it
+    hears with 0 < |r_ij| <= rho, summed per receiver in edge order."""
+    i, j = edges.recv, edges.send
+    rij = positions[i] - positions[j]
+    d2 = np.einsum("ij,ij->i", rij, rij)
+    near = (d2 <= rho * rho) & (d2 > 0)
+    d2n = d2[near]
+    f = 2.0 * rij[near] * (1.0 / d2n**2 + _SIGN[kind] / d2n)[:, None]
+    return edges.select(near).segment_sum(f)
 
 
 def centralized_action(
