@@ -1,0 +1,99 @@
+"""Write dense_costs.json: the numbers of the dense (N, N) implementation at small N, which the
+sparse one must reproduce (tests/world/test_sparse_equivalence.py).
+
+Generated at commit b16c346 (the last dense one) with
+
+    git archive b16c346 | tar -x -C /tmp/vgai_head
+    PYTHONPATH=/tmp/vgai_head python tests/world/data/make_dense_costs.py \
+        tests/world/data/dense_costs.json
+
+Only APIs present before and after the change are used (rollout, run_agents, make_controller,
+LearnedController, Trajectory.adj/reach, BusRun.status), so it runs on either tree; run on the
+sparse tree it must print the same numbers (up to float rounding).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import numpy as np
+
+from vgai_agent.learned import LearnedController, load_checkpoint
+from vgai_agent.local import LocalController
+from vgai_agent.registry import make_controller
+from vgai_world.core.bus import run_agents
+from vgai_world.core.config import FlockConfig
+from vgai_world.core.expert import CentralizedController
+from vgai_world.core.links.model import LinkModelConfig
+from vgai_world.core.rollout import rollout
+
+LINKS_ON = {"delay": {"enabled": True, "jitter": "uniform", "jitter_steps": 2},
+            "medium": {"enabled": True, "slots": 6},
+            "pathloss": {"enabled": True, "tx_power_dbm": -40.0}}
+
+
+def cases():
+    """(name, FlockConfig kwargs, controller, seeds, extra)."""
+    out = []
+    for c in ("centralized", "local", "dagnn-disk", "grnn-disk"):
+        out.append((f"disk/{c}", {}, c, [1000, 1001, 1002, 1003], {}))
+    for sym in ("none", "union", "mutual"):
+        for c in ("local", "dagnn-disk", "grnn-disk"):
+            out.append((f"knn-{sym}/{c}", {"comm": "knn", "k_nn": 6, "knn_symmetry": sym}, c,
+                        [1000, 1001, 1002], {}))
+    for c in ("dagnn-disk", "grnn-disk"):
+        out.append((f"disk-adjacency-gso/{c}", {}, c, [1000, 1001], {"gso": "adjacency"}))
+        out.append((f"knn-adjacency-gso/{c}", {"comm": "knn", "k_nn": 6}, c, [1000],
+                    {"gso": "adjacency"}))
+    for c in ("local", "dagnn-disk"):
+        out.append((f"disk-loss/{c}", {"loss": 0.1}, c, [1000, 1001], {}))
+    for c in ("centralized", "local", "dagnn-disk"):
+        out.append((f"n75/{c}", {"n": 75}, c, [1000, 1001], {}))
+    out.append(("budget/local", {}, "local", [1000], {"budget": 200}))
+    out.append(("links-on/local-bus", {"n": 20, "link_model": LINKS_ON}, "local", [1000, 1001],
+                {"bus": True}))
+    return out
+
+
+def controller(name, cfg, extra):
+    if name == "centralized":
+        return CentralizedController(cfg.rho, cfg.potential)
+    if name == "local":
+        return LocalController(cfg.rho, cfg.potential, cfg.ts)
+    if "gso" in extra:
+        policy, meta = load_checkpoint(f"checkpoints/{name}")
+        return LearnedController(policy, meta["train"]["arch"], extra["gso"], cfg.ts, meta)
+    return make_controller(name, cfg)
+
+
+def main(path):
+    doc = {}
+    for name, kw, cname, seeds, extra in cases():
+        kw = dict(kw)
+        if "link_model" in kw:
+            kw["link_model"] = LinkModelConfig.from_dict(kw["link_model"])
+        cfg = FlockConfig(**kw)
+        ctrl = controller(cname, cfg, extra)
+        rows = []
+        for seed in seeds:
+            if extra.get("bus"):
+                bus = run_agents(cfg, [ctrl.agent_policy(i) for i in range(cfg.n)], seed=seed)
+                tr = bus.trajectory
+                hist = np.bincount(bus.status.ravel(), minlength=9).tolist()
+                counters = bus.counters
+            else:
+                tr = rollout(cfg, ctrl, seed=seed, budget_bytes=extra.get("budget", 0))
+                hist, counters = None, None
+            rows.append({"seed": seed, "cost": tr.cost,
+                         "final_positions": tr.positions[-1].tolist(),
+                         "heard": int(tr.adj.sum()), "reach": int(tr.reach.sum()),
+                         "status_hist": hist, "counters": counters})
+        doc[name] = rows
+        print(name, [round(r["cost"], 6) for r in rows], flush=True)
+    with open(path, "w") as f:
+        json.dump(doc, f, indent=1)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1])
