@@ -165,6 +165,7 @@ def section_rollout(a) -> None:
     n = a.n
     runs = [("centralized", "disk", a.steps), ("centralized", "knn", a.steps),
             ("local", "disk", a.steps), ("dagnn-disk", "disk", a.learned_steps)]
+    runs = [r for r in runs if f"{r[0]}-{r[1]}" in a.runs]
     print(f"\n## rollout, N = {n} (load before {_load()})\n")
     print(_HEAD)
     for ctrl, comm, steps in runs:
@@ -246,6 +247,9 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=100, help="steps of the rollout section")
     ap.add_argument("--learned-steps", type=int, default=20, help="steps of the DAGNN rollout")
     ap.add_argument("--bf16", action="store_true", help="also time the DAGNN with a bf16 MLP")
+    ap.add_argument("--runs", nargs="+", default=["centralized-disk", "centralized-knn",
+                                                  "local-disk", "dagnn-disk-disk"],
+                    help="rollout section runs, <controller>-<comm>")
     ap.add_argument("--seeds", type=int, default=3, help="init seeds")
     ap.add_argument("--scale-n", type=int, nargs="+", default=[50, 200, 1000, 5000, 10_000])
     ap.add_argument("--scale-steps", type=int, default=40)
