@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pytest
 
+from swarm_harness import acl_swarm, open_swarm, swarm, world_acl_swarm  # noqa: F401 (fixtures)
 from vgai.cli import main
 
 

@@ -177,7 +177,7 @@ def test_every_service_command_is_a_vgai_subcommand_whose_arguments_parse(tmp_pa
         assert (rt.wait_timeout, rt.start_timeout) == (30.0, 900.0)
         assert interpolate(_compose()["services"]["agent"]["deploy"]["replicas"], env) == "16"
     else:
-        assert world.controller == agent.controller == "local"
+        assert world.controller == agent.controller == "vis-grnn-disk"  # the shipped VGAI
         assert world.checkpoint is agent.checkpoint is None
         assert rt.wait_timeout > 60 and rt.start_timeout >= 300
 

@@ -1,4 +1,5 @@
-"""Harness for the runtime tests: a router in this process, world and agents as real processes.
+"""Harness of the runtime and robust tests (fixtures re-exported by tests/conftest.py): a router,
+world and agents as real processes.
 
 ``swarm`` (a fixture) opens a Zenoh router session in the test process on a free loopback port;
 ``swarm.start(...)`` launches ``vgai world`` and ``vgai agent`` processes that connect to it as
@@ -33,7 +34,7 @@ from vgai_world.runtime.run_files import load_links
 from vgai_world.runtime.security import RunSecrets, host_user, run_principals, write_run_secrets
 from vgai_world.runtime.transport import Endpoints, free_port, open_session
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @dataclass
