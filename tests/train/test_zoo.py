@@ -39,9 +39,10 @@ def test_the_zoo_ships_checkpoints():
 
 @pytest.mark.parametrize("name", sorted(SHIPPED))
 def test_shipped_checkpoint_flies_by_name_at_small_n(name):
-    """Fast: one seed, N = 10, 20 steps, the controller named by its zoo name only."""
+    """Fast: one seed, N = 12 (KNN needs N > K_NN = 10), 20 steps, the controller named by its
+    zoo name only."""
     meta = zoo.read_config(SHIPPED[name])
-    cfg = FlockConfig.from_dict({**meta["flock"], "n": 10, "steps": 20})
+    cfg = FlockConfig.from_dict({**meta["flock"], "n": 12, "steps": 20})
     ctrls = [make_controller("zero", cfg), make_controller(name, cfg)]
     assert ctrls[1].name == name
     zero, learned = evaluate(cfg, ctrls, [1000], sources=_sources(ctrls, cfg), progress=False)
