@@ -110,6 +110,7 @@ services:
     command: ["vgai", "record", "--run", "${VGAI_RUN:-compose}",
               "--connect", "tcp/router:7447",
               "--credentials", "/run/vgai-secrets/recorder/credentials",
+              "--connect-timeout", "60",
               "--config", '{"n": ${VGAI_N:-8}, "steps": ${VGAI_STEPS:-100}, "seed": ${VGAI_SEED:-0}}',
               "--out", "recordings/${VGAI_RUN:-compose}/run.mcap",
               "--ready-file", "/tmp/vgai-recorder.ready", "--exit-delay", "120"]
@@ -129,6 +130,7 @@ services:
     command: ["vgai", "world", "--run", "${VGAI_RUN:-compose}",
               "--connect", "tcp/router:7447",
               "--credentials", "/run/vgai-secrets/world/credentials",
+              "--connect-timeout", "60",
               "--n", "${VGAI_N:-8}", "--steps", "${VGAI_STEPS:-100}", "--seed", "${VGAI_SEED:-0}",
               "--controller", *controller, "--checkpoint", *checkpoint,
               "--wait-recorder", "true",
@@ -147,6 +149,7 @@ services:
     command: ["vgai", "agent", "--run", "${VGAI_RUN:-compose}", "--id", "auto",
               "--connect", "tcp/router:7447",
               "--credentials", "/run/vgai-secrets/agents/credentials",
+              "--connect-timeout", "60",
               "--n", "${VGAI_N:-8}", "--steps", "${VGAI_STEPS:-100}", "--seed", "${VGAI_SEED:-0}",
               "--controller", *controller, "--checkpoint", *checkpoint,
               "--world-timeout", "${VGAI_START_WAIT:-600}", "--exit-delay", "120"]

@@ -144,6 +144,7 @@ def test_every_service_command_is_a_vgai_subcommand_whose_arguments_parse(tmp_pa
     assert init.action == "init" and init.claim_ids and init.run == rt.run == recorder.run
     for name, user in (("world", "world"), ("recorder", "recorder"), ("agent", "agents")):
         assert parsed[name].credentials == init.out / user / "credentials", name
+        assert parsed[name].connect_timeout >= 30, name  # zenohd may still be starting
     router_cmd = interpolate(_compose(), env)["services"]["router"]["command"]
     assert router_cmd[router_cmd.index("-c") + 1] == str(init.router_path / "zenoh.json5")
     assert rt.wait_recorder is True

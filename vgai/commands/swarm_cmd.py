@@ -101,6 +101,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_config_args(p, FlockConfig)
 
 
+CLIENT_CONNECT_S = 60.0
+"""How long the swarm's clients wait for the world's router to listen (its start-up)."""
+
+
 def host_blocks(n: int, hosts: int) -> list[range]:
     """Split agents 0..n-1 into ``hosts`` contiguous blocks of near-equal size."""
     edges = np.linspace(0, n, hosts + 1).round().astype(int)
@@ -243,15 +247,18 @@ def _commands(args: argparse.Namespace, cfg: FlockConfig, rcfg: RuntimeConfig, o
     verbose = args.verbose or None
     cred = (lambda name: None) if secrets is None else secrets.credentials.get  # noqa: E731
     cmds: dict[str, Any] = {"record": None, "viz": None}
+    # the world (the router) may take seconds to listen on a busy machine: clients wait for it
+    wait = CLIENT_CONNECT_S
     if args.record is not None:
         cmds["record"] = recorder_argv(rcfg.run, ep, _mcap_path(args, rcfg), config=cfg.to_dict(),
                                        timeout=_start_s(rcfg) + cfg.steps * rcfg.deadline + 30,
-                                       verbose=verbose, credentials=cred("recorder"))
+                                       verbose=verbose, credentials=cred("recorder"),
+                                       connect_timeout=wait)
         rcfg = dataclasses.replace(rcfg, wait_recorder=True)
     if viz_argv is not None:
         cmds["viz"] = vgai_command("viz", *viz_argv, live=True, verbose=verbose, run=rcfg.run,
                                    connect=ep, ready_file=out / "viz.ready",
-                                   credentials=cred("viewer"))
+                                   credentials=cred("viewer"), connect_timeout=wait)
     cmds["world"] = vgai_command("world", configs=[rcfg], config=config, listen=ep,
                                  acl=None if secrets is None else secrets.router_config,
                                  controller=args.controller, out=out,
@@ -260,7 +267,7 @@ def _commands(args: argparse.Namespace, cfg: FlockConfig, rcfg: RuntimeConfig, o
                                    controller=args.controller, checkpoint=args.checkpoint,
                                    verbose=verbose, quiet=not args.verbose or None,
                                    newest_only=rcfg.realtime or None,
-                                   ids=f"{block.start}:{block.stop}",
+                                   ids=f"{block.start}:{block.stop}", connect_timeout=wait,
                                    credentials=None if secrets is None else secrets.host(block))
                       for block in host_blocks(cfg.n, hosts)]
     return cmds

@@ -29,13 +29,15 @@ log = logging.getLogger(__name__)
 
 def recorder_argv(run: str, connect: str, out: Path, config: dict[str, Any] | None = None,
                   ready_file: Path | None = None, timeout: float | None = None,
-                  verbose: bool | None = None, credentials: Path | None = None) -> list[str]:
+                  verbose: bool | None = None, credentials: Path | None = None,
+                  connect_timeout: float | None = None) -> list[str]:
     """The ``python -m vgai record`` command line (``vgai_command``); ``credentials``: the
-    recorder's file for an access-controlled router."""
+    recorder's file for an access-controlled router; ``connect_timeout``: how long to wait
+    for a router that is still starting."""
     return vgai_command("record", run=run, connect=connect, out=out,
                         config=None if config is None else json.dumps(config),
                         ready_file=ready_file, timeout=timeout, verbose=verbose,
-                        credentials=credentials)
+                        credentials=credentials, connect_timeout=connect_timeout)
 
 
 class RecorderProcess:

@@ -11,8 +11,9 @@ Access control (``vgai_world.runtime.security``, docs/RUNTIME.md "Trust model"):
 started with ``Endpoints(acl=FILE)`` (``vgai router --acl``) authenticates every client by
 username and password and applies the run's rules; a client presents its own
 ``credentials`` file (``--credentials``). A client whose endpoints all refuse TCP connections
-for ``refused_grace`` seconds fails at once (nothing listens there) instead of retrying for
-``connect_timeout``.
+for ``refused_grace`` seconds fails then (nothing listens there) instead of retrying for
+``connect_timeout``; commands wait 3 s by default, ``--connect-timeout S`` for a router that
+may still be starting.
 """
 
 from __future__ import annotations
@@ -118,8 +119,11 @@ def check_listen(ep: str) -> None:
                               f"tcp/0.0.0.0:{port} (every interface)") from None
 
 
+CONNECT_TIMEOUT_S = 30.0
+"""How long a command's client keeps trying to reach its router by default."""
 REFUSED_GRACE_S = 3.0
-"""How long a command's client waits out refused connections (a router still starting)."""
+"""How long a command's client waits out refused connections by default (nothing listens:
+a typo'd port, a router not started); ``--connect-timeout`` raises both."""
 
 
 EXPRESS = False
@@ -225,8 +229,9 @@ def add_endpoint_args(parser: argparse.ArgumentParser, default_mode: str) -> Non
                    help="listen endpoint, e.g. tcp/127.0.0.1:7447 (repeatable)")
     g.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                    help="router endpoint to connect to, e.g. tcp/host:7447 (repeatable)")
-    g.add_argument("--connect-timeout", type=float, default=30.0, metavar="SECONDS",
-                   help="seconds to keep trying to reach the router (default 30); a refused "
+    g.add_argument("--connect-timeout", type=float, default=None, metavar="SECONDS",
+                   help="seconds to keep trying to reach the router, refused connections "
+                        "included (a router still starting); default: 30, but a refused "
                         f"connection (nothing listens) fails after {REFUSED_GRACE_S:g} s")
     g.add_argument("--credentials", type=Path, default=None, metavar="FILE",
                    help="this process's USER:PASSWORD file for an access-controlled router "
@@ -240,10 +245,12 @@ def endpoints_from_args(args: argparse.Namespace, default_mode: str) -> Endpoint
     if mode is None:
         mode = "client" if args.connect and not args.listen else (
             "router" if args.listen and not args.connect else default_mode)
-    if not args.connect_timeout > 0:
-        raise ConfigError(f"--connect-timeout {args.connect_timeout:g}: give a positive number "
-                          f"of seconds")
+    timeout, grace = CONNECT_TIMEOUT_S, REFUSED_GRACE_S
+    if args.connect_timeout is not None:  # asked for: wait that long whatever the failure
+        if not args.connect_timeout > 0:
+            raise ConfigError(f"--connect-timeout {args.connect_timeout:g}: give a positive "
+                              f"number of seconds")
+        timeout = grace = args.connect_timeout
     return Endpoints(mode=mode, listen=list(args.listen), connect=list(args.connect),
-                     connect_timeout=args.connect_timeout,
-                     refused_grace=min(REFUSED_GRACE_S, args.connect_timeout),
+                     connect_timeout=timeout, refused_grace=grace,
                      credentials=args.credentials)
