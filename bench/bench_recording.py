@@ -29,6 +29,8 @@ def main() -> None:
     ap.add_argument("--compression", default="zstd")
     ap.add_argument("--rendered", action="store_true",
                     help="use real MuJoCo camera strips of a sampled initial state (slower)")
+    ap.add_argument("--camera-views", action=argparse.BooleanOptionalAction, default=True,
+                    help="also each view as its own Foxglove image, as `vgai record` does")
     a = ap.parse_args()
     h, w = PRESETS[a.preset]
     rng = np.random.default_rng(0)
@@ -61,7 +63,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "bench.mcap"
         t0 = time.perf_counter()
-        with RunWriter(path, "bench", 0.01, compression=a.compression) as wr:
+        with RunWriter(path, "bench", 0.01, compression=a.compression,
+                       camera_views=a.camera_views) as wr:
             for t, step in enumerate(payloads):
                 for i, p in enumerate(step):
                     wr.write(f"vgai/@v1/bench/agent/{i}/obs", p, publish_ns=t)

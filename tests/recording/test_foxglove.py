@@ -116,11 +116,12 @@ def test_log_time_is_wall_clock_anchored_and_run_metadata_is_one_record(recorded
     assert lts == [start + round(t * ts * 1e9) for t in range(steps)]  # 1x playback = real time
 
 
-def _synthetic(path: Path, log_time: str, n: int = 3, h: int = 8, w: int = 12) -> RunWriter:
+def _synthetic(path: Path, log_time: str, n: int = 3, h: int = 8, w: int = 12,
+               **writer: bool) -> RunWriter:
     """Two steps of a run with camera strips, written straight through a RunWriter."""
     rng = np.random.default_rng(0)
     k = "vgai/@v1/syn"
-    with RunWriter(path, "syn", 0.01, log_time=log_time) as wr:
+    with RunWriter(path, "syn", 0.01, log_time=log_time, **writer) as wr:
         wr.set_config({"comm": "disk", "radius": 1.5, "ts": 0.01})
         t0 = 1_700_000_000 * 10**9
         for t in range(2):
@@ -176,6 +177,15 @@ def test_cameras_get_optical_frames_and_calibrations(tmp_path):
     assert chans["/swarm/link_radius"][3][0][1]["entities"][0]["cylinders"][0]["size"]["x"] == 3.0
     dropped = chans["/swarm/links"][3][0][1]["entities"][1]["lines"][0]["points"]
     assert len(dropped) == 2  # the one lost link, 0 -> 1
+
+
+def test_camera_views_can_be_left_out(tmp_path):
+    """``vgai record --no-camera-views``: the calibrations (frusta) stay, the per-view images
+    go; the strips, which replay reads, are always there."""
+    _synthetic(tmp_path / "nv.mcap", "wall", camera_views=False)
+    chans = _channels(tmp_path / "nv.mcap")
+    assert not [t for t in chans if t.endswith("/image") and t.startswith("/")]
+    assert "/agent_0/front/calibration" in chans and "vgai/@v1/syn/agent/0/obs/image" in chans
 
 
 def test_sim_log_time_is_the_old_behaviour(tmp_path):

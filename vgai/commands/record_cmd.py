@@ -56,6 +56,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "the run in real time (default); sim = t x T_s from 0 (starts in 1970)")
     p.add_argument("--foxglove", action=argparse.BooleanOptionalAction, default=True,
                    help="also write the Foxglove-native channels (/tf, /swarm/...)")
+    p.add_argument("--camera-views", action=argparse.BooleanOptionalAction, default=True,
+                   help="with --foxglove: also each camera view as its own image "
+                        "(/agent_<i>/<camera>/image, what Foxglove's 3-D panel shows on the "
+                        "frusta); --no-camera-views saves their bytes (a vision recording is "
+                        "~1.7x larger with them)")
     p.add_argument("--json", action=argparse.BooleanOptionalAction, default=False,
                    help="print the report as JSON on stdout")
     p.add_argument("--exit-delay", type=float, default=0.0, metavar="SECONDS",
@@ -97,7 +102,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         writer = RunWriter(out, args.run, ts, chunk_size=args.chunk_size,
                            compression=args.compression, flush_every_s=args.flush_every,
-                           log_time=args.log_time, foxglove=args.foxglove)
+                           log_time=args.log_time, foxglove=args.foxglove,
+                           camera_views=args.camera_views)
     except OSError as e:
         raise ConfigError(f"--out {out}: cannot create the recording ({e.strerror}); choose a "
                           f"writable path") from None

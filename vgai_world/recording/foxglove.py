@@ -349,8 +349,11 @@ class FoxgloveChannels:
     ``configure(flock)`` gives it the link radius (disk model) once the run config is known.
     """
 
-    def __init__(self, ts: float = T_S) -> None:
+    def __init__(self, ts: float = T_S, camera_views: bool = True) -> None:
         self.ts = ts
+        self.camera_views = camera_views
+        """Also write each camera view as its own RawImage (``image_topic``): what the 3-D
+        panel needs to show images on their frusta, at the cost of the strip's bytes again."""
         self.radius: float | None = None
         self._links: dict[int, tuple[str, np.ndarray]] = {}
         self._msgs: dict[int, dict[str, int]] = {}
@@ -381,7 +384,7 @@ class FoxgloveChannels:
                     meta = {"source": f"{key}/image", "camera": name}
                     out.append(Derived(calibration_topic(i, name), "foxglove.CameraCalibration",
                                        calibration(ts, i, name, w, h), meta))
-                    if image is not None:
+                    if image is not None and self.camera_views:
                         view = image[:, k * w:(k + 1) * w]
                         out.append(Derived(image_topic(i, name), codec.RAW_IMAGE,
                                            codec.image_doc(view, log_time, camera_frame(i, name)),

@@ -68,12 +68,14 @@ class RunWriter:
     ``log_time`` (``log_time='wall'``, the default): ``start_ns`` + t x T_s, where ``start_ns``
     is fixed by the first step message written, as its sender's timestamp minus t x T_s (the
     run's start on the world's clock); ``'sim'``: t x T_s. ``foxglove`` (default true) adds the
-    Foxglove-native channels of ``recording.foxglove``.
+    Foxglove-native channels of ``recording.foxglove``; ``camera_views`` (default true) their
+    per-view camera images.
     """
 
     def __init__(self, path: Path | str, run: str, ts: float, *, chunk_size: int = 1 << 20,
                  compression: str = "zstd", flush_every_s: float = 0.5,
-                 log_time: str = "wall", foxglove: bool = True) -> None:
+                 log_time: str = "wall", foxglove: bool = True,
+                 camera_views: bool = True) -> None:
         if compression not in COMPRESSIONS:
             raise ValueError(f"compression {compression!r}: use one of {sorted(COMPRESSIONS)}")
         if log_time not in LOG_TIMES:
@@ -81,7 +83,7 @@ class RunWriter:
         self.log_time_mode = log_time
         self.start_ns: int | None = None
         """UNIX ns of step 0 in ``wall`` mode, once the first step message was written."""
-        self.foxglove = FoxgloveChannels(ts) if foxglove else None
+        self.foxglove = FoxgloveChannels(ts, camera_views) if foxglove else None
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         keep_old(self.path)  # never overwrite a recording: keep the old one beside it
