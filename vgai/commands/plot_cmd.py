@@ -52,9 +52,9 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--instants {args.instants}: steps in [0, {cfg.steps}]")
     panels = {}
     for name in names:
-        ckpt = ckpts.pop(0) if name in LEARNED else None
-        if name in LEARNED and ckpt is None:
-            raise ConfigError(f"{name} needs a --checkpoint")
+        # --checkpoint DIRs go to the learned names in order; a learned name left without one
+        # flies its shipped default (make_controller), as in eval
+        ckpt = ckpts.pop(0) if name in LEARNED and ckpts else None
         ctrl = make_controller(name, cfg, checkpoint=ckpt)
         warn_smoke_test(name, ckpt)
         images = None
