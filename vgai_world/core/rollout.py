@@ -24,6 +24,7 @@ from vgai_world.core.cost import trajectory_cost, velocity_spread
 from vgai_world.core.edge_series import EdgeSeries
 from vgai_world.core.episode import Episode, ImageSource
 from vgai_world.core.init import InitialState
+from vgai_world.core.npz import save_npz
 
 log = logging.getLogger(__name__)
 
@@ -73,8 +74,8 @@ class Trajectory:
         return float(np.sqrt(velocity_spread(self.velocities[-1])))
 
     def save(self, path: Path, cfg: FlockConfig) -> None:
-        """Compressed npz (layout ``TRAJECTORY_FORMAT``); the resolved config rides along as
-        JSON."""
+        """Compressed npz (layout ``TRAJECTORY_FORMAT``, deflate level 1: ``core.npz``); the
+        resolved config rides along as JSON."""
         path.parent.mkdir(parents=True, exist_ok=True)
         arrays = dict(
             format=np.array(TRAJECTORY_FORMAT),
@@ -88,7 +89,7 @@ class Trajectory:
         )
         if self.images is not None:
             arrays["images"] = self.images
-        np.savez_compressed(path, **arrays)
+        save_npz(path, arrays)
 
     @classmethod
     def load(cls, path: Path) -> tuple[Trajectory, FlockConfig]:

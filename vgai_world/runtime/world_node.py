@@ -36,6 +36,7 @@ from vgai_world.core.config import FlockConfig
 from vgai_world.core.edge_series import EdgeSeries
 from vgai_world.core.episode import Episode, ImageSource
 from vgai_world.core.init import InitialState, sample_initial_state
+from vgai_world.core.npz import save_npz
 from vgai_world.core.rollout import Trajectory
 from vgai_world.runtime import protocol as P
 from vgai_world.runtime.id_claim import IdAllocator
@@ -115,10 +116,10 @@ class WorldResult:
             keep_old(out / name)
         self.trajectory.save(out / "trajectory.npz", cfg)
         extra = {} if self.lateness is None else {"lateness": self.lateness}
-        np.savez_compressed(out / "links.npz", format=np.array(LINKS_FORMAT),
-                            **self.links.to_arrays("status"), fallback=self.fallback,
-                            step_times=self.step_times, relay_times=self.relay_times,
-                            obs_times=self.obs_times, wait_times=self.wait_times, **extra)
+        save_npz(out / "links.npz", dict(
+            format=np.array(LINKS_FORMAT), **self.links.to_arrays("status"),
+            fallback=self.fallback, step_times=self.step_times, relay_times=self.relay_times,
+            obs_times=self.obs_times, wait_times=self.wait_times, **extra))
         doc = dict(self.summary(), config=cfg.to_dict(), runtime=rcfg.to_dict())
         (out / "summary.json").write_text(json.dumps(doc, indent=2))
 
