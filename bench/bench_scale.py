@@ -16,6 +16,9 @@ constant_density`; disk R = 1.5 m, KNN K = 10):
   one-off episode setup (MuJoCo model compile or copy), and the peak RSS of the process.
 - ``scaling``: ms/step of the centralized expert (disk) for N = 50 ... 10,000 and the exponent
   b of a least-squares fit ms/step = a N^b (over all N, and over N >= 1000).
+- ``files``: the centralized expert's N = 10,000, 100-step trajectory (disk) saved and loaded
+  (``Trajectory.save``: edge series, deflate level 1): file size, seconds, the edge series' bytes
+  in memory, and what the dense format 1 (bit-packed (T, N, N) ``adj`` and ``reach``) would hold.
 - ``flock``: do the shipped perfect-state controllers trained at N = 50 (dagnn-disk, grnn-disk)
   still flock at N = 1000 (and 10,000)? ``vgai_train.evaluate``'s normalized cost (cost /
   centralized cost on the same initial state) against the local controller, ``--flock-seeds``
@@ -30,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import resource
@@ -76,6 +80,8 @@ def child(spec: dict) -> dict:
     from vgai_world.core.episode import Episode
     from vgai_world.core.init import sample_initial_state
 
+    if spec["kind"] == "files":
+        return _files(spec)
     cfg = _cfg(spec["n"], spec.get("comm", "disk"), spec.get("steps", 100))
     if spec["kind"] == "init":
         secs = []
@@ -210,6 +216,43 @@ def section_scaling(a) -> None:
     print(f"(load after {_load()})")
 
 
+def section_files(a) -> None:
+    r = run_child({"kind": "files", "n": a.n, "steps": a.steps})
+    print(f"\n## trajectory file, N = {a.n}, {a.steps} steps (load {_load()})\n")
+    print("| file MB | save s | load s | edges heard / graph | edge series in memory MB | "
+          "dense format 1 MB (bit-packed adj + reach, before compression) |")
+    print("|---|---|---|---|---|---|")
+    if "error" in r:
+        print(f"| error: {r['error']} |||||")
+        return
+    print(f"| {r['file_mb']:.0f} | {r['save_s']:.1f} | {r['load_s']:.1f} | {r['heard']} / "
+          f"{r['graph']} | {r['memory_mb']:.0f} | {r['dense_mb']:.0f} |")
+
+
+def _files(spec: dict) -> dict:
+    import tempfile
+    from pathlib import Path
+
+    from vgai_world.core.expert import CentralizedController
+    from vgai_world.core.rollout import Trajectory, rollout
+
+    cfg = _cfg(spec["n"], "disk", spec["steps"])
+    tr = rollout(cfg, CentralizedController(cfg.rho, cfg.potential), seed=0)
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "t.npz"
+        t0 = time.perf_counter()
+        tr.save(path, cfg)
+        t1 = time.perf_counter()
+        back, _ = Trajectory.load(path)
+        t2 = time.perf_counter()
+        size = path.stat().st_size
+    n, t = cfg.n, cfg.steps
+    return {"file_mb": size / 2**20, "save_s": t1 - t0, "load_s": t2 - t1,
+            "heard": back.heard.total, "graph": back.graph.total,
+            "memory_mb": (tr.heard.nbytes + tr.graph.nbytes) / 2**20,
+            "dense_mb": 2 * t * n * math.ceil(n / 8) / 2**20, "rss_mb": _rss_mb()}
+
+
 def section_flock(a) -> None:
     import logging
 
@@ -241,8 +284,9 @@ def section_flock(a) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--one", help=argparse.SUPPRESS)
-    ap.add_argument("--sections", nargs="+", default=["init", "rollout", "scaling", "flock"],
-                    choices=["init", "rollout", "scaling", "flock"])
+    ap.add_argument("--sections", nargs="+",
+                    default=["init", "rollout", "scaling", "files", "flock"],
+                    choices=["init", "rollout", "scaling", "files", "flock"])
     ap.add_argument("--n", type=int, default=10_000, help="N of the rollout section")
     ap.add_argument("--steps", type=int, default=100, help="steps of the rollout section")
     ap.add_argument("--learned-steps", type=int, default=20, help="steps of the DAGNN rollout")
@@ -270,7 +314,7 @@ def main() -> None:
           f"python {platform.python_version()} numpy {np.__version__}")
     for name in a.sections:
         {"init": section_init, "rollout": section_rollout, "scaling": section_scaling,
-         "flock": section_flock}[name](a)
+         "files": section_files, "flock": section_flock}[name](a)
 
 
 if __name__ == "__main__":
