@@ -16,7 +16,7 @@ step. Candidate messages are admitted in a seeded per-(t, j, i) priority order, 
 does not fit is dropped (``LinkStatus.OVER_BUDGET``); smaller later ones may still fit.
 
 Link models (``FlockConfig.link_model``, ``core.links``; all off by default): per step the radio
-calls ``LinkModel.fates`` once for the frames of t-1 (path loss, shared medium, failures,
+calls ``LinkModel.fates_edges`` once for the frames of t-1 (path loss, shared medium, failures,
 delays), applies the byte budget to the frames that got through (``fates.through``), pushes the
 survivors into its ``DelayLine`` with their per-link delays, and builds every inbox from the
 line's arrivals at t (late ones included: ``Message.t`` is the step it was sent at, so a

@@ -2,10 +2,11 @@
 ``LinkModel.fates_edges``: one ``LinkCode`` per link of the step's graph (``EdgeFates``, O(E)),
 the one call the Radio makes per step; ``fates`` is its dense (N, N) form for small N.
 
-``fates(positions at t, t, seed, sizes, sent, reach, passed)`` decides, for the frames senders
-sent at t-1, in this order (the first cause wins, as ``LinkCode`` lists):
+``fates_edges(positions at t, t, seed, sizes, edges, sent, passed)`` decides, for the frames
+senders sent at t-1 over each link of ``edges`` (an ``EdgeList``; pairs off it are NO_LINK), in
+this order (the first cause wins, as ``LinkCode`` lists):
 
-1. NO_LINK: not in ``reach`` (the graph of ``FlockConfig.comm``), or beyond the path-loss
+1. NO_LINK: not in ``edges`` (the graph of ``FlockConfig.comm``), or beyond the path-loss
    cut-off;
 2. SENDER_DOWN / SILENT: j's radio is off at t-1 (failure schedule) / j sent nothing;
 3. RECEIVER_DOWN: i's radio is off at t-1;
