@@ -296,10 +296,6 @@ def _launch(args: argparse.Namespace, cfg: FlockConfig, rcfg, out: Path, port: i
     try:
         world = subprocess.Popen(cmds["world"], stdout=subprocess.DEVNULL)
         procs.append(world)
-        # the world is the router: clients that find nothing listening give up after 3 s, and
-        # on a loaded machine its start (imports, MuJoCo, the renderer) can take longer
-        if not _wait_listening(world, port, _start_s(rcfg) + 120):
-            return (world.returncode if world.returncode not in (None, 0) else 1), dead
         recorder = viz = None
         rec_log = out / "recorder.log"
         if cmds["record"] is not None:
@@ -325,22 +321,6 @@ def _launch(args: argparse.Namespace, cfg: FlockConfig, rcfg, out: Path, port: i
         return 0, dead
     finally:
         stop_all(procs)
-
-
-def _wait_listening(proc: subprocess.Popen, port: int, limit: float) -> bool:
-    """Wait until ``proc`` accepts TCP connections on 127.0.0.1:``port``; False, logged, if it
-    exits first or takes over ``limit`` seconds."""
-    import socket
-
-    t_end = time.monotonic() + limit
-    while proc.poll() is None and time.monotonic() < t_end:
-        with socket.socket() as s:
-            s.settimeout(1.0)
-            if s.connect_ex(("127.0.0.1", port)) == 0:
-                return True
-        time.sleep(0.05)  # poll the port until the deadline
-    log.error("the world did not open its router on port %d (status %s)", port, proc.poll())
-    return False
 
 
 def _wait_ready(proc: subprocess.Popen, ready: Path, what: str, log_file: Path | None = None
