@@ -10,7 +10,9 @@ fraction of seeds on which the flock converged (final spread at most 10% of the 
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable, Mapping, Sequence
+import sys
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -67,6 +69,7 @@ def evaluate(
     keep_images: bool = False,
     progress: bool | None = None,
     sources: Mapping[str, Callable[[], ImageSource]] | None = None,
+    threads: int | None = 1,
 ) -> list[ControllerSummary]:
     """Roll every controller out from the same initial state of each seed; the centralized
     expert is always run too, as the normaliser.
@@ -75,7 +78,36 @@ def evaluate(
     see the strips it was trained on), else from the shared ``image_source`` factory. Each
     source's degradation stream restarts at every seed, so a seed's images do not depend on
     which seeds ran before it.
+
+    ``threads`` pins torch's intra-op threads for the rollouts (None leaves torch's setting). A
+    CNN's sums run in a thread-count-dependent order, so a vision controller's cost moves in the
+    third digit between 1 and 2 threads; 1 is what every agent process uses
+    (vgai_agent.node.pin_torch_threads) and what the shipped cards were evaluated with, so the
+    default reproduces both exactly on any machine's core count.
     """
+    with torch_threads(threads):
+        return _evaluate(cfg, controllers, seeds, image_source, save_dir, keep_images, progress,
+                         sources)
+
+
+@contextmanager
+def torch_threads(n: int | None) -> Iterator[None]:
+    """Run the block with torch's intra-op thread count at ``n``, then restore it."""
+    torch = sys.modules.get("torch")  # perfect-state-free runs never import it
+    if n is None or torch is None:
+        yield
+        return
+    if n < 1:
+        raise ValueError(f"threads must be >= 1 (got {n})")
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+def _evaluate(cfg, controllers, seeds, image_source, save_dir, keep_images, progress, sources):
     from vgai_world.core.expert import CentralizedController
 
     expert = CentralizedController(cfg.rho, cfg.potential)

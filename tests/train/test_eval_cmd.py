@@ -1,4 +1,4 @@
-"""`vgai eval --save --images` stores the rendered camera strips with the trajectory."""
+"""`vgai eval`: stored camera strips, torch thread pinning, argument errors."""
 
 import subprocess
 import sys
@@ -27,3 +27,45 @@ def test_images_without_save_is_a_clear_error():
     r = subprocess.run([sys.executable, "-m", "vgai", "eval", "--images", "--seeds",
                         "0:1"], capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "--save" in r.stderr
+
+
+def test_evaluate_pins_torch_threads_for_the_rollouts_and_restores_them():
+    import torch
+
+    from vgai_agent.registry import make_controller
+    from vgai_train.evaluate import evaluate
+    from vgai_world.core.config import FlockConfig
+
+    seen = []
+
+    class Probe:  # a controller that reports torch's thread count while it acts
+        name, needs_images, decentralized = "probe", False, True
+
+        def __init__(self, inner):
+            self.inner = inner
+
+        def reset(self, n):
+            self.inner.reset(n)
+
+        def act(self, step):
+            seen.append(torch.get_num_threads())
+            return self.inner.act(step)
+
+    cfg = FlockConfig(n=6, steps=3)
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        evaluate(cfg, [Probe(make_controller("local", cfg))], [0], progress=False)
+        assert seen and set(seen) == {1}
+        assert torch.get_num_threads() == 2
+        seen.clear()
+        evaluate(cfg, [Probe(make_controller("local", cfg))], [0], progress=False, threads=None)
+        assert set(seen) == {2}
+    finally:
+        torch.set_num_threads(before)
+
+
+def test_threads_below_one_is_a_clear_error():
+    r = subprocess.run([sys.executable, "-m", "vgai", "eval", "--threads", "0", "--seeds",
+                        "0:1"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "--threads" in r.stderr

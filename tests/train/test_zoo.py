@@ -60,14 +60,10 @@ def test_card_first_seed_reproduces(name):
     ctrls = [make_controller("centralized", cfg), make_controller(name, cfg)]
     _, learned = evaluate(cfg, ctrls, [seed], sources=_sources(ctrls, cfg), progress=False)
     want = card["eval"]["normalized_cost"][name]["per_seed"][0]
-    # perfect-state cards reproduce to 1e-4. A vision card's numbers depend on torch's thread
-    # count (the CNN's sums run in another order): cards written with OMP_NUM_THREADS=1 differ
-    # by up to ~2e-3 when evaluated with 2 threads and back (vis-grnn-knn seed 1000: 2.1671
-    # against 2.1709; vis-grnn-disk 2.4293 against 2.4315), while the same thread count
-    # reproduces them to the last digit. Vision cards are held to 5e-3 here until every card
-    # records its thread count; bench/check_cards.py checks whole cards at 1e-4
-    rel = 5e-3 if card["arch"].startswith("vis-") else 1e-4
-    assert learned.per_seed[0].normalized == pytest.approx(want, rel=rel)
+    # evaluate pins torch to 1 thread, the count the cards were computed with: a vision
+    # controller's cost moves in the third digit with 2 threads, so this also fails if that pin
+    # goes away on a 2-core CI machine
+    assert learned.per_seed[0].normalized == pytest.approx(want, rel=1e-4)
 
 
 def test_learned_name_without_checkpoint_uses_the_shipped_default():

@@ -273,6 +273,7 @@ GOLDEN = sorted(_golden())
 def test_episodes_reproduce_the_dense_implementation(name, monkeypatch):
     from vgai_world.core.bus import run_agents
     from vgai_world.core.links.model import LinkModelConfig
+    from vgai_train.evaluate import torch_threads
     from vgai_world.core.rollout import rollout
 
     monkeypatch.chdir(Path(__file__).resolve().parents[2])  # checkpoints/ by relative path
@@ -295,7 +296,8 @@ def test_episodes_reproduce_the_dense_implementation(name, monkeypatch):
             assert hist.tolist() == want["status_hist"]
             assert bus.counters == want["counters"]
         else:
-            tr = rollout(cfg, ctrl, seed=seed, budget_bytes=extra.get("budget", 0))
+            with torch_threads(1):  # the count the file was written with (make_dense_costs.py)
+                tr = rollout(cfg, ctrl, seed=seed, budget_bytes=extra.get("budget", 0))
         # measured on the machine that wrote the file: centralized and learned bit for bit,
         # local within 3e-16 (cost) and 6e-15 m (positions), its sums' float64 order; the
         # margins allow for another CPU's BLAS kernels (float32 sums for the GSO)

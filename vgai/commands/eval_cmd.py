@@ -43,6 +43,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="with --save, store each step's rendered camera strips (uint8, compressed)")
     p.add_argument("--json", action=argparse.BooleanOptionalAction, default=False,
                    help="print one JSON document on stdout")
+    p.add_argument("--threads", type=int, default=1,
+                   help="torch threads for learned controllers (default 1, as in every agent "
+                        "process: a vision controller's cost depends on it in the third digit, "
+                        "and the shipped cards and RESULTS.md were computed with 1)")
     render = field_choices(RenderConfig)
     p.add_argument("--env", choices=render["env"], default=None,
                    help="rendered environment for vision controllers and --images (default: "
@@ -90,12 +94,14 @@ def run(args: argparse.Namespace) -> int:
         warn_smoke_test(name, ckpt)
     if checkpoints:
         raise ConfigError(f"{len(checkpoints)} --checkpoint left over with no learned controller")
+    if args.threads < 1:
+        raise ConfigError(f"--threads must be at least 1 (got {args.threads})")
     if args.images and args.save is None:
         raise ConfigError("--images stores images in trajectory files: add --save DIR")
     sources = image_sources(cfg, controllers, env=args.env, degrade=args.degrade,
                             keep_images=args.images)
     summaries = evaluate(cfg, controllers, args.seeds, save_dir=args.save,
-                         keep_images=args.images, sources=sources)
+                         keep_images=args.images, sources=sources, threads=args.threads)
     if args.json:
         print(json.dumps(to_json(summaries, cfg), indent=1))
     else:

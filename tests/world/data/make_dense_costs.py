@@ -18,6 +18,7 @@ import json
 import sys
 
 import numpy as np
+import torch
 
 from vgai_agent.learned import LearnedController, load_checkpoint
 from vgai_agent.local import LocalController
@@ -68,6 +69,9 @@ def controller(name, cfg, extra):
 
 
 def main(path):
+    # the learned controllers' float32 sums run in a thread-count-dependent order, and a flock
+    # amplifies that: one thread, as in the agent processes and the test
+    torch.set_num_threads(1)
     doc = {}
     for name, kw, cname, seeds, extra in cases():
         kw = dict(kw)
