@@ -146,7 +146,8 @@ def _ship_into(src: Path, dest: Path, name: str, meta: dict[str, Any], command: 
                        + meta["train"]["rounds"] * meta["train"]["n_dagger"]],
         "train_wall_s": summary.get("train_wall_s"), "machine": machine(),
         "weights": {"stored": stored, "bytes": size, "precision_check": check},
-        "eval": {"n": cfg.n, "comm": cfg.comm, "steps": cfg.steps, "seeds": seeds,
+        # evaluate's torch thread count: a vision controller's cost depends on it
+        "eval": {"n": cfg.n, "comm": cfg.comm, "steps": cfg.steps, "seeds": seeds, "threads": 1,
                  "command": f"vgai eval --controller centralized,local,{name} --seeds "
                             f"{seeds[0]}:{seeds[-1] + 1}",
                  "normalized_cost": result_table(results)},
