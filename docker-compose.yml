@@ -44,11 +44,11 @@
 # init: true forwards Ctrl-C / SIGTERM to vgai, and the grace period lets the recorder finish
 # its MCAP file before Docker kills anything.
 #
-# Access control (docs/RUNTIME.md, "Trust model"): the one-shot `credentials` service runs
-# `vgai secure init` as root into the named volume `credentials` (new passwords every `up`), and
-# exits; the router (zenohd -c router/zenoh.json5) then authenticates every client and applies
-# the run's rules: the world may use every key of the run, the recorder may watch everything
-# and put nothing, agents may put only actions and outboxes and hear only observations, inboxes
+# Access control (docs/RUNTIME.md, "Trust model"): the `credentials` service runs
+# `vgai secure init` as root into the named volume `credentials` (new passwords every `up`) and
+# is healthy once they are written; the router (zenohd -c router/zenoh.json5) starts then,
+# authenticates every client and applies the run's rules: the world may use every key of the
+# run, the recorder may watch everything and put nothing, agents may put only actions and outboxes and hear only observations, inboxes
 # and the world's end, and a client without credentials is refused. The replicas are identical
 # and claim their ids, so they share one `agents` user that may act for any agent id: one agent
 # container can still forge another agent's action (vgai swarm gives every host its own user).
@@ -57,6 +57,9 @@
 # agents' to VGAI_AGENT_UID (a different user: an agent container cannot read the world's
 # credentials). Compose's per-service `secrets:` would need the files on the host before `up`,
 # and volume `subpath` mounts are checked when containers are created, before the init ran.
+# The credentials service stays up (--stay) until compose stops it, and exits 0 then: a one-shot
+# service that exits, even successfully, would end the run at once under --exit-code-from world
+# (which implies --abort-on-container-exit, any container's exit).
 name: vgai
 
 # The controller of every run unless VGAI_CONTROLLER / VGAI_CHECKPOINT say otherwise: the shipped
@@ -96,11 +99,18 @@ services:
     command: ["vgai", "secure", "init", "--run", "${VGAI_RUN:-compose}", "--claim-ids",
               "--out", "/run/vgai-secrets", "--router-path", "/run/vgai-secrets/router",
               "--owner", "${VGAI_UID:-1000}:${VGAI_GID:-1000}",
-              "--agents-owner", "${VGAI_AGENT_UID:-1001}:${VGAI_GID:-1000}"]
+              "--agents-owner", "${VGAI_AGENT_UID:-1001}:${VGAI_GID:-1000}",
+              "--ready-file", "/tmp/vgai-credentials.ready", "--stay"]
     volumes:
       - credentials:/run/vgai-secrets
     depends_on: []
     restart: "no"
+    healthcheck:
+      test: ["CMD", "test", "-f", "/tmp/vgai-credentials.ready"]
+      interval: 1s
+      timeout: 1s
+      retries: 60
+      start_period: 300s
 
   router:
     image: ${ZENOH_IMAGE:-eclipse/zenoh:1.10.2}
@@ -114,7 +124,7 @@ services:
       - "7447:7447"
     depends_on:
       credentials:
-        condition: service_completed_successfully
+        condition: service_healthy
 
   recorder:
     <<: *vgai

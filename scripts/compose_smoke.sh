@@ -23,8 +23,8 @@ fail() { echo "compose smoke: FAILED: $*" >&2; echo "(compose log: $LOG)" >&2; e
 docker compose version >/dev/null 2>&1 || fail "needs Compose v2 (docker compose)"
 FAILP=$COMPOSE_PROJECT_NAME-fail  # the failing run's own project, so it starts from nothing
 down() {
-  docker compose down --remove-orphans --timeout 10 >/dev/null 2>&1 || true
-  docker compose -p "$FAILP" down --remove-orphans --timeout 10 >/dev/null 2>&1 || true
+  docker compose down --remove-orphans --volumes --timeout 10 >/dev/null 2>&1 || true
+  docker compose -p "$FAILP" down --remove-orphans --volumes --timeout 10 >/dev/null 2>&1 || true
 }
 trap down EXIT
 down

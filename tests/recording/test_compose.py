@@ -76,15 +76,20 @@ def test_compose_file_matches_the_compose_specification():
         assert interpolate(svc["user"], {}) == f"{default}:1000", name
         assert interpolate(svc["user"], {uid: "501", "VGAI_GID": "20"}) == "501:20"
         assert set(svc["build"]["args"]) == {"BASE_IMAGE", "PIP_INDEX_URL", "TORCH_INDEX"}
-    # access control: the one-shot credentials service first; every container mounts its
-    # volume read-only, the router's config comes from it
+    # access control: the credentials service first; every container mounts its volume
+    # read-only, the router's config comes from it
     mounts = [v for name in ("router", "world", "recorder", "agent")
               for v in services[name]["volumes"] if isinstance(v, dict)]
     assert len(mounts) == 4 and all(m["source"] == "credentials" and m["read_only"]
                                     for m in mounts)
-    assert services["router"]["depends_on"]["credentials"]["condition"] == \
-        "service_completed_successfully"
-    assert services["credentials"]["user"] == "0:0" and "credentials" in doc["volumes"]
+    # ... healthy once written, and up until compose stops it: under --exit-code-from world
+    # any container's exit (a one-shot service's exit 0 included) would end the run at once
+    creds = services["credentials"]
+    assert services["router"]["depends_on"]["credentials"]["condition"] == "service_healthy"
+    assert "--stay" in creds["command"]
+    assert creds["healthcheck"]["test"][-1] == \
+        creds["command"][creds["command"].index("--ready-file") + 1]
+    assert creds["user"] == "0:0" and "credentials" in doc["volumes"]
     assert services["agent"]["deploy"]["replicas"]
     assert (ROOT / "Dockerfile").is_file()
     viewer = services["viewer"]  # the live view: only with --profile viz, waited for then
@@ -244,16 +249,18 @@ def test_world_start_wait_is_separate_from_the_wait_between_agents(tmp_path):
 
 @pytest.mark.parametrize("ids, viz", [("auto", True), ("explicit", False)])
 def test_compose_topology_runs_without_docker(tmp_path, ids, viz):
-    """credentials (done) -> router with its access control -> recorder (healthy = ready
-    file) [-> viewer of the viz profile, healthy = ready file] -> world -> N agent replicas, as
-    in the file, each with its own credentials; then what ``docker compose up --exit-code-from
-    world`` does: the first process to exit (it must be the world, with status 0) stops all the
-    others, which must exit 0. The viewer served every step."""
+    """credentials (healthy = ready file, and staying up) -> router with its access control
+    -> recorder (healthy = ready file) [-> viewer of the viz profile, healthy = ready file] ->
+    world -> N agent replicas, as in the file, each with its own credentials; then what ``docker
+    compose up --exit-code-from world`` does: the first process to exit (it must be the world,
+    with status 0) stops all the others, the credentials one included, which must exit 0. The
+    viewer served every step."""
     n, steps, run = 3, 10, "composetest"
     env = {"VGAI_N": str(n), "VGAI_STEPS": str(steps), "VGAI_RUN": run}
     port, viz_port = free_port(), free_port()
     services = _vgai_services(env)
     ready, viz_ready = tmp_path / "recorder.ready", tmp_path / "viewer.ready"
+    creds_ready = tmp_path / "credentials.ready"
 
     me = f"{os.getuid()}:{os.getgid()}"  # the container users, here: this one
 
@@ -261,6 +268,7 @@ def test_compose_topology_runs_without_docker(tmp_path, ids, viz):
         argv = [a.replace("tcp/router:7447", f"tcp/127.0.0.1:{port}")
                  .replace("/tmp/vgai-recorder.ready", str(ready))
                  .replace("/tmp/vgai-viewer.ready", str(viz_ready))
+                 .replace("/tmp/vgai-credentials.ready", str(creds_ready))
                  .replace("/run/vgai-secrets", str(tmp_path / "secrets")) for a in argv]
         for flag in ("--owner", "--agents-owner"):
             if flag in argv:
@@ -291,7 +299,7 @@ def test_compose_topology_runs_without_docker(tmp_path, ids, viz):
 
     try:
         init = start(local(services["credentials"]), "credentials.log")
-        assert init.wait(timeout=60) == 0, (tmp_path / "credentials.log").read_text()
+        wait_for(creds_ready.exists, "credentials healthy (ready file)")
         start(["router", "--listen", f"tcp/127.0.0.1:{port}", "--acl",
                str(tmp_path / "secrets" / "router" / "zenoh.json5")], "router.log")
         recorder = start(local(services["recorder"]), "recorder.log")
@@ -309,10 +317,12 @@ def test_compose_topology_runs_without_docker(tmp_path, ids, viz):
             agents.append(start(argv, f"agent{k}.log"))
         assert world.wait(timeout=120) == 0, (tmp_path / "world.log").read_text()[-2000:]
         time.sleep(0.5)  # compose reacts to the world's exit; nobody else may have exited first
-        rest = [recorder, *viewers, *agents]
+        rest = [init, recorder, *viewers, *agents]
         assert [p.poll() for p in rest] == [None] * len(rest), "the world was not first out"
         for p in rest:
             p.send_signal(signal.SIGTERM)
+        assert init.wait(timeout=30) == 0, (tmp_path / "credentials.log").read_text()[-2000:]
+        assert not creds_ready.exists()
         assert recorder.wait(timeout=30) == 0, (tmp_path / "recorder.log").read_text()[-2000:]
         assert [p.wait(timeout=30) for p in agents] == [0] * n
         for p in viewers:

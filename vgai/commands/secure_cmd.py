@@ -2,7 +2,8 @@
 
     vgai secure init --run r1 --n 8 --hosts 2 --out secrets/r1       # hosts 0:4 and 4:8
     vgai secure init --run r1 --host 0:4 --host 4:8 --out secrets/r1
-    vgai secure init --run compose --claim-ids --out /secrets --router-path /run/vgai
+    vgai secure init --run compose --claim-ids --out /secrets --router-path /run/vgai \
+        --ready-file /tmp/ready --stay                  # compose's credentials service
 
 Writes (directories 0700, files 0600; vgai_world/runtime/security.py, docs/RUNTIME.md "Trust
 model"): DIR/router/zenoh.json5 and DIR/router/users for the router (`vgai router --acl
@@ -10,14 +11,21 @@ DIR/router/zenoh.json5`, or `zenohd -c`), and DIR/<user>/credentials for each of
 every agent host (``agents-0-4`` for --ids 0:4; ``agents`` with --claim-ids: hosts that claim
 their ids with ``--id auto`` share it) and the observers (recorder, viewer): pass each process
 only its own file with ``--credentials``. New passwords on every call; none is printed.
+
+``--stay`` keeps the process up once the files are written, until SIGTERM / SIGINT (then exit
+0), with ``--ready-file`` saying when they are: compose's ``credentials`` service must not exit
+before the world, since ``docker compose up --exit-code-from world`` stops the whole run as soon
+as any container exits, a one-shot service that completed successfully included.
 """
 
 from __future__ import annotations
 
 import argparse
+import threading
 from pathlib import Path
 
 from vgai_world.core.config import ConfigError
+from vgai_world.runtime.processes import catch_stop_signals
 from vgai_world.runtime.protocol import ProtocolError, check_run
 from vgai_world.runtime.security import OBSERVERS, run_principals, write_run_secrets
 
@@ -48,6 +56,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--agents-owner", default=None, metavar="UID:GID",
                    help="chown the agent hosts' files to UID:GID instead (agents running as "
                         "another user then cannot read the world's credentials)")
+    p.add_argument("--ready-file", type=Path, default=None, metavar="FILE",
+                   help="create this file once every file is written (a compose healthcheck "
+                        "waits on it); a stale one is removed first, and it goes on exit")
+    p.add_argument("--stay", action="store_true",
+                   help="once written, stay up until SIGTERM / SIGINT, then exit 0 (compose's "
+                        "credentials service: `up --exit-code-from world` ends the run when any "
+                        "container exits, a finished one-shot service included)")
 
 
 def _hosts(args: argparse.Namespace) -> list[list[int]] | None:
@@ -82,6 +97,11 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--run: {e}") from None
     observers = [o for o in args.observers.split(",") if o]
     principals = run_principals(_hosts(args), observers)
+    stop = threading.Event()
+    if args.stay:
+        catch_stop_signals(stop)
+    if args.ready_file is not None:  # a container restarted by `up` keeps its /tmp
+        args.ready_file.unlink(missing_ok=True)
     files = write_run_secrets(args.out, args.run, principals, router_path=args.router_path,
                               owner=_owner(args.owner),
                               agents_owner=_owner(args.agents_owner, "--agents-owner"))
@@ -90,4 +110,18 @@ def run(args: argparse.Namespace) -> int:
         what = ("any agent" if p.role == "agents" and p.agents is None else
                 f"agents {list(p.agents)}" if p.role == "agents" else p.role)
         print(f"  {p.name:<16} {what:<24} --credentials {files.credentials[p.name]}")
+    if args.ready_file is None and not args.stay:
+        return 0
+    try:
+        if args.ready_file is not None:
+            try:
+                args.ready_file.write_text(f"{args.run}\n")
+            except OSError as e:
+                raise ConfigError(f"--ready-file {args.ready_file}: {e.strerror}") from None
+        if args.stay:
+            print("credentials written; staying up until stopped (--stay)", flush=True)
+            stop.wait()
+    finally:
+        if args.ready_file is not None:
+            args.ready_file.unlink(missing_ok=True)
     return 0
