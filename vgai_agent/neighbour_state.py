@@ -8,6 +8,8 @@ state, as the paper assumes, although every message arrives one T_s late.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from vgai_world.core.constants import T_S
@@ -20,10 +22,14 @@ def encode_state(r: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
     return np.concatenate([r, v, u]).astype(np.float64)
 
 
-def neighbour_states(inbox: list[Message], ts: float = T_S) -> tuple[np.ndarray, np.ndarray]:
+def neighbour_states(inbox: Sequence[Message], ts: float = T_S) -> tuple[np.ndarray, np.ndarray]:
     """(positions (M, 2), velocities (M, 2)) of the senders now, from their messages of t-1."""
-    if not inbox:
+    if not len(inbox):
         return np.zeros((0, 2)), np.zeros((0, 2))
-    p = np.stack([np.asarray(m.payload[:STATE_LEN], dtype=np.float64) for m in inbox])
+    mat = getattr(inbox, "payloads", None)  # an Inbox received as one matrix: no stacking
+    if mat is not None:
+        p = np.asarray(mat[:, :STATE_LEN], dtype=np.float64)
+    else:
+        p = np.stack([np.asarray(m.payload[:STATE_LEN], dtype=np.float64) for m in inbox])
     r, v, u = p[:, 0:2], p[:, 2:4], p[:, 4:6]
     return r + v * ts + u * ts**2 / 2, v + u * ts

@@ -8,6 +8,17 @@ runs ``policy.step(obs, inbox)`` and publishes its outbox, then its action, for 
 declares one liveliness token per agent after its subscribers, and stops when the world
 publishes ``world/end``, when the world's token goes away, or when no world shows up in time.
 
+Host batches (``batches``, the default for a host given its ids; docs/RUNTIME.md): the host
+also subscribes to ``host/<name>/obs`` and ``host/<name>/inbox`` (``<name> =
+protocol.host_name(ids)``) and declares ``host/<name>/alive`` before its agents' tokens, so the
+world sends its agents' inputs as one batch per step and leaf; each item of a batch is taken
+exactly as the same bytes on that agent's key would be (the checks below, per message). An
+agent whose observation came in a batch answers in one: the worker holds those replies and,
+whenever it has nothing more to run, puts them as one ``host/<name>/outbox`` and then one
+``host/<name>/action`` batch (one pair per step in lockstep); an agent asked on its own keys
+(a world that never saw the host's token, e.g. because access control denied it, or ``vgai
+replay``) answers on its own keys.
+
 Inputs are checked before they touch a policy (defence in depth under the router's access
 control, docs/RUNTIME.md "Trust model"): agent i runs step t only if t is the step after the
 last one it ran (the world starts every agent at 0 and publishes every step to every agent, in
@@ -49,7 +60,7 @@ import numpy as np
 import zenoh
 
 from vgai_world.core.config import parse_index_list
-from vgai_world.core.controller import AgentObs, AgentPolicy, Message
+from vgai_world.core.controller import AgentObs, AgentPolicy, Inbox, Message
 from vgai_world.runtime import protocol as P
 from vgai_world.runtime.transport import publisher_options
 
@@ -88,8 +99,18 @@ class AgentHost:
 
     def __init__(self, session: zenoh.Session, run: str, policies: dict[int, AgentPolicy],
                  n: int | None = None, payload_nbytes: int = 0, newest_only: bool = False,
-                 steps: int | None = None) -> None:
+                 steps: int | None = None, batches: bool = True) -> None:
         self.session, self.run, self.policies = session, P.check_run(run), policies
+        self.batches = batches
+        """Take and send host batches (``host/<name>/...``); False: per-agent keys only (a host
+        that claims its ids)."""
+        self.name = P.host_name(sorted(policies))
+        """This host's name in ``host/<name>/...`` (its Zenoh user under access control)."""
+        self._out: dict[str, list[bytes]] = {"outbox": [], "action": []}
+        self._asked_in_batch: dict[int, bool] = {}
+        """Agent -> whether its latest observation came in a batch: it answers the same way
+        (a world that never saw this host's token, e.g. one denied by access control, or
+        ``vgai replay``, gets per-agent replies)."""
         self.newest_only = newest_only
         self.total_steps = steps
         """The run's steps T (FlockConfig.steps): the only step a genuine ``end`` carries."""
@@ -105,7 +126,7 @@ class AgentHost:
         self._lock = threading.Lock()
         self._obs: dict[int, dict[int, AgentObs]] = {i: {} for i in self.ids}
         self._inbox: dict[int, dict[int, list[Message]]] = {i: {} for i in self.ids}
-        self._ready: queue.Queue[tuple[int, int] | None] = queue.Queue()
+        self._ready: queue.Queue[list[tuple[int, int]] | None] = queue.Queue()
         self._world_seen = threading.Event()
         self._stop = threading.Event()
         self.stop_reason = ""
@@ -135,12 +156,24 @@ class AgentHost:
                                                 cb(self._on_end, indirect=False)))
         self._decls.append(s.liveliness().declare_subscriber(
             P.world_key(run, "alive"), cb(self._on_world, indirect=False), history=True))
-        self._tokens = [s.liveliness().declare_token(P.agent_key(run, i, "alive"))
-                        for i in self.ids]
+        self._tokens = []
+        if self.batches:
+            self._host_out = {leaf: s.declare_publisher(P.host_key(run, self.name, leaf), **pub)
+                              for leaf in ("outbox", "action")}
+            for leaf in ("obs", "inbox"):
+                self._decls.append(s.declare_subscriber(
+                    P.host_key(run, self.name, leaf), cb(self._batch_cb(leaf), indirect=False)))
+            # before the agents' tokens: the world, which starts once it sees all of those,
+            # then knows to batch from step 0 (a late token only means per-agent keys meanwhile)
+            self._tokens.append(s.liveliness().declare_token(P.host_key(run, self.name,
+                                                                        "alive")))
+        self._tokens += [s.liveliness().declare_token(P.agent_key(run, i, "alive"))
+                         for i in self.ids]
         return self
 
     def __exit__(self, *exc: object) -> None:
-        for d in [*self._tokens, *self._decls, *self._action.values(), *self._outbox.values()]:
+        for d in [*self._tokens, *self._decls, *self._action.values(), *self._outbox.values(),
+                  *getattr(self, "_host_out", {}).values()]:
             try:
                 d.undeclare()
             except Exception:  # session already closed
@@ -154,24 +187,27 @@ class AgentHost:
                 self.malformed += 1
         log.warning("rejected %s message on %s: %s", counter, key, why)
 
-    def _check_inbox(self, i: int, t: int, msgs: list[Message]) -> list[Message]:
-        """``msgs`` without the payloads of a size this controller never sends (each dropped
-        is counted malformed); ProtocolError unless they could come from the radio for agent i
-        at step t."""
-        senders = [m.sender for m in msgs]
-        if len(set(senders)) != len(senders):
-            raise P.ProtocolError(f"inbox of agent {i} at step {t} repeats a sender: {senders}")
-        for m in msgs:
-            if m.sender == i or (self.n is not None and m.sender >= self.n):
-                raise P.ProtocolError(f"inbox of agent {i}: sender {m.sender} is not another "
-                                      f"agent of 0..{(self.n or 0) - 1}")
-            if not m.t < t:
-                raise P.ProtocolError(f"inbox of agent {i} at step {t}: a message sent at step "
-                                      f"{m.t}, not before")
-        if not self.payload_nbytes:
-            return msgs
-        keep = [m for m in msgs if m.payload.nbytes == self.payload_nbytes]
-        for m in msgs:
+    def _check_inbox(self, i: int, t: int, senders: np.ndarray, sent: np.ndarray,
+                     payloads: list[np.ndarray] | np.ndarray) -> Sequence[Message]:
+        """The inbox's messages without the payloads of a size this controller never sends
+        (each dropped is counted malformed); ProtocolError unless they could come from the
+        radio for agent i at step t. Checked on the arrays at once; the first failing rule is
+        then found message by message, for its reason."""
+        s = senders.astype(np.int64)
+        ok = bool((np.diff(s) > 0).all() and not (s == i).any() and (sent < t).all()
+                  and (self.n is None or not (s >= self.n).any()))
+        if not ok:
+            self._explain_bad_inbox(i, t, s.tolist(), sent.tolist())
+        if isinstance(payloads, np.ndarray):  # one size: all kept, or all dropped below
+            if not len(payloads) or not self.payload_nbytes or \
+                    payloads[0].nbytes == self.payload_nbytes:
+                return Inbox(s.tolist(), sent.tolist(), payloads, payloads)
+            payloads = list(payloads)
+        inbox = Inbox(s.tolist(), sent.tolist(), payloads)
+        if not self.payload_nbytes or all(p.nbytes == self.payload_nbytes for p in payloads):
+            return inbox
+        keep = [m for m in inbox if m.payload.nbytes == self.payload_nbytes]
+        for m in inbox:
             if m.payload.nbytes != self.payload_nbytes:
                 self._reject(P.agent_key(self.run, i, "inbox"),
                              f"step {t}: dropped sender {m.sender}'s message of "
@@ -179,36 +215,96 @@ class AgentHost:
                              f"{self.payload_nbytes}); kept the other {len(keep)}")
         return keep
 
+    def _explain_bad_inbox(self, i: int, t: int, senders: list[int], sent: list[int]) -> None:
+        """ProtocolError with the first reason the inbox cannot come from the radio (senders
+        not ascending is the radio's order only: repeats are the error, order is not)."""
+        if len(set(senders)) != len(senders):
+            raise P.ProtocolError(f"inbox of agent {i} at step {t} repeats a sender: {senders}")
+        for j, ts in zip(senders, sent, strict=True):
+            if j == i or (self.n is not None and j >= self.n):
+                raise P.ProtocolError(f"inbox of agent {i}: sender {j} is not another "
+                                      f"agent of 0..{(self.n or 0) - 1}")
+            if not ts < t:
+                raise P.ProtocolError(f"inbox of agent {i} at step {t}: a message sent at step "
+                                      f"{ts}, not before")
+
     def _obs_cb(self, i: int):
         def on_obs(sample: zenoh.Sample) -> None:
-            try:
-                obs = P.decode_obs(sample.payload.to_bytes())
-                if obs.agent != i:
-                    raise P.ProtocolError(f"observation for agent {obs.agent} on agent {i}'s key")
-            except P.ProtocolError as e:
-                self._reject(str(sample.key_expr), e)
-                return
-            self._arrived(i, obs.t, self._obs, obs, str(sample.key_expr))
+            ready = self._take_obs(i, sample.payload.to_bytes(), str(sample.key_expr))
+            if ready is not None:
+                self._ready.put([ready])
         return on_obs
 
     def _inbox_cb(self, i: int):
         def on_inbox(sample: zenoh.Sample) -> None:
-            try:
-                t, agent, msgs = P.decode_inbox(sample.payload.to_bytes())
-                if agent != i:
-                    raise P.ProtocolError(f"inbox for agent {agent} on agent {i}'s key")
-                msgs = self._check_inbox(i, t, msgs)
-            except P.ProtocolError as e:
-                self._reject(str(sample.key_expr), e)
-                return
-            self._arrived(i, t, self._inbox, msgs, str(sample.key_expr))
+            ready = self._take_inbox(i, sample.payload.to_bytes(), str(sample.key_expr))
+            if ready is not None:
+                self._ready.put([ready])
         return on_inbox
 
-    def _arrived(self, i: int, t: int, into: dict, item: object, key: str) -> None:
+    def _batch_cb(self, leaf: str):
+        """A ``host/<name>/<leaf>`` batch: each item is taken as if it had come on its agent's
+        key (it must name one of this host's agents); the steps it completes go to the worker
+        together."""
+        def take(i: int, item: memoryview, key: str) -> tuple[int, int] | None:
+            if leaf == "inbox":
+                return self._take_inbox(i, item, key)
+            return self._take_obs(i, item, key, batched=True)
+
+        def on_batch(sample: zenoh.Sample) -> None:
+            key = str(sample.key_expr)
+            try:
+                _, items = P.decode_batch(sample.payload.to_bytes())
+            except P.ProtocolError as e:
+                self._reject(key, e)
+                return
+            ready = []
+            for item in items:
+                try:
+                    _, _, agent = P.message_head(item)
+                except P.ProtocolError as e:
+                    self._reject(key, e)
+                    continue
+                if agent not in self.policies:
+                    self._reject(key, f"a {leaf} for agent {agent}, not one of this host's")
+                    continue
+                got = take(agent, item, key)
+                if got is not None:
+                    ready.append(got)
+            if ready:
+                self._ready.put(ready)
+        return on_batch
+
+    def _take_obs(self, i: int, buf: bytes | memoryview, key: str, batched: bool = False
+                  ) -> tuple[int, int] | None:
+        try:
+            obs = P.decode_obs(buf)
+            if obs.agent != i:
+                raise P.ProtocolError(f"observation for agent {obs.agent} on agent {i}'s key")
+        except P.ProtocolError as e:
+            self._reject(key, e)
+            return None
+        return self._arrived(i, obs.t, self._obs, obs, key, batched)
+
+    def _take_inbox(self, i: int, buf: bytes | memoryview, key: str) -> tuple[int, int] | None:
+        try:
+            t, agent, senders, sent, payloads = P.decode_inbox_arrays(buf)
+            if agent != i:
+                raise P.ProtocolError(f"inbox for agent {agent} on agent {i}'s key")
+            msgs = self._check_inbox(i, t, senders, sent, payloads)
+        except P.ProtocolError as e:
+            self._reject(key, e)
+            return None
+        return self._arrived(i, t, self._inbox, msgs, key)
+
+    def _arrived(self, i: int, t: int, into: dict, item: object, key: str,
+                 batched: bool = False) -> tuple[int, int] | None:
+        """Hold agent i's input of step t; (i, t) if that completes a step to run.
+        ``batched``: an observation that came in a host batch (its reply goes in one)."""
         with self._lock:
             nxt = self.next_t[i]
             if t < nxt and self.newest_only:  # the rest of a step skipped for a newer one
-                return
+                return None
             if t < nxt:
                 why, counter = f"step {t} already ran (next is {nxt})", "stale"
             elif t > nxt + AHEAD and not self.newest_only:
@@ -220,11 +316,11 @@ class AgentHost:
                 why, counter = "", ""
                 if into is self._obs:
                     self.seen_obs[i] = max(self.seen_obs[i], t)
+                    self._asked_in_batch[i] = batched
             ready = not why and t in self._obs[i] and t in self._inbox[i]
         if why:
             self._reject(key, why, counter)
-        elif ready:
-            self._ready.put((i, t))
+        return (i, t) if ready else None
 
     def _on_end(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
@@ -273,7 +369,11 @@ class AgentHost:
                 continue
             if item is None:
                 break
-            self._step(*item)
+            for i, t in item:
+                self._step(i, t)
+            if self._ready.empty():  # nothing else to run now: send what this round produced
+                self._flush()
+        self._flush()
         log.info("agents %s stop: %s (%d steps; %s)", _ids(self.ids), self.stop_reason,
                  sum(self.steps.values()), ", ".join(f"{k} {v}" for k, v in self.counters.items()))
         return sum(self.steps.values())
@@ -302,7 +402,6 @@ class AgentHost:
             t += 1
 
     def _run_policy(self, i: int, t: int, obs: AgentObs, inbox: list[Message]) -> None:
-        ts = self.session.new_timestamp
         try:
             u, payload = self.policies[i].step(obs, inbox)
         except Exception:
@@ -310,12 +409,29 @@ class AgentHost:
                           "(counted policy_error)", i, t)
             with self._lock:
                 self.counters["policy_error"] += 1
-            self._action[i].put(P.encode_policy_error(t, i), timestamp=ts())
+            self._send(i, "action", P.encode_policy_error(t, i))
             return
-        self._outbox[i].put(P.encode_outbox(t, i, np.asarray(payload)), timestamp=ts())
-        self._action[i].put(P.encode_action(t, i, np.asarray(u, dtype=np.float64)),
-                            timestamp=ts())
+        self._send(i, "outbox", P.encode_outbox(t, i, np.asarray(payload)))
+        self._send(i, "action", P.encode_action(t, i, np.asarray(u, dtype=np.float64)))
         self.steps[i] += 1
+
+    def _send(self, i: int, leaf: str, payload: bytes) -> None:
+        """Agent i's reply: held for this host's next batch if its observation came in one,
+        else put on its own key."""
+        if self.batches and self._asked_in_batch.get(i, False):
+            self._out[leaf].append(payload)
+            return
+        pub = self._action[i] if leaf == "action" else self._outbox[i]
+        pub.put(payload, timestamp=self.session.new_timestamp())
+
+    def _flush(self) -> None:
+        """Put the held replies as one ``outbox`` batch, then one ``action`` batch (the order
+        of each agent's own two puts)."""
+        for leaf in ("outbox", "action"):
+            held, self._out[leaf] = self._out[leaf], []
+            if held:
+                self._host_out[leaf].put(P.encode_batch(held),
+                                         timestamp=self.session.new_timestamp())
 
 
 def served_ids(session: zenoh.Session, run: str, ids: Sequence[int], timeout: float = 2.0

@@ -14,7 +14,9 @@ the trajectory equals the in-process rollout and no receiver counts anything. ``
 access control (``vgai swarm --no-secure``); the attacker may watch the victim's own traffic
 and forges right after each genuine message: our own checks must count every forgery
 (duplicate, stale, rejected) and keep the trajectory exact. A forgery that wins the race with
-access control off is believed: docs/RUNTIME.md, "Trust model".
+access control off is believed: docs/RUNTIME.md, "Trust model". The victim host takes and
+sends host batches (``host/agents-0-2/...``), so that is what open mode watches; the forgeries
+go on the per-agent keys, which every receiver still honours, or in batches of their own.
 """
 
 from __future__ import annotations
@@ -58,6 +60,12 @@ def secure_swarm(request):
 
 def k(i: int, leaf: str) -> str:
     return P.agent_key(RUN, i, leaf)
+
+
+def hk(leaf: str, ids: list[int] = VICTIMS) -> str:
+    """A host's batch key: the victim host's genuine messages travel there (open mode watches
+    them), and ``hk(leaf, MINE)`` is the attacker's own."""
+    return P.host_key(RUN, P.host_name(ids), leaf)
 
 
 Forge = Callable[[int, dict[str, zenoh.Sample], list[Message]], list[tuple[str, bytes]]]
@@ -282,7 +290,7 @@ def test_action_as_another_agent(run_swarm, mode):
 
     res, victim, a = run(run_swarm, mode, lambda t, _s, _i: [
         (k(0, "action"), P.encode_action(t, 0, np.full(2, 9.0)))],
-        watch=() if secure else (k(0, "action"),), setup=setup)
+        watch=() if secure else (hk("action"),), setup=setup)
     assert a.sent == T
     if secure:
         tokens[0].undeclare()
@@ -308,12 +316,39 @@ def test_outbox_as_another_agent(run_swarm, mode):
                 relayed.append(m.sender)
         return out
 
-    res, victim, a = run(run_swarm, mode, forge, watch=() if secure else (k(0, "outbox"),))
+    res, victim, a = run(run_swarm, mode, forge, watch=() if secure else (hk("outbox"),))
     assert a.sent == T + len(relayed) and relayed
     if secure:
         untouched(res, victim)
     else:
         assert res.counters["duplicate"] == a.sent and res.counters["stale"] == 0, res.counters
+
+
+def test_batch_as_another_host(run_swarm, mode):
+    """(a') Host 2:4 puts a batch of actions (u = [9, 9]) for agent 0 on host 0:2's batch key:
+    with access control refused at the router; open: every one a ``duplicate`` (after the
+    genuine batch)."""
+    secure = mode != "open"
+    res, victim, a = run(run_swarm, mode, lambda t, _s, _i: [
+        (hk("action"), P.encode_batch([P.encode_action(t, 0, np.full(2, 9.0))]))],
+        watch=() if secure else (hk("action"),))
+    assert a.sent == T
+    if secure:
+        untouched(res, victim)
+    else:
+        assert res.counters["duplicate"] == T and res.counters["stale"] == 0, res.counters
+
+
+def test_own_batch_for_another_agent(run_swarm, mode):
+    """Host 2:4 puts, on its own batch key (which access control lets it put on), an action
+    for agent 0, which it does not serve: the world drops that item alone (``malformed``) in
+    every mode, before agent 0's genuine action, and the trajectory is the rollout's."""
+    res, victim, a = run(run_swarm, mode, lambda t, _s, _i: [
+        (hk("action", MINE), P.encode_batch([P.encode_action(t, 0, np.full(2, 9.0))]))])
+    assert a.sent == T
+    c = res.counters
+    assert c["malformed"] == T and c["duplicate"] == c["stale"] == 0, c
+    assert not any(victim.values()), victim
 
 
 def test_obs_and_inbox_straight_to_an_agent(run_swarm, mode):
@@ -326,7 +361,7 @@ def test_obs_and_inbox_straight_to_an_agent(run_swarm, mode):
                 (k(0, "inbox"), P.encode_inbox(t, 0, [Message(3, t - 1, np.zeros(STATE_LEN))]))]
 
     res, victim, a = run(run_swarm, mode, forge,
-                         watch=() if secure else (k(0, "obs"), k(0, "inbox")))
+                         watch=() if secure else (hk("obs"), hk("inbox")))
     assert a.sent == 2 * T
     if secure:
         untouched(res, victim)
@@ -352,7 +387,7 @@ def test_future_step_observation_to_a_recurrent_agent(run_swarm, mode, tmp_path)
                     (k(0, "inbox"), P.encode_inbox(u, 0, []))]
         return out
 
-    res, victim, a = run(run_swarm, mode, forge, watch=() if secure else (k(0, "obs"),),
+    res, victim, a = run(run_swarm, mode, forge, watch=() if secure else (hk("obs"),),
                          atol=1e-6, controller="grnn", checkpoint=ckpt)
     if secure:
         assert a.sent == 4 * T

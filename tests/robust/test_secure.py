@@ -55,12 +55,22 @@ def test_a_host_may_only_put_and_hear_its_own_agents():
     mine = [rules[r] for r in policy["rules"]]
     puts = {k for r in mine if "put" in r["messages"] and r["flows"] == ["ingress"]
             for k in r["key_exprs"]}
+    # its agents' own keys and its own batch keys (host/agents-0-2/...), nothing else
     assert puts == {f"vgai/@v1/r1/agent/{i}/{leaf}" for i in (0, 1)
-                    for leaf in ("action", "outbox")}
+                    for leaf in ("action", "outbox")} | {
+        f"vgai/@v1/r1/host/agents-0-2/{leaf}" for leaf in ("action", "outbox")}
     subs = {k for r in mine if "declare_subscriber" in r["messages"]
             and r["flows"] == ["ingress"] for k in r["key_exprs"]}
     assert subs == {f"vgai/@v1/r1/agent/{i}/{leaf}" for i in (0, 1)
-                    for leaf in ("obs", "inbox")} | {"vgai/@v1/r1/world/end"}
+                    for leaf in ("obs", "inbox")} | {"vgai/@v1/r1/world/end"} | {
+        f"vgai/@v1/r1/host/agents-0-2/{leaf}" for leaf in ("obs", "inbox")}
+    tokens = {k for r in mine if "liveliness_token" in r["messages"]
+              and r["flows"] == ["ingress"] for k in r["key_exprs"]}
+    assert tokens == {"vgai/@v1/r1/agent/0/alive", "vgai/@v1/r1/agent/1/alive",
+                      "vgai/@v1/r1/host/agents-0-2/alive"}
+    claiming = access_control("r1", run_principals(None))  # --id auto: no host keys
+    assert not any("/host/" in k for r in claiming["rules"] if r["id"].startswith("agents-")
+                   for k in r["key_exprs"])
     heard = {k for r in mine if "put" in r["messages"] and r["flows"] == ["egress"]
              for k in r["key_exprs"]}
     assert heard == subs

@@ -141,3 +141,122 @@ def test_obs_fields_are_named_and_keep_the_documented_wire_order():
     assert P.decode_obs(placeholder).image is None
     with pytest.raises(P.ProtocolError, match="image"):
         P.decode_obs(P.encode("obs", 3, 1, [pos, vel, np.zeros((2, 2), np.float64)]))
+
+
+# ------------------------------------------------------------------ issue 14: batches, fast paths
+def _generic(type_: str, buf: bytes) -> P.Envelope:
+    return P.decode(buf, type_)
+
+
+def test_host_names_round_trip_and_bad_names_are_refused():
+    for ids in ([0, 1], [3], [1, 5, 7], list(range(250, 500))):
+        assert list(P.host_ids(P.host_name(ids))) == ids
+    assert P.host_name(range(0, 250)) == "agents-0-250" and P.host_name([3]) == "agents-3"
+    assert P.host_key("r1", "agents-0-2", "obs") == "vgai/@v1/r1/host/agents-0-2/obs"
+    assert P.parse_host_key("vgai/@v1/r1/host/agents-0-2/action", "r1", "action") == (
+        "agents-0-2", "action")
+    for bad in ("agents", "agents-5-5", "agents-5-6", "agents-01", "agents-3_1", "agents-1_2",
+                "x-1-2", "agents-1_1", "agents--1"):
+        with pytest.raises(P.ProtocolError):
+            P.host_ids(bad)
+    for key in ("vgai/@v1/r1/host/agents-0-2/secret", "vgai/@v1/r2/host/agents-0-2/obs",
+                "vgai/@v1/r1/host/agents/obs", "vgai/@v1/r1/host/agents-0-2/obs/x"):
+        with pytest.raises(P.ProtocolError):
+            P.parse_host_key(key, "r1")
+
+
+def test_batch_carries_whole_messages_and_is_checked():
+    items = [P.encode_action(4, i, np.array([i, -i])) for i in range(5)]
+    buf = P.encode_batch(items)
+    assert P.decode(buf).type == "batch"  # the ordinary envelope
+    t, got = P.decode_batch(buf)
+    assert t == 4 and [bytes(g) for g in got] == items
+    assert [P.message_head(g) for g in got] == [("action", 4, i) for i in range(5)]
+    assert P.decode_batch(P.encode_batch([])) == (0, [])
+    sizes = np.array([len(b) for b in items], "<u4")
+    sizes[0] += 1  # sizes that do not add up to the data
+    bad = P.encode("batch", 4, P.WORLD, [sizes, np.frombuffer(b"".join(items), np.uint8)])
+    with pytest.raises(P.ProtocolError, match="sum to"):
+        P.decode_batch(bad)
+    sizes[0] -= 1
+    with pytest.raises(P.ProtocolError, match="agent field"):  # a batch is no agent's message
+        P.decode_batch(P.encode("batch", 4, 3, [sizes, np.frombuffer(b"".join(items),
+                                                                     np.uint8)]))
+
+
+def _inbox_fixtures(rng):
+    same = [Message(int(j), 4, rng.random(6)) for j in (0, 2, 5)]
+    f32 = [Message(int(j), 3, rng.random(4).astype(np.float32)) for j in (1, 9)]
+    mixed = [Message(1, 3, rng.random(6)), Message(2, 2, rng.random(4).astype(np.float32))]
+    return [[], same, f32, mixed, same[:1]]
+
+
+def test_fast_decoders_equal_the_generic_ones_and_keep_their_errors():
+    rng = np.random.default_rng(1)
+    for inbox in _inbox_fixtures(rng):
+        buf = P.encode_inbox(5, 3, inbox)
+        env = _generic("inbox", buf)
+        t, agent, msgs = P.decode_inbox(buf)
+        assert (t, agent) == (env.t, env.agent) == (5, 3)
+        assert [(m.sender, m.t) for m in msgs] == [(m.sender, m.t) for m in inbox]
+        for m, ref in zip(msgs, inbox, strict=True):
+            assert m.payload.dtype == ref.payload.dtype
+            np.testing.assert_array_equal(m.payload, ref.payload)
+        assert P.decode_inbox(memoryview(buf)) is not None
+    nan = P.encode("inbox", 5, 3, [np.array([1, 2], "<u4"), np.array([0, 0], "<i4"),
+                                   np.array([1.0, np.nan]), np.array([1.0, 2.0])])
+    with pytest.raises(P.ProtocolError, match="non-finite"):
+        P.decode_inbox(nan)
+    good = P.encode_inbox(5, 3, _inbox_fixtures(rng)[1])
+    for bad in (good[:-1], good + b"\0", good[:30]):
+        with pytest.raises(P.ProtocolError):
+            P.decode_inbox(bad)
+    a = P.encode_action(2, 1, np.array([0.5, -1.0]))
+    assert a == P.encode("action", 2, 1, [np.array([0.5, -1.0])])
+    o = P.encode_outbox(2, 1, np.arange(3, dtype=np.float32))
+    assert o == P.encode("outbox", 2, 1, [np.arange(3, dtype=np.float32)])
+    assert P.decode_action(a)[2].tolist() == [0.5, -1.0]
+    assert P.decode_outbox(o)[2].dtype == np.float32
+    for buf, fn in ((a, P.decode_action), (o, P.decode_outbox)):
+        for bad in (buf[:-1], buf + b"\0"):
+            with pytest.raises(P.ProtocolError):
+                fn(bad)
+    with pytest.raises(P.ProtocolError, match="non-finite"):
+        P.decode_action(P.encode("action", 2, 1, [np.array([np.inf, 0.0])]))
+    with pytest.raises(P.ProtocolError, match="non-finite"):
+        P.decode_obs(P.encode_obs(AgentObs(1, 1, np.array([np.nan, 0.0]), np.zeros(2))))
+
+
+def test_encode_inboxes_is_encode_inbox_for_every_agent():
+    """Every agent's inbox at once is byte for byte the per-agent encoder's, with one payload
+    size (the gather path) and several (the join path), and from a real relay with delays."""
+    from vgai_world.core.config import FlockConfig
+    from vgai_world.core.init import sample_initial_state
+    from vgai_world.core.links.model import LinkModelConfig
+    from vgai_world.core.radio import Radio
+
+    rng = np.random.default_rng(2)
+    n, m = 7, 30
+    recv = np.sort(rng.integers(0, n, m))
+    send, sent_t = rng.integers(0, n, m), rng.integers(0, 5, m)
+    for pays in ([rng.random(6) for _ in range(n)],
+                 [rng.random(6).astype(np.float32) if j % 2 else rng.random(3) for j in range(n)]):
+        ref = [P.encode_inbox(5, i, [Message(int(send[k]), int(sent_t[k]), pays[send[k]])
+                                     for k in range(m) if recv[k] == i]) for i in range(n)]
+        assert P.encode_inboxes(5, n, recv, send, sent_t, pays, send) == ref
+    with pytest.raises(ValueError, match="sorted"):
+        P.encode_inboxes(5, n, recv[::-1], send, sent_t, pays, send)
+    links = LinkModelConfig.from_dict({"delay": {"enabled": True, "jitter": "uniform",
+                                                 "inbox": "all"}})
+    cfg = FlockConfig(n=12, steps=10, seed=0, link_model=links)
+    radio, pos = Radio(cfg, 0), sample_initial_state(cfg, 0).positions
+    seen = 0
+    for t in range(10):
+        relay = radio.relay(t, pos)
+        recv, send, sent_t, pays, which = relay.frames()
+        assert P.encode_inboxes(t, cfg.n, recv, send, sent_t, pays, which) == [
+            P.encode_inbox(t, i, relay.inboxes[i]) for i in range(cfg.n)]
+        seen += len(recv)
+        for j in range(cfg.n):
+            radio.submit(j, t, rng.random(6))
+    assert seen > 0

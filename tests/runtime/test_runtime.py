@@ -24,18 +24,33 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 class Tap:
-    """Decodes every message on ``agent/*/<leaf>`` of a run, as seen on the router."""
+    """Decodes every ``<leaf>`` message of a run as seen on the router: on ``agent/*/<leaf>``,
+    or inside a host's ``host/*/<leaf>`` batch (each item is a whole per-agent message)."""
 
     def __init__(self, session: zenoh.Session, run: str, leaf: str, decode) -> None:
         self.got: list[tuple[int, tuple]] = []
+        self.batches = 0
         self.lock = threading.Lock()
 
         def on(sample: zenoh.Sample) -> None:
             i = P.parse_agent_key(str(sample.key_expr), run, leaf)
             with self.lock:
                 self.got.append((i, decode(sample.payload.to_bytes())))
-        self.sub = session.declare_subscriber(P.agents_wildcard(run, leaf),
-                                              zenoh.handlers.Callback(on, indirect=False))
+
+        def on_batch(sample: zenoh.Sample) -> None:
+            host, _ = P.parse_host_key(str(sample.key_expr), run, leaf)
+            items = P.decode_batch(sample.payload.to_bytes())[1]
+            with self.lock:
+                self.batches += 1
+                for item in items:
+                    i = P.message_head(item)[2]
+                    assert i in P.host_ids(host), (i, host)
+                    self.got.append((i, decode(bytes(item))))
+        cb = zenoh.handlers.Callback
+        self.subs = [session.declare_subscriber(P.agents_wildcard(run, leaf),
+                                                cb(on, indirect=False)),
+                     session.declare_subscriber(P.hosts_wildcard(run, leaf),
+                                                cb(on_batch, indirect=False))]
 
 
 def _local(cfg):
@@ -61,6 +76,9 @@ def test_inbox_holds_current_neighbours_messages_of_t_minus_1(swarm):
     res = h.wait()
     sent = {(i, t): p for i, (t, _, p) in tap_out.got}
     assert len(sent) == 4 * 25
+    # the hosts (given their ids) take and send batches: the per-agent messages inside them
+    # are what the radio relayed and what this checks
+    assert tap_in.batches >= 25 and tap_out.batches >= 25
     inboxes = {(i, t): msgs for i, (t, _, msgs) in tap_in.got}
     assert len(inboxes) == 4 * 25
     pos = res.traj.positions

@@ -139,8 +139,10 @@ def _serve(session, args: argparse.Namespace, policies: dict, stop: threading.Ev
     from vgai_agent.node import AgentHost, IdsTaken
 
     ids = sorted(policies)
+    # a claiming host's principal is the shared ``agents`` one, which has no host keys of its
+    # own under access control: it keeps to its one agent's keys (nothing to batch anyway)
     host = AgentHost(session, args.run, policies, n=n, payload_nbytes=payload_nbytes,
-                     newest_only=args.newest_only, steps=steps)
+                     newest_only=args.newest_only, steps=steps, batches=args.id != "auto")
     try:
         host.__enter__()
     except IdsTaken as e:

@@ -23,6 +23,7 @@ that many bytes per agent to the radio (``outbox_nbytes``), so both forms see th
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
@@ -82,6 +83,44 @@ class Message:
     payload: np.ndarray = field(repr=False)
 
 
+class Inbox(Sequence[Message]):
+    """An inbox held as the arrays it was received as, read as a sequence of ``Message`` (the
+    distributed runtime's form: a receiver of many neighbours need not build a ``Message`` per
+    message every step). The messages are made on first access; ``payloads`` is the (M, P)
+    matrix of all payloads when they share one size and dtype (else None), for controllers
+    that stack them anyway (``neighbour_states``); row k is ``self[k].payload``."""
+
+    __slots__ = ("senders", "sent", "rows", "payloads", "_msgs")
+
+    def __init__(self, senders: Sequence[int], sent: Sequence[int],
+                 rows: Sequence[np.ndarray], payloads: np.ndarray | None = None) -> None:
+        if not len(senders) == len(sent) == len(rows):
+            raise ValueError(f"inbox of {len(senders)} senders, {len(sent)} steps and "
+                             f"{len(rows)} payloads")
+        if payloads is not None and (payloads.ndim != 2 or len(payloads) != len(rows)):
+            raise ValueError(f"payloads {payloads.shape}: expected ({len(rows)}, P)")
+        self.senders, self.sent, self.rows, self.payloads = senders, sent, rows, payloads
+        self._msgs: list[Message] | None = None
+
+    def _list(self) -> list[Message]:
+        if self._msgs is None:
+            self._msgs = [Message(j, ts, p) for j, ts, p in zip(self.senders, self.sent,
+                                                                 self.rows, strict=True)]
+        return self._msgs
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def __getitem__(self, k):  # type: ignore[override]
+        return self._list()[k]
+
+    def __iter__(self) -> Iterator[Message]:
+        return iter(self._list())
+
+    def __repr__(self) -> str:
+        return f"Inbox(senders={list(self.senders)}, sent={list(self.sent)})"
+
+
 @runtime_checkable
 class AgentPolicy(Protocol):
     """Per-agent form of a decentralized controller; no transport in it."""
@@ -89,7 +128,8 @@ class AgentPolicy(Protocol):
     def reset(self) -> None: ...
 
     def step(self, obs: AgentObs, inbox: list[Message]) -> tuple[np.ndarray, np.ndarray]:
-        """Return (action (2,) float64, outgoing payload (M,) float32 or float64)."""
+        """Return (action (2,) float64, outgoing payload (M,) float32 or float64). ``inbox`` is
+        a list, or an ``Inbox`` (the distributed runtime's): read it as a sequence."""
         ...
 
 

@@ -130,6 +130,28 @@ class Relay:
             self._inboxes = boxes
         return self._inboxes
 
+    def frames(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[np.ndarray], np.ndarray]:
+        """The inboxes as arrays, for senders that serialize them all at once (the world):
+        (recv, send, t_sent) (M,) per delivered frame in ``inboxes`` order (receiver, then as
+        in each inbox), the distinct payloads, and (M,) which payload each frame carries. O(M)
+        numpy work plus one lookup per distinct (sender, step), none per frame."""
+        a = self._arrivals
+        if a is None:
+            boxes = self._inboxes or []
+            msgs = [(i, m) for i, box in enumerate(boxes) for m in box]
+            recv = np.array([i for i, _ in msgs], np.int64)
+            return (recv, np.array([m.sender for _, m in msgs], np.int64),
+                    np.array([m.t for _, m in msgs], np.int64), [m.payload for _, m in msgs],
+                    np.arange(len(msgs)))
+        n = self.links.n
+        key = a.batch * n + a.send  # a frame's payload is items[batch][send]
+        used = np.zeros(len(a.items) * n, bool)
+        used[key] = True
+        uniq = np.flatnonzero(used)
+        which = (np.cumsum(used) - 1)[key]
+        payloads = [np.asarray(a.items[k // n][k % n].payload) for k in uniq.tolist()]
+        return a.recv, a.send, a.t_sent, payloads, which
+
     @property
     def status(self) -> np.ndarray:
         """(N, N) uint8 ``LinkStatus``; status[i, j] is the fate of j's message of t-1 towards i

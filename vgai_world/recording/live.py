@@ -121,8 +121,8 @@ class LiveViewer:
     def __enter__(self) -> LiveViewer:
         root = f"{P.ROOT}/{self.run}"
         keys = [f"{root}/world/{leaf}" for leaf in ("state", "links", "end", "config")]
-        if self.images:
-            keys.append(f"{root}/agent/*/obs")
+        if self.images:  # per agent, or inside the hosts' batches (protocol: host batches)
+            keys += [f"{root}/agent/*/obs", P.hosts_wildcard(self.run, "obs")]
         for k in keys:
             self._decls.append(self.session.declare_subscriber(
                 k, zenoh.handlers.Callback(self._on_sample, indirect=False)))
@@ -143,7 +143,15 @@ class LiveViewer:
                 pass
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
-        self._q.put((str(sample.key_expr), sample.payload.to_bytes()))
+        key, payload = str(sample.key_expr), sample.payload.to_bytes()
+        if "/host/" not in key:
+            self._q.put((key, payload))
+            return
+        try:  # a host's obs batch: its agents' obs messages, handled one by one
+            for item in P.decode_batch(payload)[1]:
+                self._q.put((key, bytes(item)))
+        except P.ProtocolError as e:
+            log.warning("live view: malformed batch on %s (%s)", key, e)
 
     def stop(self) -> None:
         """Ask ``serve`` to finish (safe from a signal handler)."""

@@ -66,6 +66,7 @@ class Recorder:
         self.n: int | None = None
         self.config: dict[str, Any] = {}
         self._last = time.monotonic()
+        self._host_prefix = f"{protocol.run_root(self.run)}/host/"
         self._meta_written = False
         if config:
             self._set_config(config)
@@ -195,6 +196,13 @@ class Recorder:
             if self.received["config"] == 1:  # a published copy and a query reply: keep one
                 self.writer.write_json(key, "vgai.config", CONFIG_SCHEMA, payload, pub_ns)
             return
+        if key.startswith(self._host_prefix):
+            typs = self._write_batch(key, payload, pub_ns)
+            for typ in typs:
+                self.received[typ] = self.received.get(typ, 0) + 1
+            if set(typs) - {"malformed"} and "flock" in self.config:
+                self._write_run_metadata()
+            return
         typ = self.writer.write(key, payload, pub_ns, seq)
         self.received[typ] = self.received.get(typ, 0) + 1
         if typ != "malformed" and "flock" in self.config:
@@ -217,6 +225,31 @@ class Recorder:
             self.n = len(pos)
             self.steps = t
             self.ended.set()
+
+    def _write_batch(self, key: str, payload: bytes, pub_ns: int) -> list[str]:
+        """A host batch (``host/<h>/<leaf>``) written as the per-agent messages it carries, each
+        on its agent's key (``agent/<i>/<leaf>``): the recording is the same whichever way the
+        messages travelled. An item of another type or for an agent not of host h is kept as
+        malformed, like anything else that breaks the contract. Types written, per item."""
+        try:
+            host, leaf = protocol.parse_host_key(key, self.run)
+            ids = set(protocol.host_ids(host))
+            _, items = protocol.decode_batch(payload)
+        except protocol.ProtocolError as e:
+            return [self.writer.write_malformed(key, payload, str(e), pub_ns)]
+        typs = []
+        for item in items:
+            try:
+                typ, _, agent = protocol.message_head(item)
+                if typ != leaf or agent not in ids:
+                    raise protocol.ProtocolError(f"a {typ!r} for agent {agent} in host {host}'s "
+                                                 f"{leaf!r} batch")
+            except protocol.ProtocolError as e:
+                typs.append(self.writer.write_malformed(key, bytes(item), str(e), pub_ns))
+                continue
+            typs.append(self.writer.write(protocol.agent_key(self.run, agent, leaf),
+                                          bytes(item), pub_ns, None))
+        return typs
 
     def expected(self) -> dict[str, int]:
         """Messages the world says it sent, per type (from its end counters and N)."""

@@ -162,17 +162,7 @@ class RunWriter:
         try:
             env = protocol.decode(payload)
         except protocol.ProtocolError as e:
-            self.malformed += 1
-            log.warning("malformed payload on %s (%s); kept raw in the recording", key, e)
-            topic = protocol.recorder_key(self.run, "malformed")
-            cid = self._channel(topic, "vgai.malformed", MALFORMED_SCHEMA)
-            import base64
-
-            self._add(cid, topic, {"key": key, "reason": str(e),
-                                   "payload": base64.b64encode(bytes(payload)).decode()},
-                      self._log_time_now(publish_ns), publish_ns, None)
-            self._maybe_flush()
-            return "malformed"
+            return self.write_malformed(key, payload, str(e), publish_ns)
         log_time = self.log_time_of(env.t, publish_ns)
         self.latest[env.type] = max(self.latest.get(env.type, env.t), env.t)
         doc, image = codec.to_doc(env)
@@ -191,6 +181,21 @@ class RunWriter:
                 self._add(dcid, d.topic, d.doc, log_time, publish_ns, None)
         self._maybe_flush()
         return env.type
+
+    def write_malformed(self, key: str, payload: bytes, reason: str, publish_ns: int) -> str:
+        """Keep a payload received on ``key`` that breaks the contract whole (base64), with the
+        reason, on ``<root>/<run>/recorder/malformed``; returns 'malformed'."""
+        import base64
+
+        self.malformed += 1
+        log.warning("malformed payload on %s (%s); kept raw in the recording", key, reason)
+        topic = protocol.recorder_key(self.run, "malformed")
+        cid = self._channel(topic, "vgai.malformed", MALFORMED_SCHEMA)
+        self._add(cid, topic, {"key": key, "reason": reason,
+                               "payload": base64.b64encode(bytes(payload)).decode()},
+                  self._log_time_now(publish_ns), publish_ns, None)
+        self._maybe_flush()
+        return "malformed"
 
     def write_doc(self, topic: str, schema_name: str, schema: dict[str, Any],
                   doc: dict[str, Any], log_time: int | None = None) -> None:

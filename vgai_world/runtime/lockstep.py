@@ -5,10 +5,12 @@ Shared by the world process (``world_node``) and ``vgai replay --replace world -
 protocol" and "Faults"):
 
 - ``begin(t)`` opens step t; the first decodable ``action`` / ``outbox`` of t from agent i on
-  agent i's own key is kept (``received_action`` / ``received_outbox``); a second one for the
-  open step is counted ``duplicate``, logged and dropped (it is either a retransmission or a
-  second sender on the key: a spoofer, or two hosts serving one id, which is also logged by the
-  senders' Zenoh timestamp ids);
+  agent i's own key, or inside a ``host/<h>/action`` / ``host/<h>/outbox`` batch of a host h
+  that serves agent i (``protocol.host_ids``; each item is checked alone), is kept
+  (``received_action`` / ``received_outbox``); a second one for the open step is counted
+  ``duplicate``, logged and dropped (it is either a retransmission or a second sender on the
+  key: a spoofer, or two hosts serving one id, which is also logged by the senders' Zenoh
+  timestamp ids);
 - an ``action`` without an array (``protocol.encode_policy_error``) means the agent's policy
   raised: the agent counts as done for the step, its action is None (the caller applies the
   fallback and counts ``policy_error``);
@@ -39,6 +41,12 @@ COUNTED = ("malformed", "stale", "received_action", "received_outbox", "duplicat
 """The counters (names of ``protocol.COUNTERS``) the collector increments."""
 
 
+def _source(sample: zenoh.Sample) -> str:
+    """The Zenoh timestamp id of the sending session ('' if unstamped)."""
+    ts = sample.timestamp
+    return "" if ts is None else str(ts.get_id())
+
+
 class Lockstep:
     """Collects step t's replies of agents 0..n-1 of run ``run``; ``cv`` guards every field."""
 
@@ -60,14 +68,18 @@ class Lockstep:
         self.outboxes: dict[int, np.ndarray] = {}
 
     def declare(self, session: zenoh.Session) -> list:
-        """Subscribe to the run's actions, outboxes and agents' liveliness; returns the
-        declarations (the caller undeclares them)."""
+        """Subscribe to the run's actions, outboxes (per agent and in host batches) and agents'
+        liveliness; returns the declarations (the caller undeclares them)."""
         cb = zenoh.handlers.Callback
         return [
             session.declare_subscriber(P.agents_wildcard(self.run, "action"),
                                        cb(self.on_action, indirect=False)),
             session.declare_subscriber(P.agents_wildcard(self.run, "outbox"),
                                        cb(self.on_outbox, indirect=False)),
+            session.declare_subscriber(P.hosts_wildcard(self.run, "action"),
+                                       cb(self.on_host_action, indirect=False)),
+            session.declare_subscriber(P.hosts_wildcard(self.run, "outbox"),
+                                       cb(self.on_host_outbox, indirect=False)),
             session.liveliness().declare_subscriber(P.agents_wildcard(self.run, "alive"),
                                                     cb(self.on_alive, indirect=False),
                                                     history=True),
@@ -111,6 +123,14 @@ class Lockstep:
     def on_outbox(self, sample: zenoh.Sample) -> None:
         self._store(self.outboxes, "outbox", self._accept(sample, "outbox", P.decode_outbox))
 
+    def on_host_action(self, sample: zenoh.Sample) -> None:
+        self._store(self.actions, "action", *self._accept_batch(sample, "action",
+                                                                P.decode_action))
+
+    def on_host_outbox(self, sample: zenoh.Sample) -> None:
+        self._store(self.outboxes, "outbox", *self._accept_batch(sample, "outbox",
+                                                                 P.decode_outbox))
+
     def _accept(self, sample: zenoh.Sample, leaf: str, decode: Callable
                 ) -> tuple[int, int, np.ndarray | None, str] | None:
         key = str(sample.key_expr)
@@ -124,37 +144,67 @@ class Lockstep:
         except P.ProtocolError as e:
             self.malformed(key, e)
             return None
-        ts = sample.timestamp
-        return i, t, arr, "" if ts is None else str(ts.get_id())
+        return i, t, arr, _source(sample)
 
-    def _store(self, into: dict[int, np.ndarray | None], leaf: str, got: tuple | None) -> None:
-        if got is None:
-            return
-        i, t, arr, source = got
+    def _accept_batch(self, sample: zenoh.Sample, leaf: str, decode: Callable) -> list[tuple]:
+        """The decodable messages of a ``host/<h>/<leaf>`` batch, each checked as if it had
+        come on its agent's key, and for an agent of host <h> (the only principal that may put
+        on that key under access control); every other item is malformed alone."""
+        key = str(sample.key_expr)
+        try:
+            ids = set(P.host_ids(P.parse_host_key(key, self.run, leaf)[0]))
+            _, items = P.decode_batch(sample.payload.to_bytes())
+        except P.ProtocolError as e:
+            self.malformed(key, e)
+            return []
+        source, got = _source(sample), []
+        for item in items:
+            try:
+                t, agent, arr = decode(item)
+                if agent not in ids or agent >= self.n:
+                    raise P.ProtocolError(f"agent {agent} in a batch of host {sorted(ids)}")
+            except P.ProtocolError as e:
+                self.malformed(key, e)
+                continue
+            got.append((agent, t, arr, source))
+        return got
+
+    def _store(self, into: dict[int, np.ndarray | None], leaf: str, *items: tuple | None
+               ) -> None:
+        """Keep each (agent, t, array, source) of ``items`` under one lock and one wake-up."""
+        why: list[tuple[int, str]] = []
         with self.cv:
-            if t == self.t and self.open:
-                if i not in into:
-                    into[i] = arr
-                    self.counters[f"received_{leaf}"] += 1
-                    self.cv.notify_all()
-                    first = self.sources.setdefault(i, source) if source else ""
-                    if leaf == "action" and source and first != source:
-                        log.error("agent %d's action comes from two Zenoh sessions (%s, then %s): "
-                                  "two hosts serve agent %d, or someone spoofs it", i, first,
-                                  source, i)
-                    return
-                self.counters["duplicate"] = self.counters.get("duplicate", 0) + 1
-                why = f"a second {leaf} of agent {i} for step {t} (from session {source or '?'})"
-            elif t > self.t:
-                self.counters["malformed"] += 1
-                why = f"{leaf} for step {t} while the world is at step {self.t}"
+            for got in items:
+                if got is not None:
+                    why += self._store_one(into, leaf, *got)
+            self.cv.notify_all()
+        for i, w in why:
+            if w.startswith("stale "):
+                log.info("%s", w.removeprefix("stale "))
             else:
-                self.counters["stale"] += 1
-                why = ""
-        if why:
-            log.warning("rejected message from agent %d: %s", i, why)
-        else:
-            log.info("stale %s from agent %d for step %d (world at %d)", leaf, i, t, self.t)
+                log.warning("rejected message from agent %d: %s", i, w)
+
+    def _store_one(self, into: dict[int, np.ndarray | None], leaf: str, i: int, t: int,
+                   arr: np.ndarray | None, source: str) -> list[tuple[int, str]]:
+        """(holding ``cv``) store one reply; what to log about it, if anything."""
+        if t == self.t and self.open:
+            if i not in into:
+                into[i] = arr
+                self.counters[f"received_{leaf}"] += 1
+                first = self.sources.setdefault(i, source) if source else ""
+                if leaf == "action" and source and first != source:
+                    log.error("agent %d's action comes from two Zenoh sessions (%s, then %s): "
+                              "two hosts serve agent %d, or someone spoofs it", i, first,
+                              source, i)
+                return []
+            self.counters["duplicate"] = self.counters.get("duplicate", 0) + 1
+            return [(i, f"a second {leaf} of agent {i} for step {t} (from session "
+                        f"{source or '?'})")]
+        if t > self.t:
+            self.counters["malformed"] += 1
+            return [(i, f"{leaf} for step {t} while the world is at step {self.t}")]
+        self.counters["stale"] += 1
+        return [(i, f"stale {leaf} from agent {i} for step {t} (world at {self.t})")]
 
     # -------------------------------------------------------------------------------- steps
     def wait_until(self, done: Callable[[], bool], timeout: float) -> bool:

@@ -16,10 +16,26 @@ Key layout (everything under one versioned root and a run id, so two runs never 
     vgai/@v1/<run>/agent/<i>/action   "action" i -> world     u_i(t)
     vgai/@v1/<run>/agent/<i>/outbox   "outbox" i -> radio     what i broadcasts at t
     vgai/@v1/<run>/recorder/alive     liveliness token of a recorder (``vgai record``)
+    vgai/@v1/<run>/host/<h>/alive     liveliness token of agent host <h> (it takes batches)
+    vgai/@v1/<run>/host/<h>/<leaf>    "batch"  one step's <leaf> messages (obs, inbox: world ->
+                                      host; action, outbox: host -> world) of host <h>'s agents
 
 ``<run>`` matches ``[A-Za-z0-9_-]{1,64}``; ``<i>`` is the decimal agent index. An agent host
 subscribes to its agents' ``obs`` and ``inbox`` keys only and publishes only their ``action`` and
 ``outbox``: the radio is the only path between agents.
+
+Host batches (``host/<h>/...``): ``<h>`` is the host's name, ``host_name(ids)``: ``agents-<a>-<b>``
+for agents a..b-1, ``agents-<i>_<j>_...`` for a list, ``agents-<i>`` for one agent (the same as its
+Zenoh user under access control). A ``batch`` on ``host/<h>/<leaf>`` carries, unchanged, the
+per-agent ``<leaf>`` messages that would otherwise each be a Zenoh sample on
+``agent/<i>/<leaf>``, for agents of ``<h>`` only: the per-agent message stays the unit of the
+contract (the radio relays per agent, the receivers check each message as if it had come on
+its agent's key, the recorder writes each on its agent's key), the batch only saves Zenoh
+samples and Python callbacks (4 per agent and step, against 4 per host). A host declares
+``host/<h>/alive`` when it takes batches; the world then sends that host's agents' ``obs`` and
+``inbox`` as batches and keeps per-agent keys for every agent no live host token covers (hosts
+that claim their ids, replay); hosts send their ``action`` and ``outbox`` as batches, and both
+ends still accept every per-agent key.
 
 ``world/config`` is the one JSON payload: ``{"type": "config", "version": 1, "flock": {...},
 "runtime": {...}, "controller": name, "checkpoint": path or null}``. Every other payload is one
@@ -27,7 +43,7 @@ self-describing little-endian message (never pickle)::
 
     header  "<4sBB"  magic b"VGAI", version (1), length L of the type name
             L bytes  type name, ASCII ("obs", "inbox", "action", "outbox", "state", "links",
-                     "end", "link_edges")
+                     "end", "link_edges", "batch")
             "<iIH"   t (int32 step), agent (uint32; 0xFFFFFFFF for world-wide messages),
                      number of arrays K
     K x     "<BB"    dtype code (1 uint8, 2 float32, 3 float64, 4 uint32, 5 int32, 6 uint64), ndim
@@ -53,6 +69,10 @@ Arrays per type (shapes checked on decode; N agents, M messages):
             published before ``link_edges``; still decoded: ``decode_link_edges`` and
             ``decode_links`` read both)
     end     positions f64 (N, 2), velocities f64 (N, 2) at t = T, counters u64 (len COUNTERS,)
+    batch   sizes u32 (K,), data u8 (sum of sizes,): K complete messages of one type (the key's
+            leaf), back to back, each its own envelope with its own t and agent; the batch's t
+            is its first message's (agent field 0xFFFFFFFF). Items are decoded, checked and
+            counted one by one, exactly as the same bytes on ``agent/<i>/<leaf>`` would be
 
 Decoding is strict: a wrong magic, version, type, dtype, shape, non-finite float, truncated or
 trailing byte raises ``ProtocolError`` with the reason; receivers log it, count it as malformed
@@ -64,6 +84,7 @@ from __future__ import annotations
 import math
 import re
 import struct
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -80,7 +101,9 @@ MAX_PAYLOAD = 1 << 16
 """Largest outbox payload, in elements."""
 AGENT_LEAVES = ("alive", "obs", "inbox", "action", "outbox")
 WORLD_LEAVES = ("alive", "config", "ids", "state", "links", "end")
-TYPES = ("obs", "inbox", "action", "outbox", "state", "links", "end", "link_edges")
+TYPES = ("obs", "inbox", "action", "outbox", "state", "links", "end", "link_edges", "batch")
+HOST_LEAVES = ("alive", "obs", "inbox", "action", "outbox")
+"""Leaves of ``host/<h>/``: the host's liveliness token and one batch key per agent leaf."""
 LINK_TYPES = ("link_edges", "links")
 """Message types of the ``world/links`` key: the sparse one worlds publish, the older dense one."""
 COUNTERS = ("steps", "sent", "delivered", "dropped_loss", "dropped_budget", "late", "absent",
@@ -98,6 +121,8 @@ _RUN_RE = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
 _HEAD = struct.Struct("<4sBB")
 _BODY = struct.Struct("<iIH")
 _ARR = struct.Struct("<BB")
+_ARR1 = struct.Struct("<BBI")
+"""A one-dimensional array's header: dtype code, ndim (1), length."""
 _SHAPES = [struct.Struct(f"<{k}I") for k in range(5)]
 _DTYPES = {1: np.dtype("<u1"), 2: np.dtype("<f4"), 3: np.dtype("<f8"), 4: np.dtype("<u4"),
            5: np.dtype("<i4"), 6: np.dtype("<u8")}
@@ -165,6 +190,70 @@ def parse_agent_key(key: str, run: str, leaf: str) -> int:
     if not mid.isdigit() or (len(mid) > 1 and mid[0] == "0"):
         raise ProtocolError(f"key {key!r}: agent index {mid!r} is not a decimal integer")
     return int(mid)
+
+
+HOST_PREFIX = "agents"
+"""Host names are ``agents-...`` (``host_name``): the same as the host's Zenoh user."""
+
+
+def host_name(ids: Sequence[int] | None) -> str:
+    """The name of the host of ``ids``: ``agents-0-4`` for 0..3, ``agents-1_5_7``, ``agents-3``
+    for one agent, or ``agents`` (None: a host that claims its ids, which takes no batches)."""
+    if ids is None:
+        return HOST_PREFIX
+    ids = sorted(int(i) for i in ids)
+    if not ids:
+        raise ProtocolError("a host needs at least one agent id")
+    if len(ids) > 1 and ids == list(range(ids[0], ids[-1] + 1)):
+        return f"{HOST_PREFIX}-{ids[0]}-{ids[-1] + 1}"
+    return f"{HOST_PREFIX}-" + "_".join(map(str, ids))
+
+
+_HOST_RANGE = re.compile(r"^agents-(0|[1-9][0-9]*)-([1-9][0-9]*)$")
+_HOST_LIST = re.compile(r"^agents-(0|[1-9][0-9]*)(_(0|[1-9][0-9]*))*$")
+
+
+def host_ids(name: str) -> tuple[int, ...]:
+    """The agent ids of host ``name`` (``host_name``'s inverse); ProtocolError for anything
+    else, ``agents`` (a claiming host) included."""
+    m = _HOST_RANGE.match(name)
+    if m:
+        a, b = int(m.group(1)), int(m.group(2))
+        if b - a < 2:
+            raise ProtocolError(f"host name {name!r}: a range needs two or more agents")
+        return tuple(range(a, b))
+    if _HOST_LIST.match(name):
+        ids = tuple(int(x) for x in name[len(HOST_PREFIX) + 1:].split("_"))
+        if list(ids) != sorted(set(ids)) or (len(ids) > 1 and host_name(ids) != name):
+            raise ProtocolError(f"host name {name!r}: ids must be distinct and ascending, and a "
+                                f"contiguous block is written agents-<a>-<b>")
+        return ids
+    raise ProtocolError(f"host name {name!r} is not agents-<a>-<b> or agents-<i>[_<j>...]")
+
+
+def host_key(run: str, host: str, leaf: str) -> str:
+    """``vgai/@v1/<run>/host/<host>/<leaf>``: a host's liveliness token or batch key."""
+    if leaf not in HOST_LEAVES:
+        raise ProtocolError(f"host key leaf {leaf!r}: use one of {HOST_LEAVES}")
+    host_ids(host)
+    return f"{ROOT}/{check_run(run)}/host/{host}/{leaf}"
+
+
+def hosts_wildcard(run: str, leaf: str) -> str:
+    """``vgai/@v1/<run>/host/*/<leaf>``: every host's ``leaf`` key."""
+    if leaf not in HOST_LEAVES:
+        raise ProtocolError(f"host key leaf {leaf!r}: use one of {HOST_LEAVES}")
+    return f"{ROOT}/{check_run(run)}/host/*/{leaf}"
+
+
+def parse_host_key(key: str, run: str, leaf: str | None = None) -> tuple[str, str]:
+    """(host name, leaf) of ``vgai/@v1/<run>/host/<h>/<leaf>``; ProtocolError otherwise."""
+    prefix = f"{ROOT}/{run}/host/"
+    parts = key[len(prefix):].split("/") if key.startswith(prefix) else []
+    if len(parts) != 2 or parts[1] not in HOST_LEAVES or (leaf is not None and parts[1] != leaf):
+        raise ProtocolError(f"key {key!r} is not {prefix}<host>/{leaf or '<leaf>'}")
+    host_ids(parts[0])
+    return parts[0], parts[1]
 
 
 # ------------------------------------------------------------------------------------ envelope
@@ -312,7 +401,23 @@ def encode_obs(obs: AgentObs) -> bytes:
     return encode("obs", obs.t, obs.agent, arrays)
 
 
-def decode_obs(buf: bytes) -> AgentObs:
+_OBS_HEAD = _HEAD.pack(MAGIC, VERSION, len("obs")) + b"obs"
+_OBS_STATE = _BODY.size + 2 * (_ARR1.size + 16)
+"""Bytes after ``_OBS_HEAD`` of an obs without an image: t, agent, K = 2, two f8 (2,) arrays."""
+
+
+def decode_obs(buf: bytes | memoryview) -> AgentObs:
+    mv = memoryview(buf).cast("B")
+    h = len(_OBS_HEAD)
+    # the common obs (own state, no image) read in place; anything else: the generic path
+    if len(mv) == h + _OBS_STATE and mv[:h] == _OBS_HEAD:
+        t, agent, k = _BODY.unpack_from(mv, h)
+        a0, a1 = h + _BODY.size, h + _BODY.size + _ARR1.size + 16
+        if k == 2 and _ARR1.unpack_from(mv, a0) == _ARR1.unpack_from(mv, a1) == (3, 1, 2):
+            r = np.frombuffer(mv, "<f8", 2, a0 + _ARR1.size).copy()
+            v = np.frombuffer(mv, "<f8", 2, a1 + _ARR1.size).copy()
+            if math.isfinite(r.sum() + v.sum()):
+                return AgentObs(t, agent, r, v)
     env = decode(buf, "obs")
     n_required = sum(not f.optional for f in OBS_FIELDS)
     _count(env, *range(n_required, len(OBS_FIELDS) + 1))
@@ -338,7 +443,23 @@ def encode_inbox(t: int, agent: int, inbox: list[Message]) -> bytes:
     return encode("inbox", t, agent, arrays)
 
 
-def decode_inbox(buf: bytes) -> tuple[int, int, list[Message]]:
+def decode_inbox(buf: bytes | memoryview) -> tuple[int, int, list[Message]]:
+    t, agent, senders, sent, payloads = decode_inbox_arrays(buf)
+    msgs = [Message(s, ts, p) for s, ts, p in zip(senders.tolist(), sent.tolist(), payloads,
+                                                  strict=True)]
+    return t, agent, msgs
+
+
+def decode_inbox_arrays(buf: bytes | memoryview
+                        ) -> tuple[int, int, np.ndarray, np.ndarray, list[np.ndarray] | np.ndarray]:
+    """(t, agent, senders u32 (M,), sent_t i32 (M,), M payloads) of an ``inbox``: what
+    ``decode_inbox`` returns, before it is made into ``Message`` s (receivers check the
+    arrays at once). The payloads are one (M, P) array (a row per message) when they share a
+    dtype and size, the common form, else a list. Same checks and errors as the generic
+    decoder, which it falls back to for anything but the common form."""
+    fast = _inbox_fast(buf)
+    if fast is not None:
+        return fast
     env = decode(buf, "inbox")
     if len(env.arrays) < 2:
         raise ProtocolError(f"inbox: {len(env.arrays)} arrays, expected at least 2")
@@ -346,13 +467,95 @@ def decode_inbox(buf: bytes) -> tuple[int, int, list[Message]]:
     sent = _need(env, 1, (np.dtype("<i4"),), (len(senders),))
     if len(env.arrays) != 2 + len(senders):
         raise ProtocolError(f"inbox: {len(senders)} senders but {len(env.arrays) - 2} payloads")
-    msgs = [Message(int(s), int(ts), _need(env, 2 + k, _FLOATS, (None,)).copy())
-            for k, (s, ts) in enumerate(zip(senders, sent, strict=True))]
-    return env.t, env.agent, msgs
+    payloads = [_need(env, 2 + k, _FLOATS, (None,)).copy() for k in range(len(senders))]
+    return env.t, env.agent, senders.copy(), sent.copy(), payloads
+
+
+_INBOX_HEAD = _HEAD.pack(MAGIC, VERSION, len("inbox")) + b"inbox"
+_ACTION_HEAD = _HEAD.pack(MAGIC, VERSION, len("action")) + b"action"
+_OUTBOX_HEAD = _HEAD.pack(MAGIC, VERSION, len("outbox")) + b"outbox"
+
+
+def _inbox_fast(buf: bytes | memoryview
+                ) -> tuple[int, int, np.ndarray, np.ndarray, np.ndarray] | None:
+    """The common inbox (payloads of one dtype and size) in O(1) numpy calls instead of a few
+    per message; None for anything else, which the generic decoder then checks (and rejects
+    with its reason). Payloads are rows of one copied (M, P) array."""
+    mv = memoryview(buf).cast("B")
+    n, off = len(mv), len(_INBOX_HEAD) + _BODY.size
+    if n < off + 2 * _ARR1.size or mv[:len(_INBOX_HEAD)] != _INBOX_HEAD:
+        return None
+    t, agent, k = _BODY.unpack_from(mv, len(_INBOX_HEAD))
+    code0, nd0, m = _ARR1.unpack_from(mv, off)
+    end_sent = off + 2 * _ARR1.size + 8 * m
+    if (code0, nd0) != (4, 1) or k != 2 + m or end_sent > n:
+        return None
+    if _ARR1.unpack_from(mv, off + _ARR1.size + 4 * m) != (5, 1, m):
+        return None
+    senders = np.frombuffer(mv, "<u4", m, off + _ARR1.size).copy()
+    sent = np.frombuffer(mv, "<i4", m, off + 2 * _ARR1.size + 4 * m).copy()
+    rest = n - end_sent
+    if m == 0:
+        return (t, agent, senders, sent, np.zeros((0, 0))) if rest == 0 else None
+    if rest % m or rest // m < _ARR1.size:
+        return None
+    width = rest // m
+    rows = np.frombuffer(mv, np.uint8, rest, end_sent).reshape(m, width)
+    code, nd, size = _ARR1.unpack_from(mv, end_sent)
+    if code not in (2, 3) or nd != 1 or _ARR1.size + size * _DTYPES[code].itemsize != width:
+        return None
+    if not (rows[:, :_ARR1.size] == rows[0, :_ARR1.size]).all():
+        return None
+    pay = np.ascontiguousarray(rows[:, _ARR1.size:]).view(_DTYPES[code])
+    if not math.isfinite(pay.sum()) and not np.isfinite(pay).all():
+        return None  # the generic decoder says which array
+    return t, agent, senders, sent, pay
+
+
+def encode_inboxes(t: int, n: int, recv: np.ndarray, send: np.ndarray, sent_t: np.ndarray,
+                   payloads: Sequence[np.ndarray], which: np.ndarray) -> list[bytes]:
+    """Every agent's ``inbox`` of step t at once, byte for byte ``encode_inbox(t, i, ...)``:
+    the frames delivered at t, sorted by receiver (``recv``, ``send``, ``sent_t``: (M,) per
+    frame, in inbox order), frame m carrying ``payloads[which[m]]`` (each distinct payload is
+    serialized once, not once per receiver)."""
+    recv = np.asarray(recv, np.int64)
+    if len(recv) and (np.diff(recv) < 0).any():
+        raise ValueError("encode_inboxes: frames must be sorted by receiver")
+    wire = [_payload(p) for p in payloads]
+    wire = [q.astype(_FLOATS[q.dtype.itemsize == 8], copy=False) for q in wire]
+    blocks = [_ARR1.pack(_CODES[q.dtype], 1, len(q)) + q.tobytes() for q in wire]
+    width = len(blocks[0]) if blocks else 0
+    bounds = np.searchsorted(recv, np.arange(n + 1)).tolist()
+    snd = np.asarray(send).astype("<u4").tobytes()
+    sts = np.asarray(sent_t).astype("<i4").tobytes()
+    which = np.asarray(which, np.int64)
+    spans = list(zip(bounds, bounds[1:], strict=False))
+    if all(len(b) == width for b in blocks):  # one size: gather rows instead of joining bytes
+        # one opaque record per payload: a gather of records is a memcpy each, not per byte
+        table = np.frombuffer(b"".join(blocks), np.dtype((np.void, max(width, 1))))
+        body = table[which].tobytes() if len(which) and width else b""
+        frame = [body[lo * width:hi * width] for lo, hi in spans]
+    else:
+        wl = which.tolist()
+        frame = [b"".join(blocks[w] for w in wl[lo:hi]) for lo, hi in spans]
+    out = []
+    for i, (lo, hi) in enumerate(spans):
+        m = hi - lo
+        out.append(b"".join((_INBOX_HEAD, _BODY.pack(t, i, 2 + m), _ARR1.pack(4, 1, m),
+                             snd[4 * lo:4 * hi], _ARR1.pack(5, 1, m), sts[4 * lo:4 * hi],
+                             frame[i])))
+    return out
+
+
+def _encode_one(head: bytes, t: int, agent: int, a: np.ndarray) -> bytes:
+    """``encode`` of a one-array message whose array is 1-D float, byte for byte."""
+    a = a.astype(_FLOATS[a.dtype.itemsize == 8], copy=False)
+    return b"".join((head, _BODY.pack(t, agent, 1), _ARR1.pack(_CODES[a.dtype], 1, len(a)),
+                     a.tobytes()))
 
 
 def encode_action(t: int, agent: int, action: np.ndarray) -> bytes:
-    return encode("action", t, agent, [np.asarray(action, "<f8").reshape(2)])
+    return _encode_one(_ACTION_HEAD, t, agent, np.asarray(action, "<f8").reshape(2))
 
 
 def encode_policy_error(t: int, agent: int) -> bytes:
@@ -361,8 +564,11 @@ def encode_policy_error(t: int, agent: int) -> bytes:
     return encode("action", t, agent, [])
 
 
-def decode_action(buf: bytes) -> tuple[int, int, np.ndarray | None]:
+def decode_action(buf: bytes | memoryview) -> tuple[int, int, np.ndarray | None]:
     """(t, agent, u); u is None for ``encode_policy_error``'s message."""
+    fast = _one_array_fast(buf, _ACTION_HEAD, 1)
+    if fast is not None and fast[2].dtype == _F8[0] and len(fast[2]) == 2:
+        return fast
     env = decode(buf, "action")
     _count(env, 0, 1)
     if not env.arrays:
@@ -371,16 +577,40 @@ def decode_action(buf: bytes) -> tuple[int, int, np.ndarray | None]:
 
 
 def encode_outbox(t: int, agent: int, payload: np.ndarray) -> bytes:
-    return encode("outbox", t, agent, [_payload(payload)])
+    return _encode_one(_OUTBOX_HEAD, t, agent, _payload(payload))
 
 
-def decode_outbox(buf: bytes) -> tuple[int, int, np.ndarray]:
+def decode_outbox(buf: bytes | memoryview) -> tuple[int, int, np.ndarray]:
+    fast = _one_array_fast(buf, _OUTBOX_HEAD, 1)
+    if fast is not None and len(fast[2]) <= MAX_PAYLOAD:
+        return fast
     env = decode(buf, "outbox")
     _count(env, 1)
     p = _need(env, 0, _FLOATS, (None,))
     if len(p) > MAX_PAYLOAD:
         raise ProtocolError(f"outbox payload of {len(p)} elements > MAX_PAYLOAD={MAX_PAYLOAD}")
     return env.t, env.agent, p.copy()
+
+
+def _one_array_fast(buf: bytes | memoryview, head: bytes, k: int
+                    ) -> tuple[int, int, np.ndarray] | None:
+    """(t, agent, a copy of its one finite float (P,) array) of a well-formed one-array
+    message with the type of ``head``; None for anything else (the generic decoder decides)."""
+    mv = memoryview(buf).cast("B")
+    off = len(head) + _BODY.size
+    if len(mv) < off + _ARR1.size or mv[:len(head)] != head:
+        return None
+    t, agent, got = _BODY.unpack_from(mv, len(head))
+    code, nd, size = _ARR1.unpack_from(mv, off)
+    if got != k or nd != 1 or code not in (2, 3):
+        return None
+    dt = _DTYPES[code]
+    if off + _ARR1.size + size * dt.itemsize != len(mv):
+        return None
+    a = np.frombuffer(mv, dt, size, off + _ARR1.size).copy()
+    if not math.isfinite(a.sum()):
+        return None
+    return t, agent, a
 
 
 def encode_state(t: int, positions: np.ndarray, velocities: np.ndarray, applied: np.ndarray,
@@ -500,3 +730,48 @@ def _payload(p: np.ndarray) -> np.ndarray:
     if p.dtype not in (np.float32, np.float64):
         raise ProtocolError(f"message payload dtype {p.dtype}: use float32 or float64")
     return p
+
+
+def encode_batch(items: Sequence[bytes], t: int | None = None) -> bytes:
+    """A ``batch`` of complete messages (``host/<h>/<leaf>``); t defaults to the first item's.
+    The same envelope as every message (``decode`` reads it), built without copying the items
+    into arrays first."""
+    sizes = np.array([len(b) for b in items], "<u4")
+    if t is None:
+        t = _BODY.unpack_from(items[0], _HEAD.size + items[0][5])[0] if items else 0
+    head = _HEAD.pack(MAGIC, VERSION, len("batch")) + b"batch"
+    return b"".join((head, _BODY.pack(t, WORLD, 2), _ARR1.pack(4, 1, len(items)),
+                     sizes.tobytes(), _ARR1.pack(1, 1, int(sizes.sum())), *items))
+
+
+def decode_batch(buf: bytes | memoryview) -> tuple[int, list[memoryview]]:
+    """(t, the batch's messages as zero-copy views of ``buf``, each still to be decoded)."""
+    env = decode(buf, "batch")
+    _count(env, 2)
+    sizes = _need(env, 0, (np.dtype("<u4"),), (None,))
+    data = _need(env, 1, _U1, (None,))
+    if env.agent != WORLD:
+        raise ProtocolError(f"batch: agent field {env.agent}, expected {WORLD:#x}")
+    ends = np.cumsum(sizes, dtype=np.int64)
+    if int(ends[-1] if len(ends) else 0) != len(data):
+        raise ProtocolError(f"batch: item sizes sum to {int(ends[-1]) if len(ends) else 0}, "
+                            f"data has {len(data)} bytes")
+    view = memoryview(data).cast("B")
+    bounds = [0, *ends.tolist()]
+    return env.t, [view[a:b] for a, b in zip(bounds, bounds[1:], strict=False)]
+
+
+def message_head(buf: bytes | memoryview) -> tuple[str, int, int]:
+    """(type, t, agent) of a message from its envelope alone (no array is read); ProtocolError
+    if even that is malformed."""
+    mv = memoryview(buf).cast("B")
+    if len(mv) < _HEAD.size:
+        raise ProtocolError(f"{len(mv)} bytes is shorter than the {_HEAD.size}-byte header")
+    magic, version, name_len = _HEAD.unpack_from(mv, 0)
+    if magic != MAGIC or version != VERSION or len(mv) < _HEAD.size + name_len + _BODY.size:
+        raise ProtocolError("bad magic, version or a truncated header")
+    type_ = bytes(mv[_HEAD.size:_HEAD.size + name_len]).decode("ascii", "replace")
+    if type_ not in TYPES:
+        raise ProtocolError(f"unknown message type {type_!r}")
+    t, agent, _ = _BODY.unpack_from(mv, _HEAD.size + name_len)
+    return type_, t, agent

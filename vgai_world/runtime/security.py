@@ -6,7 +6,9 @@ Contract (docs/RUNTIME.md, "Trust model"). A run has these principals, one Zenoh
 - an agent host, user ``agents-<a>-<b>`` for agents a..b-1 (``agents-1_5_7`` for a list;
   ``agents`` for hosts that claim their ids, ``vgai agent --id auto``, which may act for any
   agent): *puts* only its agents' ``action`` and ``outbox``, declares only their ``alive``
-  tokens; *subscribes* only to its agents' ``obs`` and ``inbox`` and to ``world/end``, watches
+  tokens; *subscribes* only to its agents' ``obs`` and ``inbox`` and to ``world/end``; a host
+  given its ids has the same on its own batch keys, ``host/<user>/{action,outbox}`` (put),
+  ``host/<user>/{obs,inbox}`` (subscribe) and ``host/<user>/alive`` (token); watches
   ``world/alive`` and asks who of ``agent/*/alive`` is up; queries ``world/config`` (and
   ``world/ids``: claiming hosts only). The router also forwards it nothing but those keys.
 - an observer, ``recorder`` or ``viewer``: subscribes to every key of the run, queries
@@ -72,13 +74,9 @@ class Principal:
 
 def host_user(ids: Sequence[int] | None) -> str:
     """The username of the host of ``ids``: ``agents-0-4`` for 0..3, ``agents-1_5_7``, or
-    ``agents`` (None: a host that claims its ids)."""
-    if ids is None:
-        return "agents"
-    ids = sorted(ids)
-    if len(ids) > 1 and ids == list(range(ids[0], ids[-1] + 1)):
-        return f"agents-{ids[0]}-{ids[-1] + 1}"
-    return "agents-" + "_".join(map(str, ids))
+    ``agents`` (None: a host that claims its ids); the same as its ``protocol.host_name``, so
+    the rules can name its batch keys ``host/<user>/...``."""
+    return P.host_name(ids)
 
 
 def run_principals(hosts: Iterable[Sequence[int]] | None,
@@ -125,8 +123,11 @@ def access_control(run: str, principals: Sequence[Principal]) -> dict:
         if p.role == "agents":
             ids = ["*"] if p.agents is None else [str(i) for i in p.agents]
 
-            def agent(leaf: str, ids: list[str] = ids) -> list[str]:
-                return [f"{root}/agent/{i}/{leaf}" for i in ids]
+            # a host given its ids also has its batch keys (host/<user>/...: protocol.host_key)
+            hkeys = [] if p.agents is None else [f"{root}/host/{p.name}"]
+
+            def agent(leaf: str, ids: list[str] = ids, hkeys: list[str] = hkeys) -> list[str]:
+                return [f"{root}/agent/{i}/{leaf}" for i in ids] + [f"{h}/{leaf}" for h in hkeys]
 
             queries = [P.world_key(run, "config")] + (
                 [P.world_key(run, "ids")] if p.agents is None else [])

@@ -4,7 +4,9 @@
 receives, the lockstep collector (``runtime.lockstep``) gathers what agents send. Per step
 t = 0..T-1 (docs/RUNTIME.md):
 1. the radio relays the outboxes of t-1 over the graph of positions at t and the world publishes
-   ``agent/<i>/inbox`` (t) and ``agent/<i>/obs`` (t) to every agent, then ``world/links`` (t);
+   ``agent/<i>/inbox`` (t) and ``agent/<i>/obs`` (t) to every agent, then ``world/links`` (t):
+   for the agents of a host that takes batches (``host/<h>/alive``, ``runtime.host_routes``)
+   the same messages travel inside one ``host/<h>/inbox`` and one ``host/<h>/obs`` batch;
 2. it waits until every live agent has sent ``action`` (t) and ``outbox`` (t), or the per-step
    deadline passes; an agent without an action gets the fallback (zero or hold-last), counted
    as ``late`` if its liveliness token is up and as ``absent`` if not;
@@ -37,8 +39,10 @@ from vgai_world.core.edge_series import EdgeSeries
 from vgai_world.core.episode import Episode, ImageSource
 from vgai_world.core.init import InitialState, sample_initial_state
 from vgai_world.core.npz import save_npz
+from vgai_world.core.radio import Relay
 from vgai_world.core.rollout import Trajectory
 from vgai_world.runtime import protocol as P
+from vgai_world.runtime.host_routes import HostRoutes
 from vgai_world.runtime.id_claim import IdAllocator
 from vgai_world.runtime.lockstep import Lockstep
 from vgai_world.runtime.paths import keep_old
@@ -138,6 +142,8 @@ class WorldNode:
         self.init = init if init is not None else sample_initial_state(cfg, cfg.seed)
         self.counters = {k: 0 for k in P.COUNTERS}
         self.lockstep = Lockstep(rcfg.run, cfg.n, self.counters)
+        self.routes = HostRoutes(rcfg.run, cfg.n)
+        self._host_pubs: dict[tuple[str, str], zenoh.Publisher] = {}
         self._cv = self.lockstep.cv
         self._recorder = False
         self.t_run = time.perf_counter()
@@ -170,6 +176,7 @@ class WorldNode:
                                                                       indirect=False),
                                               history=True),
             *self.lockstep.declare(s),
+            *self.routes.declare(s),
         ]
         self._token = s.liveliness().declare_token(P.world_key(run, "alive"))
         return self
@@ -177,7 +184,7 @@ class WorldNode:
     def __exit__(self, *exc: object) -> None:
         self._ids.__exit__(*exc)
         for d in [self._token, *self._decls, *self._obs, *self._inbox, self._state, self._links,
-                  self._end, self._config]:
+                  self._end, self._config, *self._host_pubs.values()]:
             try:
                 d.undeclare()
             except Exception:  # session already closed: nothing left to undeclare
@@ -266,12 +273,10 @@ class WorldNode:
         t0 = time.perf_counter()
         self.lockstep.begin(t)
         relay = ep.deliver()
-        for i in range(n):
-            self._put(self._inbox[i], "published_inbox", P.encode_inbox(t, i, relay.inboxes[i]))
+        self._publish(t, "inbox", self._encode_inboxes(t, relay))
         t1 = time.perf_counter()
         obs = ep.observe()
-        for i in range(n):
-            self._put(self._obs[i], "published_obs", P.encode_obs(obs.agent(i)))
+        self._publish(t, "obs", [P.encode_obs(obs.agent(i)) for i in range(n)])
         if rcfg.publish_records:
             self._put(self._links, "published_links",
                       P.encode_link_edges(t, n, relay.links.recv, relay.links.send, relay.codes))
@@ -307,6 +312,27 @@ class WorldNode:
                       P.encode_state(t, ep.positions[t], ep.velocities[t], applied, fallback,
                                      ep.cost, lateness))
         return applied
+
+    def _encode_inboxes(self, t: int, relay: Relay) -> list[bytes]:
+        recv, send, sent_t, payloads, which = relay.frames()
+        return P.encode_inboxes(t, self.cfg.n, recv, send, sent_t, payloads, which)
+
+    def _publish(self, t: int, leaf: str, payloads: list[bytes]) -> None:
+        """Agent i's ``leaf`` message ``payloads[i]``: inside its host's batch where a live host
+        token covers it (``HostRoutes``), else on its own key. Counted per agent message."""
+        by_host, direct = self.routes.routes()
+        counter = f"published_{leaf}"
+        for name, ids in by_host.items():
+            pub = self._host_pubs.get((name, leaf))
+            if pub is None:
+                pub = self._host_pubs[name, leaf] = self.session.declare_publisher(
+                    P.host_key(self.rcfg.run, name, leaf), **publisher_options())
+            pub.put(P.encode_batch([payloads[i] for i in ids], t),
+                    timestamp=self.session.new_timestamp())
+            self.counters[counter] += len(ids)
+        pubs = self._inbox if leaf == "inbox" else self._obs
+        for i in direct:
+            self._put(pubs[i], counter, payloads[i])
 
     def _collect_on_clock(self, t: int) -> tuple[dict, dict, set[int]]:
         """Real-time mode: close step t at its wall-clock tick, t0 + (t+1) T_s S, returning
