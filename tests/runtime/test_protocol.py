@@ -260,3 +260,40 @@ def test_encode_inboxes_is_encode_inbox_for_every_agent():
         for j in range(cfg.n):
             radio.submit(j, t, rng.random(6))
     assert seen > 0
+
+
+def test_inbox_arrays_read_as_the_messages_and_give_the_same_neighbour_states():
+    from vgai_agent.neighbour_state import neighbour_states
+    from vgai_world.core.controller import Inbox
+
+    rng = np.random.default_rng(3)
+    msgs = [Message(j, 4, rng.random(6)) for j in (1, 4, 6)]
+    t, agent, senders, sent, pay = P.decode_inbox_arrays(P.encode_inbox(5, 0, msgs))
+    assert isinstance(pay, np.ndarray) and pay.shape == (3, 6)
+    box = Inbox(senders.tolist(), sent.tolist(), pay, pay)
+    assert len(box) == 3 and [m.sender for m in box] == [1, 4, 6] and box[1].t == 4
+    np.testing.assert_array_equal(box[2].payload, msgs[2].payload)
+    for a, b in zip(neighbour_states(box), neighbour_states(msgs), strict=True):
+        assert a.tobytes() == b.tobytes()  # bit for bit: the local controller's input
+    with pytest.raises(ValueError):
+        Inbox([1], [0, 1], [np.zeros(6)])
+
+
+def test_host_routes_follow_the_hosts_tokens():
+    from types import SimpleNamespace
+
+    import zenoh
+
+    from vgai_world.runtime.host_routes import HostRoutes
+
+    r = HostRoutes("r1", 6)
+
+    def token(name: str, kind) -> None:
+        r.on_alive(SimpleNamespace(key_expr=P.host_key("r1", name, "alive"), kind=kind))
+    assert r.routes() == ({}, list(range(6)))
+    token("agents-0-3", zenoh.SampleKind.PUT)
+    token("agents-2-5", zenoh.SampleKind.PUT)  # overlaps: id 2 goes to the first name
+    token("agents-4-9", zenoh.SampleKind.PUT)  # ids beyond n: ignored
+    assert r.routes() == ({"agents-0-3": [0, 1, 2], "agents-2-5": [3, 4]}, [5])
+    token("agents-0-3", zenoh.SampleKind.DELETE)
+    assert r.routes() == ({"agents-2-5": [2, 3, 4]}, [0, 1, 5])

@@ -111,7 +111,7 @@ class Inbox(Sequence[Message]):
     def __len__(self) -> int:
         return len(self.rows)
 
-    def __getitem__(self, k):  # type: ignore[override]
+    def __getitem__(self, k: int | slice) -> Message | list[Message]:  # type: ignore[override]
         return self._list()[k]
 
     def __iter__(self) -> Iterator[Message]:
