@@ -316,12 +316,13 @@ def test_outbox_as_another_agent(run_swarm, mode):
                 relayed.append(m.sender)
         return out
 
-    res, victim, a = run(run_swarm, mode, forge, watch=() if secure else (hk("outbox"),))
+    res, victim, a = run(run_swarm, mode, forge, watch=() if secure else (hk("outbox"),),
+                         strict=secure)
     assert a.sent == T + len(relayed) and relayed
     if secure:
         untouched(res, victim)
     else:
-        assert res.counters["duplicate"] == a.sent and res.counters["stale"] == 0, res.counters
+        one_of_each_pair_dropped(res, a)
 
 
 def test_batch_as_another_host(run_swarm, mode):
@@ -331,12 +332,26 @@ def test_batch_as_another_host(run_swarm, mode):
     secure = mode != "open"
     res, victim, a = run(run_swarm, mode, lambda t, _s, _i: [
         (hk("action"), P.encode_batch([P.encode_action(t, 0, np.full(2, 9.0))]))],
-        watch=() if secure else (hk("action"),))
+        watch=() if secure else (hk("action"),), strict=secure)
     assert a.sent == T
     if secure:
         untouched(res, victim)
     else:
-        assert res.counters["duplicate"] == T and res.counters["stale"] == 0, res.counters
+        one_of_each_pair_dropped(res, a)
+
+
+def one_of_each_pair_dropped(res, a: Attacker) -> None:
+    """Open mode, a forgery put as soon as the genuine message it copies is seen: nothing
+    orders the two at the world. The router fans the genuine one out to the world and to the
+    attacker on separate links, so on a loaded machine the forgery can reach the world first
+    and win (measured: ~1 run in 10-15 at load 10). What holds in either order is that the
+    world takes the first of each (t, agent) pair and drops the other: a forgery that comes
+    second is a ``duplicate``; one that comes first is taken (or dropped as ``malformed`` if
+    its shape is wrong) and the genuine one is the ``duplicate``. Only access control stops
+    the forgery (the secure modes)."""
+    c = res.counters
+    assert c["steps"] == T and c["stale"] == 0, c
+    assert c["duplicate"] + c["malformed"] == a.sent, c
 
 
 def test_own_batch_for_another_agent(run_swarm, mode):
