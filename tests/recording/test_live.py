@@ -130,7 +130,9 @@ def test_swarm_viz_streams_to_a_viewer_url(rerun_cli, tmp_path):
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     assert "live view of run sv: 10 steps (run ended)" in r.stderr, r.stderr[-2000:]
     viewer.send_signal(signal.SIGINT)  # a listening `rerun --save` runs until Ctrl-C
-    assert viewer.wait(timeout=30) == -signal.SIGINT  # the binary itself: no wrapper between
+    # the binary itself exits on SIGINT (no wrapper between); it writes the .rrd first, which
+    # took over 30 s twice on the loaded 2-core machine (5 s alone), hence the wide bound
+    assert viewer.wait(timeout=120) == -signal.SIGINT
     entities, logged = _steps_and_entities(out)
     assert LIVE_ENTITIES <= entities and logged == set(range(10))
 
