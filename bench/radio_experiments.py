@@ -1,27 +1,48 @@
 """Flocking cost under radio impairments (issue 15): one sweep per link model, every controller.
 
-    python bench/radio_experiments.py --seeds 1000:1005 \
-        --controllers local,dagnn=/work/runs/dagnn-disk --out runs/radio_exp
+    python bench/radio_experiments.py --seeds 1000:1020 \
+        --controllers local,dagnn-disk,grnn-disk --out runs/radio_exp
+    python bench/radio_experiments.py --seeds 1000:1003 --controllers vis-grnn-disk,vis-dagnn-disk \
+        --levels loss=0,0.3,0.5 --levels delay=1,3,5 --out runs/radio_exp_vis
+    python bench/radio_experiments.py --merge runs/radio_exp,runs/radio_exp_vis --out docs/figures
+
+Controllers are ``vgai eval`` names: ``local``, a shipped checkpoint's name (``dagnn-disk``,
+``vis-grnn-disk``, ...: ``vgai_agent.zoo``), an architecture (its shipped ``-<comm>``
+checkpoint) or ``NAME=CHECKPOINT_DIR`` (a label ``NAME@TAG=DIR`` repeats a name, e.g. to put a
+fine-tuned checkpoint beside the shipped one). Vision controllers render the camera strips
+their checkpoint was trained on.
 
 For each impairment level and controller it rolls out the seeds' initial states (the eval
-machinery's: ``sample_initial_state`` per seed, N = 50, T = 100) and reports the normalized
-cost, the controller's cost (eq. 2) over the centralized expert's on the same initial state with
+machinery's ``sample_initial_state`` per seed, N = 50, T = 100) and reports the normalized
+cost: the controller's cost (eq. 2) over the centralized expert's on the same initial state with
 a perfect radio, mean and std over seeds. Sweeps:
 
 - ``loss``: i.i.d. packet loss p (``FlockConfig.loss``);
 - ``delay``: every frame takes d steps (``link_model.delay.base_steps``; d = 1 is the paper);
 - ``txpower``: path loss + shadowing with transmit power P_t dBm inside the disk graph R = 1.5 m
-  (``link_model.pathloss``); the delivered fraction of the graph's links is reported too;
-- ``budget``: per-receiver byte budget B per step, messages as sent (float64 state + registers)
-  and quantized to float16 (half the bytes) as the remedy; bytes per agent per step reported;
+  (``link_model.pathloss``; at the flock's ~1 m spacing the PER knee is near -40 dBm);
+- ``medium``: the shared medium (slotted ALOHA, ``link_model.medium``) at bit rate R_b Mbit/s
+  (0: medium off); the slots per step follow the frame size, so smaller messages collide less;
+- ``budget``: per-receiver byte budget B per step (0: none);
 - ``dropout``: a seeded fraction f of the flock stops (radio off, zero action) at t = 20; the
   cost is taken over the surviving agents (the expert's over the same agents).
 
+``medium`` and ``budget`` also run every controller with its messages quantized
+(``--quant none,fp16,int8``, ``vgai_agent.quantize``): the remedy for a short capacity, with the
+bytes each agent puts on the air per step. The radio sweeps report the delivered fraction of
+the graph's links.
+
 Drivers: the batched rollout where it sees everything the per-agent form would (loss, path
-loss, dropouts), the per-agent form over the in-process bus where message contents matter
-(delays: old states; quantization: rounded values). Both run the same step loop as the
-distributed runtime (tests/runtime/test_link_models_runtime.py). Writes ``results.json``,
-``tables.md`` and ``radio_costs.png`` (one panel per impairment, one line per controller).
+loss, medium and budget unquantized, dropouts), the per-agent form over the in-process bus
+where message contents matter (delays: old states; quantization: rounded values). Both run
+the same step loop as the distributed runtime (tests/runtime/test_link_models_runtime.py).
+The clean level of each sweep (p = 0, d = 1, ...) is the same run, computed once per driver.
+
+Writes ``results.json`` after every row (a rerun with the same ``--out`` resumes, skipping the
+rows it has), ``tables.md`` and ``radio_costs.png`` (one panel per impairment, one line per
+controller and quantization, log-scale cost). ``--merge`` combines the results of several
+``--out`` folders (e.g. perfect-state controllers on 20 seeds, vision ones on fewer; every
+column says its seed count when they differ).
 """
 
 from __future__ import annotations
@@ -29,10 +50,12 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -40,8 +63,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from vgai.cli_config import parse_seeds  # noqa: E402
+from vgai_agent.quantize import SCHEMES, QuantizedAgent  # noqa: E402
 from vgai_world.core.config import FlockConfig  # noqa: E402
-from vgai_world.core.controller import AgentObs, AgentPolicy, Message  # noqa: E402
 from vgai_world.core.cost import velocity_spread  # noqa: E402
 from vgai_world.core.init import InitialState, sample_initial_state  # noqa: E402
 from vgai_world.core.rollout import Trajectory  # noqa: E402
@@ -50,31 +73,23 @@ log = logging.getLogger("radio_experiments")
 
 SWEEPS: dict[str, list] = {
     "loss": [0.0, 0.1, 0.2, 0.3, 0.4, 0.5],
-    "delay": [1, 2, 3, 4, 5],
-    "txpower": [0.0, -40.0, -45.0, -50.0, -55.0, -60.0],
-    "budget": [0, 384, 192, 96, 48],
+    "delay": [1, 2, 3, 5],
+    "txpower": [0.0, -35.0, -38.0, -40.0, -42.0, -45.0],
+    "medium": [0.0, 32.0, 8.0, 2.0, 0.5],
+    "budget": [0, 8192, 2048, 512],
     "dropout": [0.0, 0.1, 0.2, 0.3],
 }
+CLEAN = {"loss": 0.0, "delay": 1, "txpower": None, "medium": 0.0, "budget": 0, "dropout": 0.0}
+"""The level of each sweep that is the perfect radio, run once and shared between sweeps of the
+same driver (txpower has none: even at 0 dBm the path-loss model is another radio, with its own
+draws)."""
 UNITS = {"loss": "packet loss p", "delay": "delay d (steps)", "txpower": "tx power (dBm)",
+         "medium": "shared-medium bit rate (Mbit/s; 0: medium off)",
          "budget": "byte budget per receiver per step (0: none)",
          "dropout": "fraction of the flock dropped out at t = 20"}
+QUANT_SWEEPS = ("medium", "budget")
+RADIO_SWEEPS = ("loss", "txpower", "medium", "budget")
 DROP_AT = 20
-
-
-class Float16Agent:
-    """An agent whose outbox is quantized to float16 (half the bytes on the air); what it
-    receives is widened back to float64 before its policy sees it."""
-
-    def __init__(self, inner: AgentPolicy) -> None:
-        self.inner = inner
-
-    def reset(self) -> None:
-        self.inner.reset()
-
-    def step(self, obs: AgentObs, inbox: list[Message]) -> tuple[np.ndarray, np.ndarray]:
-        wide = [Message(m.sender, m.t, m.payload.astype(np.float64)) for m in inbox]
-        u, payload = self.inner.step(obs, wide)
-        return u, np.asarray(payload).astype(np.float16)
 
 
 @dataclass
@@ -82,12 +97,13 @@ class Level:
     cfg: FlockConfig
     budget: int = 0
     bus: bool = False
-    fp16: bool = False
+    quant: str = "none"
     survivors: np.ndarray | None = None
 
 
-def level(sweep: str, value, base: FlockConfig, seed: int, fp16: bool = False) -> Level:
+def level(sweep: str, value: Any, base: FlockConfig, seed: int, quant: str = "none") -> Level:
     """The configuration of one impairment level for one seed."""
+    bus = quant != "none"
     if sweep == "loss":
         return Level(base.replace(loss=float(value)))
     if sweep == "delay":
@@ -97,8 +113,13 @@ def level(sweep: str, value, base: FlockConfig, seed: int, fp16: bool = False) -
     if sweep == "txpower":
         return Level(base.replace(link_model={"pathloss": {"enabled": True,
                                                            "tx_power_dbm": float(value)}}))
+    if sweep == "medium":
+        if not value:
+            return Level(base, bus=bus, quant=quant)
+        lm = {"medium": {"enabled": True}, "bitrate_bps": float(value) * 1e6}
+        return Level(base.replace(link_model=lm), bus=bus, quant=quant)
     if sweep == "budget":
-        return Level(base, budget=int(value), bus=True, fp16=fp16)
+        return Level(base, budget=int(value), bus=bus, quant=quant)
     if sweep == "dropout":
         k = int(round(value * base.n))
         gone = np.random.default_rng(seed).permutation(base.n)[:k]
@@ -110,20 +131,25 @@ def level(sweep: str, value, base: FlockConfig, seed: int, fp16: bool = False) -
     raise ValueError(f"unknown sweep {sweep!r}; use one of {sorted(SWEEPS)}")
 
 
-def run_level(lv: Level, ctrl, seed: int, init: InitialState) -> tuple[Trajectory, dict]:
-    """One episode; returns the trajectory and the radio's counters and bytes per agent-step."""
+def run_level(lv: Level, ctrl, seed: int, init: InitialState, images=None
+              ) -> tuple[Trajectory, dict]:
+    """One episode; returns the trajectory and the radio's counters (bus only) and the mean
+    bytes each agent put on the air per step."""
     from vgai_world.core.bus import run_agents
     from vgai_world.core.rollout import rollout
 
+    if images is not None and hasattr(images, "reset_degradation"):
+        images.reset_degradation(seed)
     if lv.bus:
         pols = [ctrl.agent_policy(i) for i in range(lv.cfg.n)]
-        if lv.fp16:
-            pols = [Float16Agent(p) for p in pols]
+        if lv.quant != "none":
+            pols = [QuantizedAgent(p, lv.quant) for p in pols]
         ctrl.reset(lv.cfg.n)
-        res = run_agents(lv.cfg, pols, seed=seed, init=init, budget_bytes=lv.budget)
+        res = run_agents(lv.cfg, pols, seed=seed, init=init, budget_bytes=lv.budget,
+                         images=images)
         sizes = [p.nbytes for step in res.outboxes for p in step]
         return res.trajectory, dict(res.counters, bytes_per_agent_step=float(np.mean(sizes)))
-    traj = rollout(lv.cfg, ctrl, seed=seed, init=init, budget_bytes=lv.budget)
+    traj = rollout(lv.cfg, ctrl, seed=seed, init=init, budget_bytes=lv.budget, images=images)
     nbytes = float(getattr(ctrl, "payload_nbytes", 0))
     return traj, {"bytes_per_agent_step": nbytes}
 
@@ -133,9 +159,9 @@ def subset_cost(traj: Trajectory, keep: np.ndarray | None) -> float:
     return float(velocity_spread(v if keep is None else v[:, keep]).sum())
 
 
-def make_controllers(spec: str, cfg: FlockConfig) -> dict[str, object]:
-    """'local,dagnn=DIR,vis-grnn=DIR' -> {label: controller}; a label may repeat a name with
-    '@tag' (e.g. 'dagnn@v2=DIR') to compare checkpoints."""
+def make_controllers(spec: str, cfg: FlockConfig) -> dict[str, Any]:
+    """'local,dagnn-disk,vis-grnn-disk,dagnn@ft=DIR' -> {label: controller}: a name as
+    ``vgai eval`` takes it (a shipped checkpoint's name loads from the zoo), or NAME=DIR."""
     from vgai_agent.registry import make_controller
 
     out = {}
@@ -146,134 +172,252 @@ def make_controllers(spec: str, cfg: FlockConfig) -> dict[str, object]:
     return out
 
 
+def image_source_for(ctrl, cfg: FlockConfig):
+    """The renderer a vision controller's checkpoint was trained with, else None."""
+    if not getattr(ctrl, "needs_images", False):
+        return None
+    from vgai_train.checkpoint import render_config
+    from vgai_world.render.renderer import make_image_source
+
+    return make_image_source(cfg, render_config(ctrl))
+
+
+def parse_levels(items: list[str]) -> dict[str, list]:
+    """['loss=0,0.3', 'delay=1,3'] -> {'loss': [0.0, 0.3], 'delay': [1, 3]}."""
+    out: dict[str, list] = {}
+    for item in items:
+        sweep, _, vals = item.partition("=")
+        if sweep not in SWEEPS or not vals:
+            raise SystemExit(f"--levels {item!r}: use SWEEP=V1,V2 with SWEEP in {list(SWEEPS)}")
+        kind = type(SWEEPS[sweep][0])
+        out[sweep] = [kind(float(v)) if kind is int else kind(v) for v in vals.split(",")]
+    return out
+
+
+def row_key(r: dict) -> tuple:
+    return (r["sweep"], float(r["value"]), r["controller"], r.get("quant", "none"))
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--controllers", default="local,dagnn=/work/runs/dagnn-disk",
-                   help="comma list of NAME or NAME=CHECKPOINT_DIR (label NAME@TAG to repeat)")
+    p.add_argument("--controllers", default="local,dagnn-disk,grnn-disk",
+                   help="comma list of NAME (shipped checkpoint or controller) or "
+                        "NAME[@TAG]=CHECKPOINT_DIR")
     p.add_argument("--seeds", type=parse_seeds, default=parse_seeds("1000:1020"))
     p.add_argument("--sweeps", default=",".join(SWEEPS), help=f"subset of {list(SWEEPS)}")
+    p.add_argument("--levels", action="append", default=[],
+                   help="SWEEP=V1,V2,... instead of the sweep's default levels (repeatable)")
+    p.add_argument("--quant", default=",".join(SCHEMES),
+                   help=f"quantization variants of the {'/'.join(QUANT_SWEEPS)} sweeps")
     p.add_argument("--n", type=int, default=50)
     p.add_argument("--steps", type=int, default=100)
+    p.add_argument("--threads", type=int, default=1, help="torch threads")
     p.add_argument("--out", type=Path, default=ROOT / "runs" / "radio_exp")
+    p.add_argument("--merge", default="", help="comma list of --out folders to combine into "
+                   "--out's tables.md and radio_costs.png (runs nothing)")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
+    if args.merge:
+        return merge([Path(d) for d in args.merge.split(",") if d], args.out)
+    import torch
+
     from vgai_world.core.expert import CentralizedController
     from vgai_world.core.rollout import rollout
 
+    torch.set_num_threads(args.threads)
     base = FlockConfig(n=args.n, steps=args.steps)
     ctrls = make_controllers(args.controllers, base)
+    sources = {label: image_source_for(c, base) for label, c in ctrls.items()}
     expert = CentralizedController(base.rho, base.potential)
     sweeps = [s for s in args.sweeps.split(",") if s]
+    levels = {s: SWEEPS[s] for s in sweeps} | parse_levels(args.levels)
+    quants = [q for q in args.quant.split(",") if q]
     inits = {s: sample_initial_state(base, s) for s in args.seeds}
     ref = {s: rollout(base, expert, seed=s, init=inits[s]) for s in args.seeds}
-    results: dict = {"seeds": args.seeds, "n": args.n, "steps": args.steps, "sweeps": {}}
-    t0 = time.perf_counter()
-    for sweep in sweeps:
-        variants = [False, True] if sweep == "budget" else [False]
-        rows = []
-        for value in SWEEPS[sweep]:
-            for fp16 in variants:
-                for label, ctrl in ctrls.items():
-                    norm, extra = [], []
-                    for s in args.seeds:
-                        lv = level(sweep, value, base, s, fp16)
-                        traj, info = run_level(lv, ctrl, s, inits[s])
-                        norm.append(subset_cost(traj, lv.survivors)
-                                    / subset_cost(ref[s], lv.survivors))
-                        reach = traj.graph.counts()[1:].sum()
-                        info["delivered_fraction"] = float(traj.heard.counts()[1:].sum()
-                                                           / max(reach, 1))
-                        extra.append(info)
-                    row = {"value": value, "controller": label, "fp16": fp16,
-                           "normalized_mean": float(np.mean(norm)),
-                           "normalized_std": float(np.std(norm)),
-                           "delivered_fraction": float(np.mean([e["delivered_fraction"]
-                                                                for e in extra])),
-                           "bytes_per_agent_step": float(np.mean(
-                               [e["bytes_per_agent_step"] for e in extra]))}
-                    rows.append(row)
-                    log.info("%s=%s%s %s: %.3f +- %.3f (%.0f s)", sweep, value,
-                             " fp16" if fp16 else "", label, row["normalized_mean"],
-                             row["normalized_std"], time.perf_counter() - t0)
-        results["sweeps"][sweep] = rows
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "results.json").write_text(json.dumps(results, indent=1))
-    (args.out / "tables.md").write_text(tables(results))
-    plot(results, args.out / "radio_costs.png")
-    print(tables(results))
+    path = args.out / "results.json"
+    results: dict = {"n": args.n, "steps": args.steps, "rows": []}
+    if path.exists():
+        old = json.loads(path.read_text())
+        if (old.get("n"), old.get("steps")) == (args.n, args.steps):
+            results["rows"] = old.get("rows", [])
+    done = {row_key(r): r for r in results["rows"]}
+    clean: dict[tuple, tuple[float, dict]] = {}  # (label, bus, quant, seed) -> clean run
+    t0 = time.perf_counter()
+    todo = [(sw, v, q, label) for sw in sweeps for v in levels[sw]
+            for q in (quants if sw in QUANT_SWEEPS else ["none"]) for label in ctrls]
+    for k, (sweep, value, quant, label) in enumerate(todo):
+        key = (sweep, float(value), label, quant)
+        if key in done and done[key]["seeds"] == list(args.seeds):
+            continue
+        ctrl, t_row = ctrls[label], time.perf_counter()
+        norm, extra = [], []
+        for s in args.seeds:
+            lv = level(sweep, value, base, s, quant)
+            ck = (label, lv.bus, quant, s)
+            if CLEAN[sweep] is not None and value == CLEAN[sweep] and ck in clean:
+                n_s, info = clean[ck]
+            else:
+                traj, info = run_level(lv, ctrl, s, inits[s], sources[label])
+                n_s = subset_cost(traj, lv.survivors) / subset_cost(ref[s], lv.survivors)
+                reach = traj.graph.counts()[1:].sum()
+                info["delivered_fraction"] = float(traj.heard.counts()[1:].sum()
+                                                   / max(reach, 1))
+                if CLEAN[sweep] is not None and value == CLEAN[sweep] and sweep != "dropout":
+                    clean[ck] = (n_s, info)
+            norm.append(n_s)
+            extra.append(info)
+        row = {"sweep": sweep, "value": value, "controller": label, "quant": quant,
+               "seeds": list(args.seeds), "per_seed": norm,
+               "normalized_mean": float(np.mean(norm)), "normalized_std": float(np.std(norm)),
+               "delivered_fraction": float(np.mean([e["delivered_fraction"] for e in extra])),
+               "bytes_per_agent_step": float(np.mean([e["bytes_per_agent_step"]
+                                                      for e in extra])),
+               "driver": "bus" if level(sweep, value, base, args.seeds[0], quant).bus
+               else "rollout", "wall_s": round(time.perf_counter() - t_row, 1)}
+        results["rows"] = [r for r in results["rows"] if row_key(r) != key] + [row]
+        path.write_text(json.dumps(results, indent=1))
+        log.info("[%d/%d] %s=%s%s %s: %.3f +- %.3f, delivered %.2f, %.0f B/agent/step "
+                 "(%.0f s, %.0f s in all)", k + 1, len(todo), sweep, value,
+                 "" if quant == "none" else f" {quant}", label, row["normalized_mean"],
+                 row["normalized_std"], row["delivered_fraction"],
+                 row["bytes_per_agent_step"], row["wall_s"], time.perf_counter() - t0)
+    for src in sources.values():
+        if src is not None and hasattr(src, "close"):
+            src.close()
+    (args.out / "tables.md").write_text(tables(results["rows"]))
+    plot(results["rows"], args.out / "radio_costs.png")
+    print(tables(results["rows"]))
     return 0
 
 
-def tables(results: dict) -> str:
-    """Markdown tables: one per sweep, one row per level, one column per controller."""
+def merge(dirs: list[Path], out: Path) -> int:
+    """Combine several runs' rows (a later folder's row replaces an earlier one's with the same
+    sweep, level, controller and quantization) into ``out``'s tables and plot."""
+    rows: dict[tuple, dict] = {}
+    for d in dirs:
+        for r in json.loads((d / "results.json").read_text())["rows"]:
+            rows[row_key(r)] = r
+    out.mkdir(parents=True, exist_ok=True)
+    merged = list(rows.values())
+    (out / "tables.md").write_text(tables(merged))
+    plot(merged, out / "radio_costs.png")
+    print(tables(merged))
+    return 0
+
+
+def _series(rows: list[dict]) -> list[tuple[str, str]]:
+    return list(dict.fromkeys((r["controller"], r.get("quant", "none")) for r in rows))
+
+
+def _label(key: tuple[str, str]) -> str:
+    return key[0] if key[1] == "none" else f"{key[0]} {key[1]}"
+
+
+def tables(rows: list[dict]) -> str:
+    """Markdown tables: one per sweep, one row per level, one column per controller (and
+    quantization); seed counts in the heading, or per column where they differ."""
     out = []
-    for sweep, rows in results["sweeps"].items():
-        labels = list(dict.fromkeys(r["controller"] for r in rows))
-        fp = sorted({r["fp16"] for r in rows})
-        cols = [(c, f) for f in fp for c in labels]
-        head = [f"{c}{' fp16' if f else ''}" for c, f in cols]
-        extra = ("delivered" if sweep in ("loss", "txpower", "budget") else None)
-        out.append(f"**{sweep}** ({UNITS[sweep]}; normalized cost, mean ± std over "
-                   f"{len(results['seeds'])} seeds)\n")
-        hdr = [UNITS[sweep].split(" (")[0], *head]
-        if extra:
-            hdr += [f"delivered {c}{' fp16' if f else ''}" for c, f in cols]
-        if sweep == "budget":
-            hdr += [f"B/agent/step {c}{' fp16' if f else ''}" for c, f in cols]
-        out.append("| " + " | ".join(hdr) + " |")
-        out.append("|" + "---|" * len(hdr))
-        for value in dict.fromkeys(r["value"] for r in rows):
-            get = {(r["controller"], r["fp16"]): r for r in rows if r["value"] == value}
-            cells = [f"{get[k]['normalized_mean']:.2f} ± {get[k]['normalized_std']:.2f}"
-                     for k in cols]
-            if extra:
-                cells += [f"{get[k]['delivered_fraction']:.2f}" for k in cols]
-            if sweep == "budget":
-                cells += [f"{get[k]['bytes_per_agent_step']:.0f}" for k in cols]
+    for sweep in [s for s in SWEEPS if any(r["sweep"] == s for r in rows)]:
+        sub = [r for r in rows if r["sweep"] == sweep]
+        cols = _series(sub)
+        counts = {k: max(len(r["seeds"]) for r in sub if (r["controller"], r["quant"]) == k)
+                  for k in cols}
+        same = len(set(counts.values())) == 1
+        note = f"{next(iter(counts.values()))} seeds" if same else "seeds per column"
+        radio = sweep in RADIO_SWEEPS
+        out.append(f"**{sweep}** ({UNITS[sweep]}; normalized cost, mean ± std over {note}"
+                   f"{'; in brackets the delivered fraction of the links' if radio else ''})\n")
+        head = []
+        for k in cols:
+            h = _label(k)
+            if sweep in QUANT_SWEEPS:
+                b = next(r["bytes_per_agent_step"] for r in sub
+                         if (r["controller"], r["quant"]) == k)
+                h += f" ({b:.0f} B)"
+            if not same:
+                h += f" [{counts[k]} seeds]"
+            head.append(h)
+        out.append("| " + " | ".join([UNITS[sweep].split(" (")[0], *head]) + " |")
+        out.append("|" + "---|" * (len(head) + 1))
+        for value in sorted(dict.fromkeys(r["value"] for r in sub),
+                            key=lambda v: SWEEPS[sweep].index(v)
+                            if v in SWEEPS[sweep] else float(v)):
+            get = {(r["controller"], r["quant"]): r for r in sub if r["value"] == value}
+            cells = []
+            for k in cols:
+                r = get.get(k)
+                if r is None:
+                    cells.append("–")
+                    continue
+                c = f"{r['normalized_mean']:.2f} ± {r['normalized_std']:.2f}"
+                if radio:
+                    c += f" ({r['delivered_fraction']:.2f})"
+                cells.append(c)
             out.append(f"| {value} | " + " | ".join(cells) + " |")
         out.append("")
     return "\n".join(out)
 
 
-def plot(results: dict, path: Path) -> None:
-    """One panel per sweep (x: level, y: normalized cost), one line per controller (OpenCV:
-    no plotting library in the environment)."""
+def plot(rows: list[dict], path: Path) -> None:
+    """One panel per sweep (x: level, y: normalized cost on a log scale), one line per
+    controller and quantization (OpenCV: no plotting library in the environment)."""
     import cv2
 
-    sweeps = list(results["sweeps"])
-    pw, ph, m = 420, 300, 50
-    img = np.full((ph + 2 * m, len(sweeps) * (pw + m) + m, 3), 255, np.uint8)
-    palette = [(200, 90, 30), (40, 40, 200), (30, 150, 30), (150, 40, 150), (0, 140, 220)]
+    sweeps = [s for s in SWEEPS if any(r["sweep"] == s for r in rows)]
+    cols_n = 3
+    pw, ph, m, top = 330, 230, 56, 40
+    nrow = math.ceil(len(sweeps) / cols_n)
+    series = _series(rows)
+    legend_h = 18 * math.ceil(len(series) / 3) + 10
+    img = np.full((legend_h + nrow * (ph + m + top), cols_n * (pw + m) + m, 3), 255, np.uint8)
+    palette = [(200, 90, 30), (40, 40, 200), (30, 150, 30), (150, 40, 150), (0, 140, 220),
+               (120, 120, 0), (90, 90, 90), (0, 0, 120), (200, 0, 200), (60, 180, 180),
+               (20, 100, 160), (160, 160, 60)]
+    color = {k: palette[i % len(palette)] for i, k in enumerate(series)}
     font = cv2.FONT_HERSHEY_SIMPLEX
-    for k, sweep in enumerate(sweeps):
-        rows = results["sweeps"][sweep]
-        x0, y0 = m + k * (pw + m), m
-        xs = list(dict.fromkeys(r["value"] for r in rows))
-        ymax = max(r["normalized_mean"] + r["normalized_std"] for r in rows) * 1.1
+    for i, k in enumerate(series):
+        x, y = m + (i % 3) * 330, 16 + 18 * (i // 3)
+        cv2.line(img, (x, y - 4), (x + 24, y - 4), color[k], 2 if k[1] == "none" else 1)
+        cv2.putText(img, _label(k), (x + 30, y), font, 0.42, color[k], 1, cv2.LINE_AA)
+    vals = [r["normalized_mean"] for r in rows if r["normalized_mean"] > 0]
+    lo, hi = math.log10(min(vals) * 0.85), math.log10(max(vals) * 1.15)
+    ticks = [t for t in (0.5, 1, 2, 5, 10, 20, 50, 100) if lo <= math.log10(t) <= hi]
+    for k_s, sweep in enumerate(sweeps):
+        sub = [r for r in rows if r["sweep"] == sweep]
+        x0 = m + (k_s % cols_n) * (pw + m)
+        y0 = legend_h + top + (k_s // cols_n) * (ph + m + top)
+        xs = [v for v in SWEEPS[sweep] if any(r["value"] == v for r in sub)]
+        xs += sorted({r["value"] for r in sub} - set(xs))
         cv2.rectangle(img, (x0, y0), (x0 + pw, y0 + ph), (0, 0, 0), 1)
-        cv2.putText(img, UNITS[sweep][:48], (x0, y0 + ph + 35), font, 0.42, (0, 0, 0), 1)
-        cv2.putText(img, f"{sweep}: normalized cost (0..{ymax:.1f})", (x0, y0 - 10), font,
-                    0.45, (0, 0, 0), 1)
+        cv2.putText(img, UNITS[sweep][:52], (x0, y0 + ph + 34), font, 0.4, (0, 0, 0), 1,
+                    cv2.LINE_AA)
+        cv2.putText(img, sweep, (x0, y0 - 8), font, 0.55, (0, 0, 0), 1, cv2.LINE_AA)
 
-        def px(i: int, y: float, x0: int = x0, y0: int = y0, n: int = len(xs),  # noqa: B008
-               ymax: float = ymax) -> tuple[int, int]:
-            return (int(x0 + 20 + i * (pw - 40) / max(n - 1, 1)), int(y0 + ph - y / ymax * ph))
+        def px(i: int, y: float, x0: int = x0, y0: int = y0, n: int = len(xs)
+               ) -> tuple[int, int]:
+            f = (math.log10(max(y, 1e-9)) - lo) / (hi - lo)
+            return (int(x0 + 20 + i * (pw - 40) / max(n - 1, 1)), int(y0 + ph - f * ph))
 
+        for t in ticks:
+            yy = px(0, t)[1]
+            cv2.line(img, (x0, yy), (x0 + pw, yy), (225, 225, 225), 1)
+            cv2.putText(img, f"{t:g}", (x0 - 30, yy + 4), font, 0.38, (0, 0, 0), 1, cv2.LINE_AA)
         for i, v in enumerate(xs):
-            cv2.putText(img, str(v), (px(i, 0)[0] - 10, y0 + ph + 15), font, 0.38, (0, 0, 0), 1)
-        series = list(dict.fromkeys((r["controller"], r["fp16"]) for r in rows))
-        for c, key in enumerate(series):
-            pts = [px(i, r["normalized_mean"]) for i, v in enumerate(xs) for r in rows
-                   if r["value"] == v and (r["controller"], r["fp16"]) == key]
-            col = palette[c % len(palette)]
-            cv2.polylines(img, [np.array(pts, np.int32)], False, col, 2, cv2.LINE_AA)
+            cv2.putText(img, f"{v:g}", (px(i, 1)[0] - 10, y0 + ph + 15), font, 0.38,
+                        (0, 0, 0), 1, cv2.LINE_AA)
+        for key in _series(sub):
+            pts = [px(i, r["normalized_mean"]) for i, v in enumerate(xs) for r in sub
+                   if r["value"] == v and (r["controller"], r["quant"]) == key]
+            if len(pts) > 1:
+                cv2.polylines(img, [np.array(pts, np.int32)], False, color[key],
+                              2 if key[1] == "none" else 1, cv2.LINE_AA)
             for q in pts:
-                cv2.circle(img, q, 3, col, -1)
-            label = f"{key[0]}{' fp16' if key[1] else ''}"
-            cv2.putText(img, label, (x0 + 8, y0 + 18 + 16 * c), font, 0.45, col, 1)
-    cv2.imwrite(str(path), img)
+                cv2.circle(img, q, 3 if key[1] == "none" else 2, color[key], -1)
+    cv2.putText(img, "normalized cost (log scale) vs each impairment", (m, img.shape[0] - 12),
+                font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.imwrite(str(path), img, [cv2.IMWRITE_PNG_COMPRESSION, 9])
 
 
 if __name__ == "__main__":
     raise SystemExit(main())
-

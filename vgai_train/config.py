@@ -79,6 +79,13 @@ class TrainConfig:
     """Vision: a perfect-state run's weights file (e.g. checkpoints/dagnn-disk/model.pt) to
     start the GNN from; needs features = 6 and the same GNN sizes. With aux_state the CNN then
     learns to feed that GNN the features it was trained on, and imitation fine-tunes both."""
+    init_policy: str = ""
+    """A whole trained policy's weights file of the same architecture and sizes (e.g.
+    checkpoints/dagnn-disk/model.pt) to fine-tune, e.g. under radio impairments (``--loss``,
+    ``--link-model``: the training rollouts and the delivered graphs they store see them).
+    Every tensor is loaded, the front end's fixed scales (perfect state) and mean strip
+    (vision) included, and kept: they are not recomputed from the new data, so the inputs the
+    loaded weights were fit to keep their units. Empty: train from scratch."""
     center: bool = False
     """Vision: subtract the training set's mean strip (per pixel, fixed) before the CNN, so the
     background every agent sees alike does not swamp the few pixels of the drones."""

@@ -125,6 +125,24 @@ def load_gnn(policy: FlockPolicy, weights: Path) -> torch.Tensor:
     return state["frontend.scale"].float()
 
 
+def load_policy(policy: FlockPolicy, weights: Path) -> None:
+    """Start all of ``policy`` from a trained policy's weights file (``init_policy``), cast to
+    the policy's dtypes (shipped weights are stored in fp16)."""
+    if not weights.is_file():
+        raise ConfigError(f"init_policy={weights}: no such weights file (e.g. "
+                          f"checkpoints/dagnn-disk/model.pt)")
+    state = torch.load(weights, map_location="cpu", weights_only=True)
+    own = policy.state_dict()
+    try:
+        policy.load_state_dict({k: v.to(own[k].dtype) if k in own else v
+                                for k, v in state.items()})
+    except RuntimeError as e:
+        raise ConfigError(f"init_policy={weights}: does not fit this run's policy (same "
+                          f"--arch, --taps, --features, --mlp / --hidden / --readout needed): "
+                          f"{e}") from None
+    log.info("policy initialised from %s", weights)
+
+
 FRONT_END = ("frontend.", "feature_norm.")
 """state_dict prefixes of a vision policy's CNN part (what init_cnn copies)."""
 
@@ -292,6 +310,10 @@ def _init_state(out: Path, train: TrainConfig, meta: dict[str, Any]
     if train.init_cnn:
         load_frontend(policy, Path(train.init_cnn))
     aux_scale = load_gnn(policy, Path(train.init_gnn)) if train.init_gnn else None
+    if train.init_policy:
+        if train.init_cnn or train.init_gnn:
+            raise ConfigError("init_policy loads the whole policy: drop init_cnn / init_gnn")
+        load_policy(policy, Path(train.init_policy))
     if train.aux_state and not train.vision:
         raise ConfigError("aux_state is for the vision architectures")
     opt = torch.optim.Adam(policy.parameters(), lr=train.lr,
@@ -309,9 +331,10 @@ def _train_phase(st: TrainState, data: Dataset, train: TrainConfig, rnd: int,
     """Phase ``rnd``'s updates on ``data`` from where ``st`` stands; a curve row and a resumable
     state every ``log_every`` updates (and at a Ctrl-C, after the update it interrupted)."""
     policy = st.policy
-    if rnd == 0 and st.update == 0 and not policy.vision:
+    fresh = rnd == 0 and st.update == 0 and not train.init_policy
+    if fresh and not policy.vision:
         policy.frontend.scale.copy_(data.obs.flatten(0, 2).std(dim=0).clamp_min(1e-3))
-    if rnd == 0 and st.update == 0 and hasattr(policy, "image_mean"):
+    if fresh and hasattr(policy, "image_mean"):
         mean = sum(ep.flatten(0, 1).double().mean(0) for ep in data.obs) / data.episodes
         policy.image_mean.copy_(mean.float())
     policy.train()

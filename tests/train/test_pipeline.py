@@ -199,3 +199,45 @@ def test_init_cnn_copies_the_front_end_only(tmp_path):
         trainer.load_frontend(other, tmp_path / "phase0.pt")
     with pytest.raises(ConfigError, match="no such weights file"):
         trainer.load_frontend(policy, tmp_path / "missing.pt")
+
+
+def test_training_rollouts_see_the_radio_impairments():
+    """DAgger's data comes from rollouts of the run's FlockConfig, so --loss and --link-model
+    reach the delivered graphs a model is trained on (the expert flies the same states: it is
+    centralized, so only the stored graphs differ)."""
+    cfg = FlockConfig(n=8, steps=30)
+    clean = collect_episode(cfg, 3)
+    lossy = collect_episode(cfg.replace(loss=0.5), 3)
+    collided = collect_episode(cfg.replace(link_model={"medium": {"enabled": True, "slots": 8}}),
+                               3)
+    np.testing.assert_array_equal(clean.positions, lossy.positions)
+    links = clean.adj[1:].sum()
+    assert links > 100
+    for ep in (lossy, collided):
+        assert not (ep.adj & ~clean.adj).any()  # impairments only remove links
+        assert 0.05 < ep.adj[1:].sum() / links < 0.9
+
+
+def test_init_policy_fine_tunes_the_whole_policy_and_keeps_its_scales(ci_run: Path, tmp_path):
+    flock, train, _ = preset("ci", "dagnn")
+    donor = torch.load(ci_run / "model.pt", weights_only=True)
+    ft = TrainConfig(**{**train.to_dict(), "init_policy": str(ci_run / "model.pt"),
+                        "updates": 5, "dagger_updates": 5, "eval_seeds": 0, "seed": 7})
+    trainer.train_run(tmp_path / "ft", flock.replace(loss=0.3), ft)
+    tuned = torch.load(tmp_path / "ft" / "model.pt", weights_only=True)
+    # the front end's scales are the donor's, not the new (lossy) data's
+    assert torch.equal(tuned["frontend.scale"], donor["frontend.scale"].float())
+    moved = [k for k in donor if k != "frontend.scale" and not torch.equal(tuned[k],
+                                                                           donor[k].float())]
+    assert moved  # it trained ...
+    far = max(float((tuned[k] - donor[k].float()).abs().max()) for k in moved)
+    assert far < 0.05  # ... from the donor's weights (10 updates at lr 1e-3 move them a little)
+    cfg = json.loads((tmp_path / "ft" / "config.json").read_text())
+    assert cfg["train"]["init_policy"] == str(ci_run / "model.pt")
+    assert cfg["flock"]["loss"] == 0.3
+    with pytest.raises(ConfigError, match="does not fit"):
+        other = TrainConfig(**{**ft.to_dict(), "taps": 2})
+        trainer.train_run(tmp_path / "bad", flock, other)
+    with pytest.raises(ConfigError, match="no such weights file"):
+        missing = TrainConfig(**{**ft.to_dict(), "init_policy": str(tmp_path / "nope.pt")})
+        trainer.train_run(tmp_path / "bad2", flock, missing)
