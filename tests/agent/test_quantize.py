@@ -64,7 +64,7 @@ def test_quantized_agents_over_the_radio(scheme):
     traj = res.trajectory
     got = 0
     for t in range(1, cfg.steps):
-        for i, a in enumerate(inner):
+        for a in inner:
             assert len(a.heard[t]) <= 3  # the budget fits three quantized messages
             for m in a.heard[t]:
                 sent = np.concatenate([traj.positions[t - 1, m.sender],

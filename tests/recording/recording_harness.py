@@ -64,9 +64,11 @@ class RecordedRun:
 
 
 def record_run(topo: Topology, d: Path, run: str = "rec", n: int = 4, steps: int = 15,
-               chunk_size: int = 4096) -> RecordedRun:
-    """Recorder first (waited for at the router), then world and agents; waits for all."""
-    cfg = FlockConfig(n=n, steps=steps, seed=1)
+               chunk_size: int = 4096, cfg: FlockConfig | None = None) -> RecordedRun:
+    """Recorder first (waited for at the router), then world and agents; waits for all.
+    ``cfg`` replaces the default FlockConfig(n, steps, seed=1) (e.g. with link models on)."""
+    cfg = cfg or FlockConfig(n=n, steps=steps, seed=1)
+    n = cfg.n
     cfg_path = d / "config.json"
     cfg_path.write_text(json.dumps(cfg.to_dict()))
     mcap = d / "recordings" / run / "run.mcap"

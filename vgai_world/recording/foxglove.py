@@ -12,7 +12,9 @@ own, so Foxglove and Lichtblick decode them natively. Topics start with ``/`` an
 - ``/swarm/drones`` (``foxglove.SceneUpdate``, ``world/state``): per agent, entity
   ``agent_<i>``: a sphere, a velocity arrow (the distance covered in ``ARROW_S``), its index.
 - ``/swarm/links`` (``foxglove.SceneUpdate``, ``world/links`` + ``world/state``): the radio
-  links of step t as line lists, delivered green, lost or over budget red.
+  links of step t as line lists, one entity per fate (``LINK_CLASSES``): delivered green,
+  dropped (lost or over budget) red, and with the link models in flight (delayed) blue,
+  collided orange, radio down grey (counts per step: ``/swarm/metrics`` ``links_<status>``).
 - ``/swarm/link_radius`` (``foxglove.SceneUpdate``, ``world/state``; disk model only): a
   translucent disc of the link radius R around each agent.
 - ``/agent_<i>/<camera>/calibration`` (``foxglove.CameraCalibration``, ``agent/<i>/obs`` with
@@ -62,8 +64,21 @@ METRICS_SCHEMA_NAME = "vgai_metrics.Step"
 COUNTERS_SCHEMA_NAME = "vgai_metrics.RunCounters"
 """Not ``vgai.*``: the reader and replay treat ``vgai.*`` channels as wire messages."""
 
-_GREEN = {"r": 0.16, "g": 0.75, "b": 0.24, "a": 1.0}
-_RED = {"r": 0.86, "g": 0.16, "b": 0.16, "a": 1.0}
+
+LINK_CLASSES: dict[str, tuple[tuple[int, ...], tuple[int, int, int], float]] = {
+    "delivered": ((P.LinkStatus.DELIVERED,), (40, 190, 60), 0.008),
+    "dropped": ((P.LinkStatus.LOST, P.LinkStatus.OVER_BUDGET), (220, 40, 40), 0.012),
+    "in_flight": ((P.LinkStatus.IN_FLIGHT,), (60, 120, 230), 0.010),
+    "collided": ((P.LinkStatus.COLLIDED,), (245, 150, 20), 0.012),
+    "down": ((P.LinkStatus.SENDER_DOWN, P.LinkStatus.RECEIVER_DOWN), (140, 140, 140), 0.006),
+}
+"""Link entity -> (``LinkStatus`` codes drawn, RGB colour, 2-D line radius in metres), for the
+Rerun view (``viz``) and the Foxglove ``/swarm/links`` alike: delivered, dropped (lost on the
+channel or over the byte budget), in flight (delayed: the frame arrives later), collided (shared
+medium), down (sender's or receiver's radio off by the failure schedule). The first two are
+always drawn, the others from the first step that shows one (then every step, so a class that
+empties clears its lines)."""
+ALWAYS_SHOWN = ("delivered", "dropped")
 _RADIUS_COLOR = {"r": 0.3, "g": 0.55, "b": 0.95, "a": 0.12}
 _WHITE = {"r": 1.0, "g": 1.0, "b": 1.0, "a": 1.0}
 _IDENTITY = {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}
@@ -272,20 +287,32 @@ def _line_list(points: list[dict[str, float]], color: dict[str, float],
 
 
 def links_update(ts: dict[str, int], pos: np.ndarray, recv: np.ndarray, send: np.ndarray,
-                 status: np.ndarray, z: float = ALTITUDE) -> dict[str, Any]:
-    """SceneUpdate: the links of one step, delivered (green) and dropped (red) line lists;
-    link e is ``send[e] -> recv[e]`` with code ``status[e]`` (``codec.link_edges``)."""
+                 status: np.ndarray, z: float = ALTITUDE,
+                 shown: set[str] | None = None) -> dict[str, Any]:
+    """SceneUpdate: the links of one step as one line list per fate (``LINK_CLASSES``, entity
+    ``links/<class>``): delivered and dropped always, the link models' classes once ``shown``
+    (updated in place) holds them or this step has one; link e is ``send[e] -> recv[e]`` with
+    code ``status[e]`` (``codec.link_edges``)."""
     def seg(mask: np.ndarray) -> list[dict[str, float]]:
         pts: list[dict[str, float]] = []
         for i, j in zip(recv[mask].tolist(), send[mask].tolist(), strict=True):
             pts += [_vec(pos[j][0], pos[j][1], z), _vec(pos[i][0], pos[i][1], z)]
         return pts
 
-    ok = status == P.LinkStatus.DELIVERED
-    bad = (status == P.LinkStatus.LOST) | (status == P.LinkStatus.OVER_BUDGET)
-    return {"deletions": [], "entities": [
-        entity(ts, "links/delivered", lines=[_line_list(seg(ok), _GREEN, 0.02)]),
-        entity(ts, "links/dropped", lines=[_line_list(seg(bad), _RED, 0.03)])]}
+    shown = set(ALWAYS_SHOWN) if shown is None else shown
+    shown.update(ALWAYS_SHOWN)
+    ents = []
+    for name, (codes, rgb, radius) in LINK_CLASSES.items():
+        sel = np.isin(status, codes)
+        if name not in shown and not sel.any():
+            continue
+        shown.add(name)
+        # two decimals: the documents stay as short as they were before the link models
+        color = {"r": round(rgb[0] / 255, 2), "g": round(rgb[1] / 255, 2),
+                 "b": round(rgb[2] / 255, 2), "a": 1.0}
+        ents.append(entity(ts, f"links/{name}", lines=[_line_list(seg(sel), color,
+                                                                  round(2.5 * radius, 4))]))
+    return {"deletions": [], "entities": ents}
 
 
 def radius_update(ts: dict[str, int], pos: np.ndarray, radius: float,
@@ -359,6 +386,7 @@ class FoxgloveChannels:
         self._msgs: dict[int, dict[str, int]] = {}
         self._cameras = False
         self._colors = np.zeros((0, 3), np.uint8)
+        self._shown: set[str] = set(ALWAYS_SHOWN)
 
     def configure(self, flock: dict[str, Any]) -> None:
         """Use the run's FlockConfig (a dict): T_s, and the link radius if ``comm`` is disk."""
@@ -428,7 +456,8 @@ class FoxgloveChannels:
         if lk is not None:
             lkey, (recv, send, status) = lk
             out.append(Derived(LINKS_TOPIC, "foxglove.SceneUpdate",
-                               links_update(ts, pos, recv, send, status), {"source": lkey}))
+                               links_update(ts, pos, recv, send, status, shown=self._shown),
+                               {"source": lkey}))
             for code in P.LinkStatus:
                 if code != P.LinkStatus.NO_LINK:
                     metrics[f"links_{code.name.lower()}"] = int(np.count_nonzero(status == code))
@@ -440,6 +469,6 @@ class FoxgloveChannels:
         return out
 
 
-__all__ = ["CAMERAS", "SCHEMAS", "WORLD_FRAME", "Derived", "FoxgloveChannels",
+__all__ = ["CAMERAS", "LINK_CLASSES", "SCHEMAS", "WORLD_FRAME", "Derived", "FoxgloveChannels",
            "calibration", "calibration_topic", "frame_transforms", "image_topic",
            "optical_rotation", "quat_from_matrix", "stamp"]

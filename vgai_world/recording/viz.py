@@ -37,24 +37,16 @@ import numpy as np
 
 from vgai_world.core.constants import ALTITUDE
 from vgai_world.core.cost import velocity_spread
-from vgai_world.recording.foxglove import ARROW_S, CAMERAS, optical_rotation, palette
+from vgai_world.recording.foxglove import (
+    ARROW_S,
+    CAMERAS,
+    LINK_CLASSES,
+    optical_rotation,
+    palette,
+)
 from vgai_world.recording.reader import RunData
-from vgai_world.runtime import protocol as P
 
 log = logging.getLogger(__name__)
-
-_DELIVERED = (40, 190, 60)
-_DROPPED = (220, 40, 40)
-LINK_CLASSES: dict[str, tuple[tuple[int, ...], tuple[int, int, int], float]] = {
-    "delivered": ((P.LinkStatus.DELIVERED,), _DELIVERED, 0.008),
-    "dropped": ((P.LinkStatus.LOST, P.LinkStatus.OVER_BUDGET), _DROPPED, 0.012),
-    "in_flight": ((P.LinkStatus.IN_FLIGHT,), (60, 120, 230), 0.010),
-    "collided": ((P.LinkStatus.COLLIDED,), (245, 150, 20), 0.012),
-    "down": ((P.LinkStatus.SENDER_DOWN, P.LinkStatus.RECEIVER_DOWN), (140, 140, 140), 0.006),
-}
-"""Link entity -> (``LinkStatus`` codes drawn, RGB colour, 2-D line radius in metres); the
-first two are always logged, the others from the first step that shows one."""
-
 
 def cost_so_far(run: RunData) -> np.ndarray:
     """(T,) eq. (2) after each step's action: row k sums the velocity spread of the states
