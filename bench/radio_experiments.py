@@ -292,14 +292,28 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def merge(dirs: list[Path], out: Path) -> int:
-    """Combine several runs' rows (a later folder's row replaces an earlier one's with the same
-    sweep, level, controller and quantization) into ``out``'s tables and plot."""
+    """Combine several runs' rows into ``out``'s tables, plot and results.json: rows of the same
+    sweep, level, controller and quantization on disjoint seeds are pooled (per-seed costs
+    concatenated, fractions and sizes seed-weighted), otherwise a later folder's row replaces
+    an earlier one's."""
     rows: dict[tuple, dict] = {}
     for d in dirs:
         for r in json.loads((d / "results.json").read_text())["rows"]:
+            old = rows.get(row_key(r))
+            if old is not None and not set(old["seeds"]) & set(r["seeds"]):
+                w0, w1 = len(old["seeds"]), len(r["seeds"])
+                r = dict(r, seeds=old["seeds"] + r["seeds"],
+                         per_seed=old["per_seed"] + r["per_seed"],
+                         wall_s=old["wall_s"] + r["wall_s"],
+                         **{k: (old[k] * w0 + r[k] * w1) / (w0 + w1)
+                            for k in ("delivered_fraction", "bytes_per_agent_step")})
+                r["normalized_mean"] = float(np.mean(r["per_seed"]))
+                r["normalized_std"] = float(np.std(r["per_seed"]))
             rows[row_key(r)] = r
     out.mkdir(parents=True, exist_ok=True)
     merged = list(rows.values())
+    (out / "results.json").write_text(json.dumps({"merged": [str(d) for d in dirs],
+                                                  "rows": merged}, indent=1))
     (out / "tables.md").write_text(tables(merged))
     plot(merged, out / "radio_costs.png")
     print(tables(merged))
