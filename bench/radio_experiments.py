@@ -160,15 +160,20 @@ def subset_cost(traj: Trajectory, keep: np.ndarray | None) -> float:
 
 
 def make_controllers(spec: str, cfg: FlockConfig) -> dict[str, Any]:
-    """'local,dagnn-disk,vis-grnn-disk,dagnn@ft=DIR' -> {label: controller}: a name as
-    ``vgai eval`` takes it (a shipped checkpoint's name loads from the zoo), or NAME=DIR."""
-    from vgai_agent.registry import make_controller
+    """'local,dagnn-disk,vis-grnn-disk,dagnn@ft=DIR,my-label=DIR' -> {label: controller}: a
+    name as ``vgai eval`` takes it (a shipped checkpoint's name loads from the zoo), or
+    LABEL=DIR (the architecture from DIR's config when LABEL is not a controller's name)."""
+    from vgai_agent import zoo
+    from vgai_agent.registry import LEARNED, make_controller
 
     out = {}
     for item in filter(None, (s.strip() for s in spec.split(","))):
         label, _, ckpt = item.partition("=")
         name = label.split("@")[0]
+        if ckpt and name not in LEARNED:
+            name = zoo.arch_of(Path(ckpt))
         out[label] = make_controller(name, cfg, checkpoint=Path(ckpt) if ckpt else None)
+        out[label].name = label
     return out
 
 
@@ -384,7 +389,8 @@ def plot(rows: list[dict], path: Path) -> None:
     nrow = math.ceil(len(sweeps) / cols_n)
     series = _series(rows)
     legend_h = 18 * math.ceil(len(series) / 3) + 10
-    img = np.full((legend_h + nrow * (ph + m + top), cols_n * (pw + m) + m, 3), 255, np.uint8)
+    img = np.full((legend_h + nrow * (ph + m + top) + 16, cols_n * (pw + m) + m, 3), 255,
+                  np.uint8)
     palette = [(200, 90, 30), (40, 40, 200), (30, 150, 30), (150, 40, 150), (0, 140, 220),
                (120, 120, 0), (90, 90, 90), (0, 0, 120), (200, 0, 200), (60, 180, 180),
                (20, 100, 160), (160, 160, 60)]

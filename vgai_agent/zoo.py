@@ -10,7 +10,9 @@ the container image), one folder per controller:
 - ``card.json`` and ``README.md``: the training command, seed, wall time, machine, and the
   held-out result table the checkpoint earned (``vgai_train.ship`` writes them).
 
-Names are ``<arch>-<comm>`` (``vis-grnn-disk``, ``dagnn-knn``, ...). ``--checkpoint`` accepts a
+Names are ``<arch>-<comm>`` (``vis-grnn-disk``, ``dagnn-knn``, ...), or ``<arch>-<comm>-<variant>``
+for another training of the same architecture (``grnn-disk-loss50``: fine-tuned under packet
+loss; never a default). ``--checkpoint`` accepts a
 name or a directory; a learned controller named without a checkpoint uses the shipped one for
 its architecture and the run's link model (``default_checkpoint``). Pure pathlib/json: the agent
 host resolves names without loading any engine.

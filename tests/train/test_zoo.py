@@ -32,7 +32,9 @@ def test_the_zoo_ships_checkpoints():
     assert SHIPPED, f"no shipped checkpoints in {zoo.zoo_dir()}"
     for name, path in SHIPPED.items():
         card = _card(name)
-        assert card["name"] == name == f"{card['arch']}-{card['comm']}"
+        # <arch>-<comm>, or a variant of it (e.g. grnn-disk-loss50, fine-tuned under loss)
+        base = f"{card['arch']}-{card['comm']}"
+        assert card["name"] == name and (name == base or name.startswith(base + "-"))
         assert (path / "model.pt").stat().st_size <= 10 * 2**20
         assert "train_command" in card and card["eval"]["normalized_cost"][name]
 
