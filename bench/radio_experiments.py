@@ -315,6 +315,15 @@ def merge(dirs: list[Path], out: Path) -> int:
                 r["normalized_mean"] = float(np.mean(r["per_seed"]))
                 r["normalized_std"] = float(np.std(r["per_seed"]))
             rows[row_key(r)] = r
+    # a sweep run without its clean level shares the clean run of another (the same
+    # configuration: loss 0 = delay 1 = medium off = no budget = no dropout)
+    for key, r in list(rows.items()):
+        if key[0] != "loss" or key[1] != 0.0:
+            continue
+        for sweep in ("delay", "medium", "budget", "dropout"):
+            ck = (sweep, float(CLEAN[sweep]), key[2], key[3])
+            if ck not in rows and any(k[0] == sweep and k[2:] == key[2:] for k in rows):
+                rows[ck] = dict(r, sweep=sweep, value=CLEAN[sweep], shared_from="loss=0")
     out.mkdir(parents=True, exist_ok=True)
     merged = list(rows.values())
     (out / "results.json").write_text(json.dumps({"merged": [str(d) for d in dirs],
@@ -392,7 +401,7 @@ def plot(rows: list[dict], path: Path) -> None:
     img = np.full((legend_h + nrow * (ph + m + top) + 16, cols_n * (pw + m) + m, 3), 255,
                   np.uint8)
     palette = [(200, 90, 30), (40, 40, 200), (30, 150, 30), (150, 40, 150), (0, 140, 220),
-               (120, 120, 0), (90, 90, 90), (0, 0, 120), (200, 0, 200), (60, 180, 180),
+               (120, 120, 0), (90, 90, 90), (0, 0, 120), (0, 90, 160), (60, 180, 180),
                (20, 100, 160), (160, 160, 60)]
     color = {k: palette[i % len(palette)] for i, k in enumerate(series)}
     font = cv2.FONT_HERSHEY_SIMPLEX
