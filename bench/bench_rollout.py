@@ -35,7 +35,7 @@ def main() -> None:
         for comm in ("disk", "knn"):
             cfg = FlockConfig(n=n, steps=a.steps, comm=comm, k_nn=min(10, n - 1))
             init = sample_initial_state(cfg, 0)
-            ctl = CentralizedController(cfg.rho, cfg.potential)
+            ctl = CentralizedController.from_config(cfg)
             best = math.inf
             for _ in range(a.repeats):
                 t0 = time.perf_counter()

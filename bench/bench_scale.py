@@ -57,10 +57,10 @@ def _cfg(n: int, comm: str = "disk", steps: int = 100):
 def _controller(name: str, cfg, bf16: bool = False):
     if name == "centralized":
         from vgai_world.core.expert import CentralizedController
-        return CentralizedController(cfg.rho, cfg.potential)
+        return CentralizedController.from_config(cfg)
     if name == "local":
         from vgai_agent.local import LocalController
-        return LocalController(cfg.rho, cfg.potential, cfg.ts)
+        return LocalController.from_config(cfg)
     import logging
 
     from vgai_agent.registry import make_controller
@@ -237,7 +237,7 @@ def _files(spec: dict) -> dict:
     from vgai_world.core.rollout import Trajectory, rollout
 
     cfg = _cfg(spec["n"], "disk", spec["steps"])
-    tr = rollout(cfg, CentralizedController(cfg.rho, cfg.potential), seed=0)
+    tr = rollout(cfg, CentralizedController.from_config(cfg), seed=0)
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "t.npz"
         t0 = time.perf_counter()

@@ -50,7 +50,8 @@ def field_choices(cls: type) -> dict[str, Sequence[str]]:
         from vgai_world.core import config as core
 
         return {"comm": core.COMM_MODELS, "knn_symmetry": core.KNN_SYMMETRY,
-                "gso": core.GSO_KINDS, "potential": core.POTENTIALS, "init_disc": core.INIT_DISCS}
+                "gso": core.GSO_KINDS, "potential": core.POTENTIALS, "init_disc": core.INIT_DISCS,
+                "dynamics": core.DYNAMICS}
     if name == "TrainConfig":
         from vgai_agent.models.cnn import CNN_REGISTRY
         from vgai_agent.registry import LEARNED

@@ -28,6 +28,7 @@ from vgai_agent.models.shift import shift, sparse_shift
 from vgai_agent.neighbour_state import STATE_LEN, encode_state, neighbour_states
 from vgai_agent.registry import LEARNED, register
 from vgai_world.core.config import ConfigError, FlockConfig
+from vgai_world.core.constants import U_MAX
 from vgai_world.core.controller import AgentObs, Message, StepInput
 from vgai_world.core.dynamics import saturate
 from vgai_world.core.expert import relative_features, relative_features_one
@@ -42,9 +43,13 @@ class LearnedController:
     decentralized = True
 
     def __init__(self, policy: FlockPolicy, arch: str, gso: str = "mean", ts: float = 0.01,
-                 meta: dict[str, Any] | None = None) -> None:
+                 meta: dict[str, Any] | None = None, gain: float = 1.0,
+                 u_limit: float = U_MAX) -> None:
         self.policy = policy.eval()
         self.name, self.arch, self.gso, self.ts = arch, arch, gso, ts
+        self.gain, self.u_limit = gain, u_limit
+        """The plant's factor on u and the command saturation (``FlockConfig.u_gain`` /
+        ``u_limit``): the per-agent form saturates and dead-reckons as the world does."""
         self.needs_images = policy.vision
         self.meta = meta or {}
         self.render_config: dict[str, Any] | None = self.meta.get("render")
@@ -77,14 +82,16 @@ class LearnedController:
         return u.double().numpy()
 
     def agent_policy(self, i: int) -> LearnedAgent:
-        return LearnedAgent(self.policy, self.gso, self.ts)
+        return LearnedAgent(self.policy, self.gso, self.ts, self.gain, self.u_limit)
 
 
 class LearnedAgent:
     """Per-agent form: own observation + neighbours' t-1 messages -> (u, message)."""
 
-    def __init__(self, policy: FlockPolicy, gso: str = "mean", ts: float = 0.01) -> None:
+    def __init__(self, policy: FlockPolicy, gso: str = "mean", ts: float = 0.01,
+                 gain: float = 1.0, u_limit: float = U_MAX) -> None:
         self.policy, self.gso, self.ts = policy.eval(), gso, ts
+        self.gain, self.u_limit = gain, u_limit
         self.vision = policy.vision
         self._frames = FrameHistory(policy.frames, policy.strip_ndim)
         self.reset()
@@ -100,7 +107,7 @@ class LearnedAgent:
                 raise ValueError("vision controller: AgentObs.image is missing")
             x = torch.from_numpy(np.ascontiguousarray(self._frames.push(obs.image[None])))
         else:
-            r_n, v_n = neighbour_states(inbox, self.ts)
+            r_n, v_n = neighbour_states(inbox, self.ts, self.gain)
             x = torch.from_numpy(relative_features_one(obs.position, obs.velocity, r_n, v_n))[None]
         msg_dim = self.policy.gnn.msg_dim
         folded = np.zeros(msg_dim)
@@ -111,7 +118,7 @@ class LearnedAgent:
         received = torch.from_numpy(folded).float()[None]
         with torch.no_grad():
             u, sent, self._hidden = self.policy.step(x, received, self._hidden)
-        u_applied = saturate(u[0].double().numpy())
+        u_applied = saturate(u[0].double().numpy(), self.u_limit)
         regs = sent[0].numpy()
         if self.vision:
             return u_applied, regs.astype(np.float32)
@@ -192,7 +199,7 @@ def _factory(arch: str):
         if gso != cfg.gso:
             log.warning("%s was trained with gso=%s; using it (eval config says %s)",
                         checkpoint, gso, cfg.gso)
-        return LearnedController(policy, arch, gso, cfg.ts, meta)
+        return LearnedController(policy, arch, gso, cfg.ts, meta, cfg.u_gain, cfg.u_limit)
 
     return make
 

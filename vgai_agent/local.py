@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from vgai_agent.neighbour_state import STATE_LEN, encode_state, neighbour_states
+from vgai_world.core.constants import U_MAX
 from vgai_world.core.controller import AgentObs, Message, StepInput
 from vgai_world.core.dynamics import saturate
 from vgai_world.core.expert import local_action, local_action_one
@@ -19,31 +20,44 @@ class LocalController:
     payload_nbytes = STATE_LEN * 8
     """Each agent broadcasts its float64 [r, v, u_applied]."""
 
-    def __init__(self, rho: float, kind: str = "paper", ts: float = 0.01) -> None:
+    def __init__(self, rho: float, kind: str = "paper", ts: float = 0.01, scale: float = 1.0,
+                 gain: float = 1.0, u_limit: float = U_MAX) -> None:
         self.rho, self.kind, self.ts = rho, kind, ts
+        self.scale, self.gain, self.u_limit = scale, gain, u_limit
+
+    @classmethod
+    def from_config(cls, cfg) -> LocalController:  # cfg: FlockConfig
+        """The controller in ``cfg``'s setting: its cut-off, potential and gradient scale, and
+        the plant's gain and saturation for the per-agent form's dead reckoning."""
+        return cls(cfg.cutoff, cfg.potential_kind, cfg.ts, cfg.grad_scale, cfg.u_gain,
+                   cfg.u_limit)
 
     def reset(self, n: int) -> None:
         pass
 
     def act(self, step: StepInput) -> np.ndarray:
-        return local_action(step.positions, step.velocities, step.adj, self.rho, self.kind)
+        return local_action(step.positions, step.velocities, step.adj, self.rho, self.kind,
+                            self.scale)
 
     def agent_policy(self, i: int) -> LocalAgent:
-        return LocalAgent(self.rho, self.kind, self.ts)
+        return LocalAgent(self.rho, self.kind, self.ts, self.scale, self.gain, self.u_limit)
 
 
 class LocalAgent:
     """Per-agent form: neighbours' current states from their dead-reckoned messages."""
 
-    def __init__(self, rho: float, kind: str = "paper", ts: float = 0.01) -> None:
+    def __init__(self, rho: float, kind: str = "paper", ts: float = 0.01, scale: float = 1.0,
+                 gain: float = 1.0, u_limit: float = U_MAX) -> None:
         self.rho, self.kind, self.ts = rho, kind, ts
+        self.scale, self.gain, self.u_limit = scale, gain, u_limit
 
     def reset(self) -> None:
         pass
 
     def step(self, obs: AgentObs, inbox: list[Message]) -> tuple[np.ndarray, np.ndarray]:
-        r_n, v_n = neighbour_states(inbox, self.ts)
-        u = local_action_one(obs.position, obs.velocity, r_n, v_n, self.rho, self.kind)
+        r_n, v_n = neighbour_states(inbox, self.ts, self.gain)
+        u = local_action_one(obs.position, obs.velocity, r_n, v_n, self.rho, self.kind,
+                             self.scale)
         # Broadcast the action actually applied, so receivers dead-reckon exactly.
-        u = saturate(u)
+        u = saturate(u, self.u_limit)
         return u, encode_state(obs.position, obs.velocity, u)

@@ -20,10 +20,14 @@ def encode_state(r: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
     return np.concatenate([r, v, u]).astype(np.float64)
 
 
-def neighbour_states(inbox: list[Message], ts: float = T_S) -> tuple[np.ndarray, np.ndarray]:
-    """(positions (M, 2), velocities (M, 2)) of the senders now, from their messages of t-1."""
+def neighbour_states(inbox: list[Message], ts: float = T_S, gain: float = 1.0
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """(positions (M, 2), velocities (M, 2)) of the senders now, from their messages of t-1.
+    ``gain``: the plant's factor on the commanded u (``FlockConfig.u_gain``)."""
     if not inbox:
         return np.zeros((0, 2)), np.zeros((0, 2))
     p = np.stack([np.asarray(m.payload[:STATE_LEN], dtype=np.float64) for m in inbox])
     r, v, u = p[:, 0:2], p[:, 2:4], p[:, 4:6]
+    if gain != 1.0:
+        u = gain * u
     return r + v * ts + u * ts**2 / 2, v + u * ts

@@ -43,13 +43,13 @@ def register(name: str, factory: Factory) -> None:
 
 
 def _centralized(cfg: FlockConfig, checkpoint: Path | None = None, **_: Any) -> Controller:
-    return CentralizedController(cfg.rho, cfg.potential)
+    return CentralizedController.from_config(cfg)
 
 
 def _local(cfg: FlockConfig, checkpoint: Path | None = None, **_: Any) -> Controller:
     from vgai_agent.local import LocalController
 
-    return LocalController(cfg.rho, cfg.potential, cfg.ts)
+    return LocalController.from_config(cfg)
 
 
 class ZeroController:

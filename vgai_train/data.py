@@ -24,6 +24,7 @@ import torch
 
 from vgai_train.progress import Progress
 from vgai_world.core.config import FlockConfig
+from vgai_world.core.constants import U_MAX
 from vgai_world.core.controller import Controller, StepInput
 from vgai_world.core.dynamics import saturate
 from vgai_world.core.expert import CentralizedController, centralized_action, relative_features
@@ -33,9 +34,11 @@ from vgai_world.core.rollout import ImageSource, rollout
 log = logging.getLogger(__name__)
 
 
-def mixed_action(u_expert: np.ndarray, u_learner: np.ndarray, beta: float) -> np.ndarray:
-    """DAgger's mixed policy: beta * expert + (1 - beta) * learner, each saturated first."""
-    return beta * saturate(u_expert) + (1.0 - beta) * saturate(u_learner)
+def mixed_action(u_expert: np.ndarray, u_learner: np.ndarray, beta: float,
+                 limit: float = U_MAX) -> np.ndarray:
+    """DAgger's mixed policy: beta * expert + (1 - beta) * learner, each saturated first (at
+    the command limit ``limit``, ``FlockConfig.u_limit``)."""
+    return beta * saturate(u_expert, limit) + (1.0 - beta) * saturate(u_learner, limit)
 
 
 @dataclass
@@ -60,11 +63,12 @@ def collect_episode(cfg: FlockConfig, seed: int, learner: Controller | None = No
     labels: list[np.ndarray] = []
 
     def hook(t: int, step: StepInput, u: np.ndarray) -> np.ndarray:
-        ue = centralized_action(step.positions, step.velocities, cfg.rho, cfg.potential)
-        labels.append(saturate(ue))
-        return ue if learner is None else mixed_action(ue, u, beta)
+        ue = centralized_action(step.positions, step.velocities, cfg.cutoff, cfg.potential_kind,
+                                cfg.grad_scale)
+        labels.append(saturate(ue, cfg.u_limit))
+        return ue if learner is None else mixed_action(ue, u, beta, cfg.u_limit)
 
-    ctrl = learner if learner is not None else CentralizedController(cfg.rho, cfg.potential)
+    ctrl = learner if learner is not None else CentralizedController.from_config(cfg)
     traj = rollout(cfg, ctrl, seed, images=images, keep_images=keep_images, action_hook=hook)
     return Episode(traj.positions, traj.velocities, traj.adj, np.stack(labels).astype(np.float32),
                    traj.actions, traj.images, seed, rnd, 1.0 if learner is None else beta)

@@ -78,7 +78,7 @@ def evaluate(
     """
     from vgai_world.core.expert import CentralizedController
 
-    expert = CentralizedController(cfg.rho, cfg.potential)
+    expert = CentralizedController.from_config(cfg)
     summaries = {c.name: ControllerSummary(c.name) for c in controllers}
     live: dict[str, ImageSource] = {}
     shared: ImageSource | None = None

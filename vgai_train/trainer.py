@@ -240,7 +240,8 @@ def train_run(out: Path, flock: FlockConfig, train: TrainConfig,
         seeds = round_seeds(train.data_seed, train.n_expert, train.n_dagger, rnd)
         learner = None
         if rnd > 0 and st.phase <= rnd:
-            learner = LearnedController(st.policy, train.arch, flock.gso, flock.ts, meta)
+            learner = LearnedController(st.policy, train.arch, flock.gso, flock.ts, meta,
+                                        flock.u_gain, flock.u_limit)
         t_gen = time.monotonic()
         paths += generate_round(out / "data", flock, seeds, rnd, learner, train.beta, images,
                                 keep_images=train.vision)

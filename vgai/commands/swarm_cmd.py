@@ -415,7 +415,7 @@ def _report(args: argparse.Namespace, cfg: FlockConfig, out: Path, wall: float) 
 
     summary = json.loads((out / "summary.json").read_text())
     traj, _ = Trajectory.load(out / "trajectory.npz")
-    expert = rollout(cfg, CentralizedController(cfg.rho, cfg.potential), seed=cfg.seed)
+    expert = rollout(cfg, CentralizedController.from_config(cfg), seed=cfg.seed)
     doc = {"controller": args.controller,
            "checkpoint": None if args.checkpoint is None else str(args.checkpoint), "n": cfg.n, "steps": cfg.steps, "seed": cfg.seed,
            "run": summary["runtime"]["run"], "cost": traj.cost, "expert_cost": expert.cost,

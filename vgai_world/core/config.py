@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from vgai_world.core.constants import T_S
+from vgai_world.core.constants import T_S, U_MAX
 
 if TYPE_CHECKING:
     from vgai_world.core.links.model import LinkModelConfig
@@ -19,6 +19,14 @@ KNN_SYMMETRY = ("none", "union", "mutual")
 GSO_KINDS = ("adjacency", "mean")
 POTENTIALS = ("paper", "tanner")
 INIT_DISCS = ("sqrt_n", "quarter_n", "constant_density")
+DYNAMICS = ("paper", "published-code")
+"""Settings of the flocking model (``FlockConfig.dynamics``): the paper's equations, or the
+published implementation's offline model (docs/CORE.md, "Two settings")."""
+PUBLISHED_GAIN = 0.1
+"""The published code's forward model applies 0.1 u (and scales the potential's gradient by
+0.1): both are this one constant there."""
+PUBLISHED_MIN_DIST = 0.1
+"""The published code's initial-spacing rule (the paper's text says 0.2 m)."""
 """Initial-position discs (``FlockConfig.init_disc``). 'sqrt_n' and 'quarter_n' are the paper's
 text and its published code; 'constant_density' keeps the N = 50 'quarter_n' density at every N,
 because the N^(1/4) disc's density N / (pi sqrt(N)) grows as sqrt(N): at N = 10,000 it is 32
@@ -71,6 +79,14 @@ class FlockConfig:
     the same disc at N = 50). The N^(1/4) disc's density N / (pi sqrt(N)) grows as sqrt(N); at
     N = 10,000 (32 per m^2) a 0.2 m spacing cannot be packed, so large swarms need this option.
     See docs/CORE.md, "Initial states"."""
+    dynamics: str = "paper"
+    """Setting of the flocking model: 'paper' (eqs. 1-4 and Section VI-A as printed) or
+    'published-code' (the published implementation's offline model, problems/flocking.py:
+    0.1 gain on u in the forward model, the Tanner potential's gradient scaled by 0.1 and cut
+    off where r^2 > R, cost summed from t = 0, velocity bias up to v_init, 0.1 m initial
+    spacing, KNN as the K - 1 nearest symmetrized by sign(A + A^T)). Under 'published-code'
+    the fields rho, potential, min_dist and knn_symmetry are replaced by those choices. See
+    docs/CORE.md, "Two settings"."""
     min_degree: int = 2
     """Initial states need every agent to have at least this many disk-model neighbours."""
     min_dist: float = 0.2
@@ -121,6 +137,11 @@ class FlockConfig:
             raise ConfigError(f"potential={self.potential!r}: use one of {POTENTIALS}")
         if self.init_disc not in INIT_DISCS:
             raise ConfigError(f"init_disc={self.init_disc!r}: use one of {INIT_DISCS}")
+        if self.dynamics not in DYNAMICS:
+            raise ConfigError(f"dynamics={self.dynamics!r}: use one of {DYNAMICS}")
+        if self.published and self.comm == "knn" and self.k_nn < 2:
+            raise ConfigError(f"k_nn={self.k_nn} with dynamics=published-code: its KNN rule "
+                              f"links the k_nn - 1 nearest, so pass --k-nn 2 or more")
         if not isinstance(self.min_degree, int) or not 0 <= self.min_degree < self.n:
             raise ConfigError(
                 f"min_degree={self.min_degree!r}: must be an integer in [0, n-1={self.n - 1}]"
@@ -137,6 +158,55 @@ class FlockConfig:
             FailureSchedule(self.link_model.failures, self.n)  # agent ids must exist
 
     @property
+    def published(self) -> bool:
+        """True in the published code's setting (``dynamics='published-code'``)."""
+        return self.dynamics == "published-code"
+
+    @property
+    def u_gain(self) -> float:
+        """Factor between the commanded action u and the acceleration the plant applies."""
+        return PUBLISHED_GAIN if self.published else 1.0
+
+    @property
+    def u_limit(self) -> float:
+        """Saturation of the commanded u per axis: the paper's +-30 m/s^2 on the acceleration
+        actually applied, i.e. U_MAX / u_gain in units of u (docs/CORE.md, "Two settings")."""
+        return U_MAX / self.u_gain
+
+    @property
+    def grad_scale(self) -> float:
+        """Factor on the potential's gradient in the expert and the position-based controller."""
+        return PUBLISHED_GAIN if self.published else 1.0
+
+    @property
+    def cutoff(self) -> float:
+        """Distance (m) beyond which the potential exerts no force: rho, or sqrt(R) where the
+        published code cuts at r^2 > R (R the disk radius, also under KNN links)."""
+        return math.sqrt(self.radius) if self.published else self.rho
+
+    @property
+    def potential_kind(self) -> str:
+        """The potential in use: ``potential``, or 'tanner' (the published code's)."""
+        return "tanner" if self.published else self.potential
+
+    @property
+    def spacing(self) -> float:
+        """Minimum initial distance between agents in use: ``min_dist`` or 0.1 m."""
+        return PUBLISHED_MIN_DIST if self.published else self.min_dist
+
+    @property
+    def bias_fraction(self) -> float:
+        """The flock-wide velocity bias is uniform in +-bias_fraction * v_init per axis: 0.3
+        (the paper's text) or 1.0 (the published code's v_bias = v_max)."""
+        return 1.0 if self.published else 0.3
+
+    @property
+    def cost_from(self) -> int:
+        """First state the cost charges: 1 (each action charged for the state it produces) or
+        0 (the published code: each action charged for the state it acts on, t = 0..T-1)."""
+        return 0 if self.published else 1
+
+    @property
     def disc_radius(self) -> float:
         """Radius of the disc the initial positions are drawn from."""
         if self.init_disc == "sqrt_n":
@@ -151,9 +221,13 @@ class FlockConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict. ``link_model`` is left out while every link model is off (it then
-        changes nothing), so configs, trajectories and recordings of the paper's radio are
-        unchanged; ``from_dict`` fills the default back in."""
+        changes nothing), and ``dynamics`` while it is 'paper', so configs, trajectories and
+        recordings of the paper's setting are unchanged; ``from_dict`` fills the defaults
+        back in."""
         out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        if not self.published:
+            # the paper's setting writes what it wrote before the field existed
+            del out["dynamics"]
         if self.link_model.enabled:
             out["link_model"] = self.link_model.to_dict()
         else:

@@ -90,7 +90,8 @@ class Episode:
         self.fallback = np.zeros((T, n), bool)
         """(T, N) bool: the driver marked agent i's action at t as a fallback."""
         self.cost = 0.0
-        """Eq. (2) so far: the spread of v(1..t) summed, grown by one state per applied step."""
+        """Eq. (2) so far, grown by one state per applied step: the spread of v(1..t) summed
+        (v(0..t-1) where ``cfg.cost_from`` is 0)."""
         self.positions[0], self.velocities[0] = self.phys.positions, self.phys.velocities
         self.t = 0
         self._relay: Relay | None = None
@@ -146,9 +147,13 @@ class Episode:
             down = ~self.radio.acting(t)
             if down.any():
                 u, mark = self.fallback_action(u, down), mark | down
-        self.actions[t] = applied = self.phys.step(saturate(u))
+        # Saturate the command at u_limit (U_MAX / u_gain), so the acceleration the plant
+        # applies, u_gain * u, is the one limited to +-U_MAX (docs/CORE.md, "Two settings").
+        applied = saturate(u, self.cfg.u_limit)
+        self.actions[t] = applied
+        self.phys.step(self.cfg.u_gain * applied)
         self.positions[t + 1], self.velocities[t + 1] = self.phys.positions, self.phys.velocities
-        self.cost += float(velocity_spread(self.velocities[t + 1]))
+        self.cost += float(velocity_spread(self.velocities[t + 1 - self.cfg.cost_from]))
         self.links.append(relay.links, relay.codes)
         self.received.append(relay.received)
         self.fallback[t] = mark
@@ -180,5 +185,5 @@ class Episode:
         T = self.t
         return Trajectory(self.positions[:T + 1], self.velocities[:T + 1], self.actions[:T],
                           self.received.head(T), self.links.head(T).graphs(), self.seed,
-                          controller, images)
+                          controller, images, self.cfg.cost_from)
 

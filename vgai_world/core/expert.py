@@ -26,7 +26,7 @@ def potential(d: np.ndarray, rho: float, kind: str = "paper") -> np.ndarray:
 
 def repulsion(
     positions: np.ndarray, rho: float, kind: str = "paper",
-    adj: EdgeList | np.ndarray | None = None
+    adj: EdgeList | np.ndarray | None = None, scale: float = 1.0
 ) -> np.ndarray:
     """-sum_j grad_{r_i} U(r_i, r_j) over pairs closer than rho (restricted to the links of
     ``adj``, an ``EdgeList`` or a dense (N, N) bool, if given: the force of j on i counts at i
@@ -34,9 +34,10 @@ def repulsion(
 
     Only pairs within rho contribute: over all pairs a KD-tree finds them, O(N log N + pairs);
     restricted to ``adj`` the links themselves are the candidates, O(E) with no tree.
+    ``scale`` multiplies the gradient (0.1 in the published code's setting).
     """
     if adj is not None:
-        return _repulsion_on(positions, as_edges(adj), rho, kind)
+        return _repulsion_on(positions, as_edges(adj), rho, kind, scale)
     n = len(positions)
     out = np.zeros((n, 2))
     from scipy.spatial import cKDTree  # lazy: agent hosts import this module, not scipy
@@ -49,12 +50,15 @@ def repulsion(
     # Coincident agents give no defined direction; treat the pair as exerting no force.
     d2 = np.where(d2 > 0, d2, np.inf)
     f = 2.0 * rij * (1.0 / d2**2 + _SIGN[kind] / d2)[:, None]
+    if scale != 1.0:
+        f = scale * f
     np.add.at(out, i, f)
     np.add.at(out, j, -f)
     return out
 
 
-def _repulsion_on(positions: np.ndarray, edges: EdgeList, rho: float, kind: str) -> np.ndarray:
+def _repulsion_on(positions: np.ndarray, edges: EdgeList, rho: float, kind: str,
+                  scale: float = 1.0) -> np.ndarray:
     """``repulsion`` over the links of ``edges``: at receiver i the force of every sender j it
     hears with 0 < |r_ij| <= rho, summed per receiver in edge order."""
     i, j = edges.recv, edges.send
@@ -63,16 +67,20 @@ def _repulsion_on(positions: np.ndarray, edges: EdgeList, rho: float, kind: str)
     near = (d2 <= rho * rho) & (d2 > 0)
     d2n = d2[near]
     f = 2.0 * rij[near] * (1.0 / d2n**2 + _SIGN[kind] / d2n)[:, None]
+    if scale != 1.0:
+        f = scale * f
     return edges.select(near).segment_sum(f)
 
 
 def centralized_action(
-    positions: np.ndarray, velocities: np.ndarray, rho: float, kind: str = "paper"
+    positions: np.ndarray, velocities: np.ndarray, rho: float, kind: str = "paper",
+    scale: float = 1.0
 ) -> np.ndarray:
-    """Eq. (3): u_i = -sum_j (v_i - v_j) - sum_j grad U, over all agents (unsaturated)."""
+    """Eq. (3): u_i = -sum_j (v_i - v_j) - scale * sum_j grad U, over all agents
+    (unsaturated)."""
     n = len(velocities)
     consensus = -(n * velocities - velocities.sum(axis=0, keepdims=True))
-    return consensus + repulsion(positions, rho, kind)
+    return consensus + repulsion(positions, rho, kind, scale=scale)
 
 
 def local_action(
@@ -81,13 +89,14 @@ def local_action(
     adj: EdgeList | np.ndarray,
     rho: float,
     kind: str = "paper",
+    scale: float = 1.0,
 ) -> np.ndarray:
     """Eq. (3) restricted to one-hop neighbours: agent i sums only over the senders j it hears
     (``adj``: the delivered graph as an ``EdgeList``, or dense (N, N) bool). O(N log N + E)."""
     edges = as_edges(adj)
     deg = edges.in_degree().astype(np.float64)[:, None]
     consensus = -(deg * velocities - edges.segment_sum(velocities[edges.send]))
-    return consensus + repulsion(positions, rho, kind, adj=edges)
+    return consensus + repulsion(positions, rho, kind, adj=edges, scale=scale)
 
 
 def local_action_one(
@@ -97,6 +106,7 @@ def local_action_one(
     v_nbrs: np.ndarray,
     rho: float,
     kind: str = "paper",
+    scale: float = 1.0,
 ) -> np.ndarray:
     """The position-based controller as agent i computes it from its neighbours' states."""
     u = -(len(v_nbrs) * v_i - v_nbrs.sum(axis=0)) if len(v_nbrs) else np.zeros(2)
@@ -105,7 +115,10 @@ def local_action_one(
         d = np.sqrt(np.einsum("ij,ij->i", rij, rij))
         close = (d <= rho) & (d > 0)
         d2 = d[close] ** 2
-        u = u + (2.0 * rij[close] * (1.0 / d2**2 + _SIGN[kind] / d2)[:, None]).sum(axis=0)
+        f = 2.0 * rij[close] * (1.0 / d2**2 + _SIGN[kind] / d2)[:, None]
+        if scale != 1.0:
+            f = scale * f
+        u = u + f.sum(axis=0)
     return u
 
 
@@ -156,11 +169,17 @@ class CentralizedController:
     needs_images = False
     decentralized = False
 
-    def __init__(self, rho: float, kind: str = "paper") -> None:
-        self.rho, self.kind = rho, kind
+    def __init__(self, rho: float, kind: str = "paper", scale: float = 1.0) -> None:
+        self.rho, self.kind, self.scale = rho, kind, scale
+
+    @classmethod
+    def from_config(cls, cfg) -> CentralizedController:  # cfg: FlockConfig
+        """The expert of ``cfg``'s setting (cut-off, potential and gradient scale in use)."""
+        return cls(cfg.cutoff, cfg.potential_kind, cfg.grad_scale)
 
     def reset(self, n: int) -> None:
         pass
 
     def act(self, step) -> np.ndarray:  # step: StepInput
-        return centralized_action(step.positions, step.velocities, self.rho, self.kind)
+        return centralized_action(step.positions, step.velocities, self.rho, self.kind,
+                                  self.scale)

@@ -58,6 +58,11 @@ def reachable_edges(positions: np.ndarray, cfg: FlockConfig) -> EdgeList:
     """The communication graph at these positions under the configured link model."""
     if cfg.comm == "disk":
         return disk_edges(positions, cfg.radius)
+    if cfg.published:
+        # The published code keeps the neighbours strictly closer than the K-th nearest other
+        # (its threshold is the (K+1)-th smallest distance of a row that holds the agent's own
+        # zero), i.e. the K - 1 nearest, then symmetrizes with sign(A + A^T).
+        return knn_edges(positions, cfg.k_nn - 1, "union")
     return knn_edges(positions, cfg.k_nn, cfg.knn_symmetry)
 
 

@@ -54,11 +54,11 @@ def violations(positions: np.ndarray, cfg: FlockConfig) -> np.ndarray:
     (for a too-close pair, the higher index is the offender). Whole-swarm check, O(N log N)."""
     deg = disk_graph(positions, cfg.radius).sum(axis=1)
     bad = set(np.flatnonzero(deg < cfg.min_degree).tolist())
-    if cfg.min_dist > 0:
-        pairs = cKDTree(positions).query_pairs(cfg.min_dist, output_type="ndarray")
+    if cfg.spacing > 0:
+        pairs = cKDTree(positions).query_pairs(cfg.spacing, output_type="ndarray")
         # query_pairs is inclusive; the rule forbids only strictly closer pairs
         for i, j in pairs:
-            if np.linalg.norm(positions[i] - positions[j]) < cfg.min_dist:
+            if np.linalg.norm(positions[i] - positions[j]) < cfg.spacing:
                 bad.add(int(max(i, j)))
     return np.array(sorted(bad), dtype=int)
 
@@ -74,9 +74,9 @@ class _Violations:
 
     def __init__(self, pos: np.ndarray, cfg: FlockConfig, disc_radius: float) -> None:
         self.pos, self.n = pos, len(pos)
-        self.min_degree, self.md = cfg.min_degree, cfg.min_dist
-        self.r2, self.md2 = cfg.radius * cfg.radius, cfg.min_dist * cfg.min_dist
-        reach = max(cfg.radius, cfg.min_dist)
+        self.min_degree, self.md = cfg.min_degree, cfg.spacing
+        self.r2, self.md2 = cfg.radius * cfg.radius, cfg.spacing * cfg.spacing
+        reach = max(cfg.radius, cfg.spacing)
         # Cells a bit wider than the largest search radius, so every pair that passes a
         # predicate (after rounding) lies in the same or an adjacent cell; at most ~1000 cells a
         # side, however small the radii.
@@ -186,7 +186,8 @@ def _sample_initial_state_reference(cfg: FlockConfig, seed: int) -> InitialState
         pos[i] = _uniform_disc(rng, 1, cfg.disc_radius)[0]
         redraws += 1
     vel = rng.uniform(-cfg.v_init, cfg.v_init, size=(cfg.n, 2))
-    vel += rng.uniform(-0.3 * cfg.v_init, 0.3 * cfg.v_init, size=(1, 2))
+    vel += rng.uniform(-cfg.bias_fraction * cfg.v_init, cfg.bias_fraction * cfg.v_init,
+                       size=(1, 2))
     return InitialState(pos, vel, redraws)
 
 
@@ -207,7 +208,7 @@ def sample_initial_state(cfg: FlockConfig, seed: int | None = None) -> InitialSt
                 f"no valid initial state for n={cfg.n}, radius={cfg.radius}, disc radius "
                 f"{cfg.disc_radius:.2f} ({cfg.init_disc}) after {redraws} redraws: {len(bad)} "
                 f"agents still break a rule ({few} have fewer than min_degree={cfg.min_degree} "
-                f"disk neighbours, {close} are closer than min_dist={cfg.min_dist} to another). "
+                f"disk neighbours, {close} are closer than min_dist={cfg.spacing} to another). "
                 f"Too few neighbours: use a denser disc (--init-disc quarter_n), a larger "
                 f"--radius or a smaller --min-degree; too close: a sparser disc (--init-disc "
                 f"constant_density) or a smaller --min-dist"
@@ -218,6 +219,7 @@ def sample_initial_state(cfg: FlockConfig, seed: int | None = None) -> InitialSt
         state.move(i, _uniform_disc(rng, 1, cfg.disc_radius)[0])
         redraws += 1
     vel = rng.uniform(-cfg.v_init, cfg.v_init, size=(cfg.n, 2))
-    vel += rng.uniform(-0.3 * cfg.v_init, 0.3 * cfg.v_init, size=(1, 2))
+    vel += rng.uniform(-cfg.bias_fraction * cfg.v_init, cfg.bias_fraction * cfg.v_init,
+                       size=(1, 2))
     log.debug("seed %d: initial state after %d redraws", seed, redraws)
     return InitialState(pos, vel, redraws)

@@ -53,6 +53,8 @@ class Trajectory:
     seed: int
     controller: str
     images: np.ndarray | None = None  # (T, N, H, W[, 3]) uint8 if kept
+    cost_from: int = 1
+    """First state the cost charges (``FlockConfig.cost_from``: 1 paper, 0 published code)."""
 
     @property
     def adj(self) -> np.ndarray:
@@ -66,7 +68,7 @@ class Trajectory:
 
     @property
     def cost(self) -> float:
-        return trajectory_cost(self.velocities)
+        return trajectory_cost(self.velocities, self.cost_from)
 
     @property
     def final_spread(self) -> float:
@@ -117,7 +119,9 @@ class Trajectory:
                 controller=meta["controller"],
                 images=z["images"] if "images" in z.files else None,
             )
-        return traj, FlockConfig.from_dict(meta["config"])
+        cfg = FlockConfig.from_dict(meta["config"])
+        traj.cost_from = cfg.cost_from
+        return traj, cfg
 
 
 def rollout(
