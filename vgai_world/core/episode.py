@@ -153,7 +153,7 @@ class Episode:
         self.actions[t] = applied
         self.phys.step(self.cfg.u_gain * applied)
         self.positions[t + 1], self.velocities[t + 1] = self.phys.positions, self.phys.velocities
-        self.cost += float(velocity_spread(self.velocities[t + 1 - self.cfg.cost_from]))
+        self.cost += float(velocity_spread(self.velocities[t + self.cfg.cost_from]))
         self.links.append(relay.links, relay.codes)
         self.received.append(relay.received)
         self.fallback[t] = mark

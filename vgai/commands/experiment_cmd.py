@@ -1,0 +1,95 @@
+"""Fill in one of the paper's tables: train what is missing, evaluate, write Markdown + JSON.
+
+    vgai experiment II --dynamics published-code --budget 500
+    vgai experiment V --budget 500 --rows local,dagnn,grnn
+    vgai experiment IV --comm disk --dry-run          # what exists, what would be trained
+
+Every learned cell uses a shipped checkpoint whose training config is the cell's, else a
+finished run in runs/experiments/<dynamics>/<cell>/, else trains one there at --budget
+optimizer updates per phase (perfect-state rows; vision rows only with --train-vision).
+Training resumes where an interrupted call stopped and finished cells are skipped; a cell
+shared by several tables (e.g. the default column) is trained and scored once. Each column is
+evaluated on the held-out seeds against the centralized expert of its own config. Writes
+OUT/<dynamics>/table-<T>.md and .json and prints the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import shlex
+import sys
+import time
+from pathlib import Path
+
+from vgai.cli_config import parse_seeds
+from vgai_world.core.config import DYNAMICS, ConfigError
+
+log = logging.getLogger(__name__)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from vgai_train.experiments import LEARNED_ROWS, ROW_NAMES, TABLES
+
+    p.add_argument("table", choices=tuple(TABLES), help="the paper's table (Roman numeral)")
+    p.add_argument("--dynamics", choices=DYNAMICS, default="paper",
+                   help="setting: the paper's equations or the published code's offline model "
+                        "(docs/CORE.md, 'Two settings'; default paper)")
+    p.add_argument("--budget", type=int, default=500,
+                   help="optimizer updates per training phase of a cell trained here (the "
+                        "shipped perfect-state checkpoints used 2000; default 500)")
+    p.add_argument("--seeds", type=parse_seeds, default=parse_seeds("1000:1020"),
+                   help="held-out evaluation seeds (default 1000:1020)")
+    p.add_argument("--comm", default=None,
+                   help="comma list of link models to run (default: every one the table has)")
+    p.add_argument("--rows", default=None,
+                   help=f"comma list of rows ({', '.join(ROW_NAMES)}; default all)")
+    p.add_argument("--train-vision", action=argparse.BooleanOptionalAction, default=False,
+                   help="also train missing VGAI cells (hours each on a CPU; default off)")
+    p.add_argument("--dry-run", action="store_true",
+                   help="train and evaluate nothing: show what exists and what would be trained")
+    p.add_argument("--out", type=Path, default=Path("runs/experiments"),
+                   help="root of the runs, the evaluation cache and the tables")
+    p.set_defaults(_learned=LEARNED_ROWS)
+
+
+def _list(text: str | None, known, what: str) -> list[str] | None:
+    if text is None:
+        return None
+    out = [s.strip() for s in text.split(",") if s.strip()]
+    bad = [s for s in out if s not in known]
+    if bad or not out:
+        raise ConfigError(f"--{what} {text!r}: use a comma list of {', '.join(known)}")
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    from vgai_train.experiments import TABLES, ROW_NAMES, Runner, to_json, to_markdown
+
+    table = TABLES[args.table]
+    rows = _list(args.rows, tuple(ROW_NAMES), "rows")
+    comms = _list(args.comm, table.comms, "comm")
+    train_rows = ["dagnn", "grnn"] + (["vis-dagnn", "vis-grnn"] if args.train_vision else [])
+    runner = Runner(args.dynamics, args.out, args.budget, args.seeds, train_rows=train_rows,
+                    rows=rows, comms=comms, dry_run=args.dry_run)
+    t0 = time.monotonic()
+    cells = runner.run(table)
+    command = "vgai experiment " + shlex.join(sys.argv[2:] if len(sys.argv) > 2 else
+                                               [args.table])
+    md = to_markdown(table, args.dynamics, cells, command, args.seeds)
+    print(md)
+    if args.dry_run:
+        for c in cells:
+            print(f"{c.comm:>5} {c.value:>5g} {c.row:<10} {c.source}")
+        return 0
+    out = args.out / args.dynamics
+    out.mkdir(parents=True, exist_ok=True)
+    (out / f"table-{table.name}.md").write_text(md + "\n")
+    doc = to_json(table, args.dynamics, cells, command, args.seeds, args.budget)
+    doc["wall_s"] = round(time.monotonic() - t0, 1)
+    doc["trained"] = [{"run": r, "wall_s": round(w, 1)} for r, w in runner.trained]
+    (out / f"table-{table.name}.json").write_text(json.dumps(doc, indent=1))
+    print(f"\nwrote {out}/table-{table.name}.md and .json; trained {len(runner.trained)} "
+          f"run(s) in {time.monotonic() - t0:.0f} s", file=sys.stderr)
+    return 0

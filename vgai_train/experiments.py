@@ -1,0 +1,443 @@
+"""The paper's tables as data, and the runner that fills them in (``vgai experiment``).
+
+A table (``TABLES``) is a list of columns (one swept value: K - 1, F, v_init, R, K_NN) per
+link model, and rows (controllers). Every cell is one controller under one (setting, link
+model, value) configuration: ``centralized`` and ``local`` need no training; a learned cell
+uses, in order,
+
+1. a shipped checkpoint (``checkpoints/<arch>-<comm>``) whose training config is the cell's
+   (the default column of the paper setting), with its card's numbers where the card was
+   scored on the same seeds and config (the vision ones: re-rendering 20 episodes costs ~10
+   minutes a controller here);
+2. a finished run in ``runs/experiments/<setting>/<cell key>/`` (trained by an earlier call;
+   a cell's key names its arch, link model, non-default values and update budget, so one run
+   serves every table that has the cell, e.g. the default column of Tables II, IV and V);
+3. otherwise it trains that run (``vgai_train.trainer.train_run``: resumable, so an
+   interrupted call continues where it stopped) at ``budget`` updates per phase, if the row is
+   trainable in this call (perfect-state rows by default; vision rows only with
+   ``train_vision``), else the cell stays empty with the reason.
+
+Each column is then evaluated on the held-out seeds (centralized, the normaliser, and every
+row with a controller), and results are cached per (config, controller, weights, seeds) in
+``runs/experiments/<setting>/eval/``, so columns shared between tables are scored once.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import logging
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from vgai_train.config import TrainConfig, preset
+from vgai_world.core.config import DYNAMICS, ConfigError, FlockConfig
+
+log = logging.getLogger(__name__)
+
+ROW_NAMES = {"local": "Position-based", "dagnn": "DAGNN", "grnn": "GRNN",
+             "vis-dagnn": "VGAI (CNN + DAGNN)", "vis-grnn": "VGAI (CNN + GRNN)"}
+LEARNED_ROWS = ("dagnn", "grnn", "vis-dagnn", "vis-grnn")
+FULL_BUDGET = 2000
+"""Updates per phase of the shipped perfect-state checkpoints (TrainConfig.updates)."""
+ARCH_TRAIN: dict[str, dict[str, Any]] = {"grnn": {"hidden": 128, "readout": (128,)}}
+"""Per-architecture training overrides on the paper preset: the shipped GRNNs' H = 128 and
+128-unit readout (RESULTS.md: better than the paper-literal H = 64, linear C), so a trained
+cell and the shipped default of the same row are the same model."""
+
+
+@dataclass(frozen=True)
+class Table:
+    """One of the paper's tables: a swept parameter, its values, the link models it has and
+    the paper's numbers (row -> one number per value, None where the paper has '---')."""
+
+    name: str
+    title: str
+    param: str
+    """Column label, as the paper writes it."""
+    values: tuple[float, ...]
+    comms: tuple[str, ...]
+    rows: tuple[str, ...]
+    paper: dict[str, dict[str, tuple[float | None, ...]]]
+    """comm -> row -> the paper's normalized costs, one per value."""
+    applies_to: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    """Row -> the values where the row exists (default: all); e.g. Table III's perfect-state
+    rows only at F = 6."""
+    note: str = ""
+
+    def overrides(self, value: float, row: str) -> tuple[dict[str, Any], dict[str, Any]]:
+        """(flock, train) overrides of a cell of column ``value``."""
+        if self.name == "II":
+            return {}, {"taps": int(value) + 1}
+        if self.name == "III":
+            return {}, ({"features": int(value)} if row.startswith("vis-") else {})
+        if self.name == "IV":
+            return {"v_init": float(value)}, {}
+        if self.name == "V":
+            return {"radius": float(value)}, {}
+        if self.name == "VI":
+            return {"k_nn": int(value)}, {}
+        raise ConfigError(f"table {self.name}: no parameter mapping")
+
+    def has(self, row: str, value: float) -> bool:
+        return value in self.applies_to.get(row, self.values)
+
+
+def _same(*xs: float) -> tuple[float, ...]:
+    return tuple(xs)
+
+
+TABLES: dict[str, Table] = {t.name: t for t in (
+    Table("II", "Number of communication exchanges K - 1 (F = 24, v_init = 3 m/s)", "K - 1",
+          (1, 2, 3), ("disk", "knn"), ("local", "dagnn", "grnn", "vis-dagnn", "vis-grnn"),
+          {"disk": {"local": _same(4.13, 4.13, 4.13), "dagnn": (2.14, 1.82, 1.70),
+                    "grnn": (1.99, 1.79, 1.66), "vis-dagnn": (2.67, 2.46, 2.26),
+                    "vis-grnn": (2.55, 2.33, 2.24)},
+           "knn": {"local": _same(4.13, 4.13, 4.13), "dagnn": (2.15, 1.88, 1.61),
+                   "grnn": (2.13, 1.78, 1.55), "vis-dagnn": (2.66, 2.40, 2.24),
+                   "vis-grnn": (2.46, 2.33, 2.21)}},
+          note="The paper gives one position-based cost, 4.13, for every K (its caption)."),
+    Table("III", "Feature size F (K = 4)", "F", (6, 12, 24), ("disk", "knn"),
+          ("local", "dagnn", "grnn", "vis-dagnn", "vis-grnn"),
+          {"disk": {"local": _same(3.97, 3.97, 3.97), "dagnn": (1.70, None, None),
+                    "grnn": (1.66, None, None), "vis-dagnn": (2.37, 2.38, 2.26),
+                    "vis-grnn": (2.31, 2.26, 2.24)},
+           "knn": {"local": _same(3.97, 3.97, 3.97), "dagnn": (1.61, None, None),
+                   "grnn": (1.55, None, None), "vis-dagnn": (2.29, 2.26, 2.24),
+                   "vis-grnn": (2.23, 2.23, 2.21)}},
+          applies_to={"dagnn": (6,), "grnn": (6,)},
+          note="Perfect-state controllers always see the 6 exact features (the paper's F = 6 "
+               "column); the position-based cost is the caption's 3.97."),
+    Table("IV", "Maximum initial velocity v_init (m/s)", "v_init", (1.0, 2.0, 3.0),
+          ("disk", "knn"), ("local", "dagnn", "grnn", "vis-dagnn", "vis-grnn"),
+          {"disk": {"local": (3.36, 3.57, 4.32), "dagnn": (1.58, 1.63, 1.70),
+                    "grnn": (1.55, 1.61, 1.66), "vis-dagnn": (1.97, 2.10, 2.26),
+                    "vis-grnn": (1.98, 2.08, 2.24)},
+           "knn": {"local": (3.36, 3.57, 4.32), "dagnn": (1.54, 1.61, 1.61),
+                   "grnn": (1.48, 1.52, 1.55), "vis-dagnn": (1.88, 2.11, 2.24),
+                   "vis-grnn": (1.86, 2.04, 2.21)}},
+          note="Learned controllers are trained at the column's v_init."),
+    Table("V", "Disk radius R (m)", "R", (1.0, 1.5, 2.0), ("disk",),
+          ("local", "dagnn", "grnn", "vis-dagnn", "vis-grnn"),
+          {"disk": {"local": (4.58, 3.93, 2.57), "dagnn": (1.95, 1.70, 1.59),
+                    "grnn": (1.90, 1.61, 1.54), "vis-dagnn": (2.65, 2.26, 1.77),
+                    "vis-grnn": (2.51, 2.24, 1.67)}}),
+    Table("VI", "Number of KNN neighbours K_NN", "K_NN", (7, 10, 15), ("knn",),
+          ("local", "dagnn", "grnn", "vis-dagnn", "vis-grnn"),
+          {"knn": {"local": (4.58, 3.93, 2.57), "dagnn": (1.82, 1.61, 1.49),
+                   "grnn": (1.79, 1.55, 1.40), "vis-dagnn": (2.49, 2.24, 1.73),
+                   "vis-grnn": (2.44, 2.21, 1.59)}},
+          note="The paper's position-based row repeats Table V's numbers."),
+)}
+
+
+@dataclass
+class Cell:
+    """One (row, column) of a table under one link model."""
+
+    row: str
+    comm: str
+    value: float
+    ours: dict[str, Any] | None = None
+    """Aggregate of the evaluation (normalized_mean, normalized_std, ...), or None."""
+    paper: float | None = None
+    source: str = ""
+    """Where the controller came from: 'no training', 'shipped NAME', 'trained DIR', or why
+    the cell is empty."""
+    budget: int | None = None
+    """Updates per training phase of the weights used (None: no training)."""
+    checkpoint: str | None = None
+
+
+def cell_configs(table: Table, dynamics: str, comm: str, value: float, row: str,
+                 budget: int) -> tuple[FlockConfig, TrainConfig | None]:
+    """The flock config of a column and, for learned rows, the cell's training config: the
+    paper preset with the column's overrides, ``ARCH_TRAIN``, ``budget`` updates per phase,
+    one thread and no built-in evaluation (the runner scores on its own seeds)."""
+    fo, to = table.overrides(value, row)
+    base, train, _ = preset("paper", row if row in LEARNED_ROWS else "dagnn", comm)
+    flock = base.replace(dynamics=dynamics, **fo)
+    if row not in LEARNED_ROWS:
+        return flock, None
+    train = dataclasses.replace(train, **ARCH_TRAIN.get(row, {}), **to, updates=budget,
+                                threads=1, eval_seeds=0)
+    return flock, train
+
+
+def cell_key(flock: FlockConfig, train: TrainConfig) -> str:
+    """Run folder name of a learned cell: arch, link model, the values that differ from the
+    paper preset's, and the update budget."""
+    base_flock, base_train, _ = preset("paper", train.arch, flock.comm)
+    parts = [flock.comm, train.arch]
+    for k in ("v_init", "radius", "k_nn", "n"):
+        if getattr(flock, k) != getattr(base_flock, k):
+            parts.append(f"{k}{getattr(flock, k):g}")
+    for k in ("taps", "features"):
+        if getattr(train, k) != getattr(base_train, k) and (k != "features" or train.vision):
+            parts.append(f"{k}{getattr(train, k)}")
+    parts.append(f"u{train.updates}")
+    return "-".join(parts)
+
+
+def _identity(train: dict[str, Any]) -> dict[str, Any]:
+    from vgai_train.trainer import RUNTIME_ONLY
+
+    keep = {k: v for k, v in train.items() if k not in RUNTIME_ONLY}
+    keep["mlp"], keep["readout"] = list(keep.get("mlp", [])), list(keep.get("readout", []))
+    return keep
+
+
+def shipped_match(flock: FlockConfig, train: TrainConfig) -> Path | None:
+    """The shipped checkpoint trained with exactly this cell's configs (training budget
+    aside: a shipped one is the full-budget run of its cell), or None."""
+    from vgai_agent import zoo
+
+    ckpt = zoo.shipped().get(f"{train.arch}-{flock.comm}")
+    if ckpt is None:
+        return None
+    meta = json.loads((ckpt / "config.json").read_text())
+    mine = flock.to_dict()
+    theirs = FlockConfig.from_dict(meta["flock"]).to_dict()
+    mine.pop("seed", None)
+    theirs.pop("seed", None)
+    if mine != theirs:
+        return None
+    ignore = {"updates", "dagger_updates"}  # the budget: shipped runs are full-budget
+    t_mine = {k: v for k, v in _identity(train.to_dict()).items() if k not in ignore}
+    t_theirs = TrainConfig.from_dict(meta["train"]).to_dict()
+    t_theirs = {k: v for k, v in _identity(t_theirs).items() if k not in ignore}
+    # the vision recipes differ in ways the paper preset does not give (render size, frames,
+    # aux losses): for vision rows the architecture, K and F are what the cell asks for
+    keys = ("arch", "taps", "features") if train.vision else tuple(t_mine)
+    if any(t_mine.get(k) != t_theirs.get(k) for k in keys):
+        return None
+    return ckpt
+
+
+def card_result(ckpt: Path, flock: FlockConfig, seeds: Sequence[int]) -> dict[str, Any] | None:
+    """A shipped checkpoint's own card numbers when they were scored on ``seeds`` in this
+    column's config (N, link model, steps, paper setting), else None."""
+    path = ckpt / "card.json"
+    if not path.is_file() or flock.published:
+        return None
+    card = json.loads(path.read_text())
+    ev = card.get("eval") or {}
+    if (ev.get("seeds") != list(seeds) or ev.get("n") != flock.n or ev.get("comm") != flock.comm
+            or ev.get("steps") != flock.steps):
+        return None
+    got = (ev.get("normalized_cost") or {}).get(ckpt.name)
+    if not got:
+        return None
+    return {k: got[k] for k in ("normalized_mean", "normalized_std", "cost_mean",
+                                "final_spread_mean", "converged_fraction") if k in got}
+
+
+def _eval_key(flock: FlockConfig, name: str, checkpoint: str | None, seeds: Sequence[int]
+              ) -> str:
+    doc = json.dumps({"flock": flock.to_dict(), "controller": name, "checkpoint": checkpoint,
+                      "seeds": list(seeds)}, sort_keys=True)
+    return hashlib.sha256(doc.encode()).hexdigest()[:16]
+
+
+class Runner:
+    """Fills in tables for one setting (``dynamics``): trains what is missing, evaluates,
+    caches. ``root``: runs/experiments (per-setting subfolders)."""
+
+    def __init__(self, dynamics: str, root: Path, budget: int, seeds: Sequence[int],
+                 train_rows: Sequence[str] = ("dagnn", "grnn"), rows: Sequence[str] | None = None,
+                 comms: Sequence[str] | None = None, dry_run: bool = False) -> None:
+        if dynamics not in DYNAMICS:
+            raise ConfigError(f"dynamics={dynamics!r}: use one of {DYNAMICS}")
+        if budget < 1:
+            raise ConfigError(f"budget={budget}: updates per training phase, at least 1")
+        self.dynamics, self.budget, self.seeds = dynamics, budget, list(seeds)
+        self.root = Path(root) / dynamics
+        self.train_rows, self.rows, self.comms = tuple(train_rows), rows, comms
+        self.dry_run = dry_run
+        self.trained: list[tuple[str, float]] = []
+        """(run folder, wall seconds) of every run trained by this runner."""
+
+    # -- learned cells ----------------------------------------------------------------------
+    def weights(self, flock: FlockConfig, train: TrainConfig) -> tuple[Path | None, str, int | None]:
+        """(checkpoint DIR or None, source, budget) of a learned cell; trains it if allowed."""
+        ckpt = shipped_match(flock, train)
+        if ckpt is not None:
+            return ckpt, f"shipped {ckpt.name}", _budget_of(ckpt)
+        run = self.root / cell_key(flock, train)
+        if (run / "model.pt").is_file():
+            return run, f"trained {run}", train.updates
+        if train.arch not in self.train_rows:
+            return None, "not trained (budget)", None
+        if self.dry_run:
+            return None, f"would train {run}", None
+        return self._train(run, flock, train), f"trained {run}", train.updates
+
+    def _train(self, run: Path, flock: FlockConfig, train: TrainConfig) -> Path:
+        from vgai_train.run_lock import RunLock
+        from vgai_train.trainer import train_run
+
+        log.info("training %s (%d updates per phase) ...", run, train.updates)
+        t0 = time.monotonic()
+        with RunLock(run):
+            train_run(run, flock, train, {})
+        wall = time.monotonic() - t0
+        self.trained.append((str(run), wall))
+        log.info("trained %s in %.0f s", run, wall)
+        return run
+
+    # -- evaluation ------------------------------------------------------------------------
+    def evaluate_column(self, flock: FlockConfig, ctrls: dict[str, Path | None]
+                        ) -> dict[str, dict[str, Any]]:
+        """Aggregates per row for one column: cached ones read back, the rest evaluated
+        together on the same initial states (the expert always runs as the normaliser)."""
+        from vgai_agent.registry import make_controller
+        from vgai_train.evaluate import evaluate
+
+        cache = self.root / "eval"
+        out: dict[str, dict[str, Any]] = {}
+        todo: dict[str, Path | None] = {}
+        for row, ckpt in ctrls.items():
+            path = cache / f"{_eval_key(flock, row, str(ckpt) if ckpt else None, self.seeds)}.json"
+            if path.is_file():
+                out[row] = json.loads(path.read_text())["aggregate"]
+            else:
+                todo[row] = ckpt
+        if not todo or self.dry_run:
+            return out
+        built = [make_controller(row, flock, checkpoint=ckpt) for row, ckpt in todo.items()]
+        for c, row in zip(built, todo, strict=True):
+            c.name = row
+        sources = None
+        if any(c.needs_images for c in built):
+            from vgai.commands.eval_cmd import image_sources
+
+            sources = image_sources(flock, built, env=None, degrade=None, keep_images=False)
+        t0 = time.monotonic()
+        sums = evaluate(flock, built, self.seeds, sources=sources)
+        log.info("evaluated %s on %d seeds in %.0f s", ", ".join(todo), len(self.seeds),
+                 time.monotonic() - t0)
+        cache.mkdir(parents=True, exist_ok=True)
+        for s in sums:
+            agg = s.aggregate()
+            ckpt = todo[s.name]
+            key = _eval_key(flock, s.name, str(ckpt) if ckpt else None, self.seeds)
+            (cache / f"{key}.json").write_text(json.dumps({
+                "flock": flock.to_dict(), "controller": s.name,
+                "checkpoint": str(ckpt) if ckpt else None, "seeds": self.seeds,
+                "aggregate": agg, "per_seed": [r.normalized for r in s.per_seed]}, indent=1))
+            out[s.name] = agg
+        return out
+
+    # -- a table ---------------------------------------------------------------------------
+    def run(self, table: Table) -> list[Cell]:
+        """Every cell of ``table`` (this runner's rows and link models), trained as allowed
+        and evaluated."""
+        cells: list[Cell] = []
+        comms = [c for c in table.comms if self.comms is None or c in self.comms]
+        rows = [r for r in table.rows if self.rows is None or r in self.rows]
+        for comm in comms:
+            for j, value in enumerate(table.values):
+                flock, _ = cell_configs(table, self.dynamics, comm, value, "local", self.budget)
+                col: dict[str, Cell] = {}
+                ctrls: dict[str, Path | None] = {}
+                cards: dict[str, dict[str, Any]] = {}
+                for row in rows:
+                    cell = Cell(row, comm, value, paper=table.paper[comm][row][j])
+                    col[row] = cell
+                    if not table.has(row, value):
+                        cell.source = "n/a"
+                        continue
+                    if row == "local":
+                        cell.source = "no training"
+                        ctrls[row] = None
+                        continue
+                    f2, train = cell_configs(table, self.dynamics, comm, value, row,
+                                             self.budget)
+                    assert train is not None and f2 == flock
+                    ckpt, cell.source, cell.budget = self.weights(flock, train)
+                    cell.checkpoint = str(ckpt) if ckpt else None
+                    if ckpt is None:
+                        continue
+                    card = card_result(ckpt, flock, self.seeds) if train.vision else None
+                    if card is not None:
+                        cards[row] = card
+                        cell.source += " (its card's evaluation)"
+                    else:
+                        ctrls[row] = ckpt
+                got = self.evaluate_column(flock, ctrls)
+                got.update(cards)
+                for row, cell in col.items():
+                    cell.ours = got.get(row)
+                    cells.append(cell)
+        return cells
+
+
+def _budget_of(ckpt: Path) -> int | None:
+    try:
+        return int(json.loads((ckpt / "config.json").read_text())["train"]["updates"])
+    except (OSError, KeyError, ValueError, json.JSONDecodeError):
+        return None
+
+
+def _fmt(agg: dict[str, Any] | None) -> str:
+    if agg is None:
+        return "—"
+    return f"{agg['normalized_mean']:.2f} ± {agg['normalized_std']:.2f}"
+
+
+def to_markdown(table: Table, dynamics: str, cells: Sequence[Cell], command: str,
+                seeds: Sequence[int]) -> str:
+    """The table as Markdown: per link model, one row per controller, ours (paper) per column,
+    then where each learned cell's weights came from and their budget."""
+    lines = [f"### Table {table.name}: {table.title} — setting `{dynamics}`", "",
+             f"```bash\n{command}\n```", "",
+             f"Normalized cost (mean ± std over seeds {seeds[0]}:{seeds[-1] + 1}), the paper's "
+             f"number in parentheses.", ""]
+    for comm in dict.fromkeys(c.comm for c in cells):
+        mine = [c for c in cells if c.comm == comm]
+        lines += [f"**{comm}**", "",
+                  f"| controller | " + " | ".join(f"{table.param} = {v:g}"
+                                                   for v in table.values) + " | training |",
+                  "|---|" + "---|" * len(table.values) + "---|"]
+        for row in dict.fromkeys(c.row for c in mine):
+            rc = {c.value: c for c in mine if c.row == row}
+            vals = []
+            for v in table.values:
+                c = rc[v]
+                if c.source == "n/a":
+                    vals.append("n/a" + (f" ({c.paper:.2f})" if c.paper is not None else ""))
+                    continue
+                p = f" ({c.paper:.2f})" if c.paper is not None else " (—)"
+                vals.append(_fmt(c.ours) + p)
+            budgets = sorted({_budget_label(c) for c in rc.values() if c.source != "n/a"})
+            lines.append(f"| {ROW_NAMES[row]} | " + " | ".join(vals) + " | "
+                         + "; ".join(budgets) + " |")
+        lines.append("")
+    if table.note:
+        lines += [table.note, ""]
+    return "\n".join(lines)
+
+
+def _budget_label(c: Cell) -> str:
+    if c.row == "local":
+        return "none"
+    if c.checkpoint is None:
+        return "to train" if c.source.startswith("would train") else c.source
+    kind = "shipped" if c.source.startswith("shipped") else "trained here"
+    return f"{kind}, {c.budget} updates/phase" if c.budget else kind
+
+
+def to_json(table: Table, dynamics: str, cells: Sequence[Cell], command: str,
+            seeds: Sequence[int], budget: int) -> dict[str, Any]:
+    return {"table": table.name, "title": table.title, "dynamics": dynamics,
+            "command": command, "seeds": list(seeds), "budget_updates_per_phase": budget,
+            "param": table.param, "values": list(table.values),
+            "cells": [dataclasses.asdict(c) for c in cells]}
+
+
+__all__ = ["TABLES", "Cell", "Runner", "Table", "cell_configs", "cell_key", "to_json",
+           "to_markdown"]
