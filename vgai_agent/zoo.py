@@ -128,11 +128,16 @@ def arch_of(checkpoint: Path) -> str:
 def trained_differently(meta: dict[str, Any], flock: dict[str, Any],
                         render: dict[str, Any] | None = None) -> list[str]:
     """Settings that differ between a checkpoint's training run and this run: N, steps, the
-    link model (comm, radius / k_nn) and, for vision, the camera image size."""
+    link model (comm, radius / k_nn), the setting (dynamics) and, for vision, the camera
+    image size."""
     trained = meta.get("flock") or {}
     keys = ["n", "steps", "comm", "radius" if flock.get("comm") == "disk" else "k_nn"]
     out = [f"{k}: trained {trained.get(k)!r}, now {flock.get(k)!r}" for k in keys
            if k in trained and k in flock and trained[k] != flock[k]]
+    # written only outside the paper setting (FlockConfig.to_dict), so a missing key is 'paper'
+    if trained and trained.get("dynamics", "paper") != flock.get("dynamics", "paper"):
+        out.append(f"dynamics: trained {trained.get('dynamics', 'paper')!r}, now "
+                   f"{flock.get('dynamics', 'paper')!r}")
     if render and meta.get("render"):
         for k in ("width", "height", "gray"):
             if k in render and meta["render"].get(k) != render[k]:

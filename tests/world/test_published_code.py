@@ -149,3 +149,12 @@ def test_position_based_ratio_is_near_the_papers():
         lo = rollout(cfg, LocalController.from_config(cfg), seed=s, init=init)
         ratios.append(lo.cost / c.cost)
     assert 3.5 < np.mean(ratios) < 6.0
+
+
+def test_a_checkpoint_of_the_other_setting_is_named_as_trained_differently():
+    from vgai_agent import zoo
+
+    meta = {"flock": {"n": 50, "steps": 100, "comm": "disk", "radius": 1.5}}
+    assert zoo.trained_differently(meta, {**meta["flock"], "dynamics": PUB}) == [
+        "dynamics: trained 'paper', now 'published-code'"]
+    assert zoo.trained_differently(meta, dict(meta["flock"])) == []
