@@ -68,6 +68,9 @@ class Table:
     """Row -> the values where the row exists (default: all); e.g. Table III's perfect-state
     rows only at F = 6."""
     note: str = ""
+    eval_only: bool = False
+    """The swept value is a test-time condition (Table VII's N'): learned cells are trained in
+    the paper preset's config and only evaluated at the column's value."""
 
     def overrides(self, value: float, row: str) -> tuple[dict[str, Any], dict[str, Any]]:
         """(flock, train) overrides of a cell of column ``value``."""
@@ -81,6 +84,8 @@ class Table:
             return {"radius": float(value)}, {}
         if self.name == "VI":
             return {"k_nn": int(value)}, {}
+        if self.name == "VII":
+            return {"n": int(value)}, {}
         raise ConfigError(f"table {self.name}: no parameter mapping")
 
     def has(self, row: str, value: float) -> bool:
@@ -132,6 +137,12 @@ TABLES: dict[str, Table] = {t.name: t for t in (
                    "grnn": (1.79, 1.55, 1.40), "vis-dagnn": (2.49, 2.24, 1.73),
                    "vis-grnn": (2.44, 2.21, 1.59)}},
           note="The paper's position-based row repeats Table V's numbers."),
+    Table("VII", "Generalization to larger teams N' (trained at N = 50)", "N'", (50, 60, 75),
+          ("disk",), ("local", "dagnn", "grnn", "vis-dagnn", "vis-grnn"),
+          {"disk": {"local": (None,) * 3, "dagnn": (None,) * 3, "grnn": (None,) * 3,
+                    "vis-dagnn": (2.24, 2.28, 2.41), "vis-grnn": (2.26, 2.42, 2.66)}},
+          eval_only=True,
+          note="The paper gives only the VGAI rows; every learned cell is the N = 50 one."),
 )}
 
 
@@ -155,17 +166,25 @@ class Cell:
 
 def cell_configs(table: Table, dynamics: str, comm: str, value: float, row: str,
                  budget: int) -> tuple[FlockConfig, TrainConfig | None]:
-    """The flock config of a column and, for learned rows, the cell's training config: the
-    paper preset with the column's overrides, ``ARCH_TRAIN``, ``budget`` updates per phase,
-    one thread and no built-in evaluation (the runner scores on its own seeds)."""
+    """The flock config a learned cell trains in (the column's, except for a test-time
+    sweep: ``column_flock`` is then the one it is evaluated in) and, for learned rows, its
+    training config: the paper preset with the column's overrides, ``ARCH_TRAIN``, ``budget``
+    updates per phase, one thread and no built-in evaluation (the runner scores on its own
+    seeds)."""
     fo, to = table.overrides(value, row)
     base, train, _ = preset("paper", row if row in LEARNED_ROWS else "dagnn", comm)
-    flock = base.replace(dynamics=dynamics, **fo)
+    flock = base.replace(dynamics=dynamics, **({} if table.eval_only else fo))
     if row not in LEARNED_ROWS:
-        return flock, None
+        return column_flock(table, dynamics, comm, value), None
     train = dataclasses.replace(train, **ARCH_TRAIN.get(row, {}), **to, updates=budget,
                                 threads=1, eval_seeds=0)
     return flock, train
+
+
+def column_flock(table: Table, dynamics: str, comm: str, value: float) -> FlockConfig:
+    """The config a column is evaluated in."""
+    fo, _ = table.overrides(value, "local")
+    return preset("paper", "dagnn", comm)[0].replace(dynamics=dynamics, **fo)
 
 
 def cell_key(flock: FlockConfig, train: TrainConfig) -> str:
@@ -357,8 +376,8 @@ class Runner:
                         continue
                     f2, train = cell_configs(table, self.dynamics, comm, value, row,
                                              self.budget)
-                    assert train is not None and f2 == flock
-                    ckpt, cell.source, cell.budget = self.weights(flock, train)
+                    assert train is not None and (table.eval_only or f2 == flock)
+                    ckpt, cell.source, cell.budget = self.weights(f2, train)
                     cell.checkpoint = str(ckpt) if ckpt else None
                     if ckpt is None:
                         continue
