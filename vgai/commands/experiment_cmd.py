@@ -45,6 +45,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="comma list of link models to run (default: every one the table has)")
     p.add_argument("--rows", default=None,
                    help=f"comma list of rows ({', '.join(ROW_NAMES)}; default all)")
+    p.add_argument("--train", action=argparse.BooleanOptionalAction, default=True,
+                   help="train missing perfect-state cells (default; --no-train only evaluates "
+                        "what exists and leaves the rest empty)")
     p.add_argument("--train-vision", action=argparse.BooleanOptionalAction, default=False,
                    help="also train missing VGAI cells (hours each on a CPU; default off)")
     p.add_argument("--dry-run", action="store_true",
@@ -70,7 +73,8 @@ def run(args: argparse.Namespace) -> int:
     table = TABLES[args.table]
     rows = _list(args.rows, tuple(ROW_NAMES), "rows")
     comms = _list(args.comm, table.comms, "comm")
-    train_rows = ["dagnn", "grnn"] + (["vis-dagnn", "vis-grnn"] if args.train_vision else [])
+    train_rows = (["dagnn", "grnn"] if args.train else []) + (
+        ["vis-dagnn", "vis-grnn"] if args.train_vision else [])
     runner = Runner(args.dynamics, args.out, args.budget, args.seeds, train_rows=train_rows,
                     rows=rows, comms=comms, dry_run=args.dry_run)
     t0 = time.monotonic()
