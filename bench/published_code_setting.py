@@ -26,10 +26,9 @@ import numpy as np
 from vgai_agent.local import LocalController
 from vgai_world.core.config import FlockConfig
 from vgai_world.core.cost import velocity_spread
-from vgai_world.core.expert import centralized_action, local_action
+from vgai_world.core.expert import CentralizedController, centralized_action, local_action
 from vgai_world.core.graph import disk_edges
 from vgai_world.core.init import sample_initial_state
-from vgai_world.core.expert import CentralizedController
 from vgai_world.core.rollout import rollout
 
 AIRSIM_DT = 1.0 / 7.5

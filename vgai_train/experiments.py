@@ -281,7 +281,8 @@ class Runner:
         """(run folder, wall seconds) of every run trained by this runner."""
 
     # -- learned cells ----------------------------------------------------------------------
-    def weights(self, flock: FlockConfig, train: TrainConfig) -> tuple[Path | None, str, int | None]:
+    def weights(self, flock: FlockConfig, train: TrainConfig
+                ) -> tuple[Path | None, str, int | None]:
         """(checkpoint DIR or None, source, budget) of a learned cell; trains it if allowed."""
         ckpt = shipped_match(flock, train)
         if ckpt is not None:
@@ -419,7 +420,7 @@ def to_markdown(table: Table, dynamics: str, cells: Sequence[Cell], command: str
     for comm in dict.fromkeys(c.comm for c in cells):
         mine = [c for c in cells if c.comm == comm]
         lines += [f"**{comm}**", "",
-                  f"| controller | " + " | ".join(f"{table.param} = {v:g}"
+                  "| controller | " + " | ".join(f"{table.param} = {v:g}"
                                                    for v in table.values) + " | training |",
                   "|---|" + "---|" * len(table.values) + "---|"]
         for row in dict.fromkeys(c.row for c in mine):

@@ -68,7 +68,7 @@ def _list(text: str | None, known, what: str) -> list[str] | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vgai_train.experiments import TABLES, ROW_NAMES, Runner, to_json, to_markdown
+    from vgai_train.experiments import ROW_NAMES, TABLES, Runner, to_json, to_markdown
 
     table = TABLES[args.table]
     rows = _list(args.rows, tuple(ROW_NAMES), "rows")
