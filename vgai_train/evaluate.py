@@ -110,7 +110,7 @@ def torch_threads(n: int | None) -> Iterator[None]:
 def _evaluate(cfg, controllers, seeds, image_source, save_dir, keep_images, progress, sources):
     from vgai_world.core.expert import CentralizedController
 
-    expert = CentralizedController(cfg.rho, cfg.potential)
+    expert = CentralizedController.from_config(cfg)
     summaries = {c.name: ControllerSummary(c.name) for c in controllers}
     live: dict[str, ImageSource] = {}
     shared: ImageSource | None = None
