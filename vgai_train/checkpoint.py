@@ -64,3 +64,18 @@ def make_images(controller: LearnedController | Path | None, cfg: FlockConfig,
     """An ImageSource rendering the strips a vision checkpoint was trained on (``env=``,
     ``gray=`` ... override RenderConfig fields, e.g. env='mountain' for Section VI-F)."""
     return make_image_source(cfg, render_config(controller, **render_overrides))
+
+
+def image_sources(cfg: FlockConfig, controllers: list, env: str | None, degrade: str | None,
+                  keep_images: bool) -> dict:
+    """One renderer factory per controller that needs images: a vision checkpoint renders the
+    strips it was trained on (size, gray) in the requested environment and degradation; with
+    --images every controller's trajectory keeps the default preset's strips."""
+    overrides = {k: v for k, v in (("env", env), ("degrade", degrade)) if v is not None}
+    out = {}
+    for c in controllers:
+        if not (c.needs_images or keep_images):
+            continue
+        rc = render_config(c if c.needs_images else None, **overrides)
+        out[c.name] = (lambda rc=rc: make_image_source(cfg, rc))
+    return out

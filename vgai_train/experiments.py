@@ -333,7 +333,7 @@ class Runner:
             c.name = row
         sources = None
         if any(c.needs_images for c in built):
-            from vgai.commands.eval_cmd import image_sources
+            from vgai_train.checkpoint import image_sources
 
             sources = image_sources(flock, built, env=None, degrade=None, keep_images=False)
         t0 = time.monotonic()

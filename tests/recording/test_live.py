@@ -46,9 +46,19 @@ def rerun_cli():
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
 
     def start(argv: list[str], log: Path) -> subprocess.Popen:
-        with open(log, "wb") as f:
-            p = subprocess.Popen([RERUN, *argv], stdout=f, stderr=subprocess.STDOUT, env=env,
-                                 start_new_session=True)
+        # a suite started in the background by a shell without job control (`pytest &`) ignores
+        # SIGINT, and SIG_IGN survives exec: the viewer would ignore the test's Ctrl-C. A
+        # Python handler in this process is reset to the default in the child.
+        ignored = signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+        if ignored:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+        try:
+            with open(log, "wb") as f:
+                p = subprocess.Popen([RERUN, *argv], stdout=f, stderr=subprocess.STDOUT,
+                                     env=env, start_new_session=True)
+        finally:
+            if ignored:
+                signal.signal(signal.SIGINT, signal.SIG_IGN)
         procs.append(p)
         return p
 
@@ -130,9 +140,7 @@ def test_swarm_viz_streams_to_a_viewer_url(rerun_cli, tmp_path):
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     assert "live view of run sv: 10 steps (run ended)" in r.stderr, r.stderr[-2000:]
     viewer.send_signal(signal.SIGINT)  # a listening `rerun --save` runs until Ctrl-C
-    # the binary itself exits on SIGINT (no wrapper between); it writes the .rrd first, which
-    # took over 30 s twice on the loaded 2-core machine (5 s alone), hence the wide bound
-    assert viewer.wait(timeout=120) == -signal.SIGINT
+    assert viewer.wait(timeout=30) == -signal.SIGINT  # the binary itself: no wrapper between
     entities, logged = _steps_and_entities(out)
     assert LIVE_ENTITIES <= entities and logged == set(range(10))
 

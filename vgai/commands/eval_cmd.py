@@ -58,24 +58,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                     defaults="the first checkpoint's, else the paper's")
 
 
-def image_sources(cfg: FlockConfig, controllers: list, env: str | None, degrade: str | None,
-                  keep_images: bool) -> dict:
-    """One renderer factory per controller that needs images: a vision checkpoint renders the
-    strips it was trained on (size, gray) in the requested environment and degradation; with
-    --images every controller's trajectory keeps the default preset's strips."""
-    from vgai_train.checkpoint import render_config
-    from vgai_world.render.renderer import make_image_source
-
-    overrides = {k: v for k, v in (("env", env), ("degrade", degrade)) if v is not None}
-    out = {}
-    for c in controllers:
-        if not (c.needs_images or keep_images):
-            continue
-        rc = render_config(c if c.needs_images else None, **overrides)
-        out[c.name] = (lambda rc=rc: make_image_source(cfg, rc))
-    return out
-
-
 def run(args: argparse.Namespace) -> int:
     cfg = flock_config(args, checkpoint=next(iter(args.checkpoint), None))
     if args.print_config:
@@ -98,6 +80,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--threads must be at least 1 (got {args.threads})")
     if args.images and args.save is None:
         raise ConfigError("--images stores images in trajectory files: add --save DIR")
+    from vgai_train.checkpoint import image_sources  # torch: only for vision or --images
+
     sources = image_sources(cfg, controllers, env=args.env, degrade=args.degrade,
                             keep_images=args.images)
     summaries = evaluate(cfg, controllers, args.seeds, save_dir=args.save,
