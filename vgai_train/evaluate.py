@@ -60,6 +60,23 @@ class ControllerSummary:
         }
 
 
+@contextmanager
+def torch_threads(n: int | None) -> Iterator[None]:
+    """Run the block with torch's intra-op thread count at ``n``, then restore it."""
+    torch = sys.modules.get("torch")  # not loaded: no learned controller here
+    if n is None or torch is None:
+        yield
+        return
+    if n < 1:
+        raise ValueError(f"threads must be >= 1 (got {n})")
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
 def evaluate(
     cfg: FlockConfig,
     controllers: Sequence[Controller],
@@ -85,29 +102,6 @@ def evaluate(
     (vgai_agent.node.pin_torch_threads) and what the shipped cards were evaluated with, so the
     default reproduces both exactly on any machine's core count.
     """
-    with torch_threads(threads):
-        return _evaluate(cfg, controllers, seeds, image_source, save_dir, keep_images, progress,
-                         sources)
-
-
-@contextmanager
-def torch_threads(n: int | None) -> Iterator[None]:
-    """Run the block with torch's intra-op thread count at ``n``, then restore it."""
-    torch = sys.modules.get("torch")  # perfect-state-free runs never import it
-    if n is None or torch is None:
-        yield
-        return
-    if n < 1:
-        raise ValueError(f"threads must be >= 1 (got {n})")
-    before = torch.get_num_threads()
-    torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
-
-
-def _evaluate(cfg, controllers, seeds, image_source, save_dir, keep_images, progress, sources):
     from vgai_world.core.expert import CentralizedController
 
     expert = CentralizedController.from_config(cfg)
@@ -129,29 +123,30 @@ def _evaluate(cfg, controllers, seeds, image_source, save_dir, keep_images, prog
             shared = image_source()
         return shared
 
-    try:
-        for seed in Progress(list(seeds), "eval", enabled=progress):
-            init = sample_initial_state(cfg, seed)
-            ref = rollout(cfg, expert, seed=seed, init=init)
-            spread0 = float(np.sqrt(velocity_spread(init.velocities)))
-            for c in controllers:
-                if c.name == expert.name and not keep_images:
-                    traj = ref
-                else:
-                    src = source_for(c)
-                    if src is not None and hasattr(src, "reset_degradation"):
-                        src.reset_degradation(seed)
-                    traj = rollout(cfg, c, seed=seed, init=init, images=src,
-                                   keep_images=keep_images)
-                summaries[c.name].per_seed.append(SeedResult(
-                    seed=seed, cost=traj.cost, normalized=traj.cost / ref.cost,
-                    final_spread=traj.final_spread, initial_spread=spread0))
-                if save_dir is not None:
-                    _save(traj, cfg, save_dir)
-    finally:
-        for src in [*live.values(), *([shared] if shared is not None else [])]:
-            if hasattr(src, "close"):
-                src.close()
+    with torch_threads(threads):
+        try:
+            for seed in Progress(list(seeds), "eval", enabled=progress):
+                init = sample_initial_state(cfg, seed)
+                ref = rollout(cfg, expert, seed=seed, init=init)
+                spread0 = float(np.sqrt(velocity_spread(init.velocities)))
+                for c in controllers:
+                    if c.name == expert.name and not keep_images:
+                        traj = ref
+                    else:
+                        src = source_for(c)
+                        if src is not None and hasattr(src, "reset_degradation"):
+                            src.reset_degradation(seed)
+                        traj = rollout(cfg, c, seed=seed, init=init, images=src,
+                                       keep_images=keep_images)
+                    summaries[c.name].per_seed.append(SeedResult(
+                        seed=seed, cost=traj.cost, normalized=traj.cost / ref.cost,
+                        final_spread=traj.final_spread, initial_spread=spread0))
+                    if save_dir is not None:
+                        _save(traj, cfg, save_dir)
+        finally:
+            for src in [*live.values(), *([shared] if shared is not None else [])]:
+                if hasattr(src, "close"):
+                    src.close()
     return list(summaries.values())
 
 

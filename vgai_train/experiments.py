@@ -218,7 +218,7 @@ def shipped_match(flock: FlockConfig, train: TrainConfig) -> Path | None:
     ckpt = zoo.shipped().get(f"{train.arch}-{flock.comm}")
     if ckpt is None:
         return None
-    meta = json.loads((ckpt / "config.json").read_text())
+    meta = zoo.read_config(ckpt)
     mine = flock.to_dict()
     theirs = FlockConfig.from_dict(meta["flock"]).to_dict()
     mine.pop("seed", None)
