@@ -9,17 +9,23 @@ uses, in order,
    (the default column of the paper setting), with its card's numbers where the card was
    scored on the same seeds and config (the vision ones: re-rendering 20 episodes costs ~10
    minutes a controller here);
-2. a finished run in ``runs/experiments/<setting>/<cell key>/`` (trained by an earlier call;
+2. a shipped cell, ``checkpoints/experiments/<setting>/<cell key>/`` (a finished run's
+   config and fp32 weights, copied there by ``--ship``; only models of at most ``SHIP_LIMIT``
+   bytes ship, so the GRNN cells are in the box and the DAGNN cells' 4 x 1024 MLPs are
+   reproduced by the command);
+3. a finished run in ``runs/experiments/<setting>/<cell key>/`` (trained by an earlier call;
    a cell's key names its arch, link model, non-default values and update budget, so one run
    serves every table that has the cell, e.g. the default column of Tables II, IV and V);
-3. otherwise it trains that run (``vgai_train.trainer.train_run``: resumable, so an
+4. otherwise it trains that run (``vgai_train.trainer.train_run``: resumable, so an
    interrupted call continues where it stopped) at ``budget`` updates per phase, if the row is
    trainable in this call (perfect-state rows by default; vision rows only with
    ``train_vision``), else the cell stays empty with the reason.
 
 Each column is then evaluated on the held-out seeds (centralized, the normaliser, and every
 row with a controller), and results are cached per (config, controller, weights, seeds) in
-``runs/experiments/<setting>/eval/``, so columns shared between tables are scored once.
+``runs/experiments/<setting>/eval/``, so columns shared between tables are scored once. The
+weights enter the cache key by the hash of their file, not their path: a shipped cell and the
+run it was copied from are the same weights and share their scores.
 """
 
 from __future__ import annotations
@@ -42,6 +48,11 @@ log = logging.getLogger(__name__)
 ROW_NAMES = {"local": "Position-based", "dagnn": "DAGNN", "grnn": "GRNN",
              "vis-dagnn": "VGAI (CNN + DAGNN)", "vis-grnn": "VGAI (CNN + GRNN)"}
 LEARNED_ROWS = ("dagnn", "grnn", "vis-dagnn", "vis-grnn")
+SHIP_LIMIT = 1 << 20
+"""Largest model.pt (bytes) that ``--ship`` copies into the repository: a GRNN cell is 0.35 MB,
+a DAGNN cell 12.7 MB (26 of them would be a third of a GB of git history)."""
+CELLS_DIR = "experiments"
+"""Subfolder of the zoo (``checkpoints/``) that holds the shipped cells, per setting."""
 FULL_BUDGET = 2000
 """Updates per phase of the shipped perfect-state checkpoints (TrainConfig.updates)."""
 ARCH_TRAIN: dict[str, dict[str, Any]] = {"grnn": {"hidden": 128, "readout": (128,)}}
@@ -255,10 +266,53 @@ def card_result(ckpt: Path, flock: FlockConfig, seeds: Sequence[int]) -> dict[st
                                 "final_spread_mean", "converged_fraction") if k in got}
 
 
+def shipped_cell(dynamics: str, key: str) -> Path | None:
+    """The shipped cell ``<zoo>/experiments/<dynamics>/<key>/``, or None."""
+    from vgai_agent import zoo
+
+    for root in zoo.zoo_dirs():
+        path = root / CELLS_DIR / dynamics / key
+        if (path / "model.pt").is_file() and (path / "config.json").is_file():
+            return path
+    return None
+
+
+def ship_cell(run: Path, dynamics: str, key: str, root: Path | None = None) -> Path | None:
+    """Copy a finished run's config, weights (fp32, as trained: the table's numbers stay
+    exactly reproducible) and training record into the zoo's cells; None when the model is
+    larger than ``SHIP_LIMIT``. An existing shipped cell is left as it is."""
+    import shutil
+
+    from vgai_agent import zoo
+
+    if (run / "model.pt").stat().st_size > SHIP_LIMIT:
+        return None
+    dest = (root or zoo.zoo_dir()) / CELLS_DIR / dynamics / key
+    if (dest / "model.pt").is_file():
+        return dest
+    tmp = dest.with_name(dest.name + ".partial")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    for name in ("config.json", "model.pt", "summary.json", "curve.csv"):
+        if (run / name).is_file():
+            shutil.copy2(run / name, tmp / name)
+    tmp.rename(dest)  # all or nothing: a half-copied cell is never found
+    log.info("shipped %s -> %s", run, dest)
+    return dest
+
+
+def weights_hash(checkpoint: str | None) -> str | None:
+    """sha256 (16 hex digits) of a checkpoint's model.pt, None for no checkpoint."""
+    if checkpoint is None:
+        return None
+    return hashlib.sha256((Path(checkpoint) / "model.pt").read_bytes()).hexdigest()[:16]
+
+
 def _eval_key(flock: FlockConfig, name: str, checkpoint: str | None, seeds: Sequence[int]
               ) -> str:
-    doc = json.dumps({"flock": flock.to_dict(), "controller": name, "checkpoint": checkpoint,
-                      "seeds": list(seeds)}, sort_keys=True)
+    doc = json.dumps({"flock": flock.to_dict(), "controller": name,
+                      "weights": weights_hash(checkpoint), "seeds": list(seeds)},
+                     sort_keys=True)
     return hashlib.sha256(doc.encode()).hexdigest()[:16]
 
 
@@ -268,7 +322,8 @@ class Runner:
 
     def __init__(self, dynamics: str, root: Path, budget: int, seeds: Sequence[int],
                  train_rows: Sequence[str] = ("dagnn", "grnn"), rows: Sequence[str] | None = None,
-                 comms: Sequence[str] | None = None, dry_run: bool = False) -> None:
+                 comms: Sequence[str] | None = None, dry_run: bool = False,
+                 ship: bool = False) -> None:
         if dynamics not in DYNAMICS:
             raise ConfigError(f"dynamics={dynamics!r}: use one of {DYNAMICS}")
         if budget < 1:
@@ -276,7 +331,9 @@ class Runner:
         self.dynamics, self.budget, self.seeds = dynamics, budget, list(seeds)
         self.root = Path(root) / dynamics
         self.train_rows, self.rows, self.comms = tuple(train_rows), rows, comms
-        self.dry_run = dry_run
+        self.dry_run, self.ship = dry_run, ship
+        self.shipped: list[str] = []
+        """Cells this runner copied into the zoo (``ship``)."""
         self.trained: list[tuple[str, float]] = []
         """(run folder, wall seconds) of every run trained by this runner."""
 
@@ -287,14 +344,23 @@ class Runner:
         ckpt = shipped_match(flock, train)
         if ckpt is not None:
             return ckpt, f"shipped {ckpt.name}", _budget_of(ckpt)
-        run = self.root / cell_key(flock, train)
-        if (run / "model.pt").is_file():
-            return run, f"trained {run}", train.updates
-        if train.arch not in self.train_rows:
-            return None, "not trained (budget)", None
-        if self.dry_run:
-            return None, f"would train {run}", None
-        return self._train(run, flock, train), f"trained {run}", train.updates
+        key = cell_key(flock, train)
+        cell = shipped_cell(self.dynamics, key)
+        if cell is not None:
+            return cell, f"shipped cell {key}", train.updates
+        run = self.root / key
+        if not (run / "model.pt").is_file():
+            if train.arch not in self.train_rows:
+                return None, "not trained (budget)", None
+            if self.dry_run:
+                return None, f"would train {run}", None
+            self._train(run, flock, train)
+        if self.ship and not self.dry_run:
+            cell = ship_cell(run, self.dynamics, key)
+            if cell is not None:
+                self.shipped.append(str(cell))
+                return cell, f"shipped cell {key}", train.updates
+        return run, f"trained {run}", train.updates
 
     def _train(self, run: Path, flock: FlockConfig, train: TrainConfig) -> Path:
         from vgai_train.run_lock import RunLock
@@ -447,7 +513,8 @@ def _budget_label(c: Cell) -> str:
         return "none"
     if c.checkpoint is None:
         return "to train" if c.source.startswith("would train") else c.source
-    kind = "shipped" if c.source.startswith("shipped") else "trained here"
+    kind = ("shipped cell" if c.source.startswith("shipped cell") else
+            "shipped" if c.source.startswith("shipped") else "trained here")
     return f"{kind}, {c.budget} updates/phase" if c.budget else kind
 
 
@@ -459,5 +526,5 @@ def to_json(table: Table, dynamics: str, cells: Sequence[Cell], command: str,
             "cells": [dataclasses.asdict(c) for c in cells]}
 
 
-__all__ = ["TABLES", "Cell", "Runner", "Table", "cell_configs", "cell_key", "to_json",
-           "to_markdown"]
+__all__ = ["TABLES", "Cell", "Runner", "Table", "cell_configs", "cell_key", "ship_cell",
+           "shipped_cell", "to_json", "to_markdown"]

@@ -42,3 +42,36 @@ def test_a_dry_run_trains_nothing_and_says_what_it_would(tmp_path):
     cells = runner.run(TABLES["V"])
     assert [c.source.split()[0] for c in cells] == ["would"] * 3 and not runner.trained
     assert not any(tmp_path.rglob("model.pt"))
+
+
+def test_a_shipped_cell_is_found_without_its_run_and_keeps_its_scores(tmp_path, monkeypatch):
+    """--ship copies a trained GRNN cell into the zoo; a later call without runs/ uses it, and
+    the evaluation cache, keyed by the weights' hash, serves the shipped copy's scores."""
+    import dataclasses
+    import shutil
+
+    zoo = tmp_path / "zoo"
+    zoo.mkdir()
+    monkeypatch.setenv("VGAI_CHECKPOINTS", str(zoo))
+    t = TABLES["V"]
+    one = dataclasses.replace(t, values=(1.0,), paper={"disk": {r: (None,) for r in t.rows}})
+    out = tmp_path / "runs"
+    first = Runner("paper", out, 2, [1000], rows=["local", "grnn"], comms=["disk"],
+                   ship=True)
+    cells = {c.row: c for c in first.run(one)}
+    cell = zoo / "experiments" / "paper" / "disk-grnn-radius1-u2"
+    assert first.shipped == [str(cell)] and (cell / "model.pt").is_file()
+    assert cells["grnn"].source == "shipped cell disk-grnn-radius1-u2"
+    assert cells["grnn"].ours is not None and len(first.trained) == 1
+    scores = sorted((out / "paper" / "eval").iterdir())
+
+    shutil.rmtree(out / "paper" / "disk-grnn-radius1-u2")  # runs/ did not survive
+    again = Runner("paper", out, 2, [1000], train_rows=(), rows=["local", "grnn"],
+                   comms=["disk"])
+    cells2 = {c.row: c for c in again.run(one)}
+    assert not again.trained and sorted((out / "paper" / "eval").iterdir()) == scores
+    assert cells2["grnn"].ours == cells["grnn"].ours
+
+    fresh = Runner("paper", tmp_path / "elsewhere", 2, [1000], train_rows=(),
+                   rows=["grnn"], comms=["disk"])
+    assert [c.ours for c in fresh.run(one)] == [cells["grnn"].ours]  # re-scored, same number

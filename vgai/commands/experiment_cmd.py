@@ -5,6 +5,7 @@
     vgai experiment IV --comm disk --dry-run          # what exists, what would be trained
 
 Every learned cell uses a shipped checkpoint whose training config is the cell's, else a
+shipped cell in checkpoints/experiments/<dynamics>/<cell>/ (--ship puts finished ones there), else a
 finished run in runs/experiments/<dynamics>/<cell>/, else trains one there at --budget
 optimizer updates per phase (perfect-state rows; vision rows only with --train-vision).
 Training resumes where an interrupted call stopped and finished cells are skipped; a cell
@@ -50,6 +51,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "what exists and leaves the rest empty)")
     p.add_argument("--train-vision", action=argparse.BooleanOptionalAction, default=False,
                    help="also train missing VGAI cells (hours each on a CPU; default off)")
+    p.add_argument("--ship", action="store_true",
+                   help="copy every finished perfect-state cell of at most 1 MiB (the GRNN "
+                        "ones) into checkpoints/experiments/<dynamics>/, where later calls "
+                        "find it before runs/")
     p.add_argument("--dry-run", action="store_true",
                    help="train and evaluate nothing: show what exists and what would be trained")
     p.add_argument("--out", type=Path, default=Path("runs/experiments"),
@@ -76,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
     train_rows = (["dagnn", "grnn"] if args.train else []) + (
         ["vis-dagnn", "vis-grnn"] if args.train_vision else [])
     runner = Runner(args.dynamics, args.out, args.budget, args.seeds, train_rows=train_rows,
-                    rows=rows, comms=comms, dry_run=args.dry_run)
+                    rows=rows, comms=comms, dry_run=args.dry_run, ship=args.ship)
     t0 = time.monotonic()
     cells = runner.run(table)
     command = "vgai experiment " + shlex.join(sys.argv[2:] if len(sys.argv) > 2 else
@@ -93,6 +98,7 @@ def run(args: argparse.Namespace) -> int:
     doc = to_json(table, args.dynamics, cells, command, args.seeds, args.budget)
     doc["wall_s"] = round(time.monotonic() - t0, 1)
     doc["trained"] = [{"run": r, "wall_s": round(w, 1)} for r, w in runner.trained]
+    doc["shipped"] = runner.shipped
     (out / f"table-{table.name}.json").write_text(json.dumps(doc, indent=1))
     print(f"\nwrote {out}/table-{table.name}.md and .json; trained {len(runner.trained)} "
           f"run(s) in {time.monotonic() - t0:.0f} s", file=sys.stderr)
