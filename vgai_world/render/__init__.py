@@ -14,6 +14,7 @@ _EXPORTS = {
     "PRESETS": "render_config", "RenderConfig": "render_config",
     "SwarmRenderer": "renderer", "make_image_source": "renderer", "project": "renderer",
     "CAMERA_ORDER": "scene", "ENVIRONMENTS": "scene", "build_mjcf": "scene",
+    "strip_boxes": "boxes", "view_boxes": "boxes",
 }
 __all__ = sorted(_EXPORTS)
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -25,6 +25,7 @@ import importlib
 import logging
 import math
 import os
+from collections.abc import Sequence
 
 import mujoco  # after vgai_world/render/glenv.py, which the package import runs first
 import numpy as np
@@ -116,6 +117,7 @@ class SwarmRenderer:
                         for _ in CAMERA_ORDER]
         self._layouts: list[tuple[int, list]] = [(0, [])] * 4
         self._seen: list[frozenset | None] = [None] * 4
+        self._slot_segids: list[np.ndarray] = [np.zeros(0, np.int64)] * 4
         self._rgb = np.empty((self.rows * h, 4 * w, 3), np.uint8)
         self._gray = np.empty((self.rows * h, 4 * w), np.uint8)
         self._init_sky()
@@ -197,6 +199,10 @@ class SwarmRenderer:
             finally:
                 m.geom_group[hidden] = old
             self._layouts[k] = self._layout(scn)
+            # segids of the drone slots (what a segmentation pass colours them by), read now
+            # while scn.ngeom still covers every slot
+            self._slot_segids[k] = np.array([g.segid for g in
+                                             scn.geoms[self._layouts[k][0]:scn.ngeom]])
             self._seen[k] = seen
         return scn, *self._layouts[k]
 
@@ -227,9 +233,12 @@ class SwarmRenderer:
         vis[np.arange(len(p)), :, np.arange(len(p))] = False
         return vis
 
-    def _draw(self, positions: np.ndarray, agents: list[int]) -> np.ndarray:
+    def _draw(self, positions: np.ndarray, agents: list[int],
+              shown: list[list[np.ndarray]] | None = None) -> np.ndarray:
         """Render the strips of ``agents`` (at most self.rows) in one pass: the (k*H, 4W, 3)
-        RGB buffer as GL reads it, bottom row first (agent order and images upside down)."""
+        RGB buffer as GL reads it, bottom row first (agent order and images upside down).
+        ``shown``, if given, receives per camera direction k and agent row r the drones put
+        into the slots of that viewport (``labels`` decodes slot ids with it)."""
         h, w = self.rc.height, self.rc.width
         p = np.asarray(positions, dtype=np.float64)
         vis = self.visible(p)
@@ -251,6 +260,8 @@ class SwarmRenderer:
                 cam.fixedcamid = self._camid[i, k]
                 mujoco.mjv_updateCamera(m, d, cam, scn)
                 js = np.flatnonzero(vis[i, k])
+                if shown is not None:
+                    shown[k].append(js)
                 for s, j in enumerate(js):  # slot s (npart geoms) shows drone j
                     for q in range(npart):
                         slot_pos[s * npart + q][:] = world[j, q]
@@ -312,6 +323,50 @@ class SwarmRenderer:
         out = np.empty(self._shape(1), np.uint8)
         self._finish(self._draw(p, [i]), out[0])
         return out[0]
+
+    def labels(self, positions: np.ndarray, agents: Sequence[int] | None = None) -> np.ndarray:
+        """Which drone each pixel shows: (len(agents), H, 4W) int16, the drone's index or -1
+        (sky, ground, terrain), for the strips of ``agents`` (default all) at ``positions``.
+
+        The same viewports, cameras and culling as ``render``, drawn with MuJoCo's
+        segmentation flags (``mjRND_SEGMENT | mjRND_IDCOLOR``: every geom flat in the colour
+        segid + 1, no lighting, as ``mujoco.Renderer.enable_segmentation_rendering`` does), so
+        a drone hidden behind a nearer one or outside the view has no pixel, exactly as in
+        the image. The slots' segids are decoded through the drones each viewport was given.
+        """
+        p = np.asarray(positions, dtype=np.float64)
+        if p.shape != (self.n, 2):
+            raise ValueError(f"positions shape {p.shape}; this renderer has n={self.n}")
+        agents = list(range(self.n)) if agents is None else [int(a) for a in agents]
+        if any(not 0 <= a < self.n for a in agents):
+            raise ValueError(f"agents {agents}: indices must be in [0, {self.n})")
+        h, w = self.rc.height, self.rc.width
+        out = np.full((len(agents), h, 4 * w), -1, np.int16)
+        seg, idc = mujoco.mjtRndFlag.mjRND_SEGMENT, mujoco.mjtRndFlag.mjRND_IDCOLOR
+        npart = self._gid.shape[1]
+        for a in range(0, len(agents), self.rows):
+            block = agents[a:a + self.rows]
+            for scn in self._scenes:
+                scn.flags[seg] = scn.flags[idc] = 1
+            shown: list[list[np.ndarray]] = [[] for _ in CAMERA_ORDER]
+            try:
+                rgb = self._draw(p, block, shown)[::-1].astype(np.int32)
+            finally:
+                for scn in self._scenes:
+                    scn.flags[seg] = scn.flags[idc] = 0
+            ids = rgb[..., 0] + (rgb[..., 1] << 8) + (rgb[..., 2] << 16) - 1  # segid, -1: none
+            for k in range(4):
+                segids = self._slot_segids[k]
+                slot_of = np.full(max(int(ids.max()), int(segids.max())) + 1, -1, np.int64)
+                slot_of[segids] = np.arange(len(segids)) // npart
+                for r in range(len(block)):
+                    view = ids[r * h:(r + 1) * h, k * w:(k + 1) * w]
+                    slot = np.where(view >= 0, slot_of[np.maximum(view, 0)], -1)
+                    js = shown[k][r]
+                    ok = (slot >= 0) & (slot < len(js))
+                    dest = out[a + r, :, k * w:(k + 1) * w]
+                    dest[ok] = js[slot[ok]]
+        return out
 
     def reset_degradation(self, seed: int | None = None) -> None:
         """Restart the noise stream (frame 0), optionally with a new seed: call it at the
