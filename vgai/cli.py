@@ -23,6 +23,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "secure": ("vgai.commands.secure_cmd",
                "write a run's Zenoh access control and per-process credentials"),
     "train": ("vgai.commands.train_cmd", "train a DAGNN / GRNN / VGAI controller (DAgger)"),
+    "detector": ("vgai.commands.detector_cmd",
+                 "render, train, score and ship the drone detector (--cnn detector)"),
     "experiment": ("vgai.commands.experiment_cmd",
                    "fill in one of the paper's tables (train what is missing, evaluate)"),
     "plot": ("vgai.commands.plot_cmd", "draw one test trajectory per controller (Fig. 8)"),

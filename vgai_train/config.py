@@ -43,7 +43,9 @@ class TrainConfig:
     """Architecture: 'dagnn' / 'grnn' (perfect neighbour state, F = 6) or 'vis-dagnn' /
     'vis-grnn' (VGAI: CNN features from the camera strip)."""
     cnn: str = "dronet"
-    """CNN front-end of the vision architectures: 'dronet' (paper default) or 'vgg'."""
+    """Front-end of the vision architectures: 'dronet' (paper default), 'vgg', or 'detector'
+    (the frozen drone detector's 9 box features per view, Section VI-F; needs features =
+    36 x frames and 36 x 64 gray views)."""
     features: int = 24
     """F, features per agent from the CNN (paper: 24). Perfect-state models always use 6."""
     taps: int = 4
@@ -179,6 +181,17 @@ class TrainConfig:
 
         if self.cnn not in CNN_REGISTRY:
             raise ConfigError(f"cnn={self.cnn!r}: use one of {tuple(sorted(CNN_REGISTRY))}")
+        if self.vision and self.cnn == "detector":
+            from vgai_agent.models.detector import BOX_FEATURES, VIEWS
+
+            want = BOX_FEATURES * VIEWS * self.frames
+            if self.features != want:
+                raise ConfigError(f"features={self.features}: cnn='detector' gives "
+                                  f"{BOX_FEATURES} box features per view x {VIEWS} views x "
+                                  f"{self.frames} frames; pass --features {want}")
+            if self.center or self.init_cnn or self.aux_state:
+                raise ConfigError("cnn='detector' is frozen and reads raw strips: drop "
+                                  "--center, --init-cnn and --aux-state")
 
     @property
     def vision(self) -> bool:

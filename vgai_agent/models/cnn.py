@@ -8,6 +8,8 @@ A registry of front-ends (``make_cnn(name, ...)``):
   features into the FC layers (paper Fig. 3).
 - ``vgg``: a plain VGG-style CNN, 8 3x3 convolutions in 4 stages and 3 fully connected layers,
   with the same vertical-only pooling.
+- ``detector``: the frozen drone detector and the paper's 9 box features per view
+  (``vgai_agent/models/detector.py``; Section VI-F's YOLO-v3 front-end), 36 per frame.
 
 Weights are shared by all agents: the module maps any batch of strips row-wise.
 
@@ -27,6 +29,8 @@ from collections.abc import Callable, Sequence
 
 import torch
 from torch import nn
+
+from vgai_agent.models.detector import DetectorFrontEnd
 
 CNN_REGISTRY: dict[str, Callable[..., nn.Module]] = {}
 
@@ -53,6 +57,8 @@ def make_cnn(name: str, image_shape: Sequence[int], out_features: int, frames: i
             nn.init.kaiming_normal_(m.weight, nonlinearity="relu")
             if m.bias is not None:
                 nn.init.zeros_(m.bias)
+    if hasattr(net, "load_pretrained"):  # a frozen pre-trained part (the detector) keeps its own
+        net.load_pretrained()
     return net
 
 
@@ -162,3 +168,6 @@ class VGGNet(nn.Module):
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         return self.head(self.body(to_input(images, self.frames)))
+
+
+CNN_REGISTRY["detector"] = DetectorFrontEnd
