@@ -1,6 +1,7 @@
 """The paper's tables as data, and the runner that fills them in (``vgai experiment``).
 
-A table (``TABLES``) is a list of columns (one swept value: K - 1, F, v_init, R, K_NN) per
+A table (``TABLES``) is a list of columns (one swept value: K - 1, F, v_init, R, K_NN; for the
+image-condition Tables VIII and IX a rendering condition, run by ``vgai_train.image_tables``) per
 link model, and rows (controllers). Every cell is one controller under one (setting, link
 model, value) configuration: ``centralized`` and ``local`` need no training; a learned cell
 uses, in order,
@@ -46,7 +47,10 @@ from vgai_world.core.config import DYNAMICS, ConfigError, FlockConfig
 log = logging.getLogger(__name__)
 
 ROW_NAMES = {"local": "Position-based", "dagnn": "DAGNN", "grnn": "GRNN",
-             "vis-dagnn": "VGAI (CNN + DAGNN)", "vis-grnn": "VGAI (CNN + GRNN)"}
+             "vis-dagnn": "VGAI (CNN + DAGNN)", "vis-grnn": "VGAI (CNN + GRNN)",
+             "vgg-dagnn": "VGAI (VGG + DAGNN)", "vgg-grnn": "VGAI (VGG + GRNN)",
+             "det-dagnn": "VGAI (detector + DAGNN)", "det-grnn": "VGAI (detector + GRNN)"}
+"""Row names; Table IX's DroNet rows are the vis-* rows (DroNet is the default CNN)."""
 LEARNED_ROWS = ("dagnn", "grnn", "vis-dagnn", "vis-grnn")
 SHIP_LIMIT = 1 << 20
 """Largest model.pt (bytes) that ``--ship`` copies into the repository: a GRNN cell is 0.35 MB,
@@ -70,10 +74,10 @@ class Table:
     title: str
     param: str
     """Column label, as the paper writes it."""
-    values: tuple[float, ...]
+    values: tuple[float | str, ...]
     comms: tuple[str, ...]
     rows: tuple[str, ...]
-    paper: dict[str, dict[str, tuple[float | None, ...]]]
+    paper: dict[str, dict[str, tuple[float | str | None, ...]]]
     """comm -> row -> the paper's normalized costs, one per value."""
     applies_to: dict[str, tuple[str, ...]] = field(default_factory=dict)
     """Row -> the values where the row exists (default: all); e.g. Table III's perfect-state
@@ -82,6 +86,13 @@ class Table:
     eval_only: bool = False
     """The swept value is a test-time condition (Table VII's N'): learned cells are trained in
     the paper preset's config and only evaluated at the column's value."""
+    render_param: str = ""
+    """A RenderConfig field the columns set (Tables VIII 'degrade', IX 'env'): an
+    image-condition table, run by ``vgai_train.image_tables``."""
+    labels: dict[Any, str] = field(default_factory=dict)
+    """Column value -> header (default: 'param = value')."""
+    fixed: dict[str, str] = field(default_factory=dict)
+    """Row -> the shipped checkpoint (``<name>-<comm>``) every column uses (Table VIII)."""
 
     def overrides(self, value: float, row: str) -> tuple[dict[str, Any], dict[str, Any]]:
         """(flock, train) overrides of a cell of column ``value``."""
@@ -97,10 +108,22 @@ class Table:
             return {"k_nn": int(value)}, {}
         if self.name == "VII":
             return {"n": int(value)}, {}
+        if self.render_param:  # image tables: the column is a rendering condition
+            return {}, {}
         raise ConfigError(f"table {self.name}: no parameter mapping")
 
-    def has(self, row: str, value: float) -> bool:
+    def has(self, row: str, value: float | str) -> bool:
         return value in self.applies_to.get(row, self.values)
+
+    def render(self, value: float | str) -> dict[str, Any]:
+        """RenderConfig overrides of column ``value`` ({} for a clean, plain column)."""
+        if not self.render_param or value in ("none", "plain"):
+            return {}
+        return {self.render_param: value}
+
+    def label(self, value: float | str) -> str:
+        return self.labels.get(value) or (f"{self.param} = {value:g}"
+                                          if isinstance(value, float | int) else str(value))
 
 
 def _same(*xs: float) -> tuple[float, ...]:
@@ -154,6 +177,33 @@ TABLES: dict[str, Table] = {t.name: t for t in (
                     "vis-dagnn": (2.24, 2.28, 2.41), "vis-grnn": (2.26, 2.42, 2.66)}},
           eval_only=True,
           note="The paper gives only the VGAI rows; every learned cell is the N = 50 one."),
+    Table("VIII", "Visual degradation at test time (trained on clean images)", "input",
+          ("none", "noise", "blur", "blur_scaled"), ("disk",), ("vis-dagnn", "vis-grnn"),
+          {"disk": {"vis-dagnn": (2.26, 2.36, 2.54, 2.54),
+                    "vis-grnn": (2.24, 2.33, 2.61, 2.61)}},
+          eval_only=True, render_param="degrade", fixed={"vis-dagnn": "vis-dagnn",
+                                                          "vis-grnn": "vis-grnn"},
+          labels={"none": "clean", "noise": "noise N(0, 100)", "blur": "blur 5 × 5 px",
+                  "blur_scaled": "blur scaled to the view"},
+          note="The shipped VGAI checkpoints (`vis-dagnn-disk`: privileged-feature recipe, "
+               "`vis-grnn-disk`: the paper's), trained on clean images. The paper's blur is a "
+               "5 × 5 box on 144 × 256 cameras; at our 36 × 64 the same box spans 4× more of "
+               "the view, so `blur_scaled` (the box's standard deviation × 36 / 144) is the "
+               "column comparable with the paper's, whose number is shown under both."),
+    Table("IX", "Front-end (DroNet, VGG, detector) × environment", "environment",
+          ("plain", "mountain"), ("disk",),
+          ("vis-dagnn", "vis-grnn", "vgg-dagnn", "vgg-grnn", "det-dagnn", "det-grnn"),
+          {"disk": {"vis-dagnn": (2.26, "> 4"), "vis-grnn": (2.24, "> 4"),
+                    "vgg-dagnn": (2.29, "> 4"), "vgg-grnn": (2.23, "> 4"),
+                    "det-dagnn": (2.13, 2.89), "det-grnn": (2.07, 2.77)}},
+          render_param="env", labels={"plain": "plain sky", "mountain": "mountain landscape"},
+          note="The CNN rows are DroNet, the default CNN. The paper gives '> 4' (no number) "
+               "for DroNet and VGG in the mountains, and 3.97 for the position-based "
+               "controller. A VGAI cell is trained in its column's environment "
+               "(`--train-vision`); where only the shipped plain-trained DroNet checkpoint "
+               "exists its mountain cell is that checkpoint tested in the mountains (a "
+               "transfer, marked). The detector rows' front-end is the frozen "
+               "detector of `checkpoints/detector/` (docs/RENDERING.md)."),
 )}
 
 
@@ -163,16 +213,18 @@ class Cell:
 
     row: str
     comm: str
-    value: float
+    value: float | str
     ours: dict[str, Any] | None = None
     """Aggregate of the evaluation (normalized_mean, normalized_std, ...), or None."""
-    paper: float | None = None
+    paper: float | str | None = None
     source: str = ""
     """Where the controller came from: 'no training', 'shipped NAME', 'trained DIR', or why
     the cell is empty."""
     budget: int | None = None
     """Updates per training phase of the weights used (None: no training)."""
     checkpoint: str | None = None
+    command: str | None = None
+    """The command that trains this cell's weights, where it is not trained (image tables)."""
 
 
 def cell_configs(table: Table, dynamics: str, comm: str, value: float, row: str,
@@ -308,12 +360,13 @@ def weights_hash(checkpoint: str | None) -> str | None:
     return hashlib.sha256((Path(checkpoint) / "model.pt").read_bytes()).hexdigest()[:16]
 
 
-def _eval_key(flock: FlockConfig, name: str, checkpoint: str | None, seeds: Sequence[int]
-              ) -> str:
-    doc = json.dumps({"flock": flock.to_dict(), "controller": name,
-                      "weights": weights_hash(checkpoint), "seeds": list(seeds)},
-                     sort_keys=True)
-    return hashlib.sha256(doc.encode()).hexdigest()[:16]
+def _eval_key(flock: FlockConfig, name: str, checkpoint: str | None, seeds: Sequence[int],
+              render: dict[str, Any] | None = None) -> str:
+    doc = {"flock": flock.to_dict(), "controller": name, "weights": weights_hash(checkpoint),
+           "seeds": list(seeds)}
+    if render:  # only image tables set it, so the other tables' cached keys stay valid
+        doc["render"] = dict(sorted(render.items()))
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:16]
 
 
 class Runner:
@@ -376,10 +429,13 @@ class Runner:
         return run
 
     # -- evaluation ------------------------------------------------------------------------
-    def evaluate_column(self, flock: FlockConfig, ctrls: dict[str, Path | None]
-                        ) -> dict[str, dict[str, Any]]:
+    def evaluate_column(self, flock: FlockConfig, ctrls: dict[str, Path | None],
+                        render: dict[str, Any] | None = None,
+                        arch_of: dict[str, str] | None = None) -> dict[str, dict[str, Any]]:
         """Aggregates per row for one column: cached ones read back, the rest evaluated
-        together on the same initial states (the expert always runs as the normaliser)."""
+        together on the same initial states (the expert always runs as the normaliser).
+        ``render``: RenderConfig overrides of the vision rows (env, degrade); ``arch_of``:
+        the registered controller of a row whose name is not one (Table IX's)."""
         from vgai_agent.registry import make_controller
         from vgai_train.evaluate import evaluate
 
@@ -387,21 +443,24 @@ class Runner:
         out: dict[str, dict[str, Any]] = {}
         todo: dict[str, Path | None] = {}
         for row, ckpt in ctrls.items():
-            path = cache / f"{_eval_key(flock, row, str(ckpt) if ckpt else None, self.seeds)}.json"
+            key = _eval_key(flock, row, str(ckpt) if ckpt else None, self.seeds, render)
+            path = cache / f"{key}.json"
             if path.is_file():
                 out[row] = json.loads(path.read_text())["aggregate"]
             else:
                 todo[row] = ckpt
         if not todo or self.dry_run:
             return out
-        built = [make_controller(row, flock, checkpoint=ckpt) for row, ckpt in todo.items()]
+        built = [make_controller((arch_of or {}).get(row, row), flock, checkpoint=ckpt)
+                 for row, ckpt in todo.items()]
         for c, row in zip(built, todo, strict=True):
             c.name = row
         sources = None
         if any(c.needs_images for c in built):
             from vgai_train.checkpoint import image_sources
 
-            sources = image_sources(flock, built, env=None, degrade=None, keep_images=False)
+            sources = image_sources(flock, built, env=(render or {}).get("env"),
+                                    degrade=(render or {}).get("degrade"), keep_images=False)
         t0 = time.monotonic()
         sums = evaluate(flock, built, self.seeds, sources=sources)
         log.info("evaluated %s on %d seeds in %.0f s", ", ".join(todo), len(self.seeds),
@@ -410,9 +469,9 @@ class Runner:
         for s in sums:
             agg = s.aggregate()
             ckpt = todo[s.name]
-            key = _eval_key(flock, s.name, str(ckpt) if ckpt else None, self.seeds)
+            key = _eval_key(flock, s.name, str(ckpt) if ckpt else None, self.seeds, render)
             (cache / f"{key}.json").write_text(json.dumps({
-                "flock": flock.to_dict(), "controller": s.name,
+                "flock": flock.to_dict(), "controller": s.name, "render": render or {},
                 "checkpoint": str(ckpt) if ckpt else None, "seeds": self.seeds,
                 "aggregate": agg, "per_seed": [r.normalized for r in s.per_seed]}, indent=1))
             out[s.name] = agg
@@ -422,6 +481,10 @@ class Runner:
     def run(self, table: Table) -> list[Cell]:
         """Every cell of ``table`` (this runner's rows and link models), trained as allowed
         and evaluated."""
+        if table.render_param:
+            from vgai_train.image_tables import run_image_table
+
+            return run_image_table(self, table)
         cells: list[Cell] = []
         comms = [c for c in table.comms if self.comms is None or c in self.comms]
         rows = [r for r in table.rows if self.rows is None or r in self.rows]
@@ -486,8 +549,8 @@ def to_markdown(table: Table, dynamics: str, cells: Sequence[Cell], command: str
     for comm in dict.fromkeys(c.comm for c in cells):
         mine = [c for c in cells if c.comm == comm]
         lines += [f"**{comm}**", "",
-                  "| controller | " + " | ".join(f"{table.param} = {v:g}"
-                                                   for v in table.values) + " | training |",
+                  "| controller | " + " | ".join(table.label(v) for v in table.values)
+                  + " | training |",
                   "|---|" + "---|" * len(table.values) + "---|"]
         for row in dict.fromkeys(c.row for c in mine):
             rc = {c.value: c for c in mine if c.row == row}
@@ -495,17 +558,28 @@ def to_markdown(table: Table, dynamics: str, cells: Sequence[Cell], command: str
             for v in table.values:
                 c = rc[v]
                 if c.source == "n/a":
-                    vals.append("n/a" + (f" ({c.paper:.2f})" if c.paper is not None else ""))
+                    vals.append("n/a" + (f" ({_paper(c.paper)})" if c.paper is not None
+                                         else ""))
                     continue
-                p = f" ({c.paper:.2f})" if c.paper is not None else " (—)"
-                vals.append(_fmt(c.ours) + p)
+                vals.append(_fmt(c.ours) + f" ({_paper(c.paper)})")
             budgets = sorted({_budget_label(c) for c in rc.values() if c.source != "n/a"})
             lines.append(f"| {ROW_NAMES[row]} | " + " | ".join(vals) + " | "
                          + "; ".join(budgets) + " |")
         lines.append("")
     if table.note:
         lines += [table.note, ""]
+    todo = [c for c in cells if c.command]
+    if todo:
+        lines += ["The command that trains each cell not trained here (what `--train-vision` "
+                  "runs; hours each on a 2-core CPU):", "", "```bash"]
+        lines += [f"# {ROW_NAMES[c.row]}, {table.label(c.value)}\n{c.command}" for c in todo]
+        lines += ["```", ""]
     return "\n".join(lines)
+
+
+def _paper(v: float | str | None) -> str:
+    """A paper's entry: a number, a bound the paper wrote as text ('> 4'), or '—'."""
+    return "—" if v is None else v if isinstance(v, str) else f"{v:.2f}"
 
 
 def _budget_label(c: Cell) -> str:
@@ -515,6 +589,8 @@ def _budget_label(c: Cell) -> str:
         return "to train" if c.source.startswith("would train") else c.source
     kind = ("shipped cell" if c.source.startswith("shipped cell") else
             "shipped" if c.source.startswith("shipped") else "trained here")
+    if "transfer" in c.source:
+        kind += ", trained on plain (transfer)"
     return f"{kind}, {c.budget} updates/phase" if c.budget else kind
 
 

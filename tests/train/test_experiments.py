@@ -75,3 +75,48 @@ def test_a_shipped_cell_is_found_without_its_run_and_keeps_its_scores(tmp_path, 
     fresh = Runner("paper", tmp_path / "elsewhere", 2, [1000], train_rows=(),
                    rows=["grnn"], comms=["disk"])
     assert [c.ours for c in fresh.run(one)] == [cells["grnn"].ours]  # re-scored, same number
+
+
+def test_image_tables_use_shipped_weights_and_name_what_they_lack(tmp_path):
+    from vgai_train.experiments import to_markdown
+    from vgai_train.image_tables import recipe
+
+    cells = Runner("paper", tmp_path, 500, [1000], dry_run=True).run(TABLES["VIII"])
+    assert {c.source for c in cells} == {"shipped vis-dagnn-disk", "shipped vis-grnn-disk"}
+    assert [c.value for c in cells if c.row == "vis-grnn"] == list(TABLES["VIII"].values)
+    assert TABLES["VIII"].render("blur_scaled") == {"degrade": "blur_scaled"}
+    assert TABLES["VIII"].render("none") == {}
+
+    runner = Runner("paper", tmp_path, 500, [1000], dry_run=True)
+    cells = {(c.row, c.value): c for c in runner.run(TABLES["IX"])}
+    assert cells["vis-grnn", "plain"].source == "shipped vis-grnn-disk"
+    assert "transfer" in cells["vis-grnn", "mountain"].source
+    for row in ("vgg-dagnn", "vgg-grnn", "det-dagnn", "det-grnn"):
+        for env in ("plain", "mountain"):
+            c = cells[row, env]
+            assert c.source == "not trained (budget)" and c.checkpoint is None
+            assert c.command.startswith("vgai train --arch vis-") and "--cnn" in c.command
+    det = cells["det-grnn", "mountain"].command
+    assert "--cnn detector --features 180" in det and "--env mountain" in det
+    md = to_markdown(TABLES["IX"], "paper", list(cells.values()), "vgai experiment IX", [1000])
+    assert "| plain sky | mountain landscape |" in md and "(> 4)" in md and det in md
+
+    # a detector cell's recipe is the paper's VGAI recipe with the front-end swapped
+    flock, train, render = recipe("det-dagnn", "disk", "mountain", "paper")
+    assert (train.arch, train.cnn, train.features, train.aux_state) == ("vis-dagnn",
+                                                                        "detector", 180, 0.0)
+    assert render == {"width": 64, "height": 36, "gray": True, "env": "mountain"}
+    assert flock.n == 50 and not any(tmp_path.rglob("model.pt"))
+
+
+def test_the_image_condition_is_part_of_the_evaluation_cache_key():
+    from vgai_agent import zoo
+    from vgai_train.experiments import _eval_key, column_flock
+
+    ck = str(zoo.shipped()["vis-grnn-disk"])
+    flock = column_flock(TABLES["VIII"], "paper", "disk", "noise")
+    plain = _eval_key(flock, "vis-grnn", ck, [1000])
+    assert plain == _eval_key(flock, "vis-grnn", ck, [1000], {})  # old keys stay valid
+    assert plain != _eval_key(flock, "vis-grnn", ck, [1000], {"degrade": "noise"})
+    assert _eval_key(flock, "vis-grnn", ck, [1000], {"env": "mountain"}) != \
+        _eval_key(flock, "vis-grnn", ck, [1000], {"degrade": "noise"})

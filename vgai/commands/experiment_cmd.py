@@ -3,6 +3,9 @@
     vgai experiment II --dynamics published-code --budget 500
     vgai experiment V --budget 500 --rows local,dagnn,grnn
     vgai experiment IV --comm disk --dry-run          # what exists, what would be trained
+    vgai experiment VIII --seeds 1000:1005            # shipped VGAI under noise and blur
+    vgai experiment IX --seeds 1000:1005              # front-end x environment (VGAI cells
+                                                      # train only with --train-vision)
 
 Every learned cell uses a shipped checkpoint whose training config is the cell's, else a
 shipped cell in checkpoints/experiments/<dynamics>/<cell>/ (--ship puts finished ones there), else a
@@ -78,6 +81,7 @@ def run(args: argparse.Namespace) -> int:
     table = TABLES[args.table]
     rows = _list(args.rows, tuple(ROW_NAMES), "rows")
     comms = _list(args.comm, table.comms, "comm")
+    # a vision row trains only with --train-vision (Table IX's rows train as their arch)
     train_rows = (["dagnn", "grnn"] if args.train else []) + (
         ["vis-dagnn", "vis-grnn"] if args.train_vision else [])
     runner = Runner(args.dynamics, args.out, args.budget, args.seeds, train_rows=train_rows,
@@ -90,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
     print(md)
     if args.dry_run:
         for c in cells:
-            print(f"{c.comm:>5} {c.value:>5g} {c.row:<10} {c.source}")
+            print(f"{c.comm:>5} {c.value!s:>11} {c.row:<10} {c.source}")
         return 0
     out = args.out / args.dynamics
     out.mkdir(parents=True, exist_ok=True)

@@ -1,0 +1,222 @@
+"""The paper's image-condition tables (``vgai experiment VIII|IX``): columns are a rendering
+condition, not a flock parameter.
+
+- Table VIII (Section VI-E): the shipped vision controllers, trained on clean images, tested
+  under a degradation (``RenderConfig.degrade``): evaluation only, every row a fixed shipped
+  checkpoint (``Table.fixed``).
+- Table IX (Section VI-F): front-end (DroNet, VGG, the drone detector) x GNN (DAGNN, GRNN)
+  per environment (``RenderConfig.env``). Each row is a recipe (``ROW_RECIPES``): the shipped
+  checkpoint of its GNN, with the front-end swapped where the row's differs and the column's
+  environment rendered in training. A cell uses, in order, a finished run of its recipe in
+  ``runs/experiments/<setting>/<key>/``; for the plain-sky column of the DroNet rows the
+  shipped checkpoint itself; for their mountain column, if no mountain-trained run exists,
+  the shipped (plain-trained) checkpoint evaluated in the mountains, labelled as that
+  transfer; otherwise it trains the run (``--train-vision``; hours each on a CPU) or stays
+  empty as "not trained (budget)" with the command that would train it.
+
+Every cell is evaluated with its column's rendering condition on the runner's seeds and
+cached like the other tables' cells (the cache key includes the rendering overrides).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from pathlib import Path
+from typing import Any
+
+from vgai_train.config import TrainConfig, preset
+from vgai_world.core.config import FlockConfig
+
+log = logging.getLogger(__name__)
+
+ROW_RECIPES: dict[str, tuple[str, str]] = {
+    "vis-dagnn": ("dronet", "vis-dagnn"), "vis-grnn": ("dronet", "vis-grnn"),
+    "vgg-dagnn": ("vgg", "vis-dagnn"), "vgg-grnn": ("vgg", "vis-grnn"),
+    "det-dagnn": ("detector", "vis-dagnn"), "det-grnn": ("detector", "vis-grnn"),
+}
+"""Table IX row -> (front-end, architecture)."""
+
+RECIPE_BASE = {"vis-dagnn": "vis-grnn", "vis-grnn": "vis-grnn"}
+"""Whose shipped training config a swapped-front-end row starts from: the paper's recipe
+(end-to-end imitation + DAgger, ``vis-grnn-<comm>``), with the architecture set to the row's.
+The shipped CNN + DAGNN's privileged recipe (an auxiliary loss on the CNN's first 6 features,
+GNN warm start) is DroNet-specific: the detector's features are fixed box statistics."""
+
+
+def _shipped(name: str) -> Path | None:
+    from vgai_agent import zoo
+
+    return zoo.shipped().get(name)
+
+
+def recipe(row: str, comm: str, env: str, dynamics: str
+           ) -> tuple[FlockConfig, TrainConfig, dict[str, Any]]:
+    """(flock, train, render) a Table IX cell trains with: the shipped recipe of its row,
+    its front-end, the column's environment, one thread, no built-in evaluation."""
+    from vgai_agent import zoo
+    from vgai_agent.models.detector import BOX_FEATURES, VIEWS
+
+    cnn, arch = ROW_RECIPES[row]
+    base = arch if cnn == "dronet" else RECIPE_BASE[arch]
+    ckpt = _shipped(f"{base}-{comm}")
+    flock = preset("paper", arch, comm)[0].replace(dynamics=dynamics)
+    if ckpt is None:  # no shipped recipe: the paper preset at the VGAI recipe's image size
+        train = dataclasses.replace(preset("paper", arch, comm)[1], frames=5,
+                                    dagger_updates=500)
+        render: dict[str, Any] = {"width": 64, "height": 36}
+    else:
+        meta = zoo.read_config(ckpt)
+        train = TrainConfig.from_dict({**meta["train"], "arch": arch})
+        render = {k: v for k, v in (meta.get("render") or {}).items()
+                  if k in ("width", "height", "gray")}
+        if train.init_gnn:  # the shipped GNN warm start, wherever it was trained
+            dagnn = _shipped(f"dagnn-{comm}")
+            train = dataclasses.replace(train, init_gnn=_relative(dagnn / "model.pt")
+                                        if dagnn else "")
+    changes: dict[str, Any] = {"cnn": cnn, "threads": 1, "eval_seeds": 0}
+    if cnn == "detector":
+        changes.update(features=BOX_FEATURES * VIEWS * train.frames, feature_norm=True,
+                       aux_state=0.0, init_gnn="", init_cnn="", center=False)
+    elif cnn != "dronet":
+        changes.update(aux_state=0.0, init_gnn="", init_cnn="")
+        if base != arch or train.features == 6:
+            changes["features"] = 24
+            changes["feature_norm"] = True
+    train = dataclasses.replace(train, **changes)
+    return flock, train, {**render, "env": env}
+
+
+def _relative(path: Path) -> str:
+    """``path`` relative to the working directory when it lies under it (a command line and a
+    run's config that read the same from any checkout), else absolute."""
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
+def run_key(flock: FlockConfig, train: TrainConfig, render: dict[str, Any]) -> str:
+    """Run folder name of a Table IX cell: link model, arch, front-end, environment, budget."""
+    return f"{flock.comm}-{train.arch}-{train.cnn}-{render['env']}-u{train.updates}"
+
+
+def train_command(flock: FlockConfig, train: TrainConfig, render: dict[str, Any], out: Path
+                  ) -> str:
+    """The ``vgai train`` command line of a cell: every value that differs from the paper
+    preset (train and flock) and from RenderConfig's defaults."""
+    from vgai_world.render.render_config import RenderConfig
+
+    p_flock, p_train, _ = preset("paper", train.arch, flock.comm)
+    flags = [f"--arch {train.arch}", f"--comm {flock.comm}", "--preset paper"]
+
+    def add(name: str, v: Any, default: Any) -> None:
+        if v == default or name in ("arch", "comm"):
+            return
+        f = "--" + name.replace("_", "-")
+        if isinstance(v, bool):
+            flags.append(f if v else f"--no-{name.replace('_', '-')}")
+        elif isinstance(v, tuple | list):
+            flags.append(f"{f} {','.join(map(str, v))}")
+        else:
+            flags.append(f"{f} {v}")
+
+    for k, v in flock.to_dict().items():
+        if k != "seed":
+            add(k, v, p_flock.to_dict().get(k))
+    defaults = dataclasses.asdict(RenderConfig())
+    for k, v in render.items():
+        add(k, v, defaults.get(k))
+    for k, v in train.to_dict().items():
+        add(k, v, p_train.to_dict().get(k))
+    return f"vgai train {' '.join(flags)} --out {out}"
+
+
+def run_image_table(runner: Any, table: Any) -> list:
+    """Every cell of an image-condition table (``Table.render_param`` set) for ``runner``
+    (a ``vgai_train.experiments.Runner``): weights as the module docstring says, evaluated
+    per column under its rendering condition."""
+    from vgai_train.experiments import Cell, _budget_of, card_result, column_flock
+
+    cells: list = []
+    comms = [c for c in table.comms if runner.comms is None or c in runner.comms]
+    rows = [r for r in table.rows if runner.rows is None or r in runner.rows]
+    for comm in comms:
+        for j, value in enumerate(table.values):
+            flock = column_flock(table, runner.dynamics, comm, value)
+            render = table.render(value)
+            col: dict[str, Cell] = {}
+            ctrls: dict[str, Path | None] = {}
+            arch_of: dict[str, str] = {}
+            cards: dict[str, dict[str, Any]] = {}
+            for row in rows:
+                cell = Cell(row, comm, value, paper=table.paper[comm][row][j])
+                col[row] = cell
+                if row == "local":
+                    cell.source, ctrls[row] = "no training", None
+                    continue
+                ckpt, cell.source, cell.budget, cell.command = _weights(
+                    runner, table, row, comm, value)
+                cell.checkpoint = str(ckpt) if ckpt else None
+                if ckpt is None:
+                    continue
+                arch_of[row] = ROW_RECIPES.get(row, ("", row))[1]
+                card = card_result(ckpt, flock, runner.seeds) if not render else None
+                if card is not None:
+                    cards[row] = card
+                    cell.source += " (its card's evaluation)"
+                else:
+                    ctrls[row] = ckpt
+            got = runner.evaluate_column(flock, ctrls, render=render, arch_of=arch_of)
+            got.update(cards)
+            for cell in col.values():
+                cell.ours = got.get(cell.row)
+                if cell.ours is None and cell.budget is None and cell.checkpoint:
+                    cell.budget = _budget_of(Path(cell.checkpoint))
+                cells.append(cell)
+    return cells
+
+
+def _weights(runner: Any, table: Any, row: str, comm: str, value: Any
+             ) -> tuple[Path | None, str, int | None, str | None]:
+    """(checkpoint, source, budget, command that would train it) of one cell."""
+    from vgai_train.experiments import _budget_of
+
+    if row in table.fixed:  # Table VIII: the shipped checkpoint, whatever the column
+        name = f"{table.fixed[row]}-{comm}"
+        ckpt = _shipped(name)
+        if ckpt is None:
+            return None, f"not shipped ({name})", None, None
+        return ckpt, f"shipped {name}", _budget_of(ckpt), None
+    flock, train, render = recipe(row, comm, value, runner.dynamics)
+    run = runner.root / run_key(flock, train, render)
+    cnn, arch = ROW_RECIPES[row]
+    if cnn == "dronet" and value == "plain" and _shipped(f"{arch}-{comm}") is not None:
+        ckpt = _shipped(f"{arch}-{comm}")
+        return ckpt, f"shipped {ckpt.name}", _budget_of(ckpt), None
+    if (run / "model.pt").is_file():
+        return run, f"trained {run}", train.updates, None
+    command = train_command(flock, train, render, run)
+    shipped = _shipped(f"{arch}-{comm}") if cnn == "dronet" else None
+    if shipped is not None and arch not in runner.train_rows:
+        # no run trained in this environment: the plain-trained weights, tested here
+        return shipped, f"shipped {shipped.name}, trained on plain (transfer)", \
+            _budget_of(shipped), command
+    if arch not in runner.train_rows:
+        return None, "not trained (budget)", None, command
+    if runner.dry_run:
+        return None, f"would train {run}", None, command
+    from vgai_train.run_lock import RunLock
+    from vgai_train.trainer import train_run
+
+    log.info("training %s ...", run)
+    t0 = time.monotonic()
+    with RunLock(run):
+        train_run(run, flock, train, render)
+    runner.trained.append((str(run), time.monotonic() - t0))
+    return run, f"trained {run}", train.updates, command
+
+
+__all__ = ["RECIPE_BASE", "ROW_RECIPES", "recipe", "run_image_table", "run_key",
+           "train_command"]
