@@ -244,6 +244,21 @@ def cell_configs(table: Table, dynamics: str, comm: str, value: float, row: str,
     return flock, train
 
 
+def vision_render(train: TrainConfig, comm: str) -> dict[str, Any]:
+    """Render overrides of a cell trained here: a vision cell renders as the shipped VGAI
+    checkpoint of its row does (36 x 64 gray, not RenderConfig's 72 x 128 default), so a
+    swept cell differs from the default column only in the swept value; {} otherwise."""
+    from vgai_agent import zoo
+
+    if not train.vision:
+        return {}
+    ckpt = zoo.shipped().get(f"{train.arch}-{comm}")
+    if ckpt is None:
+        return {}
+    render = zoo.read_config(ckpt).get("render") or {}
+    return {k: v for k, v in render.items() if k in ("width", "height", "gray")}
+
+
 def column_flock(table: Table, dynamics: str, comm: str, value: float) -> FlockConfig:
     """The config a column is evaluated in."""
     fo, _ = table.overrides(value, "local")
@@ -422,7 +437,7 @@ class Runner:
         log.info("training %s (%d updates per phase) ...", run, train.updates)
         t0 = time.monotonic()
         with RunLock(run):
-            train_run(run, flock, train, {})
+            train_run(run, flock, train, vision_render(train, flock.comm))
         wall = time.monotonic() - t0
         self.trained.append((str(run), wall))
         log.info("trained %s in %.0f s", run, wall)

@@ -120,3 +120,14 @@ def test_the_image_condition_is_part_of_the_evaluation_cache_key():
     assert plain != _eval_key(flock, "vis-grnn", ck, [1000], {"degrade": "noise"})
     assert _eval_key(flock, "vis-grnn", ck, [1000], {"env": "mountain"}) != \
         _eval_key(flock, "vis-grnn", ck, [1000], {"degrade": "noise"})
+
+
+def test_a_vision_cell_renders_as_its_rows_shipped_checkpoint():
+    from vgai_agent import zoo
+    from vgai_train.experiments import vision_render
+
+    _, train = cell_configs(TABLES["IV"], "paper", "disk", 1.0, "vis-grnn", 500)
+    shipped = zoo.read_config(zoo.shipped()["vis-grnn-disk"])["render"]
+    assert vision_render(train, "disk") == {k: shipped[k] for k in ("width", "height", "gray")}
+    _, train = cell_configs(TABLES["IV"], "paper", "disk", 1.0, "grnn", 500)
+    assert vision_render(train, "disk") == {}
