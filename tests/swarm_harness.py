@@ -104,12 +104,12 @@ class Swarm:
 
     def start(self, run: str = "t", n: int = 4, steps: int = 20, seed: int = 0,
               hosts: list[list[int] | str] | None = None, controller: str = "local",
-              checkpoint: Path | None = None, agents: bool = True, **runtime: object
-              ) -> RunHandle:
+              checkpoint: Path | None = None, agents: bool = True,
+              agent_args: tuple[str, ...] = (), **runtime: object) -> RunHandle:
         """World + agent hosts of one run (``hosts``: agent ids per process, default one
         process per agent; "auto": one agent that claims its id and asks the world for the
         config). ``runtime`` are RuntimeConfig fields; FlockConfig extras go in
-        ``runtime['flock']`` as a dict."""
+        ``runtime['flock']`` as a dict; ``agent_args``: extra ``vgai agent`` flags."""
         flock = dict(runtime.pop("flock", {}))  # type: ignore[arg-type]
         cfg = FlockConfig(n=n, steps=steps, seed=seed, **flock)
         out = self.tmp / run
@@ -128,11 +128,12 @@ class Swarm:
         handle = RunHandle(run, cfg, out, world)
         self._world_started(handle)
         if agents:
-            self.start_hosts(handle, hosts, controller, checkpoint)
+            self.start_hosts(handle, hosts, controller, checkpoint, agent_args)
         return handle
 
     def start_hosts(self, handle: RunHandle, hosts: list[list[int] | str],
-                    controller: str = "local", checkpoint: Path | None = None) -> None:
+                    controller: str = "local", checkpoint: Path | None = None,
+                    agent_args: tuple[str, ...] = ()) -> None:
         """Agent-host processes for ``handle``'s run (``start`` with ``agents=False`` first)."""
         out, run = handle.out, handle.run
         first = len({id(p) for p in handle.agents.values()})
@@ -145,6 +146,7 @@ class Swarm:
                     *self._credentials(host_user(None if ids == "auto" else ids))]
             if checkpoint is not None:
                 argv += ["--checkpoint", str(checkpoint)]
+            argv += list(agent_args)
             p = self._spawn(argv, out / f"agents{k}.log")
             handle.agents.update({i: p for i in ([-1 - k] if ids == "auto" else ids)})
 

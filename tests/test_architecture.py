@@ -27,6 +27,7 @@ ALLOWED: dict[str, set[str]] = {
             "train", "app"},
 }
 RUNTIME_CONTRACTS = ("vgai_world.runtime", "vgai_world.runtime.protocol",
+                     "vgai_world.runtime.batch_codec",
                      "vgai_world.runtime.transport")
 """What an agent may take from the runtime: the wire contract and sessions, not the world."""
 

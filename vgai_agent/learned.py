@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import logging
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -25,12 +26,19 @@ import torch
 
 from vgai_agent.models.policy import FlockPolicy, FrameHistory, build_policy
 from vgai_agent.models.shift import shift, sparse_shift
-from vgai_agent.neighbour_state import STATE_LEN, encode_state, neighbour_states
+from vgai_agent.neighbour_state import (
+    STATE_LEN,
+    dead_reckon,
+    encode_state,
+    neighbour_states,
+    stack_inboxes,
+)
 from vgai_agent.registry import LEARNED, register
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.core.constants import U_MAX
 from vgai_world.core.controller import AgentObs, Message, StepInput
 from vgai_world.core.dynamics import saturate
+from vgai_world.core.edges import inbox_edges
 from vgai_world.core.expert import relative_features, relative_features_one
 from vgai_world.core.graph import link_weight
 
@@ -84,6 +92,14 @@ class LearnedController:
     def agent_policy(self, i: int) -> LearnedAgent:
         return LearnedAgent(self.policy, self.gso, self.ts, self.gain, self.u_limit)
 
+    def agent_batch(self, ids: Sequence[int]) -> LearnedBatch | None:
+        """Agents ``ids`` in one vectorized call (``AgentBatch``) for the perfect-state
+        networks; None for a vision one (its hosts step ``agent_policy`` per agent: a CNN's
+        float result depends on its batch's shape, see ``LearnedBatch``)."""
+        if self.needs_images:
+            return None
+        return LearnedBatch(self.policy, ids, self.gso, self.ts, self.gain, self.u_limit)
+
 
 class LearnedAgent:
     """Per-agent form: own observation + neighbours' t-1 messages -> (u, message)."""
@@ -124,6 +140,65 @@ class LearnedAgent:
             return u_applied, regs.astype(np.float32)
         return u_applied, np.concatenate([encode_state(obs.position, obs.velocity, u_applied),
                                           regs.astype(np.float64)])
+
+
+class LearnedBatch:
+    """``AgentBatch`` of perfect-state ``LearnedAgent`` s: the batched form's core
+    (``relative_features``, the sparse GSO fold ``shift(sparse_shift(...))`` and
+    ``FlockPolicy.step``) on the graph of the agents' inboxes (``edges.inbox_edges``), with the
+    senders' dead-reckoned states and registers at the message nodes; each agent's recurrent
+    state is its own row of ``hidden``, read and written only for the agents stepped.
+
+    Row independence, bit for bit: the features and the fold sum one receiver's inbox each;
+    the network's linear layers are torch GEMMs, whose rows do not depend on each other for a
+    fixed kernel, but MKL's fp32 GEMM takes another kernel below 16 rows (rows then round
+    differently, ~1e-7): a step of fewer agents runs on ``MIN_ROWS`` rows padded with zeros.
+    That holds on one torch thread, the agent host's setting (``node.pin_torch_threads``);
+    with more, MKL may split a small GEMM's sums between threads (tested in
+    tests/agent/test_batch.py). Atomic: ``hidden`` is written after the network ran."""
+
+    atomic = True
+    MIN_ROWS = 16
+
+    def __init__(self, policy: FlockPolicy, ids: Sequence[int], gso: str = "mean",
+                 ts: float = 0.01, gain: float = 1.0, u_limit: float = U_MAX) -> None:
+        if policy.vision:
+            raise ValueError("LearnedBatch runs perfect-state networks; a vision policy's "
+                             "hosts step agent_policy(i) per agent")
+        self.policy, self.gso, self.ts = policy.eval(), gso, ts
+        self.gain, self.u_limit = gain, u_limit
+        self.ids = sorted(ids)
+        self._row = {i: k for k, i in enumerate(self.ids)}
+        self.reset()
+
+    def reset(self) -> None:
+        _, self._hidden = self.policy.gnn.initial_state(len(self.ids))
+
+    def step(self, agents: Sequence[int], obs: Sequence[AgentObs],
+             inboxes: Sequence[Sequence[Message]]) -> tuple[np.ndarray, np.ndarray]:
+        k, msg_dim = len(agents), self.policy.gnn.msg_dim
+        rows_of = torch.tensor([self._row[i] for i in agents], dtype=torch.long)
+        counts, rows = stack_inboxes(inboxes, STATE_LEN + msg_dim)
+        r_n, v_n = dead_reckon(rows, self.ts, self.gain)
+        r = np.array([o.position for o in obs], dtype=np.float64).reshape(k, 2)
+        v = np.array([o.velocity for o in obs], dtype=np.float64).reshape(k, 2)
+        edges = inbox_edges(counts)
+        m = max(k, self.MIN_ROWS)
+        x = np.zeros((m, 6))
+        x[:k] = relative_features(np.concatenate([r, r_n]), np.concatenate([v, v_n]),
+                                  edges)[:k]
+        # the registers as the batched form holds them (float32; exact, they were float32)
+        sent = torch.zeros(edges.n, msg_dim)
+        sent[k:] = torch.from_numpy(rows[:, STATE_LEN:]).float()
+        received = torch.zeros(m, msg_dim)
+        received[:k] = shift(sparse_shift(edges, self.gso), sent)[:k]
+        hidden = torch.zeros(m, self._hidden.shape[1])
+        hidden[:k] = self._hidden[rows_of]
+        with torch.no_grad():
+            u, regs, new_hidden = self.policy.step(torch.from_numpy(x), received, hidden)
+        self._hidden[rows_of] = new_hidden[:k]
+        u_applied = saturate(u[:k].double().numpy(), self.u_limit)
+        return u_applied, np.concatenate([r, v, u_applied, regs[:k].double().numpy()], axis=1)
 
 
 def load_checkpoint(checkpoint: Path) -> tuple[FlockPolicy, dict[str, Any]]:

@@ -2,12 +2,21 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
-from vgai_agent.neighbour_state import STATE_LEN, encode_state, neighbour_states
+from vgai_agent.neighbour_state import (
+    STATE_LEN,
+    dead_reckon,
+    encode_state,
+    neighbour_states,
+    stack_inboxes,
+)
 from vgai_world.core.constants import U_MAX
 from vgai_world.core.controller import AgentObs, Message, StepInput
 from vgai_world.core.dynamics import saturate
+from vgai_world.core.edges import inbox_edges
 from vgai_world.core.expert import local_action, local_action_one
 
 
@@ -42,6 +51,11 @@ class LocalController:
     def agent_policy(self, i: int) -> LocalAgent:
         return LocalAgent(self.rho, self.kind, self.ts, self.scale, self.gain, self.u_limit)
 
+    def agent_batch(self, ids: Sequence[int]) -> LocalBatch:
+        """Agents ``ids`` in one vectorized call (``AgentBatch``; an agent host's form)."""
+        return LocalBatch(ids, self.rho, self.kind, self.ts, self.scale, self.gain,
+                          self.u_limit)
+
 
 class LocalAgent:
     """Per-agent form: neighbours' current states from their dead-reckoned messages."""
@@ -61,3 +75,34 @@ class LocalAgent:
         # Broadcast the action actually applied, so receivers dead-reckon exactly.
         u = saturate(u, self.u_limit)
         return u, encode_state(obs.position, obs.velocity, u)
+
+
+class LocalBatch:
+    """``AgentBatch`` of ``LocalAgent`` s: the batched form's own formula (``local_action``) on
+    the graph of the agents' inboxes (``edges.inbox_edges``), each neighbour's state
+    dead-reckoned from its message exactly as ``LocalAgent`` does. Stateless, row-independent
+    (every sum is one receiver's, in inbox order), atomic."""
+
+    atomic = True
+
+    def __init__(self, ids: Sequence[int], rho: float, kind: str = "paper", ts: float = 0.01,
+                 scale: float = 1.0, gain: float = 1.0, u_limit: float = U_MAX) -> None:
+        self.ids = sorted(ids)
+        self.rho, self.kind, self.ts = rho, kind, ts
+        self.scale, self.gain, self.u_limit = scale, gain, u_limit
+
+    def reset(self) -> None:
+        pass
+
+    def step(self, agents: Sequence[int], obs: Sequence[AgentObs],
+             inboxes: Sequence[Sequence[Message]]) -> tuple[np.ndarray, np.ndarray]:
+        k = len(agents)
+        counts, rows = stack_inboxes(inboxes, STATE_LEN)
+        r_n, v_n = dead_reckon(rows, self.ts, self.gain)
+        r = np.array([o.position for o in obs], dtype=np.float64).reshape(k, 2)
+        v = np.array([o.velocity for o in obs], dtype=np.float64).reshape(k, 2)
+        u = local_action(np.concatenate([r, r_n]), np.concatenate([v, v_n]),
+                         inbox_edges(counts), self.rho, self.kind, self.scale)[:k]
+        # as LocalAgent: broadcast the action actually applied, for exact dead reckoning
+        u = saturate(u, self.u_limit)
+        return u, np.concatenate([r, v, u], axis=1)

@@ -28,12 +28,40 @@ def neighbour_states(inbox: Sequence[Message], ts: float = T_S, gain: float = 1.
     ``gain``: the plant's factor on the commanded u (``FlockConfig.u_gain``)."""
     if not len(inbox):
         return np.zeros((0, 2)), np.zeros((0, 2))
-    mat = getattr(inbox, "payloads", None)  # an Inbox received as one matrix: no stacking
-    if mat is not None:
-        p = np.asarray(mat[:, :STATE_LEN], dtype=np.float64)
-    else:
-        p = np.stack([np.asarray(m.payload[:STATE_LEN], dtype=np.float64) for m in inbox])
+    return dead_reckon(_rows(inbox, STATE_LEN), ts, gain)
+
+
+def dead_reckon(p: np.ndarray, ts: float = T_S, gain: float = 1.0
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """``neighbour_states`` of message rows ``p`` (M, >= 6) float64: [r, v, u, ...] each."""
     r, v, u = p[:, 0:2], p[:, 2:4], p[:, 4:6]
     if gain != 1.0:
         u = gain * u
     return r + v * ts + u * ts**2 / 2, v + u * ts
+
+
+def _rows(inbox: Sequence[Message], width: int) -> np.ndarray:
+    """(M, width) float64: the first ``width`` values of each message's payload."""
+    mat = getattr(inbox, "payloads", None)  # an Inbox received as one matrix: no stacking
+    if mat is not None and mat.shape[1] >= width:
+        return np.asarray(mat[:, :width], dtype=np.float64)
+    return np.stack([np.asarray(m.payload[:width], dtype=np.float64) for m in inbox])
+
+
+def stack_inboxes(inboxes: Sequence[Sequence[Message]], width: int
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """(counts (K,) int64, rows (sum counts, width) float64): K inboxes' messages concatenated
+    in inbox order, the first ``width`` values of each payload (an agent batch's input; with
+    ``edges.inbox_edges(counts)`` row e is node K + e). ValueError for a payload shorter than
+    ``width``, naming the inbox: the per-agent form cannot read it either."""
+    counts = np.array([len(b) for b in inboxes], dtype=np.int64)
+    parts = []
+    for k, box in enumerate(inboxes):
+        if not len(box):
+            continue
+        rows = _rows(box, width)
+        if rows.shape != (len(box), width):
+            raise ValueError(f"inbox {k}: a payload shorter than the {width} values this "
+                             f"controller sends")
+        parts.append(rows)
+    return counts, (np.concatenate(parts) if parts else np.zeros((0, width)))

@@ -1,12 +1,18 @@
-"""Agent host: runs one or more agents' ``AgentPolicy`` over Zenoh on one shared session.
+"""Agent host: runs one or more agents' policies over Zenoh on one shared session.
 
 Each hosted agent i subscribes only to ``agent/<i>/obs`` and ``agent/<i>/inbox`` (direct
 callbacks, ``Callback(f, indirect=False)``) and publishes only ``agent/<i>/action`` and
 ``agent/<i>/outbox``; agents in one host share nothing but the session and the worker thread
 that runs their policies. When both the observation and the inbox of step t have arrived, agent i
-runs ``policy.step(obs, inbox)`` and publishes its outbox, then its action, for t. The host
-declares one liveliness token per agent after its subscribers, and stops when the world
-publishes ``world/end``, when the world's token goes away, or when no world shows up in time.
+runs its step and publishes its outbox, then its action, for t. The worker steps every agent
+whose step is runnable in one ``AgentBatch.step`` call (``core.controller``: the controller's
+vectorized ``agent_batch(ids)``, e.g. one numpy call for all ``local`` agents; or
+``PerAgentBatch``, one ``AgentPolicy.step(obs, inbox)`` per agent): row k of that call is a
+function of agent k's own observation, inbox and state only, so batching is an execution
+detail, not shared information. A batch that raises is stepped again agent by agent, so only
+the agent whose step fails reports ``policy_error``. The host declares one liveliness token
+per agent after its subscribers, and stops when the world publishes ``world/end``, when the
+world's token goes away, or when no world shows up in time.
 
 Host batches (``batches``, the default for a host given its ids; docs/RUNTIME.md): the host
 also subscribes to ``host/<name>/obs`` and ``host/<name>/inbox`` (``<name> =
@@ -54,13 +60,21 @@ import logging
 import queue
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 import zenoh
 
 from vgai_world.core.config import parse_index_list
-from vgai_world.core.controller import AgentObs, AgentPolicy, Inbox, Message
+from vgai_world.core.controller import (
+    AgentBatch,
+    AgentObs,
+    AgentPolicy,
+    Inbox,
+    Message,
+    PerAgentBatch,
+)
+from vgai_world.runtime import batch_codec as BC
 from vgai_world.runtime import protocol as P
 from vgai_world.runtime.transport import publisher_options
 
@@ -97,14 +111,21 @@ class AgentHost:
     unchecked) bound what an inbox may contain; ``newest_only``: the world's real-time mode;
     ``steps``: the run's T, which a genuine ``end`` carries (module docstring)."""
 
-    def __init__(self, session: zenoh.Session, run: str, policies: dict[int, AgentPolicy],
-                 n: int | None = None, payload_nbytes: int = 0, newest_only: bool = False,
+    def __init__(self, session: zenoh.Session, run: str,
+                 policies: Mapping[int, AgentPolicy] | AgentBatch, n: int | None = None,
+                 payload_nbytes: int = 0, newest_only: bool = False,
                  steps: int | None = None, batches: bool = True) -> None:
-        self.session, self.run, self.policies = session, P.check_run(run), policies
+        self.session, self.run = session, P.check_run(run)
+        self.batch: AgentBatch = (PerAgentBatch(policies) if isinstance(policies, Mapping)
+                                  else policies)
+        """What runs the agents' steps: a controller's vectorized ``agent_batch(ids)``, or
+        ``PerAgentBatch`` of the per-agent policies given (module docstring)."""
+        self.policies = frozenset(self.batch.ids)
+        """The agent ids this host serves."""
         self.batches = batches
         """Take and send host batches (``host/<name>/...``); False: per-agent keys only (a host
         that claims its ids)."""
-        self.name = P.host_name(sorted(policies))
+        self.name = P.host_name(sorted(self.policies))
         """This host's name in ``host/<name>/...`` (its Zenoh user under access control)."""
         self._out: dict[str, list[bytes]] = {"outbox": [], "action": []}
         self._asked_in_batch: dict[int, bool] = {}
@@ -117,12 +138,12 @@ class AgentHost:
         self.skipped = 0
         """Steps skipped by ``newest_only``."""
         self.n, self.payload_nbytes = n, payload_nbytes
-        self.next_t = {i: 0 for i in policies}
+        self.next_t = {i: 0 for i in self.policies}
         """Agent -> the only step it may run next."""
-        self.seen_obs = {i: -1 for i in policies}
+        self.seen_obs = {i: -1 for i in self.policies}
         """Agent -> the latest step whose observation it was given (held or run)."""
         self.counters = {k: 0 for k in HOST_COUNTERS}
-        self.ids: Sequence[int] = sorted(policies)
+        self.ids: Sequence[int] = sorted(self.policies)
         self._lock = threading.Lock()
         self._obs: dict[int, dict[int, AgentObs]] = {i: {} for i in self.ids}
         self._inbox: dict[int, dict[int, list[Message]]] = {i: {} for i in self.ids}
@@ -245,11 +266,29 @@ class AgentHost:
     def _batch_cb(self, leaf: str):
         """A ``host/<name>/<leaf>`` batch: each item is taken as if it had come on its agent's
         key (it must name one of this host's agents); the steps it completes go to the worker
-        together."""
+        together. The batch is decoded at once (``batch_codec``: the same values and verdicts
+        as the per-message decoders) and its items held under one lock; an item the batch
+        decoder leaves out (anything but the common form) is decoded alone, in its place, so
+        every item is held in batch order."""
+        inbox = leaf == "inbox"
+        into = self._inbox if inbox else self._obs
+
         def take(i: int, item: memoryview, key: str) -> tuple[int, int] | None:
-            if leaf == "inbox":
+            if inbox:
                 return self._take_inbox(i, item, key)
             return self._take_obs(i, item, key, batched=True)
+
+        def fast_item(got) -> tuple[int, int, object] | None:
+            """(agent, t, what to hold) of a batch-decoded item, if it can be held as is."""
+            if got is None:
+                return None
+            if not inbox:
+                return (got.agent, got.t, got) if got.agent in self.policies else None
+            t, agent, senders, sent, pay = got
+            if agent not in self.policies or (self.payload_nbytes and len(senders) and
+                                              pay[0].nbytes != self.payload_nbytes):
+                return None  # the per-message path drops the odd-sized messages alone
+            return agent, t, Inbox(senders, sent, pay, pay)
 
         def on_batch(sample: zenoh.Sample) -> None:
             key = str(sample.key_expr)
@@ -258,8 +297,17 @@ class AgentHost:
             except P.ProtocolError as e:
                 self._reject(key, e)
                 return
-            ready = []
-            for item in items:
+            decoded = (BC.decode_inboxes(items, self.n) if inbox else
+                       BC.decode_obs_states(items))
+            ready: list[tuple[int, int]] = []
+            run: list[tuple[int, int, object]] = []
+            for item, got in zip(items, decoded, strict=True):
+                fast = fast_item(got)
+                if fast is not None:
+                    run.append(fast)
+                    continue
+                ready += self._hold_all(run, into, key, batched=not inbox)
+                run = []
                 try:
                     _, _, agent = P.message_head(item)
                 except P.ProtocolError as e:
@@ -268,12 +316,30 @@ class AgentHost:
                 if agent not in self.policies:
                     self._reject(key, f"a {leaf} for agent {agent}, not one of this host's")
                     continue
-                got = take(agent, item, key)
-                if got is not None:
-                    ready.append(got)
+                got1 = take(agent, item, key)
+                if got1 is not None:
+                    ready.append(got1)
+            ready += self._hold_all(run, into, key, batched=not inbox)
             if ready:
                 self._ready.put(ready)
         return on_batch
+
+    def _hold_all(self, items: list[tuple[int, int, object]], into: dict, key: str,
+                  batched: bool) -> list[tuple[int, int]]:
+        """``_arrived`` of every (agent, t, input) of ``items`` under one lock."""
+        if not items:
+            return []
+        ready, why = [], []
+        with self._lock:
+            for i, t, item in items:
+                w, counter, done = self._hold(i, t, into, item, batched)
+                if w:
+                    why.append((w, counter))
+                elif done:
+                    ready.append((i, t))
+        for w, counter in why:
+            self._reject(key, w, counter)
+        return ready
 
     def _take_obs(self, i: int, buf: bytes | memoryview, key: str, batched: bool = False
                   ) -> tuple[int, int] | None:
@@ -302,25 +368,29 @@ class AgentHost:
         """Hold agent i's input of step t; (i, t) if that completes a step to run.
         ``batched``: an observation that came in a host batch (its reply goes in one)."""
         with self._lock:
-            nxt = self.next_t[i]
-            if t < nxt and self.newest_only:  # the rest of a step skipped for a newer one
-                return None
-            if t < nxt:
-                why, counter = f"step {t} already ran (next is {nxt})", "stale"
-            elif t > nxt + AHEAD and not self.newest_only:
-                why, counter = f"step {t} is more than {AHEAD} steps ahead of {nxt}", "rejected"
-            elif t in into[i]:
-                why, counter = f"a second copy for step {t}; kept the first", "duplicate"
-            else:
-                into[i][t] = item
-                why, counter = "", ""
-                if into is self._obs:
-                    self.seen_obs[i] = max(self.seen_obs[i], t)
-                    self._asked_in_batch[i] = batched
-            ready = not why and t in self._obs[i] and t in self._inbox[i]
+            why, counter, ready = self._hold(i, t, into, item, batched)
         if why:
             self._reject(key, why, counter)
         return (i, t) if ready else None
+
+    def _hold(self, i: int, t: int, into: dict, item: object, batched: bool
+              ) -> tuple[str, str, bool]:
+        """(holding ``_lock``) ``_arrived``'s decision: (why rejected or "", its counter,
+        whether step t of agent i is now complete)."""
+        nxt = self.next_t[i]
+        if t < nxt and self.newest_only:  # the rest of a step skipped for a newer one
+            return "", "", False
+        if t < nxt:
+            return f"step {t} already ran (next is {nxt})", "stale", False
+        if t > nxt + AHEAD and not self.newest_only:
+            return f"step {t} is more than {AHEAD} steps ahead of {nxt}", "rejected", False
+        if t in into[i]:
+            return f"a second copy for step {t}; kept the first", "duplicate", False
+        into[i][t] = item
+        if into is self._obs:
+            self.seen_obs[i] = max(self.seen_obs[i], t)
+            self._asked_in_batch[i] = batched
+        return "", "", t in self._obs[i] and t in self._inbox[i]
 
     def _on_end(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
@@ -357,8 +427,7 @@ class AgentHost:
     # ---------------------------------------------------------------------------------- run
     def serve(self, world_timeout: float = 120.0) -> int:
         """Run policies as steps arrive until the world ends; returns steps run in total."""
-        for p in self.policies.values():
-            p.reset()
+        self.batch.reset()
         started = time.monotonic()
         while not self._stop.is_set():
             try:
@@ -369,8 +438,7 @@ class AgentHost:
                 continue
             if item is None:
                 break
-            for i, t in item:
-                self._step(i, t)
+            self._run_ready(item)
             if self._ready.empty():  # nothing else to run now: send what this round produced
                 self._flush()
         self._flush()
@@ -378,39 +446,83 @@ class AgentHost:
                  sum(self.steps.values()), ", ".join(f"{k} {v}" for k, v in self.counters.items()))
         return sum(self.steps.values())
 
-    def _step(self, i: int, t: int) -> None:
-        """Run agent i's step t, and then every held later step that is complete, in order;
-        a step that is not the next one waits (it is queued again when its turn comes). With
-        ``newest_only`` the step run is the newest complete one after the last step run, and
-        every older held input is dropped (counted ``skipped`` if it was complete)."""
-        while True:
-            with self._lock:
-                if self.newest_only:
-                    complete = [k for k in self._obs[i] if k in self._inbox[i]]
-                    if not complete:
-                        return
-                    t = max(complete)
-                    self.skipped += len(complete) - 1
-                    for held in (self._obs[i], self._inbox[i]):
-                        for old in [k for k in held if k < t]:
-                            del held[old]
-                elif t != self.next_t[i] or t not in self._obs[i] or t not in self._inbox[i]:
-                    return
-                obs, inbox = self._obs[i].pop(t), self._inbox[i].pop(t)
-                self.next_t[i] = t + 1
-            self._run_policy(i, t, obs, inbox)
-            t += 1
+    def _run_ready(self, ready: list[tuple[int, int]]) -> None:
+        """Run every step that the arrivals ``ready`` made runnable, in rounds: a round takes
+        each agent's next runnable step (``_take_next``) and steps them all in one
+        ``AgentBatch`` call; the agents that ran go again, for held later steps."""
+        agents = list(dict.fromkeys(i for i, _ in ready))
+        while agents:
+            jobs = [job for i in agents if (job := self._take_next(i)) is not None]
+            if not jobs:
+                return
+            self._run_jobs(jobs)
+            agents = [job[0] for job in jobs]
 
-    def _run_policy(self, i: int, t: int, obs: AgentObs, inbox: list[Message]) -> None:
-        try:
-            u, payload = self.policies[i].step(obs, inbox)
-        except Exception:
-            log.exception("agent %d: policy failed at step %d; the world applies its fallback "
-                          "(counted policy_error)", i, t)
-            with self._lock:
-                self.counters["policy_error"] += 1
-            self._send(i, "action", P.encode_policy_error(t, i))
+    def _take_next(self, i: int) -> tuple[int, int, AgentObs, Sequence[Message]] | None:
+        """Agent i's next step to run, its inputs taken off the held ones: step ``next_t[i]``
+        once both its inputs are in (a later step waits until its turn). With ``newest_only``
+        the step is the newest complete one after the last step run, and every older held
+        input is dropped (counted ``skipped`` if it was complete)."""
+        with self._lock:
+            if self.newest_only:
+                complete = [k for k in self._obs[i] if k in self._inbox[i]]
+                if not complete:
+                    return None
+                t = max(complete)
+                self.skipped += len(complete) - 1
+                for held in (self._obs[i], self._inbox[i]):
+                    for old in [k for k in held if k < t]:
+                        del held[old]
+            else:
+                t = self.next_t[i]
+                if t not in self._obs[i] or t not in self._inbox[i]:
+                    return None
+            obs, inbox = self._obs[i].pop(t), self._inbox[i].pop(t)
+            self.next_t[i] = t + 1
+        return i, t, obs, inbox
+
+    def _run_jobs(self, jobs: list[tuple[int, int, AgentObs, Sequence[Message]]]) -> None:
+        """Step ``jobs`` (agent, t, obs, inbox): one call for an atomic batch; if that raises,
+        or for a batch of per-agent policies, one call per agent, so that only an agent whose
+        own step fails reports ``policy_error``."""
+        if self.batch.atomic and len(jobs) > 1:
+            try:
+                u, out = self.batch.step([j[0] for j in jobs], [j[2] for j in jobs],
+                                         [j[3] for j in jobs])
+            except Exception as e:  # noqa: BLE001 - find the agent whose step fails, below
+                log.debug("a batch of %d agents failed (%s); stepping them one by one",
+                          len(jobs), e)
+            else:
+                self._reply_all([j[0] for j in jobs], [j[1] for j in jobs], u, out)
+                return
+        for i, t, obs, inbox in jobs:
+            try:
+                u, out = self.batch.step([i], [obs], [inbox])
+            except Exception:
+                log.exception("agent %d: policy failed at step %d; the world applies its "
+                              "fallback (counted policy_error)", i, t)
+                with self._lock:
+                    self.counters["policy_error"] += 1
+                self._send(i, "action", P.encode_policy_error(t, i))
+                continue
+            self._reply(i, t, u[0], out[0])
+
+    def _reply_all(self, ids: list[int], ts: list[int], u: np.ndarray, out) -> None:
+        """``_reply`` of every agent of a batch step, encoded at once where the outboxes are
+        one (K, P) float array (``batch_codec``: the same bytes)."""
+        if not isinstance(out, np.ndarray) or out.ndim != 2 or \
+                out.dtype not in (np.float32, np.float64):
+            for i, t, u_i, payload in zip(ids, ts, u, out, strict=True):
+                self._reply(i, t, u_i, payload)
             return
+        outboxes = BC.encode_outboxes(ts, ids, out)
+        actions = BC.encode_actions(ts, ids, u)
+        for i, o, a in zip(ids, outboxes, actions, strict=True):
+            self._send(i, "outbox", o)
+            self._send(i, "action", a)
+            self.steps[i] += 1
+
+    def _reply(self, i: int, t: int, u: np.ndarray, payload: np.ndarray) -> None:
         self._send(i, "outbox", P.encode_outbox(t, i, np.asarray(payload)))
         self._send(i, "action", P.encode_action(t, i, np.asarray(u, dtype=np.float64)))
         self.steps[i] += 1

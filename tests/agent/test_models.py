@@ -206,3 +206,18 @@ def test_cnn_features_tell_strips_apart_at_initialisation():
             f = net(x)
         spread = (f - f.mean(0)).norm(dim=1).mean() / f.norm(dim=1).mean()
         assert spread > 0.05, (name, float(spread))
+
+
+def test_in_place_relus_change_no_number_forward_or_backward():
+    """``gnn.mlp``'s in-place ReLUs (a speed change) against the same layers out of place."""
+    torch.manual_seed(0)
+    net = DAGNN(6, k=3, widths=(64, 64)).net
+    ref = torch.nn.Sequential(*[torch.nn.ReLU() if isinstance(m, torch.nn.ReLU) else m
+                                for m in net])
+    assert any(getattr(m, "inplace", False) for m in net)
+    x = torch.randn(40, 18)
+    a, b = net(x), ref(x)
+    assert torch.equal(a, b)
+    ga = torch.autograd.grad(a.square().sum(), list(net.parameters()))
+    gb = torch.autograd.grad(b.square().sum(), list(ref.parameters()))
+    assert all(torch.equal(p, q) for p, q in zip(ga, gb, strict=True))

@@ -57,9 +57,16 @@ def _local(cfg):
     return LocalController(cfg.rho, cfg.potential, cfg.ts)
 
 
-def test_same_trajectory_as_in_process_rollout(swarm):
-    h = swarm.start(run="eq", n=5, steps=40, seed=3, hosts=[[0, 1, 2], [3, 4]])
+@pytest.mark.parametrize("vectorize", [True, False])
+def test_same_trajectory_as_in_process_rollout(swarm, vectorize):
+    """Hosts that step their agents in one vectorized call (the default) and hosts that call
+    every agent's policy alone fly the in-process rollout's trajectory."""
+    h = swarm.start(run=f"eq{int(vectorize)}", n=5, steps=40, seed=3, hosts=[[0, 1, 2], [3, 4]],
+                    agent_args=() if vectorize else ("--no-vectorize",))
     res = h.wait()
+    logs = "".join(p.read_text() for p in h.out.glob("agents*.log"))
+    assert ("in one vectorized call" in logs) == vectorize and \
+        ("one by one" in logs) == (not vectorize), logs[-2000:]
     ref = rollout(h.cfg, _local(h.cfg), seed=3)
     np.testing.assert_allclose(res.traj.positions, ref.positions, rtol=0, atol=1e-9)
     np.testing.assert_allclose(res.traj.actions, ref.actions, rtol=0, atol=1e-9)
@@ -282,8 +289,22 @@ def test_trained_ci_controller_same_trajectory_as_rollout(swarm, ci_run):
     h = swarm.start(run="trained", n=5, steps=20, seed=3, hosts=[[0, 1, 2], [3, 4]],
                     controller="dagnn", checkpoint=ci_run, flock={"k_nn": 3})
     res = h.wait(timeout=90)
-    ref = rollout(h.cfg, make_controller("dagnn", h.cfg, checkpoint=ci_run), seed=3)
+    ctrl = make_controller("dagnn", h.cfg, checkpoint=ci_run)
+    ref = rollout(h.cfg, ctrl, seed=3)
     np.testing.assert_allclose(res.traj.positions, ref.positions, rtol=0, atol=1e-6)
+    # the hosts stepped their agents as core.bus.run_batches does with the same groups
+    from vgai_world.core.bus import run_batches
+    from vgai_world.core.controller import agent_batch
+
+    torch = pytest.importorskip("torch")
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # as the hosts (node.pin_torch_threads)
+    try:
+        bus = run_batches(h.cfg, [agent_batch(ctrl, [0, 1, 2]), agent_batch(ctrl, [3, 4])],
+                          seed=3)
+    finally:
+        torch.set_num_threads(threads)
+    np.testing.assert_array_equal(res.traj.positions, bus.trajectory.positions)
     assert np.abs(ref.actions).max() > 0.1  # the trained policy acts; this is no zero run
     assert res.counters["late"] == res.counters["absent"] == 0
 

@@ -55,6 +55,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                               "`--config world` asks the world for it (world/config)")
     p.add_argument("--exit-delay", type=float, default=0.0, metavar="SECONDS",
                    help=EXIT_DELAY_HELP)
+    p.add_argument("--vectorize", action=argparse.BooleanOptionalAction, default=True,
+                   help="step this host's agents in one vectorized call where the controller "
+                        "has one (local, dagnn, grnn: AgentBatch, docs/RUNTIME.md); "
+                        "--no-vectorize: one per-agent policy call each (same trajectory)")
     p.add_argument("--newest-only", action=argparse.BooleanOptionalAction, default=False,
                    help="act on the newest complete step only, skipping any backlog (the "
                         "world's --realtime mode; vgai swarm --realtime passes it)")
@@ -68,6 +72,7 @@ def run(args: argparse.Namespace) -> int:
         os.environ.setdefault(var, "1")
     from vgai_agent.node import config_mismatch, fetch_world_config, parse_ids, pin_torch_threads
     from vgai_agent.registry import make_controller
+    from vgai_world.core.controller import PerAgentBatch, agent_batch
 
     if args.quiet:
         logging.getLogger().setLevel(logging.WARNING)
@@ -126,7 +131,12 @@ def run(args: argparse.Namespace) -> int:
 
             ids = [claim_id(session, args.run, timeout=args.world_timeout)]
             log.info("claimed agent id %d of run %s", ids[0], args.run)
-        policies = {i: ctrl.agent_policy(i) for i in ids}
+        if args.vectorize:
+            policies = agent_batch(ctrl, ids)
+        else:
+            policies = PerAgentBatch({i: ctrl.agent_policy(i) for i in ids})
+        log.info("agents %s step %s", ids if len(ids) < 8 else f"{ids[0]}..{ids[-1]}",
+                 "in one vectorized call" if policies.atomic else "one by one")
         stop = threading.Event()
         rc = _serve(session, args, policies, stop, cfg.n,
                     int(getattr(ctrl, "payload_nbytes", 0)), cfg.steps)
@@ -134,11 +144,11 @@ def run(args: argparse.Namespace) -> int:
     return rc
 
 
-def _serve(session, args: argparse.Namespace, policies: dict, stop: threading.Event, n: int,
+def _serve(session, args: argparse.Namespace, policies, stop: threading.Event, n: int,
            payload_nbytes: int, steps: int) -> int:
     from vgai_agent.node import AgentHost, IdsTaken
 
-    ids = sorted(policies)
+    ids = sorted(policies.ids)
     # a claiming host's principal is the shared ``agents`` one, which has no host keys of its
     # own under access control: it keeps to its one agent's keys (nothing to batch anyway)
     host = AgentHost(session, args.run, policies, n=n, payload_nbytes=payload_nbytes,

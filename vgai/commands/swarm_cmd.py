@@ -74,6 +74,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--hosts", type=int, default=None,
                    help="agent-host processes (default: min(N, CPU cores)); each runs a block "
                         "of agents on one Zenoh session")
+    p.add_argument("--vectorize", action=argparse.BooleanOptionalAction, default=True,
+                   help="each agent host steps its agents in one vectorized call where the "
+                        "controller has one (local, dagnn, grnn); --no-vectorize: one "
+                        "per-agent policy call each (vgai agent --vectorize)")
     p.add_argument("--port", type=int, default=None, help="loopback port (default: a free one)")
     p.add_argument("--out", type=Path, default=None,
                    help="keep the run's files here (config, trajectory, links, summary)")
@@ -278,6 +282,7 @@ def _commands(args: argparse.Namespace, cfg: FlockConfig, rcfg: RuntimeConfig, o
                                    controller=args.controller, checkpoint=args.checkpoint,
                                    verbose=verbose, quiet=not args.verbose or None,
                                    newest_only=rcfg.realtime or None,
+                                   vectorize=None if getattr(args, "vectorize", True) else False,
                                    ids=f"{block.start}:{block.stop}", connect_timeout=wait,
                                    credentials=None if secrets is None else secrets.host(block))
                       for block in host_blocks(cfg.n, hosts)]

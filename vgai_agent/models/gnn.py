@@ -26,11 +26,14 @@ from torch import nn
 
 
 def mlp(d_in: int, widths: Sequence[int], d_out: int) -> nn.Sequential:
-    """ReLU MLP ``d_in -> widths... -> d_out`` (linear output)."""
+    """ReLU MLP ``d_in -> widths... -> d_out`` (linear output). The ReLUs work in place: the
+    same numbers (and gradients: a Linear's backward needs its input, not its output) without
+    a second (rows, width) array per layer, which at N = 10,000 rows of the shipped 4 x 1024
+    DAGNN was ~10 % of its step (BENCHMARKS.md, "Large swarms")."""
     layers: list[nn.Module] = []
     d = d_in
     for w in widths:
-        layers += [nn.Linear(d, int(w)), nn.ReLU()]
+        layers += [nn.Linear(d, int(w)), nn.ReLU(inplace=True)]
         d = int(w)
     layers.append(nn.Linear(d, d_out))
     return nn.Sequential(*layers)

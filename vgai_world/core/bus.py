@@ -8,6 +8,10 @@ form and test it against its batched form with::
 
     bus = run_agents(cfg, [ctrl.agent_policy(i) for i in range(cfg.n)], seed=3)
     ref = rollout(cfg, ctrl, seed=3)        # batched form, same links
+
+``run_batches(cfg, [agent_batch(ctrl, ids) for ids in hosts])`` is the same run with each group
+of agents stepped in one call, as agent hosts step them (``core.controller.AgentBatch``);
+``run_agents`` is ``run_batches`` of one ``PerAgentBatch``.
 """
 
 from __future__ import annotations
@@ -18,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vgai_world.core.config import FlockConfig
-from vgai_world.core.controller import AgentPolicy
+from vgai_world.core.controller import AgentBatch, AgentPolicy, PerAgentBatch
 from vgai_world.core.edge_series import EdgeSeries
 from vgai_world.core.episode import Episode, ImageSource
 from vgai_world.core.init import InitialState
@@ -54,18 +58,34 @@ def run_agents(cfg: FlockConfig, policies: Sequence[AgentPolicy] | Mapping[int, 
     stepped every step, as agent processes are (a dropped-out agent's action is discarded)."""
     if len(policies) != cfg.n:
         raise ValueError(f"{len(policies)} policies for n={cfg.n} agents; give one per agent")
+    batch = PerAgentBatch({i: policies[i] for i in range(cfg.n)})
+    return run_batches(cfg, [batch], seed, init, images, budget_bytes, name, fallback)
+
+
+def run_batches(cfg: FlockConfig, batches: Sequence[AgentBatch], seed: int | None = None,
+                init: InitialState | None = None, images: ImageSource | None = None,
+                budget_bytes: int = 0, name: str = "agents", fallback: str = "zero") -> BusRun:
+    """``run_agents`` with agents stepped in groups: ``batches[h]`` steps its agents
+    (``AgentBatch.ids``) in one call per step; together they must hold every agent 0..N-1 once."""
+    ids = sorted(i for b in batches for i in b.ids)
+    if ids != list(range(cfg.n)):
+        raise ValueError(f"batches hold agents {ids[:10]}{'...' if len(ids) > 10 else ''}; "
+                         f"give every agent 0..{cfg.n - 1} to exactly one")
     ep = Episode(cfg, seed, init, budget_bytes, images, fallback)
-    agents = [policies[i] for i in range(cfg.n)]
-    for a in agents:
-        a.reset()
+    for b in batches:
+        b.reset()
     sent: list[list[np.ndarray]] = []
     while not ep.done:
         relay, obs = ep.deliver(), ep.observe()
         u = np.empty((cfg.n, 2))
-        out = []
-        for i, agent in enumerate(agents):
-            u[i], payload = agent.step(obs.agent(i), relay.inboxes[i])
-            out.append(payload)
+        out: list[np.ndarray] = [np.empty(0)] * cfg.n
+        for b in batches:
+            agents = list(b.ids)
+            acts, payloads = b.step(agents, [obs.agent(i) for i in agents],
+                                    [relay.inboxes[i] for i in agents])
+            u[agents] = acts
+            for i, payload in zip(agents, payloads, strict=True):
+                out[i] = np.asarray(payload)
         for i, payload in enumerate(out):  # after every step(): nobody hears a message of t at t
             ep.submit(i, payload)
         sent.append(out)

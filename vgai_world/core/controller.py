@@ -19,11 +19,19 @@ over the in-process message bus ``vgai_world.core.bus``). The batched form sends
 but the radio's byte budget depends on their size: a controller whose agents send declares
 ``payload_nbytes``, the bytes of one agent's outbox per step, and the in-process rollout submits
 that many bytes per agent to the radio (``outbox_nbytes``), so both forms see the same links.
+
+A third form is how a host runs the per-agent form: ``AgentBatch.step(agents, obs, inboxes)``
+steps several agents' policies in one call (one vectorized numpy/torch call over a host's
+agents instead of one Python call per agent). It is an execution detail, not shared
+information; its contract (``AgentBatch``) is that row k is exactly what agent
+``agents[k]``'s own policy would return for ``obs[k]`` and ``inboxes[k]``. A controller offers
+it as ``agent_batch(ids)``; ``agent_batch(controller, ids)`` falls back to ``PerAgentBatch``
+(a loop over ``agent_policy(i)``) for a controller without one.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
@@ -131,6 +139,78 @@ class AgentPolicy(Protocol):
         """Return (action (2,) float64, outgoing payload (M,) float32 or float64). ``inbox`` is
         a list, or an ``Inbox`` (the distributed runtime's): read it as a sequence."""
         ...
+
+
+@runtime_checkable
+class AgentBatch(Protocol):
+    """Per-agent policies of agents ``ids`` (a host's), stepped together; no transport in it.
+
+    Contract of ``step(agents, obs, inboxes) -> (actions, outboxes)``:
+
+    - ``agents``: distinct ids of ``ids``, in any order; ``obs[k]`` and ``inboxes[k]`` are agent
+      ``agents[k]``'s observation and delivered inbox for its next step (agents may be at
+      different steps t: a host catching up), and each agent in the call steps exactly once.
+    - Row k (``actions[k]``, (2,) float64; ``outboxes[k]``, its payload) depends only on
+      ``obs[k]``, ``inboxes[k]`` and agent ``agents[k]``'s own earlier steps (its recurrent
+      state), never on which other agents are in the call, their order or their inputs: it is
+      what the agent's ``AgentPolicy.step(obs[k], inboxes[k])`` returns, up to float rounding of
+      another summation order. Batching preserves decentralization: it adds no information.
+    - Composition does not change a row at all (bit for bit: a host groups agents by what
+      arrived together, which depends on timing, and a run must not), so ``vgai replay
+      --check``, which compares exactly, holds whichever way a host grouped its agents (tested).
+    - ``atomic`` True: a step that raises changes no agent's state, so the caller can step the
+      same agents one by one to find the one whose step fails (the host does: only that agent
+      reports ``policy_error``). False (``PerAgentBatch``): the caller steps it one agent per
+      call.
+    - ``outboxes`` is a (K, P) array (row k is agent ``agents[k]``'s payload) or K payloads.
+    """
+
+    ids: Sequence[int]
+    atomic: bool
+
+    def reset(self) -> None: ...
+
+    def step(self, agents: Sequence[int], obs: Sequence[AgentObs],
+             inboxes: Sequence[Sequence[Message]]
+             ) -> tuple[np.ndarray, np.ndarray | Sequence[np.ndarray]]:
+        """(actions (K, 2) float64, outboxes): see the class docstring."""
+        ...
+
+
+class PerAgentBatch:
+    """``AgentBatch`` of per-agent policies, one ``step`` each (any controller; the fallback
+    where a controller has no vectorized ``agent_batch``)."""
+
+    def __init__(self, policies: Mapping[int, AgentPolicy]) -> None:
+        self.policies = dict(policies)
+        self.ids = sorted(self.policies)
+
+    atomic = False
+    """One agent's exception leaves the agents stepped before it stepped: a caller that must
+    isolate failures steps this batch one agent per call (the host does)."""
+
+    def reset(self) -> None:
+        for p in self.policies.values():
+            p.reset()
+
+    def step(self, agents: Sequence[int], obs: Sequence[AgentObs],
+             inboxes: Sequence[Sequence[Message]]) -> tuple[np.ndarray, list[np.ndarray]]:
+        u = np.empty((len(agents), 2))
+        out = []
+        for k, (i, o, box) in enumerate(zip(agents, obs, inboxes, strict=True)):
+            u[k], payload = self.policies[i].step(o, box)
+            out.append(payload)
+        return u, out
+
+
+def agent_batch(controller: object, ids: Sequence[int]) -> AgentBatch:
+    """The controller's vectorized ``agent_batch(ids)`` if it has one (and it is not None),
+    else ``PerAgentBatch`` of its ``agent_policy(i)``."""
+    make = getattr(controller, "agent_batch", None)
+    batch = make(list(ids)) if make is not None else None
+    if batch is not None:
+        return batch
+    return PerAgentBatch({i: controller.agent_policy(i) for i in ids})  # type: ignore[attr-defined]
 
 
 @runtime_checkable

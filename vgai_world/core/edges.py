@@ -174,6 +174,20 @@ class EdgeList:
         return out.reshape(self.n, *values.shape[1:])
 
 
+def inbox_edges(counts: np.ndarray | list[int]) -> EdgeList:
+    """K receivers' inboxes as one graph on K + E nodes: receivers 0..K-1, then node K + e for
+    message e of the inboxes concatenated in receiver order (``counts[k]`` messages of
+    receiver k), with the edge K + e -> k for each of receiver k's messages.
+
+    What an agent host has is messages, not the team: with each message's sender state (or
+    registers) at its node, the team formulas of the in-process rollout (``expert.local_action``,
+    ``relative_features``, a GSO) run on this graph unchanged, and receiver k's row sums over
+    exactly its own inbox, in inbox order (no node is shared, so no row sees another's)."""
+    counts = np.asarray(counts, dtype=np.int64)
+    k, e = len(counts), int(counts.sum())
+    return EdgeList(k + e, np.repeat(np.arange(k), counts), k + np.arange(e))
+
+
 def as_edges(adj: EdgeList | np.ndarray) -> EdgeList:
     """An ``EdgeList`` as is; a dense (n, n) adjacency converted (small n)."""
     return adj if isinstance(adj, EdgeList) else EdgeList.from_dense(adj)

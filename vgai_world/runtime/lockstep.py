@@ -33,6 +33,7 @@ from collections.abc import Callable, Iterable
 import numpy as np
 import zenoh
 
+from vgai_world.runtime import batch_codec as BC
 from vgai_world.runtime import protocol as P
 
 log = logging.getLogger(__name__)
@@ -158,9 +159,10 @@ class Lockstep:
             self.malformed(key, e)
             return []
         source, got = _source(sample), []
-        for item in items:
+        fast = (BC.decode_actions(items) if leaf == "action" else BC.decode_outboxes(items))
+        for item, quick in zip(items, fast, strict=True):
             try:
-                t, agent, arr = decode(item)
+                t, agent, arr = quick if quick is not None else decode(item)
                 if agent not in ids or agent >= self.n:
                     raise P.ProtocolError(f"agent {agent} in a batch of host {sorted(ids)}")
             except P.ProtocolError as e:

@@ -41,6 +41,7 @@ from vgai_world.core.init import InitialState, sample_initial_state
 from vgai_world.core.npz import save_npz
 from vgai_world.core.radio import Relay
 from vgai_world.core.rollout import Trajectory
+from vgai_world.runtime import batch_codec as BC
 from vgai_world.runtime import protocol as P
 from vgai_world.runtime.host_routes import HostRoutes
 from vgai_world.runtime.id_claim import IdAllocator
@@ -276,7 +277,11 @@ class WorldNode:
         self._publish(t, "inbox", self._encode_inboxes(t, relay))
         t1 = time.perf_counter()
         obs = ep.observe()
-        self._publish(t, "obs", [P.encode_obs(obs.agent(i)) for i in range(n)])
+        if obs.images is None:  # own state only: every obs at once, the same bytes
+            self._publish(t, "obs", BC.encode_obs_states(t, range(n), obs.positions,
+                                                         obs.velocities))
+        else:
+            self._publish(t, "obs", [P.encode_obs(obs.agent(i)) for i in range(n)])
         if rcfg.publish_records:
             self._put(self._links, "published_links",
                       P.encode_link_edges(t, n, relay.links.recv, relay.links.send, relay.codes))

@@ -1,0 +1,185 @@
+"""A host's agents in one vectorized call (``AgentBatch``): the same trajectory as the per-agent
+form and the in-process rollout, rows that depend only on their own agent, bit for bit whatever
+the grouping, atomic failures, and a host that isolates a failing agent."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from vgai_agent.learned import LearnedBatch
+from vgai_agent.local import LocalBatch, LocalController
+from vgai_agent.registry import make_controller
+from vgai_world.core.bus import run_agents, run_batches
+from vgai_world.core.config import FlockConfig
+from vgai_world.core.controller import AgentBatch, Message, PerAgentBatch, agent_batch
+from vgai_world.core.episode import Episode
+from vgai_world.core.rollout import rollout
+
+ROOT = Path(__file__).resolve().parents[2]
+HOSTS = [range(0, 3), range(3, 11), range(11, 18)]  # uneven blocks, one below 16 agents
+
+
+@pytest.fixture
+def one_thread():
+    """The agent host's torch setting (node.pin_torch_threads): the bit-for-bit guarantees of
+    ``LearnedBatch`` are stated for one thread."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def _controller(name: str, cfg: FlockConfig):
+    if name == "local":
+        return LocalController.from_config(cfg)
+    logging.getLogger("vgai_agent.learned").setLevel(logging.ERROR)  # "trained at steps=100"
+    return make_controller(name.split("-")[0], cfg, checkpoint=ROOT / "checkpoints" / name)
+
+
+@pytest.mark.parametrize("name", ["local", "dagnn-disk", "grnn-disk"])
+@pytest.mark.parametrize("loss,budget", [(0.0, 0), (0.2, 0), (0.1, 300)])
+def test_batched_hosts_fly_the_per_agent_and_in_process_trajectory(name, loss, budget,
+                                                                    one_thread):
+    cfg = FlockConfig(n=18, steps=40, loss=loss)
+    ctrl = _controller(name, cfg)
+    batches = [agent_batch(ctrl, ids) for ids in HOSTS]
+    assert all(b.atomic and not isinstance(b, PerAgentBatch) for b in batches)
+    got = run_batches(cfg, batches, seed=2, budget_bytes=budget)
+    per = run_agents(cfg, [ctrl.agent_policy(i) for i in range(cfg.n)], seed=2,
+                     budget_bytes=budget)
+    ref = rollout(cfg, ctrl, seed=2, budget_bytes=budget)
+    assert (got.trajectory.adj == ref.adj).all() and (got.trajectory.reach == ref.reach).all()
+    assert (per.trajectory.adj == ref.adj).all()
+    assert all(p.nbytes == ctrl.payload_nbytes for out in got.outboxes for p in out)
+    if budget:
+        assert got.counters["dropped_budget"] > 0
+    assert np.abs(ref.actions).max() > 0.1  # the controller acts: no zero run
+    # the batch runs the in-process formulas on its inboxes (dead-reckoned states: ~1e-15 m);
+    # the per-agent form has its own float arithmetic (float32 networks: ~1e-7)
+    np.testing.assert_allclose(got.trajectory.positions, ref.positions, rtol=0, atol=1e-9)
+    atol = 1e-9 if name == "local" else 1e-5
+    np.testing.assert_allclose(got.trajectory.positions, per.trajectory.positions, rtol=0,
+                               atol=atol)
+    np.testing.assert_allclose(got.trajectory.actions, per.trajectory.actions, rtol=0,
+                               atol=atol * 100)
+
+
+def _step_inputs(cfg: FlockConfig, ctrl, steps: int):
+    """Every agent's (obs, inbox) at each of ``steps`` steps of a per-agent episode."""
+    pols = [ctrl.agent_policy(i) for i in range(cfg.n)]
+    ep = Episode(cfg, 1)
+    out = []
+    for _ in range(steps):
+        relay, obs = ep.deliver(), ep.observe()
+        o = [obs.agent(i) for i in range(cfg.n)]
+        out.append((o, [relay.inboxes[i] for i in range(cfg.n)]))
+        u = np.empty((cfg.n, 2))
+        for i in range(cfg.n):
+            u[i], payload = pols[i].step(o[i], relay.inboxes[i])
+            ep.submit(i, payload)
+        ep.apply(u)
+    return out
+
+
+def _run(batch: AgentBatch, inputs, groups) -> dict[int, list]:
+    """Each agent's (action, outbox) per step with the agents stepped in ``groups`` per step."""
+    batch.reset()
+    rows: dict[int, list] = {i: [] for g in groups for i in g}
+    for obs, boxes in inputs:
+        for g in groups:
+            u, out = batch.step(g, [obs[i] for i in g], [boxes[i] for i in g])
+            for k, i in enumerate(g):
+                rows[i].append((np.array(u[k]), np.array(out[k])))
+    return rows
+
+
+@pytest.mark.parametrize("name", ["local", "dagnn-disk", "grnn-disk"])
+def test_a_row_is_its_own_agents_whatever_the_grouping(name, one_thread):
+    """Bit for bit: one call for all, agents one by one, shuffled uneven groups; and another
+    agent's inputs, even garbage, do not move a row (no information crosses rows)."""
+    cfg = FlockConfig(n=20, steps=6)
+    ctrl = _controller(name, cfg)
+    inputs = _step_inputs(cfg, ctrl, 6)
+    ids = list(range(cfg.n))
+    whole = _run(agent_batch(ctrl, ids), inputs, [ids])
+    rng = np.random.default_rng(0)
+    order = rng.permutation(cfg.n).tolist()
+    for groups in ([[i] for i in ids], [order[:5], order[5:6], order[6:]]):
+        got = _run(agent_batch(ctrl, ids), inputs, groups)
+        for i in ids:
+            for (u1, o1), (u2, o2) in zip(whole[i], got[i], strict=True):
+                assert np.array_equal(u1, u2) and np.array_equal(o1, o2), (name, i, groups)
+    # agent 7's observation and inbox replaced by noise at every step
+    noisy = []
+    for obs, boxes in inputs:
+        obs, boxes = list(obs), list(boxes)
+        o = obs[7]
+        obs[7] = type(o)(o.t, 7, rng.normal(size=2) * 5, rng.normal(size=2))
+        boxes[7] = [Message(j, o.t - 1, rng.normal(size=m.payload.shape)) for j, m in
+                    zip(range(8, 8 + len(boxes[7])), boxes[7], strict=False)]
+        noisy.append((obs, boxes))
+    got = _run(agent_batch(ctrl, ids), noisy, [ids])
+    assert not np.array_equal(got[7][-1][0], whole[7][-1][0])
+    for i in ids:
+        if i != 7:
+            assert all(np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+                       for a, b in zip(got[i], whole[i], strict=True)), i
+
+
+def test_a_failing_batch_changes_no_agent_and_the_host_isolates_the_agent(one_thread):
+    """A malformed inbox (a payload too short to hold a state) makes the batch raise before it
+    touches any recurrent state; the host then steps the agents one by one, and only that
+    agent reports policy_error."""
+    from vgai_agent.node import AgentHost
+    from vgai_world.runtime import protocol as P
+
+    cfg = FlockConfig(n=6, steps=3)
+    ctrl = _controller("grnn-disk", cfg)
+    inputs = _step_inputs(cfg, ctrl, 3)
+    batch = agent_batch(ctrl, range(6))
+    assert isinstance(batch, LearnedBatch)
+    obs, boxes = inputs[2]
+    boxes = list(boxes)
+    j = next(i for i in range(6) if len(boxes[i]))
+    boxes[j] = [Message(m.sender, m.t, m.payload[:3]) for m in boxes[j]]
+    _run(batch, inputs[:2], [list(range(6))])
+    hidden = batch._hidden.clone()
+    with pytest.raises(ValueError, match="shorter"):
+        batch.step(list(range(6)), obs, boxes)
+    assert torch.equal(batch._hidden, hidden)
+
+    class Pub:
+        def __init__(self) -> None:
+            self.sent: list[bytes] = []
+
+        def put(self, payload: bytes, **_: object) -> None:
+            self.sent.append(payload)
+
+    host = AgentHost(None, "iso", batch, n=6)  # no session: its two publishers are stubs
+    host._action = {i: Pub() for i in range(6)}
+    host._outbox = {i: Pub() for i in range(6)}
+    host.session = type("S", (), {"new_timestamp": lambda self: None})()
+    host._run_jobs([(i, 2, obs[i], boxes[i]) for i in range(6)])
+    assert host.counters["policy_error"] == 1
+    for i in range(6):
+        t, agent, u = P.decode_action(host._action[i].sent[0])
+        assert (t, agent) == (2, i) and ((u is None) == (i == j)), i
+        assert len(host._outbox[i].sent) == (0 if i == j else 1)
+
+
+def test_controllers_without_a_vectorized_form_fall_back_per_agent(tmp_path):
+    from vgai_train.checkpoint import untrained_checkpoint
+
+    cfg = FlockConfig(n=3, steps=2)
+    ckpt = untrained_checkpoint("vis-grnn", tmp_path / "vis")
+    ctrl = make_controller("vis-grnn", cfg, checkpoint=ckpt)
+    b = agent_batch(ctrl, [0, 2])
+    assert isinstance(b, PerAgentBatch) and not b.atomic and b.ids == [0, 2]
+    with pytest.raises(ValueError, match="perfect-state"):
+        LearnedBatch(ctrl.policy, [0])
+    assert isinstance(agent_batch(LocalController(1.0), [1]), LocalBatch)
