@@ -8,8 +8,9 @@ Real messages: an in-process episode of the controller (``core.bus.run_batches``
 ``--warm`` steps, then the world's own encoders (``protocol.encode_inboxes``, ``encode_obs``,
 ``encode_batch``) serialize step t's inputs of host 0's agents (the first of ``--hosts``
 contiguous blocks), and an ``AgentHost`` (no Zenoh session: its publishers are stubs) takes
-them through its batch callbacks and worker, as over Zenoh. Prints ms per round and per
-phase (best of ``--repeats``), and with ``--profile`` the top cProfile entries of the round.
+them through its batch callbacks (which step the agents they complete) and worker, as over
+Zenoh. Prints ms per round and per phase (best of ``--repeats``), and with ``--profile`` the
+top cProfile entries of the round.
 """
 
 from __future__ import annotations
@@ -28,9 +29,7 @@ class _Sample:
     """What a Zenoh subscriber callback reads of a sample."""
 
     def __init__(self, key: str, payload: bytes) -> None:
-        self.key_expr, self.payload = key, self
-
-        self._b = payload
+        self.key_expr, self.payload, self._b = key, self, payload
 
     def to_bytes(self) -> bytes:
         return self._b
@@ -135,9 +134,11 @@ def main() -> None:
     print(f"# {time.strftime('%Y-%m-%d %H:%M')} load {os.getloadavg()[0]:.1f}; N={a.n}, host of "
           f"{len(ids)} agents ({links} inbox messages), {a.controller}, "
           f"{'vectorized' if a.vectorize else 'per agent'}")
-    print(f"round {sum(best.values()):.2f} ms: inputs (decode + check) {best['inputs']:.2f}, "
-          f"step {best['step']:.2f}, replies (encode + batch) {best['flush']:.2f}; "
-          f"{1e3 * sum(best.values()) / len(ids):.1f} us per agent")
+    # a host steps what a batch completes on the batch's callback (vgai_agent.node._run_now):
+    # then "callbacks" holds the whole round and the worker has nothing left to do
+    print(f"round {sum(best.values()):.2f} ms: batch callbacks {best['inputs']:.2f} (decode, "
+          f"check, and the steps they complete), worker {best['step']:.2f}, last flush "
+          f"{best['flush']:.2f}; {1e3 * sum(best.values()) / len(ids):.1f} us per agent")
     if prof is not None:
         pstats.Stats(prof).sort_stats("cumulative").print_stats(25)
 

@@ -19,9 +19,11 @@ also subscribes to ``host/<name>/obs`` and ``host/<name>/inbox`` (``<name> =
 protocol.host_name(ids)``) and declares ``host/<name>/alive`` before its agents' tokens, so the
 world sends its agents' inputs as one batch per step and leaf; each item of a batch is taken
 exactly as the same bytes on that agent's key would be (the checks below, per message). An
-agent whose observation came in a batch answers in one: the worker holds those replies and,
-whenever it has nothing more to run, puts them as one ``host/<name>/outbox`` and then one
-``host/<name>/action`` batch (one pair per step in lockstep); an agent asked on its own keys
+agent whose observation came in a batch answers in one: the steps a batch completes run at once
+on the batch's callback thread (not ``newest_only``, whose worker picks the newest step), and
+their replies go out as one ``host/<name>/outbox`` and then one ``host/<name>/action`` batch
+(one pair per step in lockstep; steps of per-agent inputs run on the worker, which puts the
+replies it holds whenever it has nothing more to run); an agent asked on its own keys
 (a world that never saw the host's token, e.g. because access control denied it, or ``vgai
 replay``) answers on its own keys.
 
@@ -145,6 +147,10 @@ class AgentHost:
         self.counters = {k: 0 for k in HOST_COUNTERS}
         self.ids: Sequence[int] = sorted(self.policies)
         self._lock = threading.Lock()
+        self._step_lock = threading.Lock()
+        """Held while agents step and replies go out: by the worker, or a batch's callback."""
+        self.error: Exception | None = None
+        """What stopped a batch's callback from stepping (``serve`` raises it)."""
         self._obs: dict[int, dict[int, AgentObs]] = {i: {} for i in self.ids}
         self._inbox: dict[int, dict[int, list[Message]]] = {i: {} for i in self.ids}
         self._ready: queue.Queue[list[tuple[int, int]] | None] = queue.Queue()
@@ -265,8 +271,8 @@ class AgentHost:
 
     def _batch_cb(self, leaf: str):
         """A ``host/<name>/<leaf>`` batch: each item is taken as if it had come on its agent's
-        key (it must name one of this host's agents); the steps it completes go to the worker
-        together. The batch is decoded at once (``batch_codec``: the same values and verdicts
+        key (it must name one of this host's agents); the steps it completes run together, at
+        once (``_run_now``). The batch is decoded at once (``batch_codec``: the same values and verdicts
         as the per-message decoders) and its items held under one lock; an item the batch
         decoder leaves out (anything but the common form) is decoded alone, in its place, so
         every item is held in batch order."""
@@ -320,9 +326,26 @@ class AgentHost:
                 if got1 is not None:
                     ready.append(got1)
             ready += self._hold_all(run, into, key, batched=not inbox)
-            if ready:
-                self._ready.put(ready)
+            if ready and self.newest_only:
+                self._ready.put(ready)  # the worker picks the newest step, skipping a backlog
+            elif ready:
+                self._run_now(ready)
         return on_batch
+
+    def _run_now(self, ready: list[tuple[int, int]]) -> None:
+        """Step what a batch completed at once, on the callback's thread, and send the replies:
+        handing the round to the worker thread cost one more thread wake-up per round (~0.3-0.5
+        ms of a ~4 ms lockstep step at N = 50 on 2 cores; BENCHMARKS.md). The step lock keeps
+        this and the worker one at a time; an error that is no policy's stops the host, as it
+        stops the worker."""
+        try:
+            with self._step_lock:
+                self._run_ready(ready)
+                self._flush()
+        except Exception as e:
+            log.exception("agents %s: stepping failed outside any policy", _ids(self.ids))
+            self.error = e
+            self._halt(f"host error: {type(e).__name__}: {e}")
 
     def _hold_all(self, items: list[tuple[int, int, object]], into: dict, key: str,
                   batched: bool) -> list[tuple[int, int]]:
@@ -438,10 +461,14 @@ class AgentHost:
                 continue
             if item is None:
                 break
-            self._run_ready(item)
-            if self._ready.empty():  # nothing else to run now: send what this round produced
-                self._flush()
-        self._flush()
+            with self._step_lock:
+                self._run_ready(item)
+                if self._ready.empty():  # nothing else to run now: send what it produced
+                    self._flush()
+        with self._step_lock:
+            self._flush()
+        if self.error is not None:
+            raise self.error
         log.info("agents %s stop: %s (%d steps; %s)", _ids(self.ids), self.stop_reason,
                  sum(self.steps.values()), ", ".join(f"{k} {v}" for k, v in self.counters.items()))
         return sum(self.steps.values())

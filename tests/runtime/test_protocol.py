@@ -297,3 +297,106 @@ def test_host_routes_follow_the_hosts_tokens():
     assert r.routes() == ({"agents-0-3": [0, 1, 2], "agents-2-5": [3, 4]}, [5])
     token("agents-0-3", zenoh.SampleKind.DELETE)
     assert r.routes() == ({"agents-2-5": [2, 3, 4]}, [0, 1, 5])
+
+
+def _reference_inbox(buf: bytes, n: int):
+    """What an agent host does with one inbox alone: decode, then the radio checks of
+    ``AgentHost._check_inbox`` (distinct ascending senders in 0..n-1, not itself, sent before
+    t); None where either raises."""
+    try:
+        t, agent, senders, sent, pay = P.decode_inbox_arrays(buf)
+    except P.ProtocolError:
+        return None
+    s = senders.astype(np.int64)
+    if not ((np.diff(s) > 0).all() and not (s == agent).any() and (sent < t).all()
+            and not (s >= n).any()):
+        return None
+    return t, agent, s.tolist(), sent.tolist(), pay
+
+
+def test_batch_codecs_equal_the_per_message_codecs_on_good_and_damaged_batches():
+    """``batch_codec`` over a whole batch: the same bytes out as the per-message encoders, and
+    in: an item is either what the per-message decoder (+ the host's inbox checks) gives, or
+    None, and None whenever that path rejects it; so a receiver that decodes every None alone
+    takes each item exactly as before, whatever the damage."""
+    from vgai_world.runtime import batch_codec as BC
+
+    rng = np.random.default_rng(3)
+    n, t = 40, 7
+    agents = [2, 5, 6, 9, 11, 30]
+    r, v = rng.normal(size=(6, 2)), rng.normal(size=(6, 2))
+    obs = BC.encode_obs_states(t, agents, r, v)
+    assert obs == [P.encode_obs(AgentObs(t, i, r[k], v[k])) for k, i in enumerate(agents)]
+    u = rng.normal(size=(6, 2))
+    assert BC.encode_actions([t] * 6, agents, u) == [P.encode_action(t, i, u[k])
+                                                     for k, i in enumerate(agents)]
+    for dt in (np.float32, np.float64):
+        pay = rng.normal(size=(6, 10)).astype(dt)
+        assert BC.encode_outboxes([t] * 6, agents, pay) == [
+            P.encode_outbox(t, i, pay[k]) for k, i in enumerate(agents)]
+
+    def inbox(i: int, m: int, width: int = 8, dt=np.float64) -> bytes:
+        senders = sorted(rng.choice([j for j in range(n) if j != i], m, replace=False))
+        return P.encode_inbox(t, i, [Message(int(j), t - 1, rng.normal(size=width).astype(dt))
+                                     for j in senders])
+
+    def damage(b: bytes) -> bytes:
+        b = bytearray(b)
+        how = rng.integers(5)
+        if how == 0 and len(b) > 30:
+            b[rng.integers(len(b))] ^= 1 << int(rng.integers(8))  # a flipped bit anywhere
+        elif how == 1:
+            b = b[:-int(rng.integers(1, 5))]  # truncated
+        elif how == 2:
+            b += b"\0"  # a trailing byte
+        elif how == 3 and len(b) > 60:
+            b[-8:] = np.array([np.nan]).tobytes()  # a non-finite value
+        else:
+            b[rng.integers(len(b))] = int(rng.integers(256))
+        return bytes(b)
+
+    def same(a, b) -> bool:
+        return all(np.array_equal(x, y) and np.asarray(x).dtype == np.asarray(y).dtype
+                   if isinstance(x, np.ndarray) else x == y for x, y in zip(a, b, strict=True))
+
+    for trial in range(300):
+        boxes = [inbox(i, int(rng.integers(0, 6))) for i in agents]
+        if trial % 7 == 0:  # a sender repeated, the receiver itself, a future step
+            boxes[1] = P.encode_inbox(t, 5, [Message(3, 0, np.zeros(8)), Message(3, 1,
+                                                                                np.zeros(8))])
+            boxes[2] = P.encode_inbox(t, 6, [Message(6, 0, np.zeros(8))])
+            boxes[3] = P.encode_inbox(t, 9, [Message(1, t, np.zeros(8))])
+        if trial % 11 == 0:
+            boxes[4] = inbox(11, 3, width=5)  # another payload size in the batch
+        if trial % 13 == 0:
+            boxes[0] = inbox(2, 2, dt=np.float32)
+        items = [damage(b) if rng.random() < 0.3 else b for b in boxes]
+        for got, b in zip(BC.decode_inboxes(items, n), items, strict=True):
+            ref = _reference_inbox(b, n)
+            if got is not None:
+                assert ref is not None and same(got, ref), trial
+        o_items = [damage(b) if rng.random() < 0.3 else b for b in obs]
+        for got, b in zip(BC.decode_obs_states(o_items), o_items, strict=True):
+            try:
+                ref = P.decode_obs(b)
+            except P.ProtocolError:
+                ref = None
+            if got is not None:
+                assert ref is not None and (got.t, got.agent) == (ref.t, ref.agent)
+                assert np.array_equal(got.position, ref.position) and ref.image is None
+        for enc, dec, ref_dec in ((BC.encode_actions([t] * 6, agents, u), BC.decode_actions,
+                                   P.decode_action),
+                                  (BC.encode_outboxes([t] * 6, agents, u), BC.decode_outboxes,
+                                   P.decode_outbox)):
+            its = [damage(b) if rng.random() < 0.3 else b for b in enc]
+            for got, b in zip(dec(its), its, strict=True):
+                try:
+                    ref = ref_dec(b)
+                except P.ProtocolError:
+                    ref = None
+                if got is not None:
+                    assert ref is not None and same(got, ref), trial
+    # and the common form is taken whole: nothing left to the per-message path
+    boxes = [inbox(i, 4) for i in agents]
+    assert all(g is not None for g in BC.decode_inboxes(boxes, n))
+    assert all(g is not None for g in BC.decode_obs_states(obs))

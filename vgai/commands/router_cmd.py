@@ -21,7 +21,7 @@ import threading
 from pathlib import Path
 
 from vgai_world.core.config import ConfigError
-from vgai_world.runtime.transport import Endpoints, open_session
+from vgai_world.runtime.transport import Endpoints, add_shared_memory_arg, open_session
 
 log = logging.getLogger(__name__)
 
@@ -36,10 +36,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ready-file", type=Path, default=None, metavar="FILE",
                    help="create this file once listening (vgai swarm waits on it); removed "
                         "when the router stops")
+    add_shared_memory_arg(p)
 
 
 def run(args: argparse.Namespace) -> int:
-    ep = Endpoints(mode="router", listen=args.listen or ["tcp/0.0.0.0:7447"], acl=args.acl)
+    ep = Endpoints(mode="router", listen=args.listen or ["tcp/0.0.0.0:7447"], acl=args.acl,
+                   shared_memory=args.shared_memory)
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     with open_session(ep):

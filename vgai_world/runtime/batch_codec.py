@@ -194,10 +194,16 @@ def _decode_one_arrays(items: Sequence[bytes | memoryview], head: bytes, size: i
     finite; None for every other item."""
     out: list[tuple[int, int, np.ndarray] | None] = [None] * len(items)
     fixed = len(head) + P._BODY.size
-    if not items or len(items[0]) < fixed + _ARR1.size:
-        return out
-    code, nd, length = _ARR1.unpack_from(items[0], fixed)
-    if code not in (2, 3) or nd != 1 or (size is not None and length != size):
+    # the layout of the batch: that of its first item whose array header fits its length (a
+    # damaged item only costs itself the per-message path)
+    for b in items:
+        if len(b) < fixed + _ARR1.size:
+            continue
+        code, nd, length = _ARR1.unpack_from(b, fixed)
+        if code in (2, 3) and nd == 1 and (size is None or length == size) and \
+                len(b) == fixed + _ARR1.size + length * P._DTYPES[code].itemsize:
+            break
+    else:
         return out
     dt = _one_array(head, code, length)
     same = [j for j, b in enumerate(items) if len(b) == dt.itemsize]

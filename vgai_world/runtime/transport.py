@@ -58,6 +58,13 @@ class Endpoints:
     acl: Path | None = None
     """Router only: its access-control config (``security.write_run_secrets``'s
     router/zenoh.json5: access_control and the usrpwd dictionary)."""
+    shared_memory: bool = True
+    """Zenoh's shared-memory transport (on by default since Zenoh 1.2): between two sessions
+    of one machine that both have it, a payload of >= 3 KB
+    (``transport/shared_memory/transport_optimization``) travels through /dev/shm, not TCP.
+    Off (``--no-shared-memory``) where one machine stands for several (``runtime.netlab``'s
+    namespaces share /dev/shm), so every byte crosses the link it would cross between
+    machines; on loopback it made no measurable difference (BENCHMARKS.md)."""
 
     def __post_init__(self) -> None:
         """ConfigError (a ValueError) for a bad mode, a missing or malformed endpoint, a port
@@ -141,6 +148,8 @@ def zenoh_config(ep: Endpoints) -> zenoh.Config:
     conf = zenoh.Config.from_file(str(ep.acl)) if ep.acl is not None else zenoh.Config()
     conf.insert_json5("mode", json.dumps(ep.mode))
     conf.insert_json5("scouting/multicast/enabled", "false")
+    if not ep.shared_memory:
+        conf.insert_json5("transport/shared_memory/enabled", "false")
     conf.insert_json5("listen/endpoints", json.dumps(ep.listen))
     conf.insert_json5("connect/endpoints", json.dumps(ep.connect))
     if ep.connect:
@@ -236,6 +245,16 @@ def add_endpoint_args(parser: argparse.ArgumentParser, default_mode: str) -> Non
     g.add_argument("--credentials", type=Path, default=None, metavar="FILE",
                    help="this process's USER:PASSWORD file for an access-controlled router "
                         "(written by `vgai secure init` / `vgai swarm`; mode 0600)")
+    add_shared_memory_arg(g)
+
+
+def add_shared_memory_arg(g) -> None:
+    """``--shared-memory/--no-shared-memory`` (``Endpoints.shared_memory``)."""
+    g.add_argument("--shared-memory", action=argparse.BooleanOptionalAction, default=True,
+                   help="Zenoh's shared-memory transport to sessions on this machine (default "
+                        "on: payloads >= 3 KB bypass TCP); --no-shared-memory when namespaces "
+                        "on one machine stand for several machines (every byte then crosses "
+                        "the link)")
 
 
 def endpoints_from_args(args: argparse.Namespace, default_mode: str) -> Endpoints:
@@ -253,4 +272,5 @@ def endpoints_from_args(args: argparse.Namespace, default_mode: str) -> Endpoint
         timeout = grace = args.connect_timeout
     return Endpoints(mode=mode, listen=list(args.listen), connect=list(args.connect),
                      connect_timeout=timeout, refused_grace=grace,
-                     credentials=args.credentials)
+                     credentials=args.credentials,
+                     shared_memory=getattr(args, "shared_memory", True))
