@@ -20,12 +20,12 @@ protocol.host_name(ids)``) and declares ``host/<name>/alive`` before its agents'
 world sends its agents' inputs as one batch per step and leaf; each item of a batch is taken
 exactly as the same bytes on that agent's key would be (the checks below, per message). An
 agent whose observation came in a batch answers in one: the steps a batch completes run at once
-on the batch's callback thread (not ``newest_only``, whose worker picks the newest step), and
-their replies go out as one ``host/<name>/outbox`` and then one ``host/<name>/action`` batch
-(one pair per step in lockstep; steps of per-agent inputs run on the worker, which puts the
-replies it holds whenever it has nothing more to run); an agent asked on its own keys
-(a world that never saw the host's token, e.g. because access control denied it, or ``vgai
-replay``) answers on its own keys.
+on the batch's callback thread when the agents step in one vectorized call (``_run_now``;
+else, and with ``newest_only``, on the worker thread), and their replies go out as one
+``host/<name>/outbox`` and then one ``host/<name>/action`` batch (one pair per step in
+lockstep; the worker puts the replies it holds whenever it has nothing more to run); an
+agent asked on its own keys (a world that never saw the host's token, e.g. because access
+control denied it, or ``vgai replay``) answers on its own keys.
 
 Inputs are checked before they touch a policy (defence in depth under the router's access
 control, docs/RUNTIME.md "Trust model"): agent i runs step t only if t is the step after the
@@ -271,11 +271,11 @@ class AgentHost:
 
     def _batch_cb(self, leaf: str):
         """A ``host/<name>/<leaf>`` batch: each item is taken as if it had come on its agent's
-        key (it must name one of this host's agents); the steps it completes run together, at
-        once (``_run_now``). The batch is decoded at once (``batch_codec``: the same values and verdicts
-        as the per-message decoders) and its items held under one lock; an item the batch
-        decoder leaves out (anything but the common form) is decoded alone, in its place, so
-        every item is held in batch order."""
+        key (it must name one of this host's agents); the steps it completes run together
+        (at once, ``_run_now``, or on the worker). The batch is decoded at once
+        (``batch_codec``: the same values and verdicts as the per-message decoders) and its
+        items held under one lock; an item the batch decoder leaves out (anything but the
+        common form) is decoded alone, in its place, so every item is held in batch order."""
         inbox = leaf == "inbox"
         into = self._inbox if inbox else self._obs
 
@@ -326,18 +326,22 @@ class AgentHost:
                 if got1 is not None:
                     ready.append(got1)
             ready += self._hold_all(run, into, key, batched=not inbox)
-            if ready and self.newest_only:
-                self._ready.put(ready)  # the worker picks the newest step, skipping a backlog
-            elif ready:
+            if ready and self.batch.atomic and not self.newest_only:
                 self._run_now(ready)
+            elif ready:
+                self._ready.put(ready)
         return on_batch
 
     def _run_now(self, ready: list[tuple[int, int]]) -> None:
         """Step what a batch completed at once, on the callback's thread, and send the replies:
         handing the round to the worker thread cost one more thread wake-up per round (~0.3-0.5
-        ms of a ~4 ms lockstep step at N = 50 on 2 cores; BENCHMARKS.md). The step lock keeps
-        this and the worker one at a time; an error that is no policy's stops the host, as it
-        stops the worker."""
+        ms of a ~4 ms lockstep step at N = 50 on 2 cores; BENCHMARKS.md). Only for a vectorized
+        ``AgentBatch`` (``atomic``: pure numpy/torch, a few ms for hundreds of agents) and not
+        in ``newest_only`` mode (whose worker picks the newest step): a per-agent policy may
+        be slow (a CNN) or wait on this session itself, which on Zenoh's callback thread would
+        hold up every other sample of the session, so those run on the worker. The step lock
+        keeps this and the worker one at a time; an error that is no policy's stops the host,
+        as it stops the worker."""
         try:
             with self._step_lock:
                 self._run_ready(ready)

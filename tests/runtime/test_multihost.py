@@ -5,6 +5,7 @@ trajectory as the in-process rollout."""
 from __future__ import annotations
 
 import errno
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -60,6 +61,61 @@ def test_world_and_agent_hosts_in_separate_namespaces_match_the_rollout(tmp_path
     np.testing.assert_array_equal(traj.adj, ref.adj)
     # everything agent host A did went over its link: at least its agents' actions and outboxes
     assert sent_a > 3 * steps * 2 * 64 and recv_a > sent_a
+
+
+_PUBLISH = """
+import sys, time
+from vgai_world.runtime.transport import Endpoints, open_session
+ep = Endpoints(mode="client", connect=[sys.argv[1]], shared_memory=sys.argv[2] == "on")
+with open_session(ep) as s:
+    got = []
+    s.declare_subscriber("bench/echo", lambda x: got.append(1))
+    pub = s.declare_publisher("bench/big")
+    t_end = time.time() + 20
+    while not pub.matching_status.matching and time.time() < t_end:
+        time.sleep(0.05)  # until the echo's subscriber is known here
+    for k in range(40):
+        pub.put(bytes([k % 256]) * 16384)
+        time.sleep(0.02)
+    t_end = time.time() + 20
+    while len(got) < 40 and time.time() < t_end:
+        time.sleep(0.05)
+    print(len(got))
+"""
+_ECHO = """
+import sys, time
+from vgai_world.runtime.transport import Endpoints, open_session
+ep = Endpoints(mode="client", connect=[sys.argv[1]], shared_memory=sys.argv[2] == "on")
+with open_session(ep) as s:
+    pub = s.declare_publisher("bench/echo")
+    s.declare_subscriber("bench/big", lambda x: pub.put(b"ok" if len(x.payload.to_bytes())
+                                                       == 16384 else b"bad"))
+    time.sleep(120)  # stopped when the lab closes
+"""
+
+
+@pytest.mark.parametrize("shm", ["off", "on"])
+def test_without_shared_memory_every_byte_crosses_the_link(tmp_path, shm):
+    """Why ``--no-shared-memory`` (bench_multihost's default): Zenoh (>= 1.2) moves payloads of
+    >= 3 KB between sessions of one machine through /dev/shm, which the lab's namespaces
+    share, so they would pass a host's link uncounted; off, 40 x 16 KB all cross it."""
+    with netlab.NetLab(["world", "hosta"], prefix=f"vgaishm{shm}") as lab:
+        flag = "--shared-memory" if shm == "on" else "--no-shared-memory"
+        lab.popen("router", _vgai("router", *sum((["--listen", e] for e in lab.router_listen),
+                                                 []), flag), cwd=ROOT)
+        before = lab.link_bytes("hosta")[0]
+        lab.popen("world", [sys.executable, "-c", _ECHO, lab.hosts["world"].router_endpoint,
+                            shm], cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})
+        pub = lab.run("hosta", [sys.executable, "-c", _PUBLISH,
+                                lab.hosts["hosta"].router_endpoint, shm], cwd=ROOT,
+                      capture_output=True, text=True, timeout=60,
+                      env={**os.environ, "PYTHONPATH": str(ROOT)})
+        assert pub.stdout.strip() == "40", pub.stderr[-2000:]  # every payload arrived whole
+        sent = lab.link_bytes("hosta")[0] - before
+    if shm == "off":
+        assert sent > 40 * 16384
+    else:
+        assert sent < 40 * 16384 / 4  # the payloads went around the link
 
 
 def _connect_errno(lab: netlab.NetLab, where: str, address: str, port: int = 7447) -> int:
