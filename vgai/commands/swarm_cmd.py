@@ -422,7 +422,8 @@ def _report(args: argparse.Namespace, cfg: FlockConfig, out: Path, wall: float) 
     traj, _ = Trajectory.load(out / "trajectory.npz")
     expert = rollout(cfg, CentralizedController.from_config(cfg), seed=cfg.seed)
     doc = {"controller": args.controller,
-           "checkpoint": None if args.checkpoint is None else str(args.checkpoint), "n": cfg.n, "steps": cfg.steps, "seed": cfg.seed,
+           "checkpoint": None if args.checkpoint is None else str(args.checkpoint),
+           "n": cfg.n, "steps": cfg.steps, "seed": cfg.seed,
            "run": summary["runtime"]["run"], "cost": traj.cost, "expert_cost": expert.cost,
            "normalized_cost": traj.cost / expert.cost if expert.cost > 0 else float("nan"),
            "final_spread": traj.final_spread, "counters": summary["counters"],
