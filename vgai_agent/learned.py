@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from vgai_agent.models.policy import FlockPolicy, FrameHistory, build_policy
+from vgai_agent.models.policy import STATE_FEATURES, FlockPolicy, FrameHistory, build_policy
 from vgai_agent.models.shift import shift, sparse_shift
 from vgai_agent.neighbour_state import (
     STATE_LEN,
@@ -184,7 +184,7 @@ class LearnedBatch:
         v = np.array([o.velocity for o in obs], dtype=np.float64).reshape(k, 2)
         edges = inbox_edges(counts)
         m = max(k, self.MIN_ROWS)
-        x = np.zeros((m, 6))
+        x = np.zeros((m, STATE_FEATURES))
         x[:k] = relative_features(np.concatenate([r, r_n]), np.concatenate([v, v_n]),
                                   edges)[:k]
         # the registers as the batched form holds them (float32; exact, they were float32)
