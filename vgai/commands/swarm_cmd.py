@@ -74,6 +74,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--hosts", type=int, default=None,
                    help="agent-host processes (default: min(N, CPU cores)); each runs a block "
                         "of agents on one Zenoh session")
+    p.add_argument("--vectorize", action=argparse.BooleanOptionalAction, default=True,
+                   help="each agent host steps its agents in one vectorized call where the "
+                        "controller has one (local, dagnn, grnn); --no-vectorize: one "
+                        "per-agent policy call each (vgai agent --vectorize)")
     p.add_argument("--port", type=int, default=None, help="loopback port (default: a free one)")
     p.add_argument("--out", type=Path, default=None,
                    help="keep the run's files here (config, trajectory, links, summary)")
@@ -278,6 +282,7 @@ def _commands(args: argparse.Namespace, cfg: FlockConfig, rcfg: RuntimeConfig, o
                                    controller=args.controller, checkpoint=args.checkpoint,
                                    verbose=verbose, quiet=not args.verbose or None,
                                    newest_only=rcfg.realtime or None,
+                                   vectorize=None if getattr(args, "vectorize", True) else False,
                                    ids=f"{block.start}:{block.stop}", connect_timeout=wait,
                                    credentials=None if secrets is None else secrets.host(block))
                       for block in host_blocks(cfg.n, hosts)]
@@ -417,7 +422,8 @@ def _report(args: argparse.Namespace, cfg: FlockConfig, out: Path, wall: float) 
     traj, _ = Trajectory.load(out / "trajectory.npz")
     expert = rollout(cfg, CentralizedController.from_config(cfg), seed=cfg.seed)
     doc = {"controller": args.controller,
-           "checkpoint": None if args.checkpoint is None else str(args.checkpoint), "n": cfg.n, "steps": cfg.steps, "seed": cfg.seed,
+           "checkpoint": None if args.checkpoint is None else str(args.checkpoint),
+           "n": cfg.n, "steps": cfg.steps, "seed": cfg.seed,
            "run": summary["runtime"]["run"], "cost": traj.cost, "expert_cost": expert.cost,
            "normalized_cost": traj.cost / expert.cost if expert.cost > 0 else float("nan"),
            "final_spread": traj.final_spread, "counters": summary["counters"],
