@@ -119,8 +119,9 @@ def test_secure_swarm_records_and_matches_the_rollout_and_logs_no_password(tmp_p
     secrets = tmp_path / "secrets"
     out = subprocess.run(
         [sys.executable, "-m", "vgai", "swarm", "--n", "4", "--steps", "15", "--hosts", "2",
-         "--controller", "local", "--check", "--json", "--verbose", "--secrets", str(secrets), "--record",
-         str(tmp_path / "run.mcap")], cwd=ROOT, capture_output=True, text=True, timeout=180)
+         "--controller", "local", "--check", "--json", "--verbose", "--secrets", str(secrets),
+         "--record", str(tmp_path / "run.mcap")],
+        cwd=ROOT, capture_output=True, text=True, timeout=180)
     assert out.returncode == 0, out.stderr[-3000:]
     doc = json.loads(out.stdout)
     assert doc["max_position_diff"] < 1e-9 and doc["counters"]["received_action"] == 60

@@ -271,9 +271,9 @@ GOLDEN = sorted(_golden())
 
 @pytest.mark.parametrize("name", GOLDEN)
 def test_episodes_reproduce_the_dense_implementation(name, monkeypatch):
+    from vgai_train.evaluate import torch_threads
     from vgai_world.core.bus import run_agents
     from vgai_world.core.links.model import LinkModelConfig
-    from vgai_train.evaluate import torch_threads
     from vgai_world.core.rollout import rollout
 
     monkeypatch.chdir(Path(__file__).resolve().parents[2])  # checkpoints/ by relative path
