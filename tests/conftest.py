@@ -1,13 +1,15 @@
 """Fixtures shared by several test folders."""
 
+# ruff: noqa: I001 -- the GL backend import must come before swarm_harness (it imports mujoco)
+
 from __future__ import annotations
 
 from pathlib import Path
 
 import pytest
-from swarm_harness import acl_swarm, open_swarm, swarm, world_acl_swarm  # noqa: F401 (fixtures)
 
-import vgai_world.render.glenv  # noqa: F401, I001 (MuJoCo's GL backend, before anything imports mujoco)
+import vgai_world.render.glenv  # noqa: F401 (MuJoCo's GL backend, before anything imports mujoco)
+from swarm_harness import acl_swarm, open_swarm, swarm, world_acl_swarm  # noqa: F401 (fixtures)
 from vgai.cli import main
 
 
