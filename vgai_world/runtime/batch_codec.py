@@ -67,27 +67,6 @@ def decode_obs_states(items: Sequence[bytes | memoryview]) -> list[AgentObs | No
     return out
 
 
-def _inbox_layout(b: bytes | memoryview) -> tuple[int, int, int, int] | None:
-    """(t, agent, M, payload record width) of an inbox whose payloads share one record width
-    (the fixed parts only: the records themselves are checked over the batch); None else."""
-    n = len(b)
-    if n < _INBOX_FIXED + 2 * _ARR1.size or b[:len(P._INBOX_HEAD)] != P._INBOX_HEAD:
-        return None
-    t, agent, k = P._BODY.unpack_from(b, len(P._INBOX_HEAD))
-    code0, nd0, m = _ARR1.unpack_from(b, _INBOX_FIXED)
-    end_sent = _INBOX_FIXED + 2 * _ARR1.size + 8 * m
-    if (code0, nd0) != (4, 1) or k != 2 + m or end_sent > n:
-        return None
-    if _ARR1.unpack_from(b, _INBOX_FIXED + _ARR1.size + 4 * m) != (5, 1, m):
-        return None
-    rest = n - end_sent
-    if m == 0:
-        return (t, agent, 0, 0) if rest == 0 else None
-    if rest % m:
-        return None
-    return t, agent, m, rest // m
-
-
 def decode_inboxes(items: Sequence[bytes | memoryview], n: int | None = None
                    ) -> list[tuple[int, int, list[int], list[int], np.ndarray] | None]:
     """``protocol.decode_inbox_arrays`` of every item of a batch, over the batch at once:
@@ -98,7 +77,7 @@ def decode_inboxes(items: Sequence[bytes | memoryview], n: int | None = None
     0..n-1 other than the receiver, each sent before t); None for every other item (the caller
     decodes and checks it alone, for the verdict and its reason)."""
     out: list = [None] * len(items)
-    lay = [_inbox_layout(b) for b in items]
+    lay = [P.inbox_layout(b) for b in items]
     widths = {x[3] for x in lay if x is not None and x[2]}
     if len(widths) > 1:
         return out  # several payload sizes in one batch: not the common form

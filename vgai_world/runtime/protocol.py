@@ -476,30 +476,47 @@ _ACTION_HEAD = _HEAD.pack(MAGIC, VERSION, len("action")) + b"action"
 _OUTBOX_HEAD = _HEAD.pack(MAGIC, VERSION, len("outbox")) + b"outbox"
 
 
+def inbox_layout(b: bytes | memoryview) -> tuple[int, int, int, int] | None:
+    """(t, agent, M, payload record width) of an inbox whose payloads share one record width
+    (the fixed parts only: the records themselves are checked by the caller, one inbox here or
+    a whole batch in ``batch_codec``); None else."""
+    n, off = len(b), len(_INBOX_HEAD) + _BODY.size
+    if n < off + 2 * _ARR1.size or b[:len(_INBOX_HEAD)] != _INBOX_HEAD:
+        return None
+    t, agent, k = _BODY.unpack_from(b, len(_INBOX_HEAD))
+    code0, nd0, m = _ARR1.unpack_from(b, off)
+    end_sent = off + 2 * _ARR1.size + 8 * m
+    if (code0, nd0) != (4, 1) or k != 2 + m or end_sent > n:
+        return None
+    if _ARR1.unpack_from(b, off + _ARR1.size + 4 * m) != (5, 1, m):
+        return None
+    rest = n - end_sent
+    if m == 0:
+        return (t, agent, 0, 0) if rest == 0 else None
+    if rest % m:
+        return None
+    return t, agent, m, rest // m
+
+
 def _inbox_fast(buf: bytes | memoryview
                 ) -> tuple[int, int, np.ndarray, np.ndarray, np.ndarray] | None:
     """The common inbox (payloads of one dtype and size) in O(1) numpy calls instead of a few
     per message; None for anything else, which the generic decoder then checks (and rejects
     with its reason). Payloads are rows of one copied (M, P) array."""
     mv = memoryview(buf).cast("B")
-    n, off = len(mv), len(_INBOX_HEAD) + _BODY.size
-    if n < off + 2 * _ARR1.size or mv[:len(_INBOX_HEAD)] != _INBOX_HEAD:
+    lay = inbox_layout(mv)
+    if lay is None:
         return None
-    t, agent, k = _BODY.unpack_from(mv, len(_INBOX_HEAD))
-    code0, nd0, m = _ARR1.unpack_from(mv, off)
-    end_sent = off + 2 * _ARR1.size + 8 * m
-    if (code0, nd0) != (4, 1) or k != 2 + m or end_sent > n:
-        return None
-    if _ARR1.unpack_from(mv, off + _ARR1.size + 4 * m) != (5, 1, m):
-        return None
+    t, agent, m, width = lay
+    off = len(_INBOX_HEAD) + _BODY.size
     senders = np.frombuffer(mv, "<u4", m, off + _ARR1.size).copy()
     sent = np.frombuffer(mv, "<i4", m, off + 2 * _ARR1.size + 4 * m).copy()
-    rest = n - end_sent
     if m == 0:
-        return (t, agent, senders, sent, np.zeros((0, 0))) if rest == 0 else None
-    if rest % m or rest // m < _ARR1.size:
+        return t, agent, senders, sent, np.zeros((0, 0))
+    if width < _ARR1.size:
         return None
-    width = rest // m
+    end_sent = off + 2 * _ARR1.size + 8 * m
+    rest = width * m
     rows = np.frombuffer(mv, np.uint8, rest, end_sent).reshape(m, width)
     code, nd, size = _ARR1.unpack_from(mv, end_sent)
     if code not in (2, 3) or nd != 1 or _ARR1.size + size * _DTYPES[code].itemsize != width:
