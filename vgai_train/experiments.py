@@ -422,7 +422,7 @@ class Runner:
                 return None, "not trained (budget)", None
             if self.dry_run:
                 return None, f"would train {run}", None
-            self._train(run, flock, train)
+            self.train_cell(run, flock, train)
         if self.ship and not self.dry_run:
             cell = ship_cell(run, self.dynamics, key)
             if cell is not None:
@@ -430,14 +430,19 @@ class Runner:
                 return cell, f"shipped cell {key}", train.updates
         return run, f"trained {run}", train.updates
 
-    def _train(self, run: Path, flock: FlockConfig, train: TrainConfig) -> Path:
+    def train_cell(self, run: Path, flock: FlockConfig, train: TrainConfig,
+                   render: dict[str, Any] | None = None) -> Path:
+        """Train (or resume) one cell's run under its lock, recorded in ``trained``;
+        ``render``: RenderConfig overrides, by default ``vision_render``'s."""
         from vgai_train.run_lock import RunLock
         from vgai_train.trainer import train_run
 
+        if render is None:
+            render = vision_render(train, flock.comm)
         log.info("training %s (%d updates per phase) ...", run, train.updates)
         t0 = time.monotonic()
         with RunLock(run):
-            train_run(run, flock, train, vision_render(train, flock.comm))
+            train_run(run, flock, train, render)
         wall = time.monotonic() - t0
         self.trained.append((str(run), wall))
         log.info("trained %s in %.0f s", run, wall)

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-import time
 from pathlib import Path
 from typing import Any
 
@@ -207,14 +206,7 @@ def _weights(runner: Any, table: Any, row: str, comm: str, value: Any
         return None, "not trained (budget)", None, command
     if runner.dry_run:
         return None, f"would train {run}", None, command
-    from vgai_train.run_lock import RunLock
-    from vgai_train.trainer import train_run
-
-    log.info("training %s ...", run)
-    t0 = time.monotonic()
-    with RunLock(run):
-        train_run(run, flock, train, render)
-    runner.trained.append((str(run), time.monotonic() - t0))
+    runner.train_cell(run, flock, train, render)
     return run, f"trained {run}", train.updates, command
 
 
