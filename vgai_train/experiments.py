@@ -12,8 +12,8 @@ uses, in order,
    minutes a controller here);
 2. a shipped cell, ``checkpoints/experiments/<setting>/<cell key>/`` (a finished run's
    config and fp32 weights, copied there by ``--ship``; only models of at most ``SHIP_LIMIT``
-   bytes ship, so the GRNN cells are in the box and the DAGNN cells' 4 x 1024 MLPs are
-   reproduced by the command);
+   bytes ship, so the GRNN and CNN + GRNN cells are in the box and the DAGNN cells' 4 x 1024
+   MLPs are reproduced by the command);
 3. a finished run in ``runs/experiments/<setting>/<cell key>/`` (trained by an earlier call;
    a cell's key names its arch, link model, non-default values and update budget, so one run
    serves every table that has the cell, e.g. the default column of Tables II, IV and V);
@@ -52,9 +52,10 @@ ROW_NAMES = {"local": "Position-based", "dagnn": "DAGNN", "grnn": "GRNN",
              "det-dagnn": "VGAI (detector + DAGNN)", "det-grnn": "VGAI (detector + GRNN)"}
 """Row names; Table IX's DroNet rows are the vis-* rows (DroNet is the default CNN)."""
 LEARNED_ROWS = ("dagnn", "grnn", "vis-dagnn", "vis-grnn")
-SHIP_LIMIT = 1 << 20
-"""Largest model.pt (bytes) that ``--ship`` copies into the repository: a GRNN cell is 0.35 MB,
-a DAGNN cell 12.7 MB (26 of them would be a third of a GB of git history)."""
+SHIP_LIMIT = 2 << 20
+"""Largest model.pt (bytes) that ``--ship`` copies into the repository: a perfect-state GRNN
+cell is 0.35 MB and a VGAI (CNN + GRNN) cell 1.5 MiB, so both ship; a DAGNN cell is 12.7 MB
+(26 of them would be a third of a GB of git history)."""
 CELLS_DIR = "experiments"
 """Subfolder of the zoo (``checkpoints/``) that holds the shipped cells, per setting."""
 FULL_BUDGET = 2000

@@ -55,9 +55,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--train-vision", action=argparse.BooleanOptionalAction, default=False,
                    help="also train missing VGAI cells (hours each on a CPU; default off)")
     p.add_argument("--ship", action="store_true",
-                   help="copy every finished perfect-state cell of at most 1 MiB (the GRNN "
-                        "ones) into checkpoints/experiments/<dynamics>/, where later calls "
-                        "find it before runs/")
+                   help="copy every finished cell of at most 2 MiB (the GRNN and CNN + "
+                        "GRNN ones) into checkpoints/experiments/<dynamics>/, where later "
+                        "calls find it before runs/")
     p.add_argument("--dry-run", action="store_true",
                    help="train and evaluate nothing: show what exists and what would be trained")
     p.add_argument("--out", type=Path, default=Path("runs/experiments"),
