@@ -185,8 +185,7 @@ class AgentHost:
             P.world_key(run, "alive"), cb(self._on_world, indirect=False), history=True))
         self._tokens = []
         if self.batches:
-            self._host_out = {leaf: s.declare_publisher(P.host_key(run, self.name, leaf), **pub)
-                              for leaf in ("outbox", "action")}
+            self._reply_pub = s.declare_publisher(P.host_key(run, self.name, "reply"), **pub)
             for leaf in ("obs", "inbox"):
                 self._decls.append(s.declare_subscriber(
                     P.host_key(run, self.name, leaf), cb(self._batch_cb(leaf), indirect=False)))
@@ -200,7 +199,7 @@ class AgentHost:
 
     def __exit__(self, *exc: object) -> None:
         for d in [*self._tokens, *self._decls, *self._action.values(), *self._outbox.values(),
-                  *getattr(self, "_host_out", {}).values()]:
+                  *([self._reply_pub] if hasattr(self, "_reply_pub") else [])]:
             try:
                 d.undeclare()
             except Exception:  # session already closed
@@ -568,13 +567,13 @@ class AgentHost:
         pub.put(payload, timestamp=self.session.new_timestamp())
 
     def _flush(self) -> None:
-        """Put the held replies as one ``outbox`` batch, then one ``action`` batch (the order
-        of each agent's own two puts)."""
-        for leaf in ("outbox", "action"):
-            held, self._out[leaf] = self._out[leaf], []
-            if held:
-                self._host_out[leaf].put(P.encode_batch(held),
-                                         timestamp=self.session.new_timestamp())
+        """Put the held replies as one ``host/<name>/reply`` pair: outboxes, then actions (the
+        order of each agent's own two puts)."""
+        outboxes, actions = self._out["outbox"], self._out["action"]
+        if outboxes or actions:
+            self._out = {"outbox": [], "action": []}
+            self._reply_pub.put(P.encode_pair(outboxes, actions),
+                                timestamp=self.session.new_timestamp())
 
 
 def served_ids(session: zenoh.Session, run: str, ids: Sequence[int], timeout: float = 2.0

@@ -63,8 +63,9 @@ def k(i: int, leaf: str) -> str:
 
 
 def hk(leaf: str, ids: list[int] = VICTIMS) -> str:
-    """A host's batch key: the victim host's genuine messages travel there (open mode watches
-    them), and ``hk(leaf, MINE)`` is the attacker's own."""
+    """A host's batch key (``obs``, ``inbox``: to it, ``reply``: from it): the victim host's genuine
+    messages travel there (open mode watches them), and ``hk(leaf, MINE)`` is the attacker's
+    own."""
     return P.host_key(RUN, P.host_name(ids), leaf)
 
 
@@ -290,7 +291,7 @@ def test_action_as_another_agent(run_swarm, mode):
 
     res, victim, a = run(run_swarm, mode, lambda t, _s, _i: [
         (k(0, "action"), P.encode_action(t, 0, np.full(2, 9.0)))],
-        watch=() if secure else (hk("action"),), setup=setup)
+        watch=() if secure else (hk("reply"),), setup=setup)
     assert a.sent == T
     if secure:
         tokens[0].undeclare()
@@ -316,7 +317,7 @@ def test_outbox_as_another_agent(run_swarm, mode):
                 relayed.append(m.sender)
         return out
 
-    res, victim, a = run(run_swarm, mode, forge, watch=() if secure else (hk("outbox"),),
+    res, victim, a = run(run_swarm, mode, forge, watch=() if secure else (hk("reply"),),
                          strict=secure)
     assert a.sent == T + len(relayed) and relayed
     if secure:
@@ -331,8 +332,8 @@ def test_batch_as_another_host(run_swarm, mode):
     genuine batch)."""
     secure = mode != "open"
     res, victim, a = run(run_swarm, mode, lambda t, _s, _i: [
-        (hk("action"), P.encode_batch([P.encode_action(t, 0, np.full(2, 9.0))]))],
-        watch=() if secure else (hk("action"),), strict=secure)
+        (hk("reply"), P.encode_pair([], [P.encode_action(t, 0, np.full(2, 9.0))]))],
+        watch=() if secure else (hk("reply"),), strict=secure)
     assert a.sent == T
     if secure:
         untouched(res, victim)
@@ -359,7 +360,7 @@ def test_own_batch_for_another_agent(run_swarm, mode):
     for agent 0, which it does not serve: the world drops that item alone (``malformed``) in
     every mode, before agent 0's genuine action, and the trajectory is the rollout's."""
     res, victim, a = run(run_swarm, mode, lambda t, _s, _i: [
-        (hk("action", MINE), P.encode_batch([P.encode_action(t, 0, np.full(2, 9.0))]))])
+        (hk("reply", MINE), P.encode_pair([], [P.encode_action(t, 0, np.full(2, 9.0))]))])
     assert a.sent == T
     c = res.counters
     assert c["malformed"] == T and c["duplicate"] == c["stale"] == 0, c

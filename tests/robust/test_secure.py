@@ -58,7 +58,7 @@ def test_a_host_may_only_put_and_hear_its_own_agents():
     # its agents' own keys and its own batch keys (host/agents-0-2/...), nothing else
     assert puts == {f"vgai/@v1/r1/agent/{i}/{leaf}" for i in (0, 1)
                     for leaf in ("action", "outbox")} | {
-        f"vgai/@v1/r1/host/agents-0-2/{leaf}" for leaf in ("action", "outbox")}
+        "vgai/@v1/r1/host/agents-0-2/reply"}
     subs = {k for r in mine if "declare_subscriber" in r["messages"]
             and r["flows"] == ["ingress"] for k in r["key_exprs"]}
     assert subs == {f"vgai/@v1/r1/agent/{i}/{leaf}" for i in (0, 1)

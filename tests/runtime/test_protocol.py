@@ -153,8 +153,10 @@ def test_host_names_round_trip_and_bad_names_are_refused():
         assert list(P.host_ids(P.host_name(ids))) == ids
     assert P.host_name(range(0, 250)) == "agents-0-250" and P.host_name([3]) == "agents-3"
     assert P.host_key("r1", "agents-0-2", "obs") == "vgai/@v1/r1/host/agents-0-2/obs"
-    assert P.parse_host_key("vgai/@v1/r1/host/agents-0-2/action", "r1", "action") == (
-        "agents-0-2", "action")
+    assert P.parse_host_key("vgai/@v1/r1/host/agents-0-2/reply", "r1", "reply") == (
+        "agents-0-2", "reply")
+    with pytest.raises(P.ProtocolError):  # replies travel as one pair: no per-leaf keys
+        P.host_key("r1", "agents-0-2", "action")
     for bad in ("agents", "agents-5-5", "agents-5-6", "agents-01", "agents-3_1", "agents-1_2",
                 "x-1-2", "agents-1_1", "agents--1"):
         with pytest.raises(P.ProtocolError):
@@ -182,6 +184,20 @@ def test_batch_carries_whole_messages_and_is_checked():
     with pytest.raises(P.ProtocolError, match="agent field"):  # a batch is no agent's message
         P.decode_batch(P.encode("batch", 4, 3, [sizes, np.frombuffer(b"".join(items),
                                                                      np.uint8)]))
+
+
+def test_a_pair_is_two_batches_and_anything_else_is_refused():
+    outboxes = [P.encode_outbox(7, i, np.full(3, i, np.float32)) for i in (2, 3)]
+    actions = [P.encode_action(7, i, np.array([i, 0.0])) for i in (2, 3)]
+    t, first, second = P.decode_pair(P.encode_pair(outboxes, actions))
+    assert t == 7 and [bytes(b) for b in first] == outboxes and \
+        [bytes(b) for b in second] == actions
+    assert P.decode_pair(P.encode_pair([], actions[:1]))[:2] == (7, [])  # t from either half
+    for parts in ([], [P.encode_batch(outboxes)], [P.encode_batch(outboxes)] * 3):
+        with pytest.raises(P.ProtocolError, match="two batches"):
+            P.decode_pair(P.encode_batch(parts, 7))
+    with pytest.raises(P.ProtocolError):  # a half that is no batch
+        P.decode_pair(P.encode_batch([outboxes[0], P.encode_batch(actions)], 7))
 
 
 def _inbox_fixtures(rng):

@@ -25,7 +25,8 @@ ROOT = Path(__file__).resolve().parents[2]
 
 class Tap:
     """Decodes every ``<leaf>`` message of a run as seen on the router: on ``agent/*/<leaf>``,
-    or inside a host's ``host/*/<leaf>`` batch (each item is a whole per-agent message)."""
+    or inside the host batch that carries it (``host/*/<leaf>``, or the half of a
+    ``host/*/reply`` pair; each item is a whole per-agent message)."""
 
     def __init__(self, session: zenoh.Session, run: str, leaf: str, decode) -> None:
         self.got: list[tuple[int, tuple]] = []
@@ -37,9 +38,13 @@ class Tap:
             with self.lock:
                 self.got.append((i, decode(sample.payload.to_bytes())))
 
+        bkey = next(k for k, leaves in P.BATCH_LEAVES.items() if leaf in leaves)
+
         def on_batch(sample: zenoh.Sample) -> None:
-            host, _ = P.parse_host_key(str(sample.key_expr), run, leaf)
-            items = P.decode_batch(sample.payload.to_bytes())[1]
+            host, _ = P.parse_host_key(str(sample.key_expr), run, bkey)
+            payload = sample.payload.to_bytes()
+            items = (P.decode_pair(payload)[1 + P.PAIRS[bkey].index(leaf)] if bkey in P.PAIRS
+                     else P.decode_batch(payload)[1])
             with self.lock:
                 self.batches += 1
                 for item in items:
@@ -49,7 +54,7 @@ class Tap:
         cb = zenoh.handlers.Callback
         self.subs = [session.declare_subscriber(P.agents_wildcard(run, leaf),
                                                 cb(on, indirect=False)),
-                     session.declare_subscriber(P.hosts_wildcard(run, leaf),
+                     session.declare_subscriber(P.hosts_wildcard(run, bkey),
                                                 cb(on_batch, indirect=False))]
 
 

@@ -227,16 +227,27 @@ class Recorder:
             self.ended.set()
 
     def _write_batch(self, key: str, payload: bytes, pub_ns: int) -> list[str]:
-        """A host batch (``host/<h>/<leaf>``) written as the per-agent messages it carries, each
-        on its agent's key (``agent/<i>/<leaf>``): the recording is the same whichever way the
-        messages travelled. An item of another type or for an agent not of host h is kept as
-        malformed, like anything else that breaks the contract. Types written, per item."""
+        """A host batch (``host/<h>/<leaf>``, a pair for ``reply``) written as the per-agent
+        messages it carries, each on its agent's key (``agent/<i>/<leaf>``): the recording is
+        the same whichever way the messages travelled. An item of another type than its
+        batch's or for an agent not of host h is kept as malformed, like anything else that
+        breaks the contract. Types written, per item."""
         try:
-            host, leaf = protocol.parse_host_key(key, self.run)
+            host, key_leaf = protocol.parse_host_key(key, self.run)
             ids = set(protocol.host_ids(host))
-            _, items = protocol.decode_batch(payload)
-        except protocol.ProtocolError as e:
+            leaves = protocol.BATCH_LEAVES[key_leaf]
+            parts = (protocol.decode_pair(payload)[1:] if len(leaves) == 2 else
+                     [protocol.decode_batch(payload)[1]])
+            halves = zip(leaves, parts, strict=True)
+        except (protocol.ProtocolError, KeyError) as e:
             return [self.writer.write_malformed(key, payload, str(e), pub_ns)]
+        typs = []
+        for leaf, items in halves:
+            typs += self._write_items(key, host, ids, leaf, items, pub_ns)
+        return typs
+
+    def _write_items(self, key: str, host: str, ids: set[int], leaf: str,
+                     items: list[memoryview], pub_ns: int) -> list[str]:
         typs = []
         for item in items:
             try:

@@ -5,8 +5,8 @@ Shared by the world process (``world_node``) and ``vgai replay --replace world -
 protocol" and "Faults"):
 
 - ``begin(t)`` opens step t; the first decodable ``action`` / ``outbox`` of t from agent i on
-  agent i's own key, or inside a ``host/<h>/action`` / ``host/<h>/outbox`` batch of a host h
-  that serves agent i (``protocol.host_ids``; each item is checked alone), is kept
+  agent i's own key, or inside a ``host/<h>/reply`` pair of a host h that serves agent i
+  (``protocol.host_ids``; each item is checked alone), is kept
   (``received_action`` / ``received_outbox``); a second one for the open step is counted
   ``duplicate``, logged and dropped (it is either a retransmission or a second sender on the
   key: a spoofer, or two hosts serving one id, which is also logged by the senders' Zenoh
@@ -69,7 +69,7 @@ class Lockstep:
         self.outboxes: dict[int, np.ndarray] = {}
 
     def declare(self, session: zenoh.Session) -> list:
-        """Subscribe to the run's actions, outboxes (per agent and in host batches) and agents'
+        """Subscribe to the run's actions, outboxes (per agent and in host replies) and agents'
         liveliness; returns the declarations (the caller undeclares them)."""
         cb = zenoh.handlers.Callback
         return [
@@ -77,10 +77,8 @@ class Lockstep:
                                        cb(self.on_action, indirect=False)),
             session.declare_subscriber(P.agents_wildcard(self.run, "outbox"),
                                        cb(self.on_outbox, indirect=False)),
-            session.declare_subscriber(P.hosts_wildcard(self.run, "action"),
-                                       cb(self.on_host_action, indirect=False)),
-            session.declare_subscriber(P.hosts_wildcard(self.run, "outbox"),
-                                       cb(self.on_host_outbox, indirect=False)),
+            session.declare_subscriber(P.hosts_wildcard(self.run, "reply"),
+                                       cb(self.on_host_reply, indirect=False)),
             session.liveliness().declare_subscriber(P.agents_wildcard(self.run, "alive"),
                                                     cb(self.on_alive, indirect=False),
                                                     history=True),
@@ -119,18 +117,27 @@ class Lockstep:
             self.cv.notify_all()
 
     def on_action(self, sample: zenoh.Sample) -> None:
-        self._store(self.actions, "action", self._accept(sample, "action", P.decode_action))
+        self._store((self.actions, "action", [self._accept(sample, "action", P.decode_action)]))
 
     def on_outbox(self, sample: zenoh.Sample) -> None:
-        self._store(self.outboxes, "outbox", self._accept(sample, "outbox", P.decode_outbox))
+        self._store((self.outboxes, "outbox",
+                     [self._accept(sample, "outbox", P.decode_outbox)]))
 
-    def on_host_action(self, sample: zenoh.Sample) -> None:
-        self._store(self.actions, "action", *self._accept_batch(sample, "action",
-                                                                P.decode_action))
-
-    def on_host_outbox(self, sample: zenoh.Sample) -> None:
-        self._store(self.outboxes, "outbox", *self._accept_batch(sample, "outbox",
-                                                                 P.decode_outbox))
+    def on_host_reply(self, sample: zenoh.Sample) -> None:
+        """A ``host/<h>/reply`` pair: its outboxes and actions, kept under one lock and one
+        wake-up of the step loop."""
+        key = str(sample.key_expr)
+        try:
+            ids = set(P.host_ids(P.parse_host_key(key, self.run, "reply")[0]))
+            _, outboxes, actions = P.decode_pair(sample.payload.to_bytes())
+        except P.ProtocolError as e:
+            self.malformed(key, e)
+            return
+        source = _source(sample)
+        self._store((self.outboxes, "outbox",
+                     self._accept_batch(key, ids, outboxes, source, "outbox")),
+                    (self.actions, "action",
+                     self._accept_batch(key, ids, actions, source, "action")))
 
     def _accept(self, sample: zenoh.Sample, leaf: str, decode: Callable
                 ) -> tuple[int, int, np.ndarray | None, str] | None:
@@ -147,19 +154,14 @@ class Lockstep:
             return None
         return i, t, arr, _source(sample)
 
-    def _accept_batch(self, sample: zenoh.Sample, leaf: str, decode: Callable) -> list[tuple]:
-        """The decodable messages of a ``host/<h>/<leaf>`` batch, each checked as if it had
-        come on its agent's key, and for an agent of host <h> (the only principal that may put
-        on that key under access control); every other item is malformed alone."""
-        key = str(sample.key_expr)
-        try:
-            ids = set(P.host_ids(P.parse_host_key(key, self.run, leaf)[0]))
-            _, items = P.decode_batch(sample.payload.to_bytes())
-        except P.ProtocolError as e:
-            self.malformed(key, e)
-            return []
-        source, got = _source(sample), []
+    def _accept_batch(self, key: str, ids: set[int], items: list[memoryview], source: str,
+                      leaf: str) -> list[tuple]:
+        """The decodable ``leaf`` messages of one half of a host's pair, each checked as if it
+        had come on its agent's key, and for an agent of that host (``ids``: the only principal
+        that may put on its key under access control); every other item is malformed alone."""
+        decode = P.decode_action if leaf == "action" else P.decode_outbox
         fast = (BC.decode_actions(items) if leaf == "action" else BC.decode_outboxes(items))
+        got = []
         for item, quick in zip(items, fast, strict=True):
             try:
                 t, agent, arr = quick if quick is not None else decode(item)
@@ -171,14 +173,16 @@ class Lockstep:
             got.append((agent, t, arr, source))
         return got
 
-    def _store(self, into: dict[int, np.ndarray | None], leaf: str, *items: tuple | None
+    def _store(self, *parts: tuple[dict[int, np.ndarray | None], str, list[tuple | None]]
                ) -> None:
-        """Keep each (agent, t, array, source) of ``items`` under one lock and one wake-up."""
+        """Keep each (agent, t, array, source) of every (into, leaf, items) part under one
+        lock and one wake-up."""
         why: list[tuple[int, str]] = []
         with self.cv:
-            for got in items:
-                if got is not None:
-                    why += self._store_one(into, leaf, *got)
+            for into, leaf, items in parts:
+                for got in items:
+                    if got is not None:
+                        why += self._store_one(into, leaf, *got)
             self.cv.notify_all()
         for i, w in why:
             if w.startswith("stale "):

@@ -17,8 +17,10 @@ Key layout (everything under one versioned root and a run id, so two runs never 
     vgai/@v1/<run>/agent/<i>/outbox   "outbox" i -> radio     what i broadcasts at t
     vgai/@v1/<run>/recorder/alive     liveliness token of a recorder (``vgai record``)
     vgai/@v1/<run>/host/<h>/alive     liveliness token of agent host <h> (it takes batches)
-    vgai/@v1/<run>/host/<h>/<leaf>    "batch"  one step's <leaf> messages (obs, inbox: world ->
-                                      host; action, outbox: host -> world) of host <h>'s agents
+    vgai/@v1/<run>/host/<h>/inbox     "batch"  world -> h: one step's inboxes of h's agents
+    vgai/@v1/<run>/host/<h>/obs       "batch"  world -> h: their observations
+    vgai/@v1/<run>/host/<h>/reply     "batch"  h -> world: their outboxes, then actions (a pair
+                                      of batches: ``encode_pair``)
 
 ``<run>`` matches ``[A-Za-z0-9_-]{1,64}``; ``<i>`` is the decimal agent index. An agent host
 subscribes to its agents' ``obs`` and ``inbox`` keys only and publishes only their ``action`` and
@@ -26,16 +28,17 @@ subscribes to its agents' ``obs`` and ``inbox`` keys only and publishes only the
 
 Host batches (``host/<h>/...``): ``<h>`` is the host's name, ``host_name(ids)``: ``agents-<a>-<b>``
 for agents a..b-1, ``agents-<i>_<j>_...`` for a list, ``agents-<i>`` for one agent (the same as its
-Zenoh user under access control). A ``batch`` on ``host/<h>/<leaf>`` carries, unchanged, the
-per-agent ``<leaf>`` messages that would otherwise each be a Zenoh sample on
-``agent/<i>/<leaf>``, for agents of ``<h>`` only: the per-agent message stays the unit of the
-contract (the radio relays per agent, the receivers check each message as if it had come on
-its agent's key, the recorder writes each on its agent's key), the batch only saves Zenoh
-samples and Python callbacks (4 per agent and step, against 4 per host). A host declares
-``host/<h>/alive`` when it takes batches; the world then sends that host's agents' ``obs`` and
-``inbox`` as batches and keeps per-agent keys for every agent no live host token covers (hosts
-that claim their ids, replay); hosts send their ``action`` and ``outbox`` as batches, and both
-ends still accept every per-agent key.
+Zenoh user under access control). A batch on a host key (``BATCH_LEAVES``) carries,
+unchanged, the per-agent messages that would otherwise each be a Zenoh sample on
+``agent/<i>/<leaf>``, for agents of ``<h>`` only: ``host/<h>/inbox`` and ``host/<h>/obs`` one
+``batch`` each, ``host/<h>/reply`` a pair (``PAIRS``: a batch of two batches, outboxes then
+actions). The per-agent message stays the unit of the contract (the radio relays per agent,
+the receivers check each message as if it had come on its agent's key, the recorder writes
+each on its agent's key); batches only save Zenoh samples and Python callbacks: 4 per agent
+and step on agent keys, 3 per host on host keys. A host declares ``host/<h>/alive`` when it
+takes batches; the world then sends that host's agents' ``inbox`` and ``obs`` as batches and
+keeps per-agent keys for every agent no live host token covers (hosts that claim their ids,
+replay); hosts answer with one ``reply``, and both ends still accept every per-agent key.
 
 ``world/config`` is the one JSON payload: ``{"type": "config", "version": 1, "flock": {...},
 "runtime": {...}, "controller": name, "checkpoint": path or null}``. Every other payload is one
@@ -69,10 +72,11 @@ Arrays per type (shapes checked on decode; N agents, M messages):
             published before ``link_edges``; still decoded: ``decode_link_edges`` and
             ``decode_links`` read both)
     end     positions f64 (N, 2), velocities f64 (N, 2) at t = T, counters u64 (len COUNTERS,)
-    batch   sizes u32 (K,), data u8 (sum of sizes,): K complete messages of one type (the key's
-            leaf), back to back, each its own envelope with its own t and agent; the batch's t
-            is its first message's (agent field 0xFFFFFFFF). Items are decoded, checked and
-            counted one by one, exactly as the same bytes on ``agent/<i>/<leaf>`` would be
+    batch   sizes u32 (K,), data u8 (sum of sizes,): K complete messages back to back, each
+            its own envelope with its own t and agent (agent field 0xFFFFFFFF); on a host key,
+            a pair of two batches of one type each (``PAIRS``), all of the pair's step t.
+            Items are decoded, checked and counted one by one, exactly as the same bytes on
+            ``agent/<i>/<leaf>`` would be
 
 Decoding is strict: a wrong magic, version, type, dtype, shape, non-finite float, truncated or
 trailing byte raises ``ProtocolError`` with the reason; receivers log it, count it as malformed
@@ -102,8 +106,16 @@ MAX_PAYLOAD = 1 << 16
 AGENT_LEAVES = ("alive", "obs", "inbox", "action", "outbox")
 WORLD_LEAVES = ("alive", "config", "ids", "state", "links", "end")
 TYPES = ("obs", "inbox", "action", "outbox", "state", "links", "end", "link_edges", "batch")
-HOST_LEAVES = ("alive", "obs", "inbox", "action", "outbox")
-"""Leaves of ``host/<h>/``: the host's liveliness token and one batch key per agent leaf."""
+HOST_LEAVES = ("alive", "inbox", "obs", "reply")
+"""Leaves of ``host/<h>/``: the host's liveliness token and its batch keys."""
+PAIRS = {"reply": ("outbox", "action")}
+"""Batch key -> the agent leaves of its two halves, in order (``encode_pair``). A host answers
+a step with one ``reply`` (its agents' outboxes, then their actions: one sample and one world
+callback per host and step, not two). The world's side stays two batches, ``inbox`` then
+``obs``, so that a host decodes its inboxes while the world still renders; one pair there
+measured slower (BENCHMARKS.md, "Agents stepped together")."""
+BATCH_LEAVES = {"inbox": ("inbox",), "obs": ("obs",), **PAIRS}
+"""Batch key -> the agent leaves it carries: one for a plain batch, two for a pair."""
 LINK_TYPES = ("link_edges", "links")
 """Message types of the ``world/links`` key: the sparse one worlds publish, the older dense one."""
 COUNTERS = ("steps", "sent", "delivered", "dropped_loss", "dropped_budget", "late", "absent",
@@ -750,7 +762,8 @@ def _payload(p: np.ndarray) -> np.ndarray:
 
 
 def encode_batch(items: Sequence[bytes], t: int | None = None) -> bytes:
-    """A ``batch`` of complete messages (``host/<h>/<leaf>``); t defaults to the first item's.
+    """A ``batch`` of complete messages (the halves of an ``encode_pair``); t defaults to the
+    first item's.
     The same envelope as every message (``decode`` reads it), built without copying the items
     into arrays first."""
     sizes = np.array([len(b) for b in items], "<u4")
@@ -759,6 +772,25 @@ def encode_batch(items: Sequence[bytes], t: int | None = None) -> bytes:
     head = _HEAD.pack(MAGIC, VERSION, len("batch")) + b"batch"
     return b"".join((head, _BODY.pack(t, WORLD, 2), _ARR1.pack(4, 1, len(items)),
                      sizes.tobytes(), _ARR1.pack(1, 1, int(sizes.sum())), *items))
+
+
+def encode_pair(first: Sequence[bytes], second: Sequence[bytes], t: int | None = None) -> bytes:
+    """The payload of a ``PAIRS`` key: a ``batch`` of exactly two batches, ``first`` (e.g. the
+    inboxes) and ``second`` (the observations); t defaults to that of the first item of either."""
+    if t is None:
+        head = first[0] if first else second[0] if second else None
+        t = message_head(head)[1] if head is not None else 0
+    return encode_batch([encode_batch(first, t), encode_batch(second, t)], t)
+
+
+def decode_pair(buf: bytes | memoryview) -> tuple[int, list[memoryview], list[memoryview]]:
+    """(t, first half's messages, second half's) of an ``encode_pair`` payload, as zero-copy
+    views; ProtocolError unless it is a batch of exactly two batches."""
+    t, halves = decode_batch(buf)
+    if len(halves) != 2:
+        raise ProtocolError(f"host batch of {len(halves)} parts: a step or reply batch is two "
+                            f"batches (inboxes then observations; outboxes then actions)")
+    return t, decode_batch(halves[0])[1], decode_batch(halves[1])[1]
 
 
 def decode_batch(buf: bytes | memoryview) -> tuple[int, list[memoryview]]:

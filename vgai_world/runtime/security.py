@@ -126,22 +126,25 @@ def access_control(run: str, principals: Sequence[Principal]) -> dict:
             # a host given its ids also has its batch keys (host/<user>/...: protocol.host_key)
             hkeys = [] if p.agents is None else [f"{root}/host/{p.name}"]
 
-            def agent(leaf: str, ids: list[str] = ids, hkeys: list[str] = hkeys) -> list[str]:
-                return [f"{root}/agent/{i}/{leaf}" for i in ids] + [f"{h}/{leaf}" for h in hkeys]
+            def agent(*leaves: str, host: list[str], ids: list[str] = ids,
+                      hkeys: list[str] = hkeys) -> list[str]:
+                """The agents' ``leaves`` keys, and the host keys ``host`` that carry them."""
+                return ([f"{root}/agent/{i}/{leaf}" for leaf in leaves for i in ids]
+                        + [f"{h}/{leaf}" for h in hkeys for leaf in host])
 
             queries = [P.world_key(run, "config")] + (
                 [P.world_key(run, "ids")] if p.agents is None else [])
             mine = [
-                ("put", ["put"], "ingress", agent("action") + agent("outbox")),
+                ("put", ["put"], "ingress", agent("action", "outbox", host=["reply"])),
                 ("sub", ["declare_subscriber"], "ingress",
-                 agent("obs") + agent("inbox") + [P.world_key(run, "end")]),
-                ("token", ["liveliness_token"], "ingress", agent("alive")),
+                 agent("obs", "inbox", host=["obs", "inbox"]) + [P.world_key(run, "end")]),
+                ("token", ["liveliness_token"], "ingress", agent("alive", host=["alive"])),
                 ("watch", ["declare_liveliness_subscriber"], "ingress",
                  [P.world_key(run, "alive")]),
                 ("who", ["liveliness_query"], "ingress", [P.agents_wildcard(run, "alive")]),
                 ("query", ["query"], "ingress", queries),
                 ("get", ["put"], "egress",
-                 agent("obs") + agent("inbox") + [P.world_key(run, "end")]),
+                 agent("obs", "inbox", host=["obs", "inbox"]) + [P.world_key(run, "end")]),
                 ("replies", ["reply"], "egress", queries),
             ]
         elif p.role == "observer":
