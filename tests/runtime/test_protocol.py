@@ -194,7 +194,7 @@ def test_a_pair_is_two_batches_and_anything_else_is_refused():
         [bytes(b) for b in second] == actions
     assert P.decode_pair(P.encode_pair([], actions[:1]))[:2] == (7, [])  # t from either half
     for parts in ([], [P.encode_batch(outboxes)], [P.encode_batch(outboxes)] * 3):
-        with pytest.raises(P.ProtocolError, match="two batches"):
+        with pytest.raises(P.ProtocolError, match="a reply is two batches"):
             P.decode_pair(P.encode_batch(parts, 7))
     with pytest.raises(P.ProtocolError):  # a half that is no batch
         P.decode_pair(P.encode_batch([outboxes[0], P.encode_batch(actions)], 7))

@@ -73,10 +73,11 @@ Arrays per type (shapes checked on decode; N agents, M messages):
             ``decode_links`` read both)
     end     positions f64 (N, 2), velocities f64 (N, 2) at t = T, counters u64 (len COUNTERS,)
     batch   sizes u32 (K,), data u8 (sum of sizes,): K complete messages back to back, each
-            its own envelope with its own t and agent (agent field 0xFFFFFFFF); on a host key,
-            a pair of two batches of one type each (``PAIRS``), all of the pair's step t.
-            Items are decoded, checked and counted one by one, exactly as the same bytes on
-            ``agent/<i>/<leaf>`` would be
+            its own envelope with its own t and agent (agent field 0xFFFFFFFF): on
+            ``host/<h>/inbox`` and ``obs`` messages of that type; on ``host/<h>/reply`` a pair
+            (``PAIRS``), two batches, of the outboxes, then of the actions. Items are decoded,
+            checked and counted one by one, exactly as the same bytes on ``agent/<i>/<leaf>``
+            would be
 
 Decoding is strict: a wrong magic, version, type, dtype, shape, non-finite float, truncated or
 trailing byte raises ``ProtocolError`` with the reason; receivers log it, count it as malformed
@@ -762,10 +763,9 @@ def _payload(p: np.ndarray) -> np.ndarray:
 
 
 def encode_batch(items: Sequence[bytes], t: int | None = None) -> bytes:
-    """A ``batch`` of complete messages (the halves of an ``encode_pair``); t defaults to the
-    first item's.
-    The same envelope as every message (``decode`` reads it), built without copying the items
-    into arrays first."""
+    """A ``batch`` of complete messages (``host/<h>/inbox`` and ``obs``, and each half of an
+    ``encode_pair``); t defaults to the first item's. The same envelope as every message
+    (``decode`` reads it), built without copying the items into arrays first."""
     sizes = np.array([len(b) for b in items], "<u4")
     if t is None:
         t = _BODY.unpack_from(items[0], _HEAD.size + items[0][5])[0] if items else 0
@@ -775,8 +775,9 @@ def encode_batch(items: Sequence[bytes], t: int | None = None) -> bytes:
 
 
 def encode_pair(first: Sequence[bytes], second: Sequence[bytes], t: int | None = None) -> bytes:
-    """The payload of a ``PAIRS`` key: a ``batch`` of exactly two batches, ``first`` (e.g. the
-    inboxes) and ``second`` (the observations); t defaults to that of the first item of either."""
+    """The payload of a ``PAIRS`` key: a ``batch`` of exactly two batches, ``first`` (the
+    outboxes of a ``reply``) and ``second`` (its actions); t defaults to that of the first item
+    of either."""
     if t is None:
         head = first[0] if first else second[0] if second else None
         t = message_head(head)[1] if head is not None else 0
@@ -788,8 +789,8 @@ def decode_pair(buf: bytes | memoryview) -> tuple[int, list[memoryview], list[me
     views; ProtocolError unless it is a batch of exactly two batches."""
     t, halves = decode_batch(buf)
     if len(halves) != 2:
-        raise ProtocolError(f"host batch of {len(halves)} parts: a step or reply batch is two "
-                            f"batches (inboxes then observations; outboxes then actions)")
+        raise ProtocolError(f"reply batch of {len(halves)} parts: a reply is two batches, "
+                            f"the outboxes, then the actions")
     return t, decode_batch(halves[0])[1], decode_batch(halves[1])[1]
 
 
