@@ -249,6 +249,40 @@ def test_sigterm_finishes_the_file_and_malformed_payloads_are_kept(topology, tmp
     assert "version" in bad[0]["reason"]
 
 
+def test_host_replies_are_recorded_per_agent_and_bad_items_kept_as_malformed(topology,
+                                                                             tmp_path):
+    """A ``host/<h>/reply`` pair is written as its items on their agents' keys; an item for an
+    agent the host does not serve, an item of the other half's type, and a reply that is no
+    pair each go to recorder/malformed alone."""
+    import signal
+
+    out = tmp_path / "rep.mcap"
+    rec = topology.spawn(["record", "--run", "rep", "--connect", topology.endpoint, "--out",
+                          str(out)], tmp_path / "rec.log")
+    topology.wait_token("vgai/@v1/rep/recorder/alive")
+    key = P.host_key("rep", "agents-0-2", "reply")
+    box = P.encode_outbox(0, 0, np.arange(3, dtype=np.float32))
+    act = P.encode_action(0, 1, np.array([0.5, -0.5]))
+    foreign = P.encode_action(0, 5, np.zeros(2))  # agent 5 is not host agents-0-2's
+    topology.session.put(key, P.encode_pair([box], [act, foreign, box]))  # box: wrong half
+    topology.session.put(key, P.encode_batch([box, act, act], 0))  # three parts: no pair
+    t_end = time.monotonic() + 10
+    while time.monotonic() < t_end:
+        msgs = read_recording(out)[1] if out.exists() else []
+        if len(msgs) >= 5:
+            break
+        time.sleep(0.1)  # poll the condition until its deadline
+    rec.send_signal(signal.SIGTERM)
+    assert rec.wait(timeout=20) == 0, (tmp_path / "rec.log").read_text()
+    _, msgs = read_recording(out)
+    topics = sorted(m.topic for m in msgs if not m.topic.endswith("/recorder/summary"))
+    assert topics == ["vgai/@v1/rep/agent/0/outbox", "vgai/@v1/rep/agent/1/action"] + \
+        ["vgai/@v1/rep/recorder/malformed"] * 3, topics
+    reasons = sorted(m.doc["reason"] for m in msgs if m.topic.endswith("/malformed"))
+    assert any("agent 5" in r for r in reasons) and any("'outbox'" in r for r in reasons)
+    assert any("a reply is two batches" in r for r in reasons), reasons
+
+
 def test_recorder_process_with_a_world_that_waits_for_it(topology, tmp_path):
     """The `vgai swarm --record` wiring: world (--wait-recorder) first, then the recorder child,
     then the agents; nothing is lost although nobody waited for the recorder by hand."""
