@@ -24,11 +24,13 @@ def _vgai(*argv: str, timeout: float = 240) -> subprocess.CompletedProcess:
 
 def test_realtime_run_records_lateness_and_replays_with_check(tmp_path):
     mcap, out = tmp_path / "rt.mcap", tmp_path / "out"
-    # 2 ms ticks: on a loaded machine agents fall behind, skip to their newest observation and
-    # miss ticks; whatever the timing, every action they did send must replay exactly
+    # 5 ms ticks: agents fall behind, skip to their newest observation and miss ticks (~70% of
+    # agent-steps late here), yet enough frames get through for the delay model to hold some in
+    # flight; at 2 ms a loaded machine could miss every tick, leaving none. Whatever the
+    # timing, every action they did send must replay exactly
     run = _vgai("swarm", "--n", "4", "--steps", "40", "--seed", "2", "--hosts", "2",
                 "--controller", "local",
-                "--realtime", "--time-scale", "0.2", "--fallback", "hold", "--json",
+                "--realtime", "--time-scale", "0.5", "--fallback", "hold", "--json",
                 "--record", str(mcap), "--out", str(out),
                 "--link-model", "delay.enabled=true,delay.jitter=uniform")
     assert run.returncode == 0, run.stderr[-3000:]
