@@ -160,6 +160,7 @@ class AgentHost:
         self.malformed = 0
         self.steps = {i: 0 for i in self.ids}
         self._decls: list = []
+        self._reply_pub: zenoh.Publisher | None = None
 
     def __enter__(self) -> AgentHost:
         s, run = self.session, self.run
@@ -199,7 +200,7 @@ class AgentHost:
 
     def __exit__(self, *exc: object) -> None:
         for d in [*self._tokens, *self._decls, *self._action.values(), *self._outbox.values(),
-                  *([self._reply_pub] if hasattr(self, "_reply_pub") else [])]:
+                  *([self._reply_pub] if self._reply_pub is not None else [])]:
             try:
                 d.undeclare()
             except Exception:  # session already closed

@@ -137,7 +137,7 @@ class TrainConfig:
     """Episode seed of the first training trajectory; trajectory j uses data_seed + j. Keep the
     evaluation seeds (e.g. 1000:1020) outside [data_seed, data_seed + total trajectories)."""
     precision: str = "auto"
-    """CNN arithmetic in training: 'bf16' (torch CPU autocast + channels_last), 'fp32', or
+    """CNN arithmetic in training: 'bf16' (torch CPU autocast, channels_last on AMX CPUs), 'fp32', or
     'auto' = bf16 where the CPU has native bf16 (AMX / AVX-512 BF16), else fp32."""
     threads: int = 2
     """torch CPU threads."""

@@ -58,3 +58,24 @@ def test_precision_values():
         TrainConfig(precision="half")
     with pytest.raises(ValueError, match="use fp32 or bf16"):
         build_policy("dagnn", TrainConfig(arch="dagnn").model_dict()).set_precision("auto")
+
+
+@pytest.mark.parametrize("amx", [True, False])
+def test_channels_last_only_on_amx_cpus(monkeypatch, amx):
+    """channels_last bf16 corrupts the heap on AVX-512 BF16 CPUs without AMX (set_precision):
+    there the weights stay contiguous, and a bf16 backward step gives finite gradients."""
+    import vgai_agent.models.policy as policy_mod
+
+    real_amx = policy_mod.cpu_has_amx()
+    monkeypatch.setattr(policy_mod, "cpu_has_amx", lambda: amx)
+    torch.manual_seed(0)
+    policy = build_policy("vis-grnn", MODEL, (36, 256))
+    policy.set_precision("bf16")
+    convs = [m.weight for m in policy.frontend.modules() if isinstance(m, torch.nn.Conv2d)]
+    assert convs
+    last = [w.is_contiguous(memory_format=torch.channels_last) and not w.is_contiguous()
+            for w in convs if w.shape[-1] > 1 or w.shape[-2] > 1]
+    assert all(last) if amx else not any(last)
+    if amx == real_amx:  # the layout this CPU really uses: one backward step
+        policy.features(_strips(3)[:4]).square().mean().backward()
+        assert all(torch.isfinite(w.grad).all() for w in convs)

@@ -12,6 +12,8 @@ Before the first step the history is the first strip repeated, in both.
 
 from __future__ import annotations
 
+from functools import cache
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -24,6 +26,15 @@ from vgai_world.core.constants import U_MAX
 
 STATE_FEATURES = 6
 """The perfect-state front-end's input: the 6 relative-state sums of expert.relative_features."""
+
+
+@cache
+def cpu_has_amx() -> bool:
+    """Whether this CPU has AMX tiles (Intel Sapphire Rapids and later)."""
+    try:
+        return "amx_bf16" in Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return False
 
 
 class StateFrontEnd(nn.Module):
@@ -62,13 +73,17 @@ class FlockPolicy(nn.Module):
 
     def set_precision(self, precision: str) -> None:
         """'fp32' or 'bf16' for the CNN front-end (the GNN always runs in fp32). bf16 runs
-        the convolutions under torch.autocast with channels_last weights (AMX/AVX-512 BF16
-        CPUs: ~2.5x faster training); the features come back as fp32."""
+        the convolutions under torch.autocast (AMX / AVX-512 BF16 CPUs: ~2.4x faster
+        training); the features come back as fp32. The weights go channels_last only on an
+        AMX CPU: on an AVX-512 BF16 CPU without AMX (AMD EPYC, torch 2.13.0) the channels_last
+        bf16 backward corrupts the heap within a few dozen updates (glibc aborts), while the
+        contiguous one runs, 2.4x faster than fp32 (BENCHMARKS.md, "Learning")."""
         if precision not in ("fp32", "bf16"):
             raise ValueError(f"precision={precision!r}: use fp32 or bf16")
         self.bf16 = self.vision and precision == "bf16"
         if self.vision:
-            fmt = torch.channels_last if self.bf16 else torch.contiguous_format
+            last = self.bf16 and cpu_has_amx()
+            fmt = torch.channels_last if last else torch.contiguous_format
             self.frontend.to(memory_format=fmt)
 
     def set_gnn_precision(self, precision: str) -> None:

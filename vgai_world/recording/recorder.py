@@ -235,11 +235,15 @@ class Recorder:
         try:
             host, key_leaf = protocol.parse_host_key(key, self.run)
             ids = set(protocol.host_ids(host))
-            leaves = protocol.BATCH_LEAVES[key_leaf]
+            leaves = protocol.BATCH_LEAVES.get(key_leaf)
+            if leaves is None:
+                raise protocol.ProtocolError(
+                    f"host leaf {key_leaf!r} carries no batch (batches: "
+                    f"{sorted(protocol.BATCH_LEAVES)})")
             parts = (protocol.decode_pair(payload)[1:] if len(leaves) == 2 else
                      [protocol.decode_batch(payload)[1]])
             halves = zip(leaves, parts, strict=True)
-        except (protocol.ProtocolError, KeyError) as e:
+        except protocol.ProtocolError as e:
             return [self.writer.write_malformed(key, payload, str(e), pub_ns)]
         typs = []
         for leaf, items in halves:
