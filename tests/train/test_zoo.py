@@ -12,6 +12,7 @@ import pytest
 from vgai_agent import zoo
 from vgai_agent.registry import make_controller
 from vgai_train.evaluate import evaluate
+from vgai_train.ship import machine
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.core.controller import StepInput
 
@@ -62,10 +63,13 @@ def test_card_first_seed_reproduces(name):
     ctrls = [make_controller("centralized", cfg), make_controller(name, cfg)]
     _, learned = evaluate(cfg, ctrls, [seed], sources=_sources(ctrls, cfg), progress=False)
     want = card["eval"]["normalized_cost"][name]["per_seed"][0]
-    # evaluate pins torch to 1 thread, the count the cards were computed with: a vision
-    # controller's cost moves in the third digit with 2 threads, so this also fails if that pin
-    # goes away on a 2-core CI machine
-    assert learned.per_seed[0].normalized == pytest.approx(want, rel=1e-4)
+    # On the CPU model that wrote the card: to 1e-4 (evaluate pins torch to 1 thread, the count
+    # the cards were computed with; tests/train/test_eval_cmd.py checks the pin itself). On
+    # another CPU the fp32 convolutions round differently and a flock amplifies that: the
+    # vision cards moved by 0.05-0.7 % on an AMD EPYC (the perfect-state ones < 1e-4), so 2 %
+    # there, the tolerance `vgai ship` allows fp16 weights (1/30 of the seed-to-seed spread).
+    same_cpu = card.get("machine", {}).get("cpu") == machine()["cpu"]
+    assert learned.per_seed[0].normalized == pytest.approx(want, rel=1e-4 if same_cpu else 0.02)
 
 
 def test_learned_name_without_checkpoint_uses_the_shipped_default():

@@ -278,15 +278,24 @@ def test_episodes_reproduce_the_dense_implementation(name, monkeypatch):
 
     monkeypatch.chdir(Path(__file__).resolve().parents[2])  # checkpoints/ by relative path
     mod, (_, kw, cname, seeds, extra) = _golden_case(name)
+    learned = mod.is_learned(cname)
+    rows = _golden()[name]
+    if learned and mod.cpu_model() != mod.GOLDEN_CPU:
+        by_cpu = json.loads((DATA.parent / "dense_costs_by_cpu.json").read_text())
+        if mod.cpu_model() not in by_cpu:
+            pytest.skip(f"the dense implementation's learned numbers were recorded on "
+                        f"{[mod.GOLDEN_CPU, *by_cpu]}, not on this CPU ({mod.cpu_model()!r}), "
+                        f"whose float32 kernels round differently: record them with "
+                        f"make_dense_costs.py --by-cpu (its docstring)")
+        rows = by_cpu[mod.cpu_model()][name]
     kw = dict(kw)
     if "link_model" in kw:
         kw["link_model"] = LinkModelConfig.from_dict(kw["link_model"])
     cfg = FlockConfig(**kw)
     ctrl = mod.controller(cname, cfg, extra)
-    learned = cname not in ("centralized", "local")
     # every seed of the cheap controllers; the first seed of a learned one here (a 4 x 1024
     # MLP per step is slow on CI cores). make_dense_costs.py run on this tree compares all.
-    for want in _golden()[name][:1] if learned else _golden()[name]:
+    for want in rows[:1] if learned else rows:
         seed = want["seed"]
         if extra.get("bus"):
             bus = run_agents(cfg, [ctrl.agent_policy(i) for i in range(cfg.n)], seed=seed)
@@ -298,9 +307,10 @@ def test_episodes_reproduce_the_dense_implementation(name, monkeypatch):
         else:
             with torch_threads(1):  # the count the file was written with (make_dense_costs.py)
                 tr = rollout(cfg, ctrl, seed=seed, budget_bytes=extra.get("budget", 0))
-        # measured on the machine that wrote the file: centralized and learned bit for bit,
-        # local within 3e-16 (cost) and 6e-15 m (positions), its sums' float64 order; the
-        # margins allow for another CPU's BLAS kernels (float32 sums for the GSO)
+        # measured on the machine that wrote the numbers: centralized and learned bit for
+        # bit, local within 3e-16 (cost) and 6e-15 m (positions), its sums' float64 order.
+        # Another CPU's float64 gives the same to these margins; its float32 kernels do not
+        # (the adjacency-GSO flocks are unstable: 0.03-5 % in cost), hence per-CPU records
         rtol = 1e-6 if learned else 1e-12
         assert tr.cost == pytest.approx(want["cost"], rel=rtol), seed
         np.testing.assert_allclose(tr.positions[-1], want["final_positions"], rtol=0,

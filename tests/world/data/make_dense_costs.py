@@ -7,6 +7,15 @@ Generated at commit b16c346 (the last dense one) with
     PYTHONPATH=/tmp/vgai_head python tests/world/data/make_dense_costs.py \
         tests/world/data/dense_costs.json
 
+A learned controller's float32 sums round differently on another CPU, and an unstable flock
+(the adjacency-GSO cases) amplifies that into a different trajectory: its numbers hold on the
+CPU that wrote them only. dense_costs.json was written on an "Intel(R) Xeon(R) Processor"
+(``GOLDEN_CPU``); for another CPU the dense tree records the learned cases in
+dense_costs_by_cpu.json under its model name, which the test then uses there:
+
+    PYTHONPATH=/tmp/vgai_head python tests/world/data/make_dense_costs.py --by-cpu \
+        tests/world/data/dense_costs_by_cpu.json
+
 Only APIs present before and after the change are used (rollout, run_agents, make_controller,
 LearnedController, Trajectory.adj/reach, BusRun.status), so it runs on either tree; run on the
 sparse tree it must print the same numbers (up to float rounding).
@@ -32,6 +41,25 @@ from vgai_world.core.rollout import rollout
 LINKS_ON = {"delay": {"enabled": True, "jitter": "uniform", "jitter_steps": 2},
             "medium": {"enabled": True, "slots": 6},
             "pathloss": {"enabled": True, "tx_power_dbm": -40.0}}
+
+
+GOLDEN_CPU = "Intel(R) Xeon(R) Processor"
+"""The CPU model that wrote dense_costs.json."""
+
+
+def cpu_model() -> str:
+    """This machine's CPU model name, as /proc/cpuinfo gives it ('' if unknown)."""
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return ""
+
+
+def is_learned(controller_name: str) -> bool:
+    return controller_name not in ("centralized", "local")
 
 
 def cases():
@@ -68,12 +96,14 @@ def controller(name, cfg, extra):
     return make_controller(name, cfg)
 
 
-def main(path):
+def main(path, by_cpu=False):
     # the learned controllers' float32 sums run in a thread-count-dependent order, and a flock
     # amplifies that: one thread, as in the agent processes and the test
     torch.set_num_threads(1)
     doc = {}
     for name, kw, cname, seeds, extra in cases():
+        if by_cpu and not is_learned(cname):
+            continue
         kw = dict(kw)
         if "link_model" in kw:
             kw["link_model"] = LinkModelConfig.from_dict(kw["link_model"])
@@ -95,9 +125,18 @@ def main(path):
                          "status_hist": hist, "counters": counters})
         doc[name] = rows
         print(name, [round(r["cost"], 6) for r in rows], flush=True)
+    if by_cpu:  # merged under this CPU's name with the other CPUs' records
+        try:
+            with open(path) as f:
+                doc = {**json.load(f), cpu_model(): doc}
+        except FileNotFoundError:
+            doc = {cpu_model(): doc}
     with open(path, "w") as f:
         json.dump(doc, f, indent=1)
 
 
 if __name__ == "__main__":
-    main(sys.argv[1])
+    if sys.argv[1] == "--by-cpu":
+        main(sys.argv[2], by_cpu=True)
+    else:
+        main(sys.argv[1])
