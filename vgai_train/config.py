@@ -137,8 +137,8 @@ class TrainConfig:
     """Episode seed of the first training trajectory; trajectory j uses data_seed + j. Keep the
     evaluation seeds (e.g. 1000:1020) outside [data_seed, data_seed + total trajectories)."""
     precision: str = "auto"
-    """CNN arithmetic in training: 'bf16' (torch CPU autocast, channels_last on AMX CPUs), 'fp32', or
-    'auto' = bf16 where the CPU has native bf16 (AMX / AVX-512 BF16), else fp32."""
+    """CNN arithmetic in training: 'bf16' (torch CPU autocast, channels_last on AMX CPUs),
+    'fp32', or 'auto' = bf16 where the CPU has native bf16 (AMX / AVX-512 BF16), else fp32."""
     threads: int = 2
     """torch CPU threads."""
     eval_seeds: int = 5

@@ -29,7 +29,7 @@ import torch
 
 from vgai_agent.learned import LearnedController
 from vgai_agent.models.gnn import DAGNN, delayed_aggregation
-from vgai_agent.models.policy import FlockPolicy, build_policy, stack_window
+from vgai_agent.models.policy import FlockPolicy, build_policy, cpu_flags, stack_window
 from vgai_train.config import TrainConfig
 from vgai_train.data import Dataset, build_dataset, generate_round, round_seeds
 from vgai_train.plotting import line_plot
@@ -61,11 +61,7 @@ def resolve_render(render: dict[str, Any] | None) -> dict[str, Any]:
 
 def cpu_has_bf16() -> bool:
     """Native bf16 matrix units (AMX or AVX-512 BF16) on this CPU."""
-    try:
-        flags = Path("/proc/cpuinfo").read_text()
-    except OSError:
-        return False
-    return "amx_bf16" in flags or "avx512_bf16" in flags
+    return bool({"amx_bf16", "avx512_bf16"} & cpu_flags())
 
 
 def resolve_precision(precision: str) -> str:
