@@ -32,6 +32,7 @@ import torch
 from vgai_agent.learned import LearnedController, load_checkpoint
 from vgai_agent.local import LocalController
 from vgai_agent.registry import make_controller
+from vgai_train.ship import machine
 from vgai_world.core.bus import run_agents
 from vgai_world.core.config import FlockConfig
 from vgai_world.core.expert import CentralizedController
@@ -48,14 +49,9 @@ GOLDEN_CPU = "Intel(R) Xeon(R) Processor"
 
 
 def cpu_model() -> str:
-    """This machine's CPU model name, as /proc/cpuinfo gives it ('' if unknown)."""
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return ""
+    """This machine's CPU model name, as the checkpoint cards record it (``ship.machine``,
+    present in the dense tree too)."""
+    return machine()["cpu"]
 
 
 def is_learned(controller_name: str) -> bool:
