@@ -64,6 +64,13 @@ ARCH_TRAIN: dict[str, dict[str, Any]] = {"grnn": {"hidden": 128, "readout": (128
 """Per-architecture training overrides on the paper preset: the shipped GRNNs' H = 128 and
 128-unit readout (RESULTS.md: better than the paper-literal H = 64, linear C), so a trained
 cell and the shipped default of the same row are the same model."""
+CNN_FROM = {"vis-dagnn": "vis-grnn"}
+"""Row -> the row of the same column whose CNN (and feature norm) a cell starts from
+(``init_cnn``). A CNN + DAGNN trained end to end from scratch never learns: its 4 x 1024 ReLU
+MLP dies in the first ~300 updates while the CNN has nothing to offer yet (RESULTS.md, "why the
+first runs collapsed"); started from the CNN + GRNN's CNN it trains end to end as the paper's
+does. The paper trains each from scratch; this warm start is our deviation, named in the
+cell's config (``init_cnn``)."""
 
 
 @dataclass(frozen=True)
@@ -266,6 +273,15 @@ def column_flock(table: Table, dynamics: str, comm: str, value: float) -> FlockC
     return preset("paper", "dagnn", comm)[0].replace(dynamics=dynamics, **fo)
 
 
+def relative_path(path: Path) -> str:
+    """``path`` relative to the working directory when it lies under it (a command line and a
+    run's config that read the same from any checkout), else absolute."""
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
 def cell_key(flock: FlockConfig, train: TrainConfig) -> str:
     """Run folder name of a learned cell: arch, link model, the values that differ from the
     paper preset's, and the update budget."""
@@ -449,6 +465,21 @@ class Runner:
         log.info("trained %s in %.0f s", run, wall)
         return run
 
+    def cnn_warm_start(self, table: Table, comm: str, value: float, train: TrainConfig
+                       ) -> tuple[TrainConfig, str]:
+        """``train`` with its CNN started from the same column's ``CNN_FROM`` cell (that
+        cell's weights as the table uses them, trained first where this call may), and ''; or
+        ``train`` unchanged and why the cell stays empty."""
+        if train.init_cnn or train.init_gnn:
+            return train, ""
+        src = CNN_FROM[train.arch]
+        f, t = cell_configs(table, self.dynamics, comm, value, src, self.budget)
+        assert t is not None
+        ckpt, _, _ = self.weights(f, t)
+        if ckpt is None:
+            return train, f"not trained (needs the column's {ROW_NAMES[src]} cell first)"
+        return dataclasses.replace(train, init_cnn=relative_path(ckpt / "model.pt")), ""
+
     # -- evaluation ------------------------------------------------------------------------
     def evaluate_column(self, flock: FlockConfig, ctrls: dict[str, Path | None],
                         render: dict[str, Any] | None = None,
@@ -528,6 +559,11 @@ class Runner:
                     f2, train = cell_configs(table, self.dynamics, comm, value, row,
                                              self.budget)
                     assert train is not None and (table.eval_only or f2 == flock)
+                    if row in CNN_FROM:
+                        train, why = self.cnn_warm_start(table, comm, value, train)
+                        if why:
+                            cell.source = why
+                            continue
                     ckpt, cell.source, cell.budget = self.weights(f2, train)
                     cell.checkpoint = str(ckpt) if ckpt else None
                     if ckpt is None:

@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from vgai_train.config import TrainConfig, preset
+from vgai_train.experiments import relative_path
 from vgai_world.core.config import FlockConfig
 
 log = logging.getLogger(__name__)
@@ -72,7 +73,7 @@ def recipe(row: str, comm: str, env: str, dynamics: str
                   if k in ("width", "height", "gray")}
         if train.init_gnn:  # the shipped GNN warm start, wherever it was trained
             dagnn = _shipped(f"dagnn-{comm}")
-            train = dataclasses.replace(train, init_gnn=_relative(dagnn / "model.pt")
+            train = dataclasses.replace(train, init_gnn=relative_path(dagnn / "model.pt")
                                         if dagnn else "")
     changes: dict[str, Any] = {"cnn": cnn, "threads": 1, "eval_seeds": 0}
     if cnn == "detector":
@@ -85,15 +86,6 @@ def recipe(row: str, comm: str, env: str, dynamics: str
             changes["feature_norm"] = True
     train = dataclasses.replace(train, **changes)
     return flock, train, {**render, "env": env}
-
-
-def _relative(path: Path) -> str:
-    """``path`` relative to the working directory when it lies under it (a command line and a
-    run's config that read the same from any checkout), else absolute."""
-    try:
-        return str(path.resolve().relative_to(Path.cwd().resolve()))
-    except ValueError:
-        return str(path)
 
 
 def run_key(flock: FlockConfig, train: TrainConfig, render: dict[str, Any]) -> str:
