@@ -131,3 +131,33 @@ def test_a_vision_cell_renders_as_its_rows_shipped_checkpoint():
     assert vision_render(train, "disk") == {k: shipped[k] for k in ("width", "height", "gray")}
     _, train = cell_configs(TABLES["IV"], "paper", "disk", 1.0, "grnn", 500)
     assert vision_render(train, "disk") == {}
+
+
+def test_a_cnn_dagnn_cell_starts_its_cnn_from_the_columns_cnn_grnn_cell(tmp_path, monkeypatch):
+    """The CNN + DAGNN of a column starts its CNN from the CNN + GRNN cell of the same column
+    (shipped here), and that CNN fits the cell's policy; with no such cell, and none it may
+    train, the cell stays empty and says what it needs."""
+    import dataclasses
+    from pathlib import Path
+
+    from vgai_agent.models.policy import build_policy
+    from vgai_train.trainer import load_frontend
+
+    t = TABLES["II"]
+    runner = Runner("paper", tmp_path, 500, [1000], dry_run=True)
+    _, train = cell_configs(t, "paper", "knn", 1, "vis-dagnn", 500)
+    assert not train.init_cnn
+    warm, why = runner.cnn_warm_start(t, "knn", 1, train)
+    assert why == "" and Path(warm.init_cnn).parts[-2:] == ("knn-vis-grnn-taps2-u500",
+                                                           "model.pt")
+    assert warm == dataclasses.replace(train, init_cnn=warm.init_cnn)
+    policy = build_policy(warm.arch, warm.model_dict(), (36, 256))
+    load_frontend(policy, Path(warm.init_cnn))  # raises if the CNN does not fit
+    monkeypatch.setenv("VGAI_CHECKPOINTS", str(tmp_path / "empty"))
+    same, why = runner.cnn_warm_start(t, "knn", 1, train)
+    assert same == train and "VGAI (CNN + GRNN) cell first" in why
+    one = dataclasses.replace(t, values=(1,), paper={
+        c: {r: (v[0],) for r, v in rows.items()} for c, rows in t.paper.items()})
+    cells = Runner("paper", tmp_path, 500, [1000], rows=["vis-dagnn"], comms=["knn"],
+                   train_rows=("vis-dagnn",), dry_run=True).run(one)
+    assert [c.source for c in cells] == [why] and not any(tmp_path.rglob("model.pt"))
