@@ -233,6 +233,8 @@ class Cell:
     checkpoint: str | None = None
     command: str | None = None
     """The command that trains this cell's weights, where it is not trained (image tables)."""
+    cnn_from: str | None = None
+    """The weights file its CNN started from (``CNN_FROM``), or None."""
 
 
 def cell_configs(table: Table, dynamics: str, comm: str, value: float, row: str,
@@ -559,11 +561,12 @@ class Runner:
                     f2, train = cell_configs(table, self.dynamics, comm, value, row,
                                              self.budget)
                     assert train is not None and (table.eval_only or f2 == flock)
-                    if row in CNN_FROM:
+                    if row in CNN_FROM and shipped_match(f2, train) is None:
                         train, why = self.cnn_warm_start(table, comm, value, train)
                         if why:
                             cell.source = why
                             continue
+                        cell.cnn_from = train.init_cnn
                     ckpt, cell.source, cell.budget = self.weights(f2, train)
                     cell.checkpoint = str(ckpt) if ckpt else None
                     if ckpt is None:
@@ -648,6 +651,8 @@ def _budget_label(c: Cell) -> str:
             "shipped" if c.source.startswith("shipped") else "trained here")
     if "transfer" in c.source:
         kind += ", trained on plain (transfer)"
+    if c.cnn_from and c.source.startswith(("trained", "shipped cell")):
+        kind += f", CNN from {ROW_NAMES[CNN_FROM[c.row]]}"
     return f"{kind}, {c.budget} updates/phase" if c.budget else kind
 
 

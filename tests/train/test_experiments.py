@@ -153,11 +153,14 @@ def test_a_cnn_dagnn_cell_starts_its_cnn_from_the_columns_cnn_grnn_cell(tmp_path
     assert warm == dataclasses.replace(train, init_cnn=warm.init_cnn)
     policy = build_policy(warm.arch, warm.model_dict(), (36, 256))
     load_frontend(policy, Path(warm.init_cnn))  # raises if the CNN does not fit
+    one = dataclasses.replace(t, values=(1,), paper={
+        c: {r: (v[0],) for r, v in rows.items()} for c, rows in t.paper.items()})
+    dry = Runner("paper", tmp_path, 500, [1000], rows=["vis-dagnn"], comms=["knn"],
+                 train_rows=("vis-dagnn",), dry_run=True)
+    (cell,) = dry.run(one)
+    assert cell.source.startswith("would train") and cell.cnn_from == warm.init_cnn
     monkeypatch.setenv("VGAI_CHECKPOINTS", str(tmp_path / "empty"))
     same, why = runner.cnn_warm_start(t, "knn", 1, train)
     assert same == train and "VGAI (CNN + GRNN) cell first" in why
-    one = dataclasses.replace(t, values=(1,), paper={
-        c: {r: (v[0],) for r, v in rows.items()} for c, rows in t.paper.items()})
-    cells = Runner("paper", tmp_path, 500, [1000], rows=["vis-dagnn"], comms=["knn"],
-                   train_rows=("vis-dagnn",), dry_run=True).run(one)
-    assert [c.source for c in cells] == [why] and not any(tmp_path.rglob("model.pt"))
+    (cell,) = dry.run(one)
+    assert cell.source == why and not any(tmp_path.rglob("model.pt"))
