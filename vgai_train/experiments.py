@@ -628,7 +628,8 @@ def to_markdown(table: Table, dynamics: str, cells: Sequence[Cell], command: str
         lines.append("")
     if table.note:
         lines += [table.note, ""]
-    todo = [c for c in cells if c.command]
+    # a run that starts from another run's CNN comes after it
+    todo = sorted((c for c in cells if c.command), key=lambda c: "--init-cnn" in c.command)
     if todo:
         lines += ["The command that trains each cell not trained here (what `--train-vision` "
                   "runs; hours each on a 2-core CPU):", "", "```bash"]

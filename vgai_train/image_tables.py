@@ -45,6 +45,13 @@ The shipped CNN + DAGNN's privileged recipe (an auxiliary loss on the CNN's firs
 GNN warm start) is DroNet-specific: the detector's features are fixed box statistics."""
 
 
+CNN_FROM_ROW = {"vgg-dagnn": "vgg-grnn"}
+"""Row -> the row of the same column whose CNN a cell starts from (``init_cnn``), for the
+reason of ``experiments.CNN_FROM``: end to end from scratch the DAGNN's ReLU MLP dies before
+a learned CNN has anything to offer. The detector's box features need no warm start, and the
+DroNet CNN + DAGNN's privileged recipe learns from scratch."""
+
+
 def _shipped(name: str) -> Path | None:
     from vgai_agent import zoo
 
@@ -181,6 +188,12 @@ def _weights(runner: Any, table: Any, row: str, comm: str, value: Any
             return None, f"not shipped ({name})", None, None
         return ckpt, f"shipped {name}", _budget_of(ckpt), None
     flock, train, render = recipe(row, comm, value, runner.dynamics)
+    if row in CNN_FROM_ROW:  # that row's weights, trained first where allowed
+        src, _, _, _ = _weights(runner, table, CNN_FROM_ROW[row], comm, value)
+        if src is None:  # where its run will be, for the command
+            src = runner.root / run_key(*recipe(CNN_FROM_ROW[row], comm, value,
+                                                runner.dynamics))
+        train = dataclasses.replace(train, init_cnn=relative_path(src / "model.pt"))
     run = runner.root / run_key(flock, train, render)
     cnn, arch = ROW_RECIPES[row]
     if cnn == "dronet" and value == "plain" and _shipped(f"{arch}-{comm}") is not None:

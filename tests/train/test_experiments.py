@@ -96,10 +96,16 @@ def test_image_tables_use_shipped_weights_and_name_what_they_lack(tmp_path):
             c = cells[row, env]
             assert c.source == "not trained (budget)" and c.checkpoint is None
             assert c.command.startswith("vgai train --arch vis-") and "--cnn" in c.command
+    # the VGG + DAGNN starts its CNN from the VGG + GRNN of its column (which trains first)
+    grnn_run = tmp_path / "paper" / "disk-vis-grnn-vgg-mountain-u1000"
+    assert f"--out {grnn_run}" in cells["vgg-grnn", "mountain"].command
+    assert f"--init-cnn {grnn_run}/model.pt" in cells["vgg-dagnn", "mountain"].command
+    assert "--init-cnn" not in cells["det-dagnn", "mountain"].command
     det = cells["det-grnn", "mountain"].command
     assert "--cnn detector --features 180" in det and "--env mountain" in det
     md = to_markdown(TABLES["IX"], "paper", list(cells.values()), "vgai experiment IX", [1000])
     assert "| plain sky | mountain landscape |" in md and "(> 4)" in md and det in md
+    assert md.index("--out " + str(grnn_run)) < md.index(f"--init-cnn {grnn_run}")
 
     # a detector cell's recipe is the paper's VGAI recipe with the front-end swapped
     flock, train, render = recipe("det-dagnn", "disk", "mountain", "paper")

@@ -53,7 +53,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="train missing perfect-state cells (default; --no-train only evaluates "
                         "what exists and leaves the rest empty)")
     p.add_argument("--train-vision", action=argparse.BooleanOptionalAction, default=False,
-                   help="also train missing VGAI cells (hours each on a CPU; default off)")
+                   help="also train missing VGAI cells (~20-25 min each on one CPU core at "
+                        "--budget 500; a CNN + DAGNN cell starts its CNN from its column's "
+                        "CNN + GRNN cell, trained first; default off)")
     p.add_argument("--ship", action="store_true",
                    help="copy every finished cell of at most 2 MiB (the GRNN and CNN + "
                         "GRNN ones) into checkpoints/experiments/<dynamics>/, where later "
