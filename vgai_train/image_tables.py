@@ -58,10 +58,11 @@ def _shipped(name: str) -> Path | None:
     return zoo.shipped().get(name)
 
 
-def recipe(row: str, comm: str, env: str, dynamics: str
+def recipe(row: str, comm: str, env: str, dynamics: str, budget: int | None = None
            ) -> tuple[FlockConfig, TrainConfig, dict[str, Any]]:
     """(flock, train, render) a Table IX cell trains with: the shipped recipe of its row,
-    its front-end, the column's environment, one thread, no built-in evaluation."""
+    its front-end, the column's environment, one thread, no built-in evaluation; ``budget``:
+    updates per phase, both phases (as the other tables' cells), instead of the recipe's."""
     from vgai_agent import zoo
     from vgai_agent.models.detector import BOX_FEATURES, VIEWS
 
@@ -83,6 +84,8 @@ def recipe(row: str, comm: str, env: str, dynamics: str
             train = dataclasses.replace(train, init_gnn=relative_path(dagnn / "model.pt")
                                         if dagnn else "")
     changes: dict[str, Any] = {"cnn": cnn, "threads": 1, "eval_seeds": 0}
+    if budget is not None:
+        changes.update(updates=budget, dagger_updates=0)
     if cnn == "detector":
         changes.update(features=BOX_FEATURES * VIEWS * train.frames, feature_norm=True,
                        aux_state=0.0, init_gnn="", init_cnn="", center=False)
@@ -187,12 +190,12 @@ def _weights(runner: Any, table: Any, row: str, comm: str, value: Any
         if ckpt is None:
             return None, f"not shipped ({name})", None, None
         return ckpt, f"shipped {name}", _budget_of(ckpt), None
-    flock, train, render = recipe(row, comm, value, runner.dynamics)
+    flock, train, render = recipe(row, comm, value, runner.dynamics, runner.budget)
     if row in CNN_FROM_ROW:  # that row's weights, trained first where allowed
         src, _, _, _ = _weights(runner, table, CNN_FROM_ROW[row], comm, value)
         if src is None:  # where its run will be, for the command
             src = runner.root / run_key(*recipe(CNN_FROM_ROW[row], comm, value,
-                                                runner.dynamics))
+                                                runner.dynamics, runner.budget))
         train = dataclasses.replace(train, init_cnn=relative_path(src / "model.pt"))
     run = runner.root / run_key(flock, train, render)
     cnn, arch = ROW_RECIPES[row]

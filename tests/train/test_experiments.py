@@ -97,7 +97,7 @@ def test_image_tables_use_shipped_weights_and_name_what_they_lack(tmp_path):
             assert c.source == "not trained (budget)" and c.checkpoint is None
             assert c.command.startswith("vgai train --arch vis-") and "--cnn" in c.command
     # the VGG + DAGNN starts its CNN from the VGG + GRNN of its column (which trains first)
-    grnn_run = tmp_path / "paper" / "disk-vis-grnn-vgg-mountain-u1000"
+    grnn_run = tmp_path / "paper" / "disk-vis-grnn-vgg-mountain-u500"
     assert f"--out {grnn_run}" in cells["vgg-grnn", "mountain"].command
     assert f"--init-cnn {grnn_run}/model.pt" in cells["vgg-dagnn", "mountain"].command
     assert "--init-cnn" not in cells["det-dagnn", "mountain"].command
@@ -111,6 +111,10 @@ def test_image_tables_use_shipped_weights_and_name_what_they_lack(tmp_path):
     flock, train, render = recipe("det-dagnn", "disk", "mountain", "paper")
     assert (train.arch, train.cnn, train.features, train.aux_state) == ("vis-dagnn",
                                                                         "detector", 180, 0.0)
+    assert (train.updates, train.dagger_updates) == (1000, 500)  # the shipped recipe's
+    # a cell the runner trains: its --budget in both phases, as in Tables II-VI
+    assert "--updates 500" in det and "--dagger-updates" not in det
+    assert det.endswith("-u500")
     assert render == {"width": 64, "height": 36, "gray": True, "env": "mountain"}
     assert flock.n == 50 and not any(tmp_path.rglob("model.pt"))
 
