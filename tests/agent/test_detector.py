@@ -121,6 +121,7 @@ def test_shared_frames_are_detected_once_with_the_same_features():
     with SwarmRenderer(6, RenderConfig(width=VW, height=VH)) as r:
         a = r.render(sample_initial_state(cfg, 0).positions)
         b = r.render(sample_initial_state(cfg, 1).positions)
+        c = r.render(sample_initial_state(cfg, 2).positions)
     # 12 stacks of 2 frames holding 12 distinct strips: [a_i, b_i] and [b_i, b_i]
     stacks = torch.from_numpy(np.concatenate([np.stack([a, b], 1), np.stack([b, b], 1)]))
     fe = DetectorFrontEnd((VH, 4 * VW), 72, frames=2)
@@ -129,3 +130,17 @@ def test_shared_frames_are_detected_once_with_the_same_features():
     want = torch.cat([each[:, 0], each[:, 0] - each[:, 1]], 1)
     np.testing.assert_allclose(got.numpy(), want.numpy(), atol=1e-6)
     assert (want[:, :36].abs().sum(1) > 0).all()  # every agent detects someone
+    # a strip seen before is not detected again, and gives the features it gave: a second
+    # pass runs no detector, a batch with 6 new strips and 6 known ones runs it on the 6
+    assert len(fe.memo) == 12
+    seen: list[int] = []
+    run = fe.frame_features
+    fe.frame_features = lambda x: (seen.append(len(x)), run(x))[1]
+    np.testing.assert_array_equal(fe(stacks).numpy(), got.numpy())
+    assert seen == []
+    mixed = torch.from_numpy(np.stack([c, a], 1))  # [c_i, a_i]
+    out = fe(mixed)
+    assert seen == [6] and len(fe.memo) == 18
+    np.testing.assert_allclose(out[:, :36].numpy(), run(mixed[:, 0]).numpy(), atol=1e-6)
+    np.testing.assert_allclose(out[:, 36:].numpy(), (run(mixed[:, 0]) - each[:6, 0]).numpy(),
+                               atol=1e-6)

@@ -28,6 +28,7 @@ where a neighbour is, the difference how it moves.
 
 from __future__ import annotations
 
+import hashlib
 import logging
 from collections.abc import Sequence
 from pathlib import Path
@@ -46,6 +47,9 @@ STRIDE = 2
 BOX_FEATURES = 9
 """Features per camera view (the Appendix's X(t))."""
 VIEWS = 4
+MEMO_LIMIT = 200_000
+"""Strips whose features ``DetectorFrontEnd`` remembers (~30 MB; a 20-episode N = 50
+training set holds 100 000): more, and it forgets them all and starts again."""
 DETECTOR_FILE = "detector.pt"
 """The shipped detector's weights in ``checkpoints/detector/`` (not ``model.pt``: it is no
 controller, so the model zoo does not list it)."""
@@ -171,6 +175,8 @@ class DetectorFrontEnd(nn.Module):
         self.path = Path(detector) if detector else shipped_detector()
         self.detector = BoxDetector()
         self.thresh = 0.3
+        self.memo: dict[bytes, torch.Tensor] = {}
+        """Strip digest -> its 36 features (``unique_frame_features``)."""
         self.load_pretrained()
 
     def load_pretrained(self) -> None:
@@ -184,6 +190,7 @@ class DetectorFrontEnd(nn.Module):
                               f"{trained[1]}")
         self.detector = net
         self.thresh = float(meta.get("thresh", 0.3))
+        self.memo.clear()
         for p in self.detector.parameters():
             p.requires_grad_(False)
 
@@ -206,14 +213,23 @@ class DetectorFrontEnd(nn.Module):
         return feats.reshape(b, VIEWS * BOX_FEATURES)
 
     def unique_frame_features(self, strips: torch.Tensor) -> torch.Tensor:
-        """``frame_features`` of each distinct strip once: a training window's stacks share
-        most frames (8 steps of 5 frames hold 12 distinct ones per agent), and the frozen
-        detector is the cost (~1 ms a view on one core, 35x DroNet's per strip stack)."""
+        """``frame_features`` of each distinct strip once, and of a strip seen before (in
+        ``memo``) not again: a training window's stacks share most frames (8 steps of 5
+        frames hold 12 distinct ones per agent), training draws its windows from a fixed set
+        of episodes, and the frozen detector is the cost (~1 ms a view on one core, 35x
+        DroNet's per strip stack). Features are a function of the strip alone (no batch
+        norm), so a remembered one is the one a fresh pass gives."""
         flat = strips.reshape(len(strips), -1)
         uniq, inv = torch.unique(flat, dim=0, return_inverse=True)
-        if len(uniq) == len(strips):
-            return self.frame_features(strips)
-        return self.frame_features(uniq.reshape(-1, *strips.shape[1:]))[inv]
+        keys = [hashlib.blake2b(row.numpy().tobytes(), digest_size=16).digest()
+                for row in uniq]
+        todo = [i for i, k in enumerate(keys) if k not in self.memo]
+        if todo:
+            fresh = self.frame_features(uniq[todo].reshape(-1, *strips.shape[1:]))
+            if len(self.memo) + len(todo) > MEMO_LIMIT:
+                self.memo.clear()
+            self.memo.update(zip((keys[i] for i in todo), fresh, strict=True))
+        return torch.stack([self.memo[k] for k in keys])[inv]
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         if self.frames == 1:
