@@ -632,7 +632,8 @@ def to_markdown(table: Table, dynamics: str, cells: Sequence[Cell], command: str
     todo = sorted((c for c in cells if c.command), key=lambda c: "--init-cnn" in c.command)
     if todo:
         lines += ["The command that trains each cell not trained here (what `--train-vision` "
-                  "runs; hours each on a 2-core CPU):", "", "```bash"]
+                  "runs; ~25-40 min each on one core at `--budget 500`, VGG a few times "
+                  "that):", "", "```bash"]
         lines += [f"# {ROW_NAMES[c.row]}, {table.label(c.value)}\n{c.command}" for c in todo]
         lines += ["```", ""]
     return "\n".join(lines)

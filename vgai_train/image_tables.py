@@ -11,7 +11,7 @@ condition, not a flock parameter.
   ``runs/experiments/<setting>/<key>/``; for the plain-sky column of the DroNet rows the
   shipped checkpoint itself; for their mountain column, if no mountain-trained run exists,
   the shipped (plain-trained) checkpoint evaluated in the mountains, labelled as that
-  transfer; otherwise it trains the run (``--train-vision``; hours each on a CPU) or stays
+  transfer; otherwise it trains the run (``--train-vision``, at the runner's ``--budget``) or stays
   empty as "not trained (budget)" with the command that would train it.
 
 Every cell is evaluated with its column's rendering condition on the runner's seeds and
