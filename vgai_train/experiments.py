@@ -129,9 +129,38 @@ class Table:
             return {}
         return {self.render_param: value}
 
+    def only(self, text: str) -> Table:
+        """This table restricted to the columns a comma list names (``--columns``: '2',
+        '1,2', 'mountain'), the paper's numbers with them; a ConfigError names the columns
+        there are when one is not."""
+        picked = []
+        for s in (s.strip() for s in text.split(",") if s.strip()):
+            match = [v for v in self.values if str(v) == s or (
+                not isinstance(v, str) and _is_number(s) and float(v) == float(s))]
+            if not match:
+                raise ConfigError(f"--columns {text!r}: table {self.name} has no column {s!r}; "
+                                  f"its columns are {', '.join(map(str, self.values))}")
+            picked += [v for v in match if v not in picked]
+        if not picked:
+            raise ConfigError(f"--columns {text!r}: name at least one of "
+                              f"{', '.join(map(str, self.values))}")
+        keep = [j for j, v in enumerate(self.values) if v in picked]
+        paper = {c: {r: tuple(nums[j] for j in keep) for r, nums in rows.items()}
+                 for c, rows in self.paper.items()}
+        return dataclasses.replace(self, values=tuple(self.values[j] for j in keep),
+                                   paper=paper)
+
     def label(self, value: float | str) -> str:
         return self.labels.get(value) or (f"{self.param} = {value:g}"
                                           if isinstance(value, float | int) else str(value))
+
+
+def _is_number(s: str) -> bool:
+    try:
+        float(s)
+    except ValueError:
+        return False
+    return True
 
 
 def _same(*xs: float) -> tuple[float, ...]:

@@ -44,6 +44,21 @@ def test_a_dry_run_trains_nothing_and_says_what_it_would(tmp_path):
     assert not any(tmp_path.rglob("model.pt"))
 
 
+def test_columns_restrict_a_table_with_its_paper_numbers(tmp_path):
+    from vgai_world.core.config import ConfigError
+
+    t = TABLES["V"].only("2, 1")
+    assert t.values == (1.0, 2.0)
+    full = TABLES["V"].paper["disk"]["local"]
+    assert t.paper["disk"]["local"] == (full[0], full[2])
+    assert TABLES["IX"].only("mountain").values == ("mountain",)
+    runner = Runner("published-code", tmp_path, 500, [1000], rows=["dagnn"], comms=["disk"],
+                    dry_run=True)
+    assert [c.value for c in runner.run(t)] == [1.0, 2.0]
+    with pytest.raises(ConfigError, match="no column '3'.*1.0, 1.5, 2.0"):
+        TABLES["V"].only("3")
+
+
 def test_a_shipped_cell_is_found_without_its_run_and_keeps_its_scores(tmp_path, monkeypatch):
     """--ship copies a trained GRNN cell into the zoo; a later call without runs/ uses it, and
     the evaluation cache, keyed by the weights' hash, serves the shipped copy's scores."""

@@ -3,6 +3,7 @@
     vgai experiment II --dynamics published-code --budget 500
     vgai experiment V --budget 500 --rows local,dagnn,grnn
     vgai experiment IV --comm disk --dry-run          # what exists, what would be trained
+    vgai experiment IV --columns 2 --rows vis-dagnn --train-vision   # one column's cells
     vgai experiment VIII --seeds 1000:1005            # shipped VGAI under noise and blur
     vgai experiment IX --seeds 1000:1005              # front-end x environment (VGAI cells
                                                       # train only with --train-vision)
@@ -49,6 +50,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="comma list of link models to run (default: every one the table has)")
     p.add_argument("--rows", default=None,
                    help=f"comma list of rows ({', '.join(ROW_NAMES)}; default all)")
+    p.add_argument("--columns", default=None,
+                   help="comma list of the table's columns to run, by value (e.g. 2 for "
+                        "v_init = 2, 1,2 for R = 1.0 and 2.0; default all); the table written "
+                        "then has only those columns")
     p.add_argument("--train", action=argparse.BooleanOptionalAction, default=True,
                    help="train missing perfect-state cells (default; --no-train only evaluates "
                         "what exists and leaves the rest empty)")
@@ -81,6 +86,8 @@ def run(args: argparse.Namespace) -> int:
     from vgai_train.experiments import ROW_NAMES, TABLES, Runner, to_json, to_markdown
 
     table = TABLES[args.table]
+    if args.columns is not None:
+        table = table.only(args.columns)
     rows = _list(args.rows, tuple(ROW_NAMES), "rows")
     comms = _list(args.comm, table.comms, "comm")
     # a vision row trains only with --train-vision (Table IX's rows train as their arch)
