@@ -45,11 +45,13 @@ The shipped CNN + DAGNN's privileged recipe (an auxiliary loss on the CNN's firs
 GNN warm start) is DroNet-specific: the detector's features are fixed box statistics."""
 
 
-CNN_FROM_ROW = {"vgg-dagnn": "vgg-grnn"}
-"""Row -> the row of the same column whose CNN a cell starts from (``init_cnn``), for the
-reason of ``experiments.CNN_FROM``: end to end from scratch the DAGNN's ReLU MLP dies before
-a learned CNN has anything to offer. The detector's box features need no warm start, and the
-DroNet CNN + DAGNN's privileged recipe learns from scratch."""
+def _cnn_from(row: str) -> str | None:
+    """The row whose CNN a Table IX cell starts from (``experiments.CNN_FROM``), for the
+    learned front-ends only: the detector's box features are fixed and need no warm start, and
+    the DroNet CNN + DAGNN is the shipped privileged recipe, which learns from scratch."""
+    from vgai_train.experiments import CNN_FROM
+
+    return CNN_FROM.get(row) if ROW_RECIPES[row][0] == "vgg" else None
 
 
 def _shipped(name: str) -> Path | None:
@@ -162,6 +164,10 @@ def run_image_table(runner: Any, table: Any) -> list:
                 cell.checkpoint = str(ckpt) if ckpt else None
                 if ckpt is None:
                     continue
+                if _cnn_from(row) and cell.source.startswith("trained"):
+                    from vgai_agent import zoo
+
+                    cell.cnn_from = zoo.read_config(ckpt)["train"].get("init_cnn") or None
                 arch_of[row] = ROW_RECIPES.get(row, ("", row))[1]
                 card = card_result(ckpt, flock, runner.seeds) if not render else None
                 if card is not None:
@@ -191,10 +197,11 @@ def _weights(runner: Any, table: Any, row: str, comm: str, value: Any
             return None, f"not shipped ({name})", None, None
         return ckpt, f"shipped {name}", _budget_of(ckpt), None
     flock, train, render = recipe(row, comm, value, runner.dynamics, runner.budget)
-    if row in CNN_FROM_ROW:  # that row's weights, trained first where allowed
-        src, _, _, _ = _weights(runner, table, CNN_FROM_ROW[row], comm, value)
+    warm = _cnn_from(row)
+    if warm:  # that row's weights, trained first where allowed
+        src, _, _, _ = _weights(runner, table, warm, comm, value)
         if src is None:  # where its run will be, for the command
-            src = runner.root / run_key(*recipe(CNN_FROM_ROW[row], comm, value,
+            src = runner.root / run_key(*recipe(warm, comm, value,
                                                 runner.dynamics, runner.budget))
         train = dataclasses.replace(train, init_cnn=relative_path(src / "model.pt"))
     run = runner.root / run_key(flock, train, render)

@@ -133,6 +133,24 @@ def test_image_tables_use_shipped_weights_and_name_what_they_lack(tmp_path):
     assert render == {"width": 64, "height": 36, "gray": True, "env": "mountain"}
     assert flock.n == 50 and not any(tmp_path.rglob("model.pt"))
 
+    # once trained, the VGG + DAGNN cell says whose CNN it started from, as Tables II-VI do
+    import dataclasses
+    import json
+
+    _, train, _ = recipe("vgg-dagnn", "disk", "mountain", "paper", 500)
+    run = tmp_path / "paper" / "disk-vis-dagnn-vgg-mountain-u500"
+    run.mkdir(parents=True)
+    init = f"{grnn_run}/model.pt"
+    (run / "config.json").write_text(json.dumps(
+        {"train": dataclasses.replace(train, init_cnn=init).to_dict()}))
+    (run / "model.pt").write_bytes(b"")  # a dry run reads only the config
+    cells = {(c.row, c.value): c for c in runner.run(TABLES["IX"])}
+    c = cells["vgg-dagnn", "mountain"]
+    assert c.source == f"trained {run}" and c.cnn_from == init
+    md = to_markdown(TABLES["IX"], "paper", list(cells.values()), "vgai experiment IX", [1000])
+    assert "trained here, CNN from VGAI (VGG + GRNN), 500 updates/phase" in md
+    assert cells["det-dagnn", "mountain"].cnn_from is None
+
 
 def test_the_image_condition_is_part_of_the_evaluation_cache_key():
     from vgai_agent import zoo
