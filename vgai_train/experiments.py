@@ -68,11 +68,11 @@ CNN_FROM = {"vis-dagnn": "vis-grnn", "vgg-dagnn": "vgg-grnn"}
 """Row -> the row of the same column whose CNN (and feature norm) a cell starts from
 (``init_cnn``), in Tables II-VI and IX (there the DroNet CNN + DAGNN's plain column is the
 shipped privileged recipe, which learns from scratch, so Table IX warm-starts only where
-``image_tables`` says). A CNN + DAGNN trained end to end from scratch never learns: its 4 x 1024 ReLU
-MLP dies in the first ~300 updates while the CNN has nothing to offer yet (RESULTS.md, "why the
-first runs collapsed"); started from the CNN + GRNN's CNN it trains end to end as the paper's
-does. The paper trains each from scratch; this warm start is our deviation, named in the
-cell's config (``init_cnn``)."""
+``image_tables`` says). A CNN + DAGNN trained end to end from scratch never learns: its 4 x
+1024 ReLU MLP dies in the first ~300 updates while the CNN has nothing to offer yet
+(RESULTS.md, "why the first runs collapsed"); started from the CNN + GRNN's CNN it trains end
+to end as the paper's does. The paper trains each from scratch; this warm start is our
+deviation, named in the cell's config (``init_cnn``)."""
 
 
 @dataclass(frozen=True)
