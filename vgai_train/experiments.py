@@ -663,8 +663,9 @@ def to_markdown(table: Table, dynamics: str, cells: Sequence[Cell], command: str
     todo = sorted((c for c in cells if c.command), key=lambda c: "--init-cnn" in c.command)
     if todo:
         lines += ["The command that trains each cell not trained here (what `--train-vision` "
-                  "runs; ~25-40 min each on one core at `--budget 500`, VGG a few times "
-                  "that):", "", "```bash"]
+                  "runs, on one core at `--budget 500`: ~15 min for a detector cell, ~20 min "
+                  "for DroNet with bf16 on an AVX-512 BF16 CPU and ~50 min in fp32, VGG "
+                  "~5x DroNet):", "", "```bash"]
         lines += [f"# {ROW_NAMES[c.row]}, {table.label(c.value)}\n{c.command}" for c in todo]
         lines += ["```", ""]
     return "\n".join(lines)
