@@ -7,12 +7,14 @@ condition, not a flock parameter.
 - Table IX (Section VI-F): front-end (DroNet, VGG, the drone detector) x GNN (DAGNN, GRNN)
   per environment (``RenderConfig.env``). Each row is a recipe (``ROW_RECIPES``): the shipped
   checkpoint of its GNN, with the front-end swapped where the row's differs and the column's
-  environment rendered in training. A cell uses, in order, a finished run of its recipe in
-  ``runs/experiments/<setting>/<key>/``; for the plain-sky column of the DroNet rows the
-  shipped checkpoint itself; for their mountain column, if no mountain-trained run exists,
-  the shipped (plain-trained) checkpoint evaluated in the mountains, labelled as that
-  transfer; otherwise it trains the run (``--train-vision``, at the runner's ``--budget``) or stays
-  empty as "not trained (budget)" with the command that would train it.
+  environment rendered in training. A cell uses, in order: for the plain-sky column of the
+  DroNet rows the shipped checkpoint itself; its shipped cell
+  (``checkpoints/experiments/<setting>/<key>/``, copied there by ``--ship`` when at most
+  2 MiB); a finished run of its recipe in ``runs/experiments/<setting>/<key>/``; for the
+  DroNet rows' mountain column, the shipped (plain-trained) checkpoint evaluated in the
+  mountains, labelled as that transfer, unless ``--train-vision`` trains it; otherwise it
+  trains the run (``--train-vision``, at the runner's ``--budget``) or stays empty as "not
+  trained (budget)" with the command that would train it.
 
 Every cell is evaluated with its column's rendering condition on the runner's seeds and
 cached like the other tables' cells (the cache key includes the rendering overrides).
@@ -26,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from vgai_train.config import TrainConfig, preset
-from vgai_train.experiments import relative_path
+from vgai_train.experiments import relative_path, ship_cell
 from vgai_world.core.config import FlockConfig
 
 log = logging.getLogger(__name__)
@@ -164,7 +166,7 @@ def run_image_table(runner: Any, table: Any) -> list:
                 cell.checkpoint = str(ckpt) if ckpt else None
                 if ckpt is None:
                     continue
-                if _cnn_from(row) and cell.source.startswith("trained"):
+                if _cnn_from(row) and cell.source.startswith(("trained", "shipped cell")):
                     from vgai_agent import zoo
 
                     cell.cnn_from = zoo.read_config(ckpt)["train"].get("init_cnn") or None
@@ -188,7 +190,7 @@ def run_image_table(runner: Any, table: Any) -> list:
 def _weights(runner: Any, table: Any, row: str, comm: str, value: Any
              ) -> tuple[Path | None, str, int | None, str | None]:
     """(checkpoint, source, budget, command that would train it) of one cell."""
-    from vgai_train.experiments import _budget_of
+    from vgai_train.experiments import _budget_of, shipped_cell
 
     if row in table.fixed:  # Table VIII: the shipped checkpoint, whatever the column
         name = f"{table.fixed[row]}-{comm}"
@@ -209,8 +211,11 @@ def _weights(runner: Any, table: Any, row: str, comm: str, value: Any
     if cnn == "dronet" and value == "plain" and _shipped(f"{arch}-{comm}") is not None:
         ckpt = _shipped(f"{arch}-{comm}")
         return ckpt, f"shipped {ckpt.name}", _budget_of(ckpt), None
+    cell = shipped_cell(runner.dynamics, run.name)
+    if cell is not None:
+        return cell, f"shipped cell {run.name}", train.updates, None
     if (run / "model.pt").is_file():
-        return run, f"trained {run}", train.updates, None
+        return (*_ship(runner, run), train.updates, None)
     command = train_command(flock, train, render, run)
     shipped = _shipped(f"{arch}-{comm}") if cnn == "dronet" else None
     if shipped is not None and arch not in runner.train_rows:
@@ -222,7 +227,19 @@ def _weights(runner: Any, table: Any, row: str, comm: str, value: Any
     if runner.dry_run:
         return None, f"would train {run}", None, command
     runner.train_cell(run, flock, train, render)
-    return run, f"trained {run}", train.updates, command
+    return (*_ship(runner, run), train.updates, command)
+
+
+def _ship(runner: Any, run: Path) -> tuple[Path, str]:
+    """(weights, source) of a finished run: where the runner ships (``--ship``, cells of at
+    most 2 MiB) its copy in the zoo's cells, else the run; the evaluation cache is keyed by
+    the weights' hash, so both score the same."""
+    if runner.ship and not runner.dry_run:
+        cell = ship_cell(run, runner.dynamics, run.name)
+        if cell is not None:
+            runner.shipped.append(str(cell))
+            return cell, f"shipped cell {run.name}"
+    return run, f"trained {run}"
 
 
 __all__ = ["RECIPE_BASE", "ROW_RECIPES", "recipe", "run_image_table", "run_key",

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from vgai_train.experiments import TABLES, Runner, cell_configs, cell_key, shipped_match
@@ -150,6 +152,36 @@ def test_image_tables_use_shipped_weights_and_name_what_they_lack(tmp_path):
     md = to_markdown(TABLES["IX"], "paper", list(cells.values()), "vgai experiment IX", [1000])
     assert "trained here, CNN from VGAI (VGG + GRNN), 500 updates/phase" in md
     assert cells["det-dagnn", "mountain"].cnn_from is None
+
+
+def test_a_table_ix_cell_ships_and_is_found_without_its_run(tmp_path, monkeypatch):
+    """--ship copies a finished Table IX run of at most 2 MiB into the zoo's cells; a later
+    call finds the copy when runs/ is gone (scoring is not what this checks: the evaluation
+    is the other tables' and is skipped here)."""
+    import shutil
+
+    from vgai_train.image_tables import recipe, run_key
+
+    zoo = tmp_path / "zoo"
+    zoo.mkdir()
+    monkeypatch.setenv("VGAI_CHECKPOINTS", str(zoo))
+    monkeypatch.setattr(Runner, "evaluate_column", lambda self, *a, **k: {})
+    key = run_key(*recipe("vis-grnn", "disk", "mountain", "paper", 500))
+    run = tmp_path / "runs" / "paper" / key
+    run.mkdir(parents=True)
+    src = Path(__file__).parents[2] / "checkpoints/experiments/paper/disk-vis-grnn-u500"
+    for name in ("config.json", "model.pt"):
+        shutil.copy(src / name, run / name)
+    table = TABLES["IX"].only("mountain")
+    first = Runner("paper", tmp_path / "runs", 500, [1000], rows=["vis-grnn"], ship=True)
+    (cell,) = first.run(table)
+    shipped = zoo / "experiments" / "paper" / key
+    assert first.shipped == [str(shipped)] and cell.checkpoint == str(shipped)
+    assert cell.source == f"shipped cell {key}" and not first.trained
+    shutil.rmtree(run)
+    again = Runner("paper", tmp_path / "runs", 500, [1000], train_rows=(), rows=["vis-grnn"])
+    (cell,) = again.run(table)
+    assert cell.checkpoint == str(shipped) and "transfer" not in cell.source
 
 
 def test_the_image_condition_is_part_of_the_evaluation_cache_key():
