@@ -107,8 +107,9 @@ def test_image_tables_use_shipped_weights_and_name_what_they_lack(tmp_path):
     runner = Runner("paper", tmp_path, 500, [1000], dry_run=True)
     cells = {(c.row, c.value): c for c in runner.run(TABLES["IX"])}
     assert cells["vis-grnn", "plain"].source == "shipped vis-grnn-disk"
-    assert "transfer" in cells["vis-grnn", "mountain"].source
-    for row in ("vgg-dagnn", "vgg-grnn", "det-dagnn", "det-grnn"):
+    # no DroNet + DAGNN trained in the mountains is shipped (its GRNN is: the test below)
+    assert "transfer" in cells["vis-dagnn", "mountain"].source
+    for row in ("vgg-dagnn", "vgg-grnn", "det-dagnn"):  # the det-grnn cells are shipped
         for env in ("plain", "mountain"):
             c = cells[row, env]
             assert c.source == "not trained (budget)" and c.checkpoint is None
@@ -118,7 +119,7 @@ def test_image_tables_use_shipped_weights_and_name_what_they_lack(tmp_path):
     assert f"--out {grnn_run}" in cells["vgg-grnn", "mountain"].command
     assert f"--init-cnn {grnn_run}/model.pt" in cells["vgg-dagnn", "mountain"].command
     assert "--init-cnn" not in cells["det-dagnn", "mountain"].command
-    det = cells["det-grnn", "mountain"].command
+    det = cells["det-dagnn", "mountain"].command
     assert "--cnn detector --features 180" in det and "--env mountain" in det
     md = to_markdown(TABLES["IX"], "paper", list(cells.values()), "vgai experiment IX", [1000])
     assert "| plain sky | mountain landscape |" in md and "(> 4)" in md and det in md
