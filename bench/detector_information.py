@@ -6,7 +6,8 @@ views x 5 frames, as the GNN receives them), the mean of its disk neighbours' (o
 and the 6 perfect-state features (the DAGNN's / GRNN's input), and fits a ridge regression from
 each to the expert's action on a random 70 % of the agent-steps. Prints the held-out R^2 over
 all steps, over the expert's transient (t < 10) and over the rest. A front-end whose features
-hold none of the action leaves imitation nothing to learn but u = 0. ``--policy DIR`` adds the
+hold none of the action leaves imitation nothing to learn but u = 0. ``--spacing k`` stacks
+frames k steps apart (a longer look back for the same 5 frames). ``--policy DIR`` adds the
 same rows for a trained vision run's own front-end (its CNN's features after its feature norm),
 for comparison.
 
@@ -41,6 +42,9 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=40, help="first steps of each episode")
     ap.add_argument("--frames", type=int, default=5)
     ap.add_argument("--radius", type=float, default=1.5, help="disk radius of the neighbours")
+    ap.add_argument("--spacing", type=int, default=1,
+                    help="steps between the stacked frames (1: consecutive, as the controllers "
+                         "are trained; k: frame f is step t - f k, a longer look back)")
     ap.add_argument("--policy", type=Path, action="append", default=[],
                     help="a vision run whose front-end's features to probe too (repeatable)")
     args = ap.parse_args()
@@ -64,7 +68,7 @@ def main() -> None:
             feats = DetectorFrontEnd(im.shape[2:], BOX_FEATURES * VIEWS * args.frames,
                                      frames=args.frames)
         for t in range(min(args.steps, len(im))):
-            idx = [max(t - k, 0) for k in range(args.frames)]  # frame 0 = now
+            idx = [max(t - k * args.spacing, 0) for k in range(args.frames)]  # frame 0 = now
             stack = torch.from_numpy(np.ascontiguousarray(im[idx].transpose(1, 0, 2, 3)))
             with torch.no_grad():
                 x = feats(stack).numpy()
