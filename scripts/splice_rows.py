@@ -36,9 +36,12 @@ def main() -> int:
     ap.add_argument("new", type=Path, nargs="+", help="table JSON(s) of the later call(s)")
     ap.add_argument("--results", type=Path, default=ROOT / "RESULTS.md")
     args = ap.parse_args()
-    new_cells = [c for p in args.new for c in _cells(json.loads(p.read_text()))
-                 if c.ours is not None]
-    dyn = {json.loads(p.read_text())["dynamics"] for p in args.new}
+    docs = {p: json.loads(p.read_text()) for p in args.new}
+    wrong = [str(p) for p, d in docs.items() if d.get("table") != args.table]
+    if wrong:
+        sys.exit(f"error: {', '.join(wrong)} is not table {args.table}; pass that table's JSON")
+    new_cells = [c for d in docs.values() for c in _cells(d) if c.ours is not None]
+    dyn = {d["dynamics"] for d in docs.values()}
     if len(dyn) != 1:
         sys.exit(f"error: the new tables mix settings {sorted(dyn)}; splice one at a time")
     dynamics = dyn.pop()
