@@ -31,6 +31,7 @@ from vgai_agent.models.detector import BOX_FEATURES, VIEWS, DetectorFrontEnd  # 
 from vgai_agent.registry import make_controller  # noqa: E402
 from vgai_world.core.config import FlockConfig  # noqa: E402
 from vgai_world.core.expert import relative_features  # noqa: E402
+from vgai_world.core.graph import disk_graph, shift_operator  # noqa: E402
 
 TRANSIENT = 10
 
@@ -74,9 +75,8 @@ def main() -> None:
                 x = feats(stack).numpy()
                 for name, fn in fronts.items():
                     other[name].append(fn(stack).numpy())
-            dist = np.linalg.norm(pos[t][:, None] - pos[t][None], axis=-1)
-            adj = (dist < args.radius) & (dist > 0)
-            nbr = (adj @ x) / np.maximum(adj.sum(1, keepdims=True), 1)
+            adj = disk_graph(pos[t], args.radius)
+            nbr = shift_operator(adj, "mean") @ x
             box.append(np.c_[x, nbr])
             ps.append(relative_features(pos[t], vel[t], adj))
             y.append(d["expert"][t])

@@ -142,6 +142,7 @@ def run_image_table(runner: Any, table: Any) -> list:
     """Every cell of an image-condition table (``Table.render_param`` set) for ``runner``
     (a ``vgai_train.experiments.Runner``): weights as the module docstring says, evaluated
     per column under its rendering condition."""
+    from vgai_agent import zoo
     from vgai_train.experiments import Cell, _budget_of, card_result, column_flock
 
     cells: list = []
@@ -167,8 +168,6 @@ def run_image_table(runner: Any, table: Any) -> list:
                 if ckpt is None:
                     continue
                 if _cnn_from(row) and cell.source.startswith(("trained", "shipped cell")):
-                    from vgai_agent import zoo
-
                     cell.cnn_from = zoo.read_config(ckpt)["train"].get("init_cnn") or None
                 arch_of[row] = ROW_RECIPES.get(row, ("", row))[1]
                 card = card_result(ckpt, flock, runner.seeds) if not render else None
