@@ -9,7 +9,11 @@ all steps, over the expert's transient (t < 10) and over the rest. A front-end w
 hold none of the action leaves imitation nothing to learn but u = 0. ``--spacing k`` stacks
 frames k steps apart (a longer look back for the same 5 frames). ``--policy DIR`` adds the
 same rows for a trained vision run's own front-end (its CNN's features after its feature norm),
-for comparison.
+for comparison. The geometry rows read the same detections as neighbours' positions
+(``box_offsets``: bearing from the column, range from the width) and sum them into the
+perfect-state features' terms (``geometry_features``, 7 per frame, stacked as the GNN's input
+is: [f(t), f(t) - f(t-1), ...]); the "true geometry" row computes the same 7 per frame from the
+true positions of every drone within ``--sight`` m, the most such features could hold.
 
     .venv/bin/python bench/detector_information.py \\
         --data runs/experiments/paper/disk-vis-grnn-detector-plain-u500/data/round0 \\
@@ -27,13 +31,31 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from vgai_agent import zoo  # noqa: E402
-from vgai_agent.models.detector import BOX_FEATURES, VIEWS, DetectorFrontEnd  # noqa: E402
+from vgai_agent.models.detector import (  # noqa: E402
+    BOX_FEATURES,
+    VIEWS,
+    DetectorFrontEnd,
+    geometry_features,
+)
 from vgai_agent.registry import make_controller  # noqa: E402
 from vgai_world.core.config import FlockConfig  # noqa: E402
 from vgai_world.core.expert import relative_features  # noqa: E402
 from vgai_world.core.graph import disk_graph, shift_operator  # noqa: E402
 
 TRANSIENT = 10
+
+
+def stacked(x: torch.Tensor) -> np.ndarray:
+    """(B, frames, F) -> (B, frames * F) as a front-end stacks frames: now, then differences."""
+    return torch.cat([x[:, :1], x[:, :1] - x[:, 1:]], 1).flatten(1).numpy()
+
+
+def sighted(pos: np.ndarray, sight: float) -> torch.Tensor:
+    """``geometry_features`` of every agent from the true offsets of all drones within
+    ``sight`` m: (N, 7)."""
+    off = torch.from_numpy(pos[None, :, :] - pos[:, None, :])
+    d = off.norm(dim=-1)
+    return geometry_features(off, (d > 0) & (d < sight)).float()
 
 
 def main() -> None:
@@ -46,6 +68,8 @@ def main() -> None:
     ap.add_argument("--spacing", type=int, default=1,
                     help="steps between the stacked frames (1: consecutive, as the controllers "
                          "are trained; k: frame f is step t - f k, a longer look back)")
+    ap.add_argument("--sight", type=float, default=4.0,
+                    help="range (m) of the true-geometry row's neighbours")
     ap.add_argument("--policy", type=Path, action="append", default=[],
                     help="a vision run whose front-end's features to probe too (repeatable)")
     args = ap.parse_args()
@@ -60,7 +84,7 @@ def main() -> None:
                                checkpoint=run)
         fronts[str(run)] = ctrl.policy.eval().features
     feats = None
-    box, ps, y, ts = [], [], [], []
+    box, geo, true_geo, ps, y, ts = [], [], [], [], [], []
     other: dict[str, list] = {k: [] for k in fronts}
     for f in files:
         d = np.load(f)
@@ -73,6 +97,11 @@ def main() -> None:
             stack = torch.from_numpy(np.ascontiguousarray(im[idx].transpose(1, 0, 2, 3)))
             with torch.no_grad():
                 x = feats(stack).numpy()
+                g = torch.stack([feats.geometry_frame_features(stack[:, k])
+                                 for k in range(args.frames)], 1)
+                geo.append(stacked(g))
+                true_geo.append(stacked(torch.stack([sighted(pos[s], args.sight)
+                                                     for s in idx], 1)))
                 for name, fn in fronts.items():
                     other[name].append(fn(stack).numpy())
             adj = disk_graph(pos[t], args.radius)
@@ -81,7 +110,7 @@ def main() -> None:
             ps.append(relative_features(pos[t], vel[t], adj))
             y.append(d["expert"][t])
             ts.append(np.full(len(x), t))
-    box, ps, y, ts = map(np.concatenate, (box, ps, y, ts))
+    box, geo, true_geo, ps, y, ts = map(np.concatenate, (box, geo, true_geo, ps, y, ts))
     train = np.random.default_rng(0).random(len(y)) < 0.7
 
     def r2(x: np.ndarray, mask: np.ndarray) -> float:
@@ -98,6 +127,8 @@ def main() -> None:
     print("|---|---|---|---|")
     for name, x in ((f"box features, own ({k})", box[:, :k]),
                     (f"box, own + neighbours' mean ({2 * k})", box),
+                    (f"detections as geometry ({geo.shape[1]})", geo),
+                    (f"true geometry within {args.sight:g} m ({true_geo.shape[1]})", true_geo),
                     ("perfect-state (6)", ps),
                     *((f"{name}'s front-end ({other[name][0].shape[1]})",
                        np.concatenate(other[name])) for name in fronts)):

@@ -12,7 +12,15 @@ import torch
 import vgai_world.render  # noqa: F401  (MUJOCO_GL default before mujoco loads)
 from vgai_agent.learned import LearnedController
 from vgai_agent.models.cnn import CNN_REGISTRY
-from vgai_agent.models.detector import DetectorFrontEnd, box_features, shipped_detector
+from vgai_agent.models.detector import (
+    DRONE_WIDTH,
+    VIEW_YAW_DEG,
+    DetectorFrontEnd,
+    box_features,
+    box_offsets,
+    geometry_features,
+    shipped_detector,
+)
 from vgai_agent.models.policy import build_policy
 from vgai_world.core.config import ConfigError, FlockConfig
 
@@ -92,6 +100,43 @@ def test_the_shipped_detector_finds_a_neighbour_where_it_is():
             assert abs(x[k[0], 1]) < 0.2  # on the horizon
             others = np.delete(x, k[0], axis=0)
             assert np.all(others == 0), others  # and nothing in the empty sky
+
+
+def test_a_box_is_read_as_a_bearing_and_a_range_in_the_world_plane():
+    from vgai_world.render.scene import CAMERA_ORDER, CAMERA_YAW_DEG
+
+    assert VIEW_YAW_DEG == tuple(CAMERA_YAW_DEG[c] for c in CAMERA_ORDER)
+    # a box 8 px wide on the rear view's axis, one at its right edge column, one non-detection
+    boxes = torch.tensor([[[32.0, 18.0, 8.0, 2.0], [64.0, 18.0, 8.0, 2.0], [5.0, 5.0, 9.0, 9.0]]],
+                         dtype=torch.float64)
+    off, det = box_offsets(boxes, torch.tensor([[0.9, 0.5, 0.0]], dtype=torch.float64),
+                           (VH, VW), 180.0)
+    depth = DRONE_WIDTH * 32 / 8
+    np.testing.assert_allclose(off[0].numpy(), [[-depth, 0.0], [-depth, depth], [0.0, 0.0]],
+                               atol=1e-12)  # the rear view's right is the world's +y
+    assert det[0].tolist() == [True, True, False]
+    g = geometry_features(off, det)[0].numpy()
+    r = -off[0, :2].numpy()
+    d2 = (r ** 2).sum(1, keepdims=True)
+    np.testing.assert_allclose(g, [*r.sum(0), *(r / d2 ** 2).sum(0), *(r / d2).sum(0), 2.0],
+                               rtol=1e-9)
+
+
+def test_the_shipped_detector_reads_where_a_lone_neighbour_is():
+    from vgai_world.render.renderer import RenderConfig, SwarmRenderer
+
+    fe = DetectorFrontEnd((VH, 4 * VW), 36)
+    with SwarmRenderer(2, RenderConfig(width=VW, height=VH)) as r:
+        for bearing, dist in ((10.0, 1.0), (-100.0, 0.8), (175.0, 1.2)):
+            b = math.radians(bearing)
+            rel = np.array([dist * math.cos(b), dist * math.sin(b)])
+            g = fe.geometry_frame_features(torch.from_numpy(r.render(np.array([[0.0, 0.0],
+                                                                             rel]))[:1]))[0]
+            assert g[6] == 1, g  # one detection
+            est = -g[:2].numpy()  # r = own - neighbour's position
+            seen = math.degrees(math.atan2(est[1], est[0]))
+            assert abs((seen - bearing + 180) % 360 - 180) < 10, (bearing, seen)
+            assert abs(np.linalg.norm(est) / dist - 1) < 0.35, (dist, est)
 
 
 def test_the_detector_front_end_drives_a_vision_controller():

@@ -24,6 +24,12 @@ as the three largest, the largest included.
 views and concatenates their features: 36 per frame. With ``frames`` > 1 it enters the GNN as
 [f(t), f(t) - f(t-1), ...], as the CNN's input does, so F = 36 * frames: a detection says
 where a neighbour is, the difference how it moves.
+
+``box_offsets`` and ``geometry_features`` read the same detections as geometry instead: each
+box's bearing from its column and its range from its width (all drones fly at one altitude and
+every camera is level with a fixed world yaw, so a box is a point in the plane), summed into the
+perfect-state features' terms over the detected neighbours. ``bench/detector_information.py``
+probes how much of the expert's action they hold; no front-end feeds them to a GNN yet.
 """
 
 from __future__ import annotations
@@ -50,6 +56,16 @@ VIEWS = 4
 MEMO_LIMIT = 200_000
 """Strips whose features ``DetectorFrontEnd`` remembers (~30 MB; a 20-episode N = 50
 training set holds 100 000): more, and it forgets them all and starts again."""
+VIEW_YAW_DEG = (90.0, 0.0, -90.0, 180.0)
+"""Azimuth of each view's optical axis, views in CAMERA_ORDER (vgai_world/render/scene.py's
+CAMERA_YAW_DEG; a test keeps the two equal)."""
+DRONE_WIDTH = 0.37
+"""Width (m) a neighbour shows, for its range from its box: the drone is 0.33 m across its
+axes and 0.42 m diagonally (scene.py's ARM and ROTOR), and its yaw is fixed, so which width a
+camera sees depends on the bearing. The mean keeps the range from that alone within 13 %."""
+GEOMETRY_FEATURES = 7
+"""``geometry_features`` per frame: sums over detections of r, r/|r|^4 and r/|r|^2 per axis
+(r = own position minus the neighbour's, as in the perfect-state features), and the count."""
 DETECTOR_FILE = "detector.pt"
 """The shipped detector's weights in ``checkpoints/detector/`` (not ``model.pt``: it is no
 controller, so the model zoo does not list it)."""
@@ -126,6 +142,35 @@ def box_features(boxes: torch.Tensor, conf: torch.Tensor, view_hw: tuple[int, in
     return torch.cat([first, top, every], dim=1)
 
 
+def box_offsets(boxes: torch.Tensor, conf: torch.Tensor, view_hw: tuple[int, int],
+                yaw_deg: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """Where each detection of one view (boxes (B, M, 4) [cx, cy, w, h] in pixels,
+    confidences (B, M)) lies relative to the camera in the world's plane: (B, M, 2) offsets in
+    metres, zero where there is no detection, and the detection mask (B, M). A 90 deg view's
+    focal length is half its width, so the column gives right/depth and the width in pixels
+    ``DRONE_WIDTH`` * focal / depth."""
+    _, vw = view_hw
+    focal = vw / 2
+    det = conf > 0
+    depth = DRONE_WIDTH * focal / boxes[..., 2].clamp_min(0.5)
+    right = (boxes[..., 0] - focal) / focal * depth
+    th = torch.deg2rad(torch.tensor(yaw_deg, dtype=boxes.dtype))
+    fwd = torch.stack([torch.cos(th), torch.sin(th)])
+    rgt = torch.stack([torch.sin(th), -torch.cos(th)])
+    off = depth[..., None] * fwd + right[..., None] * rgt
+    return off * det[..., None], det
+
+
+def geometry_features(offsets: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """``GEOMETRY_FEATURES`` from the offsets (B, M, 2) of the detected neighbours (mask
+    (B, M)): sums of r, r/|r|^4, r/|r|^2 with r = -offset, then the count -> (B, 7)."""
+    r = -offsets * mask[..., None]
+    d2 = (r * r).sum(-1).clamp_min(1e-6)
+    w = mask.to(r.dtype)
+    return torch.cat([r.sum(1), (r / (d2 ** 2)[..., None] * w[..., None]).sum(1),
+                      (r / d2[..., None] * w[..., None]).sum(1), w.sum(1, keepdim=True)], 1)
+
+
 def load_detector(path: Path) -> tuple[BoxDetector, dict[str, Any]]:
     """(detector in eval mode, its metadata: view size, threshold, training) from a file
     written by ``vgai detector train`` / ``ship``."""
@@ -199,18 +244,35 @@ class DetectorFrontEnd(nn.Module):
         self.detector.eval()  # frozen: never in training mode
         return self
 
-    def frame_features(self, strips: torch.Tensor) -> torch.Tensor:
-        """(B, H, 4W) -> (B, 36): the 9 features of each view, views in CAMERA_ORDER."""
+    def detections(self, strips: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(B, H, 4W) -> ``decode``'s candidate boxes (B * 4, M, 4) and confidences
+        (B * 4, M), view k of strip b at row 4 b + k, views in CAMERA_ORDER."""
         b, h, w4 = strips.shape
         vw = w4 // VIEWS
         views = strips.reshape(b, h, VIEWS, vw).permute(0, 2, 1, 3).reshape(b * VIEWS, h, vw)
         # fp32 even under the policy's bf16 autocast: a detection is a threshold decision,
         # and the detector was scored in fp32
         with torch.no_grad(), torch.autocast("cpu", enabled=False):
-            out = self.detector(views.float().contiguous())
-            boxes, conf = decode(out, self.thresh)
+            return decode(self.detector(views.float().contiguous()), self.thresh)
+
+    def frame_features(self, strips: torch.Tensor) -> torch.Tensor:
+        """(B, H, 4W) -> (B, 36): the 9 features of each view, views in CAMERA_ORDER."""
+        boxes, conf = self.detections(strips)
+        with torch.no_grad():
             feats = box_features(boxes, conf, self.view_hw)
-        return feats.reshape(b, VIEWS * BOX_FEATURES)
+        return feats.reshape(len(strips), VIEWS * BOX_FEATURES)
+
+    def geometry_frame_features(self, strips: torch.Tensor) -> torch.Tensor:
+        """(B, H, 4W) -> (B, 7): ``geometry_features`` over the detections of all 4 views."""
+        b = len(strips)
+        boxes, conf = self.detections(strips)
+        m = boxes.shape[1]
+        boxes, conf = boxes.reshape(b, VIEWS, m, 4), conf.reshape(b, VIEWS, m)
+        with torch.no_grad():
+            parts = [box_offsets(boxes[:, k], conf[:, k], self.view_hw, VIEW_YAW_DEG[k])
+                     for k in range(VIEWS)]
+            return geometry_features(torch.cat([o for o, _ in parts], 1),
+                                     torch.cat([d for _, d in parts], 1))
 
     def unique_frame_features(self, strips: torch.Tensor) -> torch.Tensor:
         """``frame_features`` of each distinct strip once, and of a strip seen before (in
@@ -239,5 +301,6 @@ class DetectorFrontEnd(nn.Module):
         return torch.cat([x[:, :1], x[:, :1] - x[:, 1:]], dim=1).flatten(1)
 
 
-__all__ = ["BOX_FEATURES", "DETECTOR_FILE", "STRIDE", "BoxDetector", "DetectorFrontEnd",
-           "box_features", "decode", "load_detector", "shipped_detector"]
+__all__ = ["BOX_FEATURES", "DETECTOR_FILE", "DRONE_WIDTH", "GEOMETRY_FEATURES", "STRIDE",
+           "VIEW_YAW_DEG", "BoxDetector", "DetectorFrontEnd", "box_features", "box_offsets",
+           "decode", "geometry_features", "load_detector", "shipped_detector"]
