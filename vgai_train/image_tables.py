@@ -226,7 +226,7 @@ def _weights(runner: Any, table: Any, row: str, comm: str, value: Any
     if runner.dry_run:
         return None, f"would train {run}", None, command
     runner.train_cell(run, flock, train, render)
-    return (*_ship(runner, run), train.updates, command)
+    return (*_ship(runner, run), train.updates, None)
 
 
 def _ship(runner: Any, run: Path) -> tuple[Path, str]:

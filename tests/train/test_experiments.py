@@ -185,6 +185,38 @@ def test_a_table_ix_cell_ships_and_is_found_without_its_run(tmp_path, monkeypatc
     assert cell.checkpoint == str(shipped) and "transfer" not in cell.source
 
 
+def test_a_table_ix_cell_this_call_trains_is_not_listed_as_still_to_train(tmp_path,
+                                                                          monkeypatch):
+    """The table's "command that trains each cell not trained here" leaves out what the
+    call itself trained (training and scoring are not what this checks: the trainer is the
+    other tables', and a finished run is copied in where it would train one)."""
+    import shutil
+
+    from vgai_train.experiments import to_markdown
+
+    monkeypatch.setenv("VGAI_CHECKPOINTS", str(tmp_path / "zoo"))
+    monkeypatch.setattr(Runner, "evaluate_column", lambda self, *a, **k: {})
+    src = Path(__file__).parents[2] / "checkpoints/experiments/paper/disk-vis-grnn-u500"
+
+    def finished(self, run, *a, **k):
+        run.mkdir(parents=True)
+        for name in ("config.json", "model.pt"):
+            shutil.copy(src / name, run / name)
+        return run
+
+    monkeypatch.setattr(Runner, "train_cell", finished)
+    table = TABLES["IX"].only("mountain")
+    dry = Runner("paper", tmp_path / "runs", 500, [1000], train_rows=("vis-grnn",),
+                 rows=["vis-grnn"], dry_run=True)
+    (cell,) = dry.run(table)
+    assert cell.command and cell.command.startswith("vgai train --arch vis-grnn")
+    (cell,) = Runner("paper", tmp_path / "runs", 500, [1000], train_rows=("vis-grnn",),
+                     rows=["vis-grnn"]).run(table)
+    assert cell.source.startswith("trained ") and cell.command is None
+    assert "not trained here" not in to_markdown(table, "paper", [cell], "vgai experiment IX",
+                                                 [1000])
+
+
 def test_the_image_condition_is_part_of_the_evaluation_cache_key():
     from vgai_agent import zoo
     from vgai_train.experiments import _eval_key, column_flock
