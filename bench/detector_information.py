@@ -36,6 +36,7 @@ from vgai_agent.models.detector import (  # noqa: E402
     VIEWS,
     DetectorFrontEnd,
     geometry_features,
+    stack_frames,
 )
 from vgai_agent.registry import make_controller  # noqa: E402
 from vgai_world.core.config import FlockConfig  # noqa: E402
@@ -43,11 +44,6 @@ from vgai_world.core.expert import relative_features  # noqa: E402
 from vgai_world.core.graph import disk_graph, shift_operator  # noqa: E402
 
 TRANSIENT = 10
-
-
-def stacked(x: torch.Tensor) -> np.ndarray:
-    """(B, frames, F) -> (B, frames * F) as a front-end stacks frames: now, then differences."""
-    return torch.cat([x[:, :1], x[:, :1] - x[:, 1:]], 1).flatten(1).numpy()
 
 
 def sighted(pos: np.ndarray, sight: float) -> torch.Tensor:
@@ -99,9 +95,9 @@ def main() -> None:
                 x = feats(stack).numpy()
                 g = torch.stack([feats.geometry_frame_features(stack[:, k])
                                  for k in range(args.frames)], 1)
-                geo.append(stacked(g))
-                true_geo.append(stacked(torch.stack([sighted(pos[s], args.sight)
-                                                     for s in idx], 1)))
+                geo.append(stack_frames(g).numpy())
+                true_geo.append(stack_frames(torch.stack([sighted(pos[s], args.sight)
+                                                          for s in idx], 1)).numpy())
                 for name, fn in fronts.items():
                     other[name].append(fn(stack).numpy())
             adj = disk_graph(pos[t], args.radius)

@@ -171,6 +171,12 @@ def geometry_features(offsets: torch.Tensor, mask: torch.Tensor) -> torch.Tensor
                       (r / d2[..., None] * w[..., None]).sum(1), w.sum(1, keepdim=True)], 1)
 
 
+def stack_frames(x: torch.Tensor) -> torch.Tensor:
+    """Per-frame features (B, frames, F), frame 0 the newest, as they enter the GNN:
+    [f(t), f(t) - f(t-1), ...] -> (B, frames * F)."""
+    return torch.cat([x[:, :1], x[:, :1] - x[:, 1:]], dim=1).flatten(1)
+
+
 def load_detector(path: Path) -> tuple[BoxDetector, dict[str, Any]]:
     """(detector in eval mode, its metadata: view size, threshold, training) from a file
     written by ``vgai detector train`` / ``ship``."""
@@ -298,9 +304,9 @@ class DetectorFrontEnd(nn.Module):
             return self.unique_frame_features(images)
         b, f = images.shape[:2]
         x = self.unique_frame_features(images.reshape(b * f, *images.shape[2:])).reshape(b, f, -1)
-        return torch.cat([x[:, :1], x[:, :1] - x[:, 1:]], dim=1).flatten(1)
+        return stack_frames(x)
 
 
 __all__ = ["BOX_FEATURES", "DETECTOR_FILE", "DRONE_WIDTH", "GEOMETRY_FEATURES", "STRIDE",
            "VIEW_YAW_DEG", "BoxDetector", "DetectorFrontEnd", "box_features", "box_offsets",
-           "decode", "geometry_features", "load_detector", "shipped_detector"]
+           "decode", "geometry_features", "load_detector", "shipped_detector", "stack_frames"]
