@@ -281,7 +281,9 @@ def test_the_recorder_puts_nothing(run_swarm, mode):
 
 def test_action_as_another_agent(run_swarm, mode):
     """(a) Host 2:4 puts actions (u = [9, 9]) on agent 0's key; with access control it also
-    declares agent 0's liveliness token (the genuine host would refuse to start next to it)."""
+    declares agent 0's liveliness token (the genuine host would refuse to start next to it).
+    Open mode: either of each pair may come first (``one_of_each_pair_dropped``); the forgery
+    is well formed, so the second is always a ``duplicate``."""
     secure = mode != "open"
     tokens: list = []
 
@@ -291,13 +293,14 @@ def test_action_as_another_agent(run_swarm, mode):
 
     res, victim, a = run(run_swarm, mode, lambda t, _s, _i: [
         (k(0, "action"), P.encode_action(t, 0, np.full(2, 9.0)))],
-        watch=() if secure else (hk("reply"),), setup=setup)
+        watch=() if secure else (hk("reply"),), setup=setup, strict=secure)
     assert a.sent == T
     if secure:
         tokens[0].undeclare()
         untouched(res, victim)
     else:
-        assert res.counters["duplicate"] == T and res.counters["stale"] == 0, res.counters
+        one_of_each_pair_dropped(res, a)
+        assert res.counters["duplicate"] == T, res.counters
 
 
 def test_outbox_as_another_agent(run_swarm, mode):
