@@ -629,6 +629,18 @@ def _fmt(agg: dict[str, Any] | None) -> str:
     return f"{agg['normalized_mean']:.2f} ± {agg['normalized_std']:.2f}"
 
 
+def _training_note(table: Table, row_cells: dict[float | str, Cell]) -> str:
+    """A row's training column: one budget label, or (when its columns differ) each label
+    after the columns it holds for, in column order."""
+    by_label: dict[str, list[str]] = {}
+    for v in table.values:
+        if row_cells[v].source != "n/a":
+            by_label.setdefault(_budget_label(row_cells[v]), []).append(table.label(v))
+    if len(by_label) == 1:
+        return next(iter(by_label))
+    return "; ".join(f"{', '.join(cols)}: {label}" for label, cols in by_label.items())
+
+
 def to_markdown(table: Table, dynamics: str, cells: Sequence[Cell], command: str,
                 seeds: Sequence[int]) -> str:
     """The table as Markdown: per link model, one row per controller, ours (paper) per column,
@@ -653,9 +665,8 @@ def to_markdown(table: Table, dynamics: str, cells: Sequence[Cell], command: str
                                          else ""))
                     continue
                 vals.append(_fmt(c.ours) + f" ({_paper(c.paper)})")
-            budgets = sorted({_budget_label(c) for c in rc.values() if c.source != "n/a"})
             lines.append(f"| {ROW_NAMES[row]} | " + " | ".join(vals) + " | "
-                         + "; ".join(budgets) + " |")
+                         + _training_note(table, rc) + " |")
         lines.append("")
     if table.note:
         lines += [table.note, ""]
@@ -665,7 +676,7 @@ def to_markdown(table: Table, dynamics: str, cells: Sequence[Cell], command: str
         lines += ["The command that trains each cell not trained here (what `--train-vision` "
                   "runs, on one core at `--budget 500`: ~15 min for a detector cell, ~20 min "
                   "for DroNet with bf16 on an AVX-512 BF16 CPU and ~50 min in fp32, VGG "
-                  "~5x DroNet):", "", "```bash"]
+                  "~2.5x DroNet, ~3 h in fp32):", "", "```bash"]
         lines += [f"# {ROW_NAMES[c.row]}, {table.label(c.value)}\n{c.command}" for c in todo]
         lines += ["```", ""]
     return "\n".join(lines)

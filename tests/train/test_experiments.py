@@ -272,3 +272,22 @@ def test_a_cnn_dagnn_cell_starts_its_cnn_from_the_columns_cnn_grnn_cell(tmp_path
     assert same == train and "VGAI (CNN + GRNN) cell first" in why
     (cell,) = dry.run(one)
     assert cell.source == why and not any(tmp_path.rglob("model.pt"))
+
+
+def test_a_row_whose_columns_differ_in_training_names_each_column():
+    """The training column of a row trained differently per column says which column is
+    which, in column order (not an unordered list of labels)."""
+    from vgai_train.experiments import Cell, to_markdown
+
+    t = TABLES["IX"]
+    ours = {"normalized_mean": 19.5, "normalized_std": 1.4}
+    cells = [Cell("vgg-grnn", "disk", "plain", ours, 2.23, "trained runs/x", 250, "runs/x"),
+             Cell("vgg-grnn", "disk", "mountain", None, "> 4", "not trained (budget)")]
+    md = to_markdown(t, "paper", cells, "vgai experiment IX", [1000])
+    row = next(line for line in md.splitlines() if line.startswith("| VGAI (VGG + GRNN)"))
+    assert row.endswith("| plain sky: trained here, 250 updates/phase; mountain landscape: "
+                        "not trained (budget) |"), row
+    same = [Cell("vgg-grnn", "disk", v, ours, 2.23, "trained runs/x", 250, "runs/x")
+            for v in t.values]
+    md = to_markdown(t, "paper", same, "vgai experiment IX", [1000])
+    assert "| trained here, 250 updates/phase |" in md
