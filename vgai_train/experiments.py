@@ -636,8 +636,8 @@ def _training_note(table: Table, row_cells: dict[float | str, Cell]) -> str:
     for v in table.values:
         if row_cells[v].source != "n/a":
             by_label.setdefault(_budget_label(row_cells[v]), []).append(table.label(v))
-    if len(by_label) == 1:
-        return next(iter(by_label))
+    if len(by_label) <= 1:
+        return next(iter(by_label), "")
     return "; ".join(f"{', '.join(cols)}: {label}" for label, cols in by_label.items())
 
 
