@@ -6,7 +6,8 @@ into RESULTS.md, without re-running the cells that are not on this machine.
 
 A table in RESULTS.md is one `vgai experiment` call's Markdown. When a later call scores only
 some cells (``--rows``, ``--columns``, ``--comm``), this replaces exactly those cells (same row,
-link model and column, and scored) in docs/experiments/<setting>/table-<T>.json, rewrites its
+link model and column, and scored; a cell of a row the table has gained since is added) in
+docs/experiments/<setting>/table-<T>.json, rewrites its
 Markdown from the merged cells with ``to_markdown`` (so the training column and commands stay
 what the runner says), and swaps that table's block in RESULTS.md for the new Markdown. The
 published block keeps its own command line.
@@ -35,6 +36,8 @@ def main() -> int:
     ap.add_argument("table", choices=tuple(TABLES))
     ap.add_argument("new", type=Path, nargs="+", help="table JSON(s) of the later call(s)")
     ap.add_argument("--results", type=Path, default=ROOT / "RESULTS.md")
+    ap.add_argument("--docs", type=Path, default=ROOT / "docs" / "experiments",
+                    help="the published tables, one folder per setting")
     args = ap.parse_args()
     docs = {p: json.loads(p.read_text()) for p in args.new}
     wrong = [str(p) for p, d in docs.items() if d.get("table") != args.table]
@@ -45,19 +48,23 @@ def main() -> int:
     if len(dyn) != 1:
         sys.exit(f"error: the new tables mix settings {sorted(dyn)}; splice one at a time")
     dynamics = dyn.pop()
-    pub = ROOT / "docs" / "experiments" / dynamics / f"table-{args.table}.json"
+    pub = args.docs / dynamics / f"table-{args.table}.json"
     doc = json.loads(pub.read_text())
     cells = _cells(doc)
     index = {(c.row, c.comm, c.value): i for i, c in enumerate(cells)}
+    table = TABLES[args.table]
     replaced = []
     for c in new_cells:
         i = index.get((c.row, c.comm, c.value))
-        if i is None:
-            sys.exit(f"error: {pub} has no cell {c.row}/{c.comm}/{c.value}; it was written "
-                     "with other rows or columns, so re-run the whole table instead")
-        cells[i] = c
+        if i is None and (c.row not in table.rows or c.comm not in table.comms
+                          or c.value not in table.values):
+            sys.exit(f"error: table {args.table} has no cell {c.row}/{c.comm}/{c.value}; "
+                     "the new table was written by other code, so re-run the whole table")
+        if i is None:  # a row added to the table since the published copy was written
+            cells.append(c)
+        else:
+            cells[i] = c
         replaced.append(f"{c.row} {c.comm} {c.value}: {c.ours['normalized_mean']:.2f}")
-    table = TABLES[args.table]
     order = {v: i for i, v in enumerate(table.comms + table.rows)}  # as the runner writes them
     cells.sort(key=lambda c: (order[c.comm], table.values.index(c.value), order[c.row]))
     doc["cells"] = [dataclasses.asdict(c) for c in cells]

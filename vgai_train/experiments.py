@@ -169,6 +169,9 @@ def _same(*xs: float) -> tuple[float, ...]:
     return tuple(xs)
 
 
+_STATE_NOTE = ("The position-based and perfect-state rows see no images, so one score (the "
+               "setting's default cell, evaluated without rendering) stands in every column.")
+
 TABLES: dict[str, Table] = {t.name: t for t in (
     Table("II", "Number of communication exchanges K - 1 (F = 24, v_init = 3 m/s)", "K - 1",
           (1, 2, 3), ("disk", "knn"), ("local", "dagnn", "grnn", "vis-dagnn", "vis-grnn"),
@@ -217,8 +220,10 @@ TABLES: dict[str, Table] = {t.name: t for t in (
           eval_only=True,
           note="The paper gives only the VGAI rows; every learned cell is the N = 50 one."),
     Table("VIII", "Visual degradation at test time (trained on clean images)", "input",
-          ("none", "noise", "blur", "blur_scaled"), ("disk",), ("vis-dagnn", "vis-grnn"),
-          {"disk": {"vis-dagnn": (2.26, 2.36, 2.54, 2.54),
+          ("none", "noise", "blur", "blur_scaled"), ("disk",),
+          ("local", "dagnn", "grnn", "vis-dagnn", "vis-grnn"),
+          {"disk": {"local": (None,) * 4, "dagnn": (None,) * 4, "grnn": (None,) * 4,
+                    "vis-dagnn": (2.26, 2.36, 2.54, 2.54),
                     "vis-grnn": (2.24, 2.33, 2.61, 2.61)}},
           eval_only=True, render_param="degrade", fixed={"vis-dagnn": "vis-dagnn",
                                                           "vis-grnn": "vis-grnn"},
@@ -228,11 +233,14 @@ TABLES: dict[str, Table] = {t.name: t for t in (
                "`vis-grnn-disk`: the paper's), trained on clean images. The paper's blur is a "
                "5 × 5 box on 144 × 256 cameras; at our 36 × 64 the same box spans 4× more of "
                "the view, so `blur_scaled` (the box's standard deviation × 36 / 144) is the "
-               "column comparable with the paper's, whose number is shown under both."),
+               "column comparable with the paper's, whose number is shown under both. "
+               + _STATE_NOTE),
     Table("IX", "Front-end (DroNet, VGG, detector) × environment", "environment",
           ("plain", "mountain"), ("disk",),
-          ("vis-dagnn", "vis-grnn", "vgg-dagnn", "vgg-grnn", "det-dagnn", "det-grnn"),
-          {"disk": {"vis-dagnn": (2.26, "> 4"), "vis-grnn": (2.24, "> 4"),
+          ("local", "dagnn", "grnn", "vis-dagnn", "vis-grnn", "vgg-dagnn", "vgg-grnn",
+           "det-dagnn", "det-grnn"),
+          {"disk": {"local": _same(3.97, 3.97), "dagnn": (None, None), "grnn": (None, None),
+                    "vis-dagnn": (2.26, "> 4"), "vis-grnn": (2.24, "> 4"),
                     "vgg-dagnn": (2.29, "> 4"), "vgg-grnn": (2.23, "> 4"),
                     "det-dagnn": (2.13, 2.89), "det-grnn": (2.07, 2.77)}},
           render_param="env", labels={"plain": "plain sky", "mountain": "mountain landscape"},
@@ -242,7 +250,7 @@ TABLES: dict[str, Table] = {t.name: t for t in (
                "(`--train-vision`); where only the shipped plain-trained DroNet checkpoint "
                "exists its mountain cell is that checkpoint tested in the mountains (a "
                "transfer, marked). The detector rows' front-end is the frozen "
-               "detector of `checkpoints/detector/` (docs/RENDERING.md)."),
+               "detector of `checkpoints/detector/` (docs/RENDERING.md). " + _STATE_NOTE),
 )}
 
 
@@ -706,7 +714,8 @@ def to_json(table: Table, dynamics: str, cells: Sequence[Cell], command: str,
     return {"table": table.name, "title": table.title, "dynamics": dynamics,
             "command": command, "seeds": list(seeds), "budget_updates_per_phase": budget,
             "param": table.param, "values": list(table.values),
-            "cells": [dataclasses.asdict(c) for c in cells]}
+            "cells": [{**dataclasses.asdict(c), "checkpoint": relative_path(Path(c.checkpoint))
+                       if c.checkpoint else None} for c in cells]}
 
 
 __all__ = ["TABLES", "Cell", "Runner", "Table", "cell_configs", "cell_key", "ship_cell",

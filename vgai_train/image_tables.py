@@ -15,6 +15,14 @@ condition, not a flock parameter.
   mountains, labelled as that transfer, unless ``--train-vision`` trains it; otherwise it
   trains the run (``--train-vision``, at the runner's ``--budget``) or stays empty as "not
   trained (budget)" with the command that would train it.
+- Both tables' reference rows (position-based, DAGNN, GRNN: ``STATE_ROWS``) see no images, so
+  the rendering condition cannot change them: each is the setting's default cell (the one of
+  Tables II-VII's default column, found or trained as those are) scored once without
+  rendering, and the same number stands in every column.
+
+A shipped checkpoint stands in for a cell only in the setting it was trained in: in the
+published code's setting the paper-trained ``vis-*`` checkpoints are neither Table VIII's rows
+nor Table IX's plain-sky DroNet cells (they would be scored under dynamics they never saw).
 
 Every cell is evaluated with its column's rendering condition on the runner's seeds and
 cached like the other tables' cells (the cache key includes the rendering overrides).
@@ -40,6 +48,9 @@ ROW_RECIPES: dict[str, tuple[str, str]] = {
 }
 """Table IX row -> (front-end, architecture)."""
 
+STATE_ROWS = ("local", "dagnn", "grnn")
+"""Rows that see no images: the same cell in every column of an image-condition table."""
+
 RECIPE_BASE = {"vis-dagnn": "vis-grnn", "vis-grnn": "vis-grnn"}
 """Whose shipped training config a swapped-front-end row starts from: the paper's recipe
 (end-to-end imitation + DAgger, ``vis-grnn-<comm>``), with the architecture set to the row's.
@@ -56,10 +67,16 @@ def _cnn_from(row: str) -> str | None:
     return CNN_FROM.get(row) if ROW_RECIPES[row][0] == "vgg" else None
 
 
-def _shipped(name: str) -> Path | None:
+def _shipped(name: str, dynamics: str | None = None) -> Path | None:
+    """The shipped checkpoint ``name``; with ``dynamics``, only if it was trained in that
+    setting."""
     from vgai_agent import zoo
 
-    return zoo.shipped().get(name)
+    ckpt = zoo.shipped().get(name)
+    if ckpt is None or dynamics is None:
+        return ckpt
+    trained_in = FlockConfig.from_dict(zoo.read_config(ckpt)["flock"]).dynamics
+    return ckpt if trained_in == dynamics else None
 
 
 def recipe(row: str, comm: str, env: str, dynamics: str, budget: int | None = None
@@ -149,6 +166,7 @@ def run_image_table(runner: Any, table: Any) -> list:
     comms = [c for c in table.comms if runner.comms is None or c in runner.comms]
     rows = [r for r in table.rows if runner.rows is None or r in runner.rows]
     for comm in comms:
+        state = _state_cells(runner, table, comm, [r for r in rows if r in STATE_ROWS])
         for j, value in enumerate(table.values):
             flock = column_flock(table, runner.dynamics, comm, value)
             render = table.render(value)
@@ -159,8 +177,7 @@ def run_image_table(runner: Any, table: Any) -> list:
             for row in rows:
                 cell = Cell(row, comm, value, paper=table.paper[comm][row][j])
                 col[row] = cell
-                if row == "local":
-                    cell.source, ctrls[row] = "no training", None
+                if row in STATE_ROWS:
                     continue
                 ckpt, cell.source, cell.budget, cell.command = _weights(
                     runner, table, row, comm, value)
@@ -179,11 +196,43 @@ def run_image_table(runner: Any, table: Any) -> list:
             got = runner.evaluate_column(flock, ctrls, render=render, arch_of=arch_of)
             got.update(cards)
             for cell in col.values():
-                cell.ours = got.get(cell.row)
+                if cell.row in STATE_ROWS:
+                    ref = state[cell.row]
+                    cell.source, cell.budget, cell.checkpoint, cell.ours = (
+                        ref.source, ref.budget, ref.checkpoint, ref.ours)
+                else:
+                    cell.ours = got.get(cell.row)
                 if cell.ours is None and cell.budget is None and cell.checkpoint:
                     cell.budget = _budget_of(Path(cell.checkpoint))
                 cells.append(cell)
     return cells
+
+
+def _state_cells(runner: Any, table: Any, comm: str, rows: list[str]) -> dict[str, Any]:
+    """The reference rows' cells (``STATE_ROWS``), scored once: the setting's default cell of
+    each (``Runner.weights``, as Tables II-VII find or train it), evaluated without
+    rendering in the config every column of an image table shares."""
+    from vgai_train.experiments import Cell, cell_configs, column_flock
+
+    value = table.values[0]
+    flock = column_flock(table, runner.dynamics, comm, value)
+    out: dict[str, Any] = {}
+    ctrls: dict[str, Path | None] = {}
+    for row in rows:
+        cell = out[row] = Cell(row, comm, value)
+        if row == "local":
+            cell.source, ctrls[row] = "no training", None
+            continue
+        f2, train = cell_configs(table, runner.dynamics, comm, value, row, runner.budget)
+        assert train is not None and f2 == flock
+        ckpt, cell.source, cell.budget = runner.weights(f2, train)
+        cell.checkpoint = str(ckpt) if ckpt else None
+        if ckpt is not None:
+            ctrls[row] = ckpt
+    got = runner.evaluate_column(flock, ctrls) if ctrls else {}
+    for row, cell in out.items():
+        cell.ours = got.get(row)
+    return out
 
 
 def _weights(runner: Any, table: Any, row: str, comm: str, value: Any
@@ -193,9 +242,11 @@ def _weights(runner: Any, table: Any, row: str, comm: str, value: Any
 
     if row in table.fixed:  # Table VIII: the shipped checkpoint, whatever the column
         name = f"{table.fixed[row]}-{comm}"
-        ckpt = _shipped(name)
+        ckpt = _shipped(name, runner.dynamics)
         if ckpt is None:
-            return None, f"not shipped ({name})", None, None
+            why = (f"not shipped for this setting ({name} is trained in another)"
+                   if _shipped(name) else f"not shipped ({name})")
+            return None, why, None, None
         return ckpt, f"shipped {name}", _budget_of(ckpt), None
     flock, train, render = recipe(row, comm, value, runner.dynamics, runner.budget)
     warm = _cnn_from(row)
@@ -207,8 +258,8 @@ def _weights(runner: Any, table: Any, row: str, comm: str, value: Any
         train = dataclasses.replace(train, init_cnn=relative_path(src / "model.pt"))
     run = runner.root / run_key(flock, train, render)
     cnn, arch = ROW_RECIPES[row]
-    if cnn == "dronet" and value == "plain" and _shipped(f"{arch}-{comm}") is not None:
-        ckpt = _shipped(f"{arch}-{comm}")
+    ckpt = _shipped(f"{arch}-{comm}", runner.dynamics) if cnn == "dronet" else None
+    if ckpt is not None and value == "plain":
         return ckpt, f"shipped {ckpt.name}", _budget_of(ckpt), None
     cell = shipped_cell(runner.dynamics, run.name)
     if cell is not None:
@@ -216,11 +267,10 @@ def _weights(runner: Any, table: Any, row: str, comm: str, value: Any
     if (run / "model.pt").is_file():
         return (*_ship(runner, run), train.updates, None)
     command = train_command(flock, train, render, run)
-    shipped = _shipped(f"{arch}-{comm}") if cnn == "dronet" else None
-    if shipped is not None and arch not in runner.train_rows:
+    if ckpt is not None and arch not in runner.train_rows:
         # no run trained in this environment: the plain-trained weights, tested here
-        return shipped, f"shipped {shipped.name}, trained on plain (transfer)", \
-            _budget_of(shipped), command
+        return ckpt, f"shipped {ckpt.name}, trained on plain (transfer)", \
+            _budget_of(ckpt), command
     if arch not in runner.train_rows:
         return None, "not trained (budget)", None, command
     if runner.dry_run:
@@ -241,5 +291,5 @@ def _ship(runner: Any, run: Path) -> tuple[Path, str]:
     return run, f"trained {run}"
 
 
-__all__ = ["RECIPE_BASE", "ROW_RECIPES", "recipe", "run_image_table", "run_key",
+__all__ = ["RECIPE_BASE", "ROW_RECIPES", "STATE_ROWS", "recipe", "run_image_table", "run_key",
            "train_command"]

@@ -99,7 +99,9 @@ def test_image_tables_use_shipped_weights_and_name_what_they_lack(tmp_path):
     from vgai_train.image_tables import recipe
 
     cells = Runner("paper", tmp_path, 500, [1000], dry_run=True).run(TABLES["VIII"])
-    assert {c.source for c in cells} == {"shipped vis-dagnn-disk", "shipped vis-grnn-disk"}
+    assert {c.source for c in cells if c.row.startswith("vis-")} == {
+        "shipped vis-dagnn-disk", "shipped vis-grnn-disk"}
+    assert {c.source for c in cells if c.row == "grnn"} == {"shipped grnn-disk"}
     assert [c.value for c in cells if c.row == "vis-grnn"] == list(TABLES["VIII"].values)
     assert TABLES["VIII"].render("blur_scaled") == {"degrade": "blur_scaled"}
     assert TABLES["VIII"].render("none") == {}
@@ -291,3 +293,47 @@ def test_a_row_whose_columns_differ_in_training_names_each_column():
             for v in t.values]
     md = to_markdown(t, "paper", same, "vgai experiment IX", [1000])
     assert "| trained here, 250 updates/phase |" in md
+
+
+def test_image_tables_score_their_reference_rows_once_without_rendering(tmp_path):
+    """The position-based and perfect-state rows of Tables VIII and IX see no images: each is
+    scored once, on the setting's default cell, and the same number stands in every column
+    (a runner that rendered them per column would cache one score per condition)."""
+    runner = Runner("paper", tmp_path, 500, [1000], rows=["local", "grnn"], train_rows=())
+    cells = runner.run(TABLES["IX"])
+    assert {(c.row, c.value) for c in cells} == {
+        (r, v) for r in ("local", "grnn") for v in TABLES["IX"].values}
+    for row in ("local", "grnn"):
+        got = {c.value: c.ours["normalized_mean"] for c in cells if c.row == row}
+        assert len(set(got.values())) == 1 and next(iter(got.values())) > 0, got
+    grnn = next(c for c in cells if c.row == "grnn")
+    assert grnn.source == "shipped grnn-disk" and grnn.budget == 2000
+    assert len(list((tmp_path / "paper" / "eval").iterdir())) == 2  # one per row
+    ours = {c.row: c.ours for c in cells}
+    again = Runner("paper", tmp_path, 500, [1000], rows=["local", "grnn"], train_rows=())
+    viii = again.run(TABLES["VIII"])
+    assert len(viii) == 8 and all(c.ours == ours[c.row] for c in viii)
+    assert len(list((tmp_path / "paper" / "eval").iterdir())) == 2  # Table VIII: cached
+
+
+def test_paper_trained_vision_checkpoints_do_not_stand_in_for_the_published_code_setting(
+        tmp_path):
+    """The shipped vis-* checkpoints are trained in the paper setting; in the published
+    code's setting they are not Table VIII's rows nor Table IX's plain-sky DroNet cells,
+    while that setting's perfect-state cells are found as Tables II-VII find them."""
+    viii = Runner("published-code", tmp_path, 500, [1000], dry_run=True).run(TABLES["VIII"])
+    for c in viii:
+        if c.row.startswith("vis-"):
+            assert c.checkpoint is None and "not shipped for this setting" in c.source
+    grnn = {c.source for c in viii if c.row == "grnn"}
+    assert grnn == {"shipped cell disk-grnn-u500"}
+    ix = {(c.row, c.value): c for c in Runner("published-code", tmp_path, 500, [1000],
+                                               dry_run=True).run(TABLES["IX"])}
+    for row in ("vis-grnn", "vis-dagnn"):
+        for env in ("plain", "mountain"):
+            c = ix[row, env]
+            assert c.checkpoint is None and c.source == "not trained (budget)", c.source
+            assert "--dynamics published-code" in c.command
+    paper = {(c.row, c.value): c for c in Runner("paper", tmp_path, 500, [1000],
+                                                  dry_run=True).run(TABLES["IX"])}
+    assert paper["vis-grnn", "plain"].source == "shipped vis-grnn-disk"
