@@ -111,12 +111,16 @@ def test_image_tables_use_shipped_weights_and_name_what_they_lack(tmp_path):
     assert cells["vis-grnn", "plain"].source == "shipped vis-grnn-disk"
     # no DroNet + DAGNN trained in the mountains is shipped (its GRNN is: the test below)
     assert "transfer" in cells["vis-dagnn", "mountain"].source
-    for row in ("vgg-dagnn", "vgg-grnn", "det-dagnn"):  # the det-grnn cells are shipped
-        for env in ("plain", "mountain"):
-            c = cells[row, env]
-            assert c.source == "not trained (budget)" and c.checkpoint is None
-            assert c.command.startswith("vgai train --arch vis-") and "--cnn" in c.command
+    # shipped: the det-grnn cells and the plain-sky VGG + GRNN
+    assert cells["vgg-grnn", "plain"].source == "shipped cell disk-vis-grnn-vgg-plain-u500"
+    for row, env in [(r, e) for r in ("vgg-dagnn", "det-dagnn") for e in ("plain", "mountain")
+                     ] + [("vgg-grnn", "mountain")]:
+        c = cells[row, env]
+        assert c.source == "not trained (budget)" and c.checkpoint is None
+        assert c.command.startswith("vgai train --arch vis-") and "--cnn" in c.command
     # the VGG + DAGNN starts its CNN from the VGG + GRNN of its column (which trains first)
+    assert "experiments/paper/disk-vis-grnn-vgg-plain-u500/model.pt" in \
+        cells["vgg-dagnn", "plain"].command.split("--init-cnn ")[1]
     grnn_run = tmp_path / "paper" / "disk-vis-grnn-vgg-mountain-u500"
     assert f"--out {grnn_run}" in cells["vgg-grnn", "mountain"].command
     assert f"--init-cnn {grnn_run}/model.pt" in cells["vgg-dagnn", "mountain"].command
