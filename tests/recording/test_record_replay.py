@@ -202,8 +202,13 @@ def test_viz_png_has_axes_scale_bar_velocity_legend_and_the_cost(recorded, tmp_p
 @pytest.mark.parametrize("frac", [0.3, 0.7])
 def test_truncated_recording_replays_and_visualises_with_a_warning(recorded, tmp_path, frac):
     data = recorded.mcap.read_bytes()
+    # cut inside the data section: in a short run the summary (schemas, indexes, statistics)
+    # can be over a third of the file, and a cut there loses no message. MCAP's footer record
+    # (opcode, length, summary_start, summary_offset_start, summary_crc) precedes the 8-byte
+    # closing magic; summary_start is its first field.
+    summary_start = int.from_bytes(data[-28:-20], "little") or len(data)
     cut = tmp_path / "cut.mcap"
-    cut.write_bytes(data[:int(len(data) * frac) + 3])
+    cut.write_bytes(data[:int(summary_start * frac) + 3])
     run, full = load_run(cut), load_run(recorded.mcap)
     assert run.recording.truncated and not full.recording.truncated
     assert 0 < len(run.steps) <= len(full.steps)
