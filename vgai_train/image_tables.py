@@ -177,7 +177,8 @@ def run_image_table(runner: Any, table: Any) -> list:
             for row in rows:
                 cell = Cell(row, comm, value, paper=table.paper[comm][row][j])
                 col[row] = cell
-                if row in STATE_ROWS:
+                if row in STATE_ROWS:  # the same scored cell in every column
+                    col[row] = dataclasses.replace(state[row], value=value, paper=cell.paper)
                     continue
                 ckpt, cell.source, cell.budget, cell.command = _weights(
                     runner, table, row, comm, value)
@@ -196,11 +197,7 @@ def run_image_table(runner: Any, table: Any) -> list:
             got = runner.evaluate_column(flock, ctrls, render=render, arch_of=arch_of)
             got.update(cards)
             for cell in col.values():
-                if cell.row in STATE_ROWS:
-                    ref = state[cell.row]
-                    cell.source, cell.budget, cell.checkpoint, cell.ours = (
-                        ref.source, ref.budget, ref.checkpoint, ref.ours)
-                else:
+                if cell.row not in STATE_ROWS:
                     cell.ours = got.get(cell.row)
                 if cell.ours is None and cell.budget is None and cell.checkpoint:
                     cell.budget = _budget_of(Path(cell.checkpoint))

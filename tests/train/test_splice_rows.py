@@ -24,16 +24,13 @@ def test_a_new_row_joins_the_published_table_and_its_results_block(tmp_path):
     pub = json.loads((docs / "table-IX.json").read_text())
     pub["cells"] = [c for c in pub["cells"] if c["row"] != "local"]
     (docs / "table-IX.json").write_text(json.dumps(pub))
-    (tmp_path / "RESULTS.md").write_text(
-        "intro\n\n#### Table IX: old block\n\n**Table IX.** kept\n")
+    heading = "#### Table IX: Front-end (DroNet, VGG, detector) × environment — setting `paper`"
+    (tmp_path / "RESULTS.md").write_text(f"intro\n\n{heading}\n\nold block\n\n**Table IX.** kept\n")
     ours = {"normalized_mean": 4.5, "normalized_std": 0.25}
     new = tmp_path / "new.json"
     new.write_text(json.dumps({"table": "IX", "dynamics": "paper", "cells": [
         {"row": "local", "comm": "disk", "value": v, "ours": ours, "paper": 3.97,
          "source": "no training"} for v in ("plain", "mountain")]}))
-    heading = "#### Table IX: Front-end (DroNet, VGG, detector) × environment — setting `paper`"
-    text = (tmp_path / "RESULTS.md").read_text().replace("#### Table IX: old block", heading)
-    (tmp_path / "RESULTS.md").write_text(text)
 
     got = _splice(tmp_path, new)
     assert got.returncode == 0, got.stderr
