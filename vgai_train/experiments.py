@@ -449,12 +449,18 @@ class Runner:
     def __init__(self, dynamics: str, root: Path, budget: int, seeds: Sequence[int],
                  train_rows: Sequence[str] = ("dagnn", "grnn"), rows: Sequence[str] | None = None,
                  comms: Sequence[str] | None = None, dry_run: bool = False,
-                 ship: bool = False) -> None:
+                 ship: bool = False, cnn_budget: int | None = None) -> None:
         if dynamics not in DYNAMICS:
             raise ConfigError(f"dynamics={dynamics!r}: use one of {DYNAMICS}")
-        if budget < 1:
-            raise ConfigError(f"budget={budget}: updates per training phase, at least 1")
+        for name, b in (("budget", budget), ("cnn_budget", cnn_budget)):
+            if b is not None and b < 1:
+                raise ConfigError(f"{name}={b}: updates per training phase, at least 1")
         self.dynamics, self.budget, self.seeds = dynamics, budget, list(seeds)
+        self.cnn_budget = cnn_budget or budget
+        """Budget of the ``CNN_FROM`` cell a CNN + DAGNN cell starts its CNN from: a short
+        DAGNN run can then start from a CNN that has learned (a CNN + GRNN's CNN learns only
+        after a few hundred updates, RESULTS.md "VGG + GRNN, plain sky, at half the
+        budget")."""
         self.root = Path(root) / dynamics
         self.train_rows, self.rows, self.comms = tuple(train_rows), rows, comms
         self.dry_run, self.ship = dry_run, ship
@@ -514,7 +520,7 @@ class Runner:
         if train.init_cnn or train.init_gnn:
             return train, ""
         src = CNN_FROM[train.arch]
-        f, t = cell_configs(table, self.dynamics, comm, value, src, self.budget)
+        f, t = cell_configs(table, self.dynamics, comm, value, src, self.cnn_budget)
         assert t is not None
         ckpt, _, _ = self.weights(f, t)
         if ckpt is None:
@@ -706,6 +712,9 @@ def _budget_label(c: Cell) -> str:
         kind += ", trained on plain (transfer)"
     if c.cnn_from and c.source.startswith(("trained", "shipped cell")):
         kind += f", CNN from {ROW_NAMES[CNN_FROM[c.row]]}"
+        src_budget = _budget_of(Path(c.cnn_from).parent)
+        if src_budget is not None and src_budget != c.budget:
+            kind += f" at {src_budget} updates/phase"
     return f"{kind}, {c.budget} updates/phase" if c.budget else kind
 
 

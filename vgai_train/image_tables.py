@@ -232,10 +232,13 @@ def _state_cells(runner: Any, table: Any, comm: str, rows: list[str]) -> dict[st
     return out
 
 
-def _weights(runner: Any, table: Any, row: str, comm: str, value: Any
-             ) -> tuple[Path | None, str, int | None, str | None]:
-    """(checkpoint, source, budget, command that would train it) of one cell."""
+def _weights(runner: Any, table: Any, row: str, comm: str, value: Any,
+             budget: int | None = None) -> tuple[Path | None, str, int | None, str | None]:
+    """(checkpoint, source, budget, command that would train it) of one cell, trained (where
+    the runner may) at ``budget`` updates per phase, by default the runner's."""
     from vgai_train.experiments import _budget_of, shipped_cell
+
+    budget = budget or runner.budget
 
     if row in table.fixed:  # Table VIII: the shipped checkpoint, whatever the column
         name = f"{table.fixed[row]}-{comm}"
@@ -245,13 +248,13 @@ def _weights(runner: Any, table: Any, row: str, comm: str, value: Any
                    if _shipped(name) else f"not shipped ({name})")
             return None, why, None, None
         return ckpt, f"shipped {name}", _budget_of(ckpt), None
-    flock, train, render = recipe(row, comm, value, runner.dynamics, runner.budget)
+    flock, train, render = recipe(row, comm, value, runner.dynamics, budget)
     warm = _cnn_from(row)
     if warm:  # that row's weights, trained first where allowed
-        src, _, _, _ = _weights(runner, table, warm, comm, value)
+        src, _, _, _ = _weights(runner, table, warm, comm, value, runner.cnn_budget)
         if src is None:  # where its run will be, for the command
             src = runner.root / run_key(*recipe(warm, comm, value,
-                                                runner.dynamics, runner.budget))
+                                                runner.dynamics, runner.cnn_budget))
         train = dataclasses.replace(train, init_cnn=relative_path(src / "model.pt"))
     run = runner.root / run_key(flock, train, render)
     cnn, arch = ROW_RECIPES[row]

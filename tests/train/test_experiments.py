@@ -341,3 +341,45 @@ def test_paper_trained_vision_checkpoints_do_not_stand_in_for_the_published_code
     paper = {(c.row, c.value): c for c in Runner("paper", tmp_path, 500, [1000],
                                                   dry_run=True).run(TABLES["IX"])}
     assert paper["vis-grnn", "plain"].source == "shipped vis-grnn-disk"
+
+
+def test_a_short_cnn_dagnn_run_can_start_from_the_full_budget_cnn_grnn(tmp_path):
+    """``cnn_budget`` picks the budget of the CNN + GRNN cell whose CNN a CNN + DAGNN cell
+    starts from, independently of the DAGNN's own ``budget`` (Tables II-VI and IX); without
+    it the two are the same, and a budget below 1 is refused."""
+    from vgai_train.experiments import Cell, to_markdown
+    from vgai_world.core.config import ConfigError
+
+    ix = TABLES["IX"]
+    short = {(c.row, c.value): c for c in Runner(
+        "paper", tmp_path, 250, [1000], rows=["vgg-dagnn"], dry_run=True).run(ix)}
+    mixed = {(c.row, c.value): c for c in Runner(
+        "paper", tmp_path, 250, [1000], rows=["vgg-dagnn"], dry_run=True,
+        cnn_budget=500).run(ix)}
+    for env in ix.values:
+        assert "--updates 250" in short["vgg-dagnn", env].command
+        assert "--updates 250" in mixed["vgg-dagnn", env].command
+        assert f"disk-vis-grnn-vgg-{env}-u250/model.pt" in short["vgg-dagnn", env].command
+        assert f"disk-vis-grnn-vgg-{env}-u500/model.pt" in mixed["vgg-dagnn", env].command
+    # the plain-sky u500 VGG + GRNN is shipped; the u250 one is not
+    assert "--init-cnn checkpoints/experiments/paper/disk-vis-grnn-vgg-plain-u500" in \
+        mixed["vgg-dagnn", "plain"].command
+
+    ii = TABLES["II"]
+    _, train = cell_configs(ii, "paper", "knn", 1, "vis-dagnn", 250)
+    warm, why = Runner("paper", tmp_path, 250, [1000], dry_run=True,
+                       cnn_budget=500).cnn_warm_start(ii, "knn", 1, train)
+    assert why == "" and Path(warm.init_cnn).parts[-2] == "knn-vis-grnn-taps2-u500"
+    assert warm.updates == 250
+
+    # the training column says when the CNN came from a run of another budget
+    src = tmp_path / "grnn-u500"
+    src.mkdir()
+    (src / "config.json").write_text('{"train": {"updates": 500}}')
+    cell = Cell("vgg-dagnn", "disk", "plain", {"normalized_mean": 3.0, "normalized_std": 0.5},
+                2.29, "trained runs/x", 250, "runs/x", cnn_from=str(src / "model.pt"))
+    md = to_markdown(ix.only("plain"), "paper", [cell], "vgai experiment IX", [1000])
+    assert "trained here, CNN from VGAI (VGG + GRNN) at 500 updates/phase, 250 updates/phase" \
+        in md
+    with pytest.raises(ConfigError, match="cnn_budget=0"):
+        Runner("paper", tmp_path, 250, [1000], cnn_budget=0)

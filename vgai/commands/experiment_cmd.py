@@ -4,6 +4,7 @@
     vgai experiment V --budget 500 --rows local,dagnn,grnn
     vgai experiment IV --comm disk --dry-run          # what exists, what would be trained
     vgai experiment IV --columns 2 --rows vis-dagnn --train-vision   # one column's cells
+    vgai experiment IX --rows vgg-dagnn --train-vision --budget 250 --cnn-budget 500
     vgai experiment VIII --seeds 1000:1005            # shipped VGAI under noise and blur
     vgai experiment IX --seeds 1000:1005              # front-end x environment (VGAI cells
                                                       # train only with --train-vision)
@@ -44,6 +45,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--budget", type=int, default=500,
                    help="optimizer updates per training phase of a cell trained here (the "
                         "shipped perfect-state checkpoints used 2000; default 500)")
+    p.add_argument("--cnn-budget", type=int, default=None,
+                   help="updates per phase of the CNN + GRNN cell whose CNN a CNN + DAGNN "
+                        "cell starts from (default: --budget), e.g. --budget 250 --cnn-budget "
+                        "500 for a short DAGNN run on a CNN that has learned")
     p.add_argument("--seeds", type=parse_seeds, default=parse_seeds("1000:1020"),
                    help="held-out evaluation seeds (default 1000:1020)")
     p.add_argument("--comm", default=None,
@@ -94,7 +99,8 @@ def run(args: argparse.Namespace) -> int:
     train_rows = (["dagnn", "grnn"] if args.train else []) + (
         ["vis-dagnn", "vis-grnn"] if args.train_vision else [])
     runner = Runner(args.dynamics, args.out, args.budget, args.seeds, train_rows=train_rows,
-                    rows=rows, comms=comms, dry_run=args.dry_run, ship=args.ship)
+                    rows=rows, comms=comms, dry_run=args.dry_run, ship=args.ship,
+                    cnn_budget=args.cnn_budget)
     t0 = time.monotonic()
     cells = runner.run(table)
     command = "vgai experiment " + shlex.join(sys.argv[2:] if len(sys.argv) > 2 else
