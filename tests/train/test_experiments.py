@@ -94,7 +94,7 @@ def test_a_shipped_cell_is_found_without_its_run_and_keeps_its_scores(tmp_path, 
     assert [c.ours for c in fresh.run(one)] == [cells["grnn"].ours]  # re-scored, same number
 
 
-def test_image_tables_use_shipped_weights_and_name_what_they_lack(tmp_path):
+def test_image_tables_use_shipped_weights_and_name_what_they_lack(tmp_path, monkeypatch):
     from vgai_train.experiments import to_markdown
     from vgai_train.image_tables import recipe
 
@@ -111,25 +111,31 @@ def test_image_tables_use_shipped_weights_and_name_what_they_lack(tmp_path):
     assert cells["vis-grnn", "plain"].source == "shipped vis-grnn-disk"
     # no DroNet + DAGNN trained in the mountains is shipped (its GRNN is: the test below)
     assert "transfer" in cells["vis-dagnn", "mountain"].source
-    # shipped: the det-grnn cells and the plain-sky VGG + GRNN
-    assert cells["vgg-grnn", "plain"].source == "shipped cell disk-vis-grnn-vgg-plain-u500"
-    for row, env in [(r, e) for r in ("vgg-dagnn", "det-dagnn") for e in ("plain", "mountain")
-                     ] + [("vgg-grnn", "mountain")]:
+    # shipped: the det-grnn and VGG + GRNN cells
+    for env in ("plain", "mountain"):
+        assert cells["vgg-grnn", env].source == f"shipped cell disk-vis-grnn-vgg-{env}-u500"
+        # the VGG + DAGNN starts its CNN from the VGG + GRNN of its column
+        assert f"--init-cnn checkpoints/experiments/paper/disk-vis-grnn-vgg-{env}-u500/" \
+            "model.pt" in cells["vgg-dagnn", env].command
+    for row, env in [(r, e) for r in ("vgg-dagnn", "det-dagnn") for e in ("plain", "mountain")]:
         c = cells[row, env]
         assert c.source == "not trained (budget)" and c.checkpoint is None
         assert c.command.startswith("vgai train --arch vis-") and "--cnn" in c.command
-    # the VGG + DAGNN starts its CNN from the VGG + GRNN of its column (which trains first)
-    assert "experiments/paper/disk-vis-grnn-vgg-plain-u500/model.pt" in \
-        cells["vgg-dagnn", "plain"].command.split("--init-cnn ")[1]
-    grnn_run = tmp_path / "paper" / "disk-vis-grnn-vgg-mountain-u500"
-    assert f"--out {grnn_run}" in cells["vgg-grnn", "mountain"].command
-    assert f"--init-cnn {grnn_run}/model.pt" in cells["vgg-dagnn", "mountain"].command
     assert "--init-cnn" not in cells["det-dagnn", "mountain"].command
     det = cells["det-dagnn", "mountain"].command
     assert "--cnn detector --features 180" in det and "--env mountain" in det
     md = to_markdown(TABLES["IX"], "paper", list(cells.values()), "vgai experiment IX", [1000])
     assert "| plain sky | mountain landscape |" in md and "(> 4)" in md and det in md
+
+    # with nothing shipped, the VGG + GRNN cell trains first and its command comes first
+    monkeypatch.setenv("VGAI_CHECKPOINTS", str(tmp_path / "empty"))
+    bare = {(c.row, c.value): c for c in runner.run(TABLES["IX"])}
+    grnn_run = tmp_path / "paper" / "disk-vis-grnn-vgg-mountain-u500"
+    assert f"--out {grnn_run}" in bare["vgg-grnn", "mountain"].command
+    assert f"--init-cnn {grnn_run}/model.pt" in bare["vgg-dagnn", "mountain"].command
+    md = to_markdown(TABLES["IX"], "paper", list(bare.values()), "vgai experiment IX", [1000])
     assert md.index("--out " + str(grnn_run)) < md.index(f"--init-cnn {grnn_run}")
+    monkeypatch.undo()
 
     # a detector cell's recipe is the paper's VGAI recipe with the front-end swapped
     flock, train, render = recipe("det-dagnn", "disk", "mountain", "paper")
