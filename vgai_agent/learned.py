@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import logging
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -41,6 +42,7 @@ from vgai_world.core.dynamics import saturate
 from vgai_world.core.edges import inbox_edges
 from vgai_world.core.expert import relative_features, relative_features_one
 from vgai_world.core.graph import link_weight
+from vgai_world.core.timing import PhaseTimes
 
 log = logging.getLogger(__name__)
 
@@ -84,20 +86,19 @@ class LearnedController:
         else:
             obs = torch.from_numpy(relative_features(step.positions, step.velocities, edges))
         s = sparse_shift(edges, self.gso)
+        n = len(step.positions)
         with torch.no_grad():
-            u, self._sent, self._hidden = self.policy.step(obs, shift(s, self._sent),
-                                                           self._hidden)
-        return u.double().numpy()
+            u, sent, hidden = self.policy.step(*_padded(obs, shift(s, self._sent),
+                                                        self._hidden))
+        self._sent, self._hidden = sent[:n], hidden[:n]
+        return u[:n].double().numpy()
 
     def agent_policy(self, i: int) -> LearnedAgent:
         return LearnedAgent(self.policy, self.gso, self.ts, self.gain, self.u_limit)
 
-    def agent_batch(self, ids: Sequence[int]) -> LearnedBatch | None:
-        """Agents ``ids`` in one vectorized call (``AgentBatch``) for the perfect-state
-        networks; None for a vision one (its hosts step ``agent_policy`` per agent: a CNN's
-        float result depends on its batch's shape, see ``LearnedBatch``)."""
-        if self.needs_images:
-            return None
+    def agent_batch(self, ids: Sequence[int]) -> LearnedBatch:
+        """Agents ``ids`` in one vectorized call (``AgentBatch``): one network pass (the CNN
+        too, for a vision policy) over all of a host's agents per step."""
         return LearnedBatch(self.policy, ids, self.gso, self.ts, self.gain, self.u_limit)
 
 
@@ -142,63 +143,143 @@ class LearnedAgent:
                                           regs.astype(np.float64)])
 
 
+MIN_ROWS = 16
+"""Fewest rows a batched network call runs on (zero rows padded below it). A row's float result
+does not depend on the other rows of its call once the call is this tall: MKL's fp32 GEMM takes
+another kernel below 16 rows, and oneDNN's convolutions another below 4 (rows then round
+differently, ~1e-7). So the whole team in-process, a host's block and a single agent stepped in
+a batch all give the same bits (one torch thread: tests/agent/test_batch.py)."""
+
+
+def _padded(obs: torch.Tensor, received: torch.Tensor, hidden: torch.Tensor
+            ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The three row inputs of ``FlockPolicy.step`` with zero rows added up to ``MIN_ROWS``."""
+    k = obs.shape[0]
+    if k >= MIN_ROWS:
+        return obs, received, hidden
+    pad = MIN_ROWS - k
+
+    def grow(x: torch.Tensor) -> torch.Tensor:
+        return torch.cat([x, x.new_zeros((pad, *x.shape[1:]))])
+
+    return grow(obs), grow(received), grow(hidden)
+
+
 class LearnedBatch:
-    """``AgentBatch`` of perfect-state ``LearnedAgent`` s: the batched form's core
-    (``relative_features``, the sparse GSO fold ``shift(sparse_shift(...))`` and
-    ``FlockPolicy.step``) on the graph of the agents' inboxes (``edges.inbox_edges``), with the
-    senders' dead-reckoned states and registers at the message nodes; each agent's recurrent
-    state is its own row of ``hidden``, read and written only for the agents stepped.
+    """``AgentBatch`` of ``LearnedAgent`` s: the batched form's core (the front-end, the
+    sparse GSO fold ``shift(sparse_shift(...))`` and ``FlockPolicy.step``) on the graph of the
+    agents' inboxes (``edges.inbox_edges``), with the senders' registers (and, for the
+    perfect-state networks, their dead-reckoned states) at the message nodes; each agent's
+    recurrent state and, for a vision policy, its camera memory (the last ``frames`` strips)
+    are its own rows, read and written only for the agents stepped.
 
     Row independence, bit for bit: the features and the fold sum one receiver's inbox each;
-    the network's linear layers are torch GEMMs, whose rows do not depend on each other for a
-    fixed kernel, but MKL's fp32 GEMM takes another kernel below 16 rows (rows then round
-    differently, ~1e-7): a step of fewer agents runs on ``MIN_ROWS`` rows padded with zeros.
-    That holds on one torch thread, the agent host's setting (``node.pin_torch_threads``);
-    with more, MKL may split a small GEMM's sums between threads (tested in
-    tests/agent/test_batch.py). Atomic: ``hidden`` is written after the network ran."""
+    the CNN and the linear layers are oneDNN / MKL kernels whose rows do not depend on each
+    other for a fixed kernel, and every call runs on at least ``MIN_ROWS`` rows, so the kernel
+    is the one the in-process team uses. That holds on one torch thread, the agent host's
+    setting (``node.pin_torch_threads``); with more, a kernel may split a small call's sums
+    between threads (tested in tests/agent/test_batch.py). For a vision policy a host's
+    batch thus computes exactly what the in-process batched rollout does (``vgai swarm
+    --check``). Atomic: ``hidden`` and the camera memory are written after the network ran."""
 
     atomic = True
-    MIN_ROWS = 16
+    MIN_ROWS = MIN_ROWS
 
     def __init__(self, policy: FlockPolicy, ids: Sequence[int], gso: str = "mean",
                  ts: float = 0.01, gain: float = 1.0, u_limit: float = U_MAX) -> None:
-        if policy.vision:
-            raise ValueError("LearnedBatch runs perfect-state networks; a vision policy's "
-                             "hosts step agent_policy(i) per agent")
         self.policy, self.gso, self.ts = policy.eval(), gso, ts
         self.gain, self.u_limit = gain, u_limit
+        self.vision = policy.vision
         self.ids = sorted(ids)
         self._row = {i: k for k, i in enumerate(self.ids)}
+        self.phases = PhaseTimes()
+        """Wall time per phase of ``step``: inputs (inboxes, camera memory, fold), the CNN
+        (or the perfect-state features), the GNN, outputs."""
         self.reset()
 
     def reset(self) -> None:
         _, self._hidden = self.policy.gnn.initial_state(len(self.ids))
+        self._stacks: np.ndarray | None = None
+        """Vision: (len(ids), frames, H, W[, 3]) uint8, each row's newest strips first."""
+        self._started = np.zeros(len(self.ids), bool)
 
     def step(self, agents: Sequence[int], obs: Sequence[AgentObs],
              inboxes: Sequence[Sequence[Message]]) -> tuple[np.ndarray, np.ndarray]:
         k, msg_dim = len(agents), self.policy.gnn.msg_dim
-        rows_of = torch.tensor([self._row[i] for i in agents], dtype=torch.long)
-        counts, rows = stack_inboxes(inboxes, STATE_LEN + msg_dim)
-        r_n, v_n = dead_reckon(rows, self.ts, self.gain)
-        r = np.array([o.position for o in obs], dtype=np.float64).reshape(k, 2)
-        v = np.array([o.velocity for o in obs], dtype=np.float64).reshape(k, 2)
+        t0 = time.perf_counter()
+        rows = np.array([self._row[i] for i in agents], dtype=np.int64)
+        width = msg_dim if self.vision else STATE_LEN + msg_dim
+        counts, payload = stack_inboxes(inboxes, width)
         edges = inbox_edges(counts)
-        m = max(k, self.MIN_ROWS)
-        x = np.zeros((m, STATE_FEATURES))
-        x[:k] = relative_features(np.concatenate([r, r_n]), np.concatenate([v, v_n]),
-                                  edges)[:k]
+        if self.vision:
+            stacks = self._stacked(rows, obs)
+            x = torch.from_numpy(stacks)
+            regs_in = payload
+        else:
+            r_n, v_n = dead_reckon(payload, self.ts, self.gain)
+            r = np.array([o.position for o in obs], dtype=np.float64).reshape(k, 2)
+            v = np.array([o.velocity for o in obs], dtype=np.float64).reshape(k, 2)
+            x = torch.from_numpy(relative_features(np.concatenate([r, r_n]),
+                                                   np.concatenate([v, v_n]), edges)[:k])
+            regs_in = payload[:, STATE_LEN:]
         # the registers as the batched form holds them (float32; exact, they were float32)
         sent = torch.zeros(edges.n, msg_dim)
-        sent[k:] = torch.from_numpy(rows[:, STATE_LEN:]).float()
-        received = torch.zeros(m, msg_dim)
-        received[:k] = shift(sparse_shift(edges, self.gso), sent)[:k]
-        hidden = torch.zeros(m, self._hidden.shape[1])
-        hidden[:k] = self._hidden[rows_of]
+        sent[k:] = torch.from_numpy(regs_in).float()
+        received = shift(sparse_shift(edges, self.gso), sent)[:k]
+        x, received, hidden = _padded(x, received, self._hidden[torch.from_numpy(rows)])
+        t1 = time.perf_counter()
         with torch.no_grad():
-            u, regs, new_hidden = self.policy.step(torch.from_numpy(x), received, hidden)
-        self._hidden[rows_of] = new_hidden[:k]
+            feats = self.policy.features(x)
+            t2 = time.perf_counter()
+            u, regs, new_hidden = self.policy.decide(feats, received, hidden)
+        t3 = time.perf_counter()
+        self._hidden[torch.from_numpy(rows)] = new_hidden[:k]
         u_applied = saturate(u[:k].double().numpy(), self.u_limit)
-        return u_applied, np.concatenate([r, v, u_applied, regs[:k].double().numpy()], axis=1)
+        if self.vision:
+            self._stacks[rows] = stacks
+            self._started[rows] = True
+            out = regs[:k].numpy().astype(np.float32)
+        else:
+            out = np.concatenate([r, v, u_applied, regs[:k].double().numpy()], axis=1)
+        add = self.phases.add
+        add("inputs", t1 - t0)
+        add("cnn" if self.vision else "features", t2 - t1)
+        add("gnn", t3 - t2)
+        add("outputs", time.perf_counter() - t3)
+        return u_applied, out
+
+    def warm_up(self, image_shape: Sequence[int] | None = None) -> None:
+        """One network pass over zero inputs of every row, outside any run: the first call
+        of a oneDNN kernel for a shape builds it (~10x a step). Changes no state."""
+        k = max(len(self.ids), MIN_ROWS)
+        if self.vision:
+            if image_shape is None:
+                raise ValueError("a vision batch warms up on its strips' shape")
+            frames = () if self.policy.frames == 1 else (self.policy.frames,)
+            x = torch.zeros((k, *frames, *image_shape), dtype=torch.uint8)
+        else:
+            x = torch.zeros((k, STATE_FEATURES), dtype=torch.float64)
+        _, hidden = self.policy.gnn.initial_state(k)
+        with torch.no_grad():
+            self.policy.step(x, torch.zeros(k, self.policy.gnn.msg_dim), hidden)
+
+    def _stacked(self, rows: np.ndarray, obs: Sequence[AgentObs]) -> np.ndarray:
+        """The agents' frame stacks after this step's strips (``FrameHistory.push`` row by
+        row), not yet stored: (k, frames, H, W[, 3]), or the strips themselves (frames 1)."""
+        if any(o.image is None for o in obs):
+            raise ValueError("vision controller: AgentObs.image is missing")
+        strips = np.stack([np.asarray(o.image) for o in obs])
+        frames = self.policy.frames
+        if frames == 1:
+            return strips
+        shape = (len(self.ids), frames, *strips.shape[1:])
+        if self._stacks is None or self._stacks.shape != shape:
+            self._stacks = np.zeros(shape, np.uint8)
+            self._started[:] = False
+        old = self._stacks[rows]
+        fresh = ~self._started[rows]
+        old[fresh] = strips[fresh][:, None]  # before the first step: the first strip repeated
+        return np.concatenate([strips[:, None], old[:, :frames - 1]], axis=1)
 
 
 def load_checkpoint(checkpoint: Path) -> tuple[FlockPolicy, dict[str, Any]]:

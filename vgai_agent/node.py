@@ -63,6 +63,7 @@ import queue
 import threading
 import time
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import zenoh
@@ -76,6 +77,7 @@ from vgai_world.core.controller import (
     Message,
     PerAgentBatch,
 )
+from vgai_world.core.timing import PhaseTimes
 from vgai_world.runtime import batch_codec as BC
 from vgai_world.runtime import protocol as P
 from vgai_world.runtime.transport import publisher_options
@@ -161,6 +163,8 @@ class AgentHost:
         self.steps = {i: 0 for i in self.ids}
         self._decls: list = []
         self._reply_pub: zenoh.Publisher | None = None
+        self.phases = PhaseTimes()
+        """This host's wall time per phase (``profile``)."""
 
     def __enter__(self) -> AgentHost:
         s, run = self.session, self.run
@@ -297,6 +301,7 @@ class AgentHost:
             return agent, t, Inbox(senders, sent, pay, pay)
 
         def on_batch(sample: zenoh.Sample) -> None:
+            t0 = time.perf_counter()
             key = str(sample.key_expr)
             try:
                 _, items = P.decode_batch(sample.payload.to_bytes())
@@ -326,6 +331,7 @@ class AgentHost:
                 if got1 is not None:
                     ready.append(got1)
             ready += self._hold_all(run, into, key, batched=not inbox)
+            self.phases.add(f"take {leaf}", time.perf_counter() - t0)
             if ready and self.batch.atomic and not self.newest_only:
                 self._run_now(ready)
             elif ready:
@@ -518,17 +524,20 @@ class AgentHost:
         own step fails reports ``policy_error``."""
         if self.batch.atomic and len(jobs) > 1:
             try:
-                u, out = self.batch.step([j[0] for j in jobs], [j[2] for j in jobs],
-                                         [j[3] for j in jobs])
+                with self.phases.time("step"):
+                    u, out = self.batch.step([j[0] for j in jobs], [j[2] for j in jobs],
+                                             [j[3] for j in jobs])
             except Exception as e:  # noqa: BLE001 - find the agent whose step fails, below
                 log.debug("a batch of %d agents failed (%s); stepping them one by one",
                           len(jobs), e)
             else:
-                self._reply_all([j[0] for j in jobs], [j[1] for j in jobs], u, out)
+                with self.phases.time("encode"):
+                    self._reply_all([j[0] for j in jobs], [j[1] for j in jobs], u, out)
                 return
         for i, t, obs, inbox in jobs:
             try:
-                u, out = self.batch.step([i], [obs], [inbox])
+                with self.phases.time("step"):
+                    u, out = self.batch.step([i], [obs], [inbox])
             except Exception:
                 log.exception("agent %d: policy failed at step %d; the world applies its "
                               "fallback (counted policy_error)", i, t)
@@ -572,9 +581,24 @@ class AgentHost:
         order of each agent's own two puts)."""
         outboxes, actions = self._out["outbox"], self._out["action"]
         if outboxes or actions:
+            t0 = time.perf_counter()
             self._out = {"outbox": [], "action": []}
             self._reply_pub.put(P.encode_pair(outboxes, actions),
                                 timestamp=self.session.new_timestamp())
+            self.phases.add("publish", time.perf_counter() - t0)
+
+    def profile(self) -> dict[str, Any]:
+        """Where this host's time went: milliseconds per lockstep round of each phase
+        (``take obs`` / ``take inbox``: decoding and holding a batch; ``step``: the agents'
+        ``AgentBatch.step``, split as ``step/<phase>`` where the batch keeps ``phases``, e.g.
+        ``LearnedBatch``'s fold, cnn, gnn; ``encode``: the replies; ``publish``: their put)."""
+        rounds = max(self.steps.values(), default=0)
+        ms = self.phases.per_step_ms(rounds)
+        inner = getattr(self.batch, "phases", None)
+        if inner is not None:
+            ms.update({f"step/{k}": v for k, v in inner.per_step_ms(rounds).items()})
+        return {"host": self.name, "ids": [int(i) for i in self.ids], "rounds": rounds,
+                "ms_per_round": ms}
 
 
 def served_ids(session: zenoh.Session, run: str, ids: Sequence[int], timeout: float = 2.0

@@ -1,6 +1,7 @@
 """A host's agents in one vectorized call (``AgentBatch``): the same trajectory as the per-agent
-form and the in-process rollout, rows that depend only on their own agent, bit for bit whatever
-the grouping, atomic failures, and a host that isolates a failing agent."""
+form and the in-process rollout (for vision policies: the batched rollout's, bit for bit), rows
+that depend only on their own agent, bit for bit whatever the grouping, atomic failures, and a
+host that isolates a failing agent."""
 
 from __future__ import annotations
 
@@ -38,7 +39,7 @@ def _controller(name: str, cfg: FlockConfig):
     if name == "local":
         return LocalController.from_config(cfg)
     logging.getLogger("vgai_agent.learned").setLevel(logging.ERROR)  # "trained at steps=100"
-    return make_controller(name.split("-")[0], cfg, checkpoint=ROOT / "checkpoints" / name)
+    return make_controller(name, cfg)
 
 
 @pytest.mark.parametrize("name", ["local", "dagnn-disk", "grnn-disk"])
@@ -172,14 +173,103 @@ def test_a_failing_batch_changes_no_agent_and_the_host_isolates_the_agent(one_th
         assert len(host._outbox[i].sent) == (0 if i == j else 1)
 
 
-def test_controllers_without_a_vectorized_form_fall_back_per_agent(tmp_path):
-    from vgai_train.checkpoint import untrained_checkpoint
+def test_controllers_without_a_vectorized_form_fall_back_per_agent():
+    class PerAgentOnly:
+        def agent_policy(self, i):
+            return LocalController(1.0).agent_policy(i)
 
-    cfg = FlockConfig(n=3, steps=2)
-    ckpt = untrained_checkpoint("vis-grnn", tmp_path / "vis")
-    ctrl = make_controller("vis-grnn", cfg, checkpoint=ckpt)
-    b = agent_batch(ctrl, [0, 2])
+    b = agent_batch(PerAgentOnly(), [0, 2])
     assert isinstance(b, PerAgentBatch) and not b.atomic and b.ids == [0, 2]
-    with pytest.raises(ValueError, match="perfect-state"):
-        LearnedBatch(ctrl.policy, [0])
     assert isinstance(agent_batch(LocalController(1.0), [1]), LocalBatch)
+
+
+VISION = ["vis-grnn-disk", "vis-dagnn-disk-f12"]
+
+
+def _vision(name: str, cfg: FlockConfig):
+    from vgai_train.checkpoint import make_images
+
+    ctrl = _controller(name, cfg)
+    return ctrl, make_images(ctrl, cfg)
+
+
+@pytest.mark.parametrize("name", VISION)
+def test_vision_hosts_fly_the_in_process_batched_trajectory_bit_for_bit(name, one_thread):
+    """One CNN pass per host block (uneven blocks, one below MIN_ROWS) computes what the
+    batched in-process rollout does over the whole team: equal positions, not close ones
+    (``vgai swarm --check`` relies on it). The per-agent form (one strip per CNN call, float64
+    fold) is a different float computation: close, not equal."""
+    cfg = FlockConfig(n=18, steps=12)
+    ctrl, images = _vision(name, cfg)
+    with images:
+        batches = [agent_batch(ctrl, ids) for ids in HOSTS]
+        assert all(isinstance(b, LearnedBatch) and b.atomic for b in batches)
+        got = run_batches(cfg, batches, seed=3, images=images)
+        ref = rollout(cfg, ctrl, seed=3, images=images)
+        per = run_agents(cfg, [ctrl.agent_policy(i) for i in range(cfg.n)], seed=3,
+                         images=images)
+    assert np.abs(ref.actions).max() > 0.1
+    assert all(p.nbytes == ctrl.payload_nbytes for out in got.outboxes for p in out)
+    assert np.array_equal(got.trajectory.actions, ref.actions)
+    assert np.array_equal(got.trajectory.positions, ref.positions)
+    np.testing.assert_allclose(per.trajectory.positions, ref.positions, rtol=0, atol=1e-4)
+
+
+@pytest.mark.parametrize("name", VISION)
+def test_a_vision_row_is_its_own_agents_camera_memory_whatever_the_grouping(name, one_thread):
+    """Bit for bit whatever the grouping (all at once, one by one, shuffled uneven groups):
+    each row keeps its own last strips; another agent's strip, even noise, moves no other row."""
+    cfg = FlockConfig(n=18, steps=4)
+    ctrl, images = _vision(name, cfg)
+    with images:
+        pols = [ctrl.agent_policy(i) for i in range(cfg.n)]
+        ep = Episode(cfg, 1, images=images)
+        inputs = []
+        for _ in range(4):
+            relay, obs = ep.deliver(), ep.observe()
+            o = [obs.agent(i) for i in range(cfg.n)]
+            inputs.append((o, [relay.inboxes[i] for i in range(cfg.n)]))
+            u = np.empty((cfg.n, 2))
+            for i in range(cfg.n):
+                u[i], payload = pols[i].step(o[i], relay.inboxes[i])
+                ep.submit(i, payload)
+            ep.apply(u)
+    ids = list(range(cfg.n))
+    whole = _run(agent_batch(ctrl, ids), inputs, [ids])
+    order = np.random.default_rng(0).permutation(cfg.n).tolist()
+    for groups in ([[i] for i in ids], [order[:5], order[5:6], order[6:]]):
+        got = _run(agent_batch(ctrl, ids), inputs, groups)
+        for i in ids:
+            for (u1, o1), (u2, o2) in zip(whole[i], got[i], strict=True):
+                assert np.array_equal(u1, u2) and np.array_equal(o1, o2), (name, i, groups)
+    rng = np.random.default_rng(1)
+    noisy = []
+    for obs, boxes in inputs:
+        obs = list(obs)
+        o = obs[7]
+        obs[7] = type(o)(o.t, 7, o.position, o.velocity,
+                         rng.integers(0, 256, o.image.shape, dtype=np.uint8))
+        noisy.append((obs, boxes))
+    got = _run(agent_batch(ctrl, ids), noisy, [ids])
+    assert not np.array_equal(got[7][-1][0], whole[7][-1][0])
+    for i in ids:
+        if i != 7:
+            assert all(np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+                       for a, b in zip(got[i], whole[i], strict=True)), i
+
+
+def test_a_vision_batch_without_an_image_changes_no_row(one_thread):
+    cfg = FlockConfig(n=4, steps=2)
+    ctrl, images = _vision("vis-grnn-disk", cfg)
+    with images:
+        ep = Episode(cfg, 0, images=images)
+        relay, obs = ep.deliver(), ep.observe()
+    batch = agent_batch(ctrl, range(4))
+    o = [obs.agent(i) for i in range(4)]
+    batch.step([0, 1], o[:2], [relay.inboxes[0], relay.inboxes[1]])
+    hidden, stacks = batch._hidden.clone(), batch._stacks.copy()
+    blind = [type(x)(x.t, x.agent, x.position, x.velocity, None) for x in o]
+    with pytest.raises(ValueError, match="image is missing"):
+        batch.step([0, 1, 2, 3], [o[0], blind[1], o[2], o[3]], [relay.inboxes[i]
+                                                                for i in range(4)])
+    assert torch.equal(batch._hidden, hidden) and np.array_equal(batch._stacks, stacks)

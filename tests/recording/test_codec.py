@@ -30,6 +30,9 @@ def _payloads(n: int = 3, t: int = 2, image: bool = True) -> dict[str, bytes]:
         "obs_noimg": P.encode_obs(AgentObs(t, 1, pos[1], vel[1], None)),
         "inbox": P.encode_inbox(t, 0, inbox),
         "inbox_empty": P.encode_inbox(0, 0, []),
+        "inbox_registers": P.encode_inbox(t, 0, [
+            Message(j, t - 1, rng.normal(size=64).astype(np.float32)) for j in (1, 2, 4)]),
+        "outbox_registers": P.encode_outbox(t, 0, rng.normal(size=64).astype(np.float32)),
         "action": P.encode_action(t, 0, rng.normal(size=2) * 1e-17),
         "outbox": P.encode_outbox(t, 0, rng.normal(size=6).astype(np.float32)),
         "state": P.encode_state(t, pos, vel, rng.normal(size=(n, 2)), np.array([0, 1, 0])),
@@ -165,3 +168,19 @@ def test_large_integer_arrays_are_base64_and_still_match_their_schema():
     assert isinstance(doc["lateness"], dict) and isinstance(doc["fallback"], dict)
     jsonschema.validate(doc, codec.json_schema("state"))
     assert codec.to_wire(doc) == wire
+
+
+def test_message_payloads_of_more_than_a_few_values_are_packed_exactly():
+    """GNN registers (64 float32) go as base64, a 6-value payload as numbers; both rebuild
+    the wire bytes and match the schema."""
+    pay = _payloads()
+    big, _ = codec.to_doc(P.decode(pay["inbox_registers"]))
+    assert all(isinstance(p, dict) for p in big["payloads"])
+    small, _ = codec.to_doc(P.decode(pay["inbox"]))
+    assert all(isinstance(p, list) for p in small["payloads"])
+    out, _ = codec.to_doc(P.decode(pay["outbox_registers"]))
+    assert isinstance(out["payload"], dict)
+    assert isinstance(codec.to_doc(P.decode(pay["outbox"]))[0]["payload"], list)
+    for name in ("inbox_registers", "outbox_registers"):
+        doc, _ = codec.to_doc(P.decode(pay[name]))
+        assert codec.to_wire(doc) == pay[name]

@@ -257,3 +257,43 @@ def test_several_passes_when_the_framebuffer_is_too_small(monkeypatch):
     assert np.array_equal(passes[4], one_pass[4])
     diff = np.abs(passes.astype(int) - one_pass.astype(int))
     assert (diff > 0).mean() < 0.01
+
+
+@pytest.mark.parametrize("env, gray, degrade", [("plain", True, "none"),
+                                                ("mountain", False, "noise")])
+def test_drawing_threads_give_the_same_pixels(env, gray, degrade, monkeypatch):
+    """Each drawing thread draws its chunk of agents at the framebuffer rows one thread would
+    use, so every thread count gives the same bits, also across several passes and with the
+    noise stream going on from frame to frame."""
+    import vgai_world.render.renderer as render_mod
+
+    rng = np.random.default_rng(5)
+    pos = rng.uniform(-2.0, 2.0, (7, 2))
+    rc = RenderConfig(width=64, height=36, env=env, gray=gray, degrade=degrade)
+    frames = {}
+    for threads, max_fb in ((1, 16384), (2, 16384), (3, 16384), (2, 3 * 36), (1, 3 * 36)):
+        monkeypatch.setattr(render_mod, "MAX_FRAMEBUFFER", max_fb)
+        with SwarmRenderer(7, rc, threads=threads) as r:
+            assert r.threads == min(threads, r.rows)
+            frames[threads, max_fb] = [r.render(pos + 0.2 * k) for k in range(3)]
+            if threads > 1:
+                assert len(r._workers) == threads - 1
+    for key in ((2, 16384), (3, 16384)):
+        assert all(np.array_equal(a, b) for a, b in zip(frames[key], frames[1, 16384],
+                                                        strict=True)), key
+    assert all(np.array_equal(a, b) for a, b in zip(frames[2, 108], frames[1, 108],
+                                                    strict=True))
+    assert not np.array_equal(frames[1, 16384][0], frames[1, 16384][1])  # the swarm moved
+
+
+def test_render_threads_come_from_the_environment(monkeypatch):
+    from vgai_world.render.glenv import MAX_RENDER_THREADS, render_threads
+
+    monkeypatch.setenv("VGAI_RENDER_THREADS", "3")
+    assert render_threads() == 3
+    monkeypatch.delenv("VGAI_RENDER_THREADS")
+    assert 1 <= render_threads() <= MAX_RENDER_THREADS
+    for bad in ("0", "two", "-1"):
+        monkeypatch.setenv("VGAI_RENDER_THREADS", bad)
+        with pytest.raises(ValueError, match="VGAI_RENDER_THREADS"):
+            render_threads()

@@ -16,6 +16,7 @@ import json
 import logging
 import os
 import threading
+from pathlib import Path
 
 from vgai.cli_config import (
     add_config_args,
@@ -26,6 +27,7 @@ from vgai.cli_config import (
 )
 from vgai_agent.zoo import checkpoint_spec
 from vgai_world.core.config import ConfigError, FlockConfig
+from vgai_world.runtime.paths import check_out_file
 from vgai_world.runtime.processes import EXIT_DELAY_HELP, catch_stop_signals, hold
 from vgai_world.runtime.protocol import ProtocolError, check_run
 from vgai_world.runtime.transport import add_endpoint_args, endpoints_from_args, open_session
@@ -57,8 +59,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help=EXIT_DELAY_HELP)
     p.add_argument("--vectorize", action=argparse.BooleanOptionalAction, default=True,
                    help="step this host's agents in one vectorized call where the controller "
-                        "has one (local, dagnn, grnn: AgentBatch, docs/RUNTIME.md); "
-                        "--no-vectorize: one per-agent policy call each (same trajectory)")
+                        "has one (local and every learned controller: AgentBatch, "
+                        "docs/RUNTIME.md); --no-vectorize: one per-agent policy call each "
+                        "(the same trajectory; a CNN's to float rounding)")
+    p.add_argument("--profile", type=Path, default=None, metavar="JSON",
+                   help="write where this host's time went (ms per lockstep round of each "
+                        "phase, AgentHost.profile) to this file when the run ends")
     p.add_argument("--newest-only", action=argparse.BooleanOptionalAction, default=False,
                    help="act on the newest complete step only, skipping any backlog (the "
                         "world's --realtime mode; vgai swarm --realtime passes it)")
@@ -76,6 +82,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.quiet:
         logging.getLogger().setLevel(logging.WARNING)
+    if args.profile is not None:
+        check_out_file(args.profile, "--profile")
     from_world = args.config is not None and str(args.config) == "world"
     if from_world:
         args.config = None
@@ -137,6 +145,10 @@ def run(args: argparse.Namespace) -> int:
             policies = PerAgentBatch({i: ctrl.agent_policy(i) for i in ids})
         log.info("agents %s step %s", ids if len(ids) < 8 else f"{ids[0]}..{ids[-1]}",
                  "in one vectorized call" if policies.atomic else "one by one")
+        warm_up = getattr(policies, "warm_up", None)
+        if warm_up is not None:  # before the agents' tokens: the world waits for those
+            shape = getattr(ctrl, "meta", {}).get("image_shape")
+            warm_up(tuple(shape) if shape else None)
         stop = threading.Event()
         rc = _serve(session, args, policies, stop, cfg.n,
                     int(getattr(ctrl, "payload_nbytes", 0)), cfg.steps)
@@ -160,6 +172,8 @@ def _serve(session, args: argparse.Namespace, policies, stop: threading.Event, n
     try:
         log.info("agents %s of run %s up (%s)", ids, args.run, args.controller)
         host.serve(world_timeout=args.world_timeout)
+        if args.profile is not None:
+            args.profile.write_text(json.dumps(host.profile(), indent=1))
         if args.exit_delay > 0:
             catch_stop_signals(stop)  # the run is over: leave it cleanly, then hold
     finally:

@@ -1,6 +1,6 @@
 """Run a whole distributed swarm on this machine: world (+radio) and agent hosts as processes.
 
-    vgai swarm                                    # the shipped VGAI controller, N = 8, 100 steps
+    vgai swarm                                    # the shipped VGAI controller, N = 50, 100 steps
     vgai swarm --n 8 --controller local --steps 100 --seed 0
     vgai swarm --n 50 --controller local --hosts 4 --loss 0.1 --json
     vgai swarm --n 8 --controller dagnn --checkpoint runs/ci/dagnn --check
@@ -75,9 +75,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="agent-host processes (default: min(N, CPU cores)); each runs a block "
                         "of agents on one Zenoh session")
     p.add_argument("--vectorize", action=argparse.BooleanOptionalAction, default=True,
-                   help="each agent host steps its agents in one vectorized call where the "
-                        "controller has one (local, dagnn, grnn); --no-vectorize: one "
-                        "per-agent policy call each (vgai agent --vectorize)")
+                   help="each agent host steps its agents in one vectorized call (local and "
+                        "every learned controller: one CNN pass per host and step); "
+                        "--no-vectorize: one per-agent policy call each (vgai agent "
+                        "--vectorize)")
     p.add_argument("--port", type=int, default=None, help="loopback port (default: a free one)")
     p.add_argument("--out", type=Path, default=None,
                    help="keep the run's files here (config, trajectory, links, summary)")
@@ -101,6 +102,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "finishes)")
     p.add_argument("--json", action=argparse.BooleanOptionalAction, default=False,
                    help="print one JSON document on stdout")
+    p.add_argument("--profile", action=argparse.BooleanOptionalAction, default=False,
+                   help="also print (and put in --json's document) where the time went: ms "
+                        "per step of each phase of the world's step (render split into draw, "
+                        "read-back, convert, degrade) and of each agent host's round (decode, "
+                        "CNN, GNN, encode, publish)")
     p.add_argument("--secure", action=argparse.BooleanOptionalAction, default=True,
                    help="the world's router authenticates every process and enforces the "
                         "run's access control, each process with its own credentials "
@@ -158,6 +164,9 @@ def run(args: argparse.Namespace) -> int:
             return rc
         doc = _report(args, cfg, out, wall)
         doc["dead_hosts"] = dead
+        if args.profile:
+            doc["profile"] = _profile(json.loads((out / "summary.json").read_text()), out,
+                                      cfg, hosts)
         if args.record is not None:
             doc["recording"] = str(_mcap_path(args, rcfg))
     failed = "max_position_diff" in doc and not doc["max_position_diff"] <= args.atol
@@ -190,6 +199,8 @@ def run(args: argparse.Namespace) -> int:
         for h in doc["dead_hosts"]:
             print(f"  agent host {h['ids']} died at {h['at_s']:.1f} s with status "
                   f"{h['status']}: its agents got the fallback (counted absent)")
+        if "profile" in doc:
+            _print_profile(doc["profile"])
         if "max_position_diff" in doc:
             print(f"  in-process check: max |r_swarm - r_rollout| = "
                   f"{doc['max_position_diff']:.3g} m (atol {args.atol:g}): "
@@ -284,9 +295,31 @@ def _commands(args: argparse.Namespace, cfg: FlockConfig, rcfg: RuntimeConfig, o
                                    newest_only=rcfg.realtime or None,
                                    vectorize=None if getattr(args, "vectorize", True) else False,
                                    ids=f"{block.start}:{block.stop}", connect_timeout=wait,
-                                   credentials=None if secrets is None else secrets.host(block))
+                                   credentials=None if secrets is None else secrets.host(block),
+                                   profile=_host_profile(out, block) if args.profile else None)
                       for block in host_blocks(cfg.n, hosts)]
     return cmds
+
+
+def _host_profile(out: Path, block: range) -> Path:
+    return out / f"profile-host-{block.start}-{block.stop}.json"
+
+
+def _profile(summary: dict, out: Path, cfg: FlockConfig, hosts: int) -> dict:
+    """The world's phases and each host's (a host that died wrote none: left out)."""
+    found = [json.loads(p.read_text()) for b in host_blocks(cfg.n, hosts)
+             if (p := _host_profile(out, b)).is_file()]
+    return {"world_ms_per_step": summary.get("profile", {}), "hosts": found}
+
+
+def _print_profile(prof: dict) -> None:
+    print("  where the time went (ms per step; render/*: the renderer's split of render, "
+          "step/*: the batch's split of step):")
+    for name, ms in prof["world_ms_per_step"].items():
+        print(f"    world  {name:<18} {ms:8.2f}")
+    for h in prof["hosts"]:
+        for name, ms in h["ms_per_round"].items():
+            print(f"    {h['host']:<6} {name:<18} {ms:8.2f}")
 
 
 def _launch(args: argparse.Namespace, cfg: FlockConfig, rcfg, out: Path, port: int,
@@ -438,6 +471,7 @@ def _report(args: argparse.Namespace, cfg: FlockConfig, out: Path, wall: float) 
                     "--check` instead")
     elif args.check:
         from vgai_agent.registry import make_controller
+        from vgai_train.evaluate import torch_threads
 
         ctrl = make_controller(args.controller, cfg, checkpoint=args.checkpoint)
         images = None
@@ -446,18 +480,20 @@ def _report(args: argparse.Namespace, cfg: FlockConfig, out: Path, wall: float) 
 
             images = make_images(ctrl, cfg)
         budget, fallback = summary["runtime"]["budget_bytes"], summary["runtime"]["fallback"]
-        if cfg.link_model.delay.enabled or ctrl.needs_images:
-            # delayed messages carry old state: only the per-agent form sees their contents;
-            # and a CNN's float arithmetic depends on its batch (oneDNN picks kernels by shape),
-            # so a batched rollout drifts ~1e-7 m a step from the hosts' one-agent inference and
-            # the flock amplifies it (1.5 cm after 100 steps): check what the hosts compute
-            from vgai_world.core.bus import run_agents
+        per_agent = ctrl.needs_images and not getattr(args, "vectorize", True)
+        with torch_threads(1):  # the hosts' setting: the bits of a CNN depend on it
+            if cfg.link_model.delay.enabled or per_agent:
+                # delayed messages carry old state: only the per-agent form sees their
+                # contents; and one strip per CNN call (--no-vectorize) takes other oneDNN
+                # kernels than a batch (~1e-7 m a step, 1.5 cm after 100 flocking steps):
+                # check what the hosts compute
+                from vgai_world.core.bus import run_agents
 
-            policies = [ctrl.agent_policy(i) for i in range(cfg.n)]
-            ref = run_agents(cfg, policies, seed=cfg.seed, images=images, budget_bytes=budget,
-                             fallback=fallback).trajectory
-        else:
-            ref = rollout(cfg, ctrl, seed=cfg.seed, images=images, budget_bytes=budget,
-                          fallback=fallback)
+                policies = [ctrl.agent_policy(i) for i in range(cfg.n)]
+                ref = run_agents(cfg, policies, seed=cfg.seed, images=images,
+                                 budget_bytes=budget, fallback=fallback).trajectory
+            else:  # a host's batch computes the batched rollout's bits (learned.LearnedBatch)
+                ref = rollout(cfg, ctrl, seed=cfg.seed, images=images, budget_bytes=budget,
+                              fallback=fallback)
         doc["max_position_diff"] = float(np.abs(ref.positions - traj.positions).max())
     return doc

@@ -121,7 +121,11 @@ class FlockPolicy(nn.Module):
     def step(self, obs: torch.Tensor, received: torch.Tensor, hidden: torch.Tensor
              ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """One step on rows: returns (u m/s^2, sent, hidden)."""
-        x = self.features(obs)
+        return self.decide(self.features(obs), received, hidden)
+
+    def decide(self, x: torch.Tensor, received: torch.Tensor, hidden: torch.Tensor
+               ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The graph network's part of ``step``, from the front-end's features ``x``."""
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.gnn_bf16):
             u, sent, hidden = self.gnn.local_step(x, received, hidden)
         if self.gnn_bf16:

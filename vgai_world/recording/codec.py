@@ -74,10 +74,25 @@ def _ints(depth: int) -> dict[str, Any]:
 
 _INTS = _ints(1)
 
+_PACKED = {"type": "object", "required": ["base64"],
+           "properties": {"base64": {"type": "string", "contentEncoding": "base64"}}}
+PACKED_PAYLOAD = 8
+"""A message payload (an outbox's ``payload``, each of an inbox's ``payloads``) of more values
+than this is ``{"base64": ...}`` of its little-endian bytes: the GNN registers a learned
+controller sends (64 float32 at N = 50: ~2,000 inbox values an agent a step) made JSON
+floats 2 MB a step and ~35 ms of the recorder's time (BENCHMARKS.md, "Recording"), exact
+either way. Older recordings hold lists; readers take both."""
+
+
+def _payload(depth: int) -> dict[str, Any]:
+    return {"description": f"numbers, or {{\"base64\": ...}} for > {PACKED_PAYLOAD} of them",
+            "anyOf": [_nested(depth, _NUM), _PACKED]}
+
 _FIELD_SCHEMAS: dict[str, dict[str, Any]] = {
     "position": _nested(1, _NUM), "velocity": _nested(1, _NUM),
     "senders": _INTS, "sent_t": _nested(1, _INT),
-    "payloads": _nested(2, _NUM), "action": _nested(1, _NUM), "payload": _nested(1, _NUM),
+    "payloads": {"type": "array", "items": _payload(1)}, "action": _nested(1, _NUM),
+    "payload": _payload(1),
     "positions": _nested(2, _NUM), "velocities": _nested(2, _NUM), "applied": _nested(2, _NUM),
     "fallback": _INTS, "lateness": _INTS, "status": _ints(2),
     "counters": _nested(1, _INT),
@@ -133,10 +148,11 @@ def schema_bytes(schema: dict[str, Any]) -> bytes:
     return json.dumps(schema, sort_keys=True).encode()
 
 
-def _arr_to_json(a: np.ndarray) -> Any:
+def _arr_to_json(a: np.ndarray, payload: bool = False) -> Any:
     """Nested lists, or {"base64": little-endian bytes} for an integer array of more than 4096
-    elements (camera strips, dense link matrices, large link lists): compact and exact."""
-    if a.dtype.kind in "ui" and a.size > 4096:
+    elements (camera strips, dense link matrices, large link lists) and a message ``payload``
+    of more than ``PACKED_PAYLOAD``: compact and exact."""
+    if (a.dtype.kind in "ui" and a.size > 4096) or (payload and a.size > PACKED_PAYLOAD):
         return {"base64": base64.b64encode(np.ascontiguousarray(a).tobytes()).decode()}
     return a.tolist()
 
@@ -160,12 +176,12 @@ def to_doc(env: protocol.Envelope) -> tuple[dict[str, Any], np.ndarray | None]:
         name = names[k] if k < len(names) else rest
         layout.append({"name": name, "dtype": _DT_NAME[a.dtype], "shape": list(a.shape)})
         if k < len(names):
-            doc[name] = _arr_to_json(a)
+            doc[name] = _arr_to_json(a, payload=name == "payload")
         elif env.type == "obs":
             image = a
             doc["image_shape"] = list(a.shape)
         else:
-            extra.append(_arr_to_json(a))
+            extra.append(_arr_to_json(a, payload=env.type == "inbox"))
     if rest and env.type != "obs":
         doc[rest] = extra
     if env.type == "end":

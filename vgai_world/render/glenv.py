@@ -4,8 +4,10 @@ mujoco reads MUJOCO_GL once, when it is imported, and its default (GLFW) needs a
 unless the user set it: EGL if libEGL loads (Mesa llvmpipe on a CPU machine, the GPU's driver
 where there is one), else OSMesa if libOSMesa loads, else EGL (whose error then says what to
 install). PyOpenGL is bound to one platform per process, hence no fallback later on.
-llvmpipe reads LP_NUM_THREADS when its first context starts; 2 threads render fastest on our
-2-core machines (docs/RENDERING.md).
+llvmpipe reads LP_NUM_THREADS when its first context starts; 2 raster threads render fastest on
+our 2-core machines, with one drawing thread or with two (docs/RENDERING.md). A
+``SwarmRenderer`` draws its views from ``render_threads()`` threads (``VGAI_RENDER_THREADS``,
+default one per core up to ``MAX_RENDER_THREADS``).
 """
 
 from __future__ import annotations
@@ -14,6 +16,28 @@ import ctypes
 import os
 
 LIBS = (("egl", "libEGL.so.1"), ("osmesa", "libOSMesa.so.8"))
+MAX_RENDER_THREADS = 4
+"""Default cap on drawing threads: past it the per-view set-up, not the cores, is what is left."""
+
+
+def render_threads() -> int:
+    """Threads a ``SwarmRenderer`` draws with: ``VGAI_RENDER_THREADS`` if set (an integer >= 1),
+    else one per core of this process's CPU set, at most ``MAX_RENDER_THREADS``."""
+    raw = os.environ.get("VGAI_RENDER_THREADS", "").strip()
+    if raw:
+        try:
+            n = int(raw)
+        except ValueError:
+            n = 0
+        if n < 1:
+            raise ValueError(f"VGAI_RENDER_THREADS={raw!r}: give an integer >= 1 (1 draws on "
+                             f"the calling thread only)")
+        return n
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cores = os.cpu_count() or 1
+    return max(1, min(cores, MAX_RENDER_THREADS))
 
 
 def default_backend() -> str:

@@ -16,21 +16,34 @@ rasteriser until the end. Each viewport draws only what its camera can see:
 
 All of it is conservative, so the pixels are those of one ``mujoco.Renderer`` per camera up to
 sub-pixel edge shifts from the viewport offsets (tests/world/test_render.py checks this).
+
+Several drawing threads (``threads``, default ``glenv.render_threads()``): the agents of a pass
+are cut into contiguous chunks, one per thread; each extra thread owns a renderer of its own
+(GL context, model, scenes) and draws its chunk into the same viewports, at the same
+framebuffer rows, as a single thread would, so the pixels are the same bits whatever the
+thread count (tested). MuJoCo releases the GIL inside ``mjr_render``, which is where the time
+goes, so the threads draw in parallel.
 The GL backend follows MUJOCO_GL, defaulted by ``vgai_world/render/glenv.py`` (docs/RENDERING.md).
 """
 
 from __future__ import annotations
 
+import ctypes
 import importlib
 import logging
 import math
 import os
+import queue
+import threading
+import time
 from collections.abc import Sequence
 
 import mujoco  # after vgai_world/render/glenv.py, which the package import runs first
 import numpy as np
 
 from vgai_world.core.config import FlockConfig
+from vgai_world.core.timing import PhaseTimes
+from vgai_world.render.glenv import render_threads
 from vgai_world.render.render_config import PRESETS, RenderConfig
 from vgai_world.render.scene import (
     CAMERA_ORDER,
@@ -93,7 +106,8 @@ class SwarmRenderer:
     CAMERA_ORDER; ``render_agent(positions, i)`` -> one strip (H, 4W[, 3]).
     """
 
-    def __init__(self, n: int, rc: RenderConfig | None = None) -> None:
+    def __init__(self, n: int, rc: RenderConfig | None = None, threads: int | None = None
+                 ) -> None:
         self.n, self.rc = n, rc or RenderConfig()
         h, w = self.rc.height, self.rc.width
         self.model = mujoco.MjModel.from_xml_string(build_mjcf(n, w, h, self.rc.env))
@@ -115,17 +129,24 @@ class SwarmRenderer:
         # (terrain wedges behind it are left out), then the drone slots.
         self._scenes = [mujoco.MjvScene(self.model, maxgeom=self.model.ngeom + 8)
                         for _ in CAMERA_ORDER]
-        self._layouts: list[tuple[int, list]] = [(0, [])] * 4
+        self._layouts: list[tuple[int, np.ndarray]] = [(0, np.zeros((0, 3), np.float32))] * 4
         self._seen: list[frozenset | None] = [None] * 4
         self._slot_segids: list[np.ndarray] = [np.zeros(0, np.int64)] * 4
         self._rgb = np.empty((self.rows * h, 4 * w, 3), np.uint8)
         self._gray = np.empty((self.rows * h, 4 * w), np.uint8)
         self._init_sky()
         self._degrade_calls = 0
+        self.threads = max(1, min(threads or render_threads(), self.rows))
+        """Drawing threads: this one and ``threads - 1`` workers (started on first render)."""
+        self._workers: list[_DrawWorker] = []
+        self.phases = PhaseTimes()
+        """This thread's wall time in ``draw`` (scene set-up and ``mjr_render`` calls),
+        ``read-back``, ``convert`` (gray, sky, flip), ``degrade`` and ``threads`` (waiting for
+        the other drawing threads' chunks)."""
         log.info("SwarmRenderer: n=%d, %dx%d per camera, env=%s, gray=%s, backend=%s, "
-                 "%s, %d agents per pass", n, h, w, self.rc.env, self.rc.gray,
-                 os.environ.get("MUJOCO_GL", "egl"),
-                 GL.glGetString(GL.GL_RENDERER).decode(), self.rows)
+                 "%s, %d agents per pass, %d drawing threads", n, h, w, self.rc.env,
+                 self.rc.gray, os.environ.get("MUJOCO_GL", "egl"),
+                 GL.glGetString(GL.GL_RENDERER).decode(), self.rows, self.threads)
 
     def _init_ids(self) -> None:
         m = self.model
@@ -206,16 +227,17 @@ class SwarmRenderer:
             self._seen[k] = seen
         return scn, *self._layouts[k]
 
-    def _layout(self, scn: mujoco.MjvScene) -> tuple[int, list]:
-        """(number of static geoms, live views of the drone slots' positions): after the static
-        geoms come the drones' part geoms, drone by drone, parts in DRONE_PARTS order."""
+    def _layout(self, scn: mujoco.MjvScene) -> tuple[int, np.ndarray]:
+        """(number of static geoms, a live (slots x parts, 3) view of the drone slots'
+        positions): after the static geoms come the drones' part geoms, drone by drone, parts in
+        DRONE_PARTS order."""
         drones = set(self._gid.ravel().tolist())
         geoms = scn.geoms[:scn.ngeom]
         kinds = [g.objtype == mujoco.mjtObj.mjOBJ_GEOM and g.objid in drones for g in geoms]
         nstatic = kinds.index(True)
         if [g.objid for g in geoms[nstatic:]] != self._gid.ravel().tolist():
             raise RuntimeError("scene layout changed: expected static geoms, then the drones")
-        return nstatic, [g.pos for g in geoms[nstatic:]]
+        return nstatic, _geom_positions(scn)[nstatic:scn.ngeom]
 
     def visible(self, positions: np.ndarray) -> np.ndarray:
         """(N, 4, N) bool: drone j can appear in camera k of drone i (never i itself).
@@ -234,9 +256,11 @@ class SwarmRenderer:
         return vis
 
     def _draw(self, positions: np.ndarray, agents: list[int],
-              shown: list[list[np.ndarray]] | None = None) -> np.ndarray:
-        """Render the strips of ``agents`` (at most self.rows) in one pass: the (k*H, 4W, 3)
-        RGB buffer as GL reads it, bottom row first (agent order and images upside down).
+              shown: list[list[np.ndarray]] | None = None, base: int = 0) -> np.ndarray:
+        """Render the strips of ``agents`` (at most self.rows - base) in one pass: the
+        (k*H, 4W, 3) RGB buffer as GL reads it, bottom row first (agent order and images
+        upside down). The agents take the framebuffer's row blocks ``base`` .. ``base + k - 1``
+        (from the bottom; a drawing thread's chunk sits where one thread would draw it).
         ``shown``, if given, receives per camera direction k and agent row r the drones put
         into the slots of that viewport (``labels`` decodes slot ids with it)."""
         h, w = self.rc.height, self.rc.width
@@ -248,10 +272,11 @@ class SwarmRenderer:
         d.qpos[:] = p.reshape(-1)
         mujoco.mj_kinematics(m, d)
         mujoco.mj_camlight(m, d)
-        world = d.geom_xpos[self._gid]  # (N, parts, 3)
+        world = d.geom_xpos[self._gid].astype(np.float32)  # (N, parts, 3), as mjvGeom holds it
         npart = self._gid.shape[1]
         con, cam = self._con, self._cam
         rows = len(agents)
+        t0 = time.perf_counter()
         seen = self.wedges_seen(p)
         self._gl.make_current()
         for k in range(4):
@@ -262,21 +287,25 @@ class SwarmRenderer:
                 js = np.flatnonzero(vis[i, k])
                 if shown is not None:
                     shown[k].append(js)
-                for s, j in enumerate(js):  # slot s (npart geoms) shows drone j
-                    for q in range(npart):
-                        slot_pos[s * npart + q][:] = world[j, q]
+                # slot s (npart geoms) shows drone j = js[s]
+                slot_pos[:npart * len(js)] = world[js].reshape(-1, 3)
                 scn.ngeom = nstatic + npart * len(js)
-                # GL rows count from the bottom: agent r goes to row block rows-1-r
-                mujoco.mjr_render(mujoco.MjrRect(k * w, (rows - 1 - r) * h, w, h), scn, con)
+                # GL rows count from the bottom: agent r goes to row block base+rows-1-r
+                mujoco.mjr_render(mujoco.MjrRect(k * w, (base + rows - 1 - r) * h, w, h), scn,
+                                  con)
         buf = self._rgb[: rows * h]
-        mujoco.mjr_readPixels(buf, None, mujoco.MjrRect(0, 0, 4 * w, rows * h), con)
+        t1 = time.perf_counter()
+        mujoco.mjr_readPixels(buf, None, mujoco.MjrRect(0, base * h, 4 * w, rows * h), con)
+        self.phases.add("draw", t1 - t0)
+        self.phases.add("read-back", time.perf_counter() - t1)
         return buf
 
-    def _finish(self, buf: np.ndarray, out: np.ndarray) -> None:
-        """The read-back buffer into ``out`` (contiguous, top-down): flipped, gray or RGB, then
-        degraded. Gray is converted before the flip, so the flip moves a third of the bytes."""
+    def _convert(self, buf: np.ndarray, out: np.ndarray) -> None:
+        """The read-back buffer into ``out`` (contiguous, top-down): flipped, gray or RGB.
+        Gray is converted before the flip, so the flip moves a third of the bytes."""
         import cv2
 
+        t0 = time.perf_counter()
         if self.rc.gray:
             gray = self._gray[: len(buf)]
             cv2.cvtColor(buf, cv2.COLOR_RGB2GRAY, dst=gray)
@@ -287,15 +316,21 @@ class SwarmRenderer:
             if self._lut_rgb is not None:
                 cv2.LUT(buf, self._lut_rgb, dst=buf)
             cv2.flip(buf, 0, dst=out)
-        if self.rc.degrade != "none":
-            from vgai_world.render.degrade import degrade
+        self.phases.add("convert", time.perf_counter() - t0)
 
-            # per strip: (k*H, 4W[, 3]) rows of k agents -> (k, H, 4W[, 3]), so that the blur
-            # never mixes two agents' images
+    def _degrade(self, out: np.ndarray) -> None:
+        """Degrade the pass's strips in ``out`` (one noise frame per pass)."""
+        if self.rc.degrade == "none":
+            return
+        from vgai_world.render.degrade import degrade
+
+        # per strip: (k*H, 4W[, 3]) rows of k agents -> (k, H, 4W[, 3]), so that the blur
+        # never mixes two agents' images
+        with self.phases.time("degrade"):
             strips = out.reshape(-1, self.rc.height, *out.shape[1:])
             strips[...] = degrade(strips, self.rc.degrade, self.rc.degrade_seed,
                                   self._degrade_calls)
-            self._degrade_calls += 1
+        self._degrade_calls += 1
 
     def _shape(self, k: int) -> tuple[int, ...]:
         h, w = self.rc.height, self.rc.width
@@ -311,9 +346,42 @@ class SwarmRenderer:
         flat = out.reshape(self.n * h, *out.shape[2:])
         for a in range(0, self.n, self.rows):
             agents = list(range(a, min(self.n, a + self.rows)))
-            rgb = self._draw(p, agents)
-            self._finish(rgb, flat[a * h:(a + len(agents)) * h])
+            block = flat[a * h:(a + len(agents)) * h]
+            self._draw_pass(p, agents, block)
+            self._degrade(block)
         return out
+
+    def _draw_pass(self, p: np.ndarray, agents: list[int], out: np.ndarray) -> None:
+        """One pass's strips into ``out``: chunk 0 drawn here, the others by the workers."""
+        k = len(agents)
+        cuts = np.linspace(0, k, min(self.threads, k) + 1).round().astype(int)
+        chunks = [(int(c0), int(c1)) for c0, c1 in zip(cuts[:-1], cuts[1:]) if c1 > c0]
+        if len(chunks) > 1 and not self._workers:
+            self._workers = [_DrawWorker(self.n, self.rc) for _ in range(self.threads - 1)]
+        h = self.rc.height
+        for worker, (c0, c1) in zip(self._workers, chunks[1:]):
+            worker.submit(p, agents[c0:c1], k - c1, out[c0 * h:c1 * h])
+        c0, c1 = chunks[0]
+        try:
+            self._convert(self._draw(p, agents[c0:c1], base=k - c1), out[c0 * h:c1 * h])
+        finally:
+            with self.phases.time("threads"):
+                errors = [e for w in self._workers[:len(chunks) - 1]
+                          if (e := w.wait()) is not None]
+        if errors:
+            raise errors[0]
+
+    def warm_up(self, positions: np.ndarray) -> None:
+        """Start the drawing threads and draw one pass at ``positions``, outside any run: the
+        first draw of a GL context costs ~10 passes (shader compilation, uploads). Changes no
+        later image (no degradation frame is used) and leaves ``phases`` empty."""
+        p = np.asarray(positions, dtype=np.float64)
+        if p.shape != (self.n, 2):
+            raise ValueError(f"positions shape {p.shape}; this renderer has n={self.n}")
+        agents = list(range(min(self.n, self.rows)))
+        scratch = np.empty(self._shape(len(agents)), np.uint8)
+        self._draw_pass(p, agents, scratch.reshape(-1, *scratch.shape[2:]))
+        self.phases.reset()
 
     def render_agent(self, positions: np.ndarray, i: int) -> np.ndarray:
         """Camera strip (H, 4W[, 3]) of drone ``i`` only."""
@@ -321,7 +389,8 @@ class SwarmRenderer:
         if p.shape != (self.n, 2) or not 0 <= i < self.n:
             raise ValueError(f"positions {p.shape}, agent {i}: need ({self.n}, 2) and 0 <= i < n")
         out = np.empty(self._shape(1), np.uint8)
-        self._finish(self._draw(p, [i]), out[0])
+        self._convert(self._draw(p, [i]), out[0])
+        self._degrade(out[0])
         return out[0]
 
     def labels(self, positions: np.ndarray, agents: Sequence[int] | None = None) -> np.ndarray:
@@ -376,7 +445,10 @@ class SwarmRenderer:
         self._degrade_calls = 0
 
     def close(self) -> None:
-        """Free the GL resources (idempotent)."""
+        """Free the GL resources and stop the drawing threads (idempotent)."""
+        for worker in getattr(self, "_workers", ()):
+            worker.close()
+        self._workers = []
         if getattr(self, "_con", None) is not None:
             self._gl.make_current()
             self._con.free()
@@ -398,6 +470,62 @@ class SwarmRenderer:
             pass
 
 
+def _geom_positions(scn: mujoco.MjvScene) -> np.ndarray:
+    """(maxgeom, 3) float32 view of every ``mjvGeom.pos`` of ``scn`` (one strided array over
+    the scene's C geom buffer, valid while ``scn`` lives), so that a view's drone slots are
+    filled in one numpy assignment instead of one per part."""
+    if scn.maxgeom < 2:
+        raise RuntimeError("a scene with drone slots has at least two geoms")
+    first = scn.geoms[0].pos.__array_interface__["data"][0]
+    stride = scn.geoms[1].pos.__array_interface__["data"][0] - first
+    raw = (ctypes.c_char * (stride * (scn.maxgeom - 1) + 12)).from_address(first)
+    view = np.ndarray((scn.maxgeom, 3), np.float32, buffer=raw, strides=(stride, 4))
+    view.flags.writeable = True
+    return view
+
+
+class _DrawWorker:
+    """A drawing thread with a renderer of its own (its GL context is current in that thread
+    only): ``submit`` a chunk of a pass, then ``wait`` for it (None, or the error it raised)."""
+
+    def __init__(self, n: int, rc: RenderConfig) -> None:
+        self._jobs: queue.Queue = queue.Queue()
+        self._done: queue.Queue = queue.Queue()
+        self._ready = threading.Event()
+        self._thread = threading.Thread(target=self._run, args=(n, rc), daemon=True,
+                                        name="vgai-render")
+        self._thread.start()
+
+    def _run(self, n: int, rc: RenderConfig) -> None:
+        try:
+            r = SwarmRenderer(n, rc, threads=1)
+        except BaseException as e:  # noqa: BLE001 - reported by wait()
+            r, error = None, e
+        while (job := self._jobs.get()) is not None:
+            if r is None:
+                self._done.put(error)
+                continue
+            p, agents, base, out = job
+            try:
+                r._convert(r._draw(p, agents, base=base), out)
+                self._done.put(None)
+            except BaseException as e:  # noqa: BLE001 - reported by wait()
+                self._done.put(e)
+        if r is not None:
+            r.close()
+
+    def submit(self, p: np.ndarray, agents: list[int], base: int, out: np.ndarray) -> None:
+        self._jobs.put((p, agents, base, out))
+
+    def wait(self) -> BaseException | None:
+        return self._done.get()
+
+    def close(self) -> None:
+        if self._thread.is_alive():
+            self._jobs.put(None)
+            self._thread.join()
+
+
 class SwarmImageSource:
     """A rollout ImageSource: ``source(positions) -> images``; ``close()`` frees the renderer.
 
@@ -412,6 +540,17 @@ class SwarmImageSource:
         if self._renderer is None:
             self._renderer = SwarmRenderer(self.n, self.rc)
         return self._renderer.render(positions)
+
+    @property
+    def phases(self) -> PhaseTimes:
+        """The renderer's ``SwarmRenderer.phases`` (empty before the first image)."""
+        return self._renderer.phases if self._renderer is not None else PhaseTimes()
+
+    def warm_up(self, positions: np.ndarray) -> None:
+        """Start the renderer and draw once (``SwarmRenderer.warm_up``)."""
+        if self._renderer is None:
+            self._renderer = SwarmRenderer(self.n, self.rc)
+        self._renderer.warm_up(positions)
 
     def reset_degradation(self, seed: int | None = None) -> None:
         """See SwarmRenderer.reset_degradation."""

@@ -41,6 +41,7 @@ from vgai_world.core.init import InitialState, sample_initial_state
 from vgai_world.core.npz import save_npz
 from vgai_world.core.radio import Relay
 from vgai_world.core.rollout import Trajectory
+from vgai_world.core.timing import PhaseTimes
 from vgai_world.runtime import batch_codec as BC
 from vgai_world.runtime import protocol as P
 from vgai_world.runtime.host_routes import HostRoutes
@@ -94,6 +95,9 @@ class WorldResult:
     """(T,) seconds per step spent waiting for the agents' actions and outboxes."""
     lateness: np.ndarray | None = None
     """(T, N) uint32, real-time mode: steps since agent i's last on-time action (0: on time)."""
+    profile: dict[str, float] | None = None
+    """Milliseconds per step of each phase of the world's step (``WorldNode.PHASES``; the
+    renderer's own phases, on its calling thread, as ``render/<phase>`` inside ``render``)."""
 
     @property
     def status(self) -> np.ndarray:
@@ -111,7 +115,8 @@ class WorldResult:
                 "fallback_agents": sorted({int(i) for i in np.flatnonzero(self.fallback.any(0))}),
                 **({} if self.lateness is None else {
                     "late_fraction": float((self.lateness > 0).mean()),
-                    "lateness_max": int(self.lateness.max(initial=0))})}
+                    "lateness_max": int(self.lateness.max(initial=0))}),
+                **({} if self.profile is None else {"profile": self.profile})}
 
     def save(self, out: Path, cfg: FlockConfig, rcfg: RuntimeConfig) -> None:
         """out/trajectory.npz (Trajectory.save), out/links.npz, out/summary.json; files of an
@@ -132,6 +137,12 @@ class WorldResult:
 class WorldNode:
     """Owns the step loop (physics and radio); a context manager over its Zenoh declarations."""
 
+    PHASES = ("relay", "publish inbox", "render", "publish obs", "wait", "physics", "records")
+    """The world's step, in order, as ``phases`` times it: the radio's relay, encoding and
+    putting the inboxes, the team's observation (rendering, for vision), encoding and putting
+    the observations, waiting for the agents' replies, the fallback and physics step, and the
+    link and state records."""
+
     def __init__(self, session: zenoh.Session, cfg: FlockConfig, rcfg: RuntimeConfig,
                  controller: str = "remote", images: ImageSource | None = None,
                  init: InitialState | None = None, checkpoint: str | None = None,
@@ -150,6 +161,7 @@ class WorldNode:
         self.t_run = time.perf_counter()
         """perf_counter() at step 0 (set by the caller that starts the run; for progress)."""
         self._decls: list = []
+        self.phases = PhaseTimes()
         self.config_doc = json.dumps({
             "type": "config", "version": P.VERSION, "flock": cfg.to_dict(),
             "runtime": rcfg.to_dict(), "controller": controller, "checkpoint": checkpoint})
@@ -211,6 +223,9 @@ class WorldNode:
         ``start_timeout`` seconds (``wait_timeout`` when 0); after that the world gives up when
         ``wait_timeout`` seconds pass without a new agent appearing."""
         n, rc, alive = self.cfg.n, self.rcfg, self.lockstep.alive
+        warm_up = getattr(self.images, "warm_up", None) if rc.images else None
+        if warm_up is not None:  # GL contexts and drawing threads start while agents do
+            warm_up(self.init.positions)
         first = rc.start_timeout or rc.wait_timeout
         now = time.monotonic()
         t_end, best, t_log = now + first, 0, now + LOG_EVERY_S
@@ -271,17 +286,21 @@ class WorldNode:
     def _step(self, ep: Episode, last: np.ndarray, times: dict[str, np.ndarray]) -> np.ndarray:
         """One lockstep step t; returns the applied actions (the ``hold`` fallback's)."""
         t, n, rcfg = ep.t, self.cfg.n, self.rcfg
+        add = self.phases.add
         t0 = time.perf_counter()
         self.lockstep.begin(t)
         relay = ep.deliver()
+        ta = time.perf_counter()
         self._publish(t, "inbox", self._encode_inboxes(t, relay))
         t1 = time.perf_counter()
         obs = ep.observe()
+        tb = time.perf_counter()
         if obs.images is None:  # own state only: every obs at once, the same bytes
             self._publish(t, "obs", BC.encode_obs_states(t, range(n), obs.positions,
                                                          obs.velocities))
         else:
             self._publish(t, "obs", [P.encode_obs(obs.agent(i)) for i in range(n)])
+        tc = time.perf_counter()
         if rcfg.publish_records:
             self._put(self._links, "published_links",
                       P.encode_link_edges(t, n, relay.links.recv, relay.links.send, relay.codes))
@@ -291,7 +310,13 @@ class WorldNode:
         else:
             actions, outboxes, alive = self.lockstep.collect(rcfg.deadline)
         times["relay"][t], times["obs"][t] = t1 - t0, t2 - t1
-        times["wait"][t] = time.perf_counter() - t2
+        times["wait"][t] = (t3 := time.perf_counter()) - t2
+        add("relay", ta - t0)
+        add("publish inbox", t1 - ta)
+        add("render", tb - t1)
+        add("publish obs", tc - tb)
+        add("records", t2 - tc)
+        add("wait", t3 - t2)
         u = np.zeros((n, 2)) if rcfg.fallback == "zero" else last.copy()
         fallback = np.zeros(n, bool)
         for i in range(n):
@@ -311,11 +336,15 @@ class WorldNode:
         if self._lateness is not None:
             self._on_time[~fallback] = t
             lateness = self._lateness[t] = np.where(fallback, t - self._on_time, 0)
+        t4 = time.perf_counter()
         applied = ep.apply(u, fallback)
+        t5 = time.perf_counter()
         if rcfg.publish_records:
             self._put(self._state, "published_state",
                       P.encode_state(t, ep.positions[t], ep.velocities[t], applied, fallback,
                                      ep.cost, lateness))
+        add("physics", t5 - t4)
+        add("records", time.perf_counter() - t5)
         return applied
 
     def _encode_inboxes(self, t: int, relay: Relay) -> list[bytes]:
@@ -367,7 +396,16 @@ class WorldNode:
             self._wait_recorder_leaves(timeout=RECORDER_FINISH_S)
         return WorldResult(ep.trajectory(self.controller), ep.links, ep.fallback, counters,
                            times["step"], times["relay"], times["obs"], times["wait"],
-                           self._lateness)
+                           self._lateness, self.profile(T))
+
+    def profile(self, steps: int) -> dict[str, float]:
+        """Milliseconds per step of each phase so far (``PHASES``, then ``render/<phase>``:
+        the renderer's own split of ``render``, where the image source keeps one)."""
+        out = self.phases.per_step_ms(steps)
+        rendered = getattr(self.images, "phases", None) if self.rcfg.images else None
+        if rendered is not None:
+            out.update({f"render/{k}": v for k, v in rendered.per_step_ms(steps).items()})
+        return out
 
     def _wait_agents_leave(self, timeout: float) -> None:
         """After ``end``: give hosts a moment to receive it and drop their tokens, so closing
