@@ -199,16 +199,21 @@ def test_viz_png_has_axes_scale_bar_velocity_legend_and_the_cost(recorded, tmp_p
     assert p[1] == q[1] and q[0] - p[0] == int(speed * viz.ARROW_S * scale) >= 30
 
 
-@pytest.mark.parametrize("frac", [0.3, 0.7])
-def test_truncated_recording_replays_and_visualises_with_a_warning(recorded, tmp_path, frac):
-    data = recorded.mcap.read_bytes()
+def _cut_short(src: Path, dst: Path, frac: float) -> Path:
+    """``dst``: ``src`` cut at ``frac`` of its data section, as a crash would leave it."""
+    data = src.read_bytes()
     # cut inside the data section: in a short run the summary (schemas, indexes, statistics)
     # can be over a third of the file, and a cut there loses no message. MCAP's footer record
     # (opcode, length, summary_start, summary_offset_start, summary_crc) precedes the 8-byte
     # closing magic; summary_start is its first field.
     summary_start = int.from_bytes(data[-28:-20], "little") or len(data)
-    cut = tmp_path / "cut.mcap"
-    cut.write_bytes(data[:int(summary_start * frac) + 3])
+    dst.write_bytes(data[:int(summary_start * frac) + 3])
+    return dst
+
+
+@pytest.mark.parametrize("frac", [0.3, 0.7])
+def test_truncated_recording_replays_and_visualises_with_a_warning(recorded, tmp_path, frac):
+    cut = _cut_short(recorded.mcap, tmp_path / "cut.mcap", frac)
     run, full = load_run(cut), load_run(recorded.mcap)
     assert run.recording.truncated and not full.recording.truncated
     assert 0 < len(run.steps) <= len(full.steps)
@@ -221,6 +226,158 @@ def test_truncated_recording_replays_and_visualises_with_a_warning(recorded, tmp
     assert r.returncode == 0, r.stdout + r.stderr
     assert "replay check passed" in r.stdout and "truncated recording" in r.stdout
     assert "WARNING" in r.stderr
+
+
+def _scalars(chunks: list, entity: str) -> dict[int, float]:
+    """step -> value of the Scalars logged at ``entity`` (its static series style skipped)."""
+    out: dict[int, float] = {}
+    for c in chunks:
+        if c.entity_path == entity:
+            batch = c.to_record_batch()
+            col = next((n for n in batch.schema.names if n.endswith(":scalars")), None)
+            if col is None:
+                continue
+            for step, v in zip(batch.column("step").to_pylist(), batch.column(col).to_pylist(),
+                               strict=True):
+                out[step] = v[0]
+    return out
+
+
+def _blueprint_views(reader) -> dict[str, dict]:
+    """view id -> {"class", "origin": str, "query": list of expressions} of the .rrd's
+    blueprint (each a list-of-one column but the query)."""
+    views: dict[str, dict] = {}
+    for c in reader.stream(store=reader.blueprints()[0]):
+        parts = c.entity_path.strip("/").split("/")
+        if parts[0] != "view":
+            continue
+        batch = c.to_record_batch()
+        v = views.setdefault(parts[1], {})
+        for key, col in (("class", "ViewBlueprint:class_identifier"),
+                         ("origin", "ViewBlueprint:space_origin"),
+                         ("query", "ViewContents:query")):
+            if col in batch.schema.names:
+                value = batch.column(col).to_pylist()[-1]
+                v[key] = value if key == "query" else value[0]
+    return views
+
+
+def test_viz_compare_puts_each_run_under_its_name_with_its_own_cost(recorded, recorded_lossy,
+                                                                     tmp_path):
+    """Two runs with the same run id (same seed, another radio) in one .rrd: each under its own
+    runs/<name>/ (the second renamed rec-2), every step of each, each run's cost equal to its
+    own recording's, and a blueprint of one 2-D view per run and one plot of both costs."""
+    from rerun.chunk import RrdReader
+
+    from vgai_world.recording.viz import cost_so_far
+
+    out, png = tmp_path / "cmp.rrd", tmp_path / "cmp.png"
+    r = vgai("viz", str(recorded.mcap), str(recorded_lossy.mcap), "--out", str(out),
+             "--png", str(png))
+    assert r.returncode == 0, r.stderr
+    assert recorded.run == recorded_lossy.run == "rec"
+    assert f"  rec: {recorded.mcap}," in r.stdout and f"  rec-2: {recorded_lossy.mcap}," in r.stdout
+    reader = RrdReader(out)
+    assert len(reader.recordings()) == 1 and len(reader.blueprints()) == 1
+    chunks = list(reader.stream())
+    entities = {c.entity_path for c in chunks}
+    names = {"rec": recorded, "rec-2": recorded_lossy}
+    for name in names:
+        want = {f"/runs/{name}{e}" for e in EXPECTED_ENTITIES}
+        assert want <= entities, want - entities
+    assert all(e.startswith("/runs/") or e.startswith("/__") for e in entities), entities
+    costs = {}
+    for name, rec in names.items():
+        costs[name] = _scalars(chunks, f"/runs/{name}/metrics/cost")
+        assert sorted(costs[name]) == list(range(rec.cfg.steps))
+        np.testing.assert_allclose([costs[name][t] for t in range(rec.cfg.steps)],
+                                   cost_so_far(load_run(rec.mcap)), rtol=1e-6)
+    # the radios differ, so the costs do: a run logged under the other's name would show
+    assert costs["rec"][recorded.cfg.steps - 1] != pytest.approx(
+        costs["rec-2"][recorded.cfg.steps - 1], rel=1e-3)
+    views = _blueprint_views(reader)
+    swarm = sorted(v["origin"] for v in views.values() if v.get("class") == "2D")
+    assert swarm == ["/runs/rec-2/swarm", "/runs/rec/swarm"]
+    (plot,) = [v for v in views.values() if v.get("class") == "TimeSeries"]
+    assert sorted(plot["query"]) == ["/runs/rec-2/metrics/cost", "/runs/rec/metrics/cost"]
+    img = cv2.imread(str(png))
+    assert img is not None and img.shape == (900 + 450, 2 * 900, 3)
+
+
+def test_viz_compare_png_has_one_panel_per_run_and_one_plot_of_every_cost(
+        recorded, recorded_lossy, tmp_path, monkeypatch):
+    """`vgai viz A B --png`: one titled trajectory panel per run side by side, then one plot
+    with a curve in each run's colour and a legend of each run's final cost."""
+    from vgai_world.recording import compare, viz
+
+    texts = []
+    put = cv2.putText
+    monkeypatch.setattr(cv2, "putText", lambda img, t, *a, **k: (texts.append(t),
+                                                                 put(img, t, *a, **k))[1])
+    runs = [load_run(recorded.mcap), load_run(recorded_lossy.mcap)]
+    names = compare.run_names(runs)
+    assert names == ["rec", "rec-2"]
+    compare.write_compare_png(runs, names, tmp_path / "cmp.png", size=600)
+    img = cv2.imread(str(tmp_path / "cmp.png"))
+    assert img.shape == (600 + 300, 2 * 600, 3)
+    titles = [m.groups() for t in texts
+              if (m := re.fullmatch(r"run (\S+): N=4, 15 steps, cost \(velocity spread\) (\S+)",
+                                    t))]
+    finals = [viz.cost_so_far(run)[-1] for run in runs]
+    assert [n for n, _ in titles] == names
+    assert [float(c) for _, c in titles] == pytest.approx(finals, rel=1e-3)
+    for k in range(2):  # each panel drew its trajectories, in its own half
+        assert (img[60:540, k * 600 + 5:(k + 1) * 600 - 5] < 200).any()
+    legend = [t for t in texts if re.fullmatch(r"rec(-2)?: [0-9.]+", t)]
+    assert legend == [f"{n}: {c:.4g}" for n, c in zip(names, finals, strict=True)]
+    plot = img[600:].astype(int)
+    for colour in compare.palette(2)[:, ::-1]:  # BGR: each run's curve, right of the legend
+        near = (np.abs(plot[:, 400:] - colour).sum(-1) < 30)
+        assert near.sum() > 100, colour
+
+
+def test_viz_compare_shows_a_truncated_run_with_a_warning(recorded, recorded_lossy, tmp_path):
+    cut = _cut_short(recorded_lossy.mcap, tmp_path / "cut.mcap", 0.5)
+    r = vgai("viz", str(recorded.mcap), str(cut), "--out", str(tmp_path / "cmp.rrd"))
+    assert r.returncode == 0, r.stderr
+    assert "WARNING" in r.stderr
+    (line,) = [ln for ln in r.stdout.splitlines() if ln.startswith("  rec-2: ")]
+    assert "truncated recording" in line and "shown up to its last complete chunk" in line
+    from rerun.chunk import RrdReader
+
+    chunks = list(RrdReader(tmp_path / "cmp.rrd").stream())
+    steps = {name: set() for name in ("rec", "rec-2")}
+    for c in chunks:
+        for name in steps:
+            if c.entity_path == f"/runs/{name}/swarm/agents":
+                steps[name] |= set(c.to_record_batch().column("step").to_pylist())
+    assert steps["rec"] == set(range(recorded.cfg.steps))
+    assert steps["rec-2"] == set(range(len(load_run(cut).steps)))
+    assert 0 < len(steps["rec-2"]) < recorded_lossy.cfg.steps
+
+
+def test_viz_compare_bad_input_is_a_one_line_error(recorded, tmp_path):
+    missing = tmp_path / "nope" / "run.mcap"
+    for argv, says in (([str(recorded.mcap), str(missing), "--out", str(tmp_path / "a.rrd")],
+                        f"{missing}: no such recording"),
+                       ([str(recorded.mcap), str(recorded.mcap)], "give --out FILE.rrd")):
+        r = vgai("viz", *argv)
+        err = [ln for ln in r.stderr.splitlines() if ln.startswith("vgai viz:")]
+        assert r.returncode == 2 and len(err) == 1 and says in err[0], r.stderr
+        assert "Traceback" not in r.stderr
+    assert not list(tmp_path.glob("*.rrd"))
+
+
+@pytest.mark.parametrize(("given", "shown"), [
+    (["a", "b"], ["a", "b"]),
+    (["rec", "rec"], ["rec", "rec-2"]),
+    (["a", "a", "a"], ["a", "a-2", "a-3"]),
+    (["a", "a", "a-2"], ["a", "a-3", "a-2"]),  # a name given as is is never taken by a repeat
+])
+def test_compare_names_are_unique_in_the_order_given(given, shown):
+    from vgai_world.recording.compare import unique_names
+
+    assert unique_names(given) == shown
 
 
 def test_sigterm_finishes_the_file_and_malformed_payloads_are_kept(topology, tmp_path):

@@ -1,8 +1,9 @@
-"""Turn an MCAP recording into a Rerun recording (.rrd, with a blueprint) and a PNG figure, or
-stream a run to a Rerun viewer while it goes (--live).
+"""Turn an MCAP recording into a Rerun recording (.rrd, with a blueprint) and a PNG figure, put
+several runs side by side in one, or stream a run to a Rerun viewer while it goes (--live).
 
     vgai viz recordings/r1/run.mcap --out recordings/r1/run.rrd
     vgai viz recordings/r1/run.mcap --out run.rrd --png run.png
+    vgai viz recordings/a/run.mcap recordings/b/run.mcap --out cmp.rrd --png cmp.png   # compare
     vgai viz recordings/r1/run.mcap --spawn          # open the viewer (needs a display)
     rerun recordings/r1/run.rrd                      # ... or later, with rerun-sdk's viewer
     vgai viz --live --run r1 --connect tcp/127.0.0.1:7447 --serve 9877   # then, anywhere:
@@ -13,7 +14,16 @@ The .rrd holds the swarm in 2-D (agents, trails, velocity arrows) and 3-D (agent
 altitude, camera frusta), each step's radio links (delivered green, dropped red), camera images
 if recorded, the cost curve and message counters, on a `step` timeline (entities listed in
 vgai_world/recording/viz.py). A truncated recording is shown up to its last complete chunk,
-with a warning. --live subscribes to the run's world outputs over Zenoh (a process of its own,
+with a warning.
+
+Several recordings (the same seed under two radios, two controllers, ...) go into one .rrd
+(--out required) on one shared `step` timeline: each run's entities under `runs/<name>/`
+(name: the recording's run id, else its file stem; a repeated name gets `-2`, `-3`, ...), a
+blueprint with one 2-D swarm view per run side by side and every run's cost on one plot; --png
+draws one trajectory panel per run (one scale for all) above one cost plot of every run
+(vgai_world/recording/compare.py). One recording gives exactly the single-run output.
+
+--live subscribes to the run's world outputs over Zenoh (a process of its own,
 like the recorder) and logs the same entities as the run goes (vgai_world/recording/live.py).
 Needs the Rerun SDK, an optional extra: `pip install 'vgai[viz]'` (the dev install has it; the
 container image does not).
@@ -28,25 +38,31 @@ import subprocess
 import sys
 import threading
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from vgai_world.core.config import ConfigError
 from vgai_world.runtime.processes import EXIT_DELAY_HELP, hold
 from vgai_world.runtime.transport import add_endpoint_args, endpoints_from_args, open_session
 
+if TYPE_CHECKING:
+    from vgai_world.recording.reader import RunData
+
 log = logging.getLogger(__name__)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("recording", type=Path, nargs="?", default=None,
-                   help="recordings/<run>/run.mcap (not with --live)")
+    p.add_argument("recordings", type=Path, nargs="*", default=[], metavar="RECORDING",
+                   help="recordings/<run>/run.mcap (not with --live); several: the runs side by "
+                        "side in one .rrd, each under runs/<name>/, on one step timeline")
     p.add_argument("--out", type=Path, default=None,
-                   help="the .rrd to write (default: next to the recording, run.rrd; with "
-                        "--live: only if given)")
+                   help="the .rrd to write (default: next to the recording, run.rrd; required "
+                        "with several recordings; with --live: only if given)")
     p.add_argument("--spawn", action=argparse.BooleanOptionalAction, default=False,
                    help="open the Rerun viewer (the `rerun` binary of rerun-sdk; needs a "
                         "display, else exit 2)")
     p.add_argument("--png", type=Path, default=None,
-                   help="also write a static trajectory figure here (no viewer needed)")
+                   help="also write a static trajectory figure here (no viewer needed; "
+                        "several recordings: one panel per run above one cost plot)")
     live = p.add_argument_group("live view")
     live.add_argument("--live", action=argparse.BooleanOptionalAction, default=False,
                       help="stream run --run to Rerun while it goes, from its Zenoh messages")
@@ -82,38 +98,80 @@ def run(args: argparse.Namespace) -> int:
                           "'vgai[viz]'") from None
     if args.live:
         return _live(args)
-    from vgai_world.recording.live import NO_DISPLAY, has_display
-    from vgai_world.recording.reader import load_run
-    from vgai_world.recording.viz import write_png, write_rrd
-
-    if args.recording is None:
+    if not args.recordings:
         raise ConfigError("give a recording (recordings/<run>/run.mcap), or --live --run RUN")
-    if not args.recording.is_file():
-        raise ConfigError(f"{args.recording}: no such recording; record one with `vgai record` "
-                          f"or `vgai swarm --record`")
+    for path in args.recordings:  # every path before any is read: a typo costs no waiting
+        if not path.is_file():
+            raise ConfigError(f"{path}: no such recording; record one with `vgai record` "
+                              f"or `vgai swarm --record`")
+    if len(args.recordings) > 1:
+        return _compare(args)
+    from vgai_world.recording.viz import write_png, write_rrd
     from vgai_world.runtime.paths import check_out_file, keep_old
 
-    out = check_out_file(args.out or args.recording.with_suffix(".rrd"), "--out")
-    try:
-        data = load_run(args.recording)
-    except ValueError as e:
-        raise ConfigError(str(e)) from None
+    (recording,) = args.recordings
+    out = check_out_file(args.out or recording.with_suffix(".rrd"), "--out")
+    data = _load(recording)
     keep_old(out)  # an earlier .rrd is kept beside the new one, as recordings are
     write_rrd(data, out)
-    note = (f" (truncated recording: {data.recording.problem}; shown up to its last complete "
-            f"chunk)" if data.recording.truncated else "")
-    print(f"wrote {out}: run {data.run}, N={data.n}, {len(data.steps)} steps{note}")
+    print(f"wrote {out}: run {data.run}, N={data.n}, {len(data.steps)} steps{_note(data)}")
     if args.png is not None:
         write_png(data, args.png)
         print(f"wrote {args.png}")
     if args.spawn:
-        if not has_display():
-            raise ConfigError(NO_DISPLAY.replace("FILE.rrd", str(out)))
-        try:
-            subprocess.Popen([sys.executable, "-m", "rerun", str(out)], start_new_session=True)
-        except OSError as e:
-            raise ConfigError(f"could not start the Rerun viewer ({e}); open {out} with "
-                              f"`rerun {out}`") from None
+        _spawn(out)
+    return 0
+
+
+def _load(path: Path) -> RunData:
+    from vgai_world.recording.reader import load_run
+
+    try:
+        return load_run(path)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+
+
+def _note(data: RunData) -> str:
+    return (f" (truncated recording: {data.recording.problem}; shown up to its last complete "
+            f"chunk)" if data.recording.truncated else "")
+
+
+def _spawn(out: Path) -> None:
+    from vgai_world.recording.live import NO_DISPLAY, has_display
+
+    if not has_display():
+        raise ConfigError(NO_DISPLAY.replace("FILE.rrd", str(out)))
+    try:
+        subprocess.Popen([sys.executable, "-m", "rerun", str(out)], start_new_session=True)
+    except OSError as e:
+        raise ConfigError(f"could not start the Rerun viewer ({e}); open {out} with "
+                          f"`rerun {out}`") from None
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from vgai_world.recording.compare import run_names, write_compare_png, write_compare_rrd
+    from vgai_world.runtime.paths import check_out_file, keep_old
+
+    if args.out is None:  # no one recording's directory is the obvious home of a comparison
+        raise ConfigError(f"{len(args.recordings)} recordings go into one .rrd: give --out "
+                          f"FILE.rrd")
+    out = check_out_file(args.out, "--out")
+    if args.png is not None:
+        check_out_file(args.png, "--png")
+    runs = [_load(path) for path in args.recordings]
+    names = run_names(runs)
+    keep_old(out)
+    write_compare_rrd(runs, names, out)
+    print(f"wrote {out}: {len(runs)} runs side by side, under runs/<name>/")
+    for path, data, name in zip(args.recordings, runs, names, strict=True):
+        print(f"  {name}: {path}, run {data.run}, N={data.n}, {len(data.steps)} "
+              f"steps{_note(data)}")
+    if args.png is not None:
+        write_compare_png(runs, names, args.png)
+        print(f"wrote {args.png}: one panel per run, one cost plot")
+    if args.spawn:
+        _spawn(out)
     return 0
 
 

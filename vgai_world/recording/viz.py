@@ -63,7 +63,8 @@ def cost_so_far(run: RunData) -> np.ndarray:
     return out
 
 
-def _last(a: np.ndarray) -> float:
+def last_finite(a: np.ndarray) -> float:
+    """The last finite value of ``a``, NaN if none (a truncated run's cost ends in NaN)."""
     finite = a[np.isfinite(a)]
     return float(finite[-1]) if len(finite) else float("nan")
 
@@ -98,8 +99,10 @@ class RunLogger:
     the live viewer (``recording.live``) both use it, so the two show the same entities.
     """
 
-    def __init__(self, rec: Any, n: int, altitude: float = ALTITUDE) -> None:
+    def __init__(self, rec: Any, n: int, altitude: float = ALTITUDE, prefix: str = "") -> None:
         self.rec, self.n, self.altitude = rec, n, altitude
+        self.prefix = prefix
+        """Put before every entity path (``runs/<name>/`` when runs share one recording)."""
         self.colors = palette(n)
         self.labels = [str(i) for i in range(n)]
         self._trail: list[np.ndarray] = []
@@ -110,37 +113,39 @@ class RunLogger:
     def _z(self, pos: np.ndarray) -> np.ndarray:
         return np.column_stack([pos, np.full(len(pos), self.altitude)])
 
+    def _log(self, path: str, *args: Any, **kwargs: Any) -> None:
+        self.rec.log(self.prefix + path, *args, **kwargs)
+
     def log_summary(self, summary: dict[str, Any]) -> None:
         """The static summary text (JSON of ``summary``)."""
         import rerun as rr
 
-        self.rec.log("summary", rr.TextDocument(json.dumps(summary, indent=1)), static=True)
+        self._log("summary", rr.TextDocument(json.dumps(summary, indent=1)), static=True)
 
     def log_state(self, t: int, pos: np.ndarray, vel: np.ndarray, cost: float | None = None
                   ) -> None:
         """Agents, trails and velocities (2-D and 3-D), spread and cost of step ``t``."""
         import rerun as rr
 
-        rec = self.rec
-        rec.set_time("step", sequence=int(t))
+        self.rec.set_time("step", sequence=int(t))
         self._trail.append(np.asarray(pos))
         trail = np.stack(self._trail)
-        rec.log("swarm/agents", rr.Points2D(pos, radii=0.06, colors=self.colors,
-                                            labels=self.labels))
-        rec.log("swarm/trails", rr.LineStrips2D([trail[:, i] for i in range(self.n)],
-                                                colors=self.colors, radii=0.015))
-        rec.log("swarm/velocity", rr.Arrows2D(origins=pos, vectors=vel * ARROW_S,
-                                              colors=self.colors))
-        p3 = self._z(pos)
-        rec.log("world3d/agents", rr.Points3D(p3, radii=0.15, colors=self.colors,
+        self._log("swarm/agents", rr.Points2D(pos, radii=0.06, colors=self.colors,
                                               labels=self.labels))
+        self._log("swarm/trails", rr.LineStrips2D([trail[:, i] for i in range(self.n)],
+                                                  colors=self.colors, radii=0.015))
+        self._log("swarm/velocity", rr.Arrows2D(origins=pos, vectors=vel * ARROW_S,
+                                                colors=self.colors))
+        p3 = self._z(pos)
+        self._log("world3d/agents", rr.Points3D(p3, radii=0.15, colors=self.colors,
+                                                labels=self.labels))
         v3 = np.column_stack([vel * ARROW_S, np.zeros(len(vel))])
-        rec.log("world3d/velocity", rr.Arrows3D(origins=p3, vectors=v3, colors=self.colors))
+        self._log("world3d/velocity", rr.Arrows3D(origins=p3, vectors=v3, colors=self.colors))
         for i in sorted(self._cameras):
-            rec.log(f"world3d/agent_{i}", rr.Transform3D(translation=p3[i]))
+            self._log(f"world3d/agent_{i}", rr.Transform3D(translation=p3[i]))
         if cost is not None and np.isfinite(cost):
-            rec.log("metrics/cost", rr.Scalars(float(cost)))
-        rec.log("metrics/spread", rr.Scalars(float(velocity_spread(vel))))
+            self._log("metrics/cost", rr.Scalars(float(cost)))
+        self._log("metrics/spread", rr.Scalars(float(velocity_spread(vel))))
 
     def log_links(self, t: int, pos: np.ndarray, recv: np.ndarray, send: np.ndarray,
                   status: np.ndarray) -> None:
@@ -149,8 +154,7 @@ class RunLogger:
         ``link_edges`` layout, ``codec.link_edges``)."""
         import rerun as rr
 
-        rec = self.rec
-        rec.set_time("step", sequence=int(t))
+        self.rec.set_time("step", sequence=int(t))
         shown = self._link_classes
         for name, (codes, colour, radius) in LINK_CLASSES.items():
             sel = np.isin(status, codes)
@@ -158,29 +162,28 @@ class RunLogger:
                 continue
             shown.add(name)
             seg = list(_segments(pos, recv[sel], send[sel]))
-            rec.log(f"swarm/links/{name}", rr.LineStrips2D(seg, colors=colour, radii=radius))
-            rec.log(f"world3d/links/{name}", rr.LineStrips3D([self._z(x) for x in seg],
-                                                             colors=colour, radii=radius * 1.25))
-            rec.log(f"counters/{name}", rr.Scalars(float(sel.sum())))
+            self._log(f"swarm/links/{name}", rr.LineStrips2D(seg, colors=colour, radii=radius))
+            self._log(f"world3d/links/{name}", rr.LineStrips3D([self._z(x) for x in seg],
+                                                               colors=colour, radii=radius * 1.25))
+            self._log(f"counters/{name}", rr.Scalars(float(sel.sum())))
 
     def log_image(self, t: int, i: int, img: np.ndarray, pos: np.ndarray | None = None) -> None:
         """Agent i's camera strip at t; the first one also logs its 4 camera frusta."""
         import rerun as rr
 
-        rec = self.rec
-        rec.set_time("step", sequence=int(t))
+        self.rec.set_time("step", sequence=int(t))
         if i not in self._cameras:
             self._cameras.add(i)
             h, w = img.shape[0], img.shape[1] // len(CAMERAS)
             for name, az in CAMERAS:
                 ent = f"world3d/agent_{i}/{name}"
-                rec.log(ent, rr.Transform3D(mat3x3=optical_rotation(az)), static=True)
-                rec.log(ent, rr.Pinhole(focal_length=w / 2, width=w, height=h,
-                                        camera_xyz=rr.ViewCoordinates.RDF,
-                                        image_plane_distance=0.4), static=True)
+                self._log(ent, rr.Transform3D(mat3x3=optical_rotation(az)), static=True)
+                self._log(ent, rr.Pinhole(focal_length=w / 2, width=w, height=h,
+                                          camera_xyz=rr.ViewCoordinates.RDF,
+                                          image_plane_distance=0.4), static=True)
             if pos is not None:
-                rec.log(f"world3d/agent_{i}", rr.Transform3D(translation=self._z(pos)[i]))
-        rec.log(f"camera/agent_{i}", rr.Image(img))
+                self._log(f"world3d/agent_{i}", rr.Transform3D(translation=self._z(pos)[i]))
+        self._log(f"camera/agent_{i}", rr.Image(img))
 
     def log_counts(self, t: int, counts: dict[str, int]) -> None:
         """Messages of each type recorded at step ``t``."""
@@ -188,26 +191,24 @@ class RunLogger:
 
         self.rec.set_time("step", sequence=int(t))
         for typ, c in sorted(counts.items()):
-            self.rec.log(f"counters/{typ}", rr.Scalars(float(c)))
+            self._log(f"counters/{typ}", rr.Scalars(float(c)))
 
 
-def write_rrd(run: RunData, out: Path) -> None:
-    """Log the run to a Rerun recording saved at ``out`` (blueprint included)."""
-    import rerun as rr
+def n_cameras(run: RunData) -> int:
+    """How many agents have a recorded camera strip (the blueprint's camera grid)."""
+    return len({i for imgs in run.images.values() for i in imgs})
 
-    n_cams = len({i for imgs in run.images.values() for i in imgs})
-    rec = rr.RecordingStream("vgai", recording_id=f"vgai-{run.run}")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    rec.save(out, default_blueprint=blueprint(n_cams))
-    lg = RunLogger(rec, run.n)
+
+def log_run(lg: RunLogger, run: RunData, extra: dict[str, Any] | None = None) -> None:
+    """Log every recorded step of ``run`` with ``lg``, after its summary (``extra`` appended)."""
     cost = cost_so_far(run)
     end = run.end or {}
     lg.log_summary({"run": run.run, "n": run.n, "steps recorded": int(len(run.steps)),
-                    "ts": run.ts, "final cost": _last(cost),
+                    "ts": run.ts, "final cost": last_finite(cost),
                     "truncated": run.recording.truncated,
                     "world counters": dict(zip(end.get("counter_names", []),
                                                end.get("counters", []), strict=False)),
-                    "messages per topic": len(run.counts)})
+                    "messages per topic": len(run.counts), **(extra or {})})
     for k, t in enumerate(run.steps):
         pos = run.positions[k]
         for i, img in sorted(run.images.get(int(t), {}).items()):
@@ -218,17 +219,36 @@ def write_rrd(run: RunData, out: Path) -> None:
             lg.log_links(int(t), pos, e.recv, e.send, run.links.values(k))
         lg.log_counts(int(t), {typ: int(per[k]) for typ, per in run.per_step.items()
                                if typ != "end"})
+
+
+def write_rrd(run: RunData, out: Path) -> None:
+    """Log the run to a Rerun recording saved at ``out`` (blueprint included)."""
+    import rerun as rr
+
+    rec = rr.RecordingStream("vgai", recording_id=f"vgai-{run.run}")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    rec.save(out, default_blueprint=blueprint(n_cameras(run)))
+    log_run(RunLogger(rec, run.n), run)
     rec.flush()
     rec.disconnect()
 
 
-def write_png(run: RunData, out: Path, size: int = 900) -> None:
-    """Trajectories (start: ring, end: dot + velocity arrow) drawn with OpenCV."""
+def extent(runs: list[RunData]) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) corners of the box holding every path and final velocity arrow of ``runs``."""
+    pts = np.concatenate([np.concatenate([r.positions.reshape(-1, 2),
+                                          r.positions[-1] + r.velocities[-1] * ARROW_S])
+                          for r in runs])
+    return pts.min(0), pts.max(0)
+
+
+def draw_panel(run: RunData, name: str, size: int = 900,
+               box: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """(size, size, 3) BGR figure of the run's trajectories (start: ring, end: dot + velocity
+    arrow), titled ``run <name>``, framing ``box`` (``extent``; default the run's own)."""
     import cv2
 
     tips = run.positions[-1] + run.velocities[-1] * ARROW_S
-    pts = np.concatenate([run.positions.reshape(-1, 2), tips])
-    lo, hi = pts.min(0), pts.max(0)
+    lo, hi = box if box is not None else extent([run])
     span = float(max(hi - lo)) or 1.0
     margin = 60
     scale = (size - 2 * margin) / span
@@ -263,14 +283,27 @@ def write_png(run: RunData, out: Path, size: int = 900) -> None:
                     cv2.LINE_AA, tipLength=0.25)
     cv2.putText(img, f"final velocity, {ref:g} m/s (arrow: {ARROW_S:g} s of travel)",
                 (x0, y - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
-    title = (f"run {run.run}: N={run.n}, {len(run.steps)} steps, cost (velocity spread) "
-             f"{_last(cost_so_far(run)):.4g}"
+    title = (f"run {name}: N={run.n}, {len(run.steps)} steps, cost (velocity spread) "
+             f"{last_finite(cost_so_far(run)):.4g}"
              + (" (truncated)" if run.recording.truncated else ""))
     cv2.putText(img, title, (margin, 30), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1,
                 cv2.LINE_AA)
+    return img
+
+
+def save_png(img: np.ndarray, out: Path) -> None:
+    """Write the BGR figure ``img`` to ``out`` (its directory created); OSError if it cannot."""
+    import cv2
+
     out.parent.mkdir(parents=True, exist_ok=True)
     if not cv2.imwrite(str(out), img):
         raise OSError(f"could not write {out}")
 
 
-__all__ = ["RunLogger", "blueprint", "cost_so_far", "palette", "write_png", "write_rrd"]
+def write_png(run: RunData, out: Path, size: int = 900) -> None:
+    """Trajectories (start: ring, end: dot + velocity arrow) drawn with OpenCV."""
+    save_png(draw_panel(run, run.run, size), out)
+
+
+__all__ = ["RunLogger", "blueprint", "cost_so_far", "draw_panel", "extent", "last_finite",
+           "log_run", "n_cameras", "palette", "save_png", "write_png", "write_rrd"]
