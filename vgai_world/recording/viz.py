@@ -24,6 +24,9 @@ them, for ``write_rrd`` and for the live view of ``recording.live``):
     counters/<type>         Scalars, messages of that type recorded at step t
     counters/delivered, counters/dropped, counters/<class>   Scalars, links per outcome at t
     summary                 TextDocument (static): run, N, steps, the world's end counters
+
+Several runs in one recording (``recording.compare``, ``vgai viz A B ...``) each have these
+entities under ``runs/<name>/`` (``RunLogger``'s ``prefix``).
 """
 
 from __future__ import annotations
