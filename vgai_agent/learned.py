@@ -70,6 +70,8 @@ class LearnedController:
         msg_dim = policy.gnn.msg_dim
         self.payload_nbytes = msg_dim * 4 if policy.vision else (STATE_LEN + msg_dim) * 8
         """Bytes of one agent's outbox (``LearnedAgent.step``; see the module docstring)."""
+        self.phases = PhaseTimes()
+        """Wall time of ``act`` in the front-end (``cnn`` or ``features``) and the ``gnn``."""
 
     def reset(self, n: int) -> None:
         self._sent, self._hidden = self.policy.gnn.initial_state(n)
@@ -87,9 +89,14 @@ class LearnedController:
             obs = torch.from_numpy(relative_features(step.positions, step.velocities, edges))
         s = sparse_shift(edges, self.gso)
         n = len(step.positions)
+        x, received, hidden = _padded(obs, shift(s, self._sent), self._hidden)
+        t0 = time.perf_counter()
         with torch.no_grad():
-            u, sent, hidden = self.policy.step(*_padded(obs, shift(s, self._sent),
-                                                        self._hidden))
+            feats = self.policy.features(x)
+            t1 = time.perf_counter()
+            u, sent, hidden = self.policy.decide(feats, received, hidden)
+        self.phases.add("cnn" if self.needs_images else "features", t1 - t0)
+        self.phases.add("gnn", time.perf_counter() - t1)
         self._sent, self._hidden = sent[:n], hidden[:n]
         return u[:n].double().numpy()
 

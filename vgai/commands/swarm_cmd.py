@@ -289,6 +289,7 @@ def _commands(args: argparse.Namespace, cfg: FlockConfig, rcfg: RuntimeConfig, o
                                  acl=None if secrets is None else secrets.router_config,
                                  controller=args.controller, out=out,
                                  checkpoint=args.checkpoint, verbose=verbose)
+    profiled = getattr(args, "profile", False)
     cmds["agents"] = [vgai_command("agent", config=config, connect=ep, run=rcfg.run,
                                    controller=args.controller, checkpoint=args.checkpoint,
                                    verbose=verbose, quiet=not args.verbose or None,
@@ -296,7 +297,7 @@ def _commands(args: argparse.Namespace, cfg: FlockConfig, rcfg: RuntimeConfig, o
                                    vectorize=None if getattr(args, "vectorize", True) else False,
                                    ids=f"{block.start}:{block.stop}", connect_timeout=wait,
                                    credentials=None if secrets is None else secrets.host(block),
-                                   profile=_host_profile(out, block) if args.profile else None)
+                                   profile=_host_profile(out, block) if profiled else None)
                       for block in host_blocks(cfg.n, hosts)]
     return cmds
 

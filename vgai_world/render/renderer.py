@@ -355,11 +355,12 @@ class SwarmRenderer:
         """One pass's strips into ``out``: chunk 0 drawn here, the others by the workers."""
         k = len(agents)
         cuts = np.linspace(0, k, min(self.threads, k) + 1).round().astype(int)
-        chunks = [(int(c0), int(c1)) for c0, c1 in zip(cuts[:-1], cuts[1:]) if c1 > c0]
+        chunks = [(int(c0), int(c1)) for c0, c1 in zip(cuts[:-1], cuts[1:], strict=True)
+                  if c1 > c0]
         if len(chunks) > 1 and not self._workers:
             self._workers = [_DrawWorker(self.n, self.rc) for _ in range(self.threads - 1)]
         h = self.rc.height
-        for worker, (c0, c1) in zip(self._workers, chunks[1:]):
+        for worker, (c0, c1) in zip(self._workers, chunks[1:], strict=False):
             worker.submit(p, agents[c0:c1], k - c1, out[c0 * h:c1 * h])
         c0, c1 = chunks[0]
         try:
