@@ -19,6 +19,7 @@ import json
 import logging
 import time
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -36,6 +37,7 @@ from vgai_agent.neighbour_state import (
 )
 from vgai_agent.registry import LEARNED, register
 from vgai_world.core.config import ConfigError, FlockConfig
+from vgai_world.core.cpus import worker_threads
 from vgai_world.core.constants import U_MAX
 from vgai_world.core.controller import AgentObs, Message, StepInput
 from vgai_world.core.dynamics import saturate
@@ -72,6 +74,9 @@ class LearnedController:
         """Bytes of one agent's outbox (``LearnedAgent.step``; see the module docstring)."""
         self.phases = PhaseTimes()
         """Wall time of ``act`` in the front-end (``cnn`` or ``features``) and the ``gnn``."""
+        self.cnn_threads = worker_threads("VGAI_CNN_THREADS")
+        """Threads the batched form's CNN runs its row chunks on (``_features``)."""
+        self._pool: ThreadPoolExecutor | None = None
 
     def reset(self, n: int) -> None:
         self._sent, self._hidden = self.policy.gnn.initial_state(n)
@@ -92,13 +97,28 @@ class LearnedController:
         x, received, hidden = _padded(obs, shift(s, self._sent), self._hidden)
         t0 = time.perf_counter()
         with torch.no_grad():
-            feats = self.policy.features(x)
+            feats = self._features(x)
             t1 = time.perf_counter()
             u, sent, hidden = self.policy.decide(feats, received, hidden)
         self.phases.add("cnn" if self.needs_images else "features", t1 - t0)
         self.phases.add("gnn", time.perf_counter() - t1)
         self._sent, self._hidden = sent[:n], hidden[:n]
         return u[:n].double().numpy()
+
+    def _features(self, x: torch.Tensor) -> torch.Tensor:
+        """``policy.features`` of the team's rows, a vision CNN's in contiguous chunks of at
+        least ``MIN_ROWS`` rows on ``cnn_threads`` threads when torch runs on one thread (the
+        in-process drivers' setting): each chunk's rows are the bits one call over all the
+        rows gives (``MIN_ROWS``), so the thread count changes no result (tested)."""
+        chunks = min(self.cnn_threads, len(x) // MIN_ROWS) if self.needs_images else 1
+        if chunks <= 1 or torch.get_num_threads() != 1:
+            return self.policy.features(x)
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(self.cnn_threads, thread_name_prefix="vgai-cnn")
+        cuts = np.linspace(0, len(x), chunks + 1).round().astype(int)
+        parts = [self._pool.submit(_features_no_grad, self.policy, x[a:b])
+                 for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
+        return torch.cat([p.result() for p in parts])
 
     def agent_policy(self, i: int) -> LearnedAgent:
         return LearnedAgent(self.policy, self.gso, self.ts, self.gain, self.u_limit)
@@ -156,6 +176,11 @@ does not depend on the other rows of its call once the call is this tall: MKL's 
 another kernel below 16 rows, and oneDNN's convolutions another below 4 (rows then round
 differently, ~1e-7). So the whole team in-process, a host's block and a single agent stepped in
 a batch all give the same bits (one torch thread: tests/agent/test_batch.py)."""
+
+
+def _features_no_grad(policy: FlockPolicy, x: torch.Tensor) -> torch.Tensor:
+    with torch.no_grad():  # grad mode is per thread: a pool thread starts with it on
+        return policy.features(x)
 
 
 def _padded(obs: torch.Tensor, received: torch.Tensor, hidden: torch.Tensor

@@ -273,3 +273,22 @@ def test_a_vision_batch_without_an_image_changes_no_row(one_thread):
         batch.step([0, 1, 2, 3], [o[0], blind[1], o[2], o[3]], [relay.inboxes[i]
                                                                 for i in range(4)])
     assert torch.equal(batch._hidden, hidden) and np.array_equal(batch._stacks, stacks)
+
+
+@pytest.mark.parametrize("name", VISION)
+def test_the_in_process_cnn_gives_the_same_bits_on_any_number_of_threads(name, one_thread,
+                                                                          monkeypatch):
+    """The batched form runs its CNN in row chunks of >= MIN_ROWS on ``cnn_threads`` threads:
+    every chunking gives the bits of one call over the whole team, so an episode is the same
+    on 1, 2 or 3 threads (and the hosts' batches still equal it)."""
+    cfg = FlockConfig(n=50, steps=6)
+    trajs = {}
+    for threads in ("1", "2", "3"):
+        monkeypatch.setenv("VGAI_CNN_THREADS", threads)
+        ctrl, images = _vision(name, cfg)
+        assert ctrl.cnn_threads == int(threads)
+        with images:
+            trajs[threads] = rollout(cfg, ctrl, seed=4, images=images)
+    for threads in ("2", "3"):
+        assert np.array_equal(trajs[threads].actions, trajs["1"].actions), threads
+    assert np.abs(trajs["1"].actions).max() > 0.1

@@ -15,29 +15,16 @@ from __future__ import annotations
 import ctypes
 import os
 
+from vgai_world.core.cpus import MAX_WORKER_THREADS, worker_threads
+
 LIBS = (("egl", "libEGL.so.1"), ("osmesa", "libOSMesa.so.8"))
-MAX_RENDER_THREADS = 4
-"""Default cap on drawing threads: past it the per-view set-up, not the cores, is what is left."""
+MAX_RENDER_THREADS = MAX_WORKER_THREADS
 
 
 def render_threads() -> int:
     """Threads a ``SwarmRenderer`` draws with: ``VGAI_RENDER_THREADS`` if set (an integer >= 1),
     else one per core of this process's CPU set, at most ``MAX_RENDER_THREADS``."""
-    raw = os.environ.get("VGAI_RENDER_THREADS", "").strip()
-    if raw:
-        try:
-            n = int(raw)
-        except ValueError:
-            n = 0
-        if n < 1:
-            raise ValueError(f"VGAI_RENDER_THREADS={raw!r}: give an integer >= 1 (1 draws on "
-                             f"the calling thread only)")
-        return n
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        cores = os.cpu_count() or 1
-    return max(1, min(cores, MAX_RENDER_THREADS))
+    return worker_threads("VGAI_RENDER_THREADS")
 
 
 def default_backend() -> str:
