@@ -19,7 +19,7 @@ import time
 import torch
 
 from vgai_agent.models.cnn import make_cnn
-from vgai_agent.models.policy import build_policy, cpu_has_amx
+from vgai_agent.models.policy import build_policy
 from vgai_train.config import TrainConfig
 from vgai_train.data import Dataset
 from vgai_train.trainer import cpu_has_bf16, window_loss
@@ -71,7 +71,7 @@ def bench_cnn(name: str, shape: tuple[int, int], batch: int, seconds: float,
               precision: str = "fp32") -> float:
     net = make_cnn(name, shape, 24).eval()
     bf16 = precision == "bf16"
-    if bf16 and cpu_has_amx():  # the layout FlockPolicy.set_precision picks
+    if bf16:  # the layout FlockPolicy.set_precision picks
         net = net.to(memory_format=torch.channels_last)
     x = torch.randint(0, 256, (batch, *shape), dtype=torch.uint8)
     with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):

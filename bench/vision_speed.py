@@ -137,8 +137,12 @@ def measure(tree: Path, what: str, args: argparse.Namespace, tmp: Path) -> dict:
         return {"steps_per_s": d["steps_per_s"], "normalized_cost": d["normalized_cost"]}
     if what == "swarm --record":
         rec = tmp / f"{tree.name}-{time.monotonic_ns()}.mcap"
-        d = swarm(tree, "--record", str(rec))
-        rec.unlink(missing_ok=True)
+        try:
+            d = swarm(tree, "--record", str(rec))
+        except RuntimeError as e:  # a recorder that lost messages exits 1: count it, go on
+            return {"steps_per_s": float("nan"), "error": str(e)[-300:]}
+        finally:
+            rec.unlink(missing_ok=True)
         return {"steps_per_s": d["steps_per_s"]}
     if what == "episode":
         d = _run(tree, ["-c", EPISODE])
@@ -202,11 +206,14 @@ def main() -> None:
     print("|---|---|---|---|---|")
     for what, per in results.items():
         key, unit = FIGURE[what]
-        b = statistics.median(x[key] for x in per["baseline"])
-        t = statistics.median(x[key] for x in per["this"])
+        ok = {k: [x[key] for x in v if "error" not in x] for k, v in per.items()}
+        failed = {k: len(v) - len(ok[k]) for k, v in per.items()}
+        b = statistics.median(ok["baseline"]) if ok["baseline"] else float("nan")
+        t = statistics.median(ok["this"]) if ok["this"] else float("nan")
         ratio = b / t if key == "episode_s" else t / b
+        note = "".join(f" ({n} {k} run(s) failed)" for k, n in failed.items() if n)
         print(f"| {what} | {unit} | {b:.3f} | {t:.3f} | {ratio:.2f}x "
-              f"{'faster' if key == 'episode_s' else ''}|")
+              f"{'faster' if key == 'episode_s' else ''}{note} |")
     if a.realtime_scales:
         scales = [float(s) for s in a.realtime_scales.split(",")]
         results["realtime"] = {k: realtime(t, scales) for k, t in trees.items()}

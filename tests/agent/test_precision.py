@@ -60,22 +60,75 @@ def test_precision_values():
         build_policy("dagnn", TrainConfig(arch="dagnn").model_dict()).set_precision("auto")
 
 
-@pytest.mark.parametrize("amx", [True, False])
-def test_channels_last_only_on_amx_cpus(monkeypatch, amx):
-    """channels_last bf16 corrupts the heap on AVX-512 BF16 CPUs without AMX (set_precision):
-    there the weights stay contiguous, and a bf16 backward step gives finite gradients."""
-    import vgai_agent.models.policy as policy_mod
+def test_bf16_trains_channels_last_with_sliced_shortcuts():
+    """bf16 puts the CNN channels_last and takes strided 1x1 shortcuts as stride-1 ones on the
+    strided pixels (the kernel whose weight gradient corrupts the heap on AVX-512 CPUs without
+    AMX is never called): the same map, and fp32 goes back to contiguous and strided."""
+    from vgai_agent.models.cnn import _ResBlock
 
-    real_amx = policy_mod.cpu_has_amx()
-    monkeypatch.setattr(policy_mod, "cpu_has_amx", lambda: amx)
     torch.manual_seed(0)
     policy = build_policy("vis-grnn", MODEL, (36, 256))
+    x = _strips(3)[:8]
+    with torch.no_grad():
+        ref = policy.features(x)
     policy.set_precision("bf16")
     convs = [m.weight for m in policy.frontend.modules() if isinstance(m, torch.nn.Conv2d)]
-    assert convs
-    last = [w.is_contiguous(memory_format=torch.channels_last) and not w.is_contiguous()
-            for w in convs if w.shape[-1] > 1 or w.shape[-2] > 1]
-    assert all(last) if amx else not any(last)
-    if amx == real_amx:  # the layout this CPU really uses: one backward step
-        policy.features(_strips(3)[:4]).square().mean().backward()
-        assert all(torch.isfinite(w.grad).all() for w in convs)
+    assert all(w.is_contiguous(memory_format=torch.channels_last) for w in convs)
+    blocks = [m for m in policy.frontend.modules() if isinstance(m, _ResBlock)]
+    assert blocks and all(b.sliced_skip for b in blocks)
+    policy.bf16 = False  # the sliced form in fp32: the strided one's map, to float rounding
+    with torch.no_grad():
+        got = policy.features(x)
+    assert torch.allclose(got, ref, rtol=1e-5, atol=1e-5) and not torch.equal(got, 0 * got)
+    policy.set_precision("fp32")
+    assert not any(b.sliced_skip for b in blocks)
+    with torch.no_grad():
+        assert torch.equal(policy.features(x), ref)
+
+
+@pytest.mark.parametrize("frames, colour", [(1, False), (5, False), (5, True)])
+def test_bf16_input_is_the_fp32_input_rounded_bit_for_bit(frames, colour):
+    from vgai_agent.models.cnn import _to_input_bf16, to_input
+
+    g = torch.Generator().manual_seed(frames)
+    shape = (6, frames, 9, 16, 3) if colour else (6, frames, 9, 16)
+    x = torch.randint(0, 256, shape, generator=g, dtype=torch.uint8)
+    if frames == 1:
+        x = x[:, 0]
+    ref = to_input(x, frames).to(torch.bfloat16)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        got = to_input(x, frames)
+    assert got.dtype == torch.bfloat16 and torch.equal(got, ref)
+    # every (current, older) pixel pair of a difference channel
+    a = torch.arange(256).repeat_interleave(256).to(torch.uint8)
+    b = torch.arange(256).repeat(256).to(torch.uint8)
+    pairs = torch.stack([a, b], dim=1)[:, :, None, None]  # (65536, 2 frames, 1, 1)
+    assert torch.equal(_to_input_bf16(pairs, 2), to_input(pairs, 2).to(torch.bfloat16))
+
+
+def test_bf16_training_runs_on_this_cpu():
+    """Thirty updates of the vision paper preset's shape (400 stacks of 5 x 36 x 256) in bf16,
+    in a process of its own: a heap corruption in a CNN kernel aborts it (it did, within 40
+    updates, before the shortcuts were sliced)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import torch\n"
+        "torch.set_num_threads(2)\n"
+        "from vgai_agent.models.policy import build_policy\n"
+        "from vgai_train.config import TrainConfig\n"
+        "m = TrainConfig(arch='vis-grnn', frames=5, feature_norm=True).model_dict()\n"
+        "torch.manual_seed(0)\n"
+        "p = build_policy('vis-grnn', m, (36, 256))\n"
+        "p.set_precision('bf16')\n"
+        "opt = torch.optim.Adam(p.parameters(), lr=1e-3)\n"
+        "x = torch.randint(0, 256, (400, 5, 36, 256), dtype=torch.uint8)\n"
+        "for _ in range(30):\n"
+        "    loss = p.features(x).square().mean()\n"
+        "    opt.zero_grad(); loss.backward(); opt.step()\n"
+        "assert torch.isfinite(loss)\n"
+        "print('ok')\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=600)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-2000:]

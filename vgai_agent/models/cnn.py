@@ -68,15 +68,42 @@ def _in_channels(image_shape: tuple[int, ...], frames: int) -> int:
 
 def to_input(images: torch.Tensor, frames: int = 1) -> torch.Tensor:
     """uint8 (or float on the 0..255 scale) strips (B, H, W[, 3]), or (B, frames, H, W[, 3])
-    stacks, -> float (B, C, H, W): [x(t), x(t) - x(t-1), ...] with x in [-0.5, 0.5]."""
-    x = images.float() / 255.0 - 0.5
-    if frames == 1:
-        x = x.unsqueeze(1)
+    stacks, -> float (B, C, H, W): [x(t), x(t) - x(t-1), ...] with x in [-0.5, 0.5].
+
+    Under CPU bf16 autocast a uint8 input comes out as bf16 holding exactly the values the
+    fp32 form rounds to at the first convolution (``_to_input_bf16``), so training under
+    autocast is unchanged and never builds the fp32 stack (400 stacks of 5 x 36 x 256 are
+    74 MB of it: ~1/4 of a training update's time went to building and casting it)."""
+    if images.dtype == torch.uint8 and _bf16_autocast():
+        x = _to_input_bf16(images, frames)
     else:
-        x = torch.cat([x[:, :1], x[:, :1] - x[:, 1:]], dim=1)
+        x = images.float() / 255.0 - 0.5
+        if frames == 1:
+            x = x.unsqueeze(1)
+        else:
+            x = torch.cat([x[:, :1], x[:, :1] - x[:, 1:]], dim=1)
     if x.dim() == 5:  # colour: (B, frames, H, W, 3) -> (B, frames * 3, H, W)
         x = x.permute(0, 1, 4, 2, 3).flatten(1, 2)
     return x
+
+
+def _bf16_autocast() -> bool:
+    return torch.is_autocast_enabled("cpu") and \
+        torch.get_autocast_dtype("cpu") == torch.bfloat16
+
+
+def _to_input_bf16(images: torch.Tensor, frames: int) -> torch.Tensor:
+    """``to_input(images, frames).to(bfloat16)``, bit for bit, from uint8 without an fp32
+    stack: the current strip as bf16(x / 255 - 0.5) (fp32, one channel), the differences as
+    bf16(a - b) / 255 (a - b in [-255, 255] is exact in bf16, and bf16 division rounds the
+    fp32 quotient once: equal to rounding the fp32 form's difference for all 65,536 pairs,
+    tested)."""
+    if frames == 1:
+        return (images.float() / 255.0 - 0.5).to(torch.bfloat16).unsqueeze(1)
+    cur = images[:, :1]
+    first = (cur.float() / 255.0 - 0.5).to(torch.bfloat16)
+    diffs = (cur.to(torch.int16) - images[:, 1:].to(torch.int16)).to(torch.bfloat16) / 255
+    return torch.cat([first, diffs], dim=1)
 
 
 class _ResBlock(nn.Module):
@@ -90,10 +117,19 @@ class _ResBlock(nn.Module):
         self.skip = nn.Conv2d(cin, cout, 1, stride=stride) if (cin != cout or stride != (1, 1)) \
             else nn.Identity()
         self.act = nn.ReLU()
+        self.sliced_skip = False
+        """Take a strided 1x1 shortcut as a stride-1 one on the strided pixels (the same map):
+        set for channels_last training (``FlockPolicy.set_precision``), where oneDNN's
+        weight gradient of a strided 1x1 convolution with few input channels (5 or 8 on
+        36 x 256) corrupts the heap on AVX-512 CPUs without AMX (torch 2.13.0)."""
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         y = self.conv2(self.act(self.conv1(self.act(x))))
-        return y + self.skip(x)
+        skip = self.skip
+        if self.sliced_skip and isinstance(skip, nn.Conv2d) and skip.stride != (1, 1):
+            sh, sw = skip.stride
+            return y + nn.functional.conv2d(x[:, :, ::sh, ::sw], skip.weight, skip.bias)
+        return y + skip(x)
 
 
 class _VerticalPoolHead(nn.Module):

@@ -80,18 +80,23 @@ class FlockPolicy(nn.Module):
 
     def set_precision(self, precision: str) -> None:
         """'fp32' or 'bf16' for the CNN front-end (the GNN always runs in fp32). bf16 runs
-        the convolutions under torch.autocast (AMX / AVX-512 BF16 CPUs: ~2.4x faster
-        training); the features come back as fp32. The weights go channels_last only on an
-        AMX CPU: on an AVX-512 BF16 CPU without AMX (AMD EPYC, torch 2.13.0) the channels_last
-        bf16 backward corrupts the heap within a few dozen updates (glibc aborts), while the
-        contiguous one runs, 2.4x faster than fp32 (BENCHMARKS.md, "Learning")."""
+        the convolutions under torch.autocast with channels_last weights (AMX / AVX-512 BF16
+        CPUs: ~2.4x faster training than fp32 contiguous, and channels_last another ~1.3x);
+        the features come back as fp32. On an AVX-512 BF16 CPU without AMX (AMD EPYC, torch
+        2.13.0) oneDNN's channels_last weight gradient of a strided 1x1 convolution with few
+        input channels corrupts the heap (glibc aborts within a few dozen updates), so
+        channels_last residual blocks take their strided shortcuts as stride-1 convolutions
+        of the strided pixels (``_ResBlock.sliced_skip``: the same map; BENCHMARKS.md,
+        "Learning")."""
         if precision not in ("fp32", "bf16"):
             raise ValueError(f"precision={precision!r}: use fp32 or bf16")
         self.bf16 = self.vision and precision == "bf16"
         if self.vision:
-            last = self.bf16 and cpu_has_amx()
-            fmt = torch.channels_last if last else torch.contiguous_format
+            fmt = torch.channels_last if self.bf16 else torch.contiguous_format
             self.frontend.to(memory_format=fmt)
+            for m in self.frontend.modules():
+                if hasattr(m, "sliced_skip"):
+                    m.sliced_skip = self.bf16
 
     def set_gnn_precision(self, precision: str) -> None:
         """'fp32' (default, what every checkpoint was trained and evaluated with) or 'bf16':
