@@ -262,37 +262,55 @@ def test_several_passes_when_the_framebuffer_is_too_small(monkeypatch):
 @pytest.mark.parametrize("env, gray, degrade", [("plain", True, "none"),
                                                 ("mountain", False, "noise")])
 def test_drawing_threads_give_the_same_pixels(env, gray, degrade, monkeypatch):
-    """Each drawing thread draws its chunk of agents at the framebuffer rows one thread would
+    """Each drawing process draws its chunk of agents at the framebuffer rows one thread would
     use, so every thread count gives the same bits, also across several passes and with the
     noise stream going on from frame to frame."""
     import vgai_world.render.renderer as render_mod
 
     rng = np.random.default_rng(5)
-    pos = rng.uniform(-2.0, 2.0, (7, 2))
+    pos = rng.uniform(-3.0, 3.0, (24, 2))
     rc = RenderConfig(width=64, height=36, env=env, gray=gray, degrade=degrade)
     frames = {}
-    for threads, max_fb in ((1, 16384), (2, 16384), (3, 16384), (2, 3 * 36), (1, 3 * 36)):
+    for threads, max_fb in ((1, 16384), (2, 16384), (3, 16384), (2, 16 * 36), (1, 16 * 36)):
         monkeypatch.setattr(render_mod, "MAX_FRAMEBUFFER", max_fb)
-        with SwarmRenderer(7, rc, threads=threads) as r:
-            assert r.threads == min(threads, r.rows)
+        with SwarmRenderer(24, rc, threads=threads) as r:
             frames[threads, max_fb] = [r.render(pos + 0.2 * k) for k in range(3)]
-            if threads > 1:
-                assert len(r._workers) == threads - 1
+            assert len(r._workers) == threads - 1 and not r._broken
     for key in ((2, 16384), (3, 16384)):
         assert all(np.array_equal(a, b) for a, b in zip(frames[key], frames[1, 16384],
                                                         strict=True)), key
-    assert all(np.array_equal(a, b) for a, b in zip(frames[2, 108], frames[1, 108],
+    assert all(np.array_equal(a, b) for a, b in zip(frames[2, 576], frames[1, 576],
                                                     strict=True))
     assert not np.array_equal(frames[1, 16384][0], frames[1, 16384][1])  # the swarm moved
 
 
+def test_a_dead_drawing_process_costs_no_image(caplog):
+    """A drawing process that dies (here: killed) is dropped with one error line; its chunk
+    and every later one is drawn on the calling thread, with the same pixels."""
+    import logging
+
+    pos = np.random.default_rng(6).uniform(-3.0, 3.0, (16, 2))
+    rc = RenderConfig(width=64, height=36)
+    with SwarmRenderer(16, rc, threads=1) as one:
+        want = [one.render(pos + 0.1 * k) for k in range(3)]
+    with SwarmRenderer(16, rc, threads=2) as r:
+        got = [r.render(pos)]
+        r._workers[0]._proc.kill()
+        r._workers[0]._proc.wait()
+        with caplog.at_level(logging.ERROR, logger="vgai_world.render.renderer"):
+            got += [r.render(pos + 0.1 * k) for k in (1, 2)]
+        assert r._broken and not r._workers
+    assert all(np.array_equal(a, b) for a, b in zip(got, want, strict=True))
+    assert len([m for m in caplog.messages if "drawing in parallel failed" in m]) == 1
+
+
 def test_render_threads_come_from_the_environment(monkeypatch):
-    from vgai_world.render.glenv import MAX_RENDER_THREADS, render_threads
+    from vgai_world.render.glenv import render_threads
 
     monkeypatch.setenv("VGAI_RENDER_THREADS", "3")
     assert render_threads() == 3
     monkeypatch.delenv("VGAI_RENDER_THREADS")
-    assert 1 <= render_threads() <= MAX_RENDER_THREADS
+    assert render_threads() == 1
     for bad in ("0", "two", "-1"):
         monkeypatch.setenv("VGAI_RENDER_THREADS", bad)
         with pytest.raises(ValueError, match="VGAI_RENDER_THREADS"):

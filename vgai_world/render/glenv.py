@@ -5,9 +5,8 @@ unless the user set it: EGL if libEGL loads (Mesa llvmpipe on a CPU machine, the
 where there is one), else OSMesa if libOSMesa loads, else EGL (whose error then says what to
 install). PyOpenGL is bound to one platform per process, hence no fallback later on.
 llvmpipe reads LP_NUM_THREADS when its first context starts; 2 raster threads render fastest on
-our 2-core machines, with one drawing thread or with two (docs/RENDERING.md). A
-``SwarmRenderer`` draws its views from ``render_threads()`` threads (``VGAI_RENDER_THREADS``,
-default one per core up to ``MAX_RENDER_THREADS``).
+our 2-core machines (docs/RENDERING.md). A ``SwarmRenderer`` draws its views from
+``render_threads()`` threads (``VGAI_RENDER_THREADS``, default 1).
 """
 
 from __future__ import annotations
@@ -15,15 +14,19 @@ from __future__ import annotations
 import ctypes
 import os
 
-from vgai_world.core.cpus import MAX_WORKER_THREADS, worker_threads
+from vgai_world.core.cpus import worker_threads
 
 LIBS = (("egl", "libEGL.so.1"), ("osmesa", "libOSMesa.so.8"))
-MAX_RENDER_THREADS = MAX_WORKER_THREADS
 
 
 def render_threads() -> int:
-    """Threads a ``SwarmRenderer`` draws with: ``VGAI_RENDER_THREADS`` if set (an integer >= 1),
-    else one per core of this process's CPU set, at most ``MAX_RENDER_THREADS``."""
+    """Threads a ``SwarmRenderer`` draws with: ``VGAI_RENDER_THREADS`` if set (an integer >= 1;
+    each one past the first is a drawing process), else 1. One by default: on our 2-vCPU
+    machines two drawing processes were no faster than one (each drew at half speed beside
+    the other), and two drawing threads in one process, 1.5x faster, crashed llvmpipe inside
+    ``mjr_render`` twice in ~200 episodes (BENCHMARKS.md, "The vision loop")."""
+    if not os.environ.get("VGAI_RENDER_THREADS", "").strip():
+        return 1
     return worker_threads("VGAI_RENDER_THREADS")
 
 

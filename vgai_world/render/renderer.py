@@ -18,11 +18,13 @@ All of it is conservative, so the pixels are those of one ``mujoco.Renderer`` pe
 sub-pixel edge shifts from the viewport offsets (tests/world/test_render.py checks this).
 
 Several drawing threads (``threads``, default ``glenv.render_threads()``): the agents of a pass
-are cut into contiguous chunks, one per thread; each extra thread owns a renderer of its own
-(GL context, model, scenes) and draws its chunk into the same viewports, at the same
-framebuffer rows, as a single thread would, so the pixels are the same bits whatever the
-thread count (tested). MuJoCo releases the GIL inside ``mjr_render``, which is where the time
-goes, so the threads draw in parallel.
+are cut into contiguous chunks, one per thread; this thread draws the first, and each other
+chunk goes to a drawing process with a renderer of its own (``_DrawWorker``: MuJoCo, GL
+context, model, scenes; the pixels come back through shared memory), which draws it into the
+same viewports, at the same framebuffer rows, as a single thread would, so the pixels are the
+same bits whatever the thread count (tested). Processes, not threads: two threads' concurrent
+``mjr_render`` calls on two GL contexts of one process crashed (llvmpipe) every few thousand
+steps.
 The GL backend follows MUJOCO_GL, defaulted by ``vgai_world/render/glenv.py`` (docs/RENDERING.md).
 """
 
@@ -33,8 +35,6 @@ import importlib
 import logging
 import math
 import os
-import queue
-import threading
 import time
 from collections.abc import Sequence
 
@@ -58,6 +58,9 @@ log = logging.getLogger(__name__)
 
 MAX_FRAMEBUFFER = 16384
 """Cap on the offscreen framebuffer's height (px); more agents than fit take several passes."""
+
+MIN_AGENTS_PER_THREAD = 8
+"""Fewest agents a drawing thread is given: below it a chunk's set-up costs more than it saves."""
 
 DRONE_RADIUS = 0.23
 """Bounding radius of the drone mesh (m), with margin, for frustum culling."""
@@ -137,8 +140,11 @@ class SwarmRenderer:
         self._init_sky()
         self._degrade_calls = 0
         self.threads = max(1, min(threads or render_threads(), self.rows))
-        """Drawing threads: this one and ``threads - 1`` workers (started on first render)."""
+        """Drawing threads: this one and ``threads - 1`` drawing processes (``_DrawWorker``,
+        started on the first pass that has ``MIN_AGENTS_PER_THREAD`` agents for two)."""
         self._workers: list[_DrawWorker] = []
+        self._broken = False
+        """A worker failed: draw with the ones left (none: this thread alone)."""
         self.phases = PhaseTimes()
         """This thread's wall time in ``draw`` (scene set-up and ``mjr_render`` calls),
         ``read-back``, ``convert`` (gray, sky, flip), ``degrade`` and ``threads`` (waiting for
@@ -352,25 +358,35 @@ class SwarmRenderer:
         return out
 
     def _draw_pass(self, p: np.ndarray, agents: list[int], out: np.ndarray) -> None:
-        """One pass's strips into ``out``: chunk 0 drawn here, the others by the workers."""
+        """One pass's strips into ``out``: chunk 0 drawn here, the others by the workers (at
+        least ``MIN_AGENTS_PER_THREAD`` agents each). A worker that fails is dropped, its chunk
+        drawn here, and the renderer goes on with the others (logged once)."""
         k = len(agents)
-        cuts = np.linspace(0, k, min(self.threads, k) + 1).round().astype(int)
-        chunks = [(int(c0), int(c1)) for c0, c1 in zip(cuts[:-1], cuts[1:], strict=True)
-                  if c1 > c0]
-        if len(chunks) > 1 and not self._workers:
-            self._workers = [_DrawWorker(self.n, self.rc) for _ in range(self.threads - 1)]
+        parts = min(1 + len(self._workers) if self._broken else self.threads,
+                    max(1, k // MIN_AGENTS_PER_THREAD))
+        cuts = np.linspace(0, k, parts + 1).round().astype(int)
+        chunks = [(int(c0), int(c1)) for c0, c1 in zip(cuts[:-1], cuts[1:], strict=True)]
         h = self.rc.height
-        for worker, (c0, c1) in zip(self._workers, chunks[1:], strict=False):
-            worker.submit(p, agents[c0:c1], k - c1, out[c0 * h:c1 * h])
+        if len(chunks) > 1 and not self._workers and not self._broken:
+            shape = (self.rows * h, *out.shape[1:])
+            self._workers = [_DrawWorker(self.n, self.rc, shape)
+                             for _ in range(self.threads - 1)]
+        sent = list(zip(self._workers, chunks[1:], strict=False))
+        for worker, (c0, c1) in sent:
+            worker.submit(p, agents[c0:c1], k - c1, (c0 * h, c1 * h))
         c0, c1 = chunks[0]
         try:
             self._convert(self._draw(p, agents[c0:c1], base=k - c1), out[c0 * h:c1 * h])
         finally:
             with self.phases.time("threads"):
-                errors = [e for w in self._workers[:len(chunks) - 1]
-                          if (e := w.wait()) is not None]
-        if errors:
-            raise errors[0]
+                failed = [(w, c, e) for w, c in sent if (e := w.wait(out)) is not None]
+        for worker, (c0, c1), error in failed:
+            log.error("drawing in parallel failed (%s); drawing on this thread from now on",
+                      error)
+            self._convert(self._draw(p, agents[c0:c1], base=k - c1), out[c0 * h:c1 * h])
+            worker.close()
+            self._workers.remove(worker)
+            self._broken = True
 
     def warm_up(self, positions: np.ndarray) -> None:
         """Start the drawing threads and draw one pass at ``positions``, outside any run: the
@@ -486,45 +502,85 @@ def _geom_positions(scn: mujoco.MjvScene) -> np.ndarray:
 
 
 class _DrawWorker:
-    """A drawing thread with a renderer of its own (its GL context is current in that thread
-    only): ``submit`` a chunk of a pass, then ``wait`` for it (None, or the error it raised)."""
+    """A drawing process with a renderer of its own (``python -m vgai_world.render.draw_worker``:
+    its own MuJoCo, GL context and llvmpipe, so nothing of it is shared with another drawing
+    thread; two ``mjr_render`` calls on two contexts of one process crashed Mesa 22.3 llvmpipe
+    every few thousand steps). A plain child process, not ``multiprocessing``'s spawn, which
+    would import the caller's ``__main__`` again. It draws the chunks it is sent into a
+    memory-mapped copy of a pass's output (in /dev/shm); ``wait`` copies its rows out and returns None, or
+    the error that stopped it (a worker that died is one)."""
 
-    def __init__(self, n: int, rc: RenderConfig) -> None:
-        self._jobs: queue.Queue = queue.Queue()
-        self._done: queue.Queue = queue.Queue()
-        self._ready = threading.Event()
-        self._thread = threading.Thread(target=self._run, args=(n, rc), daemon=True,
-                                        name="vgai-render")
-        self._thread.start()
+    def __init__(self, n: int, rc: RenderConfig, shape: tuple[int, ...]) -> None:
+        import dataclasses
+        import socket
+        import subprocess
+        import sys
+        import tempfile
+        from multiprocessing.connection import Connection
 
-    def _run(self, n: int, rc: RenderConfig) -> None:
+        self.shape = shape
+        shm = "/dev/shm" if os.path.isdir("/dev/shm") else None  # memory, not disk, if it can
+        fd, self._path = tempfile.mkstemp(prefix="vgai-render-", suffix=".u8", dir=shm)
+        os.close(fd)
+        self.frame = np.memmap(self._path, np.uint8, mode="w+", shape=shape)
+        mine, theirs = socket.socketpair()
+        # its drawing thread rasterizes too (llvmpipe's own raster threads would oversubscribe
+        # the cores the parent's are on)
+        env = dict(os.environ, LP_NUM_THREADS=os.environ.get("VGAI_WORKER_LP_THREADS", "0"))
+        self._proc = subprocess.Popen(
+            [sys.executable, "-m", "vgai_world.render.draw_worker", str(theirs.fileno())],
+            pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL, env=env)
+        theirs.close()
+        self._conn = Connection(mine.detach())
+        self._conn.send((n, dataclasses.asdict(rc), self._path, shape))
+        self._rows: tuple[int, int] | None = None
+        self.dead = False
+
+    def submit(self, p: np.ndarray, agents: list[int], base: int, rows: tuple[int, int]) -> None:
+        """Draw ``agents`` at row blocks from ``base``; their strips go to the pass's rows
+        ``rows`` (start, stop)."""
+        self._rows = rows
         try:
-            r = SwarmRenderer(n, rc, threads=1)
-        except BaseException as e:  # noqa: BLE001 - reported by wait()
-            r, error = None, e
-        while (job := self._jobs.get()) is not None:
-            if r is None:
-                self._done.put(error)
-                continue
-            p, agents, base, out = job
+            self._conn.send((p, agents, base, rows))
+        except OSError:  # it died since the last pass: wait() says so
+            self.dead = True
+
+    def wait(self, out: np.ndarray) -> BaseException | None:
+        """The submitted chunk into ``out`` (the pass's whole output), or why not."""
+        try:
+            if self.dead:
+                raise EOFError
+            error = self._conn.recv()
+        except (EOFError, OSError):
+            self.dead = True
             try:
-                r._convert(r._draw(p, agents, base=base), out)
-                self._done.put(None)
-            except BaseException as e:  # noqa: BLE001 - reported by wait()
-                self._done.put(e)
-        if r is not None:
-            r.close()
-
-    def submit(self, p: np.ndarray, agents: list[int], base: int, out: np.ndarray) -> None:
-        self._jobs.put((p, agents, base, out))
-
-    def wait(self) -> BaseException | None:
-        return self._done.get()
+                status = self._proc.wait(timeout=5)
+            except Exception:  # noqa: BLE001 - still running: say so
+                status = "running"
+            return RuntimeError(f"a drawing process died (exit status {status})")
+        if error is None:
+            a, b = self._rows
+            np.copyto(out[a:b], self.frame[a:b])
+            return None
+        return RuntimeError(str(error))
 
     def close(self) -> None:
-        if self._thread.is_alive():
-            self._jobs.put(None)
-            self._thread.join()
+        if self._proc.poll() is None:
+            try:
+                self._conn.send(None)
+            except OSError:
+                pass
+            try:
+                self._proc.wait(timeout=10)
+            except Exception:  # noqa: BLE001 - it does not stop: stop it
+                self._proc.kill()
+                self._proc.wait()
+        self._conn.close()
+        self.frame = None
+        try:
+            os.unlink(self._path)
+        except OSError:
+            pass
 
 
 class SwarmImageSource:
