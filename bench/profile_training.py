@@ -25,10 +25,10 @@ import time
 
 import torch
 
-from vgai_agent.models.policy import build_policy, stack_window
+from vgai_agent.models.policy import build_policy
 from vgai_train.config import TrainConfig
 from vgai_train.data import Dataset
-from vgai_train.trainer import resolve_precision, window_loss
+from vgai_train.trainer import resolve_precision, window_batch, window_loss
 
 
 def synthetic(n: int = 50, t_len: int = 100) -> Dataset:
@@ -60,13 +60,7 @@ def update_split(updates: int) -> dict[str, float]:
         idx = torch.randint(2, (1,), generator=gen)
         st = torch.randint(100 - win + 1, (1,), generator=gen)
         t = time.perf_counter()
-        sl = [torch.arange(int(a), int(a) + win) for a in st]
-        obs = torch.stack([stack_window(data.obs[e], s, policy.frames)
-                           for e, s in zip(idx, sl, strict=True)])
-        gso = torch.stack([data.gso[e, s] for e, s in zip(idx, sl, strict=True)])
-        tgt = torch.stack([data.expert[e, s] for e, s in zip(idx, sl, strict=True)])
-        tgt = tgt / policy.action_scale
-        mask = (torch.arange(win)[None, :] >= k - 1) | (st[:, None] == 0)
+        obs, gso, tgt, mask = window_batch(policy, data, idx, st, win, k)
         t = rec("window assembly", t)
         x = policy.features(obs)
         t = rec("CNN forward", t)

@@ -70,22 +70,32 @@ def resolve_precision(precision: str) -> str:
     return precision
 
 
-def window_loss(policy: FlockPolicy, data: Dataset, idx: torch.Tensor, t0: torch.Tensor,
-                win: int, train: TrainConfig, gen: torch.Generator,
-                aux_scale: torch.Tensor | None = None) -> torch.Tensor:
-    """Mean L1 error (units of action_scale) over the counted steps of the batch's windows,
-    plus ``train.aux_state`` times the privileged feature loss when ``aux_scale`` is given."""
+def window_batch(policy: FlockPolicy, data: Dataset, idx: torch.Tensor, t0: torch.Tensor,
+                 win: int, taps: int
+                 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The batch's windows: (observations (B, W, N, ...), S(t) (B, W, N, N), labels in units
+    of action_scale (B, W, N, 2), the counted steps (B, W): those whose ``taps``-tap history
+    lies inside the window, or all of a window that starts at t = 0)."""
     sl = [torch.arange(int(a), int(a) + win) for a in t0]
     obs = torch.stack([stack_window(data.obs[e], s, policy.frames)
                        for e, s in zip(idx, sl, strict=True)])
     gso = torch.stack([data.gso[e, s] for e, s in zip(idx, sl, strict=True)])
     tgt = torch.stack([data.expert[e, s] for e, s in zip(idx, sl, strict=True)])
-    tgt = tgt / policy.action_scale
+    mask = (torch.arange(win)[None, :] >= taps - 1) | (t0[:, None] == 0)  # (B, W)
+    return obs, gso, tgt / policy.action_scale, mask
+
+
+def window_loss(policy: FlockPolicy, data: Dataset, idx: torch.Tensor, t0: torch.Tensor,
+                win: int, train: TrainConfig, gen: torch.Generator,
+                aux_scale: torch.Tensor | None = None) -> torch.Tensor:
+    """Mean L1 error (units of action_scale) over the counted steps of the batch's windows,
+    plus ``train.aux_state`` times the privileged feature loss when ``aux_scale`` is given."""
     k = train.taps
-    mask = (torch.arange(win)[None, :] >= k - 1) | (t0[:, None] == 0)  # (B, W)
+    obs, gso, tgt, mask = window_batch(policy, data, idx, t0, win, k)
     x = policy.features(obs)  # (B, W, N, F)
     aux = x.new_zeros(())
     if aux_scale is not None:
+        sl = [torch.arange(int(a), int(a) + win) for a in t0]
         state = torch.stack([data.state[e, s] for e, s in zip(idx, sl, strict=True)])
         aux = (x[..., : state.shape[-1]] - state / aux_scale).abs().mean()
     if isinstance(policy.gnn, DAGNN):

@@ -70,10 +70,10 @@ def test_batched_hosts_fly_the_per_agent_and_in_process_trajectory(name, loss, b
                                atol=atol * 100)
 
 
-def _step_inputs(cfg: FlockConfig, ctrl, steps: int):
+def _step_inputs(cfg: FlockConfig, ctrl, steps: int, images=None):
     """Every agent's (obs, inbox) at each of ``steps`` steps of a per-agent episode."""
     pols = [ctrl.agent_policy(i) for i in range(cfg.n)]
-    ep = Episode(cfg, 1)
+    ep = Episode(cfg, 1, images=images)
     out = []
     for _ in range(steps):
         relay, obs = ep.deliver(), ep.observe()
@@ -99,6 +99,29 @@ def _run(batch: AgentBatch, inputs, groups) -> dict[int, list]:
     return rows
 
 
+def _same_whatever_the_grouping(ctrl, inputs, ids: list[int], name: str) -> dict[int, list]:
+    """One call for all, agents one by one, shuffled uneven groups: the same bits; returns the
+    rows of the call for all."""
+    whole = _run(agent_batch(ctrl, ids), inputs, [ids])
+    order = np.random.default_rng(0).permutation(len(ids)).tolist()
+    for groups in ([[i] for i in ids], [order[:5], order[5:6], order[6:]]):
+        got = _run(agent_batch(ctrl, ids), inputs, groups)
+        for i in ids:
+            for (u1, o1), (u2, o2) in zip(whole[i], got[i], strict=True):
+                assert np.array_equal(u1, u2) and np.array_equal(o1, o2), (name, i, groups)
+    return whole
+
+
+def _only_row_moves(ctrl, noisy, whole: dict[int, list], ids: list[int], agent: int) -> None:
+    """With ``agent``'s inputs replaced (``noisy``), its row moves and no other row does."""
+    got = _run(agent_batch(ctrl, ids), noisy, [ids])
+    assert not np.array_equal(got[agent][-1][0], whole[agent][-1][0])
+    for i in ids:
+        if i != agent:
+            assert all(np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+                       for a, b in zip(got[i], whole[i], strict=True)), i
+
+
 @pytest.mark.parametrize("name", ["local", "dagnn-disk", "grnn-disk"])
 def test_a_row_is_its_own_agents_whatever_the_grouping(name, one_thread):
     """Bit for bit: one call for all, agents one by one, shuffled uneven groups; and another
@@ -107,14 +130,8 @@ def test_a_row_is_its_own_agents_whatever_the_grouping(name, one_thread):
     ctrl = _controller(name, cfg)
     inputs = _step_inputs(cfg, ctrl, 6)
     ids = list(range(cfg.n))
-    whole = _run(agent_batch(ctrl, ids), inputs, [ids])
+    whole = _same_whatever_the_grouping(ctrl, inputs, ids, name)
     rng = np.random.default_rng(0)
-    order = rng.permutation(cfg.n).tolist()
-    for groups in ([[i] for i in ids], [order[:5], order[5:6], order[6:]]):
-        got = _run(agent_batch(ctrl, ids), inputs, groups)
-        for i in ids:
-            for (u1, o1), (u2, o2) in zip(whole[i], got[i], strict=True):
-                assert np.array_equal(u1, u2) and np.array_equal(o1, o2), (name, i, groups)
     # agent 7's observation and inbox replaced by noise at every step
     noisy = []
     for obs, boxes in inputs:
@@ -124,12 +141,7 @@ def test_a_row_is_its_own_agents_whatever_the_grouping(name, one_thread):
         boxes[7] = [Message(j, o.t - 1, rng.normal(size=m.payload.shape)) for j, m in
                     zip(range(8, 8 + len(boxes[7])), boxes[7], strict=False)]
         noisy.append((obs, boxes))
-    got = _run(agent_batch(ctrl, ids), noisy, [ids])
-    assert not np.array_equal(got[7][-1][0], whole[7][-1][0])
-    for i in ids:
-        if i != 7:
-            assert all(np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
-                       for a, b in zip(got[i], whole[i], strict=True)), i
+    _only_row_moves(ctrl, noisy, whole, ids, 7)
 
 
 def test_a_failing_batch_changes_no_agent_and_the_host_isolates_the_agent(one_thread):
@@ -222,26 +234,9 @@ def test_a_vision_row_is_its_own_agents_camera_memory_whatever_the_grouping(name
     cfg = FlockConfig(n=18, steps=4)
     ctrl, images = _vision(name, cfg)
     with images:
-        pols = [ctrl.agent_policy(i) for i in range(cfg.n)]
-        ep = Episode(cfg, 1, images=images)
-        inputs = []
-        for _ in range(4):
-            relay, obs = ep.deliver(), ep.observe()
-            o = [obs.agent(i) for i in range(cfg.n)]
-            inputs.append((o, [relay.inboxes[i] for i in range(cfg.n)]))
-            u = np.empty((cfg.n, 2))
-            for i in range(cfg.n):
-                u[i], payload = pols[i].step(o[i], relay.inboxes[i])
-                ep.submit(i, payload)
-            ep.apply(u)
+        inputs = _step_inputs(cfg, ctrl, 4, images)
     ids = list(range(cfg.n))
-    whole = _run(agent_batch(ctrl, ids), inputs, [ids])
-    order = np.random.default_rng(0).permutation(cfg.n).tolist()
-    for groups in ([[i] for i in ids], [order[:5], order[5:6], order[6:]]):
-        got = _run(agent_batch(ctrl, ids), inputs, groups)
-        for i in ids:
-            for (u1, o1), (u2, o2) in zip(whole[i], got[i], strict=True):
-                assert np.array_equal(u1, u2) and np.array_equal(o1, o2), (name, i, groups)
+    whole = _same_whatever_the_grouping(ctrl, inputs, ids, name)
     rng = np.random.default_rng(1)
     noisy = []
     for obs, boxes in inputs:
@@ -250,12 +245,7 @@ def test_a_vision_row_is_its_own_agents_camera_memory_whatever_the_grouping(name
         obs[7] = type(o)(o.t, 7, o.position, o.velocity,
                          rng.integers(0, 256, o.image.shape, dtype=np.uint8))
         noisy.append((obs, boxes))
-    got = _run(agent_batch(ctrl, ids), noisy, [ids])
-    assert not np.array_equal(got[7][-1][0], whole[7][-1][0])
-    for i in ids:
-        if i != 7:
-            assert all(np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
-                       for a, b in zip(got[i], whole[i], strict=True)), i
+    _only_row_moves(ctrl, noisy, whole, ids, 7)
 
 
 def test_a_vision_batch_without_an_image_changes_no_row(one_thread):
