@@ -37,9 +37,9 @@ from vgai_agent.neighbour_state import (
 )
 from vgai_agent.registry import LEARNED, register
 from vgai_world.core.config import ConfigError, FlockConfig
-from vgai_world.core.cpus import worker_threads
 from vgai_world.core.constants import U_MAX
 from vgai_world.core.controller import AgentObs, Message, StepInput
+from vgai_world.core.cpus import worker_threads
 from vgai_world.core.dynamics import saturate
 from vgai_world.core.edges import inbox_edges
 from vgai_world.core.expert import relative_features, relative_features_one

@@ -24,7 +24,7 @@ def render_threads() -> int:
     each one past the first is a drawing process), else 1. One by default: on our 2-vCPU
     machines two drawing processes were no faster than one (each drew at half speed beside
     the other), and two drawing threads in one process, 1.5x faster, crashed llvmpipe inside
-    ``mjr_render`` twice in ~200 episodes (BENCHMARKS.md, "The vision loop")."""
+    ``mjr_render`` twice in ~100 evaluation episodes (BENCHMARKS.md, "The vision loop")."""
     if not os.environ.get("VGAI_RENDER_THREADS", "").strip():
         return 1
     return worker_threads("VGAI_RENDER_THREADS")
