@@ -3,7 +3,7 @@
 # ./recordings/<run>/.
 # Compose v2 (`docker compose`). The run ends by itself with the world's exit status:
 #
-#   docker compose up --build --exit-code-from world       # N = 8, shipped VGAI (vis-grnn-disk), 100 steps
+#   docker compose up --build --exit-code-from world       # N = 8, shipped VGAI (vis-dagnn-disk-f12), 100 steps
 #   VGAI_N=16 VGAI_RUN=big docker compose up --exit-code-from world      # replicas follow VGAI_N
 #   VGAI_CONTROLLER=local docker compose up --exit-code-from world       # the position-based baseline
 #   VGAI_CONTROLLER=vis-grnn VGAI_CHECKPOINT=<name|path> docker compose up --exit-code-from world
@@ -63,8 +63,9 @@
 name: vgai
 
 # The controller of every run unless VGAI_CONTROLLER / VGAI_CHECKPOINT say otherwise: the shipped
-# vision controller (CNN + GRNN from the camera strips the world renders; `vgai swarm`'s default).
-x-controller: {controller: &controller "${VGAI_CONTROLLER:-vis-grnn-disk}", checkpoint: &checkpoint "${VGAI_CHECKPOINT:-}"}
+# vision controller with the best validation cost (CNN + DAGNN from the camera strips the world
+# renders; `vgai swarm`'s default, swarm_cmd.DEFAULT_CONTROLLER).
+x-controller: {controller: &controller "${VGAI_CONTROLLER:-vis-dagnn-disk-f12}", checkpoint: &checkpoint "${VGAI_CHECKPOINT:-}"}
 
 x-credentials: &credentials {type: volume, source: credentials, target: /run/vgai-secrets,
                               read_only: true}

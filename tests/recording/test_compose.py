@@ -183,7 +183,10 @@ def test_every_service_command_is_a_vgai_subcommand_whose_arguments_parse(tmp_pa
         assert (rt.wait_timeout, rt.start_timeout) == (30.0, 900.0)
         assert interpolate(_compose()["services"]["agent"]["deploy"]["replicas"], env) == "16"
     else:
-        assert world.controller == agent.controller == "vis-grnn-disk"  # the shipped VGAI
+        from vgai.commands.swarm_cmd import DEFAULT_CONTROLLER
+
+        # the shipped VGAI that `vgai swarm` flies by default too
+        assert world.controller == agent.controller == DEFAULT_CONTROLLER == "vis-dagnn-disk-f12"
         assert world.checkpoint is agent.checkpoint is None
         assert rt.wait_timeout > 60 and rt.start_timeout >= 300
 

@@ -58,16 +58,21 @@ from vgai_world.runtime.transport import free_port
 
 log = logging.getLogger(__name__)
 
-DEFAULT_CONTROLLER = "vis-grnn-disk"
-"""The shipped vision controller a plain ``vgai swarm`` flies (and docker-compose.yml): at the
-default N = 8, 100 steps it flocks (normalized cost 1.40 on seeds 0:4, position-based 3.70;
-RESULTS.md), which is what a first run should show."""
+DEFAULT_CONTROLLER = "vis-dagnn-disk-f12"
+"""The shipped vision controller a plain ``vgai swarm`` flies (and docker-compose.yml): the one
+with the best validation cost among the shipped vision controllers of the default setting
+(N = 50, disk links; validation seeds 900:920, disjoint from the training seeds 0:20 and the
+test seeds 1000:1020): vis-dagnn-disk-f12 2.31 +- 0.60, vis-grnn-disk 3.22 +- 1.03,
+vis-dagnn-disk 3.60 +- 0.77 (`vgai eval --controller centralized,vis-grnn-disk,vis-dagnn-disk,
+vis-dagnn-disk-f12 --seeds 900:920`; at N = 8, the compose default, seeds 900:910: 0.76
+against 1.20 for vis-grnn-disk and 4.78 position-based)."""
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", default=DEFAULT_CONTROLLER,
                    help="local, dagnn, grnn, vis-dagnn, vis-grnn or a shipped checkpoint's "
-                        f"name (default {DEFAULT_CONTROLLER}: the shipped CNN + GRNN that flies "
+                        f"name (default {DEFAULT_CONTROLLER}: the shipped CNN + DAGNN, best by "
+                        "validation cost, that flies "
                         "from its camera strips; the world serves images)")
     p.add_argument("--checkpoint", type=checkpoint_spec, default=None,
                    help="learned controller's DIR, or a shipped checkpoint's name")
