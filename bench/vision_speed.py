@@ -6,8 +6,8 @@
 For each tree (this one and ``--baseline``), taking turns run by run so that the machine's
 drift hits both alike, with this venv's Python and ``PYTHONPATH`` set to the tree:
 
-- **swarm**: ``vgai swarm --json`` (N = 50, the default shipped vision controller, two agent
-  hosts, lockstep, 100 steps, seed 0): steps/s of the world's step loop; then the same with
+- **swarm**: ``vgai swarm --json --controller vis-grnn-disk`` (N = 50, two agent hosts,
+  lockstep, 100 steps, seed 0): steps/s of the world's step loop; then the same with
   ``--record``;
 - **episode**: the in-process rollout ``vgai eval`` runs per seed (``rollout`` of
   ``vis-grnn-disk`` with its renderer, torch on one thread, N = 50, 100 steps): seconds per
@@ -127,8 +127,14 @@ def _run(tree: Path, argv: list[str], timeout: float = 900) -> dict:
     return json.loads(p.stdout[p.stdout.index("{"):])
 
 
+CONTROLLER = "vis-grnn-disk"
+"""The shipped vision controller both trees have (the default of ``vgai swarm`` before issue 30
+made it vis-dagnn-disk-f12): the same controller on both sides of every ratio."""
+
+
 def swarm(tree: Path, *extra: str) -> dict:
-    return _run(tree, ["-m", "vgai", "swarm", "--json", "--seed", "0", *extra])
+    return _run(tree, ["-m", "vgai", "swarm", "--json", "--seed", "0", "--controller",
+                       CONTROLLER, *extra])
 
 
 def measure(tree: Path, what: str, args: argparse.Namespace, tmp: Path) -> dict:
