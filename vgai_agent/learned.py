@@ -268,7 +268,10 @@ class LearnedBatch:
         self._hidden[torch.from_numpy(rows)] = new_hidden[:k]
         u_applied = saturate(u[:k].double().numpy(), self.u_limit)
         if self.vision:
-            self._stacks[rows] = stacks
+            if self.policy.frames > 1:
+                if self._stacks is None:
+                    self._stacks = np.zeros((len(self.ids), *stacks.shape[1:]), np.uint8)
+                self._stacks[rows] = stacks
             self._started[rows] = True
             out = regs[:k].numpy().astype(np.float32)
         else:
@@ -304,11 +307,11 @@ class LearnedBatch:
         frames = self.policy.frames
         if frames == 1:
             return strips
-        shape = (len(self.ids), frames, *strips.shape[1:])
-        if self._stacks is None or self._stacks.shape != shape:
-            self._stacks = np.zeros(shape, np.uint8)
-            self._started[:] = False
-        old = self._stacks[rows]
+        if self._stacks is not None and self._stacks.shape[2:] != strips.shape[1:]:
+            raise ValueError(f"camera strips of shape {strips.shape[1:]}, where this batch's "
+                             f"agents had {self._stacks.shape[2:]}")
+        old = (np.zeros((len(rows), frames, *strips.shape[1:]), np.uint8)
+               if self._stacks is None else self._stacks[rows])
         fresh = ~self._started[rows]
         old[fresh] = strips[fresh][:, None]  # before the first step: the first strip repeated
         return np.concatenate([strips[:, None], old[:, :frames - 1]], axis=1)

@@ -263,6 +263,31 @@ def test_a_vision_batch_without_an_image_changes_no_row(one_thread):
         batch.step([0, 1, 2, 3], [o[0], blind[1], o[2], o[3]], [relay.inboxes[i]
                                                                 for i in range(4)])
     assert torch.equal(batch._hidden, hidden) and np.array_equal(batch._stacks, stacks)
+    small = [type(x)(x.t, x.agent, x.position, x.velocity, x.image[:, :-4]) for x in o]
+    with pytest.raises(ValueError, match="camera strips of shape"):
+        batch.step([2, 3], small[2:], [relay.inboxes[2], relay.inboxes[3]])
+    assert torch.equal(batch._hidden, hidden) and np.array_equal(batch._stacks, stacks)
+
+
+def test_a_one_frame_vision_batch_is_the_batched_rollout(one_thread):
+    """A policy that sees only its current strip (frames 1; untrained, seeded weights) keeps
+    no camera memory and still equals the batched rollout."""
+    from vgai_agent.learned import LearnedController
+    from vgai_agent.models.policy import build_policy
+    from vgai_train.config import TrainConfig
+    from vgai_world.render.renderer import RenderConfig, make_image_source
+
+    cfg = FlockConfig(n=18, steps=5)
+    torch.manual_seed(0)
+    model = TrainConfig(arch="vis-grnn", frames=1, features=8, hidden=16).model_dict()
+    ctrl = LearnedController(build_policy("vis-grnn", model, (36, 256)), "vis-grnn")
+    assert ctrl.policy.frames == 1
+    with make_image_source(cfg, RenderConfig(width=64, height=36)) as images:
+        got = run_batches(cfg, [agent_batch(ctrl, ids) for ids in HOSTS], seed=3,
+                          images=images)
+        ref = rollout(cfg, ctrl, seed=3, images=images)
+    assert np.abs(ref.actions).max() > 1e-3  # it acts
+    assert np.array_equal(got.trajectory.actions, ref.actions)
 
 
 @pytest.mark.parametrize("name", VISION)

@@ -137,9 +137,10 @@ def test_zoo_dir_follows_the_environment(monkeypatch, tmp_path):
 
 
 def test_default_swarm_flies_the_shipped_vision_controller_and_checks():
-    """`vgai swarm` with no --controller flies the shipped CNN + GRNN over real Zenoh: the world
-    renders for its checkpoint, the agents exchange features, and the in-process per-agent run
-    of the same weights gives the same trajectory."""
+    """`vgai swarm` with no --controller flies the shipped vision controller with the best
+    validation cost (the CNN + DAGNN, F = 12) over real Zenoh: the world renders for its
+    checkpoint, the agents exchange features, and the in-process batched run of the same
+    weights gives the same trajectory."""
     import subprocess
     import sys
 
@@ -149,8 +150,8 @@ def test_default_swarm_flies_the_shipped_vision_controller_and_checks():
                          text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-3000:]
     doc = json.loads(out.stdout)
-    assert doc["controller"] == "vis-grnn"
-    assert Path(doc["checkpoint"]).name == "vis-grnn-disk"
+    assert doc["controller"] == "vis-dagnn"
+    assert Path(doc["checkpoint"]).name == "vis-dagnn-disk-f12"
     c = doc["counters"]
     assert c["sent"] == 4 * 12 and c["late"] == c["absent"] == 0
     assert doc["max_position_diff"] == 0.0

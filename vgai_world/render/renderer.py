@@ -504,11 +504,11 @@ def _geom_positions(scn: mujoco.MjvScene) -> np.ndarray:
 class _DrawWorker:
     """A drawing process with a renderer of its own (``python -m vgai_world.render.draw_worker``:
     its own MuJoCo, GL context and llvmpipe, so nothing of it is shared with another drawing
-    thread; two ``mjr_render`` calls on two contexts of one process crashed Mesa 22.3 llvmpipe
-    every few thousand steps). A plain child process, not ``multiprocessing``'s spawn, which
+    thread; two threads' ``mjr_render`` calls on two contexts of one process crashed twice in
+    ~100 evaluation episodes). A plain child process, not ``multiprocessing``'s spawn, which
     would import the caller's ``__main__`` again. It draws the chunks it is sent into a
-    memory-mapped copy of a pass's output (in /dev/shm); ``wait`` copies its rows out and returns None, or
-    the error that stopped it (a worker that died is one)."""
+    memory-mapped copy of a pass's output (in /dev/shm); ``wait`` copies its rows out and
+    returns None, or the error that stopped it (a worker that died is one)."""
 
     def __init__(self, n: int, rc: RenderConfig, shape: tuple[int, ...]) -> None:
         import dataclasses
@@ -526,7 +526,7 @@ class _DrawWorker:
         mine, theirs = socket.socketpair()
         # its drawing thread rasterizes too (llvmpipe's own raster threads would oversubscribe
         # the cores the parent's are on)
-        env = dict(os.environ, LP_NUM_THREADS=os.environ.get("VGAI_WORKER_LP_THREADS", "0"))
+        env = dict(os.environ, LP_NUM_THREADS="0")
         self._proc = subprocess.Popen(
             [sys.executable, "-m", "vgai_world.render.draw_worker", str(theirs.fileno())],
             pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL, env=env)
