@@ -61,7 +61,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="step this host's agents in one vectorized call where the controller "
                         "has one (local and every learned controller: AgentBatch, "
                         "docs/RUNTIME.md); --no-vectorize: one per-agent policy call each "
-                        "(the same trajectory; a CNN's to float rounding)")
+                        "(the same trajectory, to float rounding for a CNN)")
     p.add_argument("--profile", type=Path, default=None, metavar="JSON",
                    help="write where this host's time went (ms per lockstep round of each "
                         "phase, AgentHost.profile) to this file when the run ends")
