@@ -99,27 +99,26 @@ def _run(batch: AgentBatch, inputs, groups) -> dict[int, list]:
     return rows
 
 
-def _same_whatever_the_grouping(ctrl, inputs, ids: list[int], name: str) -> dict[int, list]:
-    """One call for all, agents one by one, shuffled uneven groups: the same bits; returns the
-    rows of the call for all."""
+def _grouping_mismatches(ctrl, inputs, ids: list[int]) -> tuple[dict[int, list], list]:
+    """(the rows of one call for all, the (agent, grouping) pairs whose bits differ from them
+    when the agents go one by one or in shuffled uneven groups)."""
     whole = _run(agent_batch(ctrl, ids), inputs, [ids])
     order = np.random.default_rng(0).permutation(len(ids)).tolist()
+    bad = []
     for groups in ([[i] for i in ids], [order[:5], order[5:6], order[6:]]):
         got = _run(agent_batch(ctrl, ids), inputs, groups)
-        for i in ids:
-            for (u1, o1), (u2, o2) in zip(whole[i], got[i], strict=True):
-                assert np.array_equal(u1, u2) and np.array_equal(o1, o2), (name, i, groups)
-    return whole
+        bad += [(i, len(groups)) for i in ids
+                if not all(np.array_equal(u1, u2) and np.array_equal(o1, o2)
+                           for (u1, o1), (u2, o2) in zip(whole[i], got[i], strict=True))]
+    return whole, bad
 
 
-def _only_row_moves(ctrl, noisy, whole: dict[int, list], ids: list[int], agent: int) -> None:
-    """With ``agent``'s inputs replaced (``noisy``), its row moves and no other row does."""
+def _moved_rows(ctrl, noisy, whole: dict[int, list], ids: list[int]) -> list[int]:
+    """The agents whose rows differ from ``whole`` when stepped on ``noisy`` inputs."""
     got = _run(agent_batch(ctrl, ids), noisy, [ids])
-    assert not np.array_equal(got[agent][-1][0], whole[agent][-1][0])
-    for i in ids:
-        if i != agent:
-            assert all(np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
-                       for a, b in zip(got[i], whole[i], strict=True)), i
+    return [i for i in ids
+            if not all(np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+                       for a, b in zip(got[i], whole[i], strict=True))]
 
 
 @pytest.mark.parametrize("name", ["local", "dagnn-disk", "grnn-disk"])
@@ -130,7 +129,8 @@ def test_a_row_is_its_own_agents_whatever_the_grouping(name, one_thread):
     ctrl = _controller(name, cfg)
     inputs = _step_inputs(cfg, ctrl, 6)
     ids = list(range(cfg.n))
-    whole = _same_whatever_the_grouping(ctrl, inputs, ids, name)
+    whole, bad = _grouping_mismatches(ctrl, inputs, ids)
+    assert not bad, (name, bad)
     rng = np.random.default_rng(0)
     # agent 7's observation and inbox replaced by noise at every step
     noisy = []
@@ -141,7 +141,7 @@ def test_a_row_is_its_own_agents_whatever_the_grouping(name, one_thread):
         boxes[7] = [Message(j, o.t - 1, rng.normal(size=m.payload.shape)) for j, m in
                     zip(range(8, 8 + len(boxes[7])), boxes[7], strict=False)]
         noisy.append((obs, boxes))
-    _only_row_moves(ctrl, noisy, whole, ids, 7)
+    assert _moved_rows(ctrl, noisy, whole, ids) == [7]
 
 
 def test_a_failing_batch_changes_no_agent_and_the_host_isolates_the_agent(one_thread):
@@ -236,7 +236,8 @@ def test_a_vision_row_is_its_own_agents_camera_memory_whatever_the_grouping(name
     with images:
         inputs = _step_inputs(cfg, ctrl, 4, images)
     ids = list(range(cfg.n))
-    whole = _same_whatever_the_grouping(ctrl, inputs, ids, name)
+    whole, bad = _grouping_mismatches(ctrl, inputs, ids)
+    assert not bad, (name, bad)
     rng = np.random.default_rng(1)
     noisy = []
     for obs, boxes in inputs:
@@ -245,7 +246,7 @@ def test_a_vision_row_is_its_own_agents_camera_memory_whatever_the_grouping(name
         obs[7] = type(o)(o.t, 7, o.position, o.velocity,
                          rng.integers(0, 256, o.image.shape, dtype=np.uint8))
         noisy.append((obs, boxes))
-    _only_row_moves(ctrl, noisy, whole, ids, 7)
+    assert _moved_rows(ctrl, noisy, whole, ids) == [7]
 
 
 def test_a_vision_batch_without_an_image_changes_no_row(one_thread):
