@@ -25,7 +25,9 @@ from vgai_train.data import Dataset
 from vgai_train.trainer import cpu_has_bf16, window_loss
 
 
-def _data(arch: str, n: int, t_len: int, image: tuple[int, ...] | None) -> Dataset:
+def synthetic_data(n: int, t_len: int, image: tuple[int, ...] | None) -> Dataset:
+    """Four episodes of random strips (``image``) or state features, a random graph (~8
+    neighbours), random labels: the shapes ``vgai train`` sees, without rendering."""
     g = torch.Generator().manual_seed(0)
     adj = torch.rand(4, t_len, n, n, generator=g) < 8 / n
     s = adj.float() / adj.float().sum(-1, keepdim=True).clamp_min(1)
@@ -38,7 +40,7 @@ def _data(arch: str, n: int, t_len: int, image: tuple[int, ...] | None) -> Datas
 
 def bench_train(arch: str, train: TrainConfig, n: int, image: tuple[int, ...] | None,
                 seconds: float, precision: str = "fp32") -> tuple[float, float]:
-    data = _data(arch, n, 100, image)
+    data = synthetic_data(n, 100, image)
     torch.manual_seed(0)
     policy = build_policy(arch, train.model_dict(), image)
     policy.set_precision(precision)

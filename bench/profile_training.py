@@ -24,23 +24,15 @@ import statistics
 import time
 
 import torch
+from bench_train import synthetic_data  # bench/ is on sys.path: this script's folder
 
 from vgai_agent.models.policy import build_policy
 from vgai_train.config import TrainConfig
-from vgai_train.data import Dataset
 from vgai_train.trainer import resolve_precision, window_batch, window_loss
 
 
-def synthetic(n: int = 50, t_len: int = 100) -> Dataset:
-    g = torch.Generator().manual_seed(0)
-    adj = torch.rand(2, t_len, n, n, generator=g) < 8 / n
-    s = adj.float() / adj.float().sum(-1, keepdim=True).clamp_min(1)
-    obs = torch.randint(0, 256, (2, t_len, n, 36, 256), generator=g, dtype=torch.uint8)
-    return Dataset(obs, s, torch.randn(2, t_len, n, 2, generator=g) * 10)
-
-
 def update_split(updates: int) -> dict[str, float]:
-    data = synthetic()
+    data = synthetic_data(50, 100, (36, 256))
     train = TrainConfig(arch="vis-grnn", window=8, batch=1, max_rows=0, frames=5,
                         feature_norm=True)
     torch.manual_seed(0)
@@ -57,7 +49,7 @@ def update_split(updates: int) -> dict[str, float]:
         return t
 
     for u in range(updates + 2):
-        idx = torch.randint(2, (1,), generator=gen)
+        idx = torch.randint(len(data.obs), (1,), generator=gen)
         st = torch.randint(100 - win + 1, (1,), generator=gen)
         t = time.perf_counter()
         obs, gso, tgt, mask = window_batch(policy, data, idx, st, win, k)
@@ -82,7 +74,7 @@ def update_split(updates: int) -> dict[str, float]:
             ms.clear()
     # the whole update as vgai train runs it, for the total
     for u in range(updates + 1):
-        idx = torch.randint(2, (1,), generator=gen)
+        idx = torch.randint(len(data.obs), (1,), generator=gen)
         st = torch.randint(100 - win + 1, (1,), generator=gen)
         t = time.perf_counter()
         loss = window_loss(policy, data, idx, st, win, train, gen)

@@ -12,9 +12,10 @@ drift hits both alike, with this venv's Python and ``PYTHONPATH`` set to the tre
 - **episode**: the in-process rollout ``vgai eval`` runs per seed (``rollout`` of
   ``vis-grnn-disk`` with its renderer, torch on one thread, N = 50, 100 steps): seconds per
   episode, seeds 1000:1003;
-- **training**: scored agent-steps/s of ``vgai train``'s update (``trainer.window_loss``,
-  backward, Adam) in the vision paper preset (vis-grnn, one window of 8 steps x 50 agents, 5
-  frames of 36 x 256, ``precision auto``), on synthetic strips, 2 torch threads;
+- **training**: scored agent-steps/s of ``vgai train``'s update (each tree's
+  ``bench/bench_train.py``: ``trainer.window_loss``, backward, Adam) in the vision paper
+  preset (vis-grnn, one window of 8 steps x 50 agents, 5 frames of 36 x 256, ``precision
+  auto``), on synthetic strips, 2 torch threads;
 - **real time** (``--realtime-scales``): ``vgai swarm --realtime --time-scale S --fallback
   zero`` for each S until fewer than 5 % of the actions are late.
 
@@ -69,46 +70,18 @@ print(json.dumps({"episode_s": times, "costs": costs, "ms_per_step": ms}))
 """
 
 TRAINING = r"""
-import json, sys, time
+import json, sys
 import torch
 torch.set_num_threads(2)
-from vgai_agent.models.policy import build_policy
+sys.path.insert(0, "bench")
+from bench_train import bench_train  # each tree's own: its trainer, its set_precision
 from vgai_train.config import TrainConfig
-from vgai_train.data import Dataset
-from vgai_train.trainer import resolve_precision, window_loss
-seconds = float(sys.argv[1])
-n, t_len, shape = 50, 100, (5, 36, 256)
-g = torch.Generator().manual_seed(0)
-adj = torch.rand(2, t_len, n, n, generator=g) < 8 / n
-s = adj.float() / adj.float().sum(-1, keepdim=True).clamp_min(1)
-obs = torch.randint(0, 256, (2, t_len, n, 36, 256), generator=g, dtype=torch.uint8)
-data = Dataset(obs, s, torch.randn(2, t_len, n, 2, generator=g) * 10)
+from vgai_train.trainer import resolve_precision
 train = TrainConfig(arch="vis-grnn", window=8, batch=1, max_rows=0, frames=5,
                     feature_norm=True)
-torch.manual_seed(0)
-policy = build_policy("vis-grnn", train.model_dict(), (36, 256))
 precision = resolve_precision(train.precision)
-policy.set_precision(precision)
-opt = torch.optim.Adam(policy.parameters(), lr=1e-3)
-gen = torch.Generator().manual_seed(0)
-win, done, samples, t0 = train.window, 0, 0, None
-while True:
-    idx = torch.randint(2, (1,), generator=gen)
-    st = torch.randint(t_len - win + 1, (1,), generator=gen)
-    loss = window_loss(policy, data, idx, st, win, train, gen)
-    opt.zero_grad()
-    loss.backward()
-    opt.step()
-    if t0 is None:
-        t0 = time.perf_counter()
-        continue
-    done += 1
-    samples += int(((torch.arange(win)[None] >= train.taps - 1) | (st[:, None] == 0)).sum()) * n
-    if time.perf_counter() - t0 > seconds:
-        break
-dt = time.perf_counter() - t0
-print(json.dumps({"samples_per_s": samples / dt, "s_per_update": dt / done,
-                  "precision": precision}))
+sps, spu = bench_train("vis-grnn", train, 50, (36, 256), float(sys.argv[1]), precision)
+print(json.dumps({"samples_per_s": sps, "s_per_update": spu, "precision": precision}))
 """
 
 

@@ -215,7 +215,6 @@ class LearnedBatch:
     --check``). Atomic: ``hidden`` and the camera memory are written after the network ran."""
 
     atomic = True
-    MIN_ROWS = MIN_ROWS
 
     def __init__(self, policy: FlockPolicy, ids: Sequence[int], gso: str = "mean",
                  ts: float = 0.01, gain: float = 1.0, u_limit: float = U_MAX) -> None:

@@ -113,6 +113,16 @@ def _grouping_mismatches(ctrl, inputs, ids: list[int]) -> tuple[dict[int, list],
     return whole, bad
 
 
+def _replaced(inputs, agent: int, swap) -> list:
+    """``inputs`` with ``agent``'s (obs, inbox) replaced by ``swap(obs, inbox)`` at every step."""
+    out = []
+    for obs, boxes in inputs:
+        obs, boxes = list(obs), list(boxes)
+        obs[agent], boxes[agent] = swap(obs[agent], boxes[agent])
+        out.append((obs, boxes))
+    return out
+
+
 def _moved_rows(ctrl, noisy, whole: dict[int, list], ids: list[int]) -> list[int]:
     """The agents whose rows differ from ``whole`` when stepped on ``noisy`` inputs."""
     got = _run(agent_batch(ctrl, ids), noisy, [ids])
@@ -132,16 +142,13 @@ def test_a_row_is_its_own_agents_whatever_the_grouping(name, one_thread):
     whole, bad = _grouping_mismatches(ctrl, inputs, ids)
     assert not bad, (name, bad)
     rng = np.random.default_rng(0)
-    # agent 7's observation and inbox replaced by noise at every step
-    noisy = []
-    for obs, boxes in inputs:
-        obs, boxes = list(obs), list(boxes)
-        o = obs[7]
-        obs[7] = type(o)(o.t, 7, rng.normal(size=2) * 5, rng.normal(size=2))
-        boxes[7] = [Message(j, o.t - 1, rng.normal(size=m.payload.shape)) for j, m in
-                    zip(range(8, 8 + len(boxes[7])), boxes[7], strict=False)]
-        noisy.append((obs, boxes))
-    assert _moved_rows(ctrl, noisy, whole, ids) == [7]
+
+    def noise(o, box):  # agent 7's observation and inbox replaced by noise at every step
+        return (type(o)(o.t, 7, rng.normal(size=2) * 5, rng.normal(size=2)),
+                [Message(j, o.t - 1, rng.normal(size=m.payload.shape)) for j, m in
+                 zip(range(8, 8 + len(box)), box, strict=False)])
+
+    assert _moved_rows(ctrl, _replaced(inputs, 7, noise), whole, ids) == [7]
 
 
 def test_a_failing_batch_changes_no_agent_and_the_host_isolates_the_agent(one_thread):
@@ -239,14 +246,12 @@ def test_a_vision_row_is_its_own_agents_camera_memory_whatever_the_grouping(name
     whole, bad = _grouping_mismatches(ctrl, inputs, ids)
     assert not bad, (name, bad)
     rng = np.random.default_rng(1)
-    noisy = []
-    for obs, boxes in inputs:
-        obs = list(obs)
-        o = obs[7]
-        obs[7] = type(o)(o.t, 7, o.position, o.velocity,
-                         rng.integers(0, 256, o.image.shape, dtype=np.uint8))
-        noisy.append((obs, boxes))
-    assert _moved_rows(ctrl, noisy, whole, ids) == [7]
+
+    def noise(o, box):  # agent 7 sees a noise strip at every step
+        return type(o)(o.t, 7, o.position, o.velocity,
+                       rng.integers(0, 256, o.image.shape, dtype=np.uint8)), box
+
+    assert _moved_rows(ctrl, _replaced(inputs, 7, noise), whole, ids) == [7]
 
 
 def test_a_vision_batch_without_an_image_changes_no_row(one_thread):

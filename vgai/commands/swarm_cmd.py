@@ -110,8 +110,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--profile", action=argparse.BooleanOptionalAction, default=False,
                    help="also print (and put in --json's document) where the time went: ms "
                         "per step of each phase of the world's step (render split into draw, "
-                        "read-back, convert, degrade) and of each agent host's round (decode, "
-                        "CNN, GNN, encode, publish)")
+                        "read-back, convert, degrade) and of each agent host's round (taking "
+                        "the batches, the step split into inputs, CNN, GNN and outputs, "
+                        "encode, publish)")
     p.add_argument("--secure", action=argparse.BooleanOptionalAction, default=True,
                    help="the world's router authenticates every process and enforces the "
                         "run's access control, each process with its own credentials "
@@ -167,11 +168,8 @@ def run(args: argparse.Namespace) -> int:
         wall = time.perf_counter() - t0
         if rc != 0:
             return rc
-        doc = _report(args, cfg, out, wall)
+        doc = _report(args, cfg, out, wall, hosts)
         doc["dead_hosts"] = dead
-        if args.profile:
-            doc["profile"] = _profile(json.loads((out / "summary.json").read_text()), out,
-                                      cfg, hosts)
         if args.record is not None:
             doc["recording"] = str(_mcap_path(args, rcfg))
     failed = "max_position_diff" in doc and not doc["max_position_diff"] <= args.atol
@@ -317,7 +315,6 @@ def _profile(summary: dict, out: Path, cfg: FlockConfig, hosts: int) -> dict:
              if (p := _host_profile(out, b)).is_file()]
     return {"world_ms_per_step": summary.get("profile", {}), "hosts": found}
 
-
 def _print_profile(prof: dict) -> None:
     print("  where the time went (ms per step; render/*: the renderer's split of render, "
           "step/*: the batch's split of step):")
@@ -453,7 +450,8 @@ def _last_line(path: Path) -> str:
     return lines[-1] if lines else "(no output)"
 
 
-def _report(args: argparse.Namespace, cfg: FlockConfig, out: Path, wall: float) -> dict:
+def _report(args: argparse.Namespace, cfg: FlockConfig, out: Path, wall: float,
+            hosts: int) -> dict:
     from vgai_world.core.expert import CentralizedController
     from vgai_world.core.rollout import Trajectory, rollout
 
@@ -502,4 +500,6 @@ def _report(args: argparse.Namespace, cfg: FlockConfig, out: Path, wall: float) 
                 ref = rollout(cfg, ctrl, seed=cfg.seed, images=images, budget_bytes=budget,
                               fallback=fallback)
         doc["max_position_diff"] = float(np.abs(ref.positions - traj.positions).max())
+    if getattr(args, "profile", False):
+        doc["profile"] = _profile(summary, out, cfg, hosts)
     return doc

@@ -17,8 +17,8 @@ def cores() -> int:
         return os.cpu_count() or 1
 
 
-def worker_threads(var: str) -> int:
-    """``$var`` if set (an integer >= 1), else one thread per core, at most
+def worker_threads(var: str, default: int | None = None) -> int:
+    """``$var`` if set (an integer >= 1), else ``default``, else one thread per core, at most
     ``MAX_WORKER_THREADS``; ValueError, naming the variable, for anything else."""
     raw = os.environ.get(var, "").strip()
     if raw:
@@ -30,4 +30,6 @@ def worker_threads(var: str) -> int:
             raise ValueError(f"{var}={raw!r}: give an integer >= 1 (1: the calling thread "
                              f"only)")
         return n
+    if default is not None:
+        return default
     return max(1, min(cores(), MAX_WORKER_THREADS))

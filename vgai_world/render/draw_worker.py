@@ -39,7 +39,7 @@ def main(fd: int) -> int:
                 continue
             p, agents, base, (a, b) = job
             try:
-                r._convert(r._draw(p, agents, base=base), frame[a:b])
+                r.draw_chunk(p, agents, base, frame[a:b])
                 conn.send(None)
             except Exception as e:  # noqa: BLE001 - the parent raises it
                 conn.send(f"drawing process: {type(e).__name__}: {e}")

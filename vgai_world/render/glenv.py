@@ -25,9 +25,7 @@ def render_threads() -> int:
     machines two drawing processes were no faster than one (each drew at half speed beside
     the other), and two drawing threads in one process, 1.5x faster, crashed llvmpipe inside
     ``mjr_render`` twice in ~100 evaluation episodes (BENCHMARKS.md, "The vision loop")."""
-    if not os.environ.get("VGAI_RENDER_THREADS", "").strip():
-        return 1
-    return worker_threads("VGAI_RENDER_THREADS")
+    return worker_threads("VGAI_RENDER_THREADS", default=1)
 
 
 def default_backend() -> str:

@@ -376,17 +376,23 @@ class SwarmRenderer:
             worker.submit(p, agents[c0:c1], k - c1, (c0 * h, c1 * h))
         c0, c1 = chunks[0]
         try:
-            self._convert(self._draw(p, agents[c0:c1], base=k - c1), out[c0 * h:c1 * h])
+            self.draw_chunk(p, agents[c0:c1], k - c1, out[c0 * h:c1 * h])
         finally:
             with self.phases.time("threads"):
                 failed = [(w, c, e) for w, c in sent if (e := w.wait(out)) is not None]
         for worker, (c0, c1), error in failed:
             log.error("drawing in parallel failed (%s); drawing on this thread from now on",
                       error)
-            self._convert(self._draw(p, agents[c0:c1], base=k - c1), out[c0 * h:c1 * h])
+            self.draw_chunk(p, agents[c0:c1], k - c1, out[c0 * h:c1 * h])
             worker.close()
             self._workers.remove(worker)
             self._broken = True
+
+    def draw_chunk(self, p: np.ndarray, agents: list[int], base: int, out: np.ndarray
+                   ) -> None:
+        """The strips of ``agents`` drawn at row blocks from ``base`` (``_draw``) into ``out``
+        (top-down, gray or RGB): a chunk of a pass, on this thread or in a drawing process."""
+        self._convert(self._draw(p, agents, base=base), out)
 
     def warm_up(self, positions: np.ndarray) -> None:
         """Start the drawing threads and draw one pass at ``positions``, outside any run: the
@@ -518,7 +524,6 @@ class _DrawWorker:
         import tempfile
         from multiprocessing.connection import Connection
 
-        self.shape = shape
         shm = "/dev/shm" if os.path.isdir("/dev/shm") else None  # memory, not disk, if it can
         fd, self._path = tempfile.mkstemp(prefix="vgai-render-", suffix=".u8", dir=shm)
         os.close(fd)
