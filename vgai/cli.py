@@ -27,6 +27,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
                  "render, train, score and ship the drone detector (--cnn detector)"),
     "experiment": ("vgai.commands.experiment_cmd",
                    "fill in one of the paper's tables (train what is missing, evaluate)"),
+    "scoreboard": ("vgai.commands.scoreboard_cmd",
+                   "per paper table: our cells below, within 15 % of, above the paper's"),
     "plot": ("vgai.commands.plot_cmd", "draw one test trajectory per controller (Fig. 8)"),
     "record": ("vgai.commands.record_cmd", "record every message of a run to MCAP"),
     "replay": ("vgai.commands.replay_cmd",

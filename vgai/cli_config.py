@@ -55,9 +55,10 @@ def field_choices(cls: type) -> dict[str, Sequence[str]]:
     if name == "TrainConfig":
         from vgai_agent.models.cnn import CNN_REGISTRY
         from vgai_agent.registry import LEARNED
-        from vgai_train.config import PRECISIONS
+        from vgai_train.config import LR_SCHEDULES, PRECISIONS
 
-        return {"arch": LEARNED, "cnn": tuple(sorted(CNN_REGISTRY)), "precision": PRECISIONS}
+        return {"arch": LEARNED, "cnn": tuple(sorted(CNN_REGISTRY)), "precision": PRECISIONS,
+                "lr_schedule": LR_SCHEDULES}
     if name == "RenderConfig":
         from vgai_world.render.degrade import DEGRADATIONS
         from vgai_world.render.scene import ENVIRONMENTS
@@ -301,3 +302,32 @@ def resolve_controller_args(args: argparse.Namespace, comm: str) -> None:
 
     args.controller, args.checkpoint = resolve_controller(args.controller, args.checkpoint, comm,
                                                           LEARNED)
+
+
+def writable_dir(path: Path, flag_name: str) -> Path:
+    """``path`` made (with parents) and probed with a file written and removed, before any
+    work starts; ConfigError naming the flag otherwise, so an evaluation is not lost to an
+    output folder that cannot be written at its end."""
+    import tempfile
+
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path, prefix=".probe-"):
+            pass
+    except OSError as e:
+        raise ConfigError(f"{flag_name} {path}: cannot write there ({e.strerror or e}); pass a "
+                          f"folder you can write") from None
+    return path
+
+
+def non_negative_float(text: str) -> float:
+    """argparse type: a finite number >= 0 (tolerances, timeouts)."""
+    import math
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: use a number, e.g. 1e-6") from None
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"{text!r}: use a finite number >= 0")
+    return v

@@ -13,13 +13,15 @@ from dataclasses import dataclass
 from typing import Any
 
 from vgai_agent.registry import LEARNED, TRAIN_KEYS
-from vgai_world.core.config import ConfigError, FlockConfig, known_fields
+from vgai_world.core.config import ConfigError, FlockConfig, check_field_types, known_fields
 
 ARCHS = LEARNED
 """Trainable architectures: the learned controllers of ``vgai_agent.registry``."""
 PRESETS = ("paper", "ci")
 PRECISIONS = ("auto", "bf16", "fp32")
 """TrainConfig.precision values."""
+LR_SCHEDULES = ("constant", "cosine")
+"""TrainConfig.lr_schedule values."""
 
 
 def _int_tuple(value: Any, name: str) -> tuple[int, ...]:
@@ -127,6 +129,16 @@ class TrainConfig:
     """GRNN truncated back-propagation length in steps; 0 = K (the paper's K-step BPTT)."""
     lr: float = 1e-3
     """Adam learning rate (paper: 0.001)."""
+    lr_schedule: str = "constant"
+    """Learning rate over each training phase: 'constant' (the paper's Adam at ``lr``) or
+    'cosine' (from ``lr`` down to 0 at the phase's last update, restarted each phase). The
+    paper gives only the rate. With a constant rate a vision cell's final weights are wherever
+    the last noisy updates left them, and one training seed moved a cell by 0.8-1.1
+    (RESULTS.md, Table II); a decaying rate ends each phase in a settled minimum."""
+    warmup: int = 0
+    """Updates of linear learning-rate warm-up at the start of each phase (0: none). A phase
+    that starts from trained weights (a DAgger phase, or ``init_cnn``) takes its first Adam
+    steps before Adam's moment estimates mean anything."""
     adam_beta1: float = 0.9
     """Adam first forgetting factor (paper: 0.9)."""
     adam_beta2: float = 0.999
@@ -152,12 +164,13 @@ class TrainConfig:
         self.validate()
 
     def validate(self) -> None:
+        check_field_types(self)
         if self.arch not in ARCHS:
             raise ConfigError(f"arch={self.arch!r}: use one of {ARCHS}")
         at_least = {1: ("features", "frames", "taps", "hidden", "c_taps", "updates", "batch",
                         "threads", "log_every", "n_expert"),
                     0: ("dagger_updates", "n_dagger", "rounds", "window", "max_rows", "tbptt",
-                        "seed", "data_seed",
+                        "seed", "data_seed", "warmup",
                         "eval_seeds")}
         for minimum, names in at_least.items():
             for name in names:
@@ -173,6 +186,11 @@ class TrainConfig:
             raise ConfigError(f"beta={self.beta!r}: the DAgger mixing weight is in [0, 1]")
         if not (self.lr > 0 and math.isfinite(self.lr)):
             raise ConfigError(f"lr={self.lr!r}: must be a positive learning rate")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ConfigError(f"lr_schedule={self.lr_schedule!r}: use one of {LR_SCHEDULES}")
+        if not 0 <= self.warmup < min(self.updates, self.dagger_updates or self.updates):
+            raise ConfigError(f"warmup={self.warmup!r}: updates of warm-up per phase, an "
+                              f"integer from 0 to fewer than the phase's updates")
         if not (0 <= self.adam_beta1 < 1 and 0 <= self.adam_beta2 < 1):
             raise ConfigError("adam betas must be in [0, 1), e.g. 0.9 and 0.999")
         if self.precision not in PRECISIONS:
@@ -196,6 +214,15 @@ class TrainConfig:
     @property
     def vision(self) -> bool:
         return self.arch.startswith("vis-")
+
+    def lr_at(self, update: int, n_updates: int) -> float:
+        """Learning rate of update ``update`` (0-based) of a phase of ``n_updates``."""
+        scale = 1.0
+        if self.warmup and update < self.warmup:
+            scale = (update + 1) / (self.warmup + 1)
+        if self.lr_schedule == "cosine":
+            scale *= 0.5 * (1.0 + math.cos(math.pi * update / n_updates))
+        return self.lr * scale
 
     def phase_updates(self, phase: int) -> int:
         """Optimizer updates of training phase ``phase`` (0: expert data only)."""

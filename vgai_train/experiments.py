@@ -274,6 +274,26 @@ class Cell:
     """The command that trains this cell's weights, where it is not trained (image tables)."""
     cnn_from: str | None = None
     """The weights file its CNN started from (``CNN_FROM``), or None."""
+    per_seed: list[dict[str, Any]] = field(default_factory=list)
+    """One entry per training seed of a learned cell: {seed, checkpoint, source, ours}. The
+    cell's ``ours`` combines those that have scores (``combine_seeds``); its ``source``,
+    ``checkpoint`` and ``budget`` are the first seed's."""
+
+
+def combine_seeds(aggs: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """One cell's aggregate over its training seeds: the mean of their means, their sample std
+    (``seed_std``), the mean per-episode spread (``normalized_std``) and ``train_seeds`` = how
+    many; a single seed's aggregate is returned as it is (``train_seeds`` = 1)."""
+    import numpy as np
+
+    if len(aggs) == 1:
+        return {**aggs[0], "train_seeds": 1}
+    means = [a["normalized_mean"] for a in aggs]
+    out = {k: float(np.mean([a[k] for a in aggs])) for k in aggs[0]
+           if all(isinstance(a.get(k), int | float) for a in aggs)}
+    out.update(normalized_mean=float(np.mean(means)), seed_std=float(np.std(means, ddof=1)),
+               seed_means=means, train_seeds=len(aggs))
+    return out
 
 
 def cell_configs(table: Table, dynamics: str, comm: str, value: float, row: str,
@@ -323,9 +343,10 @@ def relative_path(path: Path) -> str:
         return str(path)
 
 
-def cell_key(flock: FlockConfig, train: TrainConfig) -> str:
+def cell_key(flock: FlockConfig, train: TrainConfig, recipe: str = "paper") -> str:
     """Run folder name of a learned cell: arch, link model, the values that differ from the
-    paper preset's, and the update budget."""
+    paper preset's, the update budget, then the training recipe unless it is the paper's and
+    the training seed unless it is 0 (so the tables' seed-0 cells keep their names)."""
     base_flock, base_train, _ = preset("paper", train.arch, flock.comm)
     parts = [flock.comm, train.arch]
     for k in ("v_init", "radius", "k_nn", "n"):
@@ -335,6 +356,10 @@ def cell_key(flock: FlockConfig, train: TrainConfig) -> str:
         if getattr(train, k) != getattr(base_train, k) and (k != "features" or train.vision):
             parts.append(f"{k}{getattr(train, k)}")
     parts.append(f"u{train.updates}")
+    if recipe != "paper":
+        parts.append(recipe)
+    if train.seed:
+        parts.append(f"seed{train.seed}")
     return "-".join(parts)
 
 
@@ -348,29 +373,39 @@ def _identity(train: dict[str, Any]) -> dict[str, Any]:
 
 def shipped_match(flock: FlockConfig, train: TrainConfig) -> Path | None:
     """The shipped checkpoint trained with exactly this cell's configs (training budget
-    aside: a shipped one is the full-budget run of its cell), or None."""
+    aside: a shipped one is the full-budget run of its cell), or None. Candidates:
+    ``<arch>-<comm>``, then the variants ``<arch>-<comm>-*`` (e.g. ``vis-dagnn-disk-f12``,
+    Table III's F = 12 cell)."""
     from vgai_agent import zoo
 
-    ckpt = zoo.shipped().get(f"{train.arch}-{flock.comm}")
-    if ckpt is None:
-        return None
+    zoo_ = zoo.shipped()
+    name = f"{train.arch}-{flock.comm}"
+    for cand in [name] + [k for k in zoo_ if k.startswith(name + "-")]:
+        if cand in zoo_ and _same_training(zoo_[cand], flock, train):
+            return zoo_[cand]
+    return None
+
+
+def _same_training(ckpt: Path, flock: FlockConfig, train: TrainConfig) -> bool:
+    from vgai_agent import zoo
+
     meta = zoo.read_config(ckpt)
     mine = flock.to_dict()
     theirs = FlockConfig.from_dict(meta["flock"]).to_dict()
     mine.pop("seed", None)
     theirs.pop("seed", None)
     if mine != theirs:
-        return None
+        return False
     ignore = {"updates", "dagger_updates"}  # the budget: shipped runs are full-budget
     t_mine = {k: v for k, v in _identity(train.to_dict()).items() if k not in ignore}
     t_theirs = TrainConfig.from_dict(meta["train"]).to_dict()
     t_theirs = {k: v for k, v in _identity(t_theirs).items() if k not in ignore}
     # the vision recipes differ in ways the paper preset does not give (render size, frames,
-    # aux losses): for vision rows the architecture, K and F are what the cell asks for
-    keys = ("arch", "taps", "features") if train.vision else tuple(t_mine)
-    if any(t_mine.get(k) != t_theirs.get(k) for k in keys):
-        return None
-    return ckpt
+    # aux losses): for vision rows the architecture, K, F, the training seed and the learning
+    # rate schedule (recipes.RECIPES) are what the cell asks for
+    keys = (("arch", "taps", "features", "seed", "lr_schedule", "warmup") if train.vision
+            else tuple(t_mine))
+    return all(t_mine.get(k) == t_theirs.get(k) for k in keys)
 
 
 def card_result(ckpt: Path, flock: FlockConfig, seeds: Sequence[int]) -> dict[str, Any] | None:
@@ -435,7 +470,9 @@ def weights_hash(checkpoint: str | None) -> str | None:
 
 def _eval_key(flock: FlockConfig, name: str, checkpoint: str | None, seeds: Sequence[int],
               render: dict[str, Any] | None = None) -> str:
-    doc = {"flock": flock.to_dict(), "controller": name, "weights": weights_hash(checkpoint),
+    # a training seed's row name (``row@seedS``) is a label: its weights' hash tells it apart
+    doc = {"flock": flock.to_dict(), "controller": name.split("@")[0],
+           "weights": weights_hash(checkpoint),
            "seeds": list(seeds)}
     if render:  # only image tables set it, so the other tables' cached keys stay valid
         doc["render"] = dict(sorted(render.items()))
@@ -449,7 +486,10 @@ class Runner:
     def __init__(self, dynamics: str, root: Path, budget: int, seeds: Sequence[int],
                  train_rows: Sequence[str] = ("dagnn", "grnn"), rows: Sequence[str] | None = None,
                  comms: Sequence[str] | None = None, dry_run: bool = False,
-                 ship: bool = False, cnn_budget: int | None = None) -> None:
+                 ship: bool = False, cnn_budget: int | None = None,
+                 train_seeds: Sequence[int] = (0,), recipe: str = "paper") -> None:
+        from vgai_train.recipes import get_recipe
+
         if dynamics not in DYNAMICS:
             raise ConfigError(f"dynamics={dynamics!r}: use one of {DYNAMICS}")
         for name, b in (("budget", budget), ("cnn_budget", cnn_budget)):
@@ -464,19 +504,28 @@ class Runner:
         self.root = Path(root) / dynamics
         self.train_rows, self.rows, self.comms = tuple(train_rows), rows, comms
         self.dry_run, self.ship = dry_run, ship
+        if not train_seeds or any(not isinstance(t, int) or t < 0 for t in train_seeds):
+            raise ConfigError(f"train_seeds={list(train_seeds)}: give training seeds >= 0, "
+                              f"e.g. 0:3")
+        self.train_seeds = list(dict.fromkeys(train_seeds))
+        """Training seeds of every learned cell (TrainConfig.seed); each is a run of its own."""
+        self.recipe = get_recipe(recipe)
+        """The training recipe of the vision cells (``vgai_train.recipes``)."""
         self.shipped: list[str] = []
         """Cells this runner copied into the zoo (``ship``)."""
         self.trained: list[tuple[str, float]] = []
         """(run folder, wall seconds) of every run trained by this runner."""
 
     # -- learned cells ----------------------------------------------------------------------
-    def weights(self, flock: FlockConfig, train: TrainConfig
+    def weights(self, flock: FlockConfig, train: TrainConfig, recipe: str | None = None
                 ) -> tuple[Path | None, str, int | None]:
-        """(checkpoint DIR or None, source, budget) of a learned cell; trains it if allowed."""
+        """(checkpoint DIR or None, source, budget) of a learned cell trained under ``recipe``
+        (default: this runner's; it names the run folder of a vision cell); trains it if
+        allowed."""
         ckpt = shipped_match(flock, train)
         if ckpt is not None:
             return ckpt, f"shipped {ckpt.name}", _budget_of(ckpt)
-        key = cell_key(flock, train)
+        key = cell_key(flock, train, (recipe or self.recipe.name) if train.vision else "paper")
         cell = shipped_cell(self.dynamics, key)
         if cell is not None:
             return cell, f"shipped cell {key}", train.updates
@@ -522,10 +571,28 @@ class Runner:
         src = CNN_FROM[train.arch]
         f, t = cell_configs(table, self.dynamics, comm, value, src, self.cnn_budget)
         assert t is not None
-        ckpt, _, _ = self.weights(f, t)
+        # one front-end per column, shared by every training seed and recipe of the cell: the
+        # paper-recipe CNN + GRNN cell of training seed 0
+        ckpt, _, _ = self.weights(f, t, recipe="paper")
         if ckpt is None:
             return train, f"not trained (needs the column's {ROW_NAMES[src]} cell first)"
         return dataclasses.replace(train, init_cnn=relative_path(ckpt / "model.pt")), ""
+
+    def seed_variants(self, flock: FlockConfig, train: TrainConfig
+                      ) -> list[tuple[int, TrainConfig]]:
+        """(training seed, config) of each run of a learned cell: ``train`` under this
+        runner's recipe at each of its training seeds. A cell that is a shipped checkpoint
+        under the paper's recipe retrains the checkpoint's own config (its budget and options)
+        at the other seeds, so its seeds differ in the seed only."""
+        from vgai_agent import zoo
+
+        base = train
+        shipped = shipped_match(flock, train)
+        if shipped is not None and self.recipe.name == "paper":
+            own = TrainConfig.from_dict(zoo.read_config(shipped)["train"])
+            base = dataclasses.replace(own, threads=train.threads, eval_seeds=train.eval_seeds)
+        base = self.recipe.apply(base)
+        return [(s, dataclasses.replace(base, seed=s)) for s in self.train_seeds]
 
     # -- evaluation ------------------------------------------------------------------------
     def evaluate_column(self, flock: FlockConfig, ctrls: dict[str, Path | None],
@@ -592,6 +659,7 @@ class Runner:
                 flock, _ = cell_configs(table, self.dynamics, comm, value, "local", self.budget)
                 col: dict[str, Cell] = {}
                 ctrls: dict[str, Path | None] = {}
+                arch_of: dict[str, str] = {}
                 cards: dict[str, dict[str, Any]] = {}
                 for row in rows:
                     cell = Cell(row, comm, value, paper=table.paper[comm][row][j])
@@ -606,26 +674,43 @@ class Runner:
                     f2, train = cell_configs(table, self.dynamics, comm, value, row,
                                              self.budget)
                     assert train is not None and (table.eval_only or f2 == flock)
-                    if row in CNN_FROM and shipped_match(f2, train) is None:
+                    shared = self.recipe.frontend_for(train, vision_render(train, comm))
+                    if shared is not None:
+                        train = dataclasses.replace(train, init_cnn=relative_path(shared))
+                        cell.cnn_from = train.init_cnn
+                    elif (row in CNN_FROM
+                          and shipped_match(f2, self.recipe.apply(train)) is None):
                         train, why = self.cnn_warm_start(table, comm, value, train)
                         if why:
                             cell.source = why
                             continue
                         cell.cnn_from = train.init_cnn
-                    ckpt, cell.source, cell.budget = self.weights(f2, train)
-                    cell.checkpoint = str(ckpt) if ckpt else None
-                    if ckpt is None:
-                        continue
-                    card = card_result(ckpt, flock, self.seeds) if train.vision else None
-                    if card is not None:
-                        cards[row] = card
-                        cell.source += " (its card's evaluation)"
-                    else:
-                        ctrls[row] = ckpt
-                got = self.evaluate_column(flock, ctrls)
+                    for i, (seed, tr) in enumerate(self.seed_variants(f2, train)):
+                        name = row if i == 0 else f"{row}@seed{seed}"
+                        ckpt, source, budget = self.weights(f2, tr)
+                        if i == 0:
+                            cell.source, cell.budget = source, budget
+                            cell.checkpoint = str(ckpt) if ckpt else None
+                        card = (card_result(ckpt, flock, self.seeds)
+                                if ckpt is not None and tr.vision else None)
+                        if card is not None:
+                            cards[name] = card
+                            source += " (its card's evaluation)"
+                            if i == 0:
+                                cell.source = source
+                        elif ckpt is not None:
+                            ctrls[name] = ckpt
+                            arch_of[name] = row
+                        cell.per_seed.append({"seed": seed, "source": source,
+                                              "checkpoint": relative_path(ckpt) if ckpt
+                                              else None, "name": name})
+                got = self.evaluate_column(flock, ctrls, arch_of=arch_of)
                 got.update(cards)
                 for row, cell in col.items():
-                    cell.ours = got.get(row)
+                    for entry in cell.per_seed:
+                        entry["ours"] = got.get(entry.pop("name"))
+                    scored = [e["ours"] for e in cell.per_seed if e["ours"] is not None]
+                    cell.ours = combine_seeds(scored) if scored else got.get(row)
                     cells.append(cell)
         return cells
 
@@ -638,8 +723,14 @@ def _budget_of(ckpt: Path) -> int | None:
 
 
 def _fmt(agg: dict[str, Any] | None) -> str:
+    """'mean ± std over the episodes' of one training run; of several, 'mean ± std across the
+    training seeds [n seeds; episodes ± the mean per-episode std]'."""
     if agg is None:
         return "—"
+    n = agg.get("train_seeds", 1)
+    if n > 1:
+        return (f"{agg['normalized_mean']:.2f} ± {agg['seed_std']:.2f} [{n} seeds; episodes "
+                f"± {agg['normalized_std']:.2f}]")
     return f"{agg['normalized_mean']:.2f} ± {agg['normalized_std']:.2f}"
 
 
@@ -662,7 +753,8 @@ def to_markdown(table: Table, dynamics: str, cells: Sequence[Cell], command: str
     lines = [f"### Table {table.name}: {table.title} — setting `{dynamics}`", "",
              f"```bash\n{command}\n```", "",
              f"Normalized cost (mean ± std over seeds {seeds[0]}:{seeds[-1] + 1}), the paper's "
-             f"number in parentheses.", ""]
+             f"number in parentheses. A cell trained from n > 1 training seeds shows the mean "
+             f"and std across its seeds, then [n seeds; the per-episode std].", ""]
     for comm in dict.fromkeys(c.comm for c in cells):
         mine = [c for c in cells if c.comm == comm]
         lines += [f"**{comm}**", "",
@@ -708,9 +800,15 @@ def _budget_label(c: Cell) -> str:
         return "to train" if c.source.startswith("would train") else c.source
     kind = ("shipped cell" if c.source.startswith("shipped cell") else
             "shipped" if c.source.startswith("shipped") else "trained here")
+    if len(c.per_seed) > 1:
+        have = sum(e.get("ours") is not None for e in c.per_seed)
+        kind += (f", {len(c.per_seed)} training seeds" if have == len(c.per_seed) else
+                 f", {have} of {len(c.per_seed)} training seeds scored")
     if "transfer" in c.source:
         kind += ", trained on plain (transfer)"
-    if c.cnn_from and c.source.startswith(("trained", "shipped cell")):
+    if c.cnn_from and Path(c.cnn_from).parent.parent.name == "frontends":
+        kind += f", CNN from the shared front-end {Path(c.cnn_from).parent.name}"
+    elif c.cnn_from and c.source.startswith(("trained", "shipped cell")):
         kind += f", CNN from {ROW_NAMES[CNN_FROM[c.row]]}"
         src_budget = _budget_of(Path(c.cnn_from).parent)
         if src_budget is not None and src_budget != c.budget:
@@ -719,13 +817,15 @@ def _budget_label(c: Cell) -> str:
 
 
 def to_json(table: Table, dynamics: str, cells: Sequence[Cell], command: str,
-            seeds: Sequence[int], budget: int) -> dict[str, Any]:
+            seeds: Sequence[int], budget: int, recipe: str = "paper") -> dict[str, Any]:
     return {"table": table.name, "title": table.title, "dynamics": dynamics,
             "command": command, "seeds": list(seeds), "budget_updates_per_phase": budget,
+            "recipe": recipe,
             "param": table.param, "values": list(table.values),
             "cells": [{**dataclasses.asdict(c), "checkpoint": relative_path(Path(c.checkpoint))
                        if c.checkpoint else None} for c in cells]}
 
 
-__all__ = ["TABLES", "Cell", "Runner", "Table", "cell_configs", "cell_key", "ship_cell",
+__all__ = ["TABLES", "Cell", "Runner", "Table", "cell_configs", "cell_key", "combine_seeds",
+           "ship_cell",
            "shipped_cell", "to_json", "to_markdown"]

@@ -3,6 +3,11 @@
     .venv/bin/python -m vgai_train.ship runs/vis-grnn-disk vis-grnn-disk \\
         --command "vgai train --arch vis-grnn ..." --recipe paper --seeds 1000:1020
 
+With ``--seed-runs``, RUN and the given runs are the same recipe at other training seeds: each
+is scored on the validation seeds (``trainer.VALIDATION_SEEDS``) and on the held-out seeds, the
+one best on validation ships, and the card reports all of them: the held-out mean and std
+across the training seeds beside the shipped run's per-episode spread.
+
 Copies the run's config.json, stores the weights in half precision when the held-out rollouts
 of the fp16 and the fp32 weights agree within ``--tolerance`` (else in fp32), evaluates the
 shipped weights on the held-out seeds beside the centralized expert and the position-based
@@ -94,30 +99,75 @@ def result_table(summaries: list[ControllerSummary]) -> dict[str, Any]:
             for s in summaries}
 
 
+def select_seed(runs: list[Path], seeds: list[int],
+                validation: list[int] | None = None) -> tuple[Path, dict[str, Any]]:
+    """The run of ``runs`` (one recipe, several training seeds) with the lowest mean normalized
+    cost on the validation seeds, and the record of all of them: per run its training seed,
+    validation and held-out (``seeds``) means, and the held-out mean and std across runs."""
+    import numpy as np
+
+    from vgai_train.trainer import VALIDATION_SEEDS
+
+    validation = list(validation or VALIDATION_SEEDS)
+    if set(validation) & set(seeds):
+        raise ConfigError(f"validation seeds {validation[0]}..{validation[-1]} overlap the "
+                          f"held-out seeds: choose on seeds the report does not use")
+    metas = [read_config(r) for r in runs]
+    for r, m in zip(runs, metas, strict=True):
+        if not (r / "model.pt").is_file():
+            raise ConfigError(f"{r}: no model.pt (the run has not finished)")
+        other = {k: v for k, v in m["train"].items() if k not in ("seed", "threads")}
+        first = {k: v for k, v in metas[0]["train"].items() if k not in ("seed", "threads")}
+        if other != first or m["flock"] != metas[0]["flock"]:
+            raise ConfigError(f"{r}: not the same recipe as {runs[0]} (its configs differ in "
+                              f"more than the training seed)")
+    train_seeds = [m["train"]["seed"] for m in metas]
+    if len(set(train_seeds)) != len(runs):
+        raise ConfigError(f"training seeds {train_seeds}: give runs of distinct seeds")
+    cfg = FlockConfig.from_dict(metas[0]["flock"])
+    arch = metas[0]["train"]["arch"]
+    entries = [(f"seed{s}", arch, r) for s, r in zip(train_seeds, runs, strict=True)]
+    val = [s.aggregate()["normalized_mean"] for s in _evaluate(cfg, entries, validation)]
+    test = [s.aggregate()["normalized_mean"] for s in _evaluate(cfg, entries, seeds)]
+    best = int(np.argmin(val))
+    record = {"runs": [str(r) for r in runs], "seeds": train_seeds,
+              "validation_seeds": validation, "validation": val, "test": test,
+              "test_mean": float(np.mean(test)),
+              "test_std": float(np.std(test, ddof=1)) if len(test) > 1 else 0.0,
+              "chosen": train_seeds[best]}
+    log.info("training seeds %s: validation %s, held-out %s; shipping seed %d", train_seeds,
+             [round(v, 3) for v in val], [round(t, 3) for t in test], train_seeds[best])
+    return runs[best], record
+
+
 def ship(src: Path, name: str, command: str, recipe: str, seeds: list[int],
          tolerance: float = 1e-3, check_seeds: int = 2, notes: str = "",
-         root: Path | None = None) -> Path:
-    """Write ``checkpoints/<name>/`` from the finished run ``src``; returns the folder."""
+         root: Path | None = None, seed_runs: list[Path] | None = None) -> Path:
+    """Write ``checkpoints/<name>/`` from the finished run ``src`` (or, with ``seed_runs``,
+    from the one of ``src`` and ``seed_runs`` best on validation); returns the folder."""
     from vgai_agent.zoo import zoo_dir
 
-    meta = read_config(src)
     if not (src / "model.pt").is_file():
         raise ConfigError(f"{src}: no model.pt (the run has not finished)")
     dest = (root or zoo_dir()) / name
     if dest.exists():
         raise ConfigError(f"{dest} exists: remove it first to re-ship {name}")
+    record = None
+    if seed_runs:
+        src, record = select_seed([src, *seed_runs], seeds)
+    meta = read_config(src)
     dest.mkdir(parents=True)
     try:
         return _ship_into(src, dest, name, meta, command, recipe, seeds, tolerance,
-                          check_seeds, notes)
+                          check_seeds, notes, record)
     except BaseException:
         shutil.rmtree(dest, ignore_errors=True)  # no half-shipped checkpoint
         raise
 
 
 def _ship_into(src: Path, dest: Path, name: str, meta: dict[str, Any], command: str,
-               recipe: str, seeds: list[int], tolerance: float, check_seeds: int, notes: str
-               ) -> Path:
+               recipe: str, seeds: list[int], tolerance: float, check_seeds: int, notes: str,
+               record: dict[str, Any] | None = None) -> Path:
     shutil.copy2(src / "config.json", dest / "config.json")
     state = torch.load(src / "model.pt", map_location="cpu", weights_only=True)
     torch.save(half_state(state), dest / "model.pt")
@@ -152,6 +202,8 @@ def _ship_into(src: Path, dest: Path, name: str, meta: dict[str, Any], command: 
                             f"{seeds[0]}:{seeds[-1] + 1}",
                  "normalized_cost": result_table(results)},
     }
+    if record is not None:
+        card["train_seeds"] = record
     (dest / "card.json").write_text(json.dumps(card, indent=1) + "\n")
     (dest / "README.md").write_text(card_markdown(card))
     log.info("shipped %s (%s weights, %.1f MiB)", dest, stored, size / 2**20)
@@ -189,6 +241,28 @@ normalized cost = cost / centralized cost per seed):
 {rows}
 
 Reproduce: `{ev['command']}`
+{_seeds_markdown(card)}"""
+
+
+def _seeds_markdown(card: dict[str, Any]) -> str:
+    rec = card.get("train_seeds")
+    if not rec:
+        return ""
+    v = rec["validation_seeds"]
+    rows = "\n".join(f"| {s} | {a:.2f} | {b:.2f} |{' shipped' if s == rec['chosen'] else ''}"
+                     for s, a, b in zip(rec["seeds"], rec["validation"], rec["test"],
+                                        strict=True))
+    ev = card["eval"]["seeds"]
+    return f"""
+Training seeds: this recipe was trained {len(rec['seeds'])} times, at training seeds \
+{', '.join(map(str, rec['seeds']))}. The one with the lowest cost on the validation seeds \
+{v[0]}..{v[-1]} ships (seed {rec['chosen']}). Over the training seeds, the held-out cost is \
+**{rec['test_mean']:.2f} ± {rec['test_std']:.2f}** (mean ± std across seeds; the table above \
+gives the shipped run's spread over episodes).
+
+| training seed | validation ({v[0]}..{v[-1]}) | held-out ({ev[0]}..{ev[-1]}) |
+|---|---|---|
+{rows}
 """
 
 
@@ -204,12 +278,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tolerance", type=float, default=1e-3,
                     help="largest relative change of a held-out normalized cost fp16 may cause")
     ap.add_argument("--root", type=Path, default=None, help="zoo folder (default: checkpoints/)")
+    ap.add_argument("--seed-runs", default="",
+                    help="comma list of runs of the same recipe at other training seeds: the "
+                         "one of RUN and these best on the validation seeds ships, and the card "
+                         "reports all of them")
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: "
                                                    "%(message)s")
     try:
         ship(a.run, a.name, a.command, a.recipe, list(a.seeds), a.tolerance, notes=a.notes,
-             root=a.root)
+             root=a.root, seed_runs=[Path(p) for p in a.seed_runs.split(",") if p])
     except ConfigError as e:
         print(f"ship: {e}", file=sys.stderr)
         return 2

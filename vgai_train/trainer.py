@@ -39,6 +39,10 @@ log = logging.getLogger(__name__)
 
 EVAL_SEED0 = 1000
 """First held-out evaluation seed; training episodes must stay below it."""
+VALIDATION_SEEDS = range(900, 920)
+"""Held-out seeds for choices (recipe, which training seed ships, early stops): disjoint from
+the training episodes (0..data_seed + trajectories) and the test seeds 1000:1020, which only
+report."""
 
 
 def image_source(flock: FlockConfig, render: dict[str, Any] | None):
@@ -202,7 +206,10 @@ RUNTIME_ONLY = ("threads", "eval_seeds", "log_every", "precision")
 
 
 def _identity(meta: dict[str, Any]) -> dict[str, Any]:
-    return {**meta, "train": {k: v for k, v in meta["train"].items() if k not in RUNTIME_ONLY}}
+    """What must match to resume: the train fields with defaults filled in (a run written
+    before a field existed resumes under its default), runtime-only fields aside."""
+    train = TrainConfig.from_dict(meta["train"]).to_dict()
+    return {**meta, "train": {k: v for k, v in train.items() if k not in RUNTIME_ONLY}}
 
 
 def _write_config(out: Path, meta: dict[str, Any]) -> None:
@@ -355,6 +362,8 @@ def _train_phase(st: TrainState, data: Dataset, train: TrainConfig, rnd: int,
             idx, t0 = sample_windows(st.gen, train.batch, data.episodes, data.steps, win,
                                      train.early_frac)
             loss = window_loss(policy, data, idx, t0, win, train, st.gen, aux_scale)
+            for group in st.opt.param_groups:  # from the update count, so a resume agrees
+                group["lr"] = train.lr_at(st.update, n_updates)
             st.opt.zero_grad()
             loss.backward()
             st.opt.step()

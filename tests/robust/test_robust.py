@@ -205,6 +205,14 @@ def test_swarm_check_fails_beyond_atol():
     (["world", "--listen", "notanendpoint"], "tcp/HOST:PORT"),
     (["world", "--listen", "tcp/10.254.254.254:7447"], "not an address of this machine"),
     (["record", "--run", "r", "--out", "/proc/nope/x.mcap"], "--out"),
+    (["eval", "--controller", "local", "--steps", "100000000000"], "GiB"),
+    (["eval", "--controller", "local", "--link-model", "pathloss.exponent=nan"],
+     "pathloss.exponent='nan': use a number"),
+    (["eval", "--controller", "local", "--link-model", "delay.enabled=no"],  # not "on"
+     "delay.enabled='no': use true or false"),
+    (["eval", "--controller", "local", "--seeds", "1000", "--save", "/proc/nope"],
+     "--save /proc/nope: cannot write there"),
+    (["swarm", "--atol", "-1"], "--atol: '-1': use a finite number >= 0"),
 ])
 def test_user_errors_are_one_line_exit_2(argv, why):
     out = vgai(*argv, timeout=60)

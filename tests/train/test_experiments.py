@@ -389,3 +389,125 @@ def test_a_short_cnn_dagnn_run_can_start_from_the_full_budget_cnn_grnn(tmp_path)
         in md
     with pytest.raises(ConfigError, match="cnn_budget=0"):
         Runner("paper", tmp_path, 250, [1000], cnn_budget=0)
+
+
+def test_training_seeds_are_runs_of_their_own_and_the_cell_reports_their_spread(tmp_path):
+    """--train-seeds 0,1: two real runs of the cell (the seed-0 one under the table's usual
+    name), both scored; the cell gives the mean of their means, their std and the episodes'
+    spread; a second call trains and scores nothing and reports the same."""
+    import dataclasses
+
+    import torch
+
+    from vgai_train.experiments import to_json, to_markdown
+
+    t = TABLES["V"]
+    one = dataclasses.replace(t, values=(1.0,), paper={"disk": {r: (None,) for r in t.rows}})
+    runner = Runner("paper", tmp_path, 2, [1000, 1001], rows=["grnn"], comms=["disk"],
+                    train_seeds=[0, 1])
+    (cell,) = runner.run(one)
+    root = tmp_path / "paper"
+    assert sorted(Path(r).name for r, _ in runner.trained) == [
+        "disk-grnn-radius1-u2", "disk-grnn-radius1-u2-seed1"]
+    a = torch.load(root / "disk-grnn-radius1-u2" / "model.pt")
+    b = torch.load(root / "disk-grnn-radius1-u2-seed1" / "model.pt")
+    assert any(not torch.equal(a[k], b[k]) for k in a)  # the seed decides the init
+    assert [e["seed"] for e in cell.per_seed] == [0, 1]
+    means = [e["ours"]["normalized_mean"] for e in cell.per_seed]
+    assert means[0] != means[1]
+    assert cell.ours["train_seeds"] == 2 and cell.ours["seed_means"] == means
+    assert cell.ours["normalized_mean"] == pytest.approx(sum(means) / 2)
+    assert cell.ours["seed_std"] == pytest.approx(abs(means[0] - means[1]) / 2 ** 0.5)
+    assert cell.ours["normalized_std"] == pytest.approx(
+        sum(e["ours"]["normalized_std"] for e in cell.per_seed) / 2)
+    md = to_markdown(one, "paper", [cell], "vgai experiment V", [1000, 1001])
+    assert f"{cell.ours['normalized_mean']:.2f} ± {cell.ours['seed_std']:.2f} [2 seeds;" in md
+    assert "2 training seeds" in md
+    doc = to_json(one, "paper", [cell], "cmd", [1000, 1001], 2)
+    assert doc["cells"][0]["ours"]["train_seeds"] == 2
+    again = Runner("paper", tmp_path, 2, [1000, 1001], rows=["grnn"], comms=["disk"],
+                   train_seeds=[0, 1])
+    (cell2,) = again.run(one)
+    assert not again.trained and cell2.ours == cell.ours
+
+
+def test_a_recipe_changes_only_the_vision_cells_and_names_their_runs(tmp_path):
+    """--recipe cosine: a vision cell's config takes the recipe and its run folder the name;
+    its CNN + DAGNN still starts from the column's paper-recipe CNN + GRNN cell (one shared
+    front-end); a perfect-state cell is the paper's whatever the recipe."""
+    import dataclasses
+
+    from vgai_world.core.config import ConfigError
+
+    t = TABLES["II"]
+    one = dataclasses.replace(t, values=(1,), paper={
+        c: {r: (v[0],) for r, v in rows.items()} for c, rows in t.paper.items()})
+    dry = Runner("paper", tmp_path, 500, [1000], rows=["grnn", "vis-grnn", "vis-dagnn"],
+                 comms=["knn"], train_rows=("grnn", "vis-dagnn", "vis-grnn"), dry_run=True,
+                 recipe="cosine", train_seeds=[0, 2])
+    cells = {c.row: c for c in dry.run(one)}
+    assert cells["grnn"].source.endswith("knn-grnn-taps2-u500")
+    assert [e["source"].split("/")[-1] for e in cells["vis-grnn"].per_seed] == [
+        "knn-vis-grnn-taps2-u500-cosine", "knn-vis-grnn-taps2-u500-cosine-seed2"]
+    assert cells["vis-dagnn"].source.endswith("knn-vis-dagnn-taps2-u500-cosine")
+    assert Path(cells["vis-dagnn"].cnn_from).parts[-2] == "knn-vis-grnn-taps2-u500"
+    _, train = cell_configs(t, "paper", "knn", 1, "vis-grnn", 500)
+    (_, cos), = dry.seed_variants(*cell_configs(t, "paper", "knn", 1, "vis-grnn", 500))[:1]
+    assert (cos.lr_schedule, cos.warmup) == ("cosine", 50)
+    assert cos == dataclasses.replace(train, lr_schedule="cosine", warmup=50)
+    with pytest.raises(ConfigError, match="recipe 'fast'"):
+        Runner("paper", tmp_path, 500, [1000], recipe="fast")
+    with pytest.raises(ConfigError, match="train_seeds"):
+        Runner("paper", tmp_path, 500, [1000], train_seeds=[])
+
+
+def test_the_seeds_of_a_shipped_cell_retrain_its_own_recipe():
+    """The default column's CNN + GRNN is the shipped vis-grnn-disk (1000 + 500 updates): its
+    other training seeds are that config at another seed, not the table's 500 + 500, and only
+    seed 0 is the shipped checkpoint."""
+    import dataclasses
+
+    from vgai_agent import zoo
+    from vgai_train.config import TrainConfig
+
+    flock, train = cell_configs(TABLES["II"], "paper", "disk", 3, "vis-grnn", 500)
+    runner = Runner("paper", Path("unused"), 500, [1000], train_seeds=[0, 1])
+    (s0, t0), (s1, t1) = runner.seed_variants(flock, train)
+    own = TrainConfig.from_dict(zoo.read_config(zoo.shipped()["vis-grnn-disk"])["train"])
+    assert (s0, s1) == (0, 1) and (t1.updates, t1.dagger_updates) == (1000, 500)
+    assert t1 == dataclasses.replace(own, seed=1, threads=1, eval_seeds=0)
+    assert shipped_match(flock, t0).name == "vis-grnn-disk"
+    assert shipped_match(flock, t1) is None
+    assert cell_key(flock, t1) == "disk-vis-grnn-u1000-seed1"
+
+
+def test_the_pretrained_recipe_starts_every_fitting_cell_from_the_shared_front_end(
+        tmp_path, monkeypatch):
+    """Under --recipe pretrained a default-column vision cell (F = 24) starts its CNN from
+    the zoo's frontends/dronet-f24, whichever its row; a cell it does not fit (F = 12) starts
+    as the paper recipe's (its column's CNN + GRNN); no front-end in the zoo: a clear error."""
+    import shutil
+
+    from vgai_train.recipes import RECIPES
+    from vgai_world.core.config import ConfigError
+
+    fe = tmp_path / "zoo" / "frontends" / "dronet-f24"
+    fe.mkdir(parents=True)
+    for f in ("config.json", "model.pt"):
+        shutil.copy(Path("checkpoints/vis-grnn-disk") / f, fe / f)
+    monkeypatch.setenv("VGAI_CHECKPOINTS", f"{tmp_path / 'zoo'}:checkpoints")
+    dry = Runner("paper", tmp_path, 500, [1000], rows=["vis-grnn", "vis-dagnn"],
+                 comms=["disk"], train_rows=("vis-dagnn", "vis-grnn"), dry_run=True,
+                 recipe="pretrained")
+    cells = {c.row: c for c in dry.run(TABLES["II"].only("3"))}
+    for row in ("vis-grnn", "vis-dagnn"):
+        assert Path(cells[row].cnn_from) == fe / "model.pt"
+        assert cells[row].source.endswith(f"disk-{row}-u500-pretrained")
+    (f12,) = Runner("paper", tmp_path, 500, [1000], rows=["vis-dagnn"], comms=["disk"],
+                    train_rows=("vis-dagnn",), dry_run=True,
+                    recipe="pretrained").run(TABLES["III"].only("12"))
+    assert Path(f12.cnn_from).parts[-2] == "disk-vis-grnn-features12-u500"
+    monkeypatch.setenv("VGAI_CHECKPOINTS", "checkpoints-none")
+    _, train = cell_configs(TABLES["II"], "paper", "disk", 3, "vis-grnn", 500)
+    with pytest.raises(ConfigError, match="front-end 'dronet-f24'.*README"):
+        RECIPES["pretrained"].frontend_for(train, {"width": 64, "height": 36, "gray": True})

@@ -241,3 +241,66 @@ def test_init_policy_fine_tunes_the_whole_policy_and_keeps_its_scales(ci_run: Pa
     with pytest.raises(ConfigError, match="no such weights file"):
         missing = TrainConfig(**{**ft.to_dict(), "init_policy": str(tmp_path / "nope.pt")})
         trainer.train_run(tmp_path / "bad2", flock, missing)
+
+
+def test_lr_schedule_warms_up_decays_and_is_checked():
+    flock, train, _ = preset("ci", "dagnn")
+    cos = TrainConfig(**{**train.to_dict(), "lr_schedule": "cosine", "warmup": 9})
+    lrs = [cos.lr_at(u, 150) for u in range(150)]
+    assert lrs[0] == pytest.approx(train.lr * 0.1, rel=1e-3)  # first warm-up step
+    assert max(lrs) == pytest.approx(lrs[9]) and lrs[9] < train.lr  # peak after warm-up
+    assert all(b < a for a, b in zip(lrs[9:], lrs[10:], strict=False))  # then only down
+    assert lrs[-1] < train.lr * 1e-3
+    assert all(train.lr_at(u, 150) == train.lr for u in (0, 77, 149))  # constant: the paper
+    for bad in ({"lr_schedule": "step"}, {"warmup": 150}, {"warmup": -1}):
+        with pytest.raises(ConfigError, match=next(iter(bad))):
+            TrainConfig(**{**train.to_dict(), **bad})
+
+
+def test_cosine_run_resumes_to_the_uninterrupted_weights(tmp_path, monkeypatch):
+    """The schedule is a function of the update count, so an interrupted run resumes on the
+    same rates; and it is in effect: the weights differ from the constant-rate run's."""
+    flock, train, _ = preset("ci", "dagnn")
+    train = TrainConfig(**{**train.to_dict(), "updates": 60, "lr_schedule": "cosine",
+                           "warmup": 10, "eval_seeds": 0})
+    trainer.train_run(tmp_path / "whole", flock, train)
+    real = trainer.window_loss
+    calls = {"n": 0}
+
+    def flaky(*a, **k):
+        calls["n"] += 1
+        if calls["n"] == 30:  # mid phase 0, during the decay
+            raise KeyboardInterrupt
+        return real(*a, **k)
+
+    monkeypatch.setattr(trainer, "window_loss", flaky)
+    with pytest.raises(KeyboardInterrupt):
+        trainer.train_run(tmp_path / "r", flock, train)
+    monkeypatch.setattr(trainer, "window_loss", real)
+    trainer.train_run(tmp_path / "r", flock, train)
+    trainer.train_run(tmp_path / "const", flock,
+                      TrainConfig(**{**train.to_dict(), "lr_schedule": "constant", "warmup": 0}))
+    a, _ = load_checkpoint(tmp_path / "whole")
+    b, _ = load_checkpoint(tmp_path / "r")
+    c, _ = load_checkpoint(tmp_path / "const")
+    for (k, va), vb in zip(a.state_dict().items(), b.state_dict().values(), strict=True):
+        assert torch.equal(va, vb), k
+    assert any(not torch.equal(va, vc) for va, vc in
+               zip(a.state_dict().values(), c.state_dict().values(), strict=True))
+
+
+def test_a_run_written_before_a_field_existed_resumes(ci_run: Path, tmp_path):
+    """config.json of an older run lacks the newer train fields: it resumes under their
+    defaults instead of being refused as a different config."""
+    import shutil
+
+    flock, train, _ = preset("ci", "dagnn")
+    run = tmp_path / "old"
+    shutil.copytree(ci_run, run)
+    meta = json.loads((run / "config.json").read_text())
+    for k in ("lr_schedule", "warmup"):
+        meta["train"].pop(k)
+    (run / "config.json").write_text(json.dumps(meta))
+    trainer.train_run(run, flock, train)  # finished: nothing to train, and no refusal
+    with pytest.raises(ConfigError, match="train.lr_schedule"):
+        trainer.train_run(run, flock, TrainConfig(**{**train.to_dict(), "lr_schedule": "cosine"}))

@@ -1,6 +1,7 @@
 """Bad configuration values give clear errors that say how to fix them."""
 
 import json
+import re
 import subprocess
 import sys
 
@@ -58,3 +59,19 @@ def test_cli_eval_json_normalizes_to_the_centralized_expert():
     assert [s["seed"] for s in loc] == [0, 1, 2]
     assert all(s["normalized"] > 1.0 for s in loc)
     assert doc["config"]["n"] == 12
+
+
+def test_config_values_of_the_wrong_type_are_refused_by_name():
+    """A config file's "no" or 1 never turns a model on, and a string is not a number."""
+    from vgai_train.config import TrainConfig
+
+    for data, why in (({"link_model": {"delay": {"enabled": "no"}}}, "delay.enabled='no'"),
+                      ({"link_model": {"pathloss": {"enabled": 1}}}, "pathloss.enabled=1"),
+                      ({"link_model": {"bitrate_bps": "fast"}}, "link_model.bitrate_bps"),
+                      ({"radius": "1.5"}, "radius='1.5': use a number"),
+                      ({"n": 8.0}, "n=8.0: use an integer")):
+        with pytest.raises(ConfigError, match=re.escape(why)):
+            FlockConfig.from_dict(data)
+    with pytest.raises(ConfigError, match=re.escape("feature_norm='yes': use true or false")):
+        TrainConfig(feature_norm="yes")
+    assert FlockConfig.from_dict({"radius": 2, "v_init": 1}).radius == 2  # an int is a number

@@ -8,6 +8,9 @@
     vgai experiment VIII --seeds 1000:1005            # shipped VGAI under noise and blur
     vgai experiment IX --seeds 1000:1005              # front-end x environment (VGAI cells
                                                       # train only with --train-vision)
+    vgai experiment II --columns 3 --rows vis-grnn --train-vision --train-seeds 0:3
+                                                      # the headline cell, 3 training seeds
+    vgai experiment III --columns 12 --rows vis-dagnn --train-vision --recipe cosine
 
 Every learned cell uses a shipped checkpoint whose training config is the cell's, else a
 shipped cell in checkpoints/experiments/<dynamics>/<cell>/ (--ship puts finished ones there), else a
@@ -16,7 +19,10 @@ optimizer updates per phase (perfect-state rows; vision rows only with --train-v
 Training resumes where an interrupted call stopped and finished cells are skipped; a cell
 shared by several tables (e.g. the default column) is trained and scored once. Each column is
 evaluated on the held-out seeds against the centralized expert of its own config. Writes
-OUT/<dynamics>/table-<T>.md and .json and prints the table.
+OUT/<dynamics>/table-<T>.md and .json (table-<T>-<recipe>.* for a recipe other than the
+paper's) and prints the table. --train-seeds trains each learned cell of Tables II-VII once
+per seed (seed 0 is the cell the tables always had) and reports the mean and std across
+them.
 """
 
 from __future__ import annotations
@@ -51,6 +57,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "500 for a short DAGNN run on a CNN that has learned")
     p.add_argument("--seeds", type=parse_seeds, default=parse_seeds("1000:1020"),
                    help="held-out evaluation seeds (default 1000:1020)")
+    p.add_argument("--validation", action="store_true",
+                   help="score on the validation seeds 900:920 instead (for choosing a recipe "
+                        "or which training seed ships; the test seeds only report) and write "
+                        "table-<T>[-<recipe>]-validation.*")
     p.add_argument("--comm", default=None,
                    help="comma list of link models to run (default: every one the table has)")
     p.add_argument("--rows", default=None,
@@ -70,6 +80,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="copy every finished cell of at most 2 MiB (the GRNN and CNN + "
                         "GRNN ones) into checkpoints/experiments/<dynamics>/, where later "
                         "calls find it before runs/")
+    p.add_argument("--train-seeds", type=parse_seeds, default=[0],
+                   help="training seeds of every learned cell of Tables II-VII, e.g. 0:3 "
+                        "(default 0); a cell reports the mean and std across them beside the "
+                        "per-episode spread")
+    from vgai_train.recipes import RECIPES
+
+    p.add_argument("--recipe", default="paper", choices=tuple(RECIPES),
+                   help="training recipe of the vision cells of Tables II-VII "
+                        "(vgai_train/recipes.py, docs/LEARNING.md 'Recipes'; default paper, "
+                        "the paper's)")
     p.add_argument("--dry-run", action="store_true",
                    help="train and evaluate nothing: show what exists and what would be trained")
     p.add_argument("--out", type=Path, default=Path("runs/experiments"),
@@ -89,10 +109,16 @@ def _list(text: str | None, known, what: str) -> list[str] | None:
 
 def run(args: argparse.Namespace) -> int:
     from vgai_train.experiments import ROW_NAMES, TABLES, Runner, to_json, to_markdown
+    from vgai_train.trainer import VALIDATION_SEEDS
 
     table = TABLES[args.table]
+    if args.validation:
+        args.seeds = list(VALIDATION_SEEDS)
     if args.columns is not None:
         table = table.only(args.columns)
+    if table.render_param and (args.train_seeds != [0] or args.recipe != "paper"):
+        raise ConfigError(f"Table {table.name} trains one seed (0) of the paper recipe per "
+                          f"cell: drop --train-seeds and --recipe (Tables II-VII take them)")
     rows = _list(args.rows, tuple(ROW_NAMES), "rows")
     comms = _list(args.comm, table.comms, "comm")
     # a vision row trains only with --train-vision (Table IX's rows train as their arch)
@@ -100,7 +126,8 @@ def run(args: argparse.Namespace) -> int:
         ["vis-dagnn", "vis-grnn"] if args.train_vision else [])
     runner = Runner(args.dynamics, args.out, args.budget, args.seeds, train_rows=train_rows,
                     rows=rows, comms=comms, dry_run=args.dry_run, ship=args.ship,
-                    cnn_budget=args.cnn_budget)
+                    cnn_budget=args.cnn_budget, train_seeds=args.train_seeds,
+                    recipe=args.recipe)
     t0 = time.monotonic()
     cells = runner.run(table)
     command = "vgai experiment " + shlex.join(sys.argv[2:] if len(sys.argv) > 2 else
@@ -110,15 +137,20 @@ def run(args: argparse.Namespace) -> int:
     if args.dry_run:
         for c in cells:
             print(f"{c.comm:>5} {c.value!s:>11} {c.row:<10} {c.source}")
+            for e in c.per_seed[1:]:
+                print(f"{'':>5} {'':>11} {'':<10} training seed {e['seed']}: {e['source']}")
         return 0
     out = args.out / args.dynamics
     out.mkdir(parents=True, exist_ok=True)
-    (out / f"table-{table.name}.md").write_text(md + "\n")
-    doc = to_json(table, args.dynamics, cells, command, args.seeds, args.budget)
+    stem = (f"table-{table.name}" + ("" if args.recipe == "paper" else f"-{args.recipe}")
+            + ("-validation" if args.validation else ""))
+    (out / f"{stem}.md").write_text(md + "\n")
+    doc = to_json(table, args.dynamics, cells, command, args.seeds, args.budget, args.recipe)
+    doc["train_seeds"] = args.train_seeds
     doc["wall_s"] = round(time.monotonic() - t0, 1)
     doc["trained"] = [{"run": r, "wall_s": round(w, 1)} for r, w in runner.trained]
     doc["shipped"] = runner.shipped
-    (out / f"table-{table.name}.json").write_text(json.dumps(doc, indent=1))
-    print(f"\nwrote {out}/table-{table.name}.md and .json; trained {len(runner.trained)} "
+    (out / f"{stem}.json").write_text(json.dumps(doc, indent=1))
+    print(f"\nwrote {out}/{stem}.md and .json; trained {len(runner.trained)} "
           f"run(s) in {time.monotonic() - t0:.0f} s", file=sys.stderr)
     return 0

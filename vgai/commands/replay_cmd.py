@@ -23,6 +23,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
+from vgai.cli_config import non_negative_float
 from vgai_agent.zoo import checkpoint_spec
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.runtime.command_line import vgai_command
@@ -59,7 +60,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="learned controller's DIR, or a shipped checkpoint's name")
     p.add_argument("--config", type=Path, default=None, metavar="JSON",
                    help="FlockConfig for the spawned agents if the recording has none")
-    p.add_argument("--atol", type=float, default=0.0,
+    p.add_argument("--atol", type=non_negative_float, default=0.0,
                    help="--check: tolerance on actions/outboxes (default 0: bit-identical)")
     p.add_argument("--deadline", type=float, default=10.0,
                    help="--check: seconds to wait for each step's actions")

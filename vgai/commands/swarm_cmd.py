@@ -42,6 +42,7 @@ from vgai.cli_config import (
     config_from_args,
     config_values,
     flock_config,
+    non_negative_float,
     print_config,
     resolve_controller_args,
     warn_smoke_test,
@@ -98,7 +99,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--check", action=argparse.BooleanOptionalAction, default=False,
                    help="also roll out in-process, print PASS/FAIL on the max position "
                         "difference and exit 1 if it exceeds --atol")
-    p.add_argument("--atol", type=float, default=1e-6,
+    p.add_argument("--atol", type=non_negative_float, default=1e-6,
                    help="--check: largest position difference in metres that passes "
                         "(default 1e-6: float32 controllers agree to ~1e-8 m)")
     p.add_argument("--fail-fast", action=argparse.BooleanOptionalAction, default=False,

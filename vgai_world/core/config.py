@@ -108,6 +108,7 @@ class FlockConfig:
 
     def validate(self) -> None:
         """Raise ConfigError with an actionable message for the first bad value."""
+        check_field_types(self)
         if not isinstance(self.n, int) or self.n < 2:
             raise ConfigError(f"n={self.n!r}: a swarm needs at least 2 agents; pass --n 2 or more")
         if not isinstance(self.steps, int) or self.steps < 1:
@@ -302,6 +303,26 @@ def _split_top(text: str) -> list[str]:
             start = k + 1
     parts.append(text[start:])
     return parts
+
+
+_TYPE_WORDS = {"bool": "true or false", "int": "an integer", "float": "a number",
+               "str": "a string"}
+
+
+def check_field_types(obj: Any, prefix: str = "") -> None:
+    """Raise ConfigError for the first scalar field of dataclass ``obj`` whose value has the
+    wrong type for its annotation: a bool takes only true / false (so 'no' or 1 never turns
+    a model *on*), an int only an integer, a float only a number (an int is one), a str only a
+    string. Other annotations are the dataclass's own ``validate``'s concern. ``prefix``: the
+    section name the message gives (e.g. 'delay.')."""
+    for f in dataclasses.fields(obj):
+        kind, v = str(f.type), getattr(obj, f.name)
+        ok = {"bool": lambda x: isinstance(x, bool),
+              "int": lambda x: isinstance(x, int) and not isinstance(x, bool),
+              "float": lambda x: isinstance(x, int | float) and not isinstance(x, bool),
+              "str": lambda x: isinstance(x, str)}.get(kind)
+        if ok is not None and not ok(v):
+            raise ConfigError(f"{prefix}{f.name}={v!r}: use {_TYPE_WORDS[kind]}")
 
 
 def known_fields(cls: type, data: dict[str, Any], label: str) -> dict[str, Any]:

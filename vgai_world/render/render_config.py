@@ -6,7 +6,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-from vgai_world.core.config import ConfigError
+from vgai_world.core.config import ConfigError, check_field_types
 from vgai_world.render.scene import ENVIRONMENTS
 
 PRESETS = {"default": (72, 128), "paper": (144, 256), "tiny": (36, 64)}
@@ -39,6 +39,7 @@ class RenderConfig:
 
     def validate(self) -> None:
         """Raise ConfigError with an actionable message for the first bad value."""
+        check_field_types(self, "render.")
         for name in ("width", "height"):
             v = getattr(self, name)
             if not isinstance(v, int) or not 8 <= v <= 4096:

@@ -119,6 +119,7 @@ def check_run_size(cfg: FlockConfig, fraction: float = 0.5) -> None:
         while n_max > 2 and run_bytes(cfg.replace(n=n_max)) > fraction * ram:
             n_max = int(n_max * 0.8)
         raise ConfigError(f"--n {cfg.n} with --steps {cfg.steps} needs ~{need / 2**30:.1f} GiB of "
-                          f"per-step states and link records, more than half of this "
+                          f"per-step states and link records, more than "
+                          f"{'half' if fraction == 0.5 else f'{fraction:.0%}'} of this "
                           f"machine's {ram / 2**30:.1f} GiB; use --n {n_max} or fewer, or fewer "
                           f"--steps")

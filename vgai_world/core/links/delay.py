@@ -26,7 +26,7 @@ from typing import Generic, TypeVar
 
 import numpy as np
 
-from vgai_world.core.config import ConfigError
+from vgai_world.core.config import ConfigError, check_field_types
 from vgai_world.core.links import draws
 
 JITTERS = ("none", "uniform", "geometric")
@@ -63,6 +63,7 @@ class DelayConfig:
 
     def validate(self) -> None:
         """Raise ConfigError, naming the fix, for the first bad value."""
+        check_field_types(self, "delay.")
         if not isinstance(self.base_steps, int) or self.base_steps < 1:
             raise ConfigError(f"delay.base_steps={self.base_steps!r}: use an integer >= 1 "
                               "(a frame sent at t is heard at t+1 at the earliest)")

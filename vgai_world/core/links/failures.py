@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from vgai_world.core.config import ConfigError, known_fields
+from vgai_world.core.config import ConfigError, check_field_types, known_fields
 
 
 def _window_check(label: str, start: int, stop: int | None) -> None:
@@ -53,6 +53,7 @@ class Dropout:
     """They stop acting: the world applies the fallback action (``acts`` is False)."""
 
     def __post_init__(self) -> None:
+        check_field_types(self, "dropout.")
         object.__setattr__(self, "agents", tuple(int(a) for a in self.agents))
         if not self.agents or min(self.agents) < 0:
             raise ConfigError(f"dropout.agents={self.agents!r}: list one or more agent ids >= 0")
@@ -73,6 +74,7 @@ class Silence:
     """Only agents inside the disc (x, y, radius) in metres (None: anywhere)."""
 
     def __post_init__(self) -> None:
+        check_field_types(self, "silence.")
         if self.agents is not None:
             object.__setattr__(self, "agents", tuple(int(a) for a in self.agents))
             if min(self.agents, default=0) < 0:

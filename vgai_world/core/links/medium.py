@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vgai_world.core.config import ConfigError
+from vgai_world.core.config import ConfigError, check_field_types
 from vgai_world.core.edges import EdgeList
 from vgai_world.core.links import draws
 
@@ -54,6 +54,7 @@ class MediumConfig:
 
     def validate(self) -> None:
         """Raise ConfigError, naming the fix, for the first bad value."""
+        check_field_types(self, "medium.")
         if not isinstance(self.slots, int) or self.slots < 0:
             raise ConfigError(f"medium.slots={self.slots!r}: use a positive number of slots, "
                               "or 0 to derive it from the airtime")

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from vgai_world.core.config import ConfigError, known_fields
+from vgai_world.core.config import ConfigError, check_field_types, known_fields
 from vgai_world.core.constants import T_S
 from vgai_world.core.edges import EdgeList
 from vgai_world.core.links.codes import LinkCode
@@ -61,6 +61,7 @@ class LinkModelConfig:
     """Dropouts and radio silence (``failures.py``)."""
 
     def __post_init__(self) -> None:
+        check_field_types(self, "link_model.")
         if not (self.bitrate_bps > 0 and math.isfinite(self.bitrate_bps)):
             raise ConfigError(f"bitrate_bps={self.bitrate_bps!r}: must be a positive rate in "
                               "bit/s (2e6 for 2 Mbit/s)")

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vgai_world.core.config import ConfigError
+from vgai_world.core.config import ConfigError, check_field_types
 from vgai_world.core.edges import EdgeList
 from vgai_world.core.links import draws
 
@@ -98,6 +98,7 @@ class PathLossConfig:
 
     def validate(self) -> None:
         """Raise ConfigError, naming the fix, for the first bad value."""
+        check_field_types(self, "pathloss.")
         finite = ("tx_power_dbm", "ref_loss_db", "noise_figure_db", "implementation_loss_db")
         for name in finite:
             if not math.isfinite(getattr(self, name)):

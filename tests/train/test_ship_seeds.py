@@ -1,0 +1,53 @@
+"""Shipping one of several training seeds: chosen on the validation seeds, reported on all."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from vgai.cli import main
+from vgai_train.ship import select_seed, ship
+from vgai_world.core.config import ConfigError
+
+TEST = [1000, 1001, 1002]
+
+
+def _train(out: Path, *flags: str) -> Path:
+    assert main(["train", "--arch", "dagnn", "--preset", "ci", "--out", str(out),
+                 "--updates", "20", "--no-eval", *flags]) == 0
+    return out
+
+
+def test_the_seed_best_on_validation_ships_and_the_card_reports_every_seed(tmp_path, capsys):
+    ci_run, other = _train(tmp_path / "seed0"), _train(tmp_path / "seed1", "--seed", "1")
+    best, rec = select_seed([ci_run, other], TEST)
+    assert rec["seeds"] == [0, 1] and rec["validation_seeds"] == list(range(900, 920))
+    assert rec["validation"][0] != rec["validation"][1]
+    chosen = min(range(2), key=lambda i: rec["validation"][i])
+    assert best == [ci_run, other][chosen] and rec["chosen"] == chosen
+    # the record's held-out means are vgai eval's, per run
+    capsys.readouterr()
+    for run, mean in zip([ci_run, other], rec["test"], strict=True):
+        assert main(["eval", "--controller", "centralized,dagnn", "--checkpoint", str(run),
+                     "--n", "8", "--steps", "30", "--seeds", "1000:1003", "--json"]) == 0
+        doc = json.loads(capsys.readouterr().out)["controllers"]
+        assert doc["dagnn"]["aggregate"]["normalized_mean"] == pytest.approx(mean, rel=1e-9)
+    dest = ship(ci_run, "dagnn-ci", "vgai train --preset ci", "paper", TEST, root=tmp_path,
+                seed_runs=[other], check_seeds=1)
+    card = json.loads((dest / "card.json").read_text())
+    assert card["train_seed"] == rec["chosen"] and card["train_seeds"]["test"] == rec["test"]
+    readme = (dest / "README.md").read_text()
+    assert f"**{rec['test_mean']:.2f} ± {rec['test_std']:.2f}**" in readme
+    assert f"ships (seed {rec['chosen']})" in readme
+
+
+def test_seed_runs_must_be_one_recipe_and_validation_must_not_touch_the_test_seeds(tmp_path):
+    ci_run, other = _train(tmp_path / "a"), _train(tmp_path / "lr", "--lr", "5e-4")
+    with pytest.raises(ConfigError, match="not the same recipe"):
+        select_seed([ci_run, other], TEST)
+    with pytest.raises(ConfigError, match="distinct seeds"):
+        select_seed([ci_run, ci_run], TEST)
+    with pytest.raises(ConfigError, match="overlap the held-out seeds"):
+        select_seed([ci_run], TEST, validation=[1001, 1005])

@@ -1,0 +1,97 @@
+"""Named training recipes of the vision cells (``vgai experiment --recipe``).
+
+A recipe is a set of TrainConfig overrides applied to every VGAI cell a table trains, on top
+of the paper preset and the column's value. The perfect-state rows already match the paper
+with its recipe, so recipes leave them alone. A cell trained under a recipe other than
+``paper`` has the recipe's name in its run folder (``experiments.cell_key``), so the runs of
+two recipes sit side by side and a table can be written for either.
+
+Which recipe each table uses, and the measurements behind the choice: docs/LEARNING.md,
+"Recipes".
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from vgai_train.config import TrainConfig
+from vgai_world.core.config import ConfigError
+
+
+@dataclass(frozen=True)
+class Recipe:
+    name: str
+    summary: str
+    train: dict[str, Any] = field(default_factory=dict)
+    """TrainConfig overrides of a vision cell."""
+    frontend: str = ""
+    """A shared front-end, ``<zoo>/frontends/<frontend>/`` (a vision run's config.json and
+    model.pt): every vision cell whose CNN it fits starts its CNN and feature norm from it
+    (``init_cnn``), in place of its column's CNN + GRNN cell. Empty: no shared front-end."""
+
+    def frontend_for(self, train: TrainConfig, render: dict[str, Any]) -> Path | None:
+        """The shared front-end's weights file when this recipe has one and it fits a cell
+        trained with ``train`` on images ``render``; else None (the cell then starts as the
+        paper recipe's does)."""
+        if not self.frontend or not train.vision:
+            return None
+        folder = frontend_dir(self.frontend)
+        meta = json.loads((folder / "config.json").read_text())
+        theirs, r = meta["train"], meta.get("render") or {}
+        same = all(theirs.get(k) == getattr(train, k)
+                   for k in ("cnn", "features", "frames", "feature_norm", "center"))
+        same = same and all(r.get(k) == render.get(k) for k in ("width", "height", "gray"))
+        return folder / "model.pt" if same else None
+
+    def apply(self, train: TrainConfig) -> TrainConfig:
+        """``train`` under this recipe (unchanged for a perfect-state cell)."""
+        if not train.vision or not self.train:
+            return train
+        return dataclasses.replace(train, **self.train)
+
+
+RECIPES: dict[str, Recipe] = {r.name: r for r in (
+    Recipe("paper", "the paper's: end-to-end L1 imitation with Adam at a constant 1e-3, 15 "
+                    "expert + 5 DAgger episodes (beta = 0.33); a CNN + DAGNN starts its CNN "
+                    "from its column's CNN + GRNN cell (experiments.CNN_FROM)"),
+    Recipe("cosine", "the paper's, with the learning rate of each phase warmed up over 50 "
+                     "updates and decayed to 0 by a cosine (TrainConfig.lr_schedule), so a "
+                     "phase ends in a settled minimum rather than wherever its last noisy "
+                     "updates left the weights",
+           {"lr_schedule": "cosine", "warmup": 50}),
+    Recipe("pretrained", "the cosine recipe, with every vision cell whose CNN fits (DroNet, "
+                         "F = 24, 5 frames, 36 x 64 gray) starting its CNN from one shared "
+                         "front-end, pretrained once and long (frontends/dronet-f24: a CNN + "
+                         "GRNN of the default column, 2000 + 1000 + 1000 updates over 2 DAgger "
+                         "rounds), instead of from its column's 500 + 500 CNN + GRNN cell",
+           {"lr_schedule": "cosine", "warmup": 50}, frontend="dronet-f24"),
+)}
+"""Recipe name -> recipe; ``paper`` is the default."""
+FRONTENDS = "frontends"
+"""Subfolder of the zoo (``checkpoints/``) holding the shared front-ends."""
+
+
+def frontend_dir(name: str) -> Path:
+    """``<zoo>/frontends/<name>/``, the first zoo folder that has it."""
+    from vgai_agent import zoo
+
+    for root in zoo.zoo_dirs():
+        folder = root / FRONTENDS / name
+        if (folder / "model.pt").is_file() and (folder / "config.json").is_file():
+            return folder
+    raise ConfigError(f"front-end {name!r}: no {FRONTENDS}/{name}/ with model.pt and "
+                      f"config.json in {[str(d) for d in zoo.zoo_dirs()]}; its README in "
+                      f"checkpoints/{FRONTENDS}/ gives the command that trains it")
+
+
+def get_recipe(name: str) -> Recipe:
+    if name not in RECIPES:
+        raise ConfigError(f"recipe {name!r}: use one of {', '.join(RECIPES)}")
+    return RECIPES[name]
+
+
+__all__ = ["FRONTENDS", "RECIPES", "Recipe", "frontend_dir", "get_recipe"]

@@ -1,0 +1,129 @@
+"""The scoreboard: per paper table, how many of our cells sit below, within 15 % of, or above
+the paper's number (``vgai scoreboard``), read from the tables' JSON (``vgai experiment``).
+
+A cell counts when both numbers exist: ours (``cells[].ours.normalized_mean``) and the paper's
+(a number; the paper's '—' and bounds such as '> 4' do not count). Bands, with r = ours /
+paper:
+
+* **below**: r < 1, better than the paper;
+* **within**: 1 <= r <= 1 + ``TOLERANCE``;
+* **above**: r > 1 + ``TOLERANCE``.
+
+The vision (VGAI) rows and the perfect-state rows are counted apart; the position-based row
+is left out (it has no learning to compare). ``seeds`` gives the range of training seeds per
+cell (``ours.train_seeds``, 1 for a single run).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from vgai_world.core.config import ConfigError
+
+TOLERANCE = 0.15
+"""The issue's bar: a cell 'matches' the paper within 15 % above its number, or below it."""
+VISION_PREFIXES = ("vis-", "vgg-", "det-")
+"""Rows whose controllers see camera images (Table IX's front-ends included)."""
+ROMAN = ("II", "III", "IV", "V", "VI", "VII", "VIII", "IX")
+
+
+@dataclass
+class Line:
+    """One table's count, for one kind of row (vision or perfect state)."""
+
+    table: str
+    kind: str
+    below: int = 0
+    within: int = 0
+    above: int = 0
+    seeds: list[int] = field(default_factory=list)
+    """Training seeds of each counted cell."""
+    worst: tuple[float, str] | None = None
+    """(ours / paper, 'row comm value') of the cell farthest above the paper."""
+
+    @property
+    def cells(self) -> int:
+        return self.below + self.within + self.above
+
+    def add(self, ratio: float, where: str, seeds: int) -> None:
+        if ratio < 1.0:
+            self.below += 1
+        elif ratio <= 1.0 + TOLERANCE:
+            self.within += 1
+        else:
+            self.above += 1
+        self.seeds.append(seeds)
+        if self.worst is None or ratio > self.worst[0]:
+            self.worst = (ratio, where)
+
+
+def kind_of(row: str) -> str | None:
+    """'vision', 'state', or None for the rows the board leaves out."""
+    if row.startswith(VISION_PREFIXES):
+        return "vision"
+    return None if row == "local" else "state"
+
+
+def count(docs: Iterable[dict[str, Any]]) -> list[Line]:
+    """One Line per (table, kind) present in ``docs`` (tables' JSON), in the paper's order."""
+    lines: dict[tuple[str, str], Line] = {}
+    for doc in docs:
+        for c in doc.get("cells", []):
+            kind, paper, ours = kind_of(c["row"]), c.get("paper"), c.get("ours")
+            if kind is None or ours is None or not isinstance(paper, int | float) or paper <= 0:
+                continue
+            line = lines.setdefault((doc["table"], kind), Line(doc["table"], kind))
+            line.add(ours["normalized_mean"] / paper, f"{c['row']} {c['comm']} {c['value']}",
+                     int(ours.get("train_seeds", 1)))
+    order = {t: i for i, t in enumerate(ROMAN)}
+    return sorted(lines.values(), key=lambda ln: (ln.kind != "vision", order.get(ln.table, 99)))
+
+
+def load(folder: Path, stems: Sequence[str] | None = None) -> list[dict[str, Any]]:
+    """The tables' JSON in ``folder`` (``table-<T>.json``, the paper recipe's), or ``stems``."""
+    paths = ([folder / f"{s}.json" for s in stems] if stems else
+             [folder / f"table-{t}.json" for t in ROMAN if (folder / f"table-{t}.json").is_file()])
+    if not paths:
+        raise ConfigError(f"{folder}: no table-<T>.json here; pass the folder vgai experiment "
+                          f"wrote (--out/<dynamics>, e.g. docs/experiments/paper)")
+    docs = []
+    for p in paths:
+        try:
+            docs.append(json.loads(p.read_text()))
+        except (OSError, json.JSONDecodeError) as e:
+            raise ConfigError(f"{p}: not a table's JSON ({e}); rewrite it with vgai "
+                              f"experiment") from None
+    return docs
+
+
+def to_markdown(lines: Sequence[Line]) -> str:
+    head = ["| table | rows | cells | below the paper | within 15 % | above | training seeds "
+            "per cell | worst cell (ours / paper) |", "|---|---|---|---|---|---|---|---|"]
+    out = list(head)
+    totals: dict[str, Line] = {}
+    for ln in lines:
+        out.append(_row(ln.table, ln))
+        tot = totals.setdefault(ln.kind, Line("all", ln.kind))
+        tot.below, tot.within, tot.above = (tot.below + ln.below, tot.within + ln.within,
+                                            tot.above + ln.above)
+        tot.seeds += ln.seeds
+        if ln.worst and (tot.worst is None or ln.worst[0] > tot.worst[0]):
+            tot.worst = (ln.worst[0], f"{ln.table}: {ln.worst[1]}")
+    out += [_row("**all**", t) for t in totals.values()]
+    return "\n".join(out)
+
+
+def _row(name: str, ln: Line) -> str:
+    lo, hi = min(ln.seeds), max(ln.seeds)
+    seeds = f"{lo}" if lo == hi else f"{lo}–{hi} ({sum(s > 1 for s in ln.seeds)} cells > 1)"
+    worst = f"{ln.worst[1]}: {ln.worst[0]:.2f}" if ln.worst else ""
+    kind = "VGAI" if ln.kind == "vision" else "perfect state"
+    return (f"| {name} | {kind} | {ln.cells} | {ln.below} | {ln.within} | {ln.above} | {seeds} "
+            f"| {worst} |")
+
+
+__all__ = ["TOLERANCE", "Line", "count", "kind_of", "load", "to_markdown"]
