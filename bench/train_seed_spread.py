@@ -4,7 +4,9 @@ score it on the table's held-out seeds.
 
     .venv/bin/python bench/train_seed_spread.py II disk 2 vis-dagnn --seed 1   # ~21 min
 
-The run goes to ``<out>/seeds/<setting>/<cell key>-seed<S>/``; its round 0 (the expert's
+``vgai experiment ... --train-seeds 0:3`` does this for every cell of a table; this script is
+the one-cell form. The run goes to ``<out>/seeds/<setting>/<cell key>/`` (the key ends in
+``-seed<S>``); its round 0 (the expert's
 episodes, which do not depend on the training seed) is hard-linked from the table's run of the
 cell when that exists. The score is cached as the tables' scores are (``Runner.evaluate_column``,
 ``<out>/seeds/<setting>/eval/``). Prints one JSON line: the run, its seed and its normalized
@@ -57,7 +59,7 @@ def main() -> None:
     key = E.cell_key(flock, train)
     runner = E.Runner(args.dynamics, args.out / "seeds", args.budget, seeds, train_rows=(),
                       rows=[args.row], comms=[args.comm])
-    run = runner.root / f"{key}-seed{args.seed}"
+    run = runner.root / key  # the key names the seed (experiments.cell_key)
     round0 = args.out / args.dynamics / key / "data" / "round0"
     (run / "data" / "round0").mkdir(parents=True, exist_ok=True)
     for f in sorted(round0.glob("*.npz")):

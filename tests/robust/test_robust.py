@@ -192,6 +192,8 @@ def test_swarm_check_fails_beyond_atol():
     ok = vgai("swarm", "--n", "3", "--steps", "10", "--hosts", "1", "--controller", "local",
               "--check", timeout=180)
     assert ok.returncode == 0 and "PASS" in ok.stdout, ok.stderr[-2000:]
+    # the summary shows every counter hostile or broken peers move, zeros included
+    assert "refused: duplicate 0  rejected 0  stray 0  policy error 0" in ok.stdout, ok.stdout
 
 
 # ------------------------------------------------------------------------------ user errors
@@ -213,6 +215,12 @@ def test_swarm_check_fails_beyond_atol():
     (["eval", "--controller", "local", "--seeds", "1000", "--save", "/proc/nope"],
      "--save /proc/nope: cannot write there"),
     (["swarm", "--atol", "-1"], "--atol: '-1': use a finite number >= 0"),
+    (["train", "--arch", "dagnn", "--preset", "ci", "--out", "/proc/nope"],
+     "--out /proc/nope: cannot write there"),
+    (["experiment", "V", "--rows", "grnn", "--out", "/proc/nope"],
+     "--out /proc/nope: cannot write there"),
+    (["plot", "--controller", "local", "--seed", "1000", "--out", "/proc/nope/x.png"],
+     "cannot write there"),
 ])
 def test_user_errors_are_one_line_exit_2(argv, why):
     out = vgai(*argv, timeout=60)

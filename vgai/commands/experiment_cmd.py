@@ -35,7 +35,7 @@ import sys
 import time
 from pathlib import Path
 
-from vgai.cli_config import parse_seeds
+from vgai.cli_config import parse_seeds, writable_dir
 from vgai_world.core.config import DYNAMICS, ConfigError
 
 log = logging.getLogger(__name__)
@@ -111,6 +111,8 @@ def run(args: argparse.Namespace) -> int:
     from vgai_train.experiments import ROW_NAMES, TABLES, Runner, to_json, to_markdown
     from vgai_train.trainer import VALIDATION_SEEDS
 
+    if not args.dry_run:
+        writable_dir(args.out, "--out")
     table = TABLES[args.table]
     if args.validation:
         args.seeds = list(VALIDATION_SEEDS)

@@ -187,6 +187,9 @@ def run(args: argparse.Namespace) -> int:
               f"{c['dropped_loss'] + c['dropped_budget']} (loss {c['dropped_loss']}, budget "
               f"{c['dropped_budget']})  late {c['late']}  absent {c['absent']}  malformed "
               f"{c['malformed']}  stale {c['stale']}")
+        # what hostile or broken peers cause: shown even at 0, so a clean run says so
+        print(f"  refused: duplicate {c['duplicate']}  rejected {c['rejected']}  stray "
+              f"{c['stray']}  policy error {c['policy_error']}  world overruns {c['overruns']}")
         if cfg.link_model.enabled:
             print(f"  link models: collided {c['dropped_collided']}  sender down "
                   f"{c['sender_down']}  receiver down {c['receiver_down']}  in flight "
