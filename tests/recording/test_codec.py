@@ -184,3 +184,24 @@ def test_message_payloads_of_more_than_a_few_values_are_packed_exactly():
     for name in ("inbox_registers", "outbox_registers"):
         doc, _ = codec.to_doc(P.decode(pay[name]))
         assert codec.to_wire(doc) == pay[name]
+
+
+def test_a_huge_malformed_payload_is_kept_as_prefix_length_and_hash(tmp_path):
+    """50 MB of garbage on a key costs the recording ~4 KiB, and what is kept identifies it."""
+    import base64
+    import hashlib
+
+    from vgai_world.recording.writer import MALFORMED_KEEP
+
+    garbage = np.random.default_rng(3).bytes(50 << 20)
+    path = tmp_path / "big.mcap"
+    with RunWriter(path, "unit", 0.01) as w:
+        assert w.write("vgai/@v1/unit/agent/0/action", garbage, 5) == "malformed"
+        assert w.write("vgai/@v1/unit/agent/1/action", b"short", 6) == "malformed"
+    assert path.stat().st_size < 64 << 10
+    _, msgs = read_recording(path)
+    big, small = [m.doc for m in msgs if m.topic.endswith("/recorder/malformed")]
+    assert base64.b64decode(big["payload"]) == garbage[:MALFORMED_KEEP] and big["truncated"]
+    assert big["length"] == len(garbage)
+    assert big["sha256"] == hashlib.sha256(garbage).hexdigest()
+    assert base64.b64decode(small["payload"]) == b"short" and not small["truncated"]

@@ -9,7 +9,8 @@ Contract (docs/RECORDING.md has the long form):
   action, outbox, state, links, end; see ``codec``). Camera strips of an ``obs`` go to the
   sibling channel ``<key>/image`` as ``foxglove.RawImage``. The recorder adds
   ``vgai/@v1/<run>/recorder/summary`` (what it received vs what the world reports) and, if any
-  payload failed to decode, ``vgai/@v1/<run>/recorder/malformed`` (raw bytes kept, base64).
+  payload failed to decode, ``vgai/@v1/<run>/recorder/malformed`` (its first 4 KiB base64,
+  its length and sha256).
 - Foxglove channels (``foxglove``): ``/tf`` (FrameTransforms), ``/swarm/drones``,
   ``/swarm/links``, ``/swarm/link_radius`` (SceneUpdate), ``/agent_<i>/<camera>/calibration``
   (CameraCalibration), ``/swarm/metrics`` and ``/run/counters`` (flat numbers), derived from the

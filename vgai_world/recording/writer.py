@@ -31,8 +31,16 @@ MALFORMED_SCHEMA: dict[str, Any] = {
     "$schema": "https://json-schema.org/draft/2020-12/schema", "title": "vgai.malformed",
     "type": "object", "required": ["key", "reason", "payload"],
     "properties": {"key": {"type": "string"}, "reason": {"type": "string"},
-                   "payload": {"type": "string", "contentEncoding": "base64"}},
+                   "payload": {"type": "string", "contentEncoding": "base64",
+                               "description": "the payload, or its first MALFORMED_KEEP bytes"},
+                   "length": {"type": "integer", "description": "the payload's size in bytes"},
+                   "sha256": {"type": "string", "description": "hex digest of the whole payload"},
+                   "truncated": {"type": "boolean"}},
 }
+MALFORMED_KEEP = 4096
+"""Bytes of a malformed payload a recording keeps. A longer one is kept as this prefix, its
+length and its sha256: enough to tell what it was and to match it against a sender's copy,
+while a peer that sends 50 MB of garbage cannot make the recording 50 MB longer."""
 CONFIG_SCHEMA: dict[str, Any] = {
     "$schema": "https://json-schema.org/draft/2020-12/schema", "title": "vgai.config",
     "description": "the world's resolved run configuration (FlockConfig, RuntimeConfig, ...)",
@@ -62,8 +70,9 @@ class RunWriter:
     """Writes one run's messages into an MCAP file; a context manager that always finishes it.
 
     ``write(key, payload, publish_ns)`` decodes the payload with the wire contract; a payload
-    that does not decode is kept whole (base64) on ``<root>/<run>/recorder/malformed`` with the
-    reason, so nothing received is lost.
+    that does not decode is kept (base64, up to ``MALFORMED_KEEP`` bytes, with its length and
+    hash) on ``<root>/<run>/recorder/malformed`` with the reason, so nothing received goes
+    unrecorded.
 
     ``log_time`` (``log_time='wall'``, the default): ``start_ns`` + t x T_s, where ``start_ns``
     is fixed by the first step message written, as its sender's timestamp minus t x T_s (the
@@ -183,16 +192,22 @@ class RunWriter:
         return env.type
 
     def write_malformed(self, key: str, payload: bytes, reason: str, publish_ns: int) -> str:
-        """Keep a payload received on ``key`` that breaks the contract whole (base64), with the
-        reason, on ``<root>/<run>/recorder/malformed``; returns 'malformed'."""
+        """Keep a payload received on ``key`` that breaks the contract (base64: whole up to
+        ``MALFORMED_KEEP`` bytes, else that prefix), its length, sha256 and the reason, on
+        ``<root>/<run>/recorder/malformed``; returns 'malformed'."""
         import base64
+        import hashlib
 
+        payload = bytes(payload)
         self.malformed += 1
-        log.warning("malformed payload on %s (%s); kept raw in the recording", key, reason)
+        log.warning("malformed payload on %s (%s); kept in the recording", key, reason[:200])
         topic = protocol.recorder_key(self.run, "malformed")
         cid = self._channel(topic, "vgai.malformed", MALFORMED_SCHEMA)
-        self._add(cid, topic, {"key": key, "reason": reason,
-                               "payload": base64.b64encode(bytes(payload)).decode()},
+        self._add(cid, topic, {"key": key, "reason": reason[:1000],
+                               "payload": base64.b64encode(payload[:MALFORMED_KEEP]).decode(),
+                               "length": len(payload),
+                               "sha256": hashlib.sha256(payload).hexdigest(),
+                               "truncated": len(payload) > MALFORMED_KEEP},
                   self._log_time_now(publish_ns), publish_ns, None)
         self._maybe_flush()
         return "malformed"
