@@ -416,3 +416,32 @@ def test_batch_codecs_equal_the_per_message_codecs_on_good_and_damaged_batches()
     boxes = [inbox(i, 4) for i in agents]
     assert all(g is not None for g in BC.decode_inboxes(boxes, n))
     assert all(g is not None for g in BC.decode_obs_states(obs))
+
+
+def test_a_flood_of_rejections_logs_a_few_lines_and_one_summary_per_step(caplog):
+    """1000 malformed messages on one key and 1000 second actions of one agent in a step: each
+    is counted, the log gets 3 lines per (sender, reason) and, at the next step, one summary."""
+    import logging
+
+    from vgai_world.runtime.lockstep import Lockstep
+
+    ls = Lockstep("flood", 4)
+    ls.begin(0)
+    ls._store((ls.actions, "action", [(1, 0, np.zeros(2), "a")]))
+    with caplog.at_level(logging.INFO, logger="vgai_world.runtime.lockstep"):
+        for _ in range(1000):
+            ls.malformed(P.agent_key("flood", 2, "action"), "bad length")
+            ls._store((ls.actions, "action", [(1, 0, np.zeros(2), "b")]))
+        ls.begin(1)
+    lines = [r.getMessage() for r in caplog.records]
+    assert ls.counters["malformed"] == 1000 and ls.counters["duplicate"] == 1000
+    assert sum("rejected malformed" in m for m in lines) == 3
+    assert sum("rejected message from agent 1" in m for m in lines) == 3
+    (summary,) = [m for m in lines if "not logged" in m]
+    assert summary.startswith("before step 1: 1994 more rejected messages not logged")
+    caplog.clear()
+    with caplog.at_level(logging.INFO, logger="vgai_world.runtime.lockstep"):
+        ls.malformed(P.agent_key("flood", 2, "action"), "bad length")  # a new step: logged again
+        ls.begin(2)
+    assert [r.getMessage() for r in caplog.records] == [
+        "rejected malformed message on vgai/@v1/flood/agent/2/action: bad length"]

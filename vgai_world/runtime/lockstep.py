@@ -42,6 +42,38 @@ COUNTED = ("malformed", "stale", "received_action", "received_outbox", "duplicat
 """The counters (names of ``protocol.COUNTERS``) the collector increments."""
 
 
+class QuietLog:
+    """Rejections logged without amplifying a flood: per step, the first ``per_step`` lines of
+    each (sender, reason) go to the log, the rest are only counted, and ``flush`` (at the next
+    step) writes one line for what was held back. The counters still count every message; only
+    the log is bounded (a 10,000 msg/s flood made 9.9 MB of log in 10 s before)."""
+
+    def __init__(self, logger: logging.Logger, per_step: int = 3) -> None:
+        self.log, self.per_step = logger, per_step
+        self.lock = threading.Lock()
+        self.seen: dict[tuple[str, str], int] = {}
+        self.held = 0
+
+    def __call__(self, level: int, sender: str, reason: str, msg: str, *args: object) -> None:
+        with self.lock:
+            n = self.seen[(sender, reason)] = self.seen.get((sender, reason), 0) + 1
+            if n > self.per_step:
+                self.held += 1
+                return
+        self.log.log(level, msg, *args)
+
+    def flush(self, t: int) -> None:
+        """One summary line for the lines held back since the last flush (none if none)."""
+        with self.lock:
+            held, seen = self.held, self.seen
+            self.held, self.seen = 0, {}
+        if held:
+            top = sorted(((n - self.per_step, k) for k, n in seen.items() if n > self.per_step),
+                         reverse=True)[:3]
+            self.log.warning("before step %d: %d more rejected messages not logged (most: %s)",
+                             t, held, ", ".join(f"{n} from {s} ({r})" for n, (s, r) in top))
+
+
 def _source(sample: zenoh.Sample) -> str:
     """The Zenoh timestamp id of the sending session ('' if unstamped)."""
     ts = sample.timestamp
@@ -67,6 +99,7 @@ class Lockstep:
         """True between the first ``begin`` and ``finish``: an agent leaving then is logged."""
         self.actions: dict[int, np.ndarray] = {}
         self.outboxes: dict[int, np.ndarray] = {}
+        self.quiet = QuietLog(log)
 
     def declare(self, session: zenoh.Session) -> list:
         """Subscribe to the run's actions, outboxes (per agent and in host replies) and agents'
@@ -88,7 +121,8 @@ class Lockstep:
     def malformed(self, key: str, why: object) -> None:
         with self.cv:
             self.counters["malformed"] += 1
-        log.warning("rejected malformed message on %s: %s", key, why)
+        self.quiet(logging.WARNING, key, "malformed", "rejected malformed message on %s: %s",
+                   key, why)
 
     def on_alive(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
@@ -185,10 +219,12 @@ class Lockstep:
                         why += self._store_one(into, leaf, *got)
             self.cv.notify_all()
         for i, w in why:
+            reason = w.split(" for step")[0]  # one class per kind of rejection, whatever t
             if w.startswith("stale "):
-                log.info("%s", w.removeprefix("stale "))
+                self.quiet(logging.INFO, f"agent {i}", reason, "%s", w.removeprefix("stale "))
             else:
-                log.warning("rejected message from agent %d: %s", i, w)
+                self.quiet(logging.WARNING, f"agent {i}", reason,
+                           "rejected message from agent %d: %s", i, w)
 
     def _store_one(self, into: dict[int, np.ndarray | None], leaf: str, i: int, t: int,
                    arr: np.ndarray | None, source: str) -> list[tuple[int, str]]:
@@ -226,6 +262,7 @@ class Lockstep:
 
     def begin(self, t: int) -> None:
         """Open step t with nothing received yet."""
+        self.quiet.flush(t)
         with self.cv:
             self.t, self.open, self.running = t, True, True
             self.actions, self.outboxes = {}, {}
@@ -254,5 +291,6 @@ class Lockstep:
 
     def finish(self, t_end: int) -> None:
         """The run is over at ``t_end``: every later reply is stale."""
+        self.quiet.flush(t_end)
         with self.cv:
             self.t, self.open, self.running = t_end, False, False
