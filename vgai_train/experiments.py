@@ -479,6 +479,14 @@ def _eval_key(flock: FlockConfig, name: str, checkpoint: str | None, seeds: Sequ
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:16]
 
 
+def cached_score(cache: Path, flock: FlockConfig, name: str, checkpoint: Path,
+                 seeds: Sequence[int]) -> dict[str, Any] | None:
+    """The aggregate a table's evaluation cached for these weights in this config on these
+    seeds (``Runner.evaluate_column``), or None: lets ``ship`` reuse a table's scores."""
+    path = Path(cache) / f"{_eval_key(flock, name, str(checkpoint), seeds)}.json"
+    return json.loads(path.read_text())["aggregate"] if path.is_file() else None
+
+
 class Runner:
     """Fills in tables for one setting (``dynamics``): trains what is missing, evaluates,
     caches. ``root``: runs/experiments (per-setting subfolders)."""
@@ -826,6 +834,7 @@ def to_json(table: Table, dynamics: str, cells: Sequence[Cell], command: str,
                        if c.checkpoint else None} for c in cells]}
 
 
-__all__ = ["TABLES", "Cell", "Runner", "Table", "cell_configs", "cell_key", "combine_seeds",
+__all__ = ["TABLES", "Cell", "Runner", "Table", "cached_score", "cell_configs", "cell_key",
+           "combine_seeds",
            "ship_cell",
            "shipped_cell", "to_json", "to_markdown"]

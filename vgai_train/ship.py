@@ -99,11 +99,13 @@ def result_table(summaries: list[ControllerSummary]) -> dict[str, Any]:
             for s in summaries}
 
 
-def select_seed(runs: list[Path], seeds: list[int],
-                validation: list[int] | None = None) -> tuple[Path, dict[str, Any]]:
+def select_seed(runs: list[Path], seeds: list[int], validation: list[int] | None = None,
+                cache: Path | None = None) -> tuple[Path, dict[str, Any]]:
     """The run of ``runs`` (one recipe, several training seeds) with the lowest mean normalized
     cost on the validation seeds, and the record of all of them: per run its training seed,
-    validation and held-out (``seeds``) means, and the held-out mean and std across runs."""
+    validation and held-out (``seeds``) means, and the held-out mean and std across runs.
+    ``cache``: a table's evaluation cache (``runs/experiments/<setting>/eval``) whose scores of
+    these weights are reused; the rest are evaluated here."""
     import numpy as np
 
     from vgai_train.trainer import VALIDATION_SEEDS
@@ -127,8 +129,7 @@ def select_seed(runs: list[Path], seeds: list[int],
     cfg = FlockConfig.from_dict(metas[0]["flock"])
     arch = metas[0]["train"]["arch"]
     entries = [(f"seed{s}", arch, r) for s, r in zip(train_seeds, runs, strict=True)]
-    val = [s.aggregate()["normalized_mean"] for s in _evaluate(cfg, entries, validation)]
-    test = [s.aggregate()["normalized_mean"] for s in _evaluate(cfg, entries, seeds)]
+    val, test = (_means(cfg, arch, entries, on, cache) for on in (validation, seeds))
     best = int(np.argmin(val))
     record = {"runs": [str(r) for r in runs], "seeds": train_seeds,
               "validation_seeds": validation, "validation": val, "test": test,
@@ -140,9 +141,24 @@ def select_seed(runs: list[Path], seeds: list[int],
     return runs[best], record
 
 
+def _means(cfg: FlockConfig, arch: str, entries: list[tuple[str, str, Path | None]],
+           seeds: list[int], cache: Path | None) -> list[float]:
+    """Mean normalized cost of each entry on ``seeds``: from ``cache`` where it holds them."""
+    from vgai_train.experiments import cached_score
+
+    got = {label: cached_score(cache, cfg, arch, run, seeds) if cache else None
+           for label, _, run in entries}
+    todo = [e for e in entries if got[e[0]] is None]
+    if todo:
+        for s in _evaluate(cfg, todo, seeds):
+            got[s.name] = s.aggregate()
+    return [got[label]["normalized_mean"] for label, _, _ in entries]
+
+
 def ship(src: Path, name: str, command: str, recipe: str, seeds: list[int],
          tolerance: float = 1e-3, check_seeds: int = 2, notes: str = "",
-         root: Path | None = None, seed_runs: list[Path] | None = None) -> Path:
+         root: Path | None = None, seed_runs: list[Path] | None = None,
+         cache: Path | None = None) -> Path:
     """Write ``checkpoints/<name>/`` from the finished run ``src`` (or, with ``seed_runs``,
     from the one of ``src`` and ``seed_runs`` best on validation); returns the folder."""
     from vgai_agent.zoo import zoo_dir
@@ -154,7 +170,7 @@ def ship(src: Path, name: str, command: str, recipe: str, seeds: list[int],
         raise ConfigError(f"{dest} exists: remove it first to re-ship {name}")
     record = None
     if seed_runs:
-        src, record = select_seed([src, *seed_runs], seeds)
+        src, record = select_seed([src, *seed_runs], seeds, cache=cache)
     meta = read_config(src)
     dest.mkdir(parents=True)
     try:
@@ -282,12 +298,16 @@ def main(argv: list[str] | None = None) -> int:
                     help="comma list of runs of the same recipe at other training seeds: the "
                          "one of RUN and these best on the validation seeds ships, and the card "
                          "reports all of them")
+    ap.add_argument("--cache", type=Path, default=None,
+                    help="with --seed-runs: a table's evaluation cache to reuse scores from, "
+                         "e.g. runs/experiments/paper/eval")
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: "
                                                    "%(message)s")
     try:
         ship(a.run, a.name, a.command, a.recipe, list(a.seeds), a.tolerance, notes=a.notes,
-             root=a.root, seed_runs=[Path(p) for p in a.seed_runs.split(",") if p])
+             root=a.root, seed_runs=[Path(p) for p in a.seed_runs.split(",") if p],
+             cache=a.cache)
     except ConfigError as e:
         print(f"ship: {e}", file=sys.stderr)
         return 2
