@@ -597,3 +597,50 @@ def test_replay_keeps_the_recorded_pace_scaled_by_speed(recorded, topology):
     assert n == len(ms)
     assert paced >= span / speed * 0.99, (paced, span)
     assert fast < paced
+
+
+def _without_steps(src: Path, dst: Path, lost: range) -> Path:
+    """``dst``: ``src`` with every message of the steps ``lost`` gone, as a lost chunk in the
+    middle of a recording leaves it (schemas, channels and metadata kept)."""
+    import json as _json
+
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    with open(src, "rb") as f, open(dst, "wb") as g:
+        reader, w = make_reader(f), Writer(g)
+        head = reader.get_header()
+        w.start(profile=head.profile, library=head.library)
+        for md in reader.iter_metadata():
+            w.add_metadata(md.name, md.metadata)
+        schemas: dict[int, int] = {}
+        channels: dict[int, int] = {}
+        for schema, ch, msg in reader.iter_messages(log_time_order=False):
+            if schema is not None and schema.id not in schemas:
+                schemas[schema.id] = w.register_schema(schema.name, schema.encoding, schema.data)
+            if ch.id not in channels:
+                channels[ch.id] = w.register_channel(ch.topic, ch.message_encoding,
+                                                     schemas.get(ch.schema_id, 0), ch.metadata)
+            try:
+                t = _json.loads(msg.data).get("t")
+            except (ValueError, AttributeError):
+                t = None
+            if t in lost:
+                continue
+            w.add_message(channels[ch.id], msg.log_time, msg.data, msg.publish_time,
+                          msg.sequence)
+        w.finish()
+    return dst
+
+
+def test_check_stops_at_a_gap_with_a_verdict(recorded, tmp_path):
+    """A recording missing steps 5..7 (a lost chunk): the check compares steps 0..4, stops
+    there at once (not ~10 s per missing step) and says where and why, exit 1."""
+    gap = _without_steps(recorded.mcap, tmp_path / "gap.mcap", range(5, 8))
+    t0 = time.monotonic()
+    r = vgai("replay", str(gap), "--replace", "world", "--check")
+    took = time.monotonic() - t0
+    assert r.returncode == 1, r.stdout + r.stderr[-3000:]
+    assert "stopped at a gap: the recording holds no agent messages of steps 5..7" in r.stdout
+    assert "over 5 steps: they matched" in r.stdout, r.stdout
+    assert took < 60, f"{took:.0f} s: it waited on steps it could not replay"

@@ -10,7 +10,8 @@
 live agents (spawned here with the recorded config and controller, or ``--agents external``),
 compares their actions and outboxes with the recorded ones step by step and prints the first
 divergence. Exit status 0 when they all match, 1 on a divergence, 2 on bad input. A truncated
-recording replays up to its last complete chunk, with a warning.
+recording replays up to its last complete chunk, with a warning; a recording with a gap (a lost
+chunk in the middle) is checked up to the gap, and the verdict says where it stopped (exit 1).
 """
 
 from __future__ import annotations
@@ -184,6 +185,14 @@ def _check(args: argparse.Namespace) -> int:
         finally:
             stop_all(procs, grace=10, wait_first=15)
     note = " (truncated recording: checked its complete chunks)" if res.truncated else ""
+    if res.gap is not None:
+        a, b = res.gap
+        verdict = ("they matched" if not res.divergences else
+                   f"{len(res.divergences)} divergences, first at {res.first}")
+        print(f"replay check stopped at a gap: the recording holds no agent messages of steps "
+              f"{a}..{b} (a lost chunk), and no live agent can be stepped past a step it never "
+              f"got; before it, {res.compared} actions over {res.steps} steps: {verdict}{note}")
+        return 1
     if res.ok:
         print(f"replay check passed: {res.compared} actions over {res.steps} steps equal the "
               f"recording{note}")

@@ -20,7 +20,7 @@ import json
 import logging
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -139,10 +139,14 @@ class CheckResult:
     compared: int = 0
     divergences: list[Divergence] = field(default_factory=list)
     truncated: bool = False
+    gap: tuple[int, int] | None = None
+    """(first, last) step of the first run of steps the recording has no agent messages of
+    (a lost chunk): the check stopped before it, since no live agent can be stepped past a
+    step it was never given."""
 
     @property
     def ok(self) -> bool:
-        return self.compared > 0 and not self.divergences
+        return self.compared > 0 and not self.divergences and self.gap is None
 
     @property
     def first(self) -> Divergence | None:
@@ -188,9 +192,10 @@ def check(session: zenoh.Session, path: Path | str, as_run: str, deadline: float
             raise TimeoutError(
                 f"live agents {sorted(set(agents) - col.alive)} of run {as_run!r} did not "
                 f"appear within {wait_timeout:g} s")
-        for t in sorted(steps):
+        order, res.gap = contiguous_steps(steps)
+        for t in order:
             _check_step(res, t, steps[t], agents, pubs, col, deadline, atol)
-        last = max(steps) + 1
+        last = order[-1] + 1
         end_pub.put(end if end is not None else P.encode_end(
             last, np.zeros((len(agents), 2)), np.zeros((len(agents), 2)), {}))
     finally:
@@ -200,6 +205,15 @@ def check(session: zenoh.Session, path: Path | str, as_run: str, deadline: float
             except Exception:  # session closed under us
                 pass
     return res
+
+
+def contiguous_steps(steps: Iterable[int]) -> tuple[list[int], tuple[int, int] | None]:
+    """The steps up to the first gap, and that gap (first and last missing step) or None."""
+    order = sorted(steps)
+    for a, b in zip(order, order[1:], strict=False):
+        if b != a + 1:
+            return order[: order.index(a) + 1], (a + 1, b - 1)
+    return order, None
 
 
 def _check_step(res: CheckResult, t: int, s: dict[str, dict[int, bytes]], agents: list[int],
@@ -237,5 +251,6 @@ def _same(a: np.ndarray, b: np.ndarray, atol: float) -> bool:
     return bool(np.array_equal(a, b)) if atol == 0 else bool(np.allclose(a, b, rtol=0, atol=atol))
 
 
-__all__ = ["CheckResult", "Divergence", "WireMessage", "check", "rekey", "republish",
+__all__ = ["CheckResult", "Divergence", "WireMessage", "check", "contiguous_steps", "rekey",
+           "republish",
            "wire_messages"]
