@@ -366,7 +366,8 @@ def test_batch_codecs_equal_the_per_message_codecs_on_good_and_damaged_batches()
         elif how == 2:
             b += b"\0"  # a trailing byte
         elif how == 3 and len(b) > 60:
-            b[-8:] = np.array([np.nan]).tobytes()  # a non-finite value
+            # a non-finite value, or a finite one past MAX_MAGNITUDE (a liar's 1e30)
+            b[-8:] = np.array([np.nan if rng.random() < 0.5 else 1e30]).tobytes()
         else:
             b[rng.integers(len(b))] = int(rng.integers(256))
         return bytes(b)
@@ -445,3 +446,24 @@ def test_a_flood_of_rejections_logs_a_few_lines_and_one_summary_per_step(caplog)
         ls.begin(2)
     assert [r.getMessage() for r in caplog.records] == [
         "rejected malformed message on vgai/@v1/flood/agent/2/action: bad length"]
+
+
+def test_huge_finite_values_are_malformed_on_every_path():
+    """1e30 is finite but past MAX_MAGNITUDE: the generic decoders and the batch fast paths
+    refuse it alike (a lie that a GNN would sum into its neighbours costs only its message)."""
+    from vgai_world.runtime import batch_codec as BC
+
+    big = np.array([1e30, 0.0])
+    for buf, decode in ((P.encode_action(3, 1, big), P.decode_action),
+                        (P.encode_outbox(3, 1, np.full(8, -1e300)), P.decode_outbox),
+                        (P.encode_obs(AgentObs(3, 1, big, np.zeros(2))), P.decode_obs),
+                        (P.encode_inbox(3, 1, [Message(2, 2, np.full(8, 1e7))]),
+                         P.decode_inbox)):
+        with pytest.raises(P.ProtocolError, match="MAX_MAGNITUDE"):
+            decode(buf)
+    ok = P.encode_outbox(3, 2, np.full(8, 0.5))
+    assert BC.decode_outboxes([P.encode_outbox(3, 1, np.full(8, 1e30)), ok])[0] is None
+    assert BC.decode_outboxes([ok])[0] is not None
+    assert BC.decode_actions([P.encode_action(3, 1, big)])[0] is None
+    edge = np.full(2, P.MAX_MAGNITUDE)  # the bound itself passes
+    assert np.array_equal(P.decode_action(P.encode_action(3, 1, edge))[2], edge)

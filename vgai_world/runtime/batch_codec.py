@@ -11,7 +11,7 @@ calls (tests/runtime/test_protocol.py compares both codecs on valid and damaged 
 - ``encode_obs_states``: own-state observations (no image) of many agents, byte for byte
   ``protocol.encode_obs``.
 - ``decode_obs_states``: the inverse over a batch's items: ``AgentObs`` where an item is the
-  common obs (its 63 bytes, two finite f8 (2,) arrays), else None.
+  common obs (its 63 bytes, two f8 (2,) arrays within ``protocol.MAX_MAGNITUDE``), else None.
 - ``decode_inboxes``: inboxes whose payloads share one dtype and size across the whole batch
   (what the radio relays for one controller), each as ``protocol.decode_inbox_arrays`` returns
   it, with the receiver's checks of ``check_inboxes`` done over the batch.
@@ -59,7 +59,8 @@ def decode_obs_states(items: Sequence[bytes | memoryview]) -> list[AgentObs | No
     rec = np.frombuffer(b"".join(items[j] for j in same), _OBS)
     ok = ((rec["head"] == _OBS_HEAD) & (rec["k"] == 2) & (rec["a0"] == _F8_2)
           & (rec["a1"] == _F8_2)
-          & np.isfinite(rec["r"]).all(axis=1) & np.isfinite(rec["v"]).all(axis=1))
+          & (np.abs(rec["r"]) <= P.MAX_MAGNITUDE).all(axis=1)
+          & (np.abs(rec["v"]) <= P.MAX_MAGNITUDE).all(axis=1))
     r, v = rec["r"].copy(), rec["v"].copy()
     ts, ags = rec["t"].tolist(), rec["agent"].tolist()
     for row in np.flatnonzero(ok).tolist():
@@ -111,7 +112,7 @@ def decode_inboxes(items: Sequence[bytes | memoryview], n: int | None = None
             return out
         pay = np.ascontiguousarray(records[:, _ARR1.size:]).view(P._DTYPES[code])
         per_msg_bad = ((records[:, :_ARR1.size] != records[0, :_ARR1.size]).any(axis=1)
-                       | ~np.isfinite(pay).all(axis=1)
+                       | ~(np.abs(pay) <= P.MAX_MAGNITUDE).all(axis=1)
                        | (senders == agent[owner]) | (sent >= t[owner])
                        | ((senders >= n) if n is not None else False))
         # ascending within an item: each message after an item's first must follow its sender
@@ -191,7 +192,7 @@ def _decode_one_arrays(items: Sequence[bytes | memoryview], head: bytes, size: i
     rec = np.frombuffer(b"".join(items[j] for j in same), dt)
     ok = ((rec["head"] == np.frombuffer(head, f"V{len(head)}")[0]) & (rec["k"] == 1)
           & (rec["a"] == np.frombuffer(_ARR1.pack(code, 1, length), "V6")[0])
-          & np.isfinite(rec["x"].reshape(len(rec), length)).all(axis=1))
+          & (np.abs(rec["x"].reshape(len(rec), length)) <= P.MAX_MAGNITUDE).all(axis=1))
     x = rec["x"].reshape(len(rec), length).copy()
     ts, ags = rec["t"].tolist(), rec["agent"].tolist()
     for row in np.flatnonzero(ok).tolist():

@@ -79,9 +79,10 @@ Arrays per type (shapes checked on decode; N agents, M messages):
             checked and counted one by one, exactly as the same bytes on ``agent/<i>/<leaf>``
             would be
 
-Decoding is strict: a wrong magic, version, type, dtype, shape, non-finite float, truncated or
-trailing byte raises ``ProtocolError`` with the reason; receivers log it, count it as malformed
-and carry on. docs/RUNTIME.md has the step protocol and timing built on this.
+Decoding is strict: a wrong magic, version, type, dtype, shape, a float that is not finite or
+exceeds ``MAX_MAGNITUDE`` in size, a truncated or trailing byte raises ``ProtocolError`` with
+the reason; receivers log it, count it as malformed and carry on. docs/RUNTIME.md has the
+step protocol and timing built on this.
 """
 
 from __future__ import annotations
@@ -104,6 +105,12 @@ WORLD = 0xFFFFFFFF
 """Agent field of world-wide messages (state, links, end)."""
 MAX_PAYLOAD = 1 << 16
 """Largest outbox payload, in elements."""
+MAX_MAGNITUDE = 1e6
+"""Largest |value| of any float on the wire. Nothing vgai sends comes near it (positions and
+velocities are metres and m/s, actions are saturated at 30, the learned messages are
+LayerNorm'd features or tanh-bounded hidden states), while a liar's 1e30 or 1e300 would still
+be a finite number that a GNN sums into its neighbours' features: such a message is malformed,
+so it costs no more than losing it."""
 AGENT_LEAVES = ("alive", "obs", "inbox", "action", "outbox")
 WORLD_LEAVES = ("alive", "config", "ids", "state", "links", "end")
 TYPES = ("obs", "inbox", "action", "outbox", "state", "links", "end", "link_edges", "batch")
@@ -344,14 +351,19 @@ def decode(buf: bytes | bytearray | memoryview, expect: str | None = None) -> En
         if off + size > n:
             raise ProtocolError(f"array {idx}: shape {shape} needs {size} bytes, {n - off} left")
         arr = np.frombuffer(mv, dtype=dt, count=size // dt.itemsize, offset=off).reshape(shape)
-        # a finite sum proves every element finite; only a non-finite sum needs the full check
-        if code in (2, 3) and not math.isfinite(arr.sum()) and not np.isfinite(arr).all():
-            raise ProtocolError(f"array {idx}: non-finite values")
+        if code in (2, 3) and not bounded(arr):
+            raise ProtocolError(f"array {idx}: non-finite values or |value| > "
+                                f"MAX_MAGNITUDE={MAX_MAGNITUDE:g}")
         arrays.append(arr)
         off += size
     if off != n:
         raise ProtocolError(f"{n - off} trailing bytes after {k} arrays")
     return Envelope(type_, t, agent, tuple(arrays))
+
+
+def bounded(arr: np.ndarray) -> bool:
+    """Every element finite and at most ``MAX_MAGNITUDE`` in size (NaN fails the test)."""
+    return arr.size == 0 or bool(np.abs(arr).max() <= MAX_MAGNITUDE)
 
 
 def _need(env: Envelope, idx: int, dtypes: tuple[np.dtype, ...], shape: tuple[int | None, ...]
@@ -429,7 +441,7 @@ def decode_obs(buf: bytes | memoryview) -> AgentObs:
         if k == 2 and _ARR1.unpack_from(mv, a0) == _ARR1.unpack_from(mv, a1) == (3, 1, 2):
             r = np.frombuffer(mv, "<f8", 2, a0 + _ARR1.size).copy()
             v = np.frombuffer(mv, "<f8", 2, a1 + _ARR1.size).copy()
-            if math.isfinite(r.sum() + v.sum()):
+            if bounded(r) and bounded(v):
                 return AgentObs(t, agent, r, v)
     env = decode(buf, "obs")
     n_required = sum(not f.optional for f in OBS_FIELDS)
@@ -537,7 +549,7 @@ def _inbox_fast(buf: bytes | memoryview
     if not (rows[:, :_ARR1.size] == rows[0, :_ARR1.size]).all():
         return None
     pay = np.ascontiguousarray(rows[:, _ARR1.size:]).view(_DTYPES[code])
-    if not math.isfinite(pay.sum()) and not np.isfinite(pay).all():
+    if not bounded(pay):
         return None  # the generic decoder says which array
     return t, agent, senders, sent, pay
 
@@ -638,7 +650,7 @@ def _one_array_fast(buf: bytes | memoryview, head: bytes, k: int
     if off + _ARR1.size + size * dt.itemsize != len(mv):
         return None
     a = np.frombuffer(mv, dt, size, off + _ARR1.size).copy()
-    if not math.isfinite(a.sum()):
+    if not bounded(a):
         return None
     return t, agent, a
 
