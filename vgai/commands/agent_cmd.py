@@ -137,7 +137,10 @@ def run(args: argparse.Namespace) -> int:
         if auto:
             from vgai_world.runtime.id_claim import claim_id
 
-            ids = [claim_id(session, args.run, timeout=args.world_timeout)]
+            try:
+                ids = [claim_id(session, args.run, timeout=args.world_timeout)]
+            except TimeoutError as e:
+                raise ConfigError(str(e)) from None
             log.info("claimed agent id %d of run %s", ids[0], args.run)
         if args.vectorize:
             policies = agent_batch(ctrl, ids)

@@ -17,6 +17,7 @@ import time
 
 import zenoh
 
+from vgai_world.core.config import ConfigError
 from vgai_world.runtime import protocol as P
 
 log = logging.getLogger(__name__)
@@ -91,7 +92,9 @@ def claim_id(session: zenoh.Session, run: str, timeout: float = 60.0, retry: flo
             if reply.ok is not None:
                 return int(reply.ok.payload.to_bytes().decode())
             last_err = reply.err.payload.to_bytes().decode(errors="replace")
-            raise RuntimeError(f"cannot claim an agent id on {key}: {last_err}")
+            raise ConfigError(f"cannot claim an agent id on {key}: {last_err}; start no more "
+                              f"agent processes than the run has agents (compose: --scale "
+                              f"agent=N for --n N)")
         if time.monotonic() >= t_end:
             raise TimeoutError(f"no agent id from {key} within {timeout:g} s ({last_err}); is the "
                                f"world of run {run!r} up?")
