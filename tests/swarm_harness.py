@@ -28,7 +28,7 @@ import numpy as np
 import pytest
 
 from vgai_world.core.config import FlockConfig
-from vgai_world.core.rollout import Trajectory
+from vgai_world.core.trajectory import Trajectory
 from vgai_world.runtime.processes import stop_all
 from vgai_world.runtime.run_files import load_links
 from vgai_world.runtime.security import RunSecrets, host_user, run_principals, write_run_secrets

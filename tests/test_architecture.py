@@ -131,3 +131,72 @@ def test_module_map_lists_exactly_the_modules_on_disk() -> None:
     on_disk = {str(f.relative_to(ROOT)) for f in module_files().values()}
     assert on_disk - listed == set(), "modules missing from docs/ARCHITECTURE.md"
     assert listed - on_disk == set(), "docs/ARCHITECTURE.md lists modules that do not exist"
+
+
+KNOWN_CYCLES = [
+    # issue 33's circles still to cut, each a strongly connected set of modules of one package
+    {"vgai_world.core.config", "vgai_world.core.graph", "vgai_world.core.links.delay",
+     "vgai_world.core.links.draws", "vgai_world.core.links.failures",
+     "vgai_world.core.links.medium", "vgai_world.core.links.model",
+     "vgai_world.core.links.pathloss"},
+    {"vgai_agent.learned", "vgai_agent.registry"},
+    {"vgai_train.experiments", "vgai_train.image_tables"},
+]
+"""Import cycles that exist today. The list only shrinks: a new cycle, or a known one that
+grows, fails the test; cutting one fails it too until its entry goes."""
+
+
+def import_cycles(files: dict[str, Path]) -> list[set[str]]:
+    """Strongly connected sets (> 1 module) of the import graph within each package, every
+    import counted (module level, in functions, under TYPE_CHECKING)."""
+    known = set(files)
+    edges: dict[str, set[str]] = {m: set() for m in files}
+    for m, f in files.items():
+        for _, t in imports(f.read_text(), m, f.name == "__init__.py", known):
+            while t and t not in known:  # `from pkg.mod import name` -> pkg.mod
+                t = t.rpartition(".")[0]
+            if t and t != m and t.split(".")[0] == m.split(".")[0]:
+                edges[m].add(t)
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    out: list[set[str]] = []
+
+    def visit(v: str) -> None:  # Tarjan's algorithm
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in edges[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = set()
+            while True:
+                w = stack.pop()
+                comp.add(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(comp)
+
+    for v in files:
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_no_import_cycle_beyond_the_known_ones() -> None:
+    found = sorted(import_cycles(module_files()), key=sorted)
+    assert found == sorted(KNOWN_CYCLES, key=sorted), (
+        "import cycles inside a package (lazy imports included):\n"
+        + "\n".join(" <-> ".join(sorted(c)) for c in found))
+
+
+def test_the_cycle_walk_sees_a_lazy_import(tmp_path: Path) -> None:
+    (tmp_path / "a.py").write_text("import pkg.b\n")
+    (tmp_path / "b.py").write_text("def f():\n    from pkg.a import x\n")
+    (tmp_path / "c.py").write_text("import pkg.a\n")
+    files = {"pkg.a": tmp_path / "a.py", "pkg.b": tmp_path / "b.py", "pkg.c": tmp_path / "c.py"}
+    assert import_cycles(files) == [{"pkg.a", "pkg.b"}]

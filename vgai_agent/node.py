@@ -591,7 +591,8 @@ class AgentHost:
         """Where this host's time went: milliseconds per lockstep round of each phase
         (``take obs`` / ``take inbox``: decoding and holding a batch; ``step``: the agents'
         ``AgentBatch.step``, split as ``step/<phase>`` where the batch keeps ``phases``, e.g.
-        ``LearnedBatch``'s inputs, cnn, gnn, outputs; ``encode``: the replies; ``publish``: their put)."""
+        ``LearnedBatch``'s inputs, cnn, gnn, outputs; ``encode``: the replies; ``publish``:
+        their put)."""
         rounds = max(self.steps.values(), default=0)
         ms = self.phases.per_step_ms(rounds)
         inner = getattr(self.batch, "phases", None)

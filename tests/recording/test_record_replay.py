@@ -20,7 +20,7 @@ from mcap.reader import make_reader
 from mcap.writer import Writer
 from recording_harness import vgai
 
-from vgai_world.core.rollout import Trajectory
+from vgai_world.core.trajectory import Trajectory
 from vgai_world.recording import codec, foxglove, load_run, read_recording
 from vgai_world.runtime import protocol as P
 

@@ -5,7 +5,7 @@ import sys
 
 import numpy as np
 
-from vgai_world.core.rollout import Trajectory
+from vgai_world.core.trajectory import Trajectory
 from vgai_world.render.renderer import RenderConfig
 
 

@@ -26,7 +26,7 @@ from vgai_world.core.controller import AgentBatch, AgentPolicy, PerAgentBatch
 from vgai_world.core.edge_series import EdgeSeries
 from vgai_world.core.episode import Episode, ImageSource
 from vgai_world.core.init import InitialState
-from vgai_world.core.rollout import Trajectory
+from vgai_world.core.trajectory import Trajectory
 
 
 @dataclass

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -34,9 +33,7 @@ from vgai_world.core.edge_series import EdgeSeries
 from vgai_world.core.init import InitialState, sample_initial_state
 from vgai_world.core.physics import SwarmPhysics, saturate
 from vgai_world.core.radio import Radio, Relay
-
-if TYPE_CHECKING:
-    from vgai_world.core.rollout import Trajectory
+from vgai_world.core.trajectory import Trajectory
 
 ImageSource = Callable[[np.ndarray], np.ndarray]
 """Renders (N, H, W[, 3]) uint8 camera strips from (N, 2) positions."""
@@ -180,7 +177,6 @@ class Episode:
     def trajectory(self, controller: str, images: np.ndarray | None = None) -> Trajectory:
         """The episode so far as a ``Trajectory`` (``heard`` = links actually heard, late
         arrivals included; ``graph`` = the links that existed)."""
-        from vgai_world.core.rollout import Trajectory  # rollout imports this module
 
         T = self.t
         return Trajectory(self.positions[:T + 1], self.velocities[:T + 1], self.actions[:T],

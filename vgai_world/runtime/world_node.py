@@ -40,8 +40,8 @@ from vgai_world.core.episode import Episode, ImageSource
 from vgai_world.core.init import InitialState, sample_initial_state
 from vgai_world.core.npz import save_npz
 from vgai_world.core.radio import Relay
-from vgai_world.core.rollout import Trajectory
 from vgai_world.core.timing import PhaseTimes
+from vgai_world.core.trajectory import Trajectory
 from vgai_world.runtime import batch_codec as BC
 from vgai_world.runtime import protocol as P
 from vgai_world.runtime.host_routes import HostRoutes
