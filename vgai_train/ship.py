@@ -144,15 +144,35 @@ def select_seed(runs: list[Path], seeds: list[int], validation: list[int] | None
 def _means(cfg: FlockConfig, arch: str, entries: list[tuple[str, str, Path | None]],
            seeds: list[int], cache: Path | None) -> list[float]:
     """Mean normalized cost of each entry on ``seeds``: from ``cache`` where it holds them."""
-    from vgai_train.experiments import cached_score
+    from vgai_train.experiments import cached_score, card_result
 
-    got = {label: cached_score(cache, cfg, arch, run, seeds) if cache else None
+    got = {label: (card_result(run, cfg, seeds) if run is not None else None)
+           or (cached_score(cache, cfg, arch, run, seeds) if cache else None)
            for label, _, run in entries}
     todo = [e for e in entries if got[e[0]] is None]
     if todo:
         for s in _evaluate(cfg, todo, seeds):
             got[s.name] = s.aggregate()
     return [got[label]["normalized_mean"] for label, _, _ in entries]
+
+
+def record_seeds(ckpt: Path, seed_runs: list[Path], cache: Path | None = None) -> Path:
+    """Add the training-seed record to a shipped checkpoint's card (``card.json`` and
+    README.md; the weights stay): the checkpoint and ``seed_runs`` scored on the validation
+    and its card's held-out seeds. Refused unless the checkpoint is the one validation picks,
+    since the zoo ships the seed that validation chooses."""
+    card_path = ckpt / "card.json"
+    if not card_path.is_file():
+        raise ConfigError(f"{ckpt}: no card.json (not a shipped checkpoint)")
+    card = json.loads(card_path.read_text())
+    best, record = select_seed([ckpt, *seed_runs], card["eval"]["seeds"], cache=cache)
+    if best != ckpt:
+        raise ConfigError(f"{ckpt}: validation prefers {best} (training seed "
+                          f"{record['chosen']}); ship that one instead")
+    card["train_seeds"] = record
+    card_path.write_text(json.dumps(card, indent=1) + "\n")
+    (ckpt / "README.md").write_text(card_markdown(card))
+    return ckpt
 
 
 def ship(src: Path, name: str, command: str, recipe: str, seeds: list[int],
@@ -285,9 +305,13 @@ gives the shipped run's spread over episodes).
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m vgai_train.ship", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("run", type=Path, help="finished vgai train output directory")
-    ap.add_argument("name", help="zoo name, <arch>-<comm> (e.g. vis-grnn-disk)")
-    ap.add_argument("--command", required=True, help="the exact training command")
+    ap.add_argument("run", type=Path, help="finished vgai train output directory (with "
+                                               "--record-seeds: the shipped checkpoint)")
+    ap.add_argument("name", nargs="?", help="zoo name, <arch>-<comm> (e.g. vis-grnn-disk)")
+    ap.add_argument("--command", help="the exact training command")
+    ap.add_argument("--record-seeds", action="store_true",
+                    help="RUN is a shipped checkpoint: add --seed-runs' record to its card, "
+                         "weights unchanged")
     ap.add_argument("--recipe", default="paper", help="paper | privileged | ...")
     ap.add_argument("--notes", default="")
     ap.add_argument("--seeds", type=_seeds, default=_seeds("1000:1020"))
@@ -304,10 +328,17 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: "
                                                    "%(message)s")
+    runs = [Path(p) for p in a.seed_runs.split(",") if p]
     try:
+        if a.record_seeds:
+            if not runs:
+                raise ConfigError("--record-seeds needs --seed-runs")
+            record_seeds(a.run, runs, cache=a.cache)
+            return 0
+        if not a.name or not a.command:
+            raise ConfigError("give NAME and --command (or --record-seeds)")
         ship(a.run, a.name, a.command, a.recipe, list(a.seeds), a.tolerance, notes=a.notes,
-             root=a.root, seed_runs=[Path(p) for p in a.seed_runs.split(",") if p],
-             cache=a.cache)
+             root=a.root, seed_runs=runs, cache=a.cache)
     except ConfigError as e:
         print(f"ship: {e}", file=sys.stderr)
         return 2

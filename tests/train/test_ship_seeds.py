@@ -69,3 +69,22 @@ def test_scores_a_table_cached_for_the_same_weights_are_reused(tmp_path):
     _, fresh = select_seed([a, b], TEST)
     assert rec["test"][0] == 123.0 and rec["test"][1] == fresh["test"][1]
     assert rec["validation"] == fresh["validation"]
+
+
+def test_a_shipped_checkpoint_gets_its_seed_record_and_only_if_validation_picks_it(tmp_path):
+    from vgai_train.ship import record_seeds
+
+    runs = [_train(tmp_path / "s0"), _train(tmp_path / "s1", "--seed", "1")]
+    best, rec = select_seed(runs, TEST)
+    worse = runs[1] if best == runs[0] else runs[0]
+    good = ship(best, "good", "cmd", "paper", TEST, root=tmp_path / "zoo", check_seeds=1)
+    bad = ship(worse, "bad", "cmd", "paper", TEST, root=tmp_path / "zoo", check_seeds=1)
+    weights = (good / "model.pt").read_bytes()
+    record_seeds(good, [worse])
+    card = json.loads((good / "card.json").read_text())
+    assert card["train_seeds"]["chosen"] == rec["chosen"]
+    assert sorted(card["train_seeds"]["seeds"]) == [0, 1]
+    assert "Training seeds" in (good / "README.md").read_text()
+    assert (good / "model.pt").read_bytes() == weights
+    with pytest.raises(ConfigError, match="validation prefers"):
+        record_seeds(bad, [best])
