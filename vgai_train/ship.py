@@ -33,6 +33,7 @@ import torch
 
 from vgai_agent.registry import make_controller
 from vgai_agent.zoo import read_config
+from vgai_train.config import TrainConfig
 from vgai_train.evaluate import ControllerSummary, evaluate
 from vgai_world.core.config import ConfigError, FlockConfig, parse_index_list
 
@@ -118,8 +119,9 @@ def select_seed(runs: list[Path], seeds: list[int], validation: list[int] | None
     for r, m in zip(runs, metas, strict=True):
         if not (r / "model.pt").is_file():
             raise ConfigError(f"{r}: no model.pt (the run has not finished)")
-        other = {k: v for k, v in m["train"].items() if k not in ("seed", "threads")}
-        first = {k: v for k, v in metas[0]["train"].items() if k not in ("seed", "threads")}
+        # defaults filled in: a run written before a field existed is the same recipe
+        other, first = ({k: v for k, v in TrainConfig.from_dict(x["train"]).to_dict().items()
+                         if k not in ("seed", "threads")} for x in (m, metas[0]))
         if other != first or m["flock"] != metas[0]["flock"]:
             raise ConfigError(f"{r}: not the same recipe as {runs[0]} (its configs differ in "
                               f"more than the training seed)")
@@ -285,7 +287,7 @@ def _seeds_markdown(card: dict[str, Any]) -> str:
     if not rec:
         return ""
     v = rec["validation_seeds"]
-    rows = "\n".join(f"| {s} | {a:.2f} | {b:.2f} |{' shipped' if s == rec['chosen'] else ''}"
+    rows = "\n".join(f"| {s} | {a:.2f} | {b:.2f} | {'yes' if s == rec['chosen'] else ''} |"
                      for s, a, b in zip(rec["seeds"], rec["validation"], rec["test"],
                                         strict=True))
     ev = card["eval"]["seeds"]
@@ -296,8 +298,8 @@ Training seeds: this recipe was trained {len(rec['seeds'])} times, at training s
 **{rec['test_mean']:.2f} ± {rec['test_std']:.2f}** (mean ± std across seeds; the table above \
 gives the shipped run's spread over episodes).
 
-| training seed | validation ({v[0]}..{v[-1]}) | held-out ({ev[0]}..{ev[-1]}) |
-|---|---|---|
+| training seed | validation ({v[0]}..{v[-1]}) | held-out ({ev[0]}..{ev[-1]}) | shipped |
+|---|---|---|---|
 {rows}
 """
 
