@@ -94,22 +94,28 @@ def test_learned_beats_untrained(ci_run: Path):
     assert res["dagnn"] < 3.0
 
 
-def test_resume_after_interruption_gives_the_same_weights(ci_run: Path, tmp_path, monkeypatch):
-    flock, train, _ = preset("ci", "dagnn")
+def _interrupted_then_resumed(monkeypatch, out: Path, flock, train, at: int) -> None:
+    """Train into ``out``, Ctrl-C'd at the ``at``-th update (the trainer saves and raises), then
+    the same call again, which resumes."""
     real = trainer.window_loss
     calls = {"n": 0}
 
     def flaky(*a, **k):
         calls["n"] += 1
-        if calls["n"] == 190:  # mid phase 1
+        if calls["n"] == at:
             raise KeyboardInterrupt
         return real(*a, **k)
 
     monkeypatch.setattr(trainer, "window_loss", flaky)
     with pytest.raises(KeyboardInterrupt):
-        trainer.train_run(tmp_path / "r", flock, train)
+        trainer.train_run(out, flock, train)
     monkeypatch.setattr(trainer, "window_loss", real)
-    trainer.train_run(tmp_path / "r", flock, train)
+    trainer.train_run(out, flock, train)
+
+
+def test_resume_after_interruption_gives_the_same_weights(ci_run: Path, tmp_path, monkeypatch):
+    flock, train, _ = preset("ci", "dagnn")
+    _interrupted_then_resumed(monkeypatch, tmp_path / "r", flock, train, at=190)  # mid phase 1
     a, _ = load_checkpoint(ci_run)
     b, _ = load_checkpoint(tmp_path / "r")
     for (k, va), vb in zip(a.state_dict().items(), b.state_dict().values(), strict=True):
@@ -264,20 +270,7 @@ def test_cosine_run_resumes_to_the_uninterrupted_weights(tmp_path, monkeypatch):
     train = TrainConfig(**{**train.to_dict(), "updates": 60, "lr_schedule": "cosine",
                            "warmup": 10, "eval_seeds": 0})
     trainer.train_run(tmp_path / "whole", flock, train)
-    real = trainer.window_loss
-    calls = {"n": 0}
-
-    def flaky(*a, **k):
-        calls["n"] += 1
-        if calls["n"] == 30:  # mid phase 0, during the decay
-            raise KeyboardInterrupt
-        return real(*a, **k)
-
-    monkeypatch.setattr(trainer, "window_loss", flaky)
-    with pytest.raises(KeyboardInterrupt):
-        trainer.train_run(tmp_path / "r", flock, train)
-    monkeypatch.setattr(trainer, "window_loss", real)
-    trainer.train_run(tmp_path / "r", flock, train)
+    _interrupted_then_resumed(monkeypatch, tmp_path / "r", flock, train, at=30)  # in the decay
     trainer.train_run(tmp_path / "const", flock,
                       TrainConfig(**{**train.to_dict(), "lr_schedule": "constant", "warmup": 0}))
     a, _ = load_checkpoint(tmp_path / "whole")
