@@ -304,22 +304,6 @@ def resolve_controller_args(args: argparse.Namespace, comm: str) -> None:
                                                           LEARNED)
 
 
-def writable_dir(path: Path, flag_name: str) -> Path:
-    """``path`` made (with parents) and probed with a file written and removed, before any
-    work starts; ConfigError naming the flag otherwise, so an evaluation is not lost to an
-    output folder that cannot be written at its end."""
-    import tempfile
-
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=path, prefix=".probe-"):
-            pass
-    except OSError as e:
-        raise ConfigError(f"{flag_name} {path}: cannot write there ({e.strerror or e}); pass a "
-                          f"folder you can write") from None
-    return path
-
-
 def non_negative_float(text: str) -> float:
     """argparse type: a finite number >= 0 (tolerances, timeouts)."""
     import math

@@ -213,14 +213,14 @@ def test_swarm_check_fails_beyond_atol():
     (["eval", "--controller", "local", "--link-model", "delay.enabled=no"],  # not "on"
      "delay.enabled='no': use true or false"),
     (["eval", "--controller", "local", "--seeds", "1000", "--save", "/proc/nope"],
-     "--save /proc/nope: cannot write there"),
+     "--save /proc/nope: cannot write in"),
     (["swarm", "--atol", "-1"], "--atol: '-1': use a finite number >= 0"),
     (["train", "--arch", "dagnn", "--preset", "ci", "--out", "/proc/nope"],
-     "--out /proc/nope: cannot write there"),
+     "--out /proc/nope: cannot write in"),
     (["experiment", "V", "--rows", "grnn", "--out", "/proc/nope"],
-     "--out /proc/nope: cannot write there"),
+     "--out /proc/nope: cannot write in"),
     (["plot", "--controller", "local", "--seed", "1000", "--out", "/proc/nope/x.png"],
-     "cannot write there"),
+     "cannot write in"),
 ])
 def test_user_errors_are_one_line_exit_2(argv, why):
     out = vgai(*argv, timeout=60)

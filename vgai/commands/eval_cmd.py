@@ -22,12 +22,12 @@ from vgai.cli_config import (
     parse_seeds,
     print_config,
     warn_smoke_test,
-    writable_dir,
 )
 from vgai_agent.registry import LEARNED, known_controllers, make_controller
 from vgai_train.evaluate import evaluate, format_table, to_json
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.render.render_config import RenderConfig
+from vgai_world.runtime.paths import check_out_dir
 from vgai_world.runtime.runtime_config import check_run_size
 
 
@@ -83,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
     if args.images and args.save is None:
         raise ConfigError("--images stores images in trajectory files: add --save DIR")
     if args.save is not None:
-        writable_dir(args.save, "--save")
+        check_out_dir(args.save, "--save")
     # every controller and the expert roll out side by side, each with the world's records
     check_run_size(cfg, fraction=0.5 / (len(controllers) + 1))
     from vgai_train.checkpoint import image_sources  # torch: only for vision or --images

@@ -35,8 +35,9 @@ import sys
 import time
 from pathlib import Path
 
-from vgai.cli_config import parse_seeds, writable_dir
+from vgai.cli_config import parse_seeds
 from vgai_world.core.config import DYNAMICS, ConfigError
+from vgai_world.runtime.paths import check_out_dir
 
 log = logging.getLogger(__name__)
 
@@ -112,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
     from vgai_train.trainer import VALIDATION_SEEDS
 
     if not args.dry_run:
-        writable_dir(args.out, "--out")
+        check_out_dir(args.out, "--out")
     table = TABLES[args.table]
     if args.validation:
         args.seeds = list(VALIDATION_SEEDS)

@@ -20,12 +20,12 @@ from vgai.cli_config import (
     flock_config,
     print_config,
     warn_smoke_test,
-    writable_dir,
 )
 from vgai_agent.registry import LEARNED, known_controllers, make_controller
 from vgai_train.plotting import trajectory_snapshots
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.core.rollout import rollout
+from vgai_world.runtime.paths import check_out_file
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -48,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     if args.print_config:
         print_config(cfg)
         return 0
-    writable_dir(args.out.parent, "--out")
+    check_out_file(args.out, "--out")
     instants = [int(x) for x in args.instants.split(",") if x]
     if not instants or max(instants) > cfg.steps or min(instants) < 0:
         raise ConfigError(f"--instants {args.instants}: steps in [0, {cfg.steps}]")

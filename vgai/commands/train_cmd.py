@@ -24,11 +24,11 @@ from vgai.cli_config import (
     config_from_args,
     config_values,
     print_config,
-    writable_dir,
 )
 from vgai_train.config import ARCHS, PRESETS, TrainConfig, preset
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.render.render_config import RenderConfig
+from vgai_world.runtime.paths import check_out_dir
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -71,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
     if args.print_config:
         print_config(flock, train, render=resolve_render(render) if train.vision else None)
         return 0
-    writable_dir(args.out, "--out")
+    check_out_dir(args.out, "--out")
     t0 = time.monotonic()
     with RunLock(args.out):
         try:
