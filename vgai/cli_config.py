@@ -304,6 +304,22 @@ def resolve_controller_args(args: argparse.Namespace, comm: str) -> None:
                                                           LEARNED)
 
 
+DEFAULT_FOXGLOVE_PORT = 8765
+"""Foxglove's default WebSocket port (``foxglove_live.DEFAULT_PORT``, repeated here so that
+building a parser imports no recording module; a test keeps the two equal)."""
+
+
+def tcp_port(text: str) -> int:
+    """argparse type: a TCP port, 0-65535 (0: the system picks a free one)."""
+    try:
+        port = int(text)
+    except ValueError:
+        port = -1
+    if not 0 <= port < 65536:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a TCP port (0-65535; 0: a free one)")
+    return port
+
+
 def non_negative_float(text: str) -> float:
     """argparse type: a finite number >= 0 (tolerances, timeouts)."""
     import math

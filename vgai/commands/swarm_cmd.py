@@ -6,6 +6,7 @@
     vgai swarm --n 8 --controller dagnn --checkpoint runs/ci/dagnn --check
     vgai swarm --n 8 --steps 500 --viz                        # live view in a Rerun viewer
     vgai swarm --n 8 --steps 500 --viz serve:9877   # rerun rerun+http://127.0.0.1:9877/proxy
+    vgai swarm --n 8 --steps 500 --foxglove         # Foxglove: open ws://127.0.0.1:8765
 
 The world's session is the Zenoh router, listening on a free loopback port with the run's
 access control on: credentials are generated into the run's temporary directory (0600, one
@@ -37,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from vgai.cli_config import (
+    DEFAULT_FOXGLOVE_PORT,
     add_config_args,
     add_config_file_args,
     config_from_args,
@@ -45,6 +47,7 @@ from vgai.cli_config import (
     non_negative_float,
     print_config,
     resolve_controller_args,
+    tcp_port,
     warn_smoke_test,
 )
 from vgai_agent.zoo import checkpoint_spec
@@ -96,6 +99,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "--live`): spawn (default: open the viewer; needs a display), "
                         "serve[:PORT] (gRPC server on 127.0.0.1, default port 9877), or a "
                         "viewer URL such as rerun+http://127.0.0.1:9876/proxy")
+    p.add_argument("--foxglove", type=tcp_port, nargs="?", const=DEFAULT_FOXGLOVE_PORT,
+                   default=None, metavar="PORT",
+                   help="stream the run live to Foxglove from the subscriber process (`vgai "
+                        "viz --live --foxglove`, with --viz the same one): a WebSocket server "
+                        f"on 127.0.0.1:PORT (default {DEFAULT_FOXGLOVE_PORT}), the recording's "
+                        "channels, cameras included for a vision controller")
     p.add_argument("--check", action=argparse.BooleanOptionalAction, default=False,
                    help="also roll out in-process, print PASS/FAIL on the max position "
                         "difference and exit 1 if it exceeds --atol")
@@ -149,6 +158,9 @@ def run(args: argparse.Namespace) -> int:
         return 0
     warn_smoke_test(args.controller, args.checkpoint)
     viz_argv = viz_sink_argv(args.viz)
+    if args.foxglove is not None:
+        viz_argv = [*(viz_argv or []), "--foxglove", str(args.foxglove),
+                    *(["--images"] if args.controller.startswith("vis-") else [])]
     hosts = min(cfg.n, args.hosts if args.hosts is not None else (os.cpu_count() or 2))
     if hosts < 1:
         raise ConfigError(f"--hosts {args.hosts}: need at least one agent host")

@@ -1,5 +1,5 @@
 """Turn an MCAP recording into a Rerun recording (.rrd, with a blueprint) and a PNG figure, put
-several runs side by side in one, or stream a run to a Rerun viewer while it goes (--live).
+several runs side by side in one, or stream a run to Rerun or Foxglove while it goes (--live).
 
     vgai viz recordings/r1/run.mcap --out recordings/r1/run.rrd
     vgai viz recordings/r1/run.mcap --out run.rrd --png run.png
@@ -9,6 +9,7 @@ several runs side by side in one, or stream a run to a Rerun viewer while it goe
     vgai viz --live --run r1 --connect tcp/127.0.0.1:7447 --serve 9877   # then, anywhere:
     rerun rerun+http://127.0.0.1:9877/proxy
     vgai viz --live --run r1 --connect tcp/127.0.0.1:7447 --viewer rerun+http://127.0.0.1:9876/proxy
+    vgai viz --live --run r1 --connect tcp/127.0.0.1:7447 --foxglove   # Foxglove: ws://127.0.0.1:8765
 
 The .rrd holds the swarm in 2-D (agents, trails, velocity arrows) and 3-D (agents at their
 altitude, camera frusta), each step's radio links (delivered green, dropped red), camera images
@@ -25,8 +26,12 @@ draws one trajectory panel per run (one scale for all) above one cost plot of ev
 
 --live subscribes to the run's world outputs over Zenoh (a process of its own,
 like the recorder) and logs the same entities as the run goes (vgai_world/recording/live.py).
-Needs the Rerun SDK, an optional extra: `pip install 'vgai[viz]'` (the dev install has it; the
-container image does not).
+--foxglove (with or without a Rerun sink) also serves them to Foxglove from a foxglove-sdk
+WebSocket server: the recording's channels, live (vgai_world/recording/foxglove_live.py); the
+layout vgai_world/recording/foxglove_layout.json shows the 3-D swarm, cameras and cost plot.
+Rerun needs the Rerun SDK, an optional extra: `pip install 'vgai[viz]'`; Foxglove needs
+foxglove-sdk: `pip install 'vgai[foxglove]'` (the dev install has both; the container image has
+foxglove-sdk only).
 """
 
 from __future__ import annotations
@@ -40,6 +45,7 @@ import threading
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from vgai.cli_config import DEFAULT_FOXGLOVE_PORT, tcp_port
 from vgai_world.core.config import ConfigError
 from vgai_world.runtime.processes import EXIT_DELAY_HELP, hold
 from vgai_world.runtime.transport import add_endpoint_args, endpoints_from_args, open_session
@@ -75,6 +81,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     live.add_argument("--viewer", default=None, metavar="URL",
                       help="push the stream to a running viewer, e.g. "
                            "rerun+http://127.0.0.1:9876/proxy (what a plain `rerun` listens on)")
+    live.add_argument("--foxglove", type=tcp_port, nargs="?", const=DEFAULT_FOXGLOVE_PORT,
+                      default=None, metavar="PORT",
+                      help="also (or only) serve the run to Foxglove: a foxglove-sdk WebSocket "
+                           f"server on --bind:PORT (default {DEFAULT_FOXGLOVE_PORT}); open "
+                           "ws://HOST:PORT in Foxglove and import the layout "
+                           "vgai_world/recording/foxglove_layout.json")
     live.add_argument("--images", action=argparse.BooleanOptionalAction, default=False,
                       help="also subscribe to the agents' observations to show their cameras")
     live.add_argument("--linger", type=float, default=1.0,
@@ -90,14 +102,23 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_endpoint_args(p, default_mode="client")
 
 
+def _rerun_sinks(args: argparse.Namespace) -> bool:
+    return (args.serve is not None or args.viewer is not None or args.spawn
+            or args.out is not None)
+
+
 def run(args: argparse.Namespace) -> int:
-    try:
-        import rerun  # noqa: F401  (optional: the [viz] extra)
-    except ImportError:
-        raise ConfigError("needs the Rerun SDK, which is not installed: pip install "
-                          "'vgai[viz]'") from None
+    if not (args.live and args.foxglove is not None and not _rerun_sinks(args)):
+        try:
+            import rerun  # noqa: F401  (optional: the [viz] extra)
+        except ImportError:
+            raise ConfigError("needs the Rerun SDK, which is not installed: pip install "
+                              "'vgai[viz]'") from None
     if args.live:
         return _live(args)
+    if args.foxglove is not None:
+        raise ConfigError("--foxglove streams a running swarm: use it with --live --run RUN "
+                          "(a recording opens in Foxglove as it is: File > Open, run.mcap)")
     if not args.recordings:
         raise ConfigError("give a recording (recordings/<run>/run.mcap), or --live --run RUN")
     for path in args.recordings:  # every path before any is read: a typo costs no waiting
@@ -176,7 +197,7 @@ def _compare(args: argparse.Namespace) -> int:
 
 
 def _live(args: argparse.Namespace) -> int:
-    from vgai_world.recording.live import LiveViewer, make_stream
+    from vgai_world.recording.live import LiveSink, LiveViewer, RerunSink, make_stream
     from vgai_world.runtime.protocol import ProtocolError, check_run
 
     if args.run is None:
@@ -185,23 +206,34 @@ def _live(args: argparse.Namespace) -> int:
         check_run(args.run)
     except ProtocolError as e:
         raise ConfigError(f"--run: {e}") from None
-    if args.serve is None and args.viewer is None and not args.spawn and args.out is None:
+    if not _rerun_sinks(args) and args.foxglove is None:
         raise ConfigError("--live needs a sink: --serve PORT, --viewer URL, --spawn or --out "
-                          "FILE.rrd")
+                          "FILE.rrd (Rerun), or --foxglove [PORT]")
     if not args.listen and not args.connect:
         args.connect = ["tcp/127.0.0.1:7447"]
+    sinks: list[LiveSink] = []
+    rec = url = fox = None
     try:
         ep = endpoints_from_args(args, default_mode="client")
-        rec, url = make_stream(args.run, serve=args.serve, bind=args.bind, connect=args.viewer,
-                               spawn=args.spawn, save=args.out)
+        if _rerun_sinks(args):
+            rec, url = make_stream(args.run, serve=args.serve, bind=args.bind,
+                                   connect=args.viewer, spawn=args.spawn, save=args.out)
+            sinks.append(RerunSink(rec, args.run))
+        if args.foxglove is not None:
+            from vgai_world.recording.foxglove_live import FoxgloveSink, start_server
+
+            ctx, fox = start_server(args.run, args.foxglove, args.bind)
+            sinks.append(FoxgloveSink(ctx, args.run))
     except (ValueError, RuntimeError) as e:
         raise ConfigError(str(e)) from None
     try:
         session = open_session(ep)
     except ConnectionError as e:
+        if fox is not None:
+            fox.stop()
         raise ConfigError(str(e)) from None
     stopped = threading.Event()
-    with session, LiveViewer(session, args.run, rec, images=args.images) as viewer:
+    with session, LiveViewer(session, args.run, sinks, images=args.images) as viewer:
         def _stop(signum: int, _frame: object) -> None:
             log.info("live view: %s, stopping", signal.Signals(signum).name)
             stopped.set()
@@ -210,6 +242,10 @@ def _live(args: argparse.Namespace) -> int:
         old = {s: signal.signal(s, _stop) for s in (signal.SIGTERM, signal.SIGINT)}
         if url is not None:
             print(f"live view of run {args.run}: rerun {url}", file=sys.stderr, flush=True)
+        if fox is not None:
+            host = "127.0.0.1" if args.bind in ("0.0.0.0", "::") else args.bind
+            print(f"live view of run {args.run}: Foxglove ws://{host}:{fox.port} (open "
+                  f"connection > Foxglove WebSocket)", file=sys.stderr, flush=True)
         if args.ready_file is not None:
             args.ready_file.parent.mkdir(parents=True, exist_ok=True)
             args.ready_file.write_text(f"{args.run}\n")
@@ -222,7 +258,10 @@ def _live(args: argparse.Namespace) -> int:
                 signal.signal(s, h)
             if args.ready_file is not None:
                 args.ready_file.unlink(missing_ok=True)
-    rec.flush()
-    rec.disconnect()
+    if rec is not None:
+        rec.flush()
+        rec.disconnect()
+    if fox is not None:
+        fox.stop()
     print(f"live view of run {args.run}: {len(viewer.steps)} steps ({reason})")
     return 0

@@ -394,6 +394,26 @@ class FoxgloveChannels:
         comm = flock.get("comm", "disk")
         self.radius = float(flock["radius"]) if comm == "disk" and "radius" in flock else None
 
+    def channels(self, run: str, n: int, images: bool) -> list[tuple[str, str, dict[str, str]]]:
+        """(topic, schema name, metadata) of every channel ``derive`` will give a run of ``n``
+        agents (with camera images: ``images``), for a live server to advertise them before
+        step 0; ``configure`` first, for the link radius."""
+        state, links = P.world_key(run, "state"), P.world_key(run, "links")
+        out = [(TF_TOPIC, "foxglove.FrameTransforms", {"source": state}),
+               (DRONES_TOPIC, "foxglove.SceneUpdate", {"source": state}),
+               (LINKS_TOPIC, "foxglove.SceneUpdate", {"source": links}),
+               (METRICS_TOPIC, METRICS_SCHEMA_NAME, {"source": state}),
+               (COUNTERS_TOPIC, COUNTERS_SCHEMA_NAME, {"source": P.world_key(run, "end")})]
+        if self.radius is not None:
+            out.append((RADIUS_TOPIC, "foxglove.SceneUpdate", {"source": state}))
+        for i in range(n if images else 0):
+            for name, _ in CAMERAS:
+                meta = {"source": f"{P.agent_key(run, i, 'obs')}/image", "camera": name}
+                out.append((calibration_topic(i, name), "foxglove.CameraCalibration", meta))
+                if self.camera_views:
+                    out.append((image_topic(i, name), codec.RAW_IMAGE, meta))
+        return out
+
     def derive(self, key: str, doc: dict[str, Any], log_time: int,
                image: np.ndarray | None = None) -> list[Derived]:
         """The Foxglove documents a vgai document gives rise to (often none); ``image`` is an

@@ -1,13 +1,15 @@
-"""Live view of a run in Rerun: a Zenoh subscriber of the world's outputs, not the step loop.
+"""Live view of a run: a Zenoh subscriber of the world's outputs, not the step loop.
 
-The viewer is its own process (``vgai viz --live``, started by ``vgai swarm --viz``), like the
-recorder: it subscribes to ``vgai/@v1/<run>/world/{state,links,end,config}`` (and, with
-``images``, ``agent/*/obs`` for the camera strips) with direct callbacks that only enqueue, and
-its main thread logs each step with ``viz.RunLogger``, so the Rerun view holds the same
-entities as ``vgai viz`` makes from a recording. The world never waits for it; a slow viewer
-only delays its own view. It declares ``vgai/@v1/<run>/viewer/alive`` once subscribed.
+The viewer is its own process (``vgai viz --live``, started by ``vgai swarm --viz`` or
+``--foxglove``), like the recorder: it subscribes to ``vgai/@v1/<run>/world/{state,links,end,
+config}`` (and, with ``images``, ``agent/*/obs`` for the camera strips) with direct callbacks that
+only enqueue, and its main thread hands each message to its sinks: ``RerunSink`` logs the
+entities of ``viz.RunLogger`` (what ``vgai viz`` makes from a recording), ``FoxgloveSink``
+(``foxglove_live``) the channels of the MCAP to a Foxglove WebSocket server. The world never
+waits for it; a slow viewer only delays its own view. It declares
+``vgai/@v1/<run>/viewer/alive`` once subscribed.
 
-Sinks (``make_stream``; any combination): ``serve`` = a gRPC server on ``bind:port`` that
+Rerun sinks (``make_stream``; any combination): ``serve`` = a gRPC server on ``bind:port`` that
 viewers connect to (``rerun rerun+http://127.0.0.1:PORT/proxy``; it buffers for late viewers);
 ``connect`` = push to a running viewer's URL; ``spawn`` = start the native ``rerun`` viewer
 (needs a display: ``has_display``); ``save`` = also write the stream to an .rrd.
@@ -25,8 +27,9 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
+import numpy as np
 import zenoh
 
 from vgai_world.recording import codec
@@ -35,6 +38,8 @@ from vgai_world.runtime import protocol as P
 
 log = logging.getLogger(__name__)
 
+WORLD_UP = "<world up>"
+"""Queue marker (not a key): the world's liveliness token appeared."""
 VIEWER_LEAF = "viewer/alive"
 """Liveliness token of a live viewer, under ``vgai/@v1/<run>/``."""
 
@@ -100,21 +105,31 @@ def make_stream(run: str, *, serve: int | None = None, bind: str = "127.0.0.1",
     return rec, url
 
 
+class LiveSink(Protocol):
+    """Where a live view puts a run: Rerun (``RerunSink``) or Foxglove
+    (``foxglove_live.FoxgloveSink``). ``LiveViewer`` calls these from its one thread, in
+    arrival order."""
+
+    def config(self, cfg: dict[str, Any]) -> None:
+        """The run's config document (``world/config``), possibly more than once."""
+
+    def message(self, key: str, doc: dict[str, Any], image: np.ndarray | None) -> None:
+        """One decoded message (``codec.to_doc``) received on ``key``; a run's last is its
+        ``end``."""
+
+
 class LiveViewer:
-    """Streams one run to a Rerun recording stream while it runs; a context manager over its
+    """Streams one run to one or more ``LiveSink``s while it runs; a context manager over its
     Zenoh declarations. ``serve()`` logs until the run ends and returns why it stopped."""
 
-    def __init__(self, session: zenoh.Session, run: str, rec: Any, images: bool = False) -> None:
-        self.session, self.run, self.rec, self.images = session, P.check_run(run), rec, images
+    def __init__(self, session: zenoh.Session, run: str, sinks: list[LiveSink],
+                 images: bool = False) -> None:
+        self.session, self.run, self.sinks, self.images = session, P.check_run(run), sinks, images
         self._q: queue.SimpleQueue[tuple[str, bytes] | None] = queue.SimpleQueue()
         self._stop = threading.Event()
         self.ended = False
         self.steps: list[int] = []
-        """Steps logged so far (their state arrived)."""
-        self._logger: RunLogger | None = None
-        self._pos: dict[int, Any] = {}
-        self._links: dict[int, Any] = {}
-        self._images: dict[int, dict[int, Any]] = {}
+        """Steps seen so far (their state arrived)."""
         self._last = time.monotonic()
         self._decls: list[Any] = []
 
@@ -126,14 +141,25 @@ class LiveViewer:
         for k in keys:
             self._decls.append(self.session.declare_subscriber(
                 k, zenoh.handlers.Callback(self._on_sample, indirect=False)))
-        try:  # a world that is already up serves its config on request
-            for reply in self.session.get(f"{root}/world/config", timeout=1.0):
-                if reply.ok is not None:
-                    self._q.put((str(reply.ok.key_expr), reply.ok.payload.to_bytes()))
-        except zenoh.ZError as e:
-            log.debug("config query: %s", e)
+        # a world serves its config on request from the moment its token is up: ask then (or
+        # now, for one already up), so sinks know the run before its step 0
+        self._decls.append(self.session.liveliness().declare_subscriber(
+            P.world_key(self.run, "alive"),
+            zenoh.handlers.Callback(self._on_world, indirect=False), history=True))
         self._decls.append(self.session.liveliness().declare_token(f"{root}/{VIEWER_LEAF}"))
         return self
+
+    def _on_world(self, sample: zenoh.Sample) -> None:
+        if sample.kind == zenoh.SampleKind.PUT:
+            self._q.put((WORLD_UP, b""))  # queried from serve's thread, not a Zenoh callback
+
+    def _query_config(self) -> None:
+        try:
+            for reply in self.session.get(P.world_key(self.run, "config"), timeout=2.0):
+                if reply.ok is not None:
+                    self._handle(str(reply.ok.key_expr), reply.ok.payload.to_bytes())
+        except zenoh.ZError as e:
+            log.debug("config query: %s", e)
 
     def __exit__(self, *exc: object) -> None:
         for d in reversed(self._decls):
@@ -147,9 +173,10 @@ class LiveViewer:
         if "/host/" not in key:
             self._q.put((key, payload))
             return
-        try:  # a host's obs batch: its agents' obs messages, handled one by one
+        try:  # a host's obs batch: its agents' obs messages, each on its agent's key
             for item in P.decode_batch(payload)[1]:
-                self._q.put((key, bytes(item)))
+                _, _, agent = P.message_head(item)
+                self._q.put((P.agent_key(self.run, agent, "obs"), bytes(item)))
         except P.ProtocolError as e:
             log.warning("live view: malformed batch on %s (%s)", key, e)
 
@@ -176,45 +203,77 @@ class LiveViewer:
 
     def _handle(self, key: str, payload: bytes) -> None:
         self._last = time.monotonic()
+        if key == WORLD_UP:
+            self._query_config()
+            return
         if key.endswith("/world/config"):
             try:
                 cfg = json.loads(payload)
             except ValueError:
                 return
-            if self._logger is None:
-                self._summary(cfg)
+            for sink in self.sinks:
+                sink.config(cfg)
             return
         try:
             env = P.decode(payload)
         except P.ProtocolError as e:
             log.warning("live view: malformed payload on %s (%s)", key, e)
             return
+        if env.type == "end" and not (self.steps and self.steps[-1] >= env.t - 1):
+            # the world sends its end after the state of its last step: this one is not its
+            log.warning("live view: ignoring an end after %d steps (state shown up to %s)",
+                        env.t, self.steps[-1] if self.steps else "none")
+            return
         doc, image = codec.to_doc(env)
-        t = env.t
         if env.type == "state":
+            self.steps.append(env.t)
+        elif env.type == "end":
+            self.ended = True
+            doc = {**doc, "steps_seen": len(self.steps)}
+        for sink in self.sinks:
+            sink.message(key, doc, image)
+
+
+class RerunSink:
+    """A ``LiveSink`` that logs the entities of ``viz.RunLogger`` to a Rerun stream
+    (``make_stream``): a step's links and camera images wait for its state (positions)."""
+
+    def __init__(self, rec: Any, run: str) -> None:
+        self.rec, self.run = rec, run
+        self._logger: RunLogger | None = None
+        self._pos: dict[int, Any] = {}
+        self._links: dict[int, Any] = {}
+        self._images: dict[int, dict[int, Any]] = {}
+
+    def config(self, cfg: dict[str, Any]) -> None:
+        if self._logger is not None:
+            return
+        import rerun as rr
+
+        flock = cfg.get("flock", cfg)
+        doc = {"run": self.run, "n": flock.get("n"), "steps": flock.get("steps"), "live": True,
+               "controller": cfg.get("controller")}
+        self.rec.log("summary", rr.TextDocument(json.dumps(doc, indent=1)), static=True)
+
+    def message(self, key: str, doc: dict[str, Any], image: np.ndarray | None) -> None:
+        typ, t = doc["type"], doc.get("t", 0)
+        if typ == "state":
             pos, vel = codec.array(doc, "positions"), codec.array(doc, "velocities")
             lg = self._ensure_logger(len(pos))
             for i, img in sorted(self._images.pop(t, {}).items()):
                 lg.log_image(t, i, img, pos)
             lg.log_state(t, pos, vel, float(codec.array(doc, "cost")[0]))
             self._pos[t] = pos
-            self.steps.append(t)
-        elif env.type in P.LINK_TYPES:
+        elif typ in P.LINK_TYPES:
             self._links[t] = codec.link_edges(doc)[1:]
-        elif env.type == "obs" and image is not None:
+        elif typ == "obs" and image is not None:
             self._images.setdefault(t, {})[doc["agent"]] = image
-        elif env.type == "end" and not (self.steps and self.steps[-1] >= t - 1):
-            # the world sends its end after the state of its last step: this one is not its
-            log.warning("live view: ignoring an end after %d steps (state shown up to %s)", t,
-                        self.steps[-1] if self.steps else "none")
-        elif env.type == "end":
-            self.ended = True
-            if self._logger is not None:
-                names = doc.get("counter_names", [])
-                self._logger.log_summary({"run": self.run, "n": self._logger.n,
-                                          "steps": len(self.steps), "live": True,
-                                          "world counters": dict(zip(
-                                              names, doc["counters"], strict=False))})
+        elif typ == "end" and self._logger is not None:
+            names = doc.get("counter_names", [])
+            self._logger.log_summary({"run": self.run, "n": self._logger.n,
+                                      "steps": doc["steps_seen"], "live": True,
+                                      "world counters": dict(zip(
+                                          names, doc["counters"], strict=False))})
         for s in [s for s in self._links if s in self._pos]:  # links of t need r(t)
             self._ensure_logger(len(self._pos[s])).log_links(s, self._pos[s],
                                                              *self._links.pop(s))
@@ -226,14 +285,6 @@ class LiveViewer:
             self._logger = RunLogger(self.rec, n)
         return self._logger
 
-    def _summary(self, cfg: dict[str, Any]) -> None:
-        import rerun as rr
 
-        flock = cfg.get("flock", cfg)
-        doc = {"run": self.run, "n": flock.get("n"), "steps": flock.get("steps"), "live": True,
-               "controller": cfg.get("controller")}
-        self.rec.log("summary", rr.TextDocument(json.dumps(doc, indent=1)), static=True)
-
-
-__all__ = ["NO_DISPLAY", "VIEWER_LEAF", "LiveViewer", "has_display", "make_stream",
-           "rerun_binary"]
+__all__ = ["NO_DISPLAY", "VIEWER_LEAF", "LiveSink", "LiveViewer", "RerunSink", "has_display",
+           "make_stream", "rerun_binary"]
