@@ -50,6 +50,11 @@ class RuntimeConfig:
     time_scale: float = 1.0
     """Real-time mode: wall seconds per simulated second (1: real time, T_s = 10 ms per step;
     2: half speed, for slow machines)."""
+    ros2: bool = False
+    """Also publish the swarm as ROS 2 topics over Zenoh the way rmw_zenoh does (poses, /tf,
+    camera images when rendered; docs/ROS2.md), so ROS 2 tools with rmw_zenoh_cpp see it."""
+    ros2_domain: int = 0
+    """ROS_DOMAIN_ID of those topics (0..232; the first part of their Zenoh keys)."""
 
     def __post_init__(self) -> None:
         self.validate()
@@ -72,6 +77,10 @@ class RuntimeConfig:
         if not (self.time_scale > 0 and math.isfinite(self.time_scale)):
             raise ConfigError(f"time_scale={self.time_scale!r}: give a positive factor, e.g. "
                               "--time-scale 1 (real time) or 5 (five times slower)")
+        if (not isinstance(self.ros2_domain, int) or isinstance(self.ros2_domain, bool)
+                or not 0 <= self.ros2_domain <= 232):
+            raise ConfigError(f"ros2_domain={self.ros2_domain!r}: use a ROS_DOMAIN_ID in "
+                              f"0..232, e.g. --ros2-domain 0")
         if not isinstance(self.budget_bytes, int) or self.budget_bytes < 0:
             raise ConfigError(f"budget_bytes={self.budget_bytes!r}: use 0 (unlimited) or a "
                               f"positive byte count, e.g. --budget-bytes 480")

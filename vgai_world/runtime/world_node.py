@@ -30,6 +30,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import zenoh
@@ -162,6 +163,8 @@ class WorldNode:
         """perf_counter() at step 0 (set by the caller that starts the run; for progress)."""
         self._decls: list = []
         self.phases = PhaseTimes()
+        self._ros2: Any = None
+        """The ROS 2 publisher (``runtime.ros2``) with ``rcfg.ros2``."""
         self.config_doc = json.dumps({
             "type": "config", "version": P.VERSION, "flock": cfg.to_dict(),
             "runtime": rcfg.to_dict(), "controller": controller, "checkpoint": checkpoint})
@@ -191,11 +194,18 @@ class WorldNode:
             *self.lockstep.declare(s),
             *self.routes.declare(s),
         ]
+        if self.rcfg.ros2:
+            from vgai_world.runtime.ros2 import Ros2Publisher
+
+            self._ros2 = Ros2Publisher(s, n, self.rcfg.ros2_domain,
+                                       images=self.rcfg.images).__enter__()
         self._token = s.liveliness().declare_token(P.world_key(run, "alive"))
         return self
 
     def __exit__(self, *exc: object) -> None:
         self._ids.__exit__(*exc)
+        if self._ros2 is not None:
+            self._ros2.__exit__(*exc)
         for d in [self._token, *self._decls, *self._obs, *self._inbox, self._state, self._links,
                   self._end, self._config, *self._host_pubs.values()]:
             try:
@@ -343,6 +353,10 @@ class WorldNode:
             self._put(self._state, "published_state",
                       P.encode_state(t, ep.positions[t], ep.velocities[t], applied, fallback,
                                      ep.cost, lateness))
+        if self._ros2 is not None:
+            self._ros2.state(ep.positions[t])
+            for i in range(n if obs.images is not None else 0):
+                self._ros2.camera(i, obs.images[i])
         add("physics", t5 - t4)
         add("records", time.perf_counter() - t5)
         return applied

@@ -1,0 +1,176 @@
+"""ROS 2 over Zenoh without ROS: what `vgai world --ros2` publishes is checked against rmw_zenoh's
+documented format (ros2/rmw_zenoh docs/design.md: data keys, attachment, liveliness tokens) and
+decoded with rosbags' CDR deserializer against the standard message definitions (rosbags'
+typestore of ROS 2 Jazzy), not with our own reader; the RIHS01 type hashes in the keys are
+recomputed with rosbags' implementation of REP-2011."""
+
+from __future__ import annotations
+
+import json
+import queue
+import re
+import threading
+
+import numpy as np
+import pytest
+import zenoh
+
+from vgai_world.core.config import FlockConfig
+from vgai_world.core.constants import ALTITUDE
+from vgai_world.runtime import protocol as P
+from vgai_world.runtime import ros2, ros2_cdr
+
+typesys = pytest.importorskip("rosbags.typesys")
+TYPESTORE = typesys.get_typestore(typesys.Stores.ROS2_JAZZY)
+
+HASH = r"RIHS01_[0-9a-f]{64}"
+NODE_TOKEN = re.compile(r"@ros2_lv/(\d+)/([0-9a-f]+)/(\d+)/(\d+)/NN/%/%/([A-Za-z0-9_]+)")
+ENTITY_TOKEN = re.compile(r"@ros2_lv/(\d+)/([0-9a-f]+)/(\d+)/(\d+)/(MP|MS)/%/%/([A-Za-z0-9_]+)/"
+                          r"(%[A-Za-z0-9_%]+)/([A-Za-z0-9_:]+)/(" + HASH + r")/(.*)")
+"""rmw_zenoh's token of a publisher or subscription (design.md, "Graph Cache")."""
+
+
+def test_type_names_and_hashes_are_rosidls():
+    for rtype in ros2_cdr.TYPES.values():
+        assert rtype.rihs01 == TYPESTORE.hash_rihs01(rtype.name), rtype.name
+        pkg, _, short = rtype.name.split("/")
+        assert rtype.dds == f"{pkg}::msg::dds_::{short}_"
+
+
+def test_cdr_encodings_decode_with_rosbags():
+    pose = TYPESTORE.deserialize_cdr(ros2_cdr.pose_stamped(1_700_000_000_123_456_789, "world",
+                                                           (1.5, -2.0, 10.0)),
+                                     "geometry_msgs/msg/PoseStamped")
+    assert (pose.header.stamp.sec, pose.header.stamp.nanosec) == (1_700_000_000, 123_456_789)
+    assert pose.header.frame_id == "world"
+    assert (pose.pose.position.x, pose.pose.position.y, pose.pose.position.z) == (1.5, -2, 10)
+    assert pose.pose.orientation.w == 1.0
+    xyz = np.array([[0.0, 1.0, 2.0], [3.0, 4.0, 5.0]])
+    tf = TYPESTORE.deserialize_cdr(ros2_cdr.tf_message(5, "world", ["drone_0", "drone_1"], xyz),
+                                   "tf2_msgs/msg/TFMessage")
+    assert [t.child_frame_id for t in tf.transforms] == ["drone_0", "drone_1"]
+    assert [t.transform.translation.z for t in tf.transforms] == [2.0, 5.0]
+    img = np.arange(2 * 3 * 3, dtype=np.uint8).reshape(2, 3, 3)
+    m = TYPESTORE.deserialize_cdr(ros2_cdr.image(7, "drone_1", img), "sensor_msgs/msg/Image")
+    assert (m.height, m.width, m.encoding, m.step, m.is_bigendian) == (2, 3, "rgb8", 9, 0)
+    assert bytes(m.data) == img.tobytes()
+    mono = TYPESTORE.deserialize_cdr(ros2_cdr.image(7, "d", img[..., 0]), "sensor_msgs/msg/Image")
+    assert (mono.encoding, mono.step, len(mono.data)) == ("mono8", 3, 6)
+
+
+def test_twist_reads_what_rosbags_writes_and_refuses_the_rest():
+    msg = TYPESTORE.types["geometry_msgs/msg/Twist"]
+    vec = TYPESTORE.types["geometry_msgs/msg/Vector3"]
+    payload = bytes(TYPESTORE.serialize_cdr(msg(linear=vec(x=0.5, y=-1.25, z=0.0),
+                                                angular=vec(x=0.0, y=0.0, z=2.0)),
+                                            "geometry_msgs/msg/Twist"))
+    lin, ang = ros2_cdr.read_twist(payload)
+    assert lin.tolist() == [0.5, -1.25, 0.0] and ang.tolist() == [0.0, 0.0, 2.0]
+    assert ros2_cdr.read_twist(ros2_cdr.twist((1, 2, 3)))[0].tolist() == [1, 2, 3]
+    for bad, why in ((payload[:-1], "52 bytes"), (b"\x00\x07" + payload[2:], "encapsulation"),
+                     (ros2_cdr.twist((float("nan"), 0, 0)), "non-finite")):
+        with pytest.raises(ros2_cdr.CdrError, match=why):
+            ros2_cdr.read_twist(bad)
+
+
+def test_world_ros2_topics_are_rmw_zenoh_conformant(topology, tmp_path):
+    n, steps, run, domain = 3, 6, "r2", 7
+    cfg = tmp_path / "c.json"
+    cfg.write_text(json.dumps(FlockConfig(n=n, steps=steps, seed=3).to_dict()))
+    samples: queue.SimpleQueue = queue.SimpleQueue()
+    tokens: dict[str, bool] = {}
+    lock = threading.Lock()
+
+    def on_sample(s: zenoh.Sample) -> None:
+        att = s.attachment.to_bytes() if s.attachment is not None else b""
+        samples.put((str(s.key_expr), s.payload.to_bytes(), att))
+
+    def on_token(s: zenoh.Sample) -> None:
+        with lock:
+            tokens[str(s.key_expr)] = s.kind == zenoh.SampleKind.PUT
+
+    session = topology.session
+    subs = [session.declare_subscriber(f"{domain}/vgai/**", on_sample),
+            session.declare_subscriber(f"{domain}/tf/**", on_sample),
+            session.declare_subscriber(P.world_key(run, "state"), on_sample),
+            session.liveliness().declare_subscriber(f"@ros2_lv/{domain}/**", on_token,
+                                                    history=True)]
+    try:
+        world = topology.spawn(["world", "--run", run, "--config", str(cfg), "--connect",
+                                topology.endpoint, "--controller", "local", "--images",
+                                "--ros2", "--ros2-domain", str(domain)], tmp_path / "world.log")
+        topology.spawn(["agent", "--run", run, "--ids", f"0:{n}", "--config", str(cfg),
+                        "--connect", topology.endpoint, "--controller", "local"],
+                       tmp_path / "agents.log")
+        assert world.wait(timeout=120) == 0, (tmp_path / "world.log").read_text()[-2000:]
+    finally:
+        for s in subs:
+            s.undeclare()
+    got: dict[str, list[tuple[bytes, bytes]]] = {}
+    while not samples.empty():
+        key, payload, att = samples.get()
+        got.setdefault(key, []).append((payload, att))
+    state_key = P.world_key(run, "state")
+    positions = [P.decode(p).arrays[0] for p, _ in got.pop(state_key)]
+    assert len(positions) == steps
+
+    # data keys: <domain>/<topic>/<DDS type>/<type hash>, and nothing else
+    want = {ros2.topic_key(domain, ros2.TF_TOPIC, ros2.TF)}
+    for i in range(n):
+        want |= {ros2.topic_key(domain, ros2.pose_topic(i), ros2.POSE),
+                 ros2.topic_key(domain, ros2.image_topic(i), ros2.IMAGE)}
+    assert set(got) == want
+    for key in got:
+        dom, *topic, dds, rihs = key.split("/")
+        assert dom == str(domain) and re.fullmatch(HASH, rihs)
+        assert dds.endswith("_") and "::msg::dds_::" in dds
+
+    gids = set()
+    for key, items in got.items():
+        rtype = next(t for t in ros2_cdr.TYPES.values() if key.endswith(f"/{t.dds}/{t.rihs01}"))
+        assert rtype.rihs01 == TYPESTORE.hash_rihs01(rtype.name)
+        assert len(items) == steps
+        seqs, gid = [], None
+        for t, (payload, att) in enumerate(items):
+            assert len(att) == 33  # int64 seq, int64 timestamp, uint8 16, 16-byte GID
+            seq, stamp = np.frombuffer(att[:16], "<i8").tolist()
+            assert att[16] == 16
+            gid = att[17:] if gid is None else gid
+            assert att[17:] == gid  # one GID per publisher
+            seqs.append(seq)
+            msg = TYPESTORE.deserialize_cdr(payload, rtype.name)
+            header = msg.transforms[0].header if rtype is ros2.TF else msg.header
+            assert header.stamp.sec * 10**9 + header.stamp.nanosec == stamp
+            if rtype is ros2.POSE:
+                i = int(key.split("/")[2].removeprefix("drone_"))
+                p = msg.pose.position
+                assert (p.x, p.y, p.z) == (*positions[t][i].tolist(), ALTITUDE)
+                assert msg.header.frame_id == "world"
+            elif rtype is ros2.TF:
+                assert [x.child_frame_id for x in msg.transforms] == [f"drone_{i}"
+                                                                      for i in range(n)]
+                xy = [(x.transform.translation.x, x.transform.translation.y)
+                      for x in msg.transforms]
+                assert np.array(xy).tolist() == positions[t].tolist()
+            else:
+                assert msg.encoding in ("mono8", "rgb8") and msg.height > 0
+                assert len(msg.data) == msg.height * msg.step
+                assert np.asarray(msg.data).std() > 1  # a rendered strip, not a blank
+        assert seqs == list(range(1, steps + 1))
+        gids.add(bytes(gid))
+    assert len(gids) == len(got)  # a GID per publisher
+
+    # liveliness: the node and one MP token per topic, withdrawn when the world left
+    assert tokens and not any(tokens.values()), "tokens still up after the world exited"
+    nodes = [m for k in tokens if (m := NODE_TOKEN.fullmatch(k))]
+    assert [(m[1], m[5]) for m in nodes] == [(str(domain), "vgai_world")]
+    zid = nodes[0][2]
+    pubs = {}
+    for k in tokens:
+        if (m := ENTITY_TOKEN.fullmatch(k)) is not None:
+            assert (m[1], m[2], m[3], m[5], m[6]) == (str(domain), zid, nodes[0][3], "MP",
+                                                        "vgai_world")
+            assert m[10] == ros2.QOS_DEFAULT
+            pubs[m[7].replace("%", "/")] = (m[8], m[9])
+    assert len(pubs) + len(nodes) == len(tokens)
+    assert {f"{domain}/{topic.strip('/')}/{dds}/{h}" for topic, (dds, h) in pubs.items()} == want
