@@ -174,3 +174,41 @@ def test_world_ros2_topics_are_rmw_zenoh_conformant(topology, tmp_path):
             pubs[m[7].replace("%", "/")] = (m[8], m[9])
     assert len(pubs) + len(nodes) == len(tokens)
     assert {f"{domain}/{topic.strip('/')}/{dds}/{h}" for topic, (dds, h) in pubs.items()} == want
+
+
+def test_replay_ros2_bridges_a_recording(recorded, topology, tmp_path):
+    from recording_harness import vgai
+
+    from vgai_world.recording.reader import load_run
+
+    data = load_run(recorded.mcap)
+    n, steps = data.n, len(data.steps)
+    samples: queue.SimpleQueue = queue.SimpleQueue()
+    sub = topology.session.declare_subscriber(
+        "0/vgai/*/pose/**", lambda s: samples.put((str(s.key_expr), s.payload.to_bytes())))
+    try:
+        r = vgai("replay", str(recorded.mcap), "--speed", "0", "--as-run", "r2_replay",
+                 "--ros2", "--connect", topology.endpoint, cwd=tmp_path)
+    finally:
+        sub.undeclare()
+    assert r.returncode == 0, r.stderr[-2000:]
+    poses: dict[int, list[tuple[float, float]]] = {}
+    while not samples.empty():
+        key, payload = samples.get()
+        p = TYPESTORE.deserialize_cdr(payload, "geometry_msgs/msg/PoseStamped").pose.position
+        poses.setdefault(int(key.split("/")[2].removeprefix("drone_")), []).append((p.x, p.y))
+    assert sorted(poses) == list(range(n))
+    for i, xy in poses.items():
+        assert np.array(xy).tolist() == data.positions[:steps, i].tolist()
+
+
+def test_ros2_bad_input_is_a_one_line_error(recorded, tmp_path):
+    from recording_harness import vgai
+
+    r = vgai("replay", str(recorded.mcap), "--ros2", "--ros2-domain", "300", cwd=tmp_path)
+    assert r.returncode == 2 and "0..232" in r.stderr and "Traceback" not in r.stderr
+    r = vgai("swarm", "--n", "4", "--steps", "2", "--controller", "local", "--ros2",
+             cwd=tmp_path)
+    assert r.returncode == 2 and "--no-secure" in r.stderr and "Traceback" not in r.stderr
+    r = vgai("world", "--run", "x", "--ros2-domain", "-1", cwd=tmp_path)
+    assert r.returncode == 2 and "ros2_domain=-1" in r.stderr and "Traceback" not in r.stderr

@@ -3,6 +3,7 @@
     vgai replay recordings/r1/run.mcap --connect tcp/127.0.0.1:7447            # recorded pace
     vgai replay recordings/r1/run.mcap --speed 0 --as-run r1_again            # as fast as possible
     vgai replay recordings/r1/run.mcap --replace world --check                # determinism test
+    vgai replay recordings/r1/run.mcap --ros2          # also as ROS 2 topics (docs/ROS2.md)
     vgai replay recordings/r1/run.mcap --replace world --check --agents external \\
         --connect tcp/router:7447 --as-run r1_check                          # agents run elsewhere
 
@@ -67,6 +68,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="--check: seconds to wait for each step's actions")
     p.add_argument("--wait-timeout", type=float, default=120.0,
                    help="--check: seconds to wait for the agents to appear")
+    p.add_argument("--ros2", action=argparse.BooleanOptionalAction, default=False,
+                   help="also publish the replayed states and camera strips as ROS 2 topics "
+                        "over Zenoh, as `vgai world --ros2` does live (docs/ROS2.md)")
+    p.add_argument("--ros2-domain", type=int, default=0, metavar="ID",
+                   help="ROS_DOMAIN_ID of those topics (default 0)")
     add_endpoint_args(p, default_mode="client")
 
 
@@ -81,6 +87,15 @@ def run(args: argparse.Namespace) -> int:
             check_run(args.as_run)
         except ProtocolError as e:
             raise ConfigError(f"--as-run: {e}") from None
+    if args.ros2:
+        from vgai_world.runtime.ros2 import check_domain
+
+        if args.replace is not None:
+            raise ConfigError("--ros2 bridges a republished run: use it without --replace")
+        try:
+            check_domain(args.ros2_domain)
+        except ValueError as e:
+            raise ConfigError(f"--ros2-domain: {e}") from None
     if args.replace == "world":
         return _check(args)
     return _republish(args)
@@ -113,7 +128,15 @@ def _republish(args: argparse.Namespace) -> int:
                              else ""))
     ep = _endpoints(args, Endpoints(mode="client", connect=["tcp/127.0.0.1:7447"]))
     with _session(ep) as session:
-        n, rec = republish(session, args.recording, speed=args.speed, as_run=args.as_run)
+        from vgai_world.recording.replay import Ros2Tap
+
+        tap = Ros2Tap(session, args.ros2_domain) if args.ros2 else None
+        try:
+            n, rec = republish(session, args.recording, speed=args.speed, as_run=args.as_run,
+                               tap=tap)
+        finally:
+            if tap is not None:
+                tap.close()
     note = f" (truncated recording: {rec.problem}; replayed its complete chunks)" \
         if rec.truncated else ""
     print(f"replayed {n} messages from {args.recording}{note}")

@@ -241,6 +241,10 @@ def _preflight(args: argparse.Namespace, cfg: FlockConfig, rcfg) -> None:
         check_out_dir(args.secrets, "--secrets")
     if args.record is not None:
         check_out_file(_mcap_path(args, rcfg), "--record")
+    if rcfg.ros2 and args.secure:
+        raise ConfigError("--ros2: ROS 2 tools (rmw_zenoh_cpp) connect without vgai credentials, "
+                          "so the run's access control would refuse them; add --no-secure "
+                          "(docs/ROS2.md)")
     check_run_size(cfg)
     from vgai_agent.registry import make_controller
 

@@ -20,9 +20,10 @@ import json
 import logging
 import threading
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import zenoh
@@ -88,9 +89,50 @@ def run_of(key: str) -> str:
     return key.split("/")[2]
 
 
+class Ros2Tap:
+    """Also publishes a replayed run's world states and camera strips as ROS 2 topics
+    (``runtime.ros2``, what ``vgai world --ros2`` publishes live); call it with every
+    republished (key, payload), ``close()`` at the end. Its publishers are declared at the first
+    state (N is known then; camera topics if that step's observations carried images)."""
+
+    def __init__(self, session: zenoh.Session, domain: int = 0) -> None:
+        self.session, self.domain = session, domain
+        self.pub: Any = None
+        self._images: dict[int, np.ndarray] = {}
+
+    def __call__(self, key: str, payload: bytes) -> None:
+        from vgai_world.runtime.ros2 import Ros2Publisher
+
+        try:
+            typ = P.message_head(payload)[0]
+            if typ not in ("obs", "state"):
+                return
+            doc, image = codec.to_doc(P.decode(payload))
+        except P.ProtocolError:  # a malformed payload is replayed as recorded, not bridged
+            return
+        if typ == "obs":
+            if image is not None:
+                self._images[doc["agent"]] = image
+            return
+        pos = codec.array(doc, "positions")
+        if self.pub is None:
+            self.pub = Ros2Publisher(self.session, len(pos), self.domain,
+                                     images=bool(self._images), node="vgai_replay").__enter__()
+        self.pub.state(pos)
+        for i, img in sorted(self._images.items()):
+            self.pub.camera(i, img)
+        self._images.clear()
+
+    def close(self) -> None:
+        if self.pub is not None:
+            self.pub.__exit__(None, None, None)
+
+
 def republish(session: zenoh.Session, path: Path | str, speed: float = 1.0,
-              as_run: str | None = None) -> tuple[int, Recording]:
-    """Put every recorded message again; returns (messages published, what the read found)."""
+              as_run: str | None = None, tap: Callable[[str, bytes], None] | None = None
+              ) -> tuple[int, Recording]:
+    """Put every recorded message again (and hand each to ``tap``, e.g. a ``Ros2Tap``);
+    returns (messages published, what the read found)."""
     rec = Recording(Path(path))
     pubs: dict[str, zenoh.Publisher] = {}
     count, t0_rec, t0_wall = 0, None, time.monotonic()
@@ -107,6 +149,8 @@ def republish(session: zenoh.Session, path: Path | str, speed: float = 1.0,
             if key not in pubs:
                 pubs[key] = session.declare_publisher(key, **publisher_options())
             pubs[key].put(m.payload)
+            if tap is not None:
+                tap(key, m.payload)
             count += 1
     finally:
         for p in pubs.values():
