@@ -212,3 +212,73 @@ def test_ros2_bad_input_is_a_one_line_error(recorded, tmp_path):
     assert r.returncode == 2 and "--no-secure" in r.stderr and "Traceback" not in r.stderr
     r = vgai("world", "--run", "x", "--ros2-domain", "-1", cwd=tmp_path)
     assert r.returncode == 2 and "ros2_domain=-1" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_export_ros2_is_a_bag_that_independent_readers_decode(recorded, tmp_path):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from recording_harness import vgai
+
+    from vgai_world.recording.reader import load_run
+
+    out = tmp_path / "ros2.mcap"
+    r = vgai("export", str(recorded.mcap), "--ros2", str(out), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-2000:]
+    data = load_run(recorded.mcap)
+    n, steps = data.n, len(data.steps)
+    with open(out, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        assert reader.get_header().profile == "ros2"
+        poses: dict[str, list] = {}
+        tfs = 0
+        for schema, channel, message, decoded in reader.iter_decoded_messages():
+            assert (schema.encoding, channel.message_encoding) == ("ros2msg", "cdr")
+            # mcap-ros2-support decodes with the schema text we wrote, rosbags with the
+            # standard definitions: the two must agree
+            std = TYPESTORE.deserialize_cdr(message.data, schema.name)
+            if schema.name == "geometry_msgs/msg/PoseStamped":
+                p = decoded.pose.position
+                assert (p.x, p.y, p.z) == (std.pose.position.x, std.pose.position.y,
+                                           std.pose.position.z)
+                stamp = decoded.header.stamp
+                assert stamp.sec * 10**9 + stamp.nanosec == message.log_time
+                poses.setdefault(channel.topic, []).append((p.x, p.y))
+            else:
+                assert schema.name == "tf2_msgs/msg/TFMessage"
+                assert [t.child_frame_id for t in decoded.transforms] == [
+                    t.child_frame_id for t in std.transforms] == [f"drone_{i}" for i in range(n)]
+                tfs += 1
+    assert tfs == steps
+    assert sorted(poses) == sorted(ros2.pose_topic(i) for i in range(n))
+    for i in range(n):
+        assert np.array(poses[ros2.pose_topic(i)]).tolist() == data.positions[:steps, i].tolist()
+
+
+def test_msgdefs_are_the_standard_definitions():
+    """Each ros2msg schema we write, parsed by mcap-ros2-support, decodes our CDR into the
+    fields (names, order, values) that rosbags' standard definition gives."""
+    from mcap_ros2._dynamic import generate_dynamic
+
+    img = np.arange(12, dtype=np.uint8).reshape(2, 6)
+    samples = {"geometry_msgs/msg/PoseStamped": ros2_cdr.pose_stamped(3, "w", (1.0, 2.0, 3.0)),
+               "tf2_msgs/msg/TFMessage": ros2_cdr.tf_message(4, "w", ["a"], np.ones((1, 3))),
+               "sensor_msgs/msg/Image": ros2_cdr.image(5, "d", img),
+               "geometry_msgs/msg/Twist": ros2_cdr.twist((1.0, 0.5, 0.0), (0.0, 0.0, 2.0))}
+    assert set(samples) == set(ros2_cdr.TYPES)
+
+    def same(ours, std, path: str) -> None:
+        if hasattr(std, "__dataclass_fields__"):
+            names = [k for k in std.__dataclass_fields__ if k != "__msgtype__"]
+            assert list(ours.__slots__) == names, path
+            for k in names:
+                same(getattr(ours, k), getattr(std, k), f"{path}.{k}")
+        elif isinstance(std, list | np.ndarray) and not isinstance(ours, bytes | str):
+            assert len(ours) == len(std), path
+            for k, (a, b) in enumerate(zip(ours, std, strict=True)):
+                same(a, b, f"{path}[{k}]")
+        else:
+            assert (bytes(ours) == bytes(std)) if isinstance(ours, bytes) else ours == std, path
+
+    for name, payload in samples.items():
+        ours = generate_dynamic(name, ros2_cdr.msgdef(name))[name](payload)
+        same(ours, TYPESTORE.deserialize_cdr(payload, name), name)

@@ -60,6 +60,46 @@ TYPES: dict[str, RosType] = {t.name: t for t in (
 )}
 
 
+_SEP = "=" * 80
+_DEFS = {
+    "builtin_interfaces/Time": "int32 sec\nuint32 nanosec",
+    "std_msgs/Header": "builtin_interfaces/Time stamp\nstring frame_id",
+    "geometry_msgs/Point": "float64 x\nfloat64 y\nfloat64 z",
+    "geometry_msgs/Vector3": "float64 x\nfloat64 y\nfloat64 z",
+    "geometry_msgs/Quaternion": "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1",
+    "geometry_msgs/Pose": "geometry_msgs/Point position\ngeometry_msgs/Quaternion orientation",
+    "geometry_msgs/Transform": ("geometry_msgs/Vector3 translation\n"
+                                "geometry_msgs/Quaternion rotation"),
+    "geometry_msgs/TransformStamped": ("std_msgs/Header header\nstring child_frame_id\n"
+                                       "geometry_msgs/Transform transform"),
+    "geometry_msgs/PoseStamped": "std_msgs/Header header\ngeometry_msgs/Pose pose",
+    "tf2_msgs/TFMessage": "geometry_msgs/TransformStamped[] transforms",
+    "sensor_msgs/Image": ("std_msgs/Header header\nuint32 height\nuint32 width\n"
+                          "string encoding\nuint8 is_bigendian\nuint32 step\nuint8[] data"),
+    "geometry_msgs/Twist": "geometry_msgs/Vector3 linear\ngeometry_msgs/Vector3 angular",
+}
+"""The standard .msg definitions (comments left out), by ``pkg/Name``."""
+
+
+def msgdef(name: str) -> str:
+    """The ``ros2msg`` schema text of ``pkg/msg/Name`` (what rosbag2 writes into an MCAP): its
+    definition, then every type it uses, each after a line of 80 ``=`` and ``MSG: pkg/Name``."""
+    pkg, _, short = name.split("/")
+    root = f"{pkg}/{short}"
+    order: list[str] = []
+
+    def visit(t: str) -> None:
+        for line in _DEFS[t].splitlines():
+            dep = line.split()[0].removesuffix("[]")
+            if "/" in dep and dep not in order:
+                order.append(dep)
+                visit(dep)
+
+    visit(root)
+    parts = [_DEFS[root]] + [f"{_SEP}\nMSG: {dep}\n{_DEFS[dep]}" for dep in order]
+    return "\n".join(parts) + "\n"
+
+
 class CdrError(ValueError):
     """A CDR payload that is not the message it should be (truncated, wrong header, ...)."""
 
@@ -157,5 +197,5 @@ def read_twist(payload: bytes) -> tuple[np.ndarray, np.ndarray]:
     return v[:3], v[3:]
 
 
-__all__ = ["HEADER", "TWIST_SIZE", "TYPES", "CdrError", "RosType", "image", "pose_stamped",
-           "read_twist", "tf_message", "twist"]
+__all__ = ["HEADER", "TWIST_SIZE", "TYPES", "CdrError", "RosType", "image", "msgdef",
+           "pose_stamped", "read_twist", "tf_message", "twist"]
