@@ -320,6 +320,14 @@ def tcp_port(text: str) -> int:
     return port
 
 
+def positive_float(text: str) -> float:
+    """argparse type: a finite number > 0 (durations)."""
+    v = non_negative_float(text)
+    if v == 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: use a number > 0")
+    return v
+
+
 def non_negative_float(text: str) -> float:
     """argparse type: a finite number >= 0 (tolerances, timeouts)."""
     import math

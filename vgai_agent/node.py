@@ -76,6 +76,7 @@ from vgai_world.core.controller import (
     Inbox,
     Message,
     PerAgentBatch,
+    PolicyUnavailable,
 )
 from vgai_world.core.timing import PhaseTimes
 from vgai_world.runtime import batch_codec as BC
@@ -165,6 +166,8 @@ class AgentHost:
         self._reply_pub: zenoh.Publisher | None = None
         self.phases = PhaseTimes()
         """This host's wall time per phase (``profile``)."""
+        self._unavailable: dict[int, int] = {}
+        """Agent -> steps its policy had no action for (``PolicyUnavailable``)."""
 
     def __enter__(self) -> AgentHost:
         s, run = self.session, self.run
@@ -538,6 +541,16 @@ class AgentHost:
             try:
                 with self.phases.time("step"):
                     u, out = self.batch.step([i], [obs], [inbox])
+            except PolicyUnavailable as e:  # expected (a silent commander): no traceback
+                with self._lock:
+                    self.counters["policy_error"] += 1
+                    self._unavailable[i] = self._unavailable.get(i, 0) + 1
+                    k = self._unavailable[i]
+                if k == 1 or k % 100 == 0:
+                    log.warning("step %d: %s; the world applies its fallback (%d step%s so "
+                                "far)", t, e, k, "" if k == 1 else "s")
+                self._send(i, "action", P.encode_policy_error(t, i))
+                continue
             except Exception:
                 log.exception("agent %d: policy failed at step %d; the world applies its "
                               "fallback (counted policy_error)", i, t)

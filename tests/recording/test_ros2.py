@@ -282,3 +282,101 @@ def test_msgdefs_are_the_standard_definitions():
     for name, payload in samples.items():
         ours = generate_dynamic(name, ros2_cdr.msgdef(name))[name](payload)
         same(ours, TYPESTORE.deserialize_cdr(payload, name), name)
+
+
+class _Clock:
+    def __init__(self) -> None:
+        self.now = 100.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def test_ros2_agent_tracks_the_commanded_velocity_until_the_command_goes_stale():
+    from vgai_agent.ros2_cmd import Ros2CmdAgent, Ros2Commands
+    from vgai_world.core.controller import AgentObs, PolicyUnavailable
+
+    clock = _Clock()
+    commands = Ros2Commands(None, [2], clock=clock)  # not entered: no session needed
+    agent = Ros2CmdAgent(2, commands, tau=0.5, stale=1.0, u_limit=100.0)
+    obs = AgentObs(t=0, agent=2, position=np.array([1.0, 2.0]), velocity=np.array([0.2, 0.0]))
+    with pytest.raises(PolicyUnavailable, match="none yet"):
+        agent.step(obs, [])
+    commands.set(2, [1.2, -0.5])
+    u, out = agent.step(obs, [])
+    assert u.tolist() == pytest.approx([2.0, -1.0])  # (v_cmd - v) / tau
+    assert out.tolist() == [1.0, 2.0, 0.2, 0.0, *u.tolist()]  # what `local` broadcasts
+    clock.now += 0.9
+    agent.step(obs, [])  # zero-order hold while fresh
+    clock.now += 0.2
+    with pytest.raises(PolicyUnavailable, match="1.1 s old"):
+        agent.step(obs, [])
+
+
+def test_an_external_ros2_node_flies_one_drone(topology, tmp_path):
+    n, steps, run, drone = 4, 100, "r2cmd", 1
+    v_cmd = (0.6, -0.3)
+    cfg = tmp_path / "c.json"
+    cfg.write_text(json.dumps(FlockConfig(n=n, steps=steps, seed=2).to_dict()))
+    session = topology.session
+    # the commander speaks only rmw_zenoh's format: its node and publisher tokens, the Twist
+    # in CDR (written by rosbags), the 33-byte attachment
+    zid = str(session.zid())
+    node = session.liveliness().declare_token(f"@ros2_lv/0/{zid}/0/0/NN/%/%/teleop")
+    twist_t = ros2_cdr.TYPES["geometry_msgs/msg/Twist"]
+    pub_token = (f"@ros2_lv/0/{zid}/0/1/MP/%/%/teleop/%vgai%drone_{drone}%cmd/{twist_t.dds}/"
+                 f"{twist_t.rihs01}/::,10:,:,:,,")
+    token = session.liveliness().declare_token(pub_token)
+    key = f"0/vgai/drone_{drone}/cmd/{twist_t.dds}/{twist_t.rihs01}"
+    msg = TYPESTORE.types["geometry_msgs/msg/Twist"]
+    vec = TYPESTORE.types["geometry_msgs/msg/Vector3"]
+    payload = bytes(TYPESTORE.serialize_cdr(
+        msg(linear=vec(x=v_cmd[0], y=v_cmd[1], z=0.0), angular=vec(x=0.0, y=0.0, z=0.0)),
+        "geometry_msgs/msg/Twist"))
+    stop = threading.Event()
+    tokens: dict[str, bool] = {}
+    watch = session.liveliness().declare_subscriber(
+        "@ros2_lv/0/**", lambda s: tokens.__setitem__(str(s.key_expr),
+                                                       s.kind == zenoh.SampleKind.PUT),
+        history=True)
+    states: list[bytes] = []
+    state_sub = session.declare_subscriber(P.world_key(run, "state"),
+                                           lambda s: states.append(s.payload.to_bytes()))
+
+    def commander() -> None:
+        seq = 0
+        while not stop.wait(0.01):  # 100 Hz, a teleop node's rate
+            seq += 1
+            session.put(key, payload, attachment=ros2.attachment(seq, 0, bytes(16)))
+
+    th = threading.Thread(target=commander, daemon=True)
+    th.start()
+    try:
+        world = topology.spawn(["world", "--run", run, "--config", str(cfg), "--connect",
+                                topology.endpoint, "--controller", "local", "--out",
+                                str(tmp_path / "w")], tmp_path / "world.log")
+        others = [i for i in range(n) if i != drone]
+        topology.spawn(["agent", "--run", run, "--ids", ",".join(map(str, others)), "--config",
+                        str(cfg), "--connect", topology.endpoint, "--controller", "local"],
+                       tmp_path / "agents.log")
+        topology.spawn(["agent", "--run", run, "--id", str(drone), "--config", str(cfg),
+                        "--connect", topology.endpoint, "--controller", "ros2"],
+                       tmp_path / "ros2.log")
+        assert world.wait(timeout=180) == 0, (tmp_path / "world.log").read_text()[-2000:]
+    finally:
+        stop.set()
+        th.join()
+        for d in (state_sub, watch, token, node):
+            d.undeclare()
+    summary = json.loads((tmp_path / "w" / "summary.json").read_text())
+    assert summary["counters"]["policy_error"] == 0 and summary["counters"]["late"] == 0
+    vel = np.array([P.decode(b).arrays[1] for b in states])
+    assert len(vel) == steps
+    assert vel[-1, drone].tolist() == pytest.approx(v_cmd, abs=0.02)
+    assert np.abs(vel[-1, others] - np.array(v_cmd)).max() > 0.05  # the others flock on
+    # the agent's subscription was in the ROS graph, in rmw_zenoh's format
+    subs = [k for k in tokens if (m := ENTITY_TOKEN.fullmatch(k)) and m[5] == "MS"]
+    assert len(subs) == 1, tokens
+    m = ENTITY_TOKEN.fullmatch(subs[0])
+    assert (m[6], m[7], m[8], m[9]) == ("vgai_agent", f"%vgai%drone_{drone}%cmd", twist_t.dds,
+                                        twist_t.rihs01)

@@ -16,12 +16,14 @@ import json
 import logging
 import os
 import threading
+from contextlib import ExitStack
 from pathlib import Path
 
 from vgai.cli_config import (
     add_config_args,
     add_config_file_args,
     flock_config,
+    positive_float,
     print_config,
     resolve_controller_args,
 )
@@ -43,7 +45,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     ids.add_argument("--ids", default=None, help="agent ids: START:STOP or a comma list")
     p.add_argument("--run", default="vgai", help="run id (the world's --run)")
     p.add_argument("--controller", default="local",
-                   help="local, dagnn, grnn, vis-dagnn or vis-grnn (decentralized controllers)")
+                   help="local, dagnn, grnn, vis-dagnn or vis-grnn (decentralized controllers), "
+                        "or ros2: the drones are flown by an external ROS 2 node's "
+                        "geometry_msgs/msg/Twist on /vgai/drone_<i>/cmd (docs/ROS2.md)")
+    p.add_argument("--ros2-domain", type=int, default=0, metavar="ID",
+                   help="--controller ros2: the commanding node's ROS_DOMAIN_ID (default 0)")
+    p.add_argument("--ros2-stale", type=positive_float, default=None, metavar="SECONDS",
+                   help="--controller ros2: a command older than this no longer flies the "
+                        "drone, the world applies its fallback (default ros2_cmd.STALE_S, 1)")
     p.add_argument("--checkpoint", type=checkpoint_spec, default=None,
                    help="learned controller's DIR, or the name of a shipped checkpoint "
                         "(checkpoints/<name>)")
@@ -76,9 +85,8 @@ def run(args: argparse.Namespace) -> int:
     # One thread per agent process: set before anything imports torch.
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         os.environ.setdefault(var, "1")
-    from vgai_agent.node import config_mismatch, fetch_world_config, parse_ids, pin_torch_threads
+    from vgai_agent.node import config_mismatch, fetch_world_config, parse_ids
     from vgai_agent.registry import make_controller
-    from vgai_world.core.controller import PerAgentBatch, agent_batch
 
     if args.quiet:
         logging.getLogger().setLevel(logging.WARNING)
@@ -126,37 +134,77 @@ def run(args: argparse.Namespace) -> int:
             ids = [] if auto else parse_ids(args.id if args.id is not None else args.ids, cfg.n)
         except ValueError as e:
             raise ConfigError(str(e)) from None
-        resolve_controller_args(args, cfg.comm)  # the same weights as the world renders for
-        ctrl = make_controller(args.controller, cfg, checkpoint=args.checkpoint)
-        if not getattr(ctrl, "decentralized", False) or not hasattr(ctrl, "agent_policy"):
-            raise ConfigError(f"controller {args.controller!r} has no per-agent form "
-                              f"(agent_policy); the distributed runtime runs decentralized "
-                              f"controllers only")
-        ctrl.reset(cfg.n)
-        pin_torch_threads()
-        if auto:
-            from vgai_world.runtime.id_claim import claim_id
-
-            try:
-                ids = [claim_id(session, args.run, timeout=args.world_timeout)]
-            except TimeoutError as e:
-                raise ConfigError(str(e)) from None
-            log.info("claimed agent id %d of run %s", ids[0], args.run)
-        if args.vectorize:
-            policies = agent_batch(ctrl, ids)
-        else:
-            policies = PerAgentBatch({i: ctrl.agent_policy(i) for i in ids})
-        log.info("agents %s step %s", ids if len(ids) < 8 else f"{ids[0]}..{ids[-1]}",
-                 "in one vectorized call" if policies.atomic else "one by one")
-        warm_up = getattr(policies, "warm_up", None)
-        if warm_up is not None:  # before the agents' tokens: the world waits for those
-            shape = getattr(ctrl, "meta", {}).get("image_shape")
-            warm_up(tuple(shape) if shape else None)
         stop = threading.Event()
-        rc = _serve(session, args, policies, stop, cfg.n,
-                    int(getattr(ctrl, "payload_nbytes", 0)), cfg.steps)
+        with ExitStack() as stack:
+            if args.controller == "ros2":
+                ctrl = _ros2_controller(session, args, cfg, ids, auto, stack)
+            else:
+                resolve_controller_args(args, cfg.comm)  # the weights the world renders for
+                ctrl = make_controller(args.controller, cfg, checkpoint=args.checkpoint)
+            rc = _host(session, args, cfg, ctrl, ids, auto, stop)
     hold(args.exit_delay, stop)
     return rc
+
+
+def _ros2_controller(session, args: argparse.Namespace, cfg: FlockConfig, ids: list[int],
+                     auto: bool, stack: ExitStack):
+    """The ``ros2`` controller: drones ``ids`` flown by the Twists of an external ROS 2 node;
+    returns once a first command arrived (the world sees these agents only then)."""
+    from vgai_agent.ros2_cmd import STALE_S, Ros2CmdController, Ros2Commands
+    from vgai_world.runtime import ros2
+
+    if auto:
+        raise ConfigError("--controller ros2 flies the drones a ROS 2 node commands: give them "
+                          "with --id I or --ids, not --id auto")
+    try:
+        commands = stack.enter_context(Ros2Commands(session, ids, args.ros2_domain))
+    except ValueError as e:
+        raise ConfigError(f"--ros2-domain: {e}") from None
+    keys = ", ".join(ros2.cmd_topic(i) for i in ids)
+    key = ros2.topic_key(args.ros2_domain, ros2.cmd_topic(ids[0]), ros2.TWIST)
+    log.info("waiting for a geometry_msgs/msg/Twist on %s (ROS domain %d)", keys,
+             args.ros2_domain)
+    if not commands.wait_first(args.world_timeout):
+        raise ConfigError(f"no geometry_msgs/msg/Twist arrived on {keys} (ROS domain "
+                          f"{args.ros2_domain}, key {key}) "
+                          f"within {args.world_timeout:g} s; start the ROS 2 node, e.g. `ros2 "
+                          f"topic pub -r 10 {ros2.cmd_topic(ids[0])} geometry_msgs/msg/Twist "
+                          f"\"{{linear: {{x: 0.5}}}}\"` with RMW_IMPLEMENTATION=rmw_zenoh_cpp")
+    return Ros2CmdController.from_config(cfg, commands, stale=args.ros2_stale or STALE_S)
+
+
+def _host(session, args: argparse.Namespace, cfg: FlockConfig, ctrl, ids: list[int],
+          auto: bool, stop: threading.Event) -> int:
+    """Serve the agents ``ids`` of controller ``ctrl`` until the run ends; the exit status."""
+    from vgai_agent.node import pin_torch_threads
+    from vgai_world.core.controller import PerAgentBatch, agent_batch
+
+    if not getattr(ctrl, "decentralized", False) or not hasattr(ctrl, "agent_policy"):
+        raise ConfigError(f"controller {args.controller!r} has no per-agent form "
+                          f"(agent_policy); the distributed runtime runs decentralized "
+                          f"controllers only")
+    ctrl.reset(cfg.n)
+    pin_torch_threads()
+    if auto:
+        from vgai_world.runtime.id_claim import claim_id
+
+        try:
+            ids = [claim_id(session, args.run, timeout=args.world_timeout)]
+        except TimeoutError as e:
+            raise ConfigError(str(e)) from None
+        log.info("claimed agent id %d of run %s", ids[0], args.run)
+    if args.vectorize:
+        policies = agent_batch(ctrl, ids)
+    else:
+        policies = PerAgentBatch({i: ctrl.agent_policy(i) for i in ids})
+    log.info("agents %s step %s", ids if len(ids) < 8 else f"{ids[0]}..{ids[-1]}",
+             "in one vectorized call" if policies.atomic else "one by one")
+    warm_up = getattr(policies, "warm_up", None)
+    if warm_up is not None:  # before the agents' tokens: the world waits for those
+        shape = getattr(ctrl, "meta", {}).get("image_shape")
+        warm_up(tuple(shape) if shape else None)
+    return _serve(session, args, policies, stop, cfg.n,
+                  int(getattr(ctrl, "payload_nbytes", 0)), cfg.steps)
 
 
 def _serve(session, args: argparse.Namespace, policies, stop: threading.Event, n: int,

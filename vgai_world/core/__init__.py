@@ -15,7 +15,7 @@ _EXPORTS = {
     "ConfigError": "config", "FlockConfig": "config",
     "ALTITUDE": "constants", "DRONE_MASS": "constants", "T_S": "constants", "U_MAX": "constants",
     "AgentObs": "controller", "AgentPolicy": "controller", "Controller": "controller",
-    "Message": "controller", "StepInput": "controller",
+    "Message": "controller", "PolicyUnavailable": "controller", "StepInput": "controller",
     "trajectory_cost": "cost", "velocity_spread": "cost",
     "closed_form_step": "dynamics", "saturate": "dynamics",
     "CentralizedController": "expert", "centralized_action": "expert",

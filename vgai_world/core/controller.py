@@ -65,6 +65,12 @@ class StepInput:
         return as_edges(self.adj)
 
 
+class PolicyUnavailable(RuntimeError):
+    """A policy that has no action for this step, for a reason outside it (e.g. the external
+    commander of ``vgai agent --controller ros2`` went silent): the agent host reports a
+    policy error without a traceback, and the world applies its fallback."""
+
+
 @dataclass(frozen=True)
 class AgentObs:
     """Agent i's own observation at step t (world -> agent). Its sensor fields travel as the
