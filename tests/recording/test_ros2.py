@@ -205,11 +205,13 @@ def test_replay_ros2_bridges_a_recording(recorded, topology, tmp_path):
 def test_ros2_bad_input_is_a_one_line_error(recorded, tmp_path):
     from recording_harness import vgai
 
+    from vgai_world.runtime.transport import free_port as _free_port
+
     r = vgai("replay", str(recorded.mcap), "--ros2", "--ros2-domain", "300", cwd=tmp_path)
     assert r.returncode == 2 and "0..232" in r.stderr and "Traceback" not in r.stderr
-    r = vgai("swarm", "--n", "4", "--steps", "2", "--controller", "local", "--ros2",
-             cwd=tmp_path)
-    assert r.returncode == 2 and "--no-secure" in r.stderr and "Traceback" not in r.stderr
+    r = vgai("agent", "--run", "x", "--id", "auto", "--controller", "ros2", "--connect",
+             f"tcp/127.0.0.1:{_free_port()}", "--world-timeout", "1", cwd=tmp_path)
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr[-2000:]
     r = vgai("world", "--run", "x", "--ros2-domain", "-1", cwd=tmp_path)
     assert r.returncode == 2 and "ros2_domain=-1" in r.stderr and "Traceback" not in r.stderr
 
@@ -380,3 +382,96 @@ def test_an_external_ros2_node_flies_one_drone(topology, tmp_path):
     m = ENTITY_TOKEN.fullmatch(subs[0])
     assert (m[6], m[7], m[8], m[9]) == ("vgai_agent", f"%vgai%drone_{drone}%cmd", twist_t.dds,
                                         twist_t.rihs01)
+
+
+def test_ros2_under_access_control(tmp_path):
+    """A secure run with ROS 2 on: the ROS side connects with its own credentials through the
+    Zenoh session config written for it, sees the poses, flies the drone of its `--controller
+    ros2` host (which uses its own host credentials), and can neither forge a pose nor hear a
+    key of the run."""
+    from recording_harness import Topology
+
+    from vgai_world.runtime.security import run_principals, write_run_secrets
+    from vgai_world.runtime.transport import Endpoints, free_port, open_session
+
+    n, steps, run, drone, domain = 4, 120, "r2sec", 1, 0
+    others = [0, 2, 3]
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    secrets = write_run_secrets(tmp_path / "s", run,
+                                run_principals([others, [drone]], ros2_domain=domain),
+                                ros2_endpoint=ep)
+    assert secrets.ros2_session is not None and secrets.ros2_session.stat().st_mode & 0o077 == 0
+    cfg = tmp_path / "c.json"
+    cfg.write_text(json.dumps(FlockConfig(n=n, steps=steps, seed=4).to_dict()))
+    topo = Topology.__new__(Topology)  # its process handling, around a router with the ACL
+    topo.tmp, topo.endpoint, topo.procs = tmp_path, ep, []
+    topo.session = open_session(Endpoints(mode="router", listen=[ep], acl=secrets.router_config))
+    ros_a = zenoh.open(zenoh.Config.from_file(str(secrets.ros2_session)))
+    ros_b = zenoh.open(zenoh.Config.from_file(str(secrets.ros2_session)))
+    twist_t, pose_t = ros2.TWIST, ros2.POSE
+    forged = ros2_cdr.pose_stamped(0, "world", (1234.5, 0.0, 0.0))
+    poses: dict[int, list[tuple[float, float]]] = {}
+    run_keys: list[str] = []
+
+    def on_pose(s: zenoh.Sample) -> None:
+        p = TYPESTORE.deserialize_cdr(s.payload.to_bytes(), pose_t.name).pose.position
+        poses.setdefault(int(str(s.key_expr).split("/")[2][6:]), []).append((p.x, p.y))
+
+    subs = [ros_b.declare_subscriber(f"{domain}/vgai/*/pose/**", on_pose),
+            ros_b.declare_subscriber(f"vgai/@v1/{run}/**",
+                                     lambda s: run_keys.append(str(s.key_expr)))]
+    stop = threading.Event()
+    key = ros2.topic_key(domain, ros2.cmd_topic(drone), twist_t)
+    v_cmd = (-0.4, 0.5)
+
+    def commander() -> None:
+        seq = 0
+        while not stop.wait(0.01):
+            seq += 1
+            ros_a.put(key, ros2_cdr.twist((*v_cmd, 0.0)),
+                      attachment=ros2.attachment(seq, 0, bytes(16)))
+            ros_a.put(ros2.topic_key(domain, ros2.pose_topic(0), pose_t), forged)
+
+    th = threading.Thread(target=commander, daemon=True)
+    th.start()
+    try:
+        creds = secrets.credentials
+        world = topo.spawn(["world", "--run", run, "--config", str(cfg), "--connect", ep,
+                            "--credentials", str(creds["world"]), "--controller", "local",
+                            "--ros2", "--ros2-domain", str(domain)], tmp_path / "world.log")
+        topo.spawn(["agent", "--run", run, "--ids", "0,2,3", "--config", str(cfg), "--connect",
+                    ep, "--credentials", str(secrets.host(others)), "--controller", "local"],
+                   tmp_path / "agents.log")
+        topo.spawn(["agent", "--run", run, "--id", str(drone), "--config", str(cfg),
+                    "--connect", ep, "--credentials", str(secrets.host([drone])),
+                    "--controller", "ros2"], tmp_path / "ros2.log")
+        assert world.wait(timeout=180) == 0, (tmp_path / "world.log").read_text()[-2000:]
+    finally:
+        stop.set()
+        th.join()
+        for s in subs:
+            s.undeclare()
+        ros_a.close()
+        ros_b.close()
+        topo.close()
+    assert sorted(poses) == list(range(n))
+    assert all(len(v) == steps for v in poses.values()), {i: len(v) for i, v in poses.items()}
+    assert not any(x == 1234.5 for x, _ in poses[0]), "a forged pose got through"
+    assert run_keys == [], run_keys[:3]
+    xy = np.array(poses[drone])
+    # the last 20 steps at the commanded velocity: 20 x T_s x v_cmd
+    assert (xy[-1] - xy[-21]).tolist() == pytest.approx([0.2 * v for v in v_cmd], abs=0.01)
+
+
+def test_swarm_ros2_writes_the_ros2_session_config(tmp_path):
+    from recording_harness import vgai
+
+    r = vgai("swarm", "--n", "4", "--steps", "5", "--controller", "local", "--ros2", "--run",
+             "r2s", "--secrets", str(tmp_path / "s"), cwd=tmp_path, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    session = tmp_path / "s" / "ros2" / "zenoh_session.json5"
+    assert f"ZENOH_SESSION_CONFIG_URI={session}" in r.stderr
+    doc = json.loads(session.read_text())
+    user, password = (tmp_path / "s" / "ros2" / "credentials").read_text().strip().split(":")
+    assert doc["transport"]["auth"]["usrpwd"] == {"user": user, "password": password}
+    assert doc["mode"] == "client" and doc["connect"]["endpoints"][0].startswith("tcp/127.0.0.1:")

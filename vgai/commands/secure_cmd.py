@@ -47,6 +47,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--observers", default=",".join(OBSERVERS),
                    help=f"observer users, a comma list of {', '.join(OBSERVERS)} or '' "
                         f"(default both)")
+    p.add_argument("--ros2-domain", type=int, default=None, metavar="ID",
+                   help="also admit the ROS 2 side (docs/ROS2.md): a 'ros2' user for ROS 2 "
+                        "tools and nodes in ROS domain ID, with a Zenoh session config for "
+                        "rmw_zenoh_cpp (DIR/ros2/zenoh_session.json5)")
+    p.add_argument("--ros2-endpoint", default="tcp/127.0.0.1:7447", metavar="EP",
+                   help="the router endpoint that session config connects to (default "
+                        "tcp/127.0.0.1:7447)")
     p.add_argument("--router-path", type=Path, default=None, metavar="DIR",
                    help="where the router will see DIR/router (e.g. its container's mount "
                         "point); written into its config as the dictionary's path")
@@ -96,7 +103,11 @@ def run(args: argparse.Namespace) -> int:
     except ProtocolError as e:
         raise ConfigError(f"--run: {e}") from None
     observers = [o for o in args.observers.split(",") if o]
-    principals = run_principals(_hosts(args), observers)
+    principals = run_principals(_hosts(args), observers, ros2_domain=args.ros2_domain)
+    if args.ros2_domain is not None:
+        from vgai_world.runtime.transport import check_endpoint
+
+        check_endpoint(args.ros2_endpoint)
     stop = threading.Event()
     if args.stay:
         catch_stop_signals(stop)
@@ -104,12 +115,16 @@ def run(args: argparse.Namespace) -> int:
         args.ready_file.unlink(missing_ok=True)
     files = write_run_secrets(args.out, args.run, principals, router_path=args.router_path,
                               owner=_owner(args.owner),
-                              agents_owner=_owner(args.agents_owner, "--agents-owner"))
+                              agents_owner=_owner(args.agents_owner, "--agents-owner"),
+                              ros2_endpoint=args.ros2_endpoint)
     print(f"run {args.run}: router: vgai router --acl {files.router_config}")
     for p in principals:
         what = ("any agent" if p.role == "agents" and p.agents is None else
                 f"agents {list(p.agents)}" if p.role == "agents" else p.role)
         print(f"  {p.name:<16} {what:<24} --credentials {files.credentials[p.name]}")
+    if files.ros2_session is not None:
+        print(f"  ROS 2 tools: RMW_IMPLEMENTATION=rmw_zenoh_cpp "
+              f"ZENOH_SESSION_CONFIG_URI={files.ros2_session}")
     if args.ready_file is None and not args.stay:
         return 0
     try:

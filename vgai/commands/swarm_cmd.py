@@ -174,8 +174,15 @@ def run(args: argparse.Namespace) -> int:
         secrets = None
         if args.secure:  # mkdtemp's directory is 0700; the files are 0600 in 0700 directories
             blocks = [list(b) for b in host_blocks(cfg.n, hosts)]
-            secrets = write_run_secrets(args.secrets or Path(tmp) / "secrets", rcfg.run,
-                                        run_principals(blocks))
+            secrets = write_run_secrets(
+                args.secrets or Path(tmp) / "secrets", rcfg.run,
+                run_principals(blocks, ros2_domain=rcfg.ros2_domain if rcfg.ros2 else None),
+                ros2_endpoint=f"tcp/127.0.0.1:{port}")
+            if secrets.ros2_session is not None:
+                print(f"ROS 2 tools of run {rcfg.run}: RMW_IMPLEMENTATION=rmw_zenoh_cpp "
+                      f"ZENOH_SESSION_CONFIG_URI={secrets.ros2_session}"
+                      + ("" if args.secrets else " (removed after the run; --secrets DIR "
+                         "keeps it)"), file=sys.stderr, flush=True)
         t0 = time.perf_counter()
         rc, dead = _launch(args, cfg, rcfg, out, port, hosts, viz_argv, secrets)
         wall = time.perf_counter() - t0
@@ -241,10 +248,6 @@ def _preflight(args: argparse.Namespace, cfg: FlockConfig, rcfg) -> None:
         check_out_dir(args.secrets, "--secrets")
     if args.record is not None:
         check_out_file(_mcap_path(args, rcfg), "--record")
-    if rcfg.ros2 and args.secure:
-        raise ConfigError("--ros2: ROS 2 tools (rmw_zenoh_cpp) connect without vgai credentials, "
-                          "so the run's access control would refuse them; add --no-secure "
-                          "(docs/ROS2.md)")
     check_run_size(cfg)
     from vgai_agent.registry import make_controller
 

@@ -14,6 +14,15 @@ Contract (docs/RUNTIME.md, "Trust model"). A run has these principals, one Zenoh
 - an observer, ``recorder`` or ``viewer``: subscribes to every key of the run, queries
   ``world/config``, watches ``world/alive``, declares only its own ``<name>/alive`` token (the
   world waits for ``recorder/alive``) and puts nothing.
+- with ROS 2 on (``ros2_domain``; docs/ROS2.md), ``ros2``: the ROS 2 tools and nodes of the
+  run (rmw_zenoh_cpp, with the Zenoh session config ``ros2/zenoh_session.json5``). In the ROS
+  domain d it subscribes to every topic (``d/**``), *puts* only drone commands
+  (``d/vgai/*/cmd/**``: only drones flown by a ``--controller ros2`` host listen), may
+  run its nodes' own services (queryables, queries and replies on ``d/**``) and takes part in
+  the ROS graph (``@ros2_lv/d/**``: tokens, watching, asking). It never reaches a key of the
+  run. The world may also use ``d/vgai/**``, ``d/tf/**`` and ``@ros2_lv/d/**`` (its ROS
+  topics); a host given its ids may subscribe to its drones' command keys and declare ROS graph
+  tokens.
 
 Everything else, keys of other runs included, is denied (``default_permission: deny``). Every
 principal may learn which subscribers, queryables and tokens exist in the run (egress
@@ -50,9 +59,13 @@ from vgai_world.runtime import protocol as P
 
 log = logging.getLogger(__name__)
 
+ROS2 = "ros2"
+"""The ROS 2 side's principal (``run_principals(..., ros2_domain=...)``)."""
 OBSERVERS = ("recorder", "viewer")
 """Observer principals and their liveliness token's leaf (``<run>/<name>/alive``)."""
 ROUTER_CONFIG = "zenoh.json5"
+ROS2_SESSION = "zenoh_session.json5"
+"""The ROS 2 principal's Zenoh session config, beside its credentials."""
 USERS = "users"
 CREDENTIALS = "credentials"
 _ALL = ["put", "delete", "declare_subscriber", "query", "reply", "declare_queryable",
@@ -70,6 +83,8 @@ class Principal:
     """'world', 'agents' or 'observer'."""
     agents: tuple[int, ...] | None = None
     """Agents an 'agents' principal acts for; None: any agent (hosts with ``--id auto``)."""
+    domain: int | None = None
+    """The ROS domain of the 'ros2' principal."""
 
 
 def host_user(ids: Sequence[int] | None) -> str:
@@ -80,9 +95,11 @@ def host_user(ids: Sequence[int] | None) -> str:
 
 
 def run_principals(hosts: Iterable[Sequence[int]] | None,
-                   observers: Iterable[str] = OBSERVERS) -> list[Principal]:
+                   observers: Iterable[str] = OBSERVERS,
+                   ros2_domain: int | None = None) -> list[Principal]:
     """The world, one principal per agent host (``hosts``: the ids of each; None: one shared
-    ``agents`` principal for hosts that claim their ids) and the ``observers``."""
+    ``agents`` principal for hosts that claim their ids), the ``observers`` and, with a
+    ``ros2_domain``, the ``ros2`` principal of the ROS 2 side."""
     out = [Principal("world", "world")]
     if hosts is None:
         out.append(Principal(host_user(None), "agents", None))
@@ -99,6 +116,13 @@ def run_principals(hosts: Iterable[Sequence[int]] | None,
         if name not in OBSERVERS:
             raise ConfigError(f"observer {name!r}: use one of {OBSERVERS}")
         out.append(Principal(name, "observer"))
+    if ros2_domain is not None:
+        from vgai_world.runtime.ros2 import check_domain
+
+        try:
+            out.append(Principal(ROS2, "ros2", domain=check_domain(ros2_domain)))
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
     return out
 
 
@@ -111,9 +135,13 @@ def access_control(run: str, principals: Sequence[Principal]) -> dict:
     """Zenoh's ``access_control`` section for ``run``: the rules of the module docstring."""
     root = P.run_root(run)
     every = f"{root}/**"
-    rules = [_rule("world", _ALL, "ingress", [every]),
-             _rule("world-out", _ALL, "egress", [every]),
-             _rule("declarations-out", _DECLARATIONS, "egress", [every])]
+    domains = [p.domain for p in principals if p.role == "ros2"]
+    d = domains[0] if domains else None
+    ros_world = [] if d is None else [f"{d}/vgai/**", f"{d}/tf/**", f"@ros2_lv/{d}/**"]
+    ros_space = [] if d is None else [f"{d}/**", f"@ros2_lv/{d}/**"]
+    rules = [_rule("world", _ALL, "ingress", [every, *ros_world]),
+             _rule("world-out", _ALL, "egress", [every, *ros_world]),
+             _rule("declarations-out", _DECLARATIONS, "egress", [every, *ros_space])]
     policies = [{"id": "world", "rules": ["world", "world-out"], "subjects": ["world"]}]
     subjects = [{"id": p.name, "usernames": [p.name]} for p in principals]
     for p in principals:
@@ -147,6 +175,11 @@ def access_control(run: str, principals: Sequence[Principal]) -> dict:
                  agent("obs", "inbox", host=["obs", "inbox"]) + [P.world_key(run, "end")]),
                 ("replies", ["reply"], "egress", queries),
             ]
+            if d is not None and p.agents is not None:  # its drones flown from ROS 2
+                cmds = [f"{d}/vgai/drone_{i}/cmd/**" for i in p.agents]
+                mine += [("ros2-sub", ["declare_subscriber"], "ingress", cmds),
+                         ("ros2-get", ["put"], "egress", cmds),
+                         ("ros2-token", ["liveliness_token"], "ingress", [f"@ros2_lv/{d}/**"])]
         elif p.role == "observer":
             mine = [
                 ("sub", ["declare_subscriber"], "ingress", [every]),
@@ -156,6 +189,18 @@ def access_control(run: str, principals: Sequence[Principal]) -> dict:
                 ("query", ["query"], "ingress", [P.world_key(run, "config")]),
                 ("get", ["put"], "egress", [every]),
                 ("replies", ["reply"], "egress", [P.world_key(run, "config")]),
+            ]
+        elif p.role == "ros2":
+            graph, space = f"@ros2_lv/{d}/**", f"{d}/**"
+            mine = [
+                ("sub", ["declare_subscriber"], "ingress", [space]),
+                ("get", ["put"], "egress", [f"{d}/vgai/**", f"{d}/tf/**"]),
+                ("cmd", ["put"], "ingress", [f"{d}/vgai/*/cmd/**"]),
+                ("services", ["declare_queryable", "query", "reply"], "ingress", [space]),
+                ("services-out", ["query", "reply"], "egress", [space]),
+                ("graph", ["liveliness_token", "declare_liveliness_subscriber",
+                           "liveliness_query"], "ingress", [graph]),
+                ("graph-out", ["reply"], "egress", [graph]),
             ]
         else:
             raise ConfigError(f"principal {p.name!r}: unknown role {p.role!r}")
@@ -180,6 +225,9 @@ class RunSecrets:
     users: Path
     credentials: dict[str, Path]
     """Principal name -> its credentials file (``--credentials``)."""
+    ros2_session: Path | None = None
+    """With a ``ros2`` principal: the Zenoh session config that ROS 2 tools use
+    (``ZENOH_SESSION_CONFIG_URI``): client mode, the router's endpoint, its credentials."""
 
     def host(self, ids: Sequence[int] | None) -> Path:
         """The credentials file of the host of ``ids`` (None: a claiming host)."""
@@ -205,7 +253,8 @@ def _private_file(path: Path, text: str) -> None:
 def write_run_secrets(out: Path, run: str, principals: Sequence[Principal],
                       router_path: Path | None = None,
                       owner: tuple[int, int] | None = None,
-                      agents_owner: tuple[int, int] | None = None) -> RunSecrets:
+                      agents_owner: tuple[int, int] | None = None,
+                      ros2_endpoint: str = "tcp/127.0.0.1:7447") -> RunSecrets:
     """Generate every principal's password and write the run's files under ``out`` (module
     docstring). ``router_path``: where the router will find its directory (e.g. a container's
     mount point; default ``out/router``), written into its config as the dictionary's path.
@@ -213,7 +262,8 @@ def write_run_secrets(out: Path, run: str, principals: Sequence[Principal],
     init container handing files to the runtime's user); ``agents_owner``: the agent hosts'
     instead (default ``owner``), so that agents running as another user cannot read the
     world's or the observers' credentials. Files of an earlier call are replaced: old
-    passwords stop working."""
+    passwords stop working. With a ``ros2`` principal, ``ros2/zenoh_session.json5`` connects
+    ROS 2 tools to ``ros2_endpoint`` with its credentials."""
     P.check_run(run)
     names = [p.name for p in principals]
     if len(set(names)) != len(names) or "router" in names:
@@ -232,20 +282,31 @@ def write_run_secrets(out: Path, run: str, principals: Sequence[Principal],
                   "transport": {"auth": {"usrpwd": {"dictionary_file": str(users_seen)}}}}
         _private_file(router / ROUTER_CONFIG, json.dumps(config, indent=1) + "\n")
         creds = {}
+        ros2_session = None
         roles = {p.name: p.role for p in principals}
         for name, pw in passwords.items():
             d = _private_dir(out / name)
             creds[name] = d / CREDENTIALS
             _private_file(creds[name], f"{name}:{pw}\n")
+            files = [d, creds[name]]
+            if roles[name] == "ros2":
+                ros2_session = d / ROS2_SESSION
+                _private_file(ros2_session, json.dumps({
+                    "mode": "client", "connect": {"endpoints": [ros2_endpoint]},
+                    "scouting": {"multicast": {"enabled": False}},
+                    "transport": {"auth": {"usrpwd": {"user": name, "password": pw}}}},
+                    indent=1) + "\n")
+                files.append(ros2_session)
             who = (agents_owner or owner) if roles[name] == "agents" else owner
             if who is not None:
-                for path in (d, creds[name]):
+                for path in files:
                     os.chown(path, *who)
     except OSError as e:
         raise ConfigError(f"cannot write the run's credentials under {out} ({e.strerror}); "
                           f"give a writable directory (--owner: run as root)") from None
     log.info("access control for run %s: %s (passwords in %s)", run, ", ".join(names), out)
-    return RunSecrets(out, router / ROUTER_CONFIG, router / USERS, creds)
+    return RunSecrets(out, router / ROUTER_CONFIG, router / USERS, creds,
+                      ros2_session if ROS2 in roles.values() else None)
 
 
 def read_credentials(path: Path) -> tuple[str, str]:
@@ -290,5 +351,6 @@ def check_router_config(path: Path) -> Path:
     return Path(users)
 
 
-__all__ = ["OBSERVERS", "Principal", "RunSecrets", "access_control", "check_router_config",
+__all__ = ["OBSERVERS", "ROS2", "ROS2_SESSION", "Principal", "RunSecrets", "access_control",
+           "check_router_config",
            "host_user", "read_credentials", "run_principals", "write_run_secrets"]
