@@ -1,7 +1,7 @@
 # The vgai runtime image: world, agents, recorder, router and replay run from it
-# (docker-compose.yml). `vgai viz` needs the [viz] extra, which this image leaves out unless
-# EXTRAS says otherwise (the compose file's live viewer image, vgai-viz, is built with
-# EXTRAS=viz).
+# (docker-compose.yml). `vgai viz` needs the [viz] extra (and its Foxglove live view the
+# [foxglove] one), which this image leaves out unless EXTRAS says otherwise (the compose file's
+# live viewer image, vgai-viz, is built with EXTRAS=viz,foxglove).
 #   docker build -t vgai .
 #   docker build -t vgai --build-arg BASE_IMAGE=mirror/python:3.11-slim \
 #     --build-arg PIP_INDEX_URL=https://mirror/simple --build-arg TORCH_INDEX=https://mirror/cpu .

@@ -10,6 +10,7 @@
 #   vgai viz recordings/compose/run.mcap --out run.rrd --png run.png     # on the host ([viz])
 #   VGAI_STEPS=3000 docker compose --profile viz up --build --exit-code-from world   # live view:
 #   rerun rerun+http://127.0.0.1:9877/proxy           # ... on the host, while the run goes
+#   (Foxglove: open ws://127.0.0.1:8765, the same viewer serves it too)
 #
 # Knobs (environment or .env): VGAI_N, VGAI_STEPS, VGAI_SEED, VGAI_RUN; VGAI_CONTROLLER and
 # VGAI_CHECKPOINT (a shipped checkpoint's name, found in ./checkpoints mounted at /checkpoints or
@@ -18,13 +19,15 @@
 # the recordings: your `id -u` / `id -g`); VGAI_AGENT_UID (the agents' user, default 1001);
 # build: BASE_IMAGE, PIP_INDEX_URL, TORCH_INDEX (see the
 # Dockerfile) and ZENOH_IMAGE (the router's image), for building behind a mirror; VGAI_VIZ_PORT
-# (the live viewer's port on the host, default 9877).
+# (the live viewer's port on the host, default 9877) and VGAI_FOXGLOVE_PORT (its Foxglove
+# WebSocket port, default 8765).
 #
 # Live view (the `viz` profile): a `viewer` service, `vgai viz --live` in an image with the [viz]
-# extra (vgai-viz, EXTRAS=viz), subscribes to the run like the recorder (with the recorder's
-# observer credentials: it may watch everything and put nothing) and serves it to Rerun viewers
-# over gRPC on port 9877; the world waits for it to be subscribed (healthy) when the profile is
-# on, so it shows every step, and it keeps serving after the run until compose stops it.
+# and [foxglove] extras (vgai-viz, EXTRAS=viz,foxglove), subscribes to the run like the recorder
+# (with the recorder's observer credentials: it may watch everything and put nothing) and serves
+# it to Rerun viewers over gRPC on port 9877 and to Foxglove over WebSocket on 8765; the world
+# waits for it to be subscribed (healthy) when the profile is on, so it shows every step, and
+# it keeps serving after the run until compose stops it.
 # Without the profile the service and its image do not exist.
 #
 # How the run ends: --exit-code-from world stops every container as soon as the first one exits
@@ -192,16 +195,17 @@ services:
     image: vgai-viz:latest
     build:
       context: .
-      args: [BASE_IMAGE, PIP_INDEX_URL, TORCH_INDEX, EXTRAS=viz]
+      args: [BASE_IMAGE, PIP_INDEX_URL, TORCH_INDEX, "EXTRAS=viz,foxglove"]
     profiles: [viz]
     command: ["vgai", "viz", "--live", "--run", "${VGAI_RUN:-compose}",
               "--connect", "tcp/router:7447",
               "--credentials", "/run/vgai-secrets/recorder/credentials",
-              "--serve", "9877", "--bind", "0.0.0.0",
+              "--serve", "9877", "--foxglove", "8765", "--bind", "0.0.0.0",
               "--ready-file", "/tmp/vgai-viewer.ready", "--exit-delay", "3600"]
     volumes: *volumes
     ports:
       - "${VGAI_VIZ_PORT:-9877}:9877"
+      - "${VGAI_FOXGLOVE_PORT:-8765}:8765"
     healthcheck:
       test: ["CMD", "test", "-f", "/tmp/vgai-viewer.ready"]
       interval: 1s

@@ -93,12 +93,14 @@ def test_compose_file_matches_the_compose_specification():
     assert services["agent"]["deploy"]["replicas"]
     assert (ROOT / "Dockerfile").is_file()
     viewer = services["viewer"]  # the live view: only with --profile viz, waited for then
-    assert viewer["profiles"] == ["viz"] and "EXTRAS=viz" in viewer["build"]["args"]
+    assert viewer["profiles"] == ["viz"] and "EXTRAS=viz,foxglove" in viewer["build"]["args"]
     assert viewer["image"] != services["world"]["image"]  # the lean image stays lean
     assert services["world"]["depends_on"]["viewer"] == {"condition": "service_healthy",
                                                          "required": False}
     assert viewer["healthcheck"]["test"][-1] in viewer["command"]  # its ready file
-    assert interpolate(viewer["ports"], {}) == ["9877:9877"]
+    assert interpolate(viewer["ports"], {}) == ["9877:9877", "8765:8765"]
+    fox = viewer["command"].index("--foxglove")
+    assert viewer["command"][fox + 1] == "8765"  # the container port published above
 
 
 def test_dockerfile_takes_mirror_arguments_and_the_context_leaves_bulk_out():
