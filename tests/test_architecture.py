@@ -29,6 +29,7 @@ ALLOWED: dict[str, set[str]] = {
 RUNTIME_CONTRACTS = ("vgai_world.runtime", "vgai_world.runtime.protocol",
                      "vgai_world.runtime.batch_codec",
                      "vgai_world.runtime.transport",
+                     "vgai_world.runtime.declarations",
                      "vgai_world.runtime.ros2", "vgai_world.runtime.ros2_cdr")
 """What an agent may take from the runtime: the wire contract and sessions, not the world."""
 

@@ -81,6 +81,7 @@ from vgai_world.core.controller import (
 from vgai_world.core.timing import PhaseTimes
 from vgai_world.runtime import batch_codec as BC
 from vgai_world.runtime import protocol as P
+from vgai_world.runtime.declarations import undeclare_all
 from vgai_world.runtime.transport import publisher_options
 
 log = logging.getLogger(__name__)
@@ -206,12 +207,8 @@ class AgentHost:
         return self
 
     def __exit__(self, *exc: object) -> None:
-        for d in [*self._tokens, *self._decls, *self._action.values(), *self._outbox.values(),
-                  *([self._reply_pub] if self._reply_pub is not None else [])]:
-            try:
-                d.undeclare()
-            except Exception:  # session already closed
-                pass
+        undeclare_all([*self._tokens, *self._decls, *self._action.values(),
+                       *self._outbox.values(), self._reply_pub])
 
     # ---------------------------------------------------------------------------- callbacks
     def _reject(self, key: str, why: object, counter: str = "malformed") -> None:

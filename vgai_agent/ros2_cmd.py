@@ -35,6 +35,7 @@ from vgai_world.core.controller import AgentObs, Message, PolicyUnavailable
 from vgai_world.core.dynamics import saturate
 from vgai_world.runtime import ros2
 from vgai_world.runtime import ros2_cdr as cdr
+from vgai_world.runtime.declarations import undeclare_all
 
 log = logging.getLogger(__name__)
 
@@ -77,11 +78,7 @@ class Ros2Commands:
         return self
 
     def __exit__(self, *exc: object) -> None:
-        for d in reversed(self._decls):
-            try:
-                d.undeclare()
-            except Exception:  # session already closed
-                pass
+        undeclare_all(reversed(self._decls))
 
     def _on_cmd(self, i: int) -> Callable[[zenoh.Sample], None]:
         def on_cmd(sample: zenoh.Sample) -> None:

@@ -35,6 +35,7 @@ import zenoh
 from vgai_world.recording import codec
 from vgai_world.recording.viz import RunLogger, blueprint
 from vgai_world.runtime import protocol as P
+from vgai_world.runtime.declarations import undeclare_all
 
 log = logging.getLogger(__name__)
 
@@ -162,11 +163,7 @@ class LiveViewer:
             log.debug("config query: %s", e)
 
     def __exit__(self, *exc: object) -> None:
-        for d in reversed(self._decls):
-            try:
-                d.undeclare()
-            except Exception:  # session already closed
-                pass
+        undeclare_all(reversed(self._decls))
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         key, payload = str(sample.key_expr), sample.payload.to_bytes()

@@ -27,6 +27,7 @@ import zenoh
 
 from vgai_world.recording.writer import CONFIG_SCHEMA, SUMMARY_SCHEMA, RunWriter
 from vgai_world.runtime import protocol
+from vgai_world.runtime.declarations import undeclare_all
 
 log = logging.getLogger(__name__)
 
@@ -90,11 +91,7 @@ class Recorder:
         return self
 
     def __exit__(self, *exc: object) -> None:
-        for d in (self._token, self._world, self._sub):
-            try:
-                d.undeclare()
-            except Exception:  # session already closed
-                pass
+        undeclare_all((self._token, self._world, self._sub))
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         att = sample.attachment

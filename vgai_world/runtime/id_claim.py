@@ -19,6 +19,7 @@ import zenoh
 
 from vgai_world.core.config import ConfigError
 from vgai_world.runtime import protocol as P
+from vgai_world.runtime.declarations import undeclare_all
 
 log = logging.getLogger(__name__)
 
@@ -46,11 +47,7 @@ class IdAllocator:
         return self
 
     def __exit__(self, *exc: object) -> None:
-        for d in (self._q, self._live):
-            try:
-                d.undeclare()
-            except Exception:  # session already closed
-                pass
+        undeclare_all((self._q, self._live))
 
     def _on_query(self, query: zenoh.Query) -> None:
         who = str(query.parameters.get("claimant") or "")

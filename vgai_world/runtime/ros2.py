@@ -41,6 +41,7 @@ import zenoh
 
 from vgai_world.core.constants import ALTITUDE
 from vgai_world.runtime import ros2_cdr as cdr
+from vgai_world.runtime.declarations import undeclare_all
 from vgai_world.runtime.ros2_cdr import TYPES, RosType
 
 DEFAULT_DOMAIN = 0
@@ -136,11 +137,7 @@ class _Publisher:
         self.pub.put(payload, attachment=attachment(self.seq, stamp_ns, self.gid))
 
     def undeclare(self) -> None:
-        for d in (self.token, self.pub):
-            try:
-                d.undeclare()
-            except Exception:  # session already closed
-                pass
+        undeclare_all((self.token, self.pub))
 
 
 class Ros2Publisher:
@@ -171,11 +168,7 @@ class Ros2Publisher:
     def __exit__(self, *exc: object) -> None:
         for p in self._pubs.values():
             p.undeclare()
-        if self._node_token is not None:
-            try:
-                self._node_token.undeclare()
-            except Exception:  # session already closed
-                pass
+        undeclare_all([self._node_token])
 
     def state(self, positions: np.ndarray, stamp_ns: int | None = None) -> None:
         """One step's poses and transforms; ``positions`` (n, 2) in metres."""

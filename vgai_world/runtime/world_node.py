@@ -45,6 +45,7 @@ from vgai_world.core.timing import PhaseTimes
 from vgai_world.core.trajectory import Trajectory
 from vgai_world.runtime import batch_codec as BC
 from vgai_world.runtime import protocol as P
+from vgai_world.runtime.declarations import undeclare_all
 from vgai_world.runtime.host_routes import HostRoutes
 from vgai_world.runtime.id_claim import IdAllocator
 from vgai_world.runtime.lockstep import Lockstep
@@ -206,12 +207,8 @@ class WorldNode:
         self._ids.__exit__(*exc)
         if self._ros2 is not None:
             self._ros2.__exit__(*exc)
-        for d in [self._token, *self._decls, *self._obs, *self._inbox, self._state, self._links,
-                  self._end, self._config, *self._host_pubs.values()]:
-            try:
-                d.undeclare()
-            except Exception:  # session already closed: nothing left to undeclare
-                pass
+        undeclare_all([self._token, *self._decls, *self._obs, *self._inbox, self._state,
+                       self._links, self._end, self._config, *self._host_pubs.values()])
 
     # ---------------------------------------------------------------------------- callbacks
     def _on_config_query(self, query: zenoh.Query) -> None:
