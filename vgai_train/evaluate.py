@@ -15,9 +15,11 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from vgai_train.cluster import Cluster, run_tasks
 from vgai_train.progress import Progress
 from vgai_world.core.config import FlockConfig
 from vgai_world.core.controller import Controller
@@ -126,28 +128,112 @@ def evaluate(
     with torch_threads(threads):
         try:
             for seed in Progress(list(seeds), "eval", enabled=progress):
-                init = sample_initial_state(cfg, seed)
-                ref = rollout(cfg, expert, seed=seed, init=init)
-                spread0 = float(np.sqrt(velocity_spread(init.velocities)))
-                for c in controllers:
-                    if c.name == expert.name and not keep_images:
-                        traj = ref
-                    else:
-                        src = source_for(c)
-                        if src is not None and hasattr(src, "reset_degradation"):
-                            src.reset_degradation(seed)
-                        traj = rollout(cfg, c, seed=seed, init=init, images=src,
-                                       keep_images=keep_images)
-                    summaries[c.name].per_seed.append(SeedResult(
-                        seed=seed, cost=traj.cost, normalized=traj.cost / ref.cost,
-                        final_spread=traj.final_spread, initial_spread=spread0))
-                    if save_dir is not None:
-                        _save(traj, cfg, save_dir)
+                for c, r in zip(controllers, seed_results(cfg, expert, controllers, seed,
+                                                          source_for, keep_images, save_dir),
+                                strict=True):
+                    summaries[c.name].per_seed.append(r)
         finally:
             for src in [*live.values(), *([shared] if shared is not None else [])]:
                 if hasattr(src, "close"):
                     src.close()
     return list(summaries.values())
+
+
+def seed_results(cfg: FlockConfig, expert: Controller, controllers: Sequence[Controller],
+                 seed: int, source_for: Callable[[Controller], ImageSource | None],
+                 keep_images: bool = False, save_dir: Path | None = None) -> list[SeedResult]:
+    """One seed of ``evaluate``: the expert and every controller (in order) from the seed's
+    initial state; the serial loop and a parallel task both run exactly this."""
+    init = sample_initial_state(cfg, seed)
+    ref = rollout(cfg, expert, seed=seed, init=init)
+    spread0 = float(np.sqrt(velocity_spread(init.velocities)))
+    out = []
+    for c in controllers:
+        if c.name == expert.name and not keep_images:
+            traj = ref
+        else:
+            src = source_for(c)
+            if src is not None and hasattr(src, "reset_degradation"):
+                src.reset_degradation(seed)
+            traj = rollout(cfg, c, seed=seed, init=init, images=src, keep_images=keep_images)
+        out.append(SeedResult(seed=seed, cost=traj.cost, normalized=traj.cost / ref.cost,
+                              final_spread=traj.final_spread, initial_spread=spread0))
+        if save_dir is not None:
+            _save(traj, cfg, save_dir)
+    return out
+
+
+@dataclass(frozen=True)
+class EvalSpec:
+    """What a worker needs to build an evaluation's controllers and renderers itself: the
+    flock config, (controller name, checkpoint path or None) in order, the rendering
+    conditions and the output options. Small and picklable; checkpoints travel as paths."""
+
+    cfg: dict
+    controllers: tuple[tuple[str, str | None], ...]
+    env: str | None = None
+    degrade: str | None = None
+    keep_images: bool = False
+    threads: int | None = 1
+    save_dir: str | None = None
+
+
+_WORKER: dict[str, Any] = {}
+"""A worker process's controllers, expert and renderers, built for the last ``EvalSpec`` it
+ran (its later seeds of the same evaluation reuse them, as the serial loop does)."""
+
+
+def build_controllers(cfg: FlockConfig, specs: Sequence[tuple[str, str | None]]
+                      ) -> list[Controller]:
+    """The controllers named in ``specs`` (name, checkpoint path or None)."""
+    from vgai_agent.registry import make_controller
+
+    return [make_controller(name, cfg, checkpoint=None if ckpt is None else Path(ckpt))
+            for name, ckpt in specs]
+
+
+def eval_task(job: tuple[EvalSpec, int]) -> list[SeedResult]:
+    """One seed of an ``EvalSpec`` (a parallel task: ``vgai_train.cluster.run_tasks``)."""
+    from vgai_train.checkpoint import image_sources
+    from vgai_world.core.expert import CentralizedController
+
+    spec, seed = job
+    if _WORKER.get("spec") != spec:
+        for src in _WORKER.get("sources", {}).values():
+            if hasattr(src, "close"):
+                src.close()
+        cfg = FlockConfig.from_dict(spec.cfg)
+        controllers = build_controllers(cfg, spec.controllers)
+        factories = image_sources(cfg, controllers, env=spec.env, degrade=spec.degrade,
+                                  keep_images=spec.keep_images)
+        _WORKER.clear()
+        _WORKER.update(spec=spec, cfg=cfg, controllers=controllers, factories=factories,
+                       sources={}, expert=CentralizedController.from_config(cfg))
+    w = _WORKER
+
+    def source_for(c: Controller) -> ImageSource | None:
+        if c.name not in w["factories"]:
+            return None
+        if c.name not in w["sources"]:
+            w["sources"][c.name] = w["factories"][c.name]()
+        return w["sources"][c.name]
+
+    with torch_threads(spec.threads):
+        return seed_results(w["cfg"], w["expert"], w["controllers"], seed, source_for,
+                            spec.keep_images,
+                            None if spec.save_dir is None else Path(spec.save_dir))
+
+
+def evaluate_tasks(spec: EvalSpec, seeds: Sequence[int], cluster: Cluster,
+                   progress: bool | None = None) -> list[ControllerSummary]:
+    """``evaluate`` of ``spec`` with one task per seed on ``cluster`` (``vgai eval
+    --workers N``): the same numbers as the serial loop, in seed order."""
+    per_seed = run_tasks(eval_task, [(spec, s) for s in seeds], cluster, "eval", progress)
+    summaries = [ControllerSummary(name) for name, _ in spec.controllers]
+    for results in per_seed:
+        for summary, r in zip(summaries, results, strict=True):
+            summary.per_seed.append(r)
+    return summaries
 
 
 def _save(traj: Trajectory, cfg: FlockConfig, save_dir: Path) -> None:

@@ -36,6 +36,15 @@ class Progress:
     def set_note(self, note: str) -> None:
         self.note = note
 
+    def advance(self, k: int = 1) -> None:
+        """Count ``k`` more items done (a bar driven by completions, not by iteration)."""
+        self.done += k
+        self._draw()
+
+    def finish(self) -> None:
+        """Draw the final line (what the end of iteration does)."""
+        self._draw(final=True)
+
     def _draw(self, final: bool = False) -> None:
         now = time.monotonic()
         if self.enabled and not final and now - self._last < 0.2:

@@ -6,6 +6,8 @@
     vgai eval --controller local --n 8 --seeds 0:1 --save runs/img --images   # + camera strips
     vgai eval --controller centralized,local,vis-grnn --checkpoint runs/vis_grnn \
         --seeds 1000:1020 --env mountain --degrade noise
+    vgai eval --controller centralized,vis-dagnn-disk-f12 --seeds 1000:1020 --workers 2
+                                   # one Ray task per seed: the same numbers, in parallel
 """
 
 from __future__ import annotations
@@ -24,7 +26,8 @@ from vgai.cli_config import (
     warn_smoke_test,
 )
 from vgai_agent.registry import LEARNED, known_controllers, make_controller
-from vgai_train.evaluate import evaluate, format_table, to_json
+from vgai_train.cluster import add_cluster_args, cluster_from_args
+from vgai_train.evaluate import EvalSpec, evaluate, evaluate_tasks, format_table, to_json
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.render.render_config import RenderConfig
 from vgai_world.runtime.paths import check_out_dir
@@ -55,6 +58,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "the checkpoint's, else plain)")
     p.add_argument("--degrade", choices=render["degrade"], default=None,
                    help="test-time visual degradation (paper VI-E): N(0, 100) noise or 5x5 blur")
+    add_cluster_args(p)
     add_config_file_args(p, ("flock",), ignore=("train", "render", "image_shape"))
     add_config_args(p, FlockConfig, skip=("seed",),
                     defaults="the first checkpoint's, else the paper's")
@@ -70,11 +74,13 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("--controller is empty; name at least one, e.g. centralized,local")
     if len(set(names)) != len(names):
         raise ConfigError(f"--controller lists a name twice: {names}")
+    cluster = cluster_from_args(args)
     checkpoints = list(args.checkpoint)
-    controllers = []
+    controllers, specs = [], []
     for name in names:
         ckpt = checkpoints.pop(0) if name in LEARNED and checkpoints else None
         controllers.append(make_controller(name, cfg, checkpoint=ckpt))
+        specs.append((name, None if ckpt is None else str(Path(ckpt).resolve())))
         warn_smoke_test(name, ckpt)
     if checkpoints:
         raise ConfigError(f"{len(checkpoints)} --checkpoint left over with no learned controller")
@@ -86,12 +92,17 @@ def run(args: argparse.Namespace) -> int:
         check_out_dir(args.save, "--save")
     # every controller and the expert roll out side by side, each with the world's records
     check_run_size(cfg, fraction=0.5 / (len(controllers) + 1))
-    from vgai_train.checkpoint import image_sources  # torch: only for vision or --images
+    if cluster.enabled:  # one task per seed; each worker builds what the spec names
+        spec = EvalSpec(cfg.to_dict(), tuple(specs), args.env, args.degrade, args.images,
+                        args.threads, None if args.save is None else str(args.save.resolve()))
+        summaries = evaluate_tasks(spec, args.seeds, cluster)
+    else:
+        from vgai_train.checkpoint import image_sources  # torch: for vision or --images
 
-    sources = image_sources(cfg, controllers, env=args.env, degrade=args.degrade,
-                            keep_images=args.images)
-    summaries = evaluate(cfg, controllers, args.seeds, save_dir=args.save,
-                         keep_images=args.images, sources=sources, threads=args.threads)
+        sources = image_sources(cfg, controllers, env=args.env, degrade=args.degrade,
+                                keep_images=args.images)
+        summaries = evaluate(cfg, controllers, args.seeds, save_dir=args.save,
+                             keep_images=args.images, sources=sources, threads=args.threads)
     if args.json:
         print(json.dumps(to_json(summaries, cfg), indent=1))
     else:
