@@ -30,6 +30,7 @@ import torch
 from vgai_agent.learned import LearnedController
 from vgai_agent.models.gnn import DAGNN, delayed_aggregation
 from vgai_agent.models.policy import FlockPolicy, build_policy, cpu_flags, stack_window
+from vgai_train import ddp
 from vgai_train.config import TrainConfig
 from vgai_train.data import Dataset, build_dataset, generate_round, round_seeds
 from vgai_train.plotting import line_plot
@@ -85,15 +86,23 @@ def window_batch(policy: FlockPolicy, data: Dataset, idx: torch.Tensor, t0: torc
                        for e, s in zip(idx, sl, strict=True)])
     gso = torch.stack([data.gso[e, s] for e, s in zip(idx, sl, strict=True)])
     tgt = torch.stack([data.expert[e, s] for e, s in zip(idx, sl, strict=True)])
-    mask = (torch.arange(win)[None, :] >= taps - 1) | (t0[:, None] == 0)  # (B, W)
-    return obs, gso, tgt / policy.action_scale, mask
+    return obs, gso, tgt / policy.action_scale, window_mask(t0, win, taps)
+
+
+def window_mask(t0: torch.Tensor, win: int, taps: int) -> torch.Tensor:
+    """(B, W) the counted steps of windows starting at ``t0``: those whose ``taps``-tap
+    history lies inside the window, or all of a window that starts at t = 0."""
+    return (torch.arange(win)[None, :] >= taps - 1) | (t0[:, None] == 0)
 
 
 def window_loss(policy: FlockPolicy, data: Dataset, idx: torch.Tensor, t0: torch.Tensor,
                 win: int, train: TrainConfig, gen: torch.Generator,
-                aux_scale: torch.Tensor | None = None) -> torch.Tensor:
+                aux_scale: torch.Tensor | None = None, denom: float | None = None
+                ) -> torch.Tensor:
     """Mean L1 error (units of action_scale) over the counted steps of the batch's windows,
-    plus ``train.aux_state`` times the privileged feature loss when ``aux_scale`` is given."""
+    plus ``train.aux_state`` times the privileged feature loss when ``aux_scale`` is given.
+    ``denom``: divide the error sum by it instead of taking the mean (a data-parallel shard of
+    a larger batch: ``ddp``)."""
     k = train.taps
     obs, gso, tgt, mask = window_batch(policy, data, idx, t0, win, k)
     x = policy.features(obs)  # (B, W, N, F)
@@ -112,7 +121,20 @@ def window_loss(policy: FlockPolicy, data: Dataset, idx: torch.Tensor, t0: torch
     else:
         pred = policy.gnn.forward_seq(x, gso, train.tbptt or k)[mask]
         tgt = tgt[mask]
-    return (pred - tgt).abs().mean() + train.aux_state * aux
+    err = (pred - tgt).abs()
+    return (err.mean() if denom is None else err.sum() / denom) + train.aux_state * aux
+
+
+class WindowLoss(torch.nn.Module):
+    """``window_loss`` as a module's forward, for DistributedDataParallel to wrap (its
+    parameters are the policy's)."""
+
+    def __init__(self, policy: FlockPolicy) -> None:
+        super().__init__()
+        self.policy = policy
+
+    def forward(self, *args: Any, **kwargs: Any) -> torch.Tensor:
+        return window_loss(self.policy, *args, **kwargs)
 
 
 def load_gnn(policy: FlockPolicy, weights: Path) -> torch.Tensor:
@@ -240,6 +262,8 @@ class TrainState:
     update: int = 0
     curve: list[dict[str, Any]] = field(default_factory=list)
     wall: float = 0.0
+    ranks: ddp.Ranks = ddp.SINGLE
+    """This process's place in a data-parallel run: only rank 0 saves."""
 
     def load(self) -> None:
         st = torch.load(self.path, map_location="cpu", weights_only=False)
@@ -250,6 +274,8 @@ class TrainState:
                                                           st["wall"])
 
     def save(self, phase: int, update: int) -> None:
+        if not self.ranks.main:
+            return
         tmp = self.path.with_suffix(".tmp")
         torch.save({"model": self.policy.state_dict(), "opt": self.opt.state_dict(),
                     "gen": self.gen.get_state(), "phase": phase, "update": update,
@@ -264,18 +290,24 @@ def train_run(out: Path, flock: FlockConfig, train: TrainConfig,
     KeyboardInterrupt: the same call then resumes there."""
     out = Path(out)
     torch.set_num_threads(train.threads)
-    meta, images = _setup(out, flock, train, render)
+    ranks = ddp.from_env()
+    ddp.check(ranks, train.batch, train.arch.endswith("dagnn"), train.max_rows)
+    meta, images = _setup(out, flock, train, render, write=ranks.main)
     st, aux_scale = _init_state(out, train, meta)
+    st.ranks = ranks
     paths: list[Path] = []
     for rnd in range(train.rounds + 1):
         seeds = round_seeds(train.data_seed, train.n_expert, train.n_dagger, rnd)
         learner = None
-        if rnd > 0 and st.phase <= rnd:
+        if rnd > 0 and st.phase <= rnd and ranks.main:
             learner = LearnedController(st.policy, train.arch, flock.gso, flock.ts, meta,
                                         flock.u_gain, flock.u_limit)
         t_gen = time.monotonic()
-        paths += generate_round(out / "data", flock, seeds, rnd, learner, train.beta, images,
-                                keep_images=train.vision)
+        new = None
+        if ranks.main:  # the others read what it wrote (ddp)
+            new = generate_round(out / "data", flock, seeds, rnd, learner, train.beta, images,
+                                 keep_images=train.vision)
+        paths += ddp.broadcast(ranks, new)
         if st.phase > rnd:
             continue
         st.wall += time.monotonic() - t_gen
@@ -283,17 +315,21 @@ def train_run(out: Path, flock: FlockConfig, train: TrainConfig,
         if train.aux_state and aux_scale is None:
             aux_scale = data.state.flatten(0, 2).std(dim=0).clamp_min(1e-3)
         _train_phase(st, data, train, rnd, aux_scale if train.aux_state else None)
-        torch.save(st.policy.state_dict(), out / f"phase{rnd}.pt")
+        if ranks.main:
+            torch.save(st.policy.state_dict(), out / f"phase{rnd}.pt")
         st.phase, st.update = rnd + 1, 0
         st.save(st.phase, st.update)
-    torch.save(st.policy.state_dict(), out / "model.pt")
-    _write_curve(out, st.curve)
-    return {"wall_s": st.wall, "curve": st.curve, "meta": meta}
+    if ranks.main:
+        torch.save(st.policy.state_dict(), out / "model.pt")
+        _write_curve(out, st.curve)
+    ddp.barrier(ranks)  # nobody leaves (and reads model.pt) before rank 0 wrote it
+    return {"wall_s": st.wall, "curve": st.curve, "meta": meta, "rank": ranks.rank}
 
 
-def _setup(out: Path, flock: FlockConfig, train: TrainConfig, render: dict[str, Any] | None
-           ) -> tuple[dict[str, Any], Any]:
-    """Check the config, write (or check against) ``out``/config.json; (meta, image source)."""
+def _setup(out: Path, flock: FlockConfig, train: TrainConfig, render: dict[str, Any] | None,
+           write: bool = True) -> tuple[dict[str, Any], Any]:
+    """Check the config, write (or check against) ``out``/config.json (``write``: rank 0 of a
+    data-parallel run); (meta, image source)."""
     if train.data_seed + train.total_trajectories > EVAL_SEED0:
         raise ConfigError(f"training seeds reach {train.data_seed + train.total_trajectories - 1}"
                           f": keep them below the evaluation seeds ({EVAL_SEED0}+)")
@@ -309,7 +345,8 @@ def _setup(out: Path, flock: FlockConfig, train: TrainConfig, render: dict[str, 
         image_shape = list(images(sample_initial_state(flock, 0).positions).shape[1:])
     meta = {"flock": flock.to_dict(), "train": train.to_dict(), "render": render,
             "image_shape": image_shape}
-    _write_config(out, meta)
+    if write:
+        _write_config(out, meta)
     return meta, images
 
 
@@ -357,18 +394,26 @@ def _train_phase(st: TrainState, data: Dataset, train: TrainConfig, rnd: int,
         raise ConfigError(f"window={win} > episode steps={data.steps}")
     t_last, losses = time.monotonic(), []
     n_updates = train.phase_updates(rnd)
+    ranks = st.ranks
+    model = ddp.wrap(WindowLoss(policy), ranks)
     with deferred_sigint() as sigint:
         while st.update < n_updates:
             idx, t0 = sample_windows(st.gen, train.batch, data.episodes, data.steps, win,
                                      train.early_frac)
-            loss = window_loss(policy, data, idx, t0, win, train, st.gen, aux_scale)
+            if ranks.parallel:  # this rank's shard of the global batch (ddp)
+                denom = (float(window_mask(t0, win, train.taps).sum()) * data.expert.shape[2]
+                         * data.expert.shape[3] / ranks.world)
+                sl = slice(ranks.rank, None, ranks.world)
+                loss = model(data, idx[sl], t0[sl], win, train, st.gen, aux_scale, denom)
+            else:
+                loss = window_loss(policy, data, idx, t0, win, train, st.gen, aux_scale)
             for group in st.opt.param_groups:  # from the update count, so a resume agrees
                 group["lr"] = train.lr_at(st.update, n_updates)
             st.opt.zero_grad()
             loss.backward()
             st.opt.step()
             st.update += 1
-            losses.append(float(loss.detach()) * policy.action_scale)
+            losses.append(ddp.mean(ranks, loss) * policy.action_scale)
             if st.update % train.log_every == 0 or st.update == n_updates:
                 now = time.monotonic()
                 st.wall += now - t_last
@@ -377,10 +422,11 @@ def _train_phase(st: TrainState, data: Dataset, train: TrainConfig, rnd: int,
                 st.curve.append({"phase": rnd, "update": st.update, "step": done + st.update,
                                  "loss": float(np.mean(losses)), "wall_s": round(st.wall, 2)})
                 losses = []
-                spread = (f", CNN feature spread {feature_spread(policy, data):.3f}"
-                          if policy.vision else "")
-                log.info("phase %d update %d/%d L1 %.3f m/s^2 (%.0f s)%s", rnd, st.update,
-                         n_updates, st.curve[-1]["loss"], st.wall, spread)
+                if ranks.main:
+                    spread = (f", CNN feature spread {feature_spread(policy, data):.3f}"
+                              if policy.vision else "")
+                    log.info("phase %d update %d/%d L1 %.3f m/s^2 (%.0f s)%s", rnd,
+                             st.update, n_updates, st.curve[-1]["loss"], st.wall, spread)
                 st.save(rnd, st.update)
             if sigint.requested:
                 st.wall += time.monotonic() - t_last

@@ -8,12 +8,17 @@ Writes DIR/model.pt, DIR/config.json (flock + train + render, fully resolved), D
 DIR/curve.png and DIR/summary.json, and prints a summary table (normalized cost on held-out
 seeds 1000, 1001, ...). Re-running the same command on the same DIR resumes an interrupted run
 (data generation and training); a different config on an existing DIR is refused.
+
+    vgai train --arch grnn --preset ci --out runs/ci_grnn_ddp --ddp 2       # 2 ranks, torchrun
+    torchrun --nproc-per-node 2 -m vgai train --arch grnn --preset ci --out runs/x   # the same
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import logging
+import os
 import sys
 import time
 from pathlib import Path
@@ -30,12 +35,19 @@ from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.render.render_config import RenderConfig
 from vgai_world.runtime.paths import check_out_dir
 
+log = logging.getLogger(__name__)
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--preset", default="paper", choices=PRESETS,
                    help="paper: the paper's setting; ci: tiny, about a minute on a CPU "
                         "(default paper); --config and flags override its values")
     p.add_argument("--out", type=Path, required=True, help="output (and resume) directory")
+    p.add_argument("--ddp", type=int, default=None, metavar="P",
+                   help="train on P data-parallel ranks (DistributedDataParallel; gloo on CPU, "
+                        "nccl on GPU): this command under `torchrun --standalone "
+                        "--nproc-per-node P`; the same global batch and loss curve as P = 1 "
+                        "(docs/CLUSTER.md)")
     p.add_argument("--eval", action=argparse.BooleanOptionalAction, default=True,
                    help="score the result on held-out seeds and print the summary table "
                         "(default; --no-eval skips it)")
@@ -63,8 +75,28 @@ def resolve(args: argparse.Namespace) -> tuple[FlockConfig, TrainConfig, dict]:
     return flock, train, render
 
 
+def _under_torchrun(args: argparse.Namespace) -> int:
+    """``--ddp P``: this same command again, as P ranks under torchrun (torch's launcher:
+    one process per rank, rendezvous on this machine); its exit status."""
+    import subprocess
+
+    argv, skip = [], False
+    for a in sys.argv[sys.argv.index("train") + 1:]:
+        if skip:
+            skip = False
+        elif a == "--ddp":
+            skip = True
+        elif not a.startswith("--ddp="):
+            argv.append(a)
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone",
+           f"--nproc-per-node={args.ddp}", "-m", "vgai", "train", *argv]
+    log.info("data-parallel: %s", " ".join(cmd))
+    return subprocess.call(cmd)
+
+
 def run(args: argparse.Namespace) -> int:
     flock, train, render = resolve(args)
+    from vgai_train import ddp
     from vgai_train.run_lock import RunLock
     from vgai_train.trainer import resolve_render, train_run
 
@@ -72,7 +104,24 @@ def run(args: argparse.Namespace) -> int:
         print_config(flock, train, render=resolve_render(render) if train.vision else None)
         return 0
     check_out_dir(args.out, "--out")
+    if args.ddp is not None:
+        if args.ddp < 1:
+            raise ConfigError(f"--ddp {args.ddp}: give the number of ranks, at least 1")
+        if "WORLD_SIZE" in os.environ:
+            raise ConfigError("--ddp starts torchrun itself: drop it when running under "
+                              "torchrun")
+        ddp.check(ddp.Ranks(0, args.ddp), train.batch, train.arch.endswith("dagnn"),
+                  train.max_rows)
+        return _under_torchrun(args)
     t0 = time.monotonic()
+    ranks = ddp.from_env()
+    if not ranks.main:  # rank 0 holds the lock, writes and scores; the others only train
+        logging.getLogger().setLevel(logging.WARNING)
+        try:
+            train_run(args.out, flock, train, render)
+        finally:
+            ddp.shutdown(ranks)
+        return 0
     with RunLock(args.out):
         try:
             res = train_run(args.out, flock, train, render)
@@ -80,6 +129,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"interrupted: rerun the same command to resume (state saved in {args.out})",
                   file=sys.stderr)
             return 130
+        finally:
+            ddp.shutdown(ranks)
         summary = {"arch": train.arch, "preset": args.preset,
                    "train_wall_s": round(res["wall_s"], 1),
                    "command_wall_s": round(time.monotonic() - t0, 1),
