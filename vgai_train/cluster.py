@@ -98,12 +98,13 @@ def ray_runtime(cluster: Cluster) -> Iterator[Any]:
 
 
 def run_tasks(fn: Callable[[T], R], items: Sequence[T], cluster: Cluster, label: str,
-              progress: bool | None = None) -> list[R]:
-    """``[fn(x) for x in items]``, serially or as Ray tasks (module docstring)."""
+              progress: bool | None = None, cpus: int = 1) -> list[R]:
+    """``[fn(x) for x in items]``, serially or as Ray tasks of ``cpus`` CPUs each (module
+    docstring)."""
     if not cluster.enabled:
         return [fn(x) for x in Progress(list(items), label, enabled=progress)]
     with ray_runtime(cluster) as ray:
-        remote = ray.remote(num_cpus=1, max_retries=MAX_RETRIES)(fn)
+        remote = ray.remote(num_cpus=cpus, max_retries=MAX_RETRIES)(fn)
         refs = [remote.remote(x) for x in items]
         index = {r.hex(): k for k, r in enumerate(refs)}
         out: list[Any] = [None] * len(refs)

@@ -41,6 +41,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from vgai_train.cluster import Cluster, run_tasks
 from vgai_train.config import TrainConfig, preset
 from vgai_world.core.config import DYNAMICS, ConfigError, FlockConfig
 
@@ -526,6 +527,9 @@ class Runner:
         """Cells this runner copied into the zoo (``ship``)."""
         self.trained: list[tuple[str, float]] = []
         """(run folder, wall seconds) of every run trained by this runner."""
+        self.queue: list[TrainJob] | None = None
+        """While ``run_on`` collects: the cells to train (each trained as a task), which a
+        pass then only lists instead of training them one after the other."""
 
     # -- learned cells ----------------------------------------------------------------------
     def weights(self, flock: FlockConfig, train: TrainConfig, recipe: str | None = None
@@ -546,6 +550,12 @@ class Runner:
                 return None, "not trained (budget)", None
             if self.dry_run:
                 return None, f"would train {run}", None
+            if self.queue is not None:
+                job = TrainJob(str(run), flock.to_dict(), train.to_dict(),
+                               vision_render(train, flock.comm))
+                if job not in self.queue:
+                    self.queue.append(job)
+                return None, f"to train {run}", None
             self.train_cell(run, flock, train)
         if self.ship and not self.dry_run:
             cell = ship_cell(run, self.dynamics, key)
@@ -626,7 +636,7 @@ class Runner:
                 out[row] = json.loads(path.read_text())["aggregate"]
             else:
                 todo[row] = ckpt
-        if not todo or self.dry_run:
+        if not todo or self.dry_run or self.queue is not None:
             return out
         built = [make_controller((arch_of or {}).get(row, row), flock, checkpoint=ckpt)
                  for row, ckpt in todo.items()]
@@ -655,6 +665,28 @@ class Runner:
         return out
 
     # -- a table ---------------------------------------------------------------------------
+    def run_on(self, table: Table, cluster: Cluster) -> list[Cell]:
+        """``run``, with the cells to train trained as parallel tasks on ``cluster``: passes
+        that only list what is missing, each followed by one wave of trainings (a CNN + DAGNN
+        cell waits for the wave that trains the CNN + GRNN cell it starts from), then the
+        table as ``run`` makes it. A cell trains as it would serially (its own config and
+        threads; a resumed or finished run is picked up), so the table is the same; a task
+        whose worker dies is retried and resumes from its run's last checkpoint."""
+        if not cluster.enabled or self.dry_run:
+            return self.run(table)
+        while True:
+            self.queue = []
+            try:
+                self.run(table)
+                jobs = self.queue
+            finally:
+                self.queue = None
+            if not jobs:
+                return self.run(table)
+            walls = run_tasks(train_task, jobs, cluster, f"train {len(jobs)} cells",
+                              cpus=max(TrainConfig.from_dict(j.train).threads for j in jobs))
+            self.trained += [(j.run, w) for j, w in zip(jobs, walls, strict=True)]
+
     def run(self, table: Table) -> list[Cell]:
         """Every cell of ``table`` (this runner's rows and link models), trained as allowed
         and evaluated."""
@@ -724,6 +756,29 @@ class Runner:
                     cell.ours = combine_seeds(scored) if scored else got.get(row)
                     cells.append(cell)
         return cells
+
+
+@dataclass(frozen=True)
+class TrainJob:
+    """One cell to train, as a task: its run folder and configs (picklable, small)."""
+
+    run: str
+    flock: dict[str, Any]
+    train: dict[str, Any]
+    render: dict[str, Any] | None
+
+
+def train_task(job: TrainJob) -> float:
+    """Train (or resume) one cell under its run's lock (a task of ``Runner.run_on``); its wall
+    seconds."""
+    from vgai_train.run_lock import RunLock
+    from vgai_train.trainer import train_run
+
+    t0 = time.monotonic()
+    with RunLock(Path(job.run)):
+        train_run(Path(job.run), FlockConfig.from_dict(job.flock),
+                  TrainConfig.from_dict(job.train), job.render)
+    return time.monotonic() - t0
 
 
 def _budget_of(ckpt: Path) -> int | None:

@@ -68,3 +68,22 @@ def test_serial_without_a_flag_and_clear_errors_for_bad_flags(monkeypatch):
         cluster_from_args(Namespace(workers=2, ray_address="h:1"))
     with pytest.raises(ConfigError, match="at least 1"):
         cluster_from_args(Namespace(workers=0, ray_address=None))
+
+
+def test_experiment_cells_train_as_tasks_and_give_the_serial_table(tmp_path):
+    argv = ["experiment", "II", "--columns", "1,2", "--rows", "grnn", "--comm", "disk",
+            "--budget", "4", "--seeds", "1000:1002"]
+    serial = _vgai(*argv, "--out", str(tmp_path / "s"))
+    assert serial.returncode == 0, serial.stderr[-2000:]
+    parallel = _vgai(*argv, "--out", str(tmp_path / "p"), "--workers", "2")
+    assert parallel.returncode == 0, parallel.stderr[-2000:]
+    a = json.loads((tmp_path / "s" / "paper" / "table-II.json").read_text())
+    b = json.loads((tmp_path / "p" / "paper" / "table-II.json").read_text())
+
+    def scores(doc: dict) -> dict:
+        return {(c["comm"], c["value"], c["row"]): c["ours"] for c in doc["cells"]}
+
+    assert scores(a) == scores(b) and len([v for v in scores(a).values() if v]) == 2
+    assert "train 2 cells" in parallel.stderr  # one wave of two tasks
+    again = _vgai(*argv, "--out", str(tmp_path / "p"), "--workers", "2")  # resumed: all done
+    assert again.returncode == 0 and "train " not in again.stderr.replace("trained", "")

@@ -77,6 +77,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="also train missing VGAI cells (~20-25 min each on one CPU core at "
                         "--budget 500; a CNN + DAGNN cell starts its CNN from its column's "
                         "CNN + GRNN cell, trained first; default off)")
+    from vgai_train.cluster import add_cluster_args
+
+    add_cluster_args(p)
     p.add_argument("--ship", action="store_true",
                    help="copy every finished cell of at most 2 MiB (the GRNN and CNN + "
                         "GRNN ones) into checkpoints/experiments/<dynamics>/, where later "
@@ -109,6 +112,7 @@ def _list(text: str | None, known, what: str) -> list[str] | None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from vgai_train.cluster import cluster_from_args
     from vgai_train.experiments import ROW_NAMES, TABLES, Runner, to_json, to_markdown
     from vgai_train.trainer import VALIDATION_SEEDS
 
@@ -132,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
                     cnn_budget=args.cnn_budget, train_seeds=args.train_seeds,
                     recipe=args.recipe)
     t0 = time.monotonic()
-    cells = runner.run(table)
+    cells = runner.run_on(table, cluster_from_args(args))
     command = "vgai experiment " + shlex.join(sys.argv[2:] if len(sys.argv) > 2 else
                                                [args.table])
     md = to_markdown(table, args.dynamics, cells, command, args.seeds)
