@@ -54,3 +54,34 @@ def test_configs_without_an_exact_sharding_are_refused(tmp_path):
                         "ci", "--max-rows", "64", "--out", str(tmp_path / "d"), "--ddp", "2"],
                        cwd=ROOT, capture_output=True, text=True, timeout=300, env=env)
     assert r.returncode == 2 and "--max-rows 0" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_killed_rank_resumes_from_the_last_state(tmp_path):
+    """Rank 1 is SIGKILLed after a saved state: torchrun stops the run; the same command
+    resumes it from train_state.pt and ends on the uninterrupted run's curve."""
+    import signal
+    import time
+
+    import psutil
+
+    one, two = tmp_path / "p1", tmp_path / "p2"
+    assert _train(one).returncode == 0
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
+    cmd = [sys.executable, "-m", "vgai", "train", *SMALL, "--out", str(two), "--ddp", "2"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+    state = two / "train_state.pt"
+    t_end = time.monotonic() + 300
+    while not state.exists():  # the first saved state (update 10 of phase 0)
+        assert proc.poll() is None, "the run ended before saving a state"
+        assert time.monotonic() < t_end, "no train_state.pt within 300 s"
+        time.sleep(0.1)  # poll a file with a deadline
+    rank1 = [p for p in psutil.Process(proc.pid).children(recursive=True)
+             if p.environ().get("RANK") == "1"]
+    assert len(rank1) == 1
+    rank1[0].send_signal(signal.SIGKILL)
+    assert proc.wait(timeout=120) != 0  # torchrun reports the dead rank and stops
+    assert not (two / "model.pt").exists()
+    again = _train(two, "--ddp", "2")
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert _losses(two) == pytest.approx(_losses(one), rel=1e-5)
