@@ -1,4 +1,4 @@
-"""Independent tasks (evaluation seeds, experiment cells, rendered episodes) on Ray, when asked.
+"""Independent tasks (evaluation seeds, experiment cells) on Ray, when asked.
 
     vgai eval ... --workers 2                    # a local Ray runtime of 2 worker processes
     vgai eval ... --ray-address HOST:6379        # an existing cluster (or RAY_ADDRESS=...)
