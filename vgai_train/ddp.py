@@ -101,7 +101,7 @@ def broadcast(ranks: Ranks, obj: Any) -> Any:
 def mean(ranks: Ranks, value: torch.Tensor) -> float:
     """The ranks' mean of a scalar (the global loss from the ranks' scaled ones)."""
     if not ranks.parallel:
-        return float(value)
+        return float(value.detach())
     import torch.distributed as dist
 
     v = value.detach().clone().reshape(1)
