@@ -141,7 +141,6 @@ KNOWN_CYCLES = [
      "vgai_world.core.links.draws", "vgai_world.core.links.failures",
      "vgai_world.core.links.medium", "vgai_world.core.links.model",
      "vgai_world.core.links.pathloss"},
-    {"vgai_agent.learned", "vgai_agent.registry"},
     {"vgai_train.experiments", "vgai_train.image_tables"},
 ]
 """Import cycles that exist today. The list only shrinks: a new cycle, or a known one that

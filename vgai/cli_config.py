@@ -53,12 +53,12 @@ def field_choices(cls: type) -> dict[str, Sequence[str]]:
                 "gso": core.GSO_KINDS, "potential": core.POTENTIALS, "init_disc": core.INIT_DISCS,
                 "dynamics": core.DYNAMICS}
     if name == "TrainConfig":
+        from vgai_agent.architectures import learned_names
         from vgai_agent.models.cnn import CNN_REGISTRY
-        from vgai_agent.registry import LEARNED
         from vgai_train.config import LR_SCHEDULES, PRECISIONS
 
-        return {"arch": LEARNED, "cnn": tuple(sorted(CNN_REGISTRY)), "precision": PRECISIONS,
-                "lr_schedule": LR_SCHEDULES}
+        return {"arch": learned_names(), "cnn": tuple(sorted(CNN_REGISTRY)),
+                "precision": PRECISIONS, "lr_schedule": LR_SCHEDULES}
     if name == "RenderConfig":
         from vgai_world.render.degrade import DEGRADATIONS
         from vgai_world.render.scene import ENVIRONMENTS
@@ -269,7 +269,9 @@ def _metavar(f: dataclasses.Field, choices: Sequence[str] | None) -> str | None:
 def smoke_test_warning(name: str, checkpoint: Path | str | None) -> str | None:
     """A warning when ``checkpoint`` is a vision run trained on the ``ci`` preset's budget (or
     less): its weights show the pipeline runs, they do not fly a swarm."""
-    if checkpoint is None or not name.startswith("vis-"):
+    from vgai_agent.architectures import is_vision
+
+    if checkpoint is None or not is_vision(name):
         return None
     path = Path(checkpoint) / "config.json"
     try:
@@ -297,11 +299,11 @@ def resolve_controller_args(args: argparse.Namespace, comm: str) -> None:
     checkpoint DIR or None) by ``vgai_agent.zoo.resolve_controller``, once, right after parsing:
     the world (which renders for the checkpoint), the agent hosts and ``--check`` then see the
     same weights, and child command lines carry the explicit pair."""
-    from vgai_agent.registry import LEARNED
+    from vgai_agent.architectures import learned_names
     from vgai_agent.zoo import resolve_controller
 
     args.controller, args.checkpoint = resolve_controller(args.controller, args.checkpoint, comm,
-                                                          LEARNED)
+                                                          learned_names())
 
 
 DEFAULT_FOXGLOVE_PORT = 8765

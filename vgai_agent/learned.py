@@ -35,7 +35,7 @@ from vgai_agent.neighbour_state import (
     neighbour_states,
     stack_inboxes,
 )
-from vgai_agent.registry import LEARNED, register
+from vgai_agent.train_keys import TRAIN_KEYS
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.core.constants import U_MAX
 from vgai_world.core.controller import AgentObs, Message, StepInput
@@ -330,11 +330,10 @@ def load_checkpoint(checkpoint: Path) -> tuple[FlockPolicy, dict[str, Any]]:
         train = meta["train"]
         shape = tuple(meta["image_shape"]) if meta.get("image_shape") else None
         section = _model_section(train)
-        known = _train_keys()
-        unknown = sorted(set(train) - known) if known else []
+        unknown = sorted(set(train) - TRAIN_KEYS)
         if unknown:
             raise ConfigError(f"{cfg_path}: unknown train keys {unknown}; this vgai knows "
-                              f"{sorted(known)} (a newer or edited checkpoint?)")
+                              f"{sorted(TRAIN_KEYS)} (a newer or edited checkpoint?)")
         policy = build_policy(train["arch"], section, shape)
     except ConfigError:
         raise
@@ -357,14 +356,6 @@ def load_checkpoint(checkpoint: Path) -> tuple[FlockPolicy, dict[str, Any]]:
     return policy.eval(), meta
 
 
-def _train_keys() -> frozenset[str]:
-    """Keys a checkpoint's ``train`` section may have (``registry.TRAIN_KEYS``: TrainConfig's
-    fields once ``vgai_train.config`` is imported; empty, i.e. not checked, before that)."""
-    from vgai_agent.registry import TRAIN_KEYS
-
-    return frozenset(TRAIN_KEYS)
-
-
 def _model_section(train: dict[str, Any]) -> dict[str, Any]:
     keys = ("cnn", "features", "taps", "mlp", "hidden", "c_taps", "readout")
     # checkpoints written before these options existed had their defaults of the time
@@ -372,27 +363,23 @@ def _model_section(train: dict[str, Any]) -> dict[str, Any]:
             "frames": train.get("frames", 1), "feature_norm": train.get("feature_norm", False)}
 
 
-def _factory(arch: str):
-    def make(cfg: FlockConfig, checkpoint: Path | None = None, **_: Any) -> LearnedController:
-        policy, meta = load_checkpoint(Path(checkpoint))
-        trained = meta["train"]["arch"]
-        if trained != arch:
-            raise ConfigError(f"checkpoint {checkpoint} holds a {trained!r} controller; "
-                              f"use --controller {trained}")
-        from vgai_agent.zoo import trained_differently
+def learned_controller(arch: str, cfg: FlockConfig, checkpoint: Path | None = None,
+                       **_: Any) -> LearnedController:
+    """The learned controller ``arch`` from ``checkpoint`` (a ``vgai train`` directory), run
+    in ``cfg`` (what the registry's factory of a learned architecture builds)."""
+    policy, meta = load_checkpoint(Path(checkpoint))
+    trained = meta["train"]["arch"]
+    if trained != arch:
+        raise ConfigError(f"checkpoint {checkpoint} holds a {trained!r} controller; "
+                          f"use --controller {trained}")
+    from vgai_agent.zoo import trained_differently
 
-        diffs = trained_differently(meta, cfg.to_dict())
-        if diffs:
-            log.warning("%s was trained under a different config (%s); evaluating it here "
-                        "measures generalization", checkpoint, "; ".join(diffs))
-        gso = meta["flock"]["gso"]
-        if gso != cfg.gso:
-            log.warning("%s was trained with gso=%s; using it (eval config says %s)",
-                        checkpoint, gso, cfg.gso)
-        return LearnedController(policy, arch, gso, cfg.ts, meta, cfg.u_gain, cfg.u_limit)
-
-    return make
-
-
-for _arch in LEARNED:
-    register(_arch, _factory(_arch))
+    diffs = trained_differently(meta, cfg.to_dict())
+    if diffs:
+        log.warning("%s was trained under a different config (%s); evaluating it here "
+                    "measures generalization", checkpoint, "; ".join(diffs))
+    gso = meta["flock"]["gso"]
+    if gso != cfg.gso:
+        log.warning("%s was trained with gso=%s; using it (eval config says %s)",
+                    checkpoint, gso, cfg.gso)
+    return LearnedController(policy, arch, gso, cfg.ts, meta, cfg.u_gain, cfg.u_limit)

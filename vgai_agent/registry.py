@@ -1,7 +1,9 @@
 """Controllers by name: what ``--controller`` accepts in ``vgai eval`` and ``vgai swarm``.
 
 Each entry builds a ``Controller`` (vgai_world.core.controller) from the flock config and, for
-learned controllers, a checkpoint directory. Learned entries are registered by vgai_agent.learned.
+learned controllers, a checkpoint directory. The learned controllers are the architectures of
+``vgai_agent.architectures``: their factory imports ``vgai_agent.learned`` (torch) only when
+one is built, and that module registers nothing.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from vgai_agent.architectures import is_vision, learned_names
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.core.controller import Controller
 from vgai_world.core.expert import CentralizedController
@@ -23,23 +26,29 @@ Factory = Callable[..., Controller]
 """factory(cfg, checkpoint=None, **options) -> Controller."""
 
 _REGISTRY: dict[str, Factory] = {}
-LEARNED = ("dagnn", "grnn", "vis-dagnn", "vis-grnn")
-"""The learned architectures: the one list of their names (``vgai train --arch``, checkpoints,
-``--controller``); ``vis-`` ones see camera strips (``is_vision``)."""
-
-TRAIN_KEYS: set[str] = set()
-"""Keys a checkpoint's ``train`` section may have: TrainConfig's fields, registered by
-``vgai_train.config`` when it is imported (the agent layer does not import the trainer; empty,
-i.e. not checked, where it is not installed)."""
-
-
-def is_vision(arch: str) -> bool:
-    """True for the vision architectures (CNN front-end on camera strips)."""
-    return arch.startswith("vis-")
+"""The controllers that are not learned architectures (``register``)."""
+LEARNED = learned_names()
+"""The built-in learned architectures' names (``vgai_agent.architectures``; one registered
+later is in ``learned_names()``)."""
 
 
 def register(name: str, factory: Factory) -> None:
     _REGISTRY[name] = factory
+
+
+def _learned(arch: str) -> Factory:
+    def make(cfg: FlockConfig, checkpoint: Path | None = None, **options: Any) -> Controller:
+        from vgai_agent.learned import learned_controller  # torch: only when one is built
+
+        return learned_controller(arch, cfg, checkpoint, **options)
+
+    return make
+
+
+def _factory(name: str) -> Factory | None:
+    if name in _REGISTRY:
+        return _REGISTRY[name]
+    return _learned(name) if name in learned_names() else None
 
 
 def _centralized(cfg: FlockConfig, checkpoint: Path | None = None, **_: Any) -> Controller:
@@ -79,8 +88,8 @@ def known_controllers() -> list[str]:
     """Registered controller names, then the shipped checkpoints' names (vgai_agent.zoo)."""
     from vgai_agent import zoo
 
-    _load_learned()
-    return sorted(_REGISTRY) + [n for n in zoo.shipped() if n not in _REGISTRY]
+    names = set(_REGISTRY) | set(learned_names())
+    return sorted(names) + [n for n in zoo.shipped() if n not in names]
 
 
 def make_controller(
@@ -94,9 +103,8 @@ def make_controller(
     and ``cfg.comm`` (``zoo.default_checkpoint``)."""
     from vgai_agent import zoo
 
-    if name in LEARNED:
-        _load_learned()
-    if name not in _REGISTRY and name in zoo.shipped():
+    factory = _factory(name)
+    if factory is None and name in zoo.shipped():
         if checkpoint is not None:
             raise ConfigError(f"controller {name!r} is a shipped checkpoint already; drop its "
                               f"--checkpoint {checkpoint}")
@@ -104,21 +112,17 @@ def make_controller(
         ctrl = make_controller(zoo.arch_of(ckpt), cfg, checkpoint=ckpt, **options)
         ctrl.name = name
         return ctrl
-    if name not in _REGISTRY:
+    if factory is None:
         raise ConfigError(
             f"unknown controller {name!r}; known: {', '.join(known_controllers())}"
         )
-    if name in LEARNED:
+    if name in learned_names():
         if checkpoint is None:
             checkpoint = zoo.default_checkpoint(name, cfg.comm)
             log.info("%s: using the shipped checkpoint %s", name, checkpoint)
         checkpoint = zoo.resolve(checkpoint)
-    return _REGISTRY[name](cfg, checkpoint=checkpoint, **options)
+    return factory(cfg, checkpoint=checkpoint, **options)
 
 
-def _load_learned() -> None:
-    try:
-        import vgai_agent.learned  # noqa: F401  (registers the learned controllers)
-    except ModuleNotFoundError as e:
-        if e.name != "vgai_agent.learned":
-            raise
+__all__ = ["LEARNED", "Factory", "ZeroController", "is_vision", "known_controllers",
+           "learned_names", "make_controller", "register"]

@@ -25,7 +25,7 @@ def untrained_checkpoint(arch: str, out: Path, preset_name: str = "ci", seed: in
     ``seed``; returns ``out``."""
     flock, train, render = preset(preset_name, arch)
     shape = None
-    if arch.startswith("vis-"):
+    if train.vision:
         with make_image_source(flock, RenderConfig(**render)) as images:
             shape = list(images(sample_initial_state(flock, 0).positions).shape[1:])
     torch.manual_seed(seed)

@@ -12,11 +12,12 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from vgai_agent.registry import LEARNED, TRAIN_KEYS
+from vgai_agent.architectures import architecture, is_vision, learned_names
 from vgai_world.core.config import ConfigError, FlockConfig, check_field_types, known_fields
 
-ARCHS = LEARNED
-"""Trainable architectures: the learned controllers of ``vgai_agent.registry``."""
+ARCHS = learned_names()
+"""The built-in trainable architectures (``vgai_agent.architectures``; ``TrainConfig``
+accepts any registered one, ``learned_names()``)."""
 PRESETS = ("paper", "ci")
 PRECISIONS = ("auto", "bf16", "fp32")
 """TrainConfig.precision values."""
@@ -165,8 +166,8 @@ class TrainConfig:
 
     def validate(self) -> None:
         check_field_types(self)
-        if self.arch not in ARCHS:
-            raise ConfigError(f"arch={self.arch!r}: use one of {ARCHS}")
+        if architecture(self.arch) is None:
+            raise ConfigError(f"arch={self.arch!r}: use one of {learned_names()}")
         at_least = {1: ("features", "frames", "taps", "hidden", "c_taps", "updates", "batch",
                         "threads", "log_every", "n_expert"),
                     0: ("dagger_updates", "n_dagger", "rounds", "window", "max_rows", "tbptt",
@@ -213,7 +214,7 @@ class TrainConfig:
 
     @property
     def vision(self) -> bool:
-        return self.arch.startswith("vis-")
+        return is_vision(self.arch)
 
     def lr_at(self, update: int, n_updates: int) -> float:
         """Learning rate of update ``update`` (0-based) of a phase of ``n_updates``."""
@@ -250,8 +251,6 @@ class TrainConfig:
         return cls(**known_fields(cls, data, "train config"))
 
 
-TRAIN_KEYS.update(f.name for f in dataclasses.fields(TrainConfig))  # load_checkpoint checks them
-
 
 def preset(name: str, arch: str, comm: str = "disk") -> tuple[FlockConfig, TrainConfig,
                                                                dict[str, Any]]:
@@ -261,7 +260,7 @@ def preset(name: str, arch: str, comm: str = "disk") -> tuple[FlockConfig, Train
     if name == "paper":
         flock = FlockConfig(comm=comm)
         train = TrainConfig(arch=arch)
-        if arch.startswith("vis-"):
+        if is_vision(arch):
             # one window of 8 steps x 50 agents per update: the CNN pass (400 strips) is the
             # cost, and 8 steps score 5 of them (steps with a full K = 4 history) where a
             # window of K would score 1
@@ -273,7 +272,7 @@ def preset(name: str, arch: str, comm: str = "disk") -> tuple[FlockConfig, Train
         train = TrainConfig(arch=arch, features=8, taps=3, mlp=(64, 64), hidden=16,
                             n_expert=4, n_dagger=2, rounds=1, updates=150, batch=2,
                             max_rows=0, eval_seeds=3, log_every=25)
-        if arch.startswith("vis-"):
+        if is_vision(arch):
             train = dataclasses.replace(train, window=train.taps)
         render = {"width": 16, "height": 12}
     else:

@@ -25,7 +25,8 @@ from vgai.cli_config import (
     print_config,
     warn_smoke_test,
 )
-from vgai_agent.registry import LEARNED, known_controllers, make_controller
+from vgai_agent.architectures import learned_names
+from vgai_agent.registry import known_controllers, make_controller
 from vgai_train.cluster import add_cluster_args, cluster_from_args
 from vgai_train.evaluate import EvalSpec, evaluate, evaluate_tasks, format_table, to_json
 from vgai_world.core.config import ConfigError, FlockConfig
@@ -78,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
     checkpoints = list(args.checkpoint)
     controllers, specs = [], []
     for name in names:
-        ckpt = checkpoints.pop(0) if name in LEARNED and checkpoints else None
+        ckpt = checkpoints.pop(0) if name in learned_names() and checkpoints else None
         controllers.append(make_controller(name, cfg, checkpoint=ckpt))
         specs.append((name, None if ckpt is None else str(Path(ckpt).resolve())))
         warn_smoke_test(name, ckpt)

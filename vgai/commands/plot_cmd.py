@@ -21,7 +21,8 @@ from vgai.cli_config import (
     print_config,
     warn_smoke_test,
 )
-from vgai_agent.registry import LEARNED, known_controllers, make_controller
+from vgai_agent.architectures import learned_names
+from vgai_agent.registry import known_controllers, make_controller
 from vgai_train.plotting import trajectory_snapshots
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.core.rollout import rollout
@@ -56,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
     for name in names:
         # --checkpoint DIRs go to the learned names in order; a learned name left without one
         # flies its shipped default (make_controller), as in eval
-        ckpt = ckpts.pop(0) if name in LEARNED and ckpts else None
+        ckpt = ckpts.pop(0) if name in learned_names() and ckpts else None
         ctrl = make_controller(name, cfg, checkpoint=ckpt)
         warn_smoke_test(name, ckpt)
         images = None

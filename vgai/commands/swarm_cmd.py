@@ -50,6 +50,7 @@ from vgai.cli_config import (
     tcp_port,
     warn_smoke_test,
 )
+from vgai_agent.architectures import is_vision
 from vgai_agent.zoo import checkpoint_spec
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.recording.launch import recorder_argv
@@ -152,7 +153,7 @@ def run(args: argparse.Namespace) -> int:
     run_id = config_values(args, RuntimeConfig).get("run")
     rcfg = config_from_args(args, RuntimeConfig,
                             run=run_id or f"swarm_{int(time.time() * 1000) % 10**9}",
-                            images=True if args.controller.startswith("vis-") else None)
+                            images=True if is_vision(args.controller) else None)
     if args.print_config:
         print_config(cfg, rcfg)
         return 0
@@ -160,7 +161,7 @@ def run(args: argparse.Namespace) -> int:
     viz_argv = viz_sink_argv(args.viz)
     if args.foxglove is not None:
         viz_argv = [*(viz_argv or []), "--foxglove", str(args.foxglove),
-                    *(["--images"] if args.controller.startswith("vis-") else [])]
+                    *(["--images"] if is_vision(args.controller) else [])]
     hosts = min(cfg.n, args.hosts if args.hosts is not None else (os.cpu_count() or 2))
     if hosts < 1:
         raise ConfigError(f"--hosts {args.hosts}: need at least one agent host")

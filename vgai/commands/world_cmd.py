@@ -31,6 +31,7 @@ from vgai.cli_config import (
     print_config,
     resolve_controller_args,
 )
+from vgai_agent.architectures import is_vision
 from vgai_agent.zoo import checkpoint_spec
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.runtime.runtime_config import RuntimeConfig, check_run_size
@@ -81,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = flock_config(args)
     resolve_controller_args(args, cfg.comm)  # a shipped name or default: render for its weights
     rcfg = config_from_args(args, RuntimeConfig,
-                            images=True if args.controller.startswith("vis-") else None)
+                            images=True if is_vision(args.controller) else None)
     if args.print_config:
         print_config(cfg, rcfg)
         return 0

@@ -12,6 +12,7 @@ Before the first step the history is the first strip repeated, in both.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -20,6 +21,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from vgai_agent.architectures import architecture, learned_names
 from vgai_agent.models.cnn import make_cnn
 from vgai_agent.models.gnn import DAGNN, GRNN, GraphPolicy
 from vgai_world.core.constants import U_MAX
@@ -177,10 +179,23 @@ def stack_window(episode_obs: torch.Tensor, steps: torch.Tensor, frames: int) ->
     return episode_obs[idx].transpose(1, 2)
 
 
+GNN_BUILDERS: dict[str, Callable[[int, dict[str, Any]], GraphPolicy]] = {
+    "dagnn": lambda f, model: DAGNN(f, model["taps"], model["mlp"]),
+    "grnn": lambda f, model: GRNN(f, model["hidden"], model["taps"], model["c_taps"],
+                                  model["readout"]),
+}
+"""Graph network kind (``architectures.GNN_KINDS``) -> its builder from F and a model section."""
+
+
 def build_policy(arch: str, model: dict[str, Any], image_shape: tuple[int, ...] | None = None
                  ) -> FlockPolicy:
-    """Build from the ``model`` section of a training config (see vgai_train.config)."""
-    vision = arch.startswith("vis-")
+    """Build from the ``model`` section of a training config (see vgai_train.config): the
+    front-end and graph network of ``arch``'s entry (``vgai_agent.architectures``)."""
+    entry = architecture(arch)
+    if entry is None:
+        names = learned_names()
+        raise ValueError(f"unknown arch {arch!r}: use {', '.join(names[:-1])} or {names[-1]}")
+    vision = entry.vision
     if vision:
         if image_shape is None:
             raise ValueError(f"{arch} needs the camera image shape")
@@ -190,13 +205,7 @@ def build_policy(arch: str, model: dict[str, Any], image_shape: tuple[int, ...] 
     else:
         frontend = StateFrontEnd()
         f = STATE_FEATURES
-    kind = arch.removeprefix("vis-")
-    if kind == "dagnn":
-        gnn: GraphPolicy = DAGNN(f, model["taps"], model["mlp"])
-    elif kind == "grnn":
-        gnn = GRNN(f, model["hidden"], model["taps"], model["c_taps"], model["readout"])
-    else:
-        raise ValueError(f"unknown arch {arch!r}: use dagnn, grnn, vis-dagnn or vis-grnn")
+    gnn = GNN_BUILDERS[entry.gnn](f, model)
     policy = FlockPolicy(frontend, gnn, len(image_shape) if vision and image_shape else 0,
                          frames=int(model.get("frames", 1)))
     if vision and model.get("feature_norm"):
