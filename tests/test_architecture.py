@@ -137,10 +137,6 @@ def test_module_map_lists_exactly_the_modules_on_disk() -> None:
 
 KNOWN_CYCLES = [
     # issue 33's circles still to cut, each a strongly connected set of modules of one package
-    {"vgai_world.core.config", "vgai_world.core.graph", "vgai_world.core.links.delay",
-     "vgai_world.core.links.draws", "vgai_world.core.links.failures",
-     "vgai_world.core.links.medium", "vgai_world.core.links.model",
-     "vgai_world.core.links.pathloss"},
     {"vgai_train.experiments", "vgai_train.image_tables"},
 ]
 """Import cycles that exist today. The list only shrinks: a new cycle, or a known one that

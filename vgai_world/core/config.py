@@ -7,12 +7,11 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from vgai_world.core.constants import T_S, U_MAX
-
-if TYPE_CHECKING:
-    from vgai_world.core.links.model import LinkModelConfig
+from vgai_world.core.fields import ConfigError, check_field_types, field_docs, known_fields
+from vgai_world.core.links.model import LinkModelConfig
 
 COMM_MODELS = ("disk", "knn")
 KNN_SYMMETRY = ("none", "union", "mutual")
@@ -32,10 +31,6 @@ text and its published code; 'constant_density' keeps the N = 50 'quarter_n' den
 because the N^(1/4) disc's density N / (pi sqrt(N)) grows as sqrt(N): at N = 10,000 it is 32
 agents per m^2, and a 0.2 m spacing would need a packing fraction of ~0.98 (above a hexagonal
 packing's 0.907), so the min_dist rule cannot be met at all."""
-
-
-class ConfigError(ValueError):
-    """A configuration value is wrong; the message says which and how to fix it."""
 
 
 @dataclass
@@ -244,8 +239,6 @@ class FlockConfig:
 def _link_model(value: Any) -> LinkModelConfig:
     """A ``LinkModelConfig`` from itself, a dict, or a string: JSON text, a JSON file's path, or
     dotted assignments 'section.key=value,...' (values parsed as JSON, else kept as strings)."""
-    from vgai_world.core.links.model import LinkModelConfig  # lazy: config is imported first
-
     if isinstance(value, LinkModelConfig):
         return value
     if isinstance(value, str):
@@ -305,58 +298,7 @@ def _split_top(text: str) -> list[str]:
     return parts
 
 
-_TYPE_WORDS = {"bool": "true or false", "int": "an integer", "float": "a number",
-               "str": "a string"}
-
-
-def check_field_types(obj: Any, prefix: str = "") -> None:
-    """Raise ConfigError for the first scalar field of dataclass ``obj`` whose value has the
-    wrong type for its annotation: a bool takes only true / false (so 'no' or 1 never turns
-    a model *on*), an int only an integer, a float only a number (an int is one), a str only a
-    string. Other annotations are the dataclass's own ``validate``'s concern. ``prefix``: the
-    section name the message gives (e.g. 'delay.')."""
-    for f in dataclasses.fields(obj):
-        kind, v = str(f.type), getattr(obj, f.name)
-        ok = {"bool": lambda x: isinstance(x, bool),
-              "int": lambda x: isinstance(x, int) and not isinstance(x, bool),
-              "float": lambda x: isinstance(x, int | float) and not isinstance(x, bool),
-              "str": lambda x: isinstance(x, str)}.get(kind)
-        if ok is not None and not ok(v):
-            raise ConfigError(f"{prefix}{f.name}={v!r}: use {_TYPE_WORDS[kind]}")
-
-
-def known_fields(cls: type, data: dict[str, Any], label: str) -> dict[str, Any]:
-    """``data`` unchanged if every key is a field of dataclass ``cls``; else a ConfigError
-    naming the unknown keys and the known ones."""
-    known = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - known)
-    if unknown:
-        raise ConfigError(f"unknown {label} keys {unknown}; known keys are {sorted(known)}")
-    return data
-
-
-def field_docs(cls: type) -> dict[str, str]:
-    """Field docstrings of a config dataclass, for CLI help (read from the source)."""
-    import ast
-    import inspect
-    import textwrap
-
-    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
-    docs: dict[str, str] = {}
-    body = tree.body[0].body  # type: ignore[attr-defined]
-    for prev, node in zip(body, body[1:], strict=False):
-        if (
-            isinstance(prev, ast.AnnAssign)
-            and isinstance(prev.target, ast.Name)
-            and isinstance(node, ast.Expr)
-            and isinstance(node.value, ast.Constant)
-            and isinstance(node.value.value, str)
-        ):
-            docs[prev.target.id] = " ".join(node.value.value.split())
-    return docs
-
-
-__all__ = ["ConfigError", "FlockConfig", "field_docs", "known_fields"]
+__all__ = ["ConfigError", "FlockConfig", "check_field_types", "field_docs", "known_fields"]
 
 
 def parse_index_list(spec: str, what: str, examples: str, n: int | None = None,

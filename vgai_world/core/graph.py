@@ -16,42 +16,12 @@ import numpy as np
 
 from vgai_world.core.config import FlockConfig
 from vgai_world.core.edges import EdgeList
+from vgai_world.core.hashing import link_uniform
+from vgai_world.core.topology import disk_edges, knn_edges
 
-
-def disk_edges(positions: np.ndarray, radius: float) -> EdgeList:
-    """Agents within ``radius`` metres of each other are linked (symmetric), by a KD-tree:
-    O(N log N + E)."""
-    n = len(positions)
-    from scipy.spatial import cKDTree  # lazy: agent hosts import this module, not scipy
-    pairs = cKDTree(positions).query_pairs(radius, output_type="ndarray")
-    if not len(pairs):
-        return EdgeList.empty(n)
-    i, j = pairs[:, 0].astype(np.int64), pairs[:, 1].astype(np.int64)
-    return EdgeList.from_keys(n, np.sort(np.concatenate([i * n + j, j * n + i])))
-
-
-def knn_edges(positions: np.ndarray, k: int, symmetry: str = "none") -> EdgeList:
-    """Agent i hears its k nearest others; ``symmetry`` 'union' or 'mutual' symmetrizes."""
-    n = len(positions)
-    if not 1 <= k < n:
-        raise ValueError(f"k_nn={k} needs 1 <= k < n={n}")
-    if symmetry not in ("none", "union", "mutual"):
-        raise ValueError(f"knn symmetry {symmetry!r}: use none, union or mutual")
-    # k + 1 because each query's own point is among its nearest; drop it (or, if coincident
-    # points pushed it out of the list, drop the farthest) so every row keeps exactly k others.
-    from scipy.spatial import cKDTree  # lazy: agent hosts import this module, not scipy
-    _, idx = cKDTree(positions).query(positions, k=k + 1)
-    keep = idx != np.arange(n)[:, None]
-    keep[keep.all(axis=1), -1] = False
-    recv = np.repeat(np.arange(n, dtype=np.int64), k)
-    send = idx[keep].astype(np.int64)
-    # each row's k senders are distinct, so the keys are unique: sort them by (recv, send)
-    edges = EdgeList.from_keys(n, np.sort(recv * n + send))
-    if symmetry == "union":
-        return edges.union(edges.transpose())
-    if symmetry == "mutual":
-        return edges.intersection(edges.transpose())
-    return edges
+__all__ = ["delivered", "delivered_mask", "disk_edges", "disk_graph", "knn_edges", "knn_graph",
+           "link_uniform", "link_weight", "reachable", "reachable_edges", "shift_operator",
+           "shift_weights"]
 
 
 def reachable_edges(positions: np.ndarray, cfg: FlockConfig) -> EdgeList:
@@ -81,9 +51,6 @@ def reachable(positions: np.ndarray, cfg: FlockConfig) -> np.ndarray:
     return reachable_edges(positions, cfg).dense()
 
 
-_LOSS_SALT = 0x5647_4149  # "VGAI": separates the loss stream from other uses of the seed
-
-
 def delivered_mask(edges: EdgeList, seed: int, step: int, loss: float) -> np.ndarray:
     """(E,) bool: which links of ``edges`` get their message through at ``step``, each lost
     with prob. ``loss``.
@@ -104,24 +71,6 @@ def delivered(adj: np.ndarray, seed: int, step: int, loss: float) -> np.ndarray:
     out = np.zeros_like(np.asarray(adj, dtype=bool))
     out[edges.recv, edges.send] = delivered_mask(edges, seed, step, loss)
     return out
-
-
-def link_uniform(seed: int, step: int, sender: np.ndarray | int, receiver: np.ndarray | int
-                 ) -> np.ndarray:
-    """Uniform [0, 1) from a splitmix64 hash of (seed, step, sender, receiver)."""
-    with np.errstate(over="ignore"):
-        x = np.uint64(_LOSS_SALT) ^ (np.uint64(seed) * np.uint64(0x9E3779B97F4A7C15))
-        x = _mix(x + np.uint64(step))
-        x = _mix(x + np.asarray(sender, dtype=np.uint64) * np.uint64(0xBF58476D1CE4E5B9))
-        x = _mix(x + np.asarray(receiver, dtype=np.uint64) * np.uint64(0x94D049BB133111EB))
-    return (x >> np.uint64(11)).astype(np.float64) / float(1 << 53)
-
-
-def _mix(z: np.ndarray) -> np.ndarray:
-    with np.errstate(over="ignore"):
-        z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-        z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-        return z ^ (z >> np.uint64(31))
 
 
 def shift_weights(edges: EdgeList, kind: str = "mean") -> np.ndarray:

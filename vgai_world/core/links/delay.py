@@ -26,7 +26,7 @@ from typing import Generic, TypeVar
 
 import numpy as np
 
-from vgai_world.core.config import ConfigError, check_field_types
+from vgai_world.core.fields import ConfigError, check_field_types
 from vgai_world.core.links import draws
 
 JITTERS = ("none", "uniform", "geometric")

@@ -1,6 +1,6 @@
 """Seeded random draws of the link models: pure functions of (run seed, stream, t, j, i).
 
-Every random decision of a link model is a counter-based hash (``graph.link_uniform``'s
+Every random decision of a link model is a counter-based hash (``hashing.link_uniform``'s
 splitmix64) of the run seed, a per-model stream salt, the step and the two agent ids, so the
 same packet has the same fate in every driver and in any evaluation order, and one model's draws
 are independent of another's (each has its own stream).
@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vgai_world.core.graph import _mix, link_uniform
+from vgai_world.core.hashing import link_uniform, mix64
 
 # One stream per random decision; the values only need to differ (ASCII tags for readability).
 SHADOW_A, SHADOW_B = 0x5348_4441, 0x5348_4442  # "SHDA", "SHDB": the two Box-Muller uniforms
@@ -26,7 +26,7 @@ def stream_seed(seed: int, stream: int) -> int:
     """A 64-bit seed for ``stream`` of run ``seed``, hashed so streams never share draws
     (``seed ^ salt`` would make stream A of seed s equal stream B of seed s ^ A ^ B)."""
     with np.errstate(over="ignore"):
-        x = _mix(np.uint64(seed) * np.uint64(0x9E3779B97F4A7C15) + np.uint64(stream))
+        x = mix64(np.uint64(seed) * np.uint64(0x9E3779B97F4A7C15) + np.uint64(stream))
     return int(x)
 
 

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from vgai_world.core.config import ConfigError, check_field_types, known_fields
+from vgai_world.core.fields import ConfigError, check_field_types, known_fields
 
 
 def _window_check(label: str, start: int, stop: int | None) -> None:

@@ -25,9 +25,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vgai_world.core.config import ConfigError, check_field_types
 from vgai_world.core.edges import EdgeList
+from vgai_world.core.fields import ConfigError, check_field_types
 from vgai_world.core.links import draws
+from vgai_world.core.topology import disk_edges
 
 
 @dataclass
@@ -107,7 +108,6 @@ class Medium:
         if self.cfg.interference_range_m is None:
             hear = links
         else:
-            from vgai_world.core.graph import disk_edges  # graph imports nothing of links
             hear = disk_edges(np.asarray(positions, dtype=np.float64),
                               self.cfg.interference_range_m)
         loud = on_air[hear.send]  # hear edge (i, k): k's frame reaches i

@@ -28,9 +28,9 @@ from typing import Any
 
 import numpy as np
 
-from vgai_world.core.config import ConfigError, check_field_types, known_fields
 from vgai_world.core.constants import T_S
 from vgai_world.core.edges import EdgeList
+from vgai_world.core.fields import ConfigError, check_field_types, known_fields
 from vgai_world.core.links.codes import LinkCode
 from vgai_world.core.links.delay import DelayConfig, link_delays_of
 from vgai_world.core.links.failures import FailureConfig, FailureSchedule

@@ -36,8 +36,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vgai_world.core.config import ConfigError, check_field_types
 from vgai_world.core.edges import EdgeList
+from vgai_world.core.fields import ConfigError, check_field_types
 from vgai_world.core.links import draws
 
 SPEED_OF_LIGHT = 299_792_458.0
