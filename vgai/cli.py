@@ -31,6 +31,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
                    "per paper table: our cells below, within 15 % of, above the paper's"),
     "plot": ("vgai.commands.plot_cmd", "draw one test trajectory per controller (Fig. 8)"),
     "record": ("vgai.commands.record_cmd", "record every message of a run to MCAP"),
+    "recover": ("vgai.commands.recover_cmd",
+                "rewrite a cut or damaged MCAP recording into a complete file"),
     "replay": ("vgai.commands.replay_cmd",
                "republish an MCAP recording, or re-drive live agents and --check their actions"),
     "viz": ("vgai.commands.viz_cmd", "turn an MCAP recording into a Rerun .rrd (and a PNG)"),
@@ -43,6 +45,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
 class Parser(argparse.ArgumentParser):
     """A command's parser: boolean flags are ``--flag`` / ``--no-flag`` and also take the older
     ``--flag true|false`` (vgai.cli_config.normalize_bool_flags)."""
+
+    def error(self, message: str):  # noqa: D102 - argparse's hook
+        # one line, like every other input error (argparse would print the whole usage first)
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
     def parse_known_args(self, args=None, namespace=None):
         from vgai.cli_config import normalize_bool_flags

@@ -95,7 +95,7 @@ def add_config_args(parser: argparse.ArgumentParser, cls: type, skip: tuple[str,
         if str(f.type) == "bool":
             group.add_argument(flag(f.name), action=argparse.BooleanOptionalAction, **kw)
             continue
-        typ = {"int": int, "float": float}.get(str(f.type), str)
+        typ = {"int": integer, "float": float}.get(str(f.type), str)
         if f.name in choices:
             kw["choices"] = tuple(choices[f.name])
         group.add_argument(flag(f.name), type=typ, metavar=_metavar(f, kw.get("choices")), **kw)
@@ -309,6 +309,25 @@ def resolve_controller_args(args: argparse.Namespace, comm: str) -> None:
 DEFAULT_FOXGLOVE_PORT = 8765
 """Foxglove's default WebSocket port (``foxglove_live.DEFAULT_PORT``, repeated here so that
 building a parser imports no recording module; a test keeps the two equal)."""
+
+
+def integer(text: str) -> int:
+    """argparse type of the config's int fields: an integer, also written 1e8 or 1_000 (a
+    count like --n 1e8 then reaches the memory estimate instead of a type error); a value
+    with a fraction is refused."""
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    import math
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: use an integer, e.g. 100") from None
+    if not math.isfinite(v) or v != int(v):
+        raise argparse.ArgumentTypeError(f"{text!r}: use a whole number, e.g. 100")
+    return int(v)
 
 
 def tcp_port(text: str) -> int:
