@@ -1,4 +1,5 @@
-"""Independent tasks (evaluation seeds, experiment cells) on Ray, when asked.
+"""Independent tasks (evaluation seeds, experiment cells, training episodes, radio sweep rows)
+on Ray, when asked.
 
     vgai eval ... --workers 2                    # a local Ray runtime of 2 worker processes
     vgai eval ... --ray-address HOST:6379        # an existing cluster (or RAY_ADDRESS=...)
@@ -10,8 +11,14 @@ files every node can read, or through Ray's object store, never pickled per task
 serial path and any number of workers give the same results bit for bit, and ``run_tasks``
 returns them in the order of the inputs, whatever the order they complete in.
 
+One object every task needs (a round's learner weights) is ``shared``: put in the object
+store once per call, each node fetches it once, and a worker unpickles it once (``_shared``),
+not once per task.
+
 Faults: a task whose worker dies is retried (``MAX_RETRIES`` times; Ray resubmits it), so a
-killed worker costs its task's time, not the sweep. Progress is one bar over all tasks.
+killed worker costs its task's time, not the sweep. Progress is one bar over all tasks;
+``on_result`` sees each result as it completes (a sweep saves what is done, so a killed
+driver resumes where it stood).
 """
 
 from __future__ import annotations
@@ -51,11 +58,12 @@ class Cluster:
         return self.workers is not None or self.address is not None
 
 
-def add_cluster_args(p: argparse.ArgumentParser) -> None:
+def add_cluster_args(p: argparse.ArgumentParser, what: str | None = None) -> None:
+    """``--workers N`` / ``--ray-address HOST:PORT``; ``what``: the help of --workers."""
     g = p.add_argument_group("parallel (Ray)")
     g.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="run the independent tasks on a local Ray runtime of N workers "
-                        "(same results as serial, bit for bit)")
+                   help=what or "run the independent tasks on a local Ray runtime of N "
+                                "workers (same results as serial, bit for bit)")
     g.add_argument("--ray-address", default=None, metavar="HOST:PORT",
                    help="run them on this Ray cluster instead (default: $RAY_ADDRESS if set "
                         "and --workers is not)")
@@ -75,11 +83,16 @@ def cluster_from_args(args: argparse.Namespace) -> Cluster:
 
 @contextmanager
 def ray_runtime(cluster: Cluster) -> Iterator[Any]:
-    """``ray`` initialised for ``cluster`` (shut down at exit)."""
+    """``ray`` initialised for ``cluster`` (shut down at exit); inside another
+    ``ray_runtime`` block, that one's runtime (a training's rounds share one runtime, and its
+    workers keep their renderers)."""
     try:
         import ray
     except ImportError:
         raise ConfigError(INSTALL) from None
+    if ray.is_initialized():
+        yield ray
+        return
     # a task has one CPU: torch (Ray sets OMP_NUM_THREADS=1) and llvmpipe (raster in the
     # drawing thread: its default 2 raster threads per worker oversubscribe the cores)
     # keep to it
@@ -97,15 +110,46 @@ def ray_runtime(cluster: Cluster) -> Iterator[Any]:
         ray.shutdown()
 
 
-def run_tasks(fn: Callable[[T], R], items: Sequence[T], cluster: Cluster, label: str,
-              progress: bool | None = None, cpus: int = 1) -> list[R]:
-    """``[fn(x) for x in items]``, serially or as Ray tasks of ``cpus`` CPUs each (module
-    docstring)."""
+_NONE = object()
+_SHARED: dict[str, Any] = {}
+"""A worker's unpickled ``shared`` object of the last call it served, by object id."""
+
+
+def _shared(fn: Callable[..., R], x: Any, box: tuple[Any]) -> R:
+    """A task of ``run_tasks(..., shared=...)``: ``fn(x, shared)``, the shared object read
+    from the store once per worker. The ref travels inside a tuple so Ray does not resolve
+    (and unpickle) it for every task."""
+    import ray
+
+    ref = box[0]
+    if _SHARED.get("id") != ref.hex():
+        _SHARED.clear()  # the previous round's weights go
+        _SHARED.update(id=ref.hex(), value=ray.get(ref))
+    return fn(x, _SHARED["value"])
+
+
+def run_tasks(fn: Callable[..., R], items: Sequence[T], cluster: Cluster, label: str,
+              progress: bool | None = None, cpus: int = 1, shared: Any = _NONE,
+              on_result: Callable[[int, R], None] | None = None) -> list[R]:
+    """``[fn(x) for x in items]`` (``fn(x, shared)`` when ``shared`` is given), serially or
+    as Ray tasks of ``cpus`` CPUs each, in the order of ``items``; ``on_result(k, result)``
+    as each completes (module docstring)."""
+    extra = () if shared is _NONE else (shared,)
     if not cluster.enabled:
-        return [fn(x) for x in Progress(list(items), label, enabled=progress)]
+        out = []
+        for k, x in enumerate(Progress(list(items), label, enabled=progress)):
+            out.append(fn(x, *extra))
+            if on_result is not None:
+                on_result(k, out[-1])
+        return out
     with ray_runtime(cluster) as ray:
-        remote = ray.remote(num_cpus=cpus, max_retries=MAX_RETRIES)(fn)
-        refs = [remote.remote(x) for x in items]
+        if shared is _NONE:
+            remote = ray.remote(num_cpus=cpus, max_retries=MAX_RETRIES)(fn)
+            refs = [remote.remote(x) for x in items]
+        else:
+            remote = ray.remote(num_cpus=cpus, max_retries=MAX_RETRIES)(_shared)
+            box = (ray.put(shared),)
+            refs = [remote.remote(fn, x, box) for x in items]
         index = {r.hex(): k for k, r in enumerate(refs)}
         out: list[Any] = [None] * len(refs)
         bar = Progress([], label, total=len(refs), enabled=progress)
@@ -113,7 +157,10 @@ def run_tasks(fn: Callable[[T], R], items: Sequence[T], cluster: Cluster, label:
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
             for r in done:
-                out[index[r.hex()]] = ray.get(r)
+                k = index[r.hex()]
+                out[k] = ray.get(r)
+                if on_result is not None:
+                    on_result(k, out[k])
                 bar.advance()
         bar.finish()
         return out

@@ -8,6 +8,16 @@ Every step stores the visited state, the delivered graph, the expert's label on 
 Files: ``DIR/data/round{r}/ep{seed:06d}.npz`` (compressed), written atomically, so an interrupted
 generation resumes by skipping the episodes already on disk, and a rendered strip is never
 rendered twice (DAgger rounds and re-runs read it back).
+
+On Ray (``generate_round(..., cluster=...)``, ``vgai train --workers N``): one task per missing
+episode (``episode_task``). A worker rolls the episode out and writes its file itself, so the
+strips go from the worker to the data folder and never through the driver or the object store
+(on several nodes, ``--out`` must be on a shared file system, as for ``--ddp``); a task
+returns only the path. A DAgger round's learner (its policy module) is put in the object store
+once per round (``run_tasks(shared=...)``), each worker unpickles it once. An episode depends
+on its seed, the round's weights and the configs only, and is written under its seed's name,
+so the files, and the dataset stacked from them in seed order, are those of the serial loop
+bit for bit whatever order the tasks complete in (tests/train/test_cluster_data.py).
 """
 
 from __future__ import annotations
@@ -18,10 +28,12 @@ import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
 
+from vgai_train.cluster import Cluster, run_tasks
 from vgai_train.progress import Progress
 from vgai_world.core.config import FlockConfig
 from vgai_world.core.constants import U_MAX
@@ -82,7 +94,9 @@ def save_episode(path: Path, ep: Episode) -> None:
                                             "beta": ep.beta})))
     if ep.images is not None:
         arrays["images"] = ep.images
-    tmp = path.with_suffix(".tmp.npz")
+    # per-process name: a retried task (its first worker killed mid-write) or a straggling
+    # duplicate never writes into another's half-written file
+    tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
     # compressed: camera strips are mostly sky and ground (46 MB -> 4.6 MB per N = 50 episode
     # at 36 x 64, 2.5 s to write once, 0.8 s to read), so DAgger rounds and re-runs keep every
     # rendered strip on disk instead of re-rendering it
@@ -108,18 +122,98 @@ def round_seeds(data_seed: int, n_expert: int, n_dagger: int, rnd: int) -> list[
     return list(range(start, start + n_dagger))
 
 
+def episode_path(data_dir: Path, rnd: int, seed: int) -> Path:
+    return Path(data_dir) / f"round{rnd}" / f"ep{seed:06d}.npz"
+
+
 def generate_round(data_dir: Path, cfg: FlockConfig, seeds: list[int], rnd: int,
                    learner: Controller | None, beta: float, images: ImageSource | None,
-                   keep_images: bool) -> list[Path]:
-    """Collect the round's episodes not on disk yet; returns all of the round's files."""
-    paths = [data_dir / f"round{rnd}" / f"ep{s:06d}.npz" for s in seeds]
+                   keep_images: bool, cluster: Cluster | None = None,
+                   render: dict[str, Any] | None = None, threads: int | None = None
+                   ) -> list[Path]:
+    """Collect the round's episodes not on disk yet; returns all of the round's files.
+
+    With an enabled ``cluster``, one Ray task per missing episode (module docstring):
+    ``render`` (the run's resolved RenderConfig fields, None without images) and ``threads``
+    (torch's intra-op threads, as the serial loop runs with) let a worker build the same image
+    source and learner; ``learner`` must then be a ``LearnedController`` (or None)."""
+    paths = [episode_path(data_dir, rnd, s) for s in seeds]
     todo = [(s, p) for s, p in zip(seeds, paths, strict=True) if not p.exists()]
     if todo:
         who = "expert" if learner is None else f"DAgger beta={beta}"
         log.info("round %d: collecting %d/%d episodes (%s)", rnd, len(todo), len(seeds), who)
-        for s, p in Progress(todo, f"round {rnd} ({who})"):
-            save_episode(p, collect_episode(cfg, s, learner, beta, images, keep_images, rnd))
+        if cluster is not None and cluster.enabled:
+            spec = EpisodeSpec(str(data_dir), cfg.to_dict(), rnd, beta, render, keep_images,
+                               threads, None if learner is None else learner.arch,
+                               None if learner is None else learner.meta)
+            policy = None if learner is None else learner.policy
+            run_tasks(episode_task, [(spec, s) for s, _ in todo], cluster,
+                      f"round {rnd} ({who})", shared=policy)
+        else:
+            for s, p in Progress(todo, f"round {rnd} ({who})"):
+                save_episode(p, collect_episode(cfg, s, learner, beta, images, keep_images, rnd))
+        # what a writer killed mid-file left (its task was retried, or this rerun redid it)
+        for stale in paths[0].parent.glob("*.tmp.npz"):
+            stale.unlink(missing_ok=True)
     return paths
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """What a worker needs to collect a round's episodes like the serial loop: the data
+    folder, the flock config, the round, beta, the resolved render fields (None: no images),
+    torch's thread count, and for a DAgger round the learner's architecture and run meta
+    (its weights come as the call's shared object). Small and picklable."""
+
+    data_dir: str
+    cfg: dict[str, Any]
+    rnd: int
+    beta: float
+    render: dict[str, Any] | None
+    keep_images: bool
+    threads: int | None
+    arch: str | None = None
+    meta: dict[str, Any] | None = None
+
+    def key(self) -> str:
+        """What a worker's image source depends on (it keeps one across rounds)."""
+        return json.dumps([self.cfg, self.render], sort_keys=True)
+
+
+_WORKER: dict[str, Any] = {}
+"""A worker's image source, built for the last (flock, render) it served (its later episodes
+and rounds reuse it, as the serial loop reuses the run's)."""
+
+
+def episode_task(job: tuple[EpisodeSpec, int], policy: Any) -> str:
+    """One episode of a round, collected and written to its file (a Ray task of
+    ``generate_round``); returns the path. ``policy``: the round's learner weights (a
+    ``FlockPolicy``, shared by every task of the round), None for the expert round."""
+    from vgai_train.evaluate import torch_threads
+
+    spec, seed = job
+    cfg = FlockConfig.from_dict(spec.cfg)
+    images = None
+    if spec.render is not None:
+        if _WORKER.get("key") != spec.key():
+            old = _WORKER.pop("images", None)
+            if old is not None and hasattr(old, "close"):
+                old.close()
+            from vgai_train.trainer import image_source
+
+            _WORKER.update(key=spec.key(), images=image_source(cfg, spec.render))
+        images = _WORKER["images"]
+    learner = None
+    if policy is not None:
+        from vgai_agent.learned import LearnedController
+
+        learner = LearnedController(policy, spec.arch, cfg.gso, cfg.ts, spec.meta, cfg.u_gain,
+                                    cfg.u_limit)
+    path = episode_path(Path(spec.data_dir), spec.rnd, seed)
+    with torch_threads(spec.threads):
+        save_episode(path, collect_episode(cfg, seed, learner, spec.beta, images,
+                                           spec.keep_images, spec.rnd))
+    return str(path)
 
 
 @dataclass

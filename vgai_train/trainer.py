@@ -19,7 +19,7 @@ import logging
 import signal
 import threading
 import time
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -31,8 +31,9 @@ from vgai_agent.learned import LearnedController
 from vgai_agent.models.gnn import DAGNN, delayed_aggregation
 from vgai_agent.models.policy import FlockPolicy, build_policy, cpu_flags, stack_window
 from vgai_train import ddp
+from vgai_train.cluster import Cluster, ray_runtime
 from vgai_train.config import TrainConfig
-from vgai_train.data import Dataset, build_dataset, generate_round, round_seeds
+from vgai_train.data import Dataset, build_dataset, episode_path, generate_round, round_seeds
 from vgai_train.plotting import line_plot
 from vgai_world.core.config import ConfigError, FlockConfig
 
@@ -284,10 +285,13 @@ class TrainState:
 
 
 def train_run(out: Path, flock: FlockConfig, train: TrainConfig,
-              render: dict[str, Any] | None = None) -> dict[str, Any]:
+              render: dict[str, Any] | None = None, cluster: Cluster | None = None
+              ) -> dict[str, Any]:
     """Generate data, train all phases and score the result; resumes what ``out`` holds.
     Ctrl-C during training finishes the current update, saves the state and raises
-    KeyboardInterrupt: the same call then resumes there."""
+    KeyboardInterrupt: the same call then resumes there. ``cluster`` (enabled): each round's
+    episodes are collected as Ray tasks (``data.generate_round``), the same files as serially;
+    one Ray runtime serves all the rounds."""
     out = Path(out)
     torch.set_num_threads(train.threads)
     ranks = ddp.from_env()
@@ -295,6 +299,27 @@ def train_run(out: Path, flock: FlockConfig, train: TrainConfig,
     meta, images = _setup(out, flock, train, render, write=ranks.main)
     st, aux_scale = _init_state(out, train, meta)
     st.ranks = ranks
+    with ExitStack() as stack:
+        if ranks.main and cluster is not None and cluster.enabled and _missing(out, train):
+            # started once, not per round: the workers keep their renderers between rounds
+            stack.enter_context(ray_runtime(cluster))
+        else:
+            cluster = None
+        return _rounds(out, flock, train, meta, images, st, aux_scale, cluster)
+
+
+def _missing(out: Path, train: TrainConfig) -> bool:
+    """Whether some episode of the run is not on disk yet."""
+    return any(not episode_path(out / "data", rnd, s).exists()
+               for rnd in range(train.rounds + 1)
+               for s in round_seeds(train.data_seed, train.n_expert, train.n_dagger, rnd))
+
+
+def _rounds(out: Path, flock: FlockConfig, train: TrainConfig, meta: dict[str, Any],
+            images: Any, st: TrainState, aux_scale: torch.Tensor | None,
+            cluster: Cluster | None) -> dict[str, Any]:
+    """``train_run``'s rounds: each collects its episodes, then trains its phase."""
+    ranks = st.ranks
     paths: list[Path] = []
     for rnd in range(train.rounds + 1):
         seeds = round_seeds(train.data_seed, train.n_expert, train.n_dagger, rnd)
@@ -306,7 +331,8 @@ def train_run(out: Path, flock: FlockConfig, train: TrainConfig,
         new = None
         if ranks.main:  # the others read what it wrote (ddp)
             new = generate_round(out / "data", flock, seeds, rnd, learner, train.beta, images,
-                                 keep_images=train.vision)
+                                 keep_images=train.vision, cluster=cluster,
+                                 render=meta["render"], threads=train.threads)
         paths += ddp.broadcast(ranks, new)
         if st.phase > rnd:
             continue

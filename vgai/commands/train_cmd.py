@@ -11,6 +11,7 @@ seeds 1000, 1001, ...). Re-running the same command on the same DIR resumes an i
 
     vgai train --arch grnn --preset ci --out runs/ci_grnn_ddp --ddp 2       # 2 ranks, torchrun
     torchrun --nproc-per-node 2 -m vgai train --arch grnn --preset ci --out runs/x   # the same
+    vgai train --arch vis-grnn --preset paper --out runs/v --workers 2   # episodes as Ray tasks
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from vgai.cli_config import (
     config_values,
     print_config,
 )
+from vgai_train.cluster import add_cluster_args, cluster_from_args
 from vgai_train.config import ARCHS, PRESETS, TrainConfig, preset
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.render.render_config import RenderConfig
@@ -51,6 +53,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--eval", action=argparse.BooleanOptionalAction, default=True,
                    help="score the result on held-out seeds and print the summary table "
                         "(default; --no-eval skips it)")
+    add_cluster_args(p, what="collect each round's episodes (expert and DAgger) as Ray tasks "
+                             "on a local runtime of N workers (the same data and weights as "
+                             "serial, bit for bit)")
     add_config_file_args(p, ("flock", "train", "render"), ignore=("image_shape",))
     add_config_args(p, TrainConfig, defaults="the preset's",
                     title="TrainConfig ([train] section of --config; --arch is required "
@@ -104,6 +109,7 @@ def run(args: argparse.Namespace) -> int:
         print_config(flock, train, render=resolve_render(render) if train.vision else None)
         return 0
     check_out_dir(args.out, "--out")
+    cluster = cluster_from_args(args)
     if args.ddp is not None:
         if args.ddp < 1:
             raise ConfigError(f"--ddp {args.ddp}: give the number of ranks, at least 1")
@@ -124,7 +130,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     with RunLock(args.out):
         try:
-            res = train_run(args.out, flock, train, render)
+            res = train_run(args.out, flock, train, render, cluster=cluster)
         except KeyboardInterrupt:
             print(f"interrupted: rerun the same command to resume (state saved in {args.out})",
                   file=sys.stderr)
