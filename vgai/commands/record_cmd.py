@@ -21,6 +21,7 @@ import sys
 import threading
 from pathlib import Path
 
+from vgai.cli_config import non_negative_float, positive_float
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.core.constants import T_S
 from vgai_world.runtime.paths import check_out_file
@@ -29,6 +30,36 @@ from vgai_world.runtime.protocol import ProtocolError, check_run
 from vgai_world.runtime.transport import add_endpoint_args, endpoints_from_args, open_session
 
 log = logging.getLogger(__name__)
+
+MIN_CHUNK = 1024
+
+
+def chunk_bytes(text: str) -> int:
+    """argparse type: a chunk size in bytes, at least ``MIN_CHUNK``."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: give a number of bytes, e.g. 1048576"
+                                         ) from None
+    if v < MIN_CHUNK:
+        raise argparse.ArgumentTypeError(f"{text!r}: use at least {MIN_CHUNK} bytes")
+    return v
+
+
+def check_room(out: Path, chunk_size: int) -> None:
+    """ConfigError when the file system of ``out`` has no room for two chunks: a recorder
+    started there would stop at its first step (docs/RECORDING.md, "Nothing lost")."""
+    import shutil
+
+    base = out.absolute().parent
+    while not base.exists() and base != base.parent:
+        base = base.parent
+    free = shutil.disk_usage(base).free
+    if free < 2 * chunk_size:
+        raise ConfigError(f"--out {out}: only {free / 2**20:.2f} MiB free on its file system "
+                          f"({base}), less than two --chunk-size chunks "
+                          f"({2 * chunk_size / 2**20:.2f} MiB); free some space or record to "
+                          f"another disk")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -40,13 +71,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "published config is used when this is not given")
     p.add_argument("--compression", choices=("zstd", "lz4", "none"), default="zstd",
                    help="chunk compression (default zstd)")
-    p.add_argument("--chunk-size", type=int, default=1 << 20,
+    p.add_argument("--chunk-size", type=chunk_bytes, default=1 << 20,
                    help="bytes per MCAP chunk before compression (default 1 MiB)")
-    p.add_argument("--flush-every", type=float, default=0.5,
+    p.add_argument("--flush-every", type=positive_float, default=0.5,
                    help="seconds between chunk flushes, i.e. the most a crash can lose")
-    p.add_argument("--linger", type=float, default=0.5,
+    p.add_argument("--linger", type=non_negative_float, default=0.5,
                    help="quiet seconds to wait after the world's end message (default 0.5)")
-    p.add_argument("--timeout", type=float, default=None,
+    p.add_argument("--timeout", type=positive_float, default=None,
                    help="stop after this many seconds even if the run has not ended")
     p.add_argument("--ready-file", type=Path, default=None,
                    help="create this file once subscribed (a compose healthcheck waits on it); "
@@ -99,6 +130,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(str(e)) from None
     ts = float((cfg or {}).get("flock", cfg or {}).get("ts", T_S))
     check_out_file(out, "--out")
+    check_room(out, args.chunk_size)
     try:
         writer = RunWriter(out, args.run, ts, chunk_size=args.chunk_size,
                            compression=args.compression, flush_every_s=args.flush_every,
@@ -146,7 +178,7 @@ def run(args: argparse.Namespace) -> int:
         for s, h in old.items():
             signal.signal(s, h)
     missing = any(rep["received"].get(k, 0) < v for k, v in rep["expected"].items())
-    return 1 if missing else 0
+    return 1 if missing or reason == "disk full" else 0
 
 
 def _report(args: argparse.Namespace, out: Path, reason: str, rep: dict) -> None:

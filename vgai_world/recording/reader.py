@@ -63,6 +63,10 @@ class Recording:
     """Why reading stopped early or what was damaged ('' if the file is complete)."""
     lost: list[tuple[int, int]] = field(default_factory=list)
     """(first, last) log time in ns of every chunk that could not be decoded."""
+    schema_records: dict[int, Schema] = field(default_factory=dict, repr=False)
+    """The file's Schema records by id (what ``recover`` writes back)."""
+    channel_records: dict[int, Channel] = field(default_factory=dict, repr=False)
+    """The file's Channel records by id."""
 
     @property
     def config(self) -> dict[str, Any]:
@@ -74,8 +78,7 @@ class Recording:
 def iter_messages(path: Path | str, rec: Recording | None = None) -> Iterator[Recorded]:
     """Messages in file order; fills ``rec`` (metadata, channels, truncation, lost ranges)."""
     rec = rec if rec is not None else Recording(Path(path))
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, Channel] = {}
+    schemas, channels = rec.schema_records, rec.channel_records
     seen: set[tuple[int, int, int]] = set()  # chunks already read or given up (time, CRC)
     count, complete = 0, False
     from_summary: list[bool] = []
@@ -136,7 +139,8 @@ def iter_messages(path: Path | str, rec: Recording | None = None) -> Iterator[Re
             rec.problem = f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
             yield from _resume_from_index(f, rec, chunk, records, schemas, channels)
             log.warning("recording %s is truncated or damaged (%s): kept the %d messages of its "
-                        "readable chunks, the rest is lost", path, rec.problem, count)
+                        "readable chunks, the rest is lost; `vgai recover %s` rewrites it into "
+                        "a complete file", path, rec.problem, count, path)
     if complete:
         rec.truncated = False
 

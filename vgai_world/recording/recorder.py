@@ -25,7 +25,7 @@ from typing import Any
 
 import zenoh
 
-from vgai_world.recording.writer import CONFIG_SCHEMA, SUMMARY_SCHEMA, RunWriter
+from vgai_world.recording.writer import CONFIG_SCHEMA, SUMMARY_SCHEMA, DiskFull, RunWriter
 from vgai_world.runtime import protocol
 from vgai_world.runtime.declarations import undeclare_all
 
@@ -160,14 +160,22 @@ class Recorder:
                     break
                 wait = linger - quiet
             try:
-                item = self._q.get(timeout=min(wait, 0.1))
-            except queue.Empty:
-                self.writer.tick()  # idle: still push the open chunk to disk on time
-                continue
-            if item is None:
-                continue
-            self._handle(*item)
-        self._drain()
+                try:
+                    item = self._q.get(timeout=min(wait, 0.1))
+                except queue.Empty:
+                    self.writer.tick()  # idle: still push the open chunk to disk on time
+                    continue
+                if item is not None:
+                    self._handle(*item)
+            except DiskFull as e:
+                # one line, not a traceback: the file is valid as last committed
+                log.error("recorder: %s", e.strerror)
+                return "disk full"
+        try:
+            self._drain()
+        except DiskFull as e:
+            log.error("recorder: %s", e.strerror)
+            return "disk full"
         return reason
 
     def _drain(self) -> None:

@@ -16,6 +16,7 @@ from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 
 from vgai_world.recording import codec
+from vgai_world.recording.durable import CommittedFile, DiskFull
 from vgai_world.recording.foxglove import SCHEMAS as FOXGLOVE_SCHEMAS
 from vgai_world.recording.foxglove import FoxgloveChannels
 from vgai_world.runtime import protocol
@@ -98,10 +99,22 @@ class RunWriter:
         keep_old(self.path)  # never overwrite a recording: keep the old one beside it
         self.run = protocol.check_run(run)
         self.ts = ts
-        self._file = open(self.path, "wb")
+        # every commit leaves a complete MCAP on disk (durable.py): a SIGKILL or a full disk
+        # leaves a file stock readers open
+        self._file = CommittedFile(self.path)
         self._w = Writer(self._file, chunk_size=chunk_size,
                          compression=COMPRESSIONS[compression])
         self._w.start(profile=PROFILE, library="vgai")
+        self.failed: str | None = None
+        """Why writing stopped (a full disk), None while it goes on."""
+        self.committed: dict[str, int] = {}
+        """Message type -> the latest step of that type on disk (committed)."""
+        try:
+            self._file.commit()  # the header now: a full disk is refused before the run
+        except OSError:
+            self._file.close()
+            self.path.unlink(missing_ok=True)
+            raise
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         self._seq: dict[int, int] = {}
@@ -154,20 +167,43 @@ class RunWriter:
                 metadata=metadata or {})
         return self._channels[topic]
 
-    def _add(self, cid: int, topic: str, doc: dict[str, Any], log_time: int, publish_ns: int,
-             seq: int | None) -> None:
+    def _add(self, cid: int, topic: str, doc: dict[str, Any] | bytes, log_time: int,
+             publish_ns: int, seq: int | None) -> None:
         if seq is None:
             seq = self._seq.get(cid, 0)
         self._seq[cid] = seq + 1
-        self._w.add_message(channel_id=cid, log_time=log_time,
-                            data=json.dumps(doc, separators=(",", ":")).encode(),
+        data = doc if isinstance(doc, bytes) else json.dumps(doc, separators=(",", ":")).encode()
+        before = self._file.pending
+        self._w.add_message(channel_id=cid, log_time=log_time, data=data,
                             publish_time=publish_ns, sequence=seq & 0xFFFFFFFF)
         self.counts[topic] = self.counts.get(topic, 0) + 1
         self._last_log_time = max(self._last_log_time, log_time)
+        if self._file.pending > before:  # mcap closed a chunk, this message in it: on disk now
+            self._commit()
+
+    def _commit(self) -> None:
+        """Commit what mcap has written (whole chunks); on a full disk stop for good with
+        DiskFull, whose message says which steps the file holds."""
+        try:
+            self._file.commit()
+        except DiskFull as e:
+            self._fail(e)
+        self.committed = dict(self.latest)
+
+    def _fail(self, e: DiskFull) -> None:
+        at = max(self.latest.values(), default=-1)
+        last = self.committed.get("state")
+        held = f"steps 0..{last}" if last is not None else "no complete step"
+        self.failed = (f"disk full after step {at}; the file holds {held} ({e.strerror}) and "
+                       f"stays readable; recording stopped")
+        raise DiskFull(e.errno, self.failed) from None
 
     # ----------------------------------------------------------------------------------- write
     def write(self, key: str, payload: bytes, publish_ns: int, seq: int | None = None) -> str:
-        """Record one Zenoh sample; returns its message type, or 'malformed'."""
+        """Record one Zenoh sample; returns its message type, or 'malformed' (DiskFull when
+        the disk is full; nothing more is written then)."""
+        if self.failed is not None:
+            return "dropped"
         try:
             env = protocol.decode(payload)
         except protocol.ProtocolError as e:
@@ -198,6 +234,8 @@ class RunWriter:
         import base64
         import hashlib
 
+        if self.failed is not None:
+            return "dropped"
         payload = bytes(payload)
         self.malformed += 1
         log.warning("malformed payload on %s (%s); kept in the recording", key, reason[:200])
@@ -215,6 +253,8 @@ class RunWriter:
     def write_doc(self, topic: str, schema_name: str, schema: dict[str, Any],
                   doc: dict[str, Any], log_time: int | None = None) -> None:
         """Record a document of the recorder's own (e.g. its end-of-run summary)."""
+        if self.failed is not None:
+            return
         cid = self._channel(topic, schema_name, schema)
         now = time.time_ns()
         lt = self._log_time_now(now) if log_time is None else log_time
@@ -224,20 +264,22 @@ class RunWriter:
                    publish_ns: int, log_time: int | None = None) -> None:
         """Record a sample whose payload is already a JSON document (e.g. world/config);
         ``log_time`` defaults to 0 (``sim``) or ``publish_ns`` (``wall``)."""
+        if self.failed is not None:
+            return
         if log_time is None:
             log_time = 0 if self.log_time_mode == "sim" else int(publish_ns)
         cid = self._channel(topic, schema_name, schema)
-        self._w.add_message(channel_id=cid, log_time=log_time, data=bytes(data),
-                            publish_time=publish_ns, sequence=self._seq.get(cid, 0))
-        self._seq[cid] = self._seq.get(cid, 0) + 1
-        self.counts[topic] = self.counts.get(topic, 0) + 1
+        last = self._last_log_time  # a config sent before the run must not move the clock
+        self._add(cid, topic, bytes(data), log_time, publish_ns, None)
+        self._last_log_time = last
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """One MCAP metadata record (values converted with ``str``)."""
-        self._w.add_metadata(name, {k: str(v) for k, v in data.items()})
+        if self.failed is None:
+            self._w.add_metadata(name, {k: str(v) for k, v in data.items()})
 
     def _maybe_flush(self) -> None:
-        if time.monotonic() - self._last_flush >= self._flush_every:
+        if self.failed is None and time.monotonic() - self._last_flush >= self._flush_every:
             self.flush()
 
     def tick(self) -> None:
@@ -245,21 +287,43 @@ class RunWriter:
         self._maybe_flush()
 
     def flush(self) -> None:
-        """Close the chunk in progress and push it to the file (a crash keeps it)."""
-        self._w.flush()
+        """Close the chunk in progress and commit it to the file (a crash keeps it)."""
+        if self.failed is not None:
+            return
+        try:
+            self._w.flush()  # mcap's flush ends with the stream's flush: our commit
+        except DiskFull as e:
+            self._fail(e)
+        self.committed = dict(self.latest)
         self._last_flush = time.monotonic()
 
     def close(self) -> None:
-        """Finish the file: last chunk, indexes, summary, footer. Idempotent."""
+        """Finish the file: last chunk, indexes, summary, footer. Idempotent. After a full
+        disk the file keeps its provisional end (readable, no summary)."""
         if self._closed:
             return
         self._closed = True
         try:
-            self._w.finish()
+            if self.failed is None:
+                self._finish()
         finally:
             self._file.close()
         log.info("recording finished: %s (%d messages on %d channels)", self.path,
                  sum(self.counts.values()), len(self.counts))
+
+    def _finish(self) -> None:
+        try:
+            self.flush()  # the last chunk first, so a summary that does not fit loses only itself
+        except DiskFull as e:
+            log.error("recorder: %s", e.strerror)
+            return
+        self._w.finish()
+        try:
+            self._file.finish()
+        except DiskFull:
+            log.warning("recording %s: no room left for its summary; the file is complete "
+                        "without one (stock readers read it front to back; `vgai record "
+                        "--recover %s` adds it where there is room)", self.path, self.path)
 
     def __enter__(self) -> RunWriter:
         return self
@@ -268,4 +332,5 @@ class RunWriter:
         self.close()
 
 
-__all__ = ["COMPRESSIONS", "CONFIG_SCHEMA", "LOG_TIMES", "PROFILE", "RunWriter", "sim_time_ns"]
+__all__ = ["COMPRESSIONS", "CONFIG_SCHEMA", "DiskFull", "LOG_TIMES", "PROFILE", "RunWriter",
+           "sim_time_ns"]
