@@ -30,7 +30,7 @@ def main() -> None:
     ap.add_argument("table", choices=[t for t, v in E.TABLES.items() if not v.render_param])
     ap.add_argument("comm")
     ap.add_argument("value", type=float, help="the column's value, e.g. 2 for K - 1 = 2")
-    ap.add_argument("row", choices=E.LEARNED_ROWS)
+    ap.add_argument("row", choices=E.learned_rows())
     ap.add_argument("--seed", type=int, default=1, help="training seed (the tables use 0)")
     ap.add_argument("--dynamics", choices=DYNAMICS, default="paper")
     ap.add_argument("--budget", type=int, default=500)

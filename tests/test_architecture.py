@@ -135,9 +135,8 @@ def test_module_map_lists_exactly_the_modules_on_disk() -> None:
     assert listed - on_disk == set(), "docs/ARCHITECTURE.md lists modules that do not exist"
 
 
-KNOWN_CYCLES = [
+KNOWN_CYCLES: list[set[str]] = [
     # issue 33's circles still to cut, each a strongly connected set of modules of one package
-    {"vgai_train.experiments", "vgai_train.image_tables"},
 ]
 """Import cycles that exist today. The list only shrinks: a new cycle, or a known one that
 grows, fails the test; cutting one fails it too until its entry goes."""

@@ -40,8 +40,11 @@ def toy(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
 
 def test_a_toy_architecture_runs_end_to_end_through_the_registry(toy: str, tmp_path: Path
                                                                  ) -> None:
+    from vgai_train.experiments import learned_rows, row_name
+
     assert toy in learned_names() and toy in known_controllers()
     assert not is_vision(toy) and architecture(toy).gnn == "grnn"
+    assert toy in learned_rows() and row_name(toy) == "Toy GRNN"  # its table row
     ckpt = untrained_checkpoint(toy, tmp_path / "ckpt")  # TrainConfig takes the new arch
     cfg = FlockConfig(n=4, steps=5)
     ctrl = make_controller(toy, cfg, checkpoint=ckpt)

@@ -96,7 +96,7 @@ def test_a_shipped_cell_is_found_without_its_run_and_keeps_its_scores(tmp_path, 
 
 def test_image_tables_use_shipped_weights_and_name_what_they_lack(tmp_path, monkeypatch):
     from vgai_train.experiments import to_markdown
-    from vgai_train.image_tables import recipe
+    from vgai_train.experiments.image_tables import recipe
 
     cells = Runner("paper", tmp_path, 500, [1000], dry_run=True).run(TABLES["VIII"])
     assert {c.source for c in cells if c.row.startswith("vis-")} == {
@@ -173,7 +173,7 @@ def test_a_table_ix_cell_ships_and_is_found_without_its_run(tmp_path, monkeypatc
     is the other tables' and is skipped here)."""
     import shutil
 
-    from vgai_train.image_tables import recipe, run_key
+    from vgai_train.experiments.image_tables import recipe, run_key
 
     zoo = tmp_path / "zoo"
     zoo.mkdir()
@@ -231,15 +231,16 @@ def test_a_table_ix_cell_this_call_trains_is_not_listed_as_still_to_train(tmp_pa
 
 def test_the_image_condition_is_part_of_the_evaluation_cache_key():
     from vgai_agent import zoo
-    from vgai_train.experiments import _eval_key, column_flock
+    from vgai_train.experiments import column_flock
+    from vgai_train.experiments.eval_cache import eval_key
 
     ck = str(zoo.shipped()["vis-grnn-disk"])
     flock = column_flock(TABLES["VIII"], "paper", "disk", "noise")
-    plain = _eval_key(flock, "vis-grnn", ck, [1000])
-    assert plain == _eval_key(flock, "vis-grnn", ck, [1000], {})  # old keys stay valid
-    assert plain != _eval_key(flock, "vis-grnn", ck, [1000], {"degrade": "noise"})
-    assert _eval_key(flock, "vis-grnn", ck, [1000], {"env": "mountain"}) != \
-        _eval_key(flock, "vis-grnn", ck, [1000], {"degrade": "noise"})
+    plain = eval_key(flock, "vis-grnn", ck, [1000])
+    assert plain == eval_key(flock, "vis-grnn", ck, [1000], {})  # old keys stay valid
+    assert plain != eval_key(flock, "vis-grnn", ck, [1000], {"degrade": "noise"})
+    assert eval_key(flock, "vis-grnn", ck, [1000], {"env": "mountain"}) != \
+        eval_key(flock, "vis-grnn", ck, [1000], {"degrade": "noise"})
 
 
 def test_a_vision_cell_renders_as_its_rows_shipped_checkpoint():

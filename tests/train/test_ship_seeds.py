@@ -56,14 +56,14 @@ def test_seed_runs_must_be_one_recipe_and_validation_must_not_touch_the_test_see
 def test_scores_a_table_cached_for_the_same_weights_are_reused(tmp_path):
     """A table's evaluation cache entry for these weights, config and seeds is read, not
     recomputed (here a planted score shows it was used); the other run is evaluated."""
-    from vgai_train.experiments import _eval_key
+    from vgai_train.experiments.eval_cache import eval_key
     from vgai_world.core.config import FlockConfig
 
     a, b = _train(tmp_path / "s0"), _train(tmp_path / "s1", "--seed", "1")
     cfg = FlockConfig.from_dict(json.loads((a / "config.json").read_text())["flock"])
     cache = tmp_path / "eval"
     cache.mkdir()
-    (cache / f"{_eval_key(cfg, 'dagnn', str(a), TEST)}.json").write_text(
+    (cache / f"{eval_key(cfg, 'dagnn', str(a), TEST)}.json").write_text(
         json.dumps({"aggregate": {"normalized_mean": 123.0}}))
     _, rec = select_seed([a, b], TEST, cache=cache)
     _, fresh = select_seed([a, b], TEST)

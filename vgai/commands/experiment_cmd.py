@@ -43,7 +43,7 @@ log = logging.getLogger(__name__)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from vgai_train.experiments import LEARNED_ROWS, ROW_NAMES, TABLES
+    from vgai_train.experiments import TABLES, learned_rows, row_names
 
     p.add_argument("table", choices=tuple(TABLES), help="the paper's table (Roman numeral)")
     p.add_argument("--dynamics", choices=DYNAMICS, default="paper",
@@ -65,7 +65,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--comm", default=None,
                    help="comma list of link models to run (default: every one the table has)")
     p.add_argument("--rows", default=None,
-                   help=f"comma list of rows ({', '.join(ROW_NAMES)}; default all)")
+                   help=f"comma list of rows ({', '.join(row_names())}; default all)")
     p.add_argument("--columns", default=None,
                    help="comma list of the table's columns to run, by value (e.g. 2 for "
                         "v_init = 2, 1,2 for R = 1.0 and 2.0; default all); the table written "
@@ -98,7 +98,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="train and evaluate nothing: show what exists and what would be trained")
     p.add_argument("--out", type=Path, default=Path("runs/experiments"),
                    help="root of the runs, the evaluation cache and the tables")
-    p.set_defaults(_learned=LEARNED_ROWS)
+    p.set_defaults(_learned=learned_rows())
 
 
 def _list(text: str | None, known, what: str) -> list[str] | None:
@@ -113,7 +113,7 @@ def _list(text: str | None, known, what: str) -> list[str] | None:
 
 def run(args: argparse.Namespace) -> int:
     from vgai_train.cluster import cluster_from_args
-    from vgai_train.experiments import ROW_NAMES, TABLES, Runner, to_json, to_markdown
+    from vgai_train.experiments import TABLES, Runner, row_names, to_json, to_markdown
     from vgai_train.trainer import VALIDATION_SEEDS
 
     if not args.dry_run:
@@ -126,7 +126,7 @@ def run(args: argparse.Namespace) -> int:
     if table.render_param and (args.train_seeds != [0] or args.recipe != "paper"):
         raise ConfigError(f"Table {table.name} trains one seed (0) of the paper recipe per "
                           f"cell: drop --train-seeds and --recipe (Tables II-VII take them)")
-    rows = _list(args.rows, tuple(ROW_NAMES), "rows")
+    rows = _list(args.rows, tuple(row_names()), "rows")
     comms = _list(args.comm, table.comms, "comm")
     # a vision row trains only with --train-vision (Table IX's rows train as their arch)
     train_rows = (["dagnn", "grnn"] if args.train else []) + (

@@ -32,11 +32,17 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from vgai_train.config import TrainConfig, preset
-from vgai_train.experiments import relative_path, ship_cell
+from vgai_train.experiments.cell_runs import CellRuns
+from vgai_train.experiments.cells import Cell, budget_of, cell_configs, column_flock, relative_path
+from vgai_train.experiments.columns import Column
+from vgai_train.experiments.rows import CNN_FROM
+from vgai_train.experiments.shipped import card_result, ship_cell, shipped_cell
+from vgai_train.experiments.tables import Table
 from vgai_world.core.config import FlockConfig
 
 log = logging.getLogger(__name__)
@@ -59,11 +65,9 @@ GNN warm start) is DroNet-specific: the detector's features are fixed box statis
 
 
 def _cnn_from(row: str) -> str | None:
-    """The row whose CNN a Table IX cell starts from (``experiments.CNN_FROM``), for the
-    learned front-ends only: the detector's box features are fixed and need no warm start, and
-    the DroNet CNN + DAGNN is the shipped privileged recipe, which learns from scratch."""
-    from vgai_train.experiments import CNN_FROM
-
+    """The row whose CNN a Table IX cell starts from (``rows.CNN_FROM``), for the learned
+    front-ends only: the detector's box features are fixed and need no warm start, and the
+    DroNet CNN + DAGNN is the shipped privileged recipe, which learns from scratch."""
     return CNN_FROM.get(row) if ROW_RECIPES[row][0] == "vgg" else None
 
 
@@ -155,65 +159,56 @@ def train_command(flock: FlockConfig, train: TrainConfig, render: dict[str, Any]
     return f"vgai train {' '.join(flags)} --out {out}"
 
 
-def run_image_table(runner: Any, table: Any) -> list:
-    """Every cell of an image-condition table (``Table.render_param`` set) for ``runner``
-    (a ``vgai_train.experiments.Runner``): weights as the module docstring says, evaluated
-    per column under its rendering condition."""
-    from vgai_agent import zoo
-    from vgai_train.experiments import Cell, _budget_of, card_result, column_flock
+class ImageCells:
+    """``TableCells`` of an image-condition table (``Table.render_param`` set) for ``runs``:
+    weights as the module docstring says, evaluated per column under its rendering
+    condition; the reference rows' cells scored once per link model (``start``)."""
 
-    cells: list = []
-    comms = [c for c in table.comms if runner.comms is None or c in runner.comms]
-    rows = [r for r in table.rows if runner.rows is None or r in runner.rows]
-    for comm in comms:
-        state = _state_cells(runner, table, comm, [r for r in rows if r in STATE_ROWS])
-        for j, value in enumerate(table.values):
-            flock = column_flock(table, runner.dynamics, comm, value)
-            render = table.render(value)
-            col: dict[str, Cell] = {}
-            ctrls: dict[str, Path | None] = {}
-            arch_of: dict[str, str] = {}
-            cards: dict[str, dict[str, Any]] = {}
-            for row in rows:
-                cell = Cell(row, comm, value, paper=table.paper[comm][row][j])
-                col[row] = cell
-                if row in STATE_ROWS:  # the same scored cell in every column
-                    col[row] = dataclasses.replace(state[row], value=value, paper=cell.paper)
-                    continue
-                ckpt, cell.source, cell.budget, cell.command = _weights(
-                    runner, table, row, comm, value)
-                cell.checkpoint = str(ckpt) if ckpt else None
-                if ckpt is None:
-                    continue
-                if _cnn_from(row) and cell.source.startswith(("trained", "shipped cell")):
-                    cell.cnn_from = zoo.read_config(ckpt)["train"].get("init_cnn") or None
-                arch_of[row] = ROW_RECIPES.get(row, ("", row))[1]
-                card = card_result(ckpt, flock, runner.seeds) if not render else None
-                if card is not None:
-                    cards[row] = card
-                    cell.source += " (its card's evaluation)"
-                else:
-                    ctrls[row] = ckpt
-            got = runner.evaluate_column(flock, ctrls, render=render, arch_of=arch_of)
-            got.update(cards)
-            for cell in col.values():
-                if cell.row not in STATE_ROWS:
-                    cell.ours = got.get(cell.row)
-                if cell.ours is None and cell.budget is None and cell.checkpoint:
-                    cell.budget = _budget_of(Path(cell.checkpoint))
-                cells.append(cell)
-    return cells
+    def __init__(self, runs: CellRuns, table: Table) -> None:
+        self.runs, self.table = runs, table
+        self.state: dict[str, Cell] = {}
+
+    def start(self, comm: str, rows: Sequence[str]) -> None:
+        self.state = _state_cells(self.runs, self.table, comm,
+                                  [r for r in rows if r in STATE_ROWS])
+
+    def cell(self, column: Column, row: str, comm: str, j: int, value: float | str) -> Cell:
+        from vgai_agent import zoo
+
+        runs, table = self.runs, self.table
+        cell = Cell(row, comm, value, paper=table.paper[comm][row][j])
+        if row in STATE_ROWS:  # the same scored cell in every column
+            return dataclasses.replace(self.state[row], value=value, paper=cell.paper)
+        ckpt, cell.source, cell.budget, cell.command = _weights(runs, table, row, comm, value)
+        cell.checkpoint = str(ckpt) if ckpt else None
+        if ckpt is None:
+            return cell
+        if _cnn_from(row) and cell.source.startswith(("trained", "shipped cell")):
+            cell.cnn_from = zoo.read_config(ckpt)["train"].get("init_cnn") or None
+        column.arch_of[row] = ROW_RECIPES.get(row, ("", row))[1]
+        card = card_result(ckpt, column.flock, runs.seeds) if not column.render else None
+        if card is not None:
+            column.cards[row] = card
+            cell.source += " (its card's evaluation)"
+        else:
+            column.ctrls[row] = ckpt
+        return cell
+
+    def finish(self, cell: Cell, got: dict[str, dict[str, Any]]) -> None:
+        if cell.row not in STATE_ROWS:
+            cell.ours = got.get(cell.row)
+        if cell.ours is None and cell.budget is None and cell.checkpoint:
+            cell.budget = budget_of(Path(cell.checkpoint))
 
 
-def _state_cells(runner: Any, table: Any, comm: str, rows: list[str]) -> dict[str, Any]:
+def _state_cells(runner: CellRuns, table: Table, comm: str, rows: list[str]
+                 ) -> dict[str, Cell]:
     """The reference rows' cells (``STATE_ROWS``), scored once: the setting's default cell of
-    each (``Runner.weights``, as Tables II-VII find or train it), evaluated without
+    each (``CellRuns.weights``, as Tables II-VII find or train it), evaluated without
     rendering in the config every column of an image table shares."""
-    from vgai_train.experiments import Cell, cell_configs, column_flock
-
     value = table.values[0]
     flock = column_flock(table, runner.dynamics, comm, value)
-    out: dict[str, Any] = {}
+    out: dict[str, Cell] = {}
     ctrls: dict[str, Path | None] = {}
     for row in rows:
         cell = out[row] = Cell(row, comm, value)
@@ -232,12 +227,10 @@ def _state_cells(runner: Any, table: Any, comm: str, rows: list[str]) -> dict[st
     return out
 
 
-def _weights(runner: Any, table: Any, row: str, comm: str, value: Any,
+def _weights(runner: CellRuns, table: Table, row: str, comm: str, value: Any,
              budget: int | None = None) -> tuple[Path | None, str, int | None, str | None]:
     """(checkpoint, source, budget, command that would train it) of one cell, trained (where
     the runner may) at ``budget`` updates per phase, by default the runner's."""
-    from vgai_train.experiments import _budget_of, shipped_cell
-
     budget = budget or runner.budget
 
     if row in table.fixed:  # Table VIII: the shipped checkpoint, whatever the column
@@ -247,7 +240,7 @@ def _weights(runner: Any, table: Any, row: str, comm: str, value: Any,
             why = (f"not shipped for this setting ({name} is trained in another)"
                    if _shipped(name) else f"not shipped ({name})")
             return None, why, None, None
-        return ckpt, f"shipped {name}", _budget_of(ckpt), None
+        return ckpt, f"shipped {name}", budget_of(ckpt), None
     flock, train, render = recipe(row, comm, value, runner.dynamics, budget)
     warm = _cnn_from(row)
     if warm:  # that row's weights, trained first where allowed
@@ -260,7 +253,7 @@ def _weights(runner: Any, table: Any, row: str, comm: str, value: Any,
     cnn, arch = ROW_RECIPES[row]
     ckpt = _shipped(f"{arch}-{comm}", runner.dynamics) if cnn == "dronet" else None
     if ckpt is not None and value == "plain":
-        return ckpt, f"shipped {ckpt.name}", _budget_of(ckpt), None
+        return ckpt, f"shipped {ckpt.name}", budget_of(ckpt), None
     cell = shipped_cell(runner.dynamics, run.name)
     if cell is not None:
         return cell, f"shipped cell {run.name}", train.updates, None
@@ -270,7 +263,7 @@ def _weights(runner: Any, table: Any, row: str, comm: str, value: Any,
     if ckpt is not None and arch not in runner.train_rows:
         # no run trained in this environment: the plain-trained weights, tested here
         return ckpt, f"shipped {ckpt.name}, trained on plain (transfer)", \
-            _budget_of(ckpt), command
+            budget_of(ckpt), command
     if arch not in runner.train_rows:
         return None, "not trained (budget)", None, command
     if runner.dry_run:
@@ -279,7 +272,7 @@ def _weights(runner: Any, table: Any, row: str, comm: str, value: Any,
     return (*_ship(runner, run), train.updates, None)
 
 
-def _ship(runner: Any, run: Path) -> tuple[Path, str]:
+def _ship(runner: CellRuns, run: Path) -> tuple[Path, str]:
     """(weights, source) of a finished run: where the runner ships (``--ship``, cells of at
     most 2 MiB) its copy in the zoo's cells, else the run; the evaluation cache is keyed by
     the weights' hash, so both score the same."""
@@ -291,5 +284,5 @@ def _ship(runner: Any, run: Path) -> tuple[Path, str]:
     return run, f"trained {run}"
 
 
-__all__ = ["RECIPE_BASE", "ROW_RECIPES", "STATE_ROWS", "recipe", "run_image_table", "run_key",
+__all__ = ["RECIPE_BASE", "ROW_RECIPES", "STATE_ROWS", "ImageCells", "recipe", "run_key",
            "train_command"]
