@@ -5,6 +5,7 @@
     python bench/radio_experiments.py --seeds 1000:1003 --controllers vis-grnn-disk,vis-dagnn-disk \
         --levels loss=0,0.3,0.5 --levels delay=1,3,5 --out runs/radio_exp_vis
     python bench/radio_experiments.py --merge runs/radio_exp,runs/radio_exp_vis --out docs/figures
+    python bench/radio_experiments.py ... --workers 2            # rows as Ray tasks, same numbers
 
 Controllers are ``vgai eval`` names: ``local``, a shipped checkpoint's name (``dagnn-disk``,
 ``vis-grnn-disk``, ...: ``vgai_agent.zoo``), an architecture (its shipped ``-<comm>``
@@ -38,11 +39,17 @@ where message contents matter (delays: old states; quantization: rounded values)
 the same step loop as the distributed runtime (tests/runtime/test_link_models_runtime.py).
 The clean level of each sweep (p = 0, d = 1, ...) is the same run, computed once per driver.
 
+``--workers N`` (or ``--ray-address HOST:PORT``) computes the rows as Ray tasks, one per row (a
+controller at one level on every seed; ``row_task``): a worker builds the controllers, renderers
+and expert references once and keeps them for its later rows, a clean level another row's
+clean run gives is copied from it as the serial cache does, so results.json holds the serial
+numbers in the serial order (tests/app/test_radio_experiments.py).
+
 Writes ``results.json`` after every row (a rerun with the same ``--out`` resumes, skipping the
-rows it has), ``tables.md`` and ``radio_costs.png`` (one panel per impairment, one line per
-controller and quantization, log-scale cost). ``--merge`` combines the results of several
-``--out`` folders (e.g. perfect-state controllers on 20 seeds, vision ones on fewer; every
-column says its seed count when they differ).
+rows it has, serially or on Ray), ``tables.md`` and ``radio_costs.png`` (one panel per
+impairment, one line per controller and quantization, log-scale cost). ``--merge`` combines
+the results of several ``--out`` folders (e.g. perfect-state controllers on 20 seeds, vision
+ones on fewer; every column says its seed count when they differ).
 """
 
 from __future__ import annotations
@@ -64,6 +71,7 @@ sys.path.insert(0, str(ROOT))
 
 from vgai.cli_config import parse_seeds  # noqa: E402
 from vgai_agent.quantize import SCHEMES, QuantizedAgent  # noqa: E402
+from vgai_train.cluster import add_cluster_args, cluster_from_args, run_tasks  # noqa: E402
 from vgai_world.core.config import FlockConfig  # noqa: E402
 from vgai_world.core.cost import velocity_spread  # noqa: E402
 from vgai_world.core.init import InitialState, sample_initial_state  # noqa: E402
@@ -203,6 +211,97 @@ def row_key(r: dict) -> tuple:
     return (r["sweep"], float(r["value"]), r["controller"], r.get("quant", "none"))
 
 
+@dataclass(frozen=True)
+class SweepSpec:
+    """What a worker needs to compute rows like the serial loop: the controllers' spec, the
+    flock size and length, torch's threads and the seeds. Small and picklable."""
+
+    controllers: str
+    n: int
+    steps: int
+    threads: int
+    seeds: tuple[int, ...]
+
+
+class Sweep:
+    """Controllers, their renderers, the seeds' initial states and expert references, built
+    once per process (the driver's serial loop, or a worker's tasks), and the clean runs
+    computed so far (shared between sweeps of the same driver)."""
+
+    def __init__(self, spec: SweepSpec) -> None:
+        from vgai_world.core.expert import CentralizedController
+        from vgai_world.core.rollout import rollout
+
+        self.spec = spec
+        self.base = base = FlockConfig(n=spec.n, steps=spec.steps)
+        self.ctrls = make_controllers(spec.controllers, base)
+        self.sources = {label: image_source_for(c, base) for label, c in self.ctrls.items()}
+        expert = CentralizedController(base.rho, base.potential)
+        self.inits = {s: sample_initial_state(base, s) for s in spec.seeds}
+        self.ref = {s: rollout(base, expert, seed=s, init=self.inits[s]) for s in spec.seeds}
+        self.clean: dict[tuple, tuple[float, dict]] = {}  # (label, bus, quant, seed) -> run
+
+    def row(self, sweep: str, value: Any, quant: str, label: str) -> dict:
+        """One row: the controller at one impairment level on every seed."""
+        base, seeds = self.base, list(self.spec.seeds)
+        ctrl, t_row = self.ctrls[label], time.perf_counter()
+        norm, extra = [], []
+        for s in seeds:
+            lv = level(sweep, value, base, s, quant)
+            ck = (label, lv.bus, quant, s)
+            if CLEAN[sweep] is not None and value == CLEAN[sweep] and ck in self.clean:
+                n_s, info = self.clean[ck]
+            else:
+                traj, info = run_level(lv, ctrl, s, self.inits[s], self.sources[label])
+                n_s = subset_cost(traj, lv.survivors) / subset_cost(self.ref[s], lv.survivors)
+                reach = traj.graph.counts()[1:].sum()
+                info["delivered_fraction"] = float(traj.heard.counts()[1:].sum()
+                                                   / max(reach, 1))
+                if CLEAN[sweep] is not None and value == CLEAN[sweep] and sweep != "dropout":
+                    self.clean[ck] = (n_s, info)
+            norm.append(n_s)
+            extra.append(info)
+        return {"sweep": sweep, "value": value, "controller": label, "quant": quant,
+                "seeds": seeds, "per_seed": norm,
+                "normalized_mean": float(np.mean(norm)), "normalized_std": float(np.std(norm)),
+                "delivered_fraction": float(np.mean([e["delivered_fraction"] for e in extra])),
+                "bytes_per_agent_step": float(np.mean([e["bytes_per_agent_step"]
+                                                       for e in extra])),
+                "driver": "bus" if level(sweep, value, base, seeds[0], quant).bus
+                else "rollout", "wall_s": round(time.perf_counter() - t_row, 1)}
+
+    def close(self) -> None:
+        for src in self.sources.values():
+            if src is not None and hasattr(src, "close"):
+                src.close()
+
+
+def row_task(job: tuple[SweepSpec, str, Any, str, str]) -> dict:
+    """One row as a Ray task (``--workers``): the worker builds its ``Sweep`` once for the
+    spec and reuses it for its later rows."""
+    import torch
+
+    from vgai_train.cluster import worker_memo
+
+    spec, *point = job
+    torch.set_num_threads(spec.threads)
+    return worker_memo("radio_sweep", spec, lambda: Sweep(spec)).row(*point)
+
+
+def clean_twin(todo: list[tuple], k: int, base: FlockConfig, seed: int) -> int | None:
+    """The earlier job of ``todo`` whose clean run job ``k`` reuses (the same controller,
+    driver and quantization at a perfect radio), as the serial loop's cache does; else None."""
+    sweep, value, quant, label = todo[k]
+    if CLEAN[sweep] is None or value != CLEAN[sweep]:
+        return None
+    bus = level(sweep, value, base, seed, quant).bus
+    for j, (sw, v, q, lab) in enumerate(todo[:k]):
+        if (sw != "dropout" and CLEAN[sw] is not None and v == CLEAN[sw] and (lab, q) ==
+                (label, quant) and level(sw, v, base, seed, q).bus == bus):
+            return j
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--controllers", default="local,dagnn-disk,grnn-disk",
@@ -220,25 +319,23 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=ROOT / "runs" / "radio_exp")
     p.add_argument("--merge", default="", help="comma list of --out folders to combine into "
                    "--out's tables.md and radio_costs.png (runs nothing)")
+    add_cluster_args(p, what="compute the rows (one controller at one level, all seeds) as "
+                             "Ray tasks on a local runtime of N workers (the serial numbers)")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
     if args.merge:
         return merge([Path(d) for d in args.merge.split(",") if d], args.out)
+    cluster = cluster_from_args(args)
     import torch
 
-    from vgai_world.core.expert import CentralizedController
-    from vgai_world.core.rollout import rollout
-
     torch.set_num_threads(args.threads)
+    spec = SweepSpec(args.controllers, args.n, args.steps, args.threads, tuple(args.seeds))
     base = FlockConfig(n=args.n, steps=args.steps)
-    ctrls = make_controllers(args.controllers, base)
-    sources = {label: image_source_for(c, base) for label, c in ctrls.items()}
-    expert = CentralizedController(base.rho, base.potential)
     sweeps = [s for s in args.sweeps.split(",") if s]
     levels = {s: SWEEPS[s] for s in sweeps} | parse_levels(args.levels)
     quants = [q for q in args.quant.split(",") if q]
-    inits = {s: sample_initial_state(base, s) for s in args.seeds}
-    ref = {s: rollout(base, expert, seed=s, init=inits[s]) for s in args.seeds}
+    labels = [item.partition("=")[0] for item in
+              filter(None, (s.strip() for s in args.controllers.split(",")))]
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / "results.json"
     results: dict = {"n": args.n, "steps": args.steps, "rows": []}
@@ -247,49 +344,60 @@ def main(argv: list[str] | None = None) -> int:
         if (old.get("n"), old.get("steps")) == (args.n, args.steps):
             results["rows"] = old.get("rows", [])
     done = {row_key(r): r for r in results["rows"]}
-    clean: dict[tuple, tuple[float, dict]] = {}  # (label, bus, quant, seed) -> clean run
     t0 = time.perf_counter()
+
+    def point_key(t: tuple) -> tuple:
+        sw, v, q, label = t
+        return (sw, float(v), label, q)
+
     todo = [(sw, v, q, label) for sw in sweeps for v in levels[sw]
-            for q in (quants if sw in QUANT_SWEEPS else ["none"]) for label in ctrls]
-    for k, (sweep, value, quant, label) in enumerate(todo):
-        key = (sweep, float(value), label, quant)
-        if key in done and done[key]["seeds"] == list(args.seeds):
-            continue
-        ctrl, t_row = ctrls[label], time.perf_counter()
-        norm, extra = [], []
-        for s in args.seeds:
-            lv = level(sweep, value, base, s, quant)
-            ck = (label, lv.bus, quant, s)
-            if CLEAN[sweep] is not None and value == CLEAN[sweep] and ck in clean:
-                n_s, info = clean[ck]
-            else:
-                traj, info = run_level(lv, ctrl, s, inits[s], sources[label])
-                n_s = subset_cost(traj, lv.survivors) / subset_cost(ref[s], lv.survivors)
-                reach = traj.graph.counts()[1:].sum()
-                info["delivered_fraction"] = float(traj.heard.counts()[1:].sum()
-                                                   / max(reach, 1))
-                if CLEAN[sweep] is not None and value == CLEAN[sweep] and sweep != "dropout":
-                    clean[ck] = (n_s, info)
-            norm.append(n_s)
-            extra.append(info)
-        row = {"sweep": sweep, "value": value, "controller": label, "quant": quant,
-               "seeds": list(args.seeds), "per_seed": norm,
-               "normalized_mean": float(np.mean(norm)), "normalized_std": float(np.std(norm)),
-               "delivered_fraction": float(np.mean([e["delivered_fraction"] for e in extra])),
-               "bytes_per_agent_step": float(np.mean([e["bytes_per_agent_step"]
-                                                      for e in extra])),
-               "driver": "bus" if level(sweep, value, base, args.seeds[0], quant).bus
-               else "rollout", "wall_s": round(time.perf_counter() - t_row, 1)}
+            for q in (quants if sw in QUANT_SWEEPS else ["none"]) for label in labels]
+    # a resumed sweep skips the rows it has for these seeds, serially or on Ray
+    todo = [t for t in todo if not (point_key(t) in done
+                                    and done[point_key(t)]["seeds"] == list(args.seeds))]
+    sweep = Sweep(spec) if todo and not cluster.enabled else None
+
+    def save(k: int, row: dict) -> None:
+        key = row_key(row)
         results["rows"] = [r for r in results["rows"] if row_key(r) != key] + [row]
         path.write_text(json.dumps(results, indent=1))
+        sw, value, quant, label = todo[k]
         log.info("[%d/%d] %s=%s%s %s: %.3f +- %.3f, delivered %.2f, %.0f B/agent/step "
-                 "(%.0f s, %.0f s in all)", k + 1, len(todo), sweep, value,
+                 "(%.0f s, %.0f s in all)", k + 1, len(todo), sw, value,
                  "" if quant == "none" else f" {quant}", label, row["normalized_mean"],
                  row["normalized_std"], row["delivered_fraction"],
                  row["bytes_per_agent_step"], row["wall_s"], time.perf_counter() - t0)
-    for src in sources.values():
-        if src is not None and hasattr(src, "close"):
-            src.close()
+
+    if sweep is not None:
+        for k, point in enumerate(todo):
+            save(k, sweep.row(*point))
+        sweep.close()
+    elif todo:
+        twins = {k: clean_twin(todo, k, base, args.seeds[0]) for k in range(len(todo))}
+        jobs = [k for k, j in twins.items() if j is None]
+        copies = {j: [k for k, t in twins.items() if t == j] for j in jobs}
+        computed: dict[int, dict] = {}
+
+        def done_job(i: int, row: dict) -> None:
+            k = jobs[i]
+            computed[k] = row
+            save(k, row)
+            for c in copies[k]:  # the clean run, shared: as the serial loop's cache does
+                sw, value, _, _ = todo[c]
+                computed[c] = dict(row, sweep=sw, value=value, wall_s=0.0)
+                save(c, computed[c])
+
+        if __name__ != "__main__":  # loaded by file path (tests): no worker can import it
+            import ray.cloudpickle
+
+            ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
+        run_tasks(row_task, [(spec, *todo[k]) for k in jobs], cluster, "radio sweep",
+                  on_result=done_job)
+        # the serial loop's row order: the rows kept from before, then todo's
+        fresh = {row_key(computed[k]) for k in computed}
+        results["rows"] = [r for r in results["rows"] if row_key(r) not in fresh] + \
+            [computed[k] for k in range(len(todo))]
+        path.write_text(json.dumps(results, indent=1))
     (args.out / "tables.md").write_text(tables(results["rows"]))
     plot(results["rows"], args.out / "radio_costs.png")
     print(tables(results["rows"]))

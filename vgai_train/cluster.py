@@ -128,6 +128,24 @@ def _shared(fn: Callable[..., R], x: Any, box: tuple[Any]) -> R:
     return fn(x, _SHARED["value"])
 
 
+_MEMO: dict[str, tuple[Any, Any]] = {}
+
+
+def worker_memo(name: str, key: Any, build: Callable[[], T]) -> T:
+    """``build()`` once per process for the latest ``key`` under ``name`` (a task's
+    controllers and renderers, reused by the worker's later tasks of the same sweep); the
+    value it replaces is closed if it has ``close``. Kept here, in an importable module,
+    because a task function pickled by value (a script's) gets fresh globals."""
+    old = _MEMO.get(name)
+    if old is not None and old[0] == key:
+        return old[1]
+    if old is not None and hasattr(old[1], "close"):
+        old[1].close()
+    value = build()
+    _MEMO[name] = (key, value)
+    return value
+
+
 def run_tasks(fn: Callable[..., R], items: Sequence[T], cluster: Cluster, label: str,
               progress: bool | None = None, cpus: int = 1, shared: Any = _NONE,
               on_result: Callable[[int, R], None] | None = None) -> list[R]:
@@ -167,4 +185,4 @@ def run_tasks(fn: Callable[..., R], items: Sequence[T], cluster: Cluster, label:
 
 
 __all__ = ["INSTALL", "MAX_RETRIES", "Cluster", "add_cluster_args", "cluster_from_args",
-           "ray_runtime", "run_tasks"]
+           "ray_runtime", "run_tasks", "worker_memo"]
