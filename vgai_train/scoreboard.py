@@ -22,12 +22,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from vgai_train.experiments.rows import REFERENCE_ROW, sees_images
 from vgai_world.core.config import ConfigError
 
 TOLERANCE = 0.15
 """The issue's bar: a cell 'matches' the paper within 15 % above its number, or below it."""
-VISION_PREFIXES = ("vis-", "vgg-", "det-")
-"""Rows whose controllers see camera images (Table IX's front-ends included)."""
 ROMAN = ("II", "III", "IV", "V", "VI", "VII", "VIII", "IX")
 
 
@@ -63,9 +62,9 @@ class Line:
 
 def kind_of(row: str) -> str | None:
     """'vision', 'state', or None for the rows the board leaves out."""
-    if row.startswith(VISION_PREFIXES):
+    if sees_images(row):  # Table IX's front-ends included
         return "vision"
-    return None if row == "local" else "state"
+    return None if row == REFERENCE_ROW else "state"
 
 
 def count(docs: Iterable[dict[str, Any]]) -> list[Line]:

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pytest
 
+from vgai_agent.architectures import is_vision
 from vgai_train.experiments import TABLES, Runner, cell_configs, cell_key, shipped_match
 
 
@@ -99,7 +100,7 @@ def test_image_tables_use_shipped_weights_and_name_what_they_lack(tmp_path, monk
     from vgai_train.experiments.image_tables import recipe
 
     cells = Runner("paper", tmp_path, 500, [1000], dry_run=True).run(TABLES["VIII"])
-    assert {c.source for c in cells if c.row.startswith("vis-")} == {
+    assert {c.source for c in cells if is_vision(c.row)} == {
         "shipped vis-dagnn-disk", "shipped vis-grnn-disk"}
     assert {c.source for c in cells if c.row == "grnn"} == {"shipped grnn-disk"}
     assert [c.value for c in cells if c.row == "vis-grnn"] == list(TABLES["VIII"].values)
@@ -334,7 +335,7 @@ def test_paper_trained_vision_checkpoints_do_not_stand_in_for_the_published_code
     while that setting's perfect-state cells are found as Tables II-VII find them."""
     viii = Runner("published-code", tmp_path, 500, [1000], dry_run=True).run(TABLES["VIII"])
     for c in viii:
-        if c.row.startswith("vis-"):
+        if is_vision(c.row):
             assert c.checkpoint is None and "not shipped for this setting" in c.source
     grnn = {c.source for c in viii if c.row == "grnn"}
     assert grnn == {"shipped cell disk-grnn-u500"}

@@ -7,6 +7,7 @@ import json
 import pytest
 
 from vgai.cli import main
+from vgai_train.experiments import sees_images
 from vgai_train.scoreboard import count, load, to_markdown
 from vgai_world.core.config import ConfigError
 
@@ -60,7 +61,7 @@ def test_the_shipped_tables_count_every_vision_cell_with_a_paper_number():
 
     docs = load(Path("docs/experiments/paper"))
     want = sum(1 for d in docs for c in d["cells"]
-               if c["row"].startswith(("vis-", "vgg-", "det-")) and c["ours"]
+               if sees_images(c["row"]) and c["ours"]
                and isinstance(c["paper"], int | float))
     got = sum(ln.cells for ln in count(docs) if ln.kind == "vision")
     assert got == want > 50

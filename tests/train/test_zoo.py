@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from vgai_agent import zoo
+from vgai_agent.architectures import is_vision
 from vgai_agent.registry import make_controller
 from vgai_train.evaluate import evaluate
 from vgai_train.ship import machine
@@ -105,7 +106,7 @@ def test_trained_differently_names_the_settings():
                      "render.width: trained 64, now 128"]
 
 
-VISION = sorted(n for n in SHIPPED if _card(n)["arch"].startswith("vis-"))
+VISION = sorted(n for n in SHIPPED if is_vision(_card(n)["arch"]))
 
 
 @pytest.mark.skipif(not VISION, reason="no vision checkpoint shipped")

@@ -43,7 +43,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="checkpoint DIR of a learned controller (repeat, in the order the learned "
                         "controllers are listed)")
     p.add_argument("--seeds", type=parse_seeds, default=parse_seeds("0:20"),
-                   help="START:STOP or a comma list (default 0:20)")
+                   help="START:STOP or a comma list (default 0:20: the seeds training draws "
+                        "its episodes from, which a trained controller has seen; the held-out "
+                        "test seeds of the tables and cards are 1000:1020, validation 900:920)")
     p.add_argument("--save", type=Path, default=None, help="write trajectory .npz files here")
     p.add_argument("--images", action=argparse.BooleanOptionalAction, default=False,
                    help="with --save, store each step's rendered camera strips (uint8, compressed)")

@@ -49,7 +49,7 @@ from vgai_train.experiments.cells import (
 )
 from vgai_train.experiments.eval_cache import cached_score, weights_hash
 from vgai_train.experiments.report import to_json, to_markdown
-from vgai_train.experiments.rows import CNN_FROM, learned_rows, row_name, row_names
+from vgai_train.experiments.rows import CNN_FROM, learned_rows, row_name, row_names, sees_images
 from vgai_train.experiments.runner import Runner
 from vgai_train.experiments.shipped import (
     CELLS_DIR,
@@ -64,5 +64,6 @@ from vgai_train.experiments.tables import TABLES, Table
 __all__ = ["ARCH_TRAIN", "CELLS_DIR", "CNN_FROM", "SHIP_LIMIT", "TABLES", "Cell", "CellRuns",
            "Runner", "Table", "TrainJob", "cached_score", "card_result", "cell_configs",
            "cell_key", "column_flock", "combine_seeds", "learned_rows", "relative_path",
-           "row_name", "row_names", "ship_cell", "shipped_cell", "shipped_match", "to_json",
-           "to_markdown", "train_task", "vision_render", "weights_hash"]
+           "row_name", "row_names", "sees_images", "ship_cell", "shipped_cell",
+           "shipped_match", "to_json", "to_markdown", "train_task", "vision_render",
+           "weights_hash"]

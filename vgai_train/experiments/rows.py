@@ -3,7 +3,7 @@ row's cell starts from."""
 
 from __future__ import annotations
 
-from vgai_agent.architectures import architecture, learned_names
+from vgai_agent.architectures import architecture, is_vision, learned_names
 
 REFERENCE_ROW = "local"
 """The position-based controller: the row every table has that needs no training."""
@@ -26,6 +26,12 @@ def row_names() -> dict[str, str]:
     return {REFERENCE_ROW: "Position-based", **learned, **FRONTEND_ROWS}
 
 
+def sees_images(row: str) -> bool:
+    """True for a row whose controller sees camera strips: a vision architecture's, or one of
+    Table IX's other front-ends."""
+    return is_vision(row) or row in FRONTEND_ROWS
+
+
 def row_name(row: str) -> str:
     """The name of ``row`` in the tables."""
     return row_names()[row]
@@ -44,4 +50,4 @@ deviation, named in the cell's config (``init_cnn``)."""
 
 
 __all__ = ["CNN_FROM", "FRONTEND_ROWS", "REFERENCE_ROW", "learned_rows", "row_name",
-           "row_names"]
+           "row_names", "sees_images"]
