@@ -546,7 +546,8 @@ def test_replay_check_reproduces_a_recurrent_vision_controller(topology, tmp_pat
 
 
 def test_a_recorder_killed_mid_run_leaves_a_readable_file(topology, tmp_path):
-    """kill -9 (no chance to finish): the chunks flushed so far read back, with a warning."""
+    """kill -9 (no chance to finish): the chunks committed so far read back, and the file is
+    a valid MCAP (its provisional end, recording.durable), not a truncated one."""
     import signal
 
     from vgai_world.core.config import FlockConfig
@@ -573,11 +574,11 @@ def test_a_recorder_killed_mid_run_leaves_a_readable_file(topology, tmp_path):
     rec.wait(timeout=10)
     assert world.wait(timeout=120) == 0  # the run itself does not depend on the recorder
     data = load_run(out)
-    assert data.recording.truncated and 0 < len(data.steps) < cfg.steps
+    assert not data.recording.truncated and 0 < len(data.steps) < cfg.steps
     full, _ = Trajectory.load(tmp_path / "world" / "trajectory.npz")
     np.testing.assert_array_equal(data.positions, full.positions[:len(data.steps)])
     r = vgai("viz", str(out), "--out", str(tmp_path / "crash.rrd"))
-    assert r.returncode == 0 and "truncated" in r.stdout, r.stderr
+    assert r.returncode == 0 and "truncated" not in r.stdout, r.stderr
 
 
 def test_replay_keeps_the_recorded_pace_scaled_by_speed(recorded, topology):

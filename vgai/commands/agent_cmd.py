@@ -74,6 +74,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--profile", type=Path, default=None, metavar="JSON",
                    help="write where this host's time went (ms per lockstep round of each "
                         "phase, AgentHost.profile) to this file when the run ends")
+    p.add_argument("--counters", type=Path, default=None, metavar="JSON",
+                   help="write this host's final counters (inputs malformed, stale, rejected, "
+                        "duplicate; policy_error) to this file when it stops (vgai swarm sums "
+                        "them into its summary)")
     p.add_argument("--newest-only", action=argparse.BooleanOptionalAction, default=False,
                    help="act on the newest complete step only, skipping any backlog (the "
                         "world's --realtime mode; vgai swarm --realtime passes it)")
@@ -90,8 +94,9 @@ def run(args: argparse.Namespace) -> int:
 
     if args.quiet:
         logging.getLogger().setLevel(logging.WARNING)
-    if args.profile is not None:
-        check_out_file(args.profile, "--profile")
+    for opt in ("profile", "counters"):
+        if getattr(args, opt) is not None:
+            check_out_file(getattr(args, opt), f"--{opt}")
     from_world = args.config is not None and str(args.config) == "world"
     if from_world:
         args.config = None
@@ -229,4 +234,6 @@ def _serve(session, args: argparse.Namespace, policies, stop: threading.Event, n
             catch_stop_signals(stop)  # the run is over: leave it cleanly, then hold
     finally:
         host.__exit__(None, None, None)
+        if args.counters is not None:  # after the host stopped: nothing more is counted
+            args.counters.write_text(json.dumps(host.counters) + "\n")
     return 0 if host.stop_reason.startswith("world finished") else 1

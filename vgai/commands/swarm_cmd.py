@@ -210,6 +210,19 @@ def run(args: argparse.Namespace) -> int:
         # what hostile or broken peers cause: shown even at 0, so a clean run says so
         print(f"  refused: duplicate {c['duplicate']}  rejected {c['rejected']}  stray "
               f"{c['stray']}  policy error {c['policy_error']}  world overruns {c['overruns']}")
+        from vgai_agent.node import HOST_COUNTERS
+
+        hc = doc["host_counters"]
+        print("  hosts refused: " + "  ".join(f"{k.replace('_', ' ')} {hc.get(k, 0)}"
+                                              for k in HOST_COUNTERS))
+        shown = {"steps", "sent", "delivered", "dropped_loss", "dropped_budget", "late",
+                 "absent", "malformed", "stale", "duplicate", "rejected", "stray",
+                 "policy_error", "overruns"}
+        if cfg.link_model.enabled:
+            shown |= {"dropped_collided", "sender_down", "receiver_down", "in_flight",
+                      "delivered_late", "dropped_stale"}
+        if rest := [k for k in c if k not in shown]:  # every counter is shown somewhere
+            print("  other counters: " + "  ".join(f"{k} {c[k]}" for k in rest))
         if cfg.link_model.enabled:
             print(f"  link models: collided {c['dropped_collided']}  sender down "
                   f"{c['sender_down']}  receiver down {c['receiver_down']}  in flight "
@@ -324,9 +337,24 @@ def _commands(args: argparse.Namespace, cfg: FlockConfig, rcfg: RuntimeConfig, o
                                    vectorize=None if getattr(args, "vectorize", True) else False,
                                    ids=f"{block.start}:{block.stop}", connect_timeout=wait,
                                    credentials=None if secrets is None else secrets.host(block),
-                                   profile=_host_profile(out, block) if profiled else None)
+                                   profile=_host_profile(out, block) if profiled else None,
+                                   counters=_host_counters(out, block))
                       for block in host_blocks(cfg.n, hosts)]
     return cmds
+
+
+def _host_counters(out: Path, block: range) -> Path:
+    return out / f"counters-host-{block.start}-{block.stop}.json"
+
+
+def host_counter_sums(out: Path, n: int, hosts: int) -> dict[str, int]:
+    """Every host's final counters summed (a host that died wrote none: left out)."""
+    total: dict[str, int] = {}
+    for b in host_blocks(n, hosts):
+        if (p := _host_counters(out, b)).is_file():
+            for k, v in json.loads(p.read_text()).items():
+                total[k] = total.get(k, 0) + int(v)
+    return total
 
 
 def _host_profile(out: Path, block: range) -> Path:
@@ -488,6 +516,7 @@ def _report(args: argparse.Namespace, cfg: FlockConfig, out: Path, wall: float,
            "run": summary["runtime"]["run"], "cost": traj.cost, "expert_cost": expert.cost,
            "normalized_cost": traj.cost / expert.cost if expert.cost > 0 else float("nan"),
            "final_spread": traj.final_spread, "counters": summary["counters"],
+           "host_counters": host_counter_sums(out, cfg.n, hosts),
            "steps_per_s": summary["steps_per_s"], "step_ms_mean": summary["step_ms_mean"],
            "relay_ms_mean": summary["relay_ms_mean"], "obs_ms_mean": summary["obs_ms_mean"],
            "wait_ms_mean": summary["wait_ms_mean"],

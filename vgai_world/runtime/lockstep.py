@@ -100,6 +100,8 @@ class Lockstep:
         self.actions: dict[int, np.ndarray] = {}
         self.outboxes: dict[int, np.ndarray] = {}
         self.quiet = QuietLog(log)
+        self.last_rx = time.monotonic()
+        """monotonic() of the last action, outbox or reply sample taken (``drain``)."""
 
     def declare(self, session: zenoh.Session) -> list:
         """Subscribe to the run's actions, outboxes (per agent and in host replies) and agents'
@@ -151,15 +153,18 @@ class Lockstep:
             self.cv.notify_all()
 
     def on_action(self, sample: zenoh.Sample) -> None:
+        self.last_rx = time.monotonic()
         self._store((self.actions, "action", [self._accept(sample, "action", P.decode_action)]))
 
     def on_outbox(self, sample: zenoh.Sample) -> None:
+        self.last_rx = time.monotonic()
         self._store((self.outboxes, "outbox",
                      [self._accept(sample, "outbox", P.decode_outbox)]))
 
     def on_host_reply(self, sample: zenoh.Sample) -> None:
         """A ``host/<h>/reply`` pair: its outboxes and actions, kept under one lock and one
         wake-up of the step loop."""
+        self.last_rx = time.monotonic()
         key = str(sample.key_expr)
         try:
             ids = set(P.host_ids(P.parse_host_key(key, self.run, "reply")[0]))
@@ -288,6 +293,20 @@ class Lockstep:
                             deadline, sorted(late))
             self.open = False
             return dict(self.actions), dict(self.outboxes), set(self.alive)
+
+    def drain(self, quiet: float = 0.25, limit: float = 5.0) -> bool:
+        """Wait until no sample has arrived for ``quiet`` seconds (at most ``limit``): what
+        peers sent before the end, a flood's backlog in this process's receive path included,
+        is then counted. Zenoh cannot say what is still in flight from another process, so
+        silence is the sign; False if the traffic did not stop within ``limit``."""
+        t_end = time.monotonic() + limit
+        while (left := quiet - (time.monotonic() - self.last_rx)) > 0:
+            if time.monotonic() + left > t_end:
+                log.warning("traffic on run %s did not stop within %g s of the end; the end "
+                            "counters are those of then", self.run, limit)
+                return False
+            time.sleep(left)  # pacing: the condition is re-checked against last_rx
+        return True
 
     def finish(self, t_end: int) -> None:
         """The run is over at ``t_end``: every later reply is stale."""

@@ -397,6 +397,10 @@ class WorldNode:
     def _finish(self, ep: Episode, times: dict[str, np.ndarray]) -> WorldResult:
         T = self.cfg.steps
         self.lockstep.finish(T)
+        # the counters go out in ``end`` and are final: first take the backlog that peers
+        # (hostile ones included) sent before it, or a flood would be under-counted
+        self.lockstep.drain()
+        self.lockstep.quiet.flush(T)
         with self._cv:
             self.counters.update(ep.radio.counters.as_dict())
             counters = dict(self.counters)
