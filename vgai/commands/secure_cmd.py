@@ -30,6 +30,18 @@ from vgai_world.runtime.protocol import ProtocolError, check_run
 from vgai_world.runtime.security import OBSERVERS, run_principals, write_run_secrets
 
 
+def positive_bytes(text: str) -> int:
+    """argparse type: a byte count >= 64 KiB (Zenoh's batch size: below it nothing works)."""
+    try:
+        v = int(float(text))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: give a number of bytes, e.g. 67108864"
+                                         ) from None
+    if v < 1 << 16:
+        raise argparse.ArgumentTypeError(f"{text!r}: use at least 65536 bytes")
+    return v
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("action", choices=("init",), help="init: write the run's files")
     p.add_argument("--run", required=True, help="the run id (the world's --run)")
@@ -63,6 +75,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--agents-owner", default=None, metavar="UID:GID",
                    help="chown the agent hosts' files to UID:GID instead (agents running as "
                         "another user then cannot read the world's credentials)")
+    p.add_argument("--max-message-size", type=positive_bytes, default=None, metavar="BYTES",
+                   help="the largest message the router reassembles, any key (default 64 MiB; "
+                        "Zenoh's own is 1 GiB); per-key bounds come from the protocol")
     p.add_argument("--ready-file", type=Path, default=None, metavar="FILE",
                    help="create this file once every file is written (a compose healthcheck "
                         "waits on it); a stale one is removed first, and it goes on exit")
@@ -116,7 +131,8 @@ def run(args: argparse.Namespace) -> int:
     files = write_run_secrets(args.out, args.run, principals, router_path=args.router_path,
                               owner=_owner(args.owner),
                               agents_owner=_owner(args.agents_owner, "--agents-owner"),
-                              ros2_endpoint=args.ros2_endpoint)
+                              ros2_endpoint=args.ros2_endpoint,
+                              max_message_size=args.max_message_size)
     print(f"run {args.run}: router: vgai router --acl {files.router_config}")
     for p in principals:
         what = ("any agent" if p.role == "agents" and p.agents is None else

@@ -254,7 +254,8 @@ def write_run_secrets(out: Path, run: str, principals: Sequence[Principal],
                       router_path: Path | None = None,
                       owner: tuple[int, int] | None = None,
                       agents_owner: tuple[int, int] | None = None,
-                      ros2_endpoint: str = "tcp/127.0.0.1:7447") -> RunSecrets:
+                      ros2_endpoint: str = "tcp/127.0.0.1:7447",
+                      max_message_size: int | None = None) -> RunSecrets:
     """Generate every principal's password and write the run's files under ``out`` (module
     docstring). ``router_path``: where the router will find its directory (e.g. a container's
     mount point; default ``out/router``), written into its config as the dictionary's path.
@@ -263,7 +264,11 @@ def write_run_secrets(out: Path, run: str, principals: Sequence[Principal],
     instead (default ``owner``), so that agents running as another user cannot read the
     world's or the observers' credentials. Files of an earlier call are replaced: old
     passwords stop working. With a ``ros2`` principal, ``ros2/zenoh_session.json5`` connects
-    ROS 2 tools to ``ros2_endpoint`` with its credentials."""
+    ROS 2 tools to ``ros2_endpoint`` with its credentials. The router's config also bounds
+    message sizes at its edge (``edge_limits``: per key, and ``max_message_size`` bytes, default
+    ``edge_limits.MAX_MESSAGE_BYTES``, for any message)."""
+    from vgai_world.runtime.edge_limits import MAX_MESSAGE_BYTES, router_limits
+
     P.check_run(run)
     names = [p.name for p in principals]
     if len(set(names)) != len(names) or "router" in names:
@@ -278,8 +283,12 @@ def write_run_secrets(out: Path, run: str, principals: Sequence[Principal],
         passwords = {p.name: secrets.token_urlsafe(24) for p in principals}
         _private_file(router / USERS, "".join(f"{u}:{pw}\n" for u, pw in passwords.items()))
         users_seen = (Path(router_path) if router_path is not None else router.resolve()) / USERS
+        hosts = [p.agents for p in principals if p.role == "agents" and p.agents is not None]
+        limits = router_limits(run, hosts, max_message_size or MAX_MESSAGE_BYTES)
         config = {"access_control": access_control(run, principals),
-                  "transport": {"auth": {"usrpwd": {"dictionary_file": str(users_seen)}}}}
+                  "low_pass_filter": limits["low_pass_filter"],
+                  "transport": {"auth": {"usrpwd": {"dictionary_file": str(users_seen)}},
+                                **limits["transport"]}}
         _private_file(router / ROUTER_CONFIG, json.dumps(config, indent=1) + "\n")
         creds = {}
         ros2_session = None

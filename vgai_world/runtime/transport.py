@@ -156,6 +156,14 @@ def zenoh_config(ep: Endpoints) -> zenoh.Config:
         conf.insert_json5("connect/timeout_ms", json.dumps(int(ep.connect_timeout * 1000)))
         conf.insert_json5("connect/retry", json.dumps(
             {"period_init_ms": 50, "period_max_ms": 500, "period_increase_factor": 2}))
+    if ep.mode in ("router", "peer") and ep.acl is None:
+        # no run's file to bound message sizes: the per-agent bounds of every run
+        from vgai_world.runtime.edge_limits import router_limits
+
+        limits = router_limits("*")
+        conf.insert_json5("low_pass_filter", json.dumps(limits["low_pass_filter"]))
+        conf.insert_json5("transport/link/rx/max_message_size",
+                          json.dumps(limits["transport"]["link"]["rx"]["max_message_size"]))
     if ep.mode == "peer":
         conf.insert_json5("scouting/gossip/enabled", "false")
     if ep.credentials is not None:
