@@ -90,7 +90,7 @@ def test_swarm_summary_shows_every_counter():
         "world overruns", "overruns")
     for name in COUNTERS:
         if name in ("dropped_collided", "sender_down", "receiver_down", "in_flight",
-                    "delivered_late", "dropped_stale"):
+                    "delivered_late", "dropped_stale", "lost_in_flight"):
             continue  # shown on the link-model line, printed when link models are on
         assert f"{name} " in words or name in ("steps", "dropped_loss", "dropped_budget"), name
     hosts = next(ln for ln in out.stdout.splitlines() if "hosts refused:" in ln)

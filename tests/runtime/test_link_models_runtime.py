@@ -9,6 +9,7 @@ import pytest
 
 from vgai_agent.local import LocalController
 from vgai_world.core.bus import run_agents
+from vgai_world.core.links.ns3.backend import available as ns3_available
 from vgai_world.core.rollout import rollout
 from vgai_world.runtime.protocol import LinkStatus
 
@@ -26,10 +27,20 @@ MODELS = {
     "failures": ({"failures": {"dropouts": [{"agents": [1], "start": 8}],
                                "silences": [{"start": 4, "stop": 9, "agents": [4]}]}},
                  "sender_down", LinkStatus.SENDER_DOWN),
+    # ns-3 802.11a at -35 dBm: the ~1 m flock sits at the preamble-detection edge, so frames are
+    # lost (and some collide); no frame waits past its step
+    "ns3-wifi": ({"ns3": {"enabled": True, "wifi": {"tx_power_dbm": -35.0}}}, "dropped_loss",
+                 LinkStatus.LOST),
+    # ns-3 802.15.4: six 250 kbit/s frames and their CSMA/CA backoffs overflow a 10 ms step, so
+    # frames wait in the MAC queue and arrive steps late (or never)
+    "ns3-lrwpan": ({"ns3": {"enabled": True, "profile": "lrwpan"}}, "delivered_late",
+                   LinkStatus.IN_FLIGHT),
 }
+NEEDS_NS3 = pytest.mark.skipif(not ns3_available(), reason="ns-3 not installed (vgai[ns3])")
 
 
-@pytest.mark.parametrize("model", list(MODELS))
+@pytest.mark.parametrize("model", [pytest.param(m, marks=NEEDS_NS3) if m.startswith("ns3")
+                                   else m for m in MODELS])
 def test_link_model_same_links_and_trajectory_in_every_driver(swarm, model):
     links, counter, code = MODELS[model]
     seed, n, steps = 4, 6, 25
@@ -47,7 +58,8 @@ def test_link_model_same_links_and_trajectory_in_every_driver(swarm, model):
     assert (bus.trajectory.adj == res.traj.adj).all()
     np.testing.assert_allclose(res.traj.positions, bus.trajectory.positions, rtol=0, atol=1e-9)
     ref = rollout(h.cfg, ctrl, seed=seed, fallback="hold")
-    if model == "delay":  # the batched form sees who it heard, not the old contents
+    if model in ("delay", "ns3-lrwpan"):  # the batched form sees who it heard, not the old
+        # contents
         assert (ref.adj[:1] == res.traj.adj[:1]).all()
     else:
         assert (ref.adj == res.traj.adj).all()

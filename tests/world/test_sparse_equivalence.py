@@ -303,7 +303,9 @@ def test_episodes_reproduce_the_dense_implementation(name, monkeypatch):
             hist = np.bincount(bus.links.flat_values, minlength=9)
             hist[0] += cfg.steps * cfg.n * cfg.n - len(bus.links.flat_values)  # NO_LINK
             assert hist.tolist() == want["status_hist"]
-            assert bus.counters == want["counters"]
+            # the golden file predates later counters (lost_in_flight): those must read 0
+            assert {k: bus.counters[k] for k in want["counters"]} == want["counters"]
+            assert not any(v for k, v in bus.counters.items() if k not in want["counters"])
         else:
             with torch_threads(1):  # the count the file was written with (make_dense_costs.py)
                 tr = rollout(cfg, ctrl, seed=seed, budget_bytes=extra.get("budget", 0))

@@ -220,14 +220,14 @@ def run(args: argparse.Namespace) -> int:
                  "policy_error", "overruns"}
         if cfg.link_model.enabled:
             shown |= {"dropped_collided", "sender_down", "receiver_down", "in_flight",
-                      "delivered_late", "dropped_stale"}
+                      "delivered_late", "dropped_stale", "lost_in_flight"}
         if rest := [k for k in c if k not in shown]:  # every counter is shown somewhere
             print("  other counters: " + "  ".join(f"{k} {c[k]}" for k in rest))
         if cfg.link_model.enabled:
             print(f"  link models: collided {c['dropped_collided']}  sender down "
                   f"{c['sender_down']}  receiver down {c['receiver_down']}  in flight "
                   f"{c['in_flight']}  delivered late {c['delivered_late']}  dropped stale "
-                  f"{c['dropped_stale']}")
+                  f"{c['dropped_stale']}  lost in flight {c['lost_in_flight']}")
         print(f"  {doc['steps_per_s']:.1f} steps/s in the step loop ({doc['step_ms_mean']:.2f} "
               f"ms/step, radio {doc['relay_ms_mean']:.3f} ms/step), {doc['wall_s']:.1f} s wall")
         if "late_fraction" in doc:

@@ -238,7 +238,8 @@ class FlockConfig:
 
 def _link_model(value: Any) -> LinkModelConfig:
     """A ``LinkModelConfig`` from itself, a dict, or a string: JSON text, a JSON file's path, or
-    dotted assignments 'section.key=value,...' (values parsed as JSON, else kept as strings)."""
+    dotted assignments 'section.key=value,...' (values parsed as JSON, else kept as strings), where
+    the item 'ns3:PROFILE' is short for 'ns3.enabled=true,ns3.profile=PROFILE'."""
     if isinstance(value, LinkModelConfig):
         return value
     if isinstance(value, str):
@@ -256,7 +257,7 @@ def _parse_link_model(text: str) -> dict[str, Any]:
             return json.loads(text)
         except json.JSONDecodeError as e:
             raise ConfigError(f"--link-model: not valid JSON ({e})") from None
-    if "=" not in text:
+    if "=" not in text and not text.startswith("ns3:"):
         try:
             return json.loads(Path(text).read_text())
         except (OSError, json.JSONDecodeError) as e:
@@ -264,6 +265,9 @@ def _parse_link_model(text: str) -> dict[str, Any]:
                               "give JSON or 'delay.enabled=true,...'") from None
     out: dict[str, Any] = {}
     for item in filter(None, (x.strip() for x in _split_top(text))):
+        if item.startswith("ns3:") and "=" not in item:  # the backend's shorthand: ns3:PROFILE
+            out.setdefault("ns3", {}).update(enabled=True, profile=item[4:])
+            continue
         key, sep, raw = item.partition("=")
         if not sep or not key:
             raise ConfigError(f"--link-model item {item!r}: use section.key=value")

@@ -88,6 +88,9 @@ class RadioCounters:
     """Messages handed to an inbox older than one step (age t - sent_t > 1)."""
     dropped_stale: int = 0
     """Late frames the 'newest' inbox policy dropped: a newer one from that sender was given."""
+    lost_in_flight: int = 0
+    """ns-3 backend: ``IN_FLIGHT`` frames that never arrived (lost, collided, or older than
+    ``delay.max_steps``)."""
 
     def as_dict(self) -> dict[str, int]:
         return {f: getattr(self, f) for f in self.__dataclass_fields__}
@@ -187,12 +190,15 @@ class Radio:
         self.counters = RadioCounters()
         self._queued: dict[int, Message] = {}
         self._shared: tuple[int, np.ndarray] | None = None  # (t, payload) of submit_all
+        self._sent: dict[int, _Outboxes] = {}  # recent outboxes, for frames ns-3 delivers late
 
     def reset(self) -> None:
         self.counters = RadioCounters()
         self._queued.clear()
         self._shared = None
+        self._sent.clear()
         self.line.reset()
+        self.model.reset()
 
     def acting(self, t: int) -> np.ndarray:
         """(N,) bool: whose action of step t the world applies (False: dropped out, the world
@@ -243,9 +249,11 @@ class Radio:
             through = (status == LinkStatus.DELIVERED) | (status == LinkStatus.IN_FLIGHT)
         stale0 = self.line.dropped_stale
         c = self.counters
-        if self.links.delay.enabled:
-            self.line.push_edges(t - 1, pending, edges.recv[through], edges.send[through],
-                                 fates.delay[through])
+        if self.links.delays:
+            now = through & (fates.delay >= 1)  # ns-3's IN_FLIGHT ones come back via late()
+            self.line.push_edges(t - 1, pending, edges.recv[now], edges.send[now],
+                                 fates.delay[now])
+            self._push_late(t, pending)
             arr = self.line.pop_arrays(t)
             received = EdgeList.from_pairs(n, arr.recv, arr.send)
             late = int((t - arr.t_sent > 1).sum())
@@ -267,6 +275,20 @@ class Radio:
         c.receiver_down += int(counts[LinkStatus.RECEIVER_DOWN])
         c.in_flight += int(counts[LinkStatus.IN_FLIGHT])
         return Relay(t, edges, status, received, arr)
+
+    def _push_late(self, t: int, pending: _Outboxes) -> None:
+        """Queue the frames the ns-3 backend left in flight earlier and delivered by t."""
+        late = self.model.late(t)
+        if late is None:
+            return
+        self._sent[t - 1] = pending
+        for k in [k for k in self._sent if k < t - 1 - self.links.delay.max_steps]:
+            del self._sent[k]
+        self.counters.lost_in_flight += late.lost
+        for s in np.unique(late.t_sent).tolist():
+            sel = late.t_sent == s
+            self.line.push_edges(s, self._sent[s], late.recv[sel], late.send[sel],
+                                 np.full(int(sel.sum()), t - s, np.int64))
 
     def _within_budget(self, t: int, i: int, rows: np.ndarray, senders: np.ndarray,
                        sizes: np.ndarray, status: np.ndarray) -> None:

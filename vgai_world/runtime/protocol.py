@@ -130,7 +130,8 @@ COUNTERS = ("steps", "sent", "delivered", "dropped_loss", "dropped_budget", "lat
             "malformed", "stale", "published_obs", "published_inbox", "published_state",
             "published_links", "received_action", "received_outbox",
             "dropped_collided", "sender_down", "receiver_down", "in_flight", "delivered_late",
-            "dropped_stale", "overruns", "duplicate", "policy_error", "stray", "rejected")
+            "dropped_stale", "overruns", "duplicate", "policy_error", "stray", "rejected",
+            "lost_in_flight")
 """Runtime counters, in the order the ``end`` message carries them (see docs/RUNTIME.md). New
 counters are only ever appended: an ``end`` message with only a prefix of them (an older world
 or recording) decodes, the missing ones read 0."""

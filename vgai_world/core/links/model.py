@@ -14,6 +14,10 @@ this order (the first cause wins, as ``LinkCode`` lists):
 5. LOST: ``passed`` (the existing ``--loss`` draw) is False, or the path-loss PER draw fails;
 6. IN_FLIGHT if the link's delay d > 1, else DELIVERED.
 
+With ``ns3`` on (``ns3/``), ns-3 decides 4-6 instead of the medium, path loss and delay models:
+COLLIDED, LOST, DELIVERED in one step, or IN_FLIGHT with the delay ns-3 gives later
+(``LinkModel.late``); 1-3 and ``passed`` apply as before.
+
 With every section off, the result equals the current Radio's status (budget 0): NO_LINK,
 SILENT, LOST from ``passed``, DELIVERED (tested). Every draw is keyed by (seed, t, j, i) in its
 own stream (``draws``), so fates do not depend on evaluation order or on the driver.
@@ -24,7 +28,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -35,6 +39,10 @@ from vgai_world.core.links.codes import LinkCode
 from vgai_world.core.links.delay import DelayConfig, link_delays_of
 from vgai_world.core.links.failures import FailureConfig, FailureSchedule
 from vgai_world.core.links.medium import Medium, MediumConfig
+from vgai_world.core.links.ns3.config import Ns3Config
+
+if TYPE_CHECKING:
+    from vgai_world.core.links.ns3.backend import LateArrivals, Ns3Fates, Ns3Radio
 from vgai_world.core.links.pathloss import PathLoss, PathLossConfig
 
 _SECTIONS: dict[str, type] = {"pathloss": PathLossConfig, "medium": MediumConfig,
@@ -59,6 +67,8 @@ class LinkModelConfig:
     """Per-link delays and the inbox policy (``delay.py``)."""
     failures: FailureConfig = field(default_factory=FailureConfig)
     """Dropouts and radio silence (``failures.py``)."""
+    ns3: Ns3Config = field(default_factory=Ns3Config)
+    """The radio simulated by ns-3 (``ns3/``): in place of path loss, medium and delays."""
 
     def __post_init__(self) -> None:
         check_field_types(self, "link_model.")
@@ -67,20 +77,33 @@ class LinkModelConfig:
                               "bit/s (2e6 for 2 Mbit/s)")
         if not isinstance(self.overhead_bytes, int) or self.overhead_bytes < 0:
             raise ConfigError(f"overhead_bytes={self.overhead_bytes!r}: use an integer >= 0")
-        for name, cls in _SECTIONS.items():
+        for name, cls in {**_SECTIONS, "ns3": Ns3Config}.items():
             if not isinstance(getattr(self, name), cls):
                 raise ConfigError(f"{name}: expected a {cls.__name__}; build it with "
                                   f"LinkModelConfig.from_dict")
+        if self.ns3.enabled:
+            clash = [s for s in ("pathloss", "medium", "delay") if getattr(self, s).enabled]
+            if clash:
+                raise ConfigError(f"ns3 is on with {', '.join(clash)}: ns-3 models path loss, "
+                                  "the medium and delays itself; turn those off (delay.max_steps "
+                                  "and delay.inbox still apply)")
 
     @property
     def enabled(self) -> bool:
         """True if any model is on (else ``fates`` reproduces the current radio)."""
         return (self.pathloss.enabled or self.medium.enabled or self.delay.enabled
-                or self.failures.enabled)
+                or self.failures.enabled or self.ns3.enabled)
+
+    @property
+    def delays(self) -> bool:
+        """True if frames may take more than one step (delays on, or ns-3's queues)."""
+        return self.delay.enabled or self.ns3.enabled
 
     def to_dict(self) -> dict[str, Any]:
         out = dataclasses.asdict(self)
         out["failures"] = self.failures.to_dict()
+        if not self.ns3.enabled:
+            del out["ns3"]  # configs written before the ns-3 backend stay byte-identical
         return out
 
     @classmethod
@@ -90,6 +113,8 @@ class LinkModelConfig:
         for name, sec in _SECTIONS.items():
             if name in data and isinstance(data[name], dict):
                 data[name] = sec(**known_fields(sec, data[name], f"link model {name}"))
+        if isinstance(data.get("ns3"), dict):
+            data["ns3"] = Ns3Config.from_dict(data["ns3"])
         return cls(**data)
 
 
@@ -121,7 +146,10 @@ class EdgeFates:
     """(E,) uint8 ``LinkCode`` per edge, in ``edges`` order (NO_LINK where the path-loss
     cut-off removed the link)."""
     delay: np.ndarray = field(repr=False)
-    """(E,) int64 steps from sending to arrival where the frame got through, else 0."""
+    """(E,) int64 steps from sending to arrival where the frame got through, else 0; 0 also
+    for an ns-3 IN_FLIGHT frame, whose delay ns-3 decides later (``LinkModel.late``)."""
+    radio: Ns3Fates | None = field(default=None, repr=False)
+    """ns-3's per-link detail (drop reason, rx power, SNR) when the ns-3 backend decided."""
 
     @property
     def through(self) -> np.ndarray:
@@ -142,6 +170,16 @@ class LinkModel:
         self.pathloss = PathLoss(cfg.pathloss, cfg.bitrate_bps, cfg.overhead_bytes)
         self.medium = Medium(cfg.medium, cfg.bitrate_bps, cfg.overhead_bytes, ts)
         self.schedule = FailureSchedule(cfg.failures, n)
+        self._ns3: Ns3Radio | None = None
+
+    def reset(self) -> None:
+        """Start a new episode: the ns-3 backend's simulation starts again at its first step."""
+        self._ns3 = None
+
+    def late(self, t: int) -> LateArrivals | None:
+        """The frames an earlier step left IN_FLIGHT that reached their receivers by t (the ns-3
+        backend only; call after ``fates_edges`` at t); None without ns-3."""
+        return self._ns3.late(t) if self._ns3 is not None else None
 
     def acts(self, i: int, t: int) -> bool:
         """Whether the world applies agent i's action of step t."""
@@ -196,6 +234,17 @@ class LinkModel:
         status = np.full(e, LinkCode.NO_LINK, dtype=np.uint8)
         status[link] = LinkCode.DELIVERED
         rest = link & on_air[send] & rx[recv]  # still undecided after steps 1-3
+        detail = None
+        if self.cfg.ns3.enabled:
+            if self._ns3 is None or t == 0:
+                from vgai_world.core.links.ns3.backend import Ns3Radio  # imports ns-3
+
+                self._ns3 = Ns3Radio(self.cfg.ns3, n, self.ts, seed, self.cfg.delay.max_steps)
+            detail = self._ns3.step(t, pos, on_air, sizes, edges)
+            hit = rest & (detail.code == LinkCode.COLLIDED)
+            status[hit] = LinkCode.COLLIDED
+            rest &= ~hit
+            ok &= detail.code != LinkCode.LOST
         if self.cfg.medium.enabled:
             heard = edges if link.all() else edges.select(link)
             hit = np.zeros(e, dtype=bool)
@@ -205,13 +254,18 @@ class LinkModel:
         status[rest & ~ok] = LinkCode.LOST
         rest &= ok
         delay = np.zeros(e, dtype=np.int64)
-        delay[rest] = link_delays_of(self.cfg.delay, pos, t, seed, recv[rest], send[rest])
-        status[rest & (delay > 1)] = LinkCode.IN_FLIGHT
+        if detail is not None:
+            flying = rest & (detail.code == LinkCode.IN_FLIGHT)
+            status[flying] = LinkCode.IN_FLIGHT
+            delay[rest & ~flying] = 1
+        else:
+            delay[rest] = link_delays_of(self.cfg.delay, pos, t, seed, recv[rest], send[rest])
+            status[rest & (delay > 1)] = LinkCode.IN_FLIGHT
         # causes 1-3 last, so each overwrites the later ones: the first cause wins
         status[link & ~rx[recv]] = LinkCode.RECEIVER_DOWN
         status[link & ~sent[send]] = LinkCode.SILENT
         status[link & ~tx[send]] = LinkCode.SENDER_DOWN
-        return EdgeFates(t, edges, status, delay)
+        return EdgeFates(t, edges, status, delay, detail)
 
 
 def link_fates(cfg: LinkModelConfig, positions: np.ndarray, t: int, seed: int,
