@@ -69,6 +69,11 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
                          "GRNN of the default column, 2000 + 1000 + 1000 updates over 2 DAgger "
                          "rounds), instead of from its column's 500 + 500 CNN + GRNN cell",
            {"lr_schedule": "cosine", "warmup": 50}, frontend="dronet-f24"),
+    Recipe("pretrained-dagger", "the pretrained recipe with three DAgger rounds instead of "
+                                "one (5 episodes each at beta = 0.33, each followed by its own "
+                                "phase of updates): the states a learner drifts into at high "
+                                "v_init are where one round leaves the data thin",
+           {"lr_schedule": "cosine", "warmup": 50, "rounds": 3}, frontend="dronet-f24"),
 )}
 """Recipe name -> recipe; ``paper`` is the default."""
 FRONTENDS = "frontends"
