@@ -36,6 +36,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "replay": ("vgai.commands.replay_cmd",
                "republish an MCAP recording, or re-drive live agents and --check their actions"),
     "viz": ("vgai.commands.viz_cmd", "turn an MCAP recording into a Rerun .rrd (and a PNG)"),
+    "radio": ("vgai.commands.radio_cmd",
+              "check the built-in radio against ns-3: sweeps, fitted parameters, RMSE"),
     "export": ("vgai.commands.export_cmd",
                "write a recording as a ROS 2 bag (MCAP, ros2msg + CDR)"),
 }

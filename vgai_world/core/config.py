@@ -239,7 +239,8 @@ class FlockConfig:
 def _link_model(value: Any) -> LinkModelConfig:
     """A ``LinkModelConfig`` from itself, a dict, or a string: JSON text, a JSON file's path, or
     dotted assignments 'section.key=value,...' (values parsed as JSON, else kept as strings), where
-    the item 'ns3:PROFILE' is short for 'ns3.enabled=true,ns3.profile=PROFILE'."""
+    the item 'ns3:PROFILE' is short for 'ns3.enabled=true,ns3.profile=PROFILE' and
+    'calibrated:PROFILE' stands for the shipped calibration's sections (``links.calibrated``)."""
     if isinstance(value, LinkModelConfig):
         return value
     if isinstance(value, str):
@@ -257,7 +258,7 @@ def _parse_link_model(text: str) -> dict[str, Any]:
             return json.loads(text)
         except json.JSONDecodeError as e:
             raise ConfigError(f"--link-model: not valid JSON ({e})") from None
-    if "=" not in text and not text.startswith("ns3:"):
+    if "=" not in text and not text.startswith(("ns3:", "calibrated:")):
         try:
             return json.loads(Path(text).read_text())
         except (OSError, json.JSONDecodeError) as e:
@@ -267,6 +268,15 @@ def _parse_link_model(text: str) -> dict[str, Any]:
     for item in filter(None, (x.strip() for x in _split_top(text))):
         if item.startswith("ns3:") and "=" not in item:  # the backend's shorthand: ns3:PROFILE
             out.setdefault("ns3", {}).update(enabled=True, profile=item[4:])
+            continue
+        if item.startswith("calibrated:") and "=" not in item:  # the built-in fitted to ns-3
+            from vgai_world.core.links.calibrated import calibrated_link_model
+
+            for sec, val in calibrated_link_model(item[len("calibrated:"):]).items():
+                if isinstance(val, dict):
+                    out.setdefault(sec, {}).update(val)
+                else:
+                    out[sec] = val
             continue
         key, sep, raw = item.partition("=")
         if not sep or not key:

@@ -136,7 +136,7 @@ class Ns3Radio:
         self._ns = ns
         self.t = 0  # ns-3's clock stands at t T_s
         _current["radio"] = self  # kept until the next one ends it, for inspection
-        log.info("ns-3 radio: n=%d, profile %s, seed %d", n, cfg.profile, seed)
+        log.debug("ns-3 radio: n=%d, profile %s, seed %d", n, cfg.profile, seed)
 
     def step(self, t: int, positions: np.ndarray, on_air: np.ndarray, sizes: np.ndarray,
              edges: EdgeList) -> Ns3Fates:
