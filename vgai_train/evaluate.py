@@ -203,6 +203,9 @@ def eval_task(job: tuple[EvalSpec, int]) -> list[SeedResult]:
             if hasattr(src, "close"):
                 src.close()
         cfg = FlockConfig.from_dict(spec.cfg)
+        from vgai_world.render.scene import use_radio_scene
+
+        use_radio_scene(cfg.link_model.terrain.enabled, spec.env)
         controllers = build_controllers(cfg, spec.controllers)
         factories = image_sources(cfg, controllers, env=spec.env, degrade=spec.degrade,
                                   keep_images=spec.keep_images)

@@ -95,6 +95,9 @@ def run(args: argparse.Namespace) -> int:
         check_out_dir(args.save, "--save")
     # every controller and the expert roll out side by side, each with the world's records
     check_run_size(cfg, fraction=0.5 / (len(controllers) + 1))
+    from vgai_world.render.scene import use_radio_scene
+
+    use_radio_scene(cfg.link_model.terrain.enabled, args.env)  # what blocks the radio
     if cluster.enabled:  # one task per seed; each worker builds what the spec names
         spec = EvalSpec(cfg.to_dict(), tuple(specs), args.env, args.degrade, args.images,
                         args.threads, None if args.save is None else str(args.save.resolve()))

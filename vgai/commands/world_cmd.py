@@ -95,6 +95,14 @@ def run(args: argparse.Namespace) -> int:
     if args.acl is not None:
         ep = dataclasses.replace(ep, acl=args.acl)
     images = image_source(cfg, args.checkpoint, args.render) if rcfg.images else None
+    if cfg.link_model.terrain.enabled:  # the scene that blocks the radio: --render's env
+        from vgai_world.render.scene import use_radio_scene
+
+        try:
+            env = (json.loads(args.render) if args.render else {}).get("env")
+        except (json.JSONDecodeError, AttributeError):
+            raise ConfigError(f"--render {args.render!r}: give a JSON object") from None
+        use_radio_scene(True, env)
     t_start = time.perf_counter()
 
     def progress(t: int, total: int) -> None:

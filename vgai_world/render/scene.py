@@ -273,6 +273,23 @@ def _environment(env: str) -> tuple[str, str]:
     raise ValueError(f"env={env!r}: unknown environment; use one of {ENVIRONMENTS}")
 
 
+def blocking_mjcf(env: str) -> str:
+    """The MJCF of an environment's static geometry alone (no drones, no sky): what can block
+    a radio link's line of sight (``core/links/terrain.py``)."""
+    assets, world = _environment(env)
+    return (f'<mujoco model="vgai_{env}_radio">\n  <asset>\n{assets}\n  </asset>\n'
+            f'  <worldbody>\n{world}\n  </worldbody>\n</mujoco>\n')
+
+
+def use_radio_scene(terrain_enabled: bool, env: str | None) -> None:
+    """With ``link_model.terrain`` on, make ``env``'s geometry the scene that blocks this
+    process's radio (``links.terrain.set_scene``); a no-op otherwise."""
+    if terrain_enabled:
+        from vgai_world.core.links.terrain import SceneBlockage, set_scene
+
+        set_scene(SceneBlockage(blocking_mjcf(env or "plain")))
+
+
 def build_mjcf(n: int, width: int = 128, height: int = 72, env: str = "plain") -> str:
     """The MJCF XML string of an N-drone swarm scene in environment ``env``.
 

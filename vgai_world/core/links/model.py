@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from vgai_world.core.constants import T_S
+from vgai_world.core.constants import ALTITUDE, T_S
 from vgai_world.core.edges import EdgeList
 from vgai_world.core.fields import ConfigError, check_field_types, known_fields
 from vgai_world.core.links.codes import LinkCode
@@ -43,10 +43,13 @@ from vgai_world.core.links.ns3.config import Ns3Config
 
 if TYPE_CHECKING:
     from vgai_world.core.links.ns3.backend import LateArrivals, Ns3Fates, Ns3Radio
+    from vgai_world.core.links.terrain import SceneBlockage
 from vgai_world.core.links.pathloss import PathLoss, PathLossConfig
+from vgai_world.core.links.terrain import TerrainConfig
 
 _SECTIONS: dict[str, type] = {"pathloss": PathLossConfig, "medium": MediumConfig,
-                              "delay": DelayConfig, "failures": FailureConfig}
+                              "delay": DelayConfig, "failures": FailureConfig,
+                              "terrain": TerrainConfig}
 
 
 @dataclass
@@ -69,6 +72,8 @@ class LinkModelConfig:
     """Dropouts and radio silence (``failures.py``)."""
     ns3: Ns3Config = field(default_factory=Ns3Config)
     """The radio simulated by ns-3 (``ns3/``): in place of path loss, medium and delays."""
+    terrain: TerrainConfig = field(default_factory=TerrainConfig)
+    """Links the scene blocks pay a diffraction loss (``terrain.py``), in path loss or ns-3."""
 
     def __post_init__(self) -> None:
         check_field_types(self, "link_model.")
@@ -81,6 +86,9 @@ class LinkModelConfig:
             if not isinstance(getattr(self, name), cls):
                 raise ConfigError(f"{name}: expected a {cls.__name__}; build it with "
                                   f"LinkModelConfig.from_dict")
+        if self.terrain.enabled and not (self.pathloss.enabled or self.ns3.enabled):
+            raise ConfigError("terrain is on without a link budget: turn on pathloss or ns3, "
+                              "whose received power the blocking loss lowers")
         if self.ns3.enabled:
             clash = [s for s in ("pathloss", "medium", "delay") if getattr(self, s).enabled]
             if clash:
@@ -102,8 +110,9 @@ class LinkModelConfig:
     def to_dict(self) -> dict[str, Any]:
         out = dataclasses.asdict(self)
         out["failures"] = self.failures.to_dict()
-        if not self.ns3.enabled:
-            del out["ns3"]  # configs written before the ns-3 backend stay byte-identical
+        for name in ("ns3", "terrain"):  # configs written before these stay byte-identical
+            if not getattr(self, name).enabled:
+                del out[name]
         return out
 
     @classmethod
@@ -171,10 +180,24 @@ class LinkModel:
         self.medium = Medium(cfg.medium, cfg.bitrate_bps, cfg.overhead_bytes, ts)
         self.schedule = FailureSchedule(cfg.failures, n)
         self._ns3: Ns3Radio | None = None
+        self.scene: SceneBlockage | None = None
+        """What blocks the radio (``terrain``): set by the driver that has the scene."""
 
     def reset(self) -> None:
         """Start a new episode: the ns-3 backend's simulation starts again at its first step."""
         self._ns3 = None
+
+    def _terrain_db(self, pos: np.ndarray, edges: EdgeList) -> np.ndarray:
+        """(E,) dB of blocking loss per link from the scene, at the flight altitude."""
+        from vgai_world.core.links.terrain import get_scene
+
+        scene = self.scene if self.scene is not None else get_scene()
+        if scene is None:
+            raise ConfigError("link_model.terrain needs the scene: fly with --env mountain "
+                              "(vgai eval, vgai world), or give the driver a SceneBlockage")
+        xyz = np.column_stack([pos, np.full(len(pos), ALTITUDE)])
+        freq = self.cfg.ns3.radio.frequency_hz if self.cfg.ns3.enabled else None
+        return scene.extra_loss_db(xyz, edges.recv, edges.send, self.cfg.terrain, freq)
 
     def late(self, t: int) -> LateArrivals | None:
         """The frames an earlier step left IN_FLIGHT that reached their receivers by t (the ns-3
@@ -225,8 +248,9 @@ class LinkModel:
         ok = link.copy() if passed is None else np.asarray(passed, dtype=bool).copy()
         if ok.shape != (e,):
             raise ValueError(f"fates: passed of shape {ok.shape} for {e} edges")
+        extra = self._terrain_db(pos, edges) if self.cfg.terrain.enabled else None
         if self.cfg.pathloss.enabled:
-            in_range, pl_ok = self.pathloss.passes_edges(pos, t, seed, sizes, edges)
+            in_range, pl_ok = self.pathloss.passes_edges(pos, t, seed, sizes, edges, extra)
             link, ok = in_range, ok & pl_ok
         tx = self.schedule.transmitting(t - 1, pos)
         rx = self.schedule.receiving(t - 1, pos)
@@ -240,7 +264,7 @@ class LinkModel:
                 from vgai_world.core.links.ns3.backend import Ns3Radio  # imports ns-3
 
                 self._ns3 = Ns3Radio(self.cfg.ns3, n, self.ts, seed, self.cfg.delay.max_steps)
-            detail = self._ns3.step(t, pos, on_air, sizes, edges)
+            detail = self._ns3.step(t, pos, on_air, sizes, edges, extra)
             hit = rest & (detail.code == LinkCode.COLLIDED)
             status[hit] = LinkCode.COLLIDED
             rest &= ~hit

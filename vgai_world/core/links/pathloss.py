@@ -212,17 +212,22 @@ class PathLoss:
         return self.cfg.shadowing_db * z
 
     def passes_edges(self, positions: np.ndarray, t: int, seed: int, nbytes: np.ndarray,
-                     edges: EdgeList) -> tuple[np.ndarray, np.ndarray]:
+                     edges: EdgeList, extra_db: np.ndarray | None = None
+                     ) -> tuple[np.ndarray, np.ndarray]:
         """(in_range, passed), both (E,) bool over ``edges`` (links send -> recv): in_range =
         within ``max_range_m``; passed = in range and the PER draw of the sender's frame of
         ``nbytes[send]`` bytes towards the receiver at relay step t succeeded. Only the links
         of the graph are ever drawn (the path-loss model can cut a link, never add one), so
-        this is O(E)."""
+        this is O(E). ``extra_db`` (E,): further loss per link (terrain), added to the
+        shadowing."""
         pos = np.asarray(positions, dtype=np.float64)
         recv, send = edges.recv, edges.send
         dist = np.linalg.norm(pos[recv] - pos[send], axis=-1)
         in_range = dist <= self.cfg.max_range_m
-        per = self.per(dist, np.asarray(nbytes)[send], self.shadowing_of(seed, t, recv, send))
+        shadow = self.shadowing_of(seed, t, recv, send)
+        if extra_db is not None:
+            shadow = shadow + extra_db
+        per = self.per(dist, np.asarray(nbytes)[send], shadow)
         u = draws.uniform(seed, draws.PER, t, send.astype(np.uint64), recv.astype(np.uint64))
         return in_range, in_range & (u >= per)
 

@@ -139,15 +139,24 @@ class Ns3Radio:
         log.debug("ns-3 radio: n=%d, profile %s, seed %d", n, cfg.profile, seed)
 
     def step(self, t: int, positions: np.ndarray, on_air: np.ndarray, sizes: np.ndarray,
-             edges: EdgeList) -> Ns3Fates:
+             edges: EdgeList, extra_db: np.ndarray | None = None) -> Ns3Fates:
         """Fly the frames of t-1 (senders ``on_air``, payload ``sizes`` bytes) from
-        ``positions`` (N, 2) at t, run ns-3 to t T_s and decide every link of ``edges``."""
+        ``positions`` (N, 2) at t, run ns-3 to t T_s and decide every link of ``edges``.
+        ``extra_db`` (E,): terrain loss per link, set on ns-3's channel for the step (both
+        directions of a pair; pairs off the graph keep 0 dB)."""
         self._check(t)
         s = t - 1
         xyz = np.empty((self.n, 3), dtype=np.float64)
         xyz[:, :2] = positions
         xyz[:, 2] = ALTITUDE + self.cfg.antenna_height_m
         self._k.SetPositions(xyz.ravel())
+        if extra_db is not None:
+            hit = np.flatnonzero(np.asarray(extra_db) > 0)
+            # a one-element pad: cppyy turns no empty array into a pointer (m = 0 still resets)
+            pad = np.concatenate
+            self._k.SetExtraLoss(len(hit), pad([edges.recv[hit], [0]]).astype(np.int64),
+                                 pad([edges.send[hit], [0]]).astype(np.int64),
+                                 pad([np.asarray(extra_db)[hit], [0.0]]).astype(np.float64))
         js = np.flatnonzero(on_air).astype(np.int64) if s >= 0 else np.zeros(0, np.int64)
         if len(js):
             offset = link_uniform(self.seed ^ NS3_SEND, s, js.astype(np.uint64), 0)

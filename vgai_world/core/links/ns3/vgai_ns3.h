@@ -112,28 +112,14 @@ class Kernel
         wifi.SetRemoteStationManager("ns3::ConstantRateWifiManager", "DataMode",
                                      StringValue(mode), "ControlMode", StringValue(mode),
                                      "NonUnicastMode", StringValue(mode));
-        YansWifiChannelHelper ch;
-        ch.SetPropagationDelay("ns3::ConstantSpeedPropagationDelayModel");
-        ch.AddPropagationLoss("ns3::LogDistancePropagationLossModel", "Exponent",
-                              DoubleValue(exponent), "ReferenceLoss", DoubleValue(refLossDb),
-                              "ReferenceDistance", DoubleValue(refDistM));
-        if (fading == "nakagami")
-            ch.AddPropagationLoss("ns3::NakagamiPropagationLossModel", "m0",
-                                  DoubleValue(nakagamiM), "m1", DoubleValue(nakagamiM), "m2",
-                                  DoubleValue(nakagamiM));
-        else if (fading == "shadowing")
-        {
-            std::ostringstream v;
-            v << "ns3::NormalRandomVariable[Mean=0|Variance=" << sigmaDb * sigmaDb
-              << "|Bound=" << 4 * sigmaDb << "]";
-            ch.AddPropagationLoss("ns3::RandomPropagationLossModel", "Variable",
-                                  StringValue(v.str()));
-        }
-        else if (fading != "none")
-            return "fading " + fading + " is not one of none, nakagami, shadowing";
-        m_matrix = CreateObject<MatrixPropagationLossModel>();
-        m_matrix->SetDefaultLoss(0);
-        Ptr<YansWifiChannel> channel = ch.Create();
+        std::string err;
+        Ptr<PropagationLossModel> loss =
+            BuildLoss(exponent, refLossDb, refDistM, fading, nakagamiM, sigmaDb, err);
+        if (!loss)
+            return err;
+        Ptr<YansWifiChannel> channel = CreateObject<YansWifiChannel>();
+        channel->SetPropagationLossModel(loss);
+        channel->SetPropagationDelayModel(CreateObject<ConstantSpeedPropagationDelayModel>());
         YansWifiPhyHelper phy;
         phy.SetChannel(channel);
         phy.Set("TxPowerStart", DoubleValue(txDbm));
@@ -144,7 +130,7 @@ class Kernel
         // fixed streams for every random variable (backoff, fading), so the fates depend on
         // RngSeed/RngRun only, not on how many ns-3 objects this process made before
         int64_t used = stream + wifi.AssignStreams(m_devices, stream);
-        ch.AssignStreams(channel, used);
+        loss->AssignStreams(used);
         for (int32_t i = 0; i < m_n; ++i)
         {
             Ptr<WifiNetDevice> dev = DynamicCast<WifiNetDevice>(m_devices.Get(i));
@@ -170,12 +156,60 @@ class Kernel
                             const std::string& fading, double nakagamiM, double sigmaDb,
                             int32_t maxPart, int64_t stream)
     {
+        std::string err;
+        Ptr<PropagationLossModel> loss =
+            BuildLoss(exponent, refLossDb, refDistM, fading, nakagamiM, sigmaDb, err);
+        if (!loss)
+            return err;
         Ptr<SingleModelSpectrumChannel> channel = CreateObject<SingleModelSpectrumChannel>();
+        channel->AddPropagationLossModel(loss);
+        channel->SetPropagationDelayModel(CreateObject<ConstantSpeedPropagationDelayModel>());
+        lrwpan::LrWpanSpectrumValueHelper svh;
+        Ptr<SpectrumValue> psd = svh.CreateTxPowerSpectralDensity(txDbm, 11);
+        int64_t used = stream;
+        for (int32_t i = 0; i < m_n; ++i)
+        {
+            // built by hand as ns-3's lr-wpan examples do: the helper's Install leaves the
+            // PHYs off the channel's receiver list in 3.44
+            Ptr<lrwpan::LrWpanNetDevice> dev = CreateObject<lrwpan::LrWpanNetDevice>();
+            uint8_t a16[2] = {(uint8_t)((i + 1) >> 8), (uint8_t)((i + 1) & 0xff)};
+            Mac16Address addr;
+            addr.CopyFrom(a16);
+            dev->SetAddress(addr);
+            dev->SetChannel(channel);
+            m_nodes.Get(i)->AddDevice(dev);
+            m_devices.Add(dev);
+            used += dev->AssignStreams(used);
+        }
+        loss->AssignStreams(used);  // and the fading models chained behind it
+        for (int32_t i = 0; i < m_n; ++i)
+        {
+            Ptr<lrwpan::LrWpanNetDevice> dev = DynamicCast<lrwpan::LrWpanNetDevice>(m_devices.Get(i));
+            Listener* l = &m_listeners[i];
+            dev->GetPhy()->SetTxPowerSpectralDensity(psd);
+            dev->GetPhy()->SetMobility(m_mob[i]);
+            dev->GetMac()->SetMcpsDataIndicationCallback(
+                MakeCallback(&Listener::OnMcpsIndication, l));
+            dev->GetPhy()->TraceConnectWithoutContext("PhyRxEnd", MakeCallback(&Listener::OnLrRxEnd, l));
+            dev->GetPhy()->TraceConnectWithoutContext("PhyRxDrop", MakeCallback(&Listener::OnLrRxDrop, l));
+            dev->GetPhy()->TraceConnectWithoutContext("PhyTxEnd", MakeCallback(&Listener::OnTxEnd, l));
+            dev->GetMac()->TraceConnectWithoutContext("MacTxDrop", MakeCallback(&Listener::OnLrMacDrop, l));
+        }
+        m_maxPart = maxPart;
+        m_wifi = false;
+        return "";
+    }
+
+
+    // log-distance -> fading -> per-pair extra loss (terrain), as one chain
+    Ptr<PropagationLossModel> BuildLoss(double exponent, double refLossDb, double refDistM,
+                                        const std::string& fading, double nakagamiM,
+                                        double sigmaDb, std::string& err)
+    {
         Ptr<LogDistancePropagationLossModel> logd = CreateObject<LogDistancePropagationLossModel>();
         logd->SetAttribute("Exponent", DoubleValue(exponent));
         logd->SetAttribute("ReferenceLoss", DoubleValue(refLossDb));
         logd->SetAttribute("ReferenceDistance", DoubleValue(refDistM));
-        channel->AddPropagationLossModel(logd);
         Ptr<PropagationLossModel> last = logd;
         if (fading == "nakagami")
         {
@@ -197,44 +231,29 @@ class Kernel
             last = rnd;
         }
         else if (fading != "none")
-            return "fading " + fading + " is not one of none, nakagami, shadowing";
-        channel->SetPropagationDelayModel(CreateObject<ConstantSpeedPropagationDelayModel>());
-        lrwpan::LrWpanSpectrumValueHelper svh;
-        Ptr<SpectrumValue> psd = svh.CreateTxPowerSpectralDensity(txDbm, 11);
-        int64_t used = stream;
-        for (int32_t i = 0; i < m_n; ++i)
         {
-            // built by hand as ns-3's lr-wpan examples do: the helper's Install leaves the
-            // PHYs off the channel's receiver list in 3.44
-            Ptr<lrwpan::LrWpanNetDevice> dev = CreateObject<lrwpan::LrWpanNetDevice>();
-            uint8_t a16[2] = {(uint8_t)((i + 1) >> 8), (uint8_t)((i + 1) & 0xff)};
-            Mac16Address addr;
-            addr.CopyFrom(a16);
-            dev->SetAddress(addr);
-            dev->SetChannel(channel);
-            m_nodes.Get(i)->AddDevice(dev);
-            m_devices.Add(dev);
-            used += dev->AssignStreams(used);
+            err = "fading " + fading + " is not one of none, nakagami, shadowing";
+            return nullptr;
         }
-        logd->AssignStreams(used);  // and the fading models chained behind it
-        for (int32_t i = 0; i < m_n; ++i)
-        {
-            Ptr<lrwpan::LrWpanNetDevice> dev = DynamicCast<lrwpan::LrWpanNetDevice>(m_devices.Get(i));
-            Listener* l = &m_listeners[i];
-            dev->GetPhy()->SetTxPowerSpectralDensity(psd);
-            dev->GetPhy()->SetMobility(m_mob[i]);
-            dev->GetMac()->SetMcpsDataIndicationCallback(
-                MakeCallback(&Listener::OnMcpsIndication, l));
-            dev->GetPhy()->TraceConnectWithoutContext("PhyRxEnd", MakeCallback(&Listener::OnLrRxEnd, l));
-            dev->GetPhy()->TraceConnectWithoutContext("PhyRxDrop", MakeCallback(&Listener::OnLrRxDrop, l));
-            dev->GetPhy()->TraceConnectWithoutContext("PhyTxEnd", MakeCallback(&Listener::OnTxEnd, l));
-            dev->GetMac()->TraceConnectWithoutContext("MacTxDrop", MakeCallback(&Listener::OnLrMacDrop, l));
-        }
-        m_maxPart = maxPart;
-        m_wifi = false;
-        return "";
+        m_matrix = CreateObject<MatrixPropagationLossModel>();
+        m_matrix->SetDefaultLoss(0);
+        last->SetNext(m_matrix);
+        return logd;
     }
 
+    // terrain: `db` of extra loss on the pairs (recv[k], send[k]) for this step; the pairs of
+    // the previous step go back to 0 dB
+    void SetExtraLoss(int64_t m, const int64_t* recv, const int64_t* send, const double* db)
+    {
+        for (const auto& pr : m_lossPairs)
+            m_matrix->SetLoss(m_mob[pr.first], m_mob[pr.second], 0, true);
+        m_lossPairs.clear();
+        for (int64_t k = 0; k < m; ++k)
+        {
+            m_matrix->SetLoss(m_mob[recv[k]], m_mob[send[k]], db[k], true);
+            m_lossPairs.push_back({(int32_t)recv[k], (int32_t)send[k]});
+        }
+    }
 
     // ---- per step ----
     void SetPositions(const double* xyz)
@@ -523,6 +542,7 @@ class Kernel
     std::vector<Listener> m_listeners;
     std::vector<Ptr<MobilityModel>> m_mob;
     Ptr<MatrixPropagationLossModel> m_matrix;
+    std::vector<std::pair<int32_t, int32_t>> m_lossPairs;
     bool m_wifi = false;
     std::unordered_map<uint64_t, Frame> m_frames;
     std::unordered_map<uint64_t, std::vector<uint64_t>> m_byStep;
