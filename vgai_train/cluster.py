@@ -93,14 +93,19 @@ def ray_runtime(cluster: Cluster) -> Iterator[Any]:
     if ray.is_initialized():
         yield ray
         return
-    # a task has one CPU: torch (Ray sets OMP_NUM_THREADS=1) and llvmpipe (raster in the
-    # drawing thread: its default 2 raster threads per worker oversubscribe the cores)
-    # keep to it
-    env = {"runtime_env": {"env_vars": {"LP_NUM_THREADS": "0"}}}
+    # a task has one CPU: torch (Ray sets OMP_NUM_THREADS=1), llvmpipe (raster in the
+    # drawing thread: its default 2 raster threads per worker oversubscribe the cores) and a
+    # learned controller's CNN row chunks (one per core by default; the chunking changes no
+    # bit, LearnedController._features) keep to it
+    env = {"runtime_env": {"env_vars": {"LP_NUM_THREADS": "0", "VGAI_CNN_THREADS": "1"}}}
     if cluster.address is not None:
         ray.init(address=cluster.address, logging_level=logging.WARNING,
                  log_to_driver=True, **env)
     else:
+        # a local runtime's tasks are this command's work: they run at its priority, not at
+        # Ray's default worker niceness of 15, which hands the cores to any other process (a
+        # shared machine: 2 workers below one serial process)
+        os.environ.setdefault("RAY_worker_niceness", "0")
         # address="local": a fresh runtime here even where RAY_ADDRESS names a cluster
         ray.init(address="local", num_cpus=cluster.workers, include_dashboard=False,
                  logging_level=logging.WARNING, log_to_driver=True, **env)

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from vgai_train.cluster import Cluster, run_tasks
+from vgai_train.cluster import Cluster, run_tasks, worker_memo
 from vgai_train.progress import Progress
 from vgai_world.core.config import FlockConfig
 from vgai_world.core.constants import U_MAX
@@ -207,8 +207,11 @@ def episode_task(job: tuple[EpisodeSpec, int], policy: Any) -> str:
     if policy is not None:
         from vgai_agent.learned import LearnedController
 
-        learner = LearnedController(policy, spec.arch, cfg.gso, cfg.ts, spec.meta, cfg.u_gain,
-                                    cfg.u_limit)
+        # one controller per worker and round, as the serial loop has one per round (the
+        # key holds the policy itself: a module compares by identity)
+        learner = worker_memo("episode_learner", (policy, spec.arch, spec.key()),
+                              lambda: LearnedController(policy, spec.arch, cfg.gso, cfg.ts,
+                                                        spec.meta, cfg.u_gain, cfg.u_limit))
     path = episode_path(Path(spec.data_dir), spec.rnd, seed)
     with torch_threads(spec.threads):
         save_episode(path, collect_episode(cfg, seed, learner, spec.beta, images,
