@@ -106,8 +106,12 @@ class Relay:
 
     def __init__(self, t: int, links: EdgeList, codes: np.ndarray, received: EdgeList,
                  arrivals: ArrivalArrays[Message] | None = None,
-                 inboxes: list[list[Message]] | None = None) -> None:
+                 inboxes: list[list[Message]] | None = None,
+                 detail: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> None:
         self.t = t
+        self.detail = detail
+        """ns-3 backend only: (rx_dbm, snr_db, reason) per edge of ``links`` (NaN / 0 where
+        ns-3 reported nothing; reason as the ``link_edges`` message codes it), else None."""
         self.links = links
         """The graph at t (``FlockConfig.comm``): the links that existed, delivered or not."""
         self.codes = codes
@@ -274,7 +278,13 @@ class Radio:
         c.sender_down += int(counts[LinkStatus.SENDER_DOWN])
         c.receiver_down += int(counts[LinkStatus.RECEIVER_DOWN])
         c.in_flight += int(counts[LinkStatus.IN_FLIGHT])
-        return Relay(t, edges, status, received, arr)
+        detail = None
+        if fates.radio is not None:  # reasons as the wire codes them (protocol.NS3_REASONS)
+            r = fates.radio.reason.astype(np.int64)
+            dropped = np.isin(fates.radio.code, (LinkStatus.LOST, LinkStatus.COLLIDED))
+            reason = np.where(dropped, np.where(r >= 252, r, r + 1), 0).astype(np.uint8)
+            detail = (fates.radio.rx_dbm, fates.radio.snr_db, reason)
+        return Relay(t, edges, status, received, arr, detail=detail)
 
     def _push_late(self, t: int, pending: _Outboxes) -> None:
         """Queue the frames the ns-3 backend left in flight earlier and delivered by t."""

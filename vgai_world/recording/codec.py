@@ -35,10 +35,10 @@ FIELDS: dict[str, tuple[tuple[str, ...], str | None]] = {
     "state": (("positions", "velocities", "applied", "fallback", "cost", "lateness"), None),
     "links": (("status",), None),
     "end": (("positions", "velocities", "counters"), None),
-    "link_edges": (("receivers", "senders", "codes", "n"), None),
+    "link_edges": (("receivers", "senders", "codes", "n", "rx_dbm", "snr_db", "reason"), None),
 }
 """type -> (names of the leading arrays, name of the list collecting any further arrays)."""
-OPTIONAL = {"state": ("lateness",)}
+OPTIONAL = {"state": ("lateness",), "link_edges": ("rx_dbm", "snr_db", "reason")}
 """Leading arrays a message may leave off its end (not required in the schema)."""
 GENERIC = ((), "arrays")
 """Layout of a message type this build does not know (recorded as-is, still decodable)."""
@@ -97,6 +97,9 @@ _FIELD_SCHEMAS: dict[str, dict[str, Any]] = {
     "fallback": _INTS, "lateness": _INTS, "status": _ints(2),
     "counters": _nested(1, _INT),
     "receivers": _INTS, "codes": _INTS, "n": _nested(1, _INT),
+    "rx_dbm": {**_nested(1, _NUM), "description": "received power (dBm) per link, -999: none"},
+    "snr_db": {**_nested(1, _NUM), "description": "SNR or SINR (dB) per link, -999: none"},
+    "reason": {**_INTS, "description": "ns-3's drop reason per link (protocol.ns3_reason)"},
     "arrays": {"type": "array", "items": _ARRAY_ANY},
     "image_shape": _nested(1, _INT),
 }
@@ -241,6 +244,36 @@ def link_edges(doc: dict[str, Any]) -> tuple[int, np.ndarray, np.ndarray, np.nda
             array(doc, "senders").astype(np.int64), array(doc, "codes"))
 
 
+def link_detail(doc: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(rx_dbm, snr_db with NaN where none, reason) per link of a ``link_edges`` document
+    that carries the ns-3 backend's detail; None otherwise."""
+    if doc.get("type") != "link_edges" or "rx_dbm" not in doc:
+        return None
+    rx = array(doc, "rx_dbm").astype(np.float32)
+    snr = array(doc, "snr_db").astype(np.float32)
+    rx[rx == protocol.NO_VALUE] = np.nan
+    snr[snr == protocol.NO_VALUE] = np.nan
+    return rx, snr, array(doc, "reason")
+
+
+def link_detail_metrics(codes: np.ndarray, detail: tuple[np.ndarray, np.ndarray, np.ndarray]
+                        ) -> dict[str, float]:
+    """One step's ns-3 link detail as flat numbers for plots: ``radio_rx_dbm`` and
+    ``radio_snr_db`` (means over the delivered links that report them) and
+    ``radio_drop_<reason>`` (links dropped for each reason, ``protocol.ns3_reason``)."""
+    rx, snr, reason = detail
+    got = codes == protocol.LinkStatus.DELIVERED
+    out: dict[str, float] = {}
+    for name, v in (("radio_rx_dbm", rx), ("radio_snr_db", snr)):
+        ok = got & np.isfinite(v)
+        if ok.any():
+            out[name] = round(float(v[ok].mean()), 3)
+    for r, c in zip(*np.unique(reason[reason > 0], return_counts=True), strict=True):
+        out["radio_drop_" + protocol.ns3_reason(int(r)).replace(" ", "_").replace("-", "_")
+            .lower()] = int(c)
+    return out
+
+
 def array(doc: dict[str, Any], name: str) -> np.ndarray:
     """Field ``name`` of a document as a numpy array of its wire dtype."""
     for spec in doc["_arrays"]:
@@ -250,4 +283,5 @@ def array(doc: dict[str, Any], name: str) -> np.ndarray:
 
 
 __all__ = ["FIELDS", "RAW_IMAGE", "RAW_IMAGE_SCHEMA", "array", "image_doc", "image_from_doc",
-           "json_schema", "link_edges", "schema_bytes", "to_doc", "to_wire"]
+           "json_schema", "link_detail", "link_detail_metrics", "link_edges", "schema_bytes",
+           "to_doc", "to_wire"]

@@ -173,7 +173,9 @@ SCHEMAS: dict[str, dict[str, Any]] = {
         "$schema": _DRAFT, "title": METRICS_SCHEMA_NAME, "type": "object",
         "description": "one step's numbers, flat for plots: cost = eq. (2) so far after u(t); "
                        "spread = velocity spread at t; links_<status> = links of t per outcome; "
-                       "msgs_<type> = messages of step t recorded before its state",
+                       "msgs_<type> = messages of step t recorded before its state; with the "
+                       "ns-3 link backend radio_rx_dbm, radio_snr_db (means over delivered "
+                       "links) and radio_drop_<reason> (links dropped per ns-3 reason)",
         "required": ["t", "sim_time", "spread", "fallback"],
         "additionalProperties": {"type": "number"},
         "properties": {"t": _int(0), "sim_time": _NUM, "cost": _NUM, "spread": _NUM,
@@ -440,7 +442,7 @@ class FoxgloveChannels:
                 return out
             return []
         if typ in P.LINK_TYPES:
-            self._links[t] = (key, codec.link_edges(doc)[1:])
+            self._links[t] = (key, codec.link_edges(doc)[1:], codec.link_detail(doc))
             return []
         if typ == "state":
             return self._state(key, doc, t, ts)
@@ -474,7 +476,9 @@ class FoxgloveChannels:
         for old in [s for s in self._links if s < t]:  # links of a step whose state never came
             del self._links[old]
         if lk is not None:
-            lkey, (recv, send, status) = lk
+            lkey, (recv, send, status), detail = lk
+            if detail is not None:  # the ns-3 backend's rx power, SNR and drop reasons
+                metrics.update(codec.link_detail_metrics(status, detail))
             out.append(Derived(LINKS_TOPIC, "foxglove.SceneUpdate",
                                links_update(ts, pos, recv, send, status, shown=self._shown),
                                {"source": lkey}))

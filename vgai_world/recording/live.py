@@ -262,7 +262,7 @@ class RerunSink:
             lg.log_state(t, pos, vel, float(codec.array(doc, "cost")[0]))
             self._pos[t] = pos
         elif typ in P.LINK_TYPES:
-            self._links[t] = codec.link_edges(doc)[1:]
+            self._links[t] = (*codec.link_edges(doc)[1:], codec.link_detail(doc))
         elif typ == "obs" and image is not None:
             self._images.setdefault(t, {})[doc["agent"]] = image
         elif typ == "end" and self._logger is not None:

@@ -227,6 +227,9 @@ class RunData:
     """step -> agent -> camera strip (only if recorded)."""
     end: dict[str, Any] | None
     """The world's ``end`` document (final state, counters), None if the run did not end."""
+    link_detail: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]]
+    """step -> (rx_dbm, snr_db, reason) per link of that step's ``links`` row (in its order),
+    where the ns-3 link backend recorded them (``codec.link_detail``); else empty."""
     counts: dict[str, int]
     """Messages per topic in the file."""
     per_step: dict[str, np.ndarray]
@@ -239,6 +242,7 @@ def load_run(path: Path | str) -> RunData:
     rec = Recording(Path(path))
     states: dict[int, dict[str, Any]] = {}
     links: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+    detail: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
     actions: dict[int, dict[int, np.ndarray]] = {}
     images: dict[int, dict[int, np.ndarray]] = {}
     counts: dict[str, int] = {}
@@ -268,6 +272,8 @@ def load_run(path: Path | str) -> RunData:
             states[d["t"]] = d
         elif typ in ("link_edges", "links"):
             links[d["t"]] = codec.link_edges(d)[1:]
+            if (extra := codec.link_detail(d)) is not None:
+                detail[d["t"]] = extra
         elif typ == "action":
             actions.setdefault(d["t"], {})[d["agent"]] = codec.array(d, "action")
         elif typ == "end":
@@ -293,8 +299,8 @@ def load_run(path: Path | str) -> RunData:
             recv, send, codes = links.get(int(t), none)
             lk.append(EdgeList(n, recv, send), codes)
     per_step = {typ: np.array([c.get(int(t), 0) for t in steps]) for typ, c in by_type.items()}
-    return RunData(run, n, ts, steps, pos, vel, app, lk, actions, images, end, counts, per_step,
-                   rec)
+    return RunData(run, n, ts, steps, pos, vel, app, lk, actions, images, end, detail, counts,
+                   per_step, rec)
 
 
 __all__ = ["Recorded", "Recording", "RunData", "iter_messages", "load_run", "read_recording"]

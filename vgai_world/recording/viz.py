@@ -40,6 +40,7 @@ import numpy as np
 
 from vgai_world.core.constants import ALTITUDE
 from vgai_world.core.cost import velocity_spread
+from vgai_world.recording import codec
 from vgai_world.recording.foxglove import (
     ARROW_S,
     CAMERAS,
@@ -151,11 +152,18 @@ class RunLogger:
         self._log("metrics/spread", rr.Scalars(float(velocity_spread(vel))))
 
     def log_links(self, t: int, pos: np.ndarray, recv: np.ndarray, send: np.ndarray,
-                  status: np.ndarray) -> None:
+                  status: np.ndarray,
+                  detail: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> None:
         """Links of step ``t`` by fate (``LINK_CLASSES``), drawn between the positions at t:
         link e is ``send[e] -> recv[e]`` with ``LinkStatus`` code ``status[e]`` (the
-        ``link_edges`` layout, ``codec.link_edges``)."""
+        ``link_edges`` layout, ``codec.link_edges``); with the ns-3 backend's ``detail``, its
+        mean rx power and SNR and its drops per reason as ``radio/*`` scalars."""
         import rerun as rr
+
+        if detail is not None:
+            self.rec.set_time("step", sequence=int(t))
+            for name, val in codec.link_detail_metrics(status, detail).items():
+                self._log(f"radio/{name.removeprefix('radio_')}", rr.Scalars(float(val)))
 
         self.rec.set_time("step", sequence=int(t))
         shown = self._link_classes
@@ -219,7 +227,8 @@ def log_run(lg: RunLogger, run: RunData, extra: dict[str, Any] | None = None) ->
         lg.log_state(int(t), pos, run.velocities[k], float(cost[k]))
         if run.links is not None:
             e = run.links.edges(k)
-            lg.log_links(int(t), pos, e.recv, e.send, run.links.values(k))
+            lg.log_links(int(t), pos, e.recv, e.send, run.links.values(k),
+                         run.link_detail.get(int(t)))
         lg.log_counts(int(t), {typ: int(per[k]) for typ, per in run.per_step.items()
                                if typ != "end"})
 

@@ -68,6 +68,9 @@ Arrays per type (shapes checked on decode; N agents, M messages):
             ``LinkStatus``; every pair not listed is NO_LINK. O(E) bytes (the world publishes
             this one since format 2 of the links record; a 10,000-agent step is ~1.4 MB
             where the dense matrix is 100 MB)
+            [, rx_dbm f32 (E,), snr_db f32 (E,), reason u8 (E,): the ns-3 backend's detail
+            per link: received power and SNR (802.15.4: SINR) in dB, ``NO_VALUE`` where ns-3
+            reported none, and ns-3's drop reason (``NS3_REASONS``; 0 none)]
     links   status u8 (N, N); status[i, j] for the message j -> i (the dense form worlds
             published before ``link_edges``; still decoded: ``decode_link_edges`` and
             ``decode_links`` read both)
@@ -694,15 +697,63 @@ def encode_links(t: int, status: np.ndarray) -> bytes:
     return encode("links", t, WORLD, [np.asarray(status, np.uint8)])
 
 
+NO_VALUE = -999.0
+"""``link_edges`` detail: the value ns-3 did not report (JSON has no NaN)."""
+NS3_REASONS = ("none", "unknown", "unsupported settings", "channel switching", "receiving",
+               "transmitting", "sleeping", "powered off", "truncated tx",
+               "busy decoding preamble", "preamble detect failure",
+               "reception aborted by tx", "L-SIG failure", "HT-SIG failure", "SIG-A failure",
+               "SIG-B failure", "U-SIG failure", "EHT-SIG failure",
+               "preamble detection packet switch", "frame capture packet switch",
+               "OBSS-PD CCA reset", "PPDU too late", "filtered", "DMG header failure",
+               "DMG allocation ended", "signal detection aborted by tx")
+"""``reason`` codes of ``link_edges`` for a LOST or COLLIDED link: 0 none, 1 + ns-3's
+``WifiPhyRxfailureReason`` (the PHY dropped it), or one of ``NS3_MORE_REASONS``."""
+NS3_MORE_REASONS = {252: "802.15.4 PHY drop", 253: "not detected", 254: "payload decode failed",
+                    255: "MAC drop"}
+"""Reasons ns-3's traces give beyond a PHY drop: 802.15.4's PHY drop (no reason given), a frame
+that ended on the air with nothing detected at the receiver (too weak), a payload that failed
+to decode (SINR too low), the sender's MAC dropping it (queue lifetime, channel access)."""
+
+
+def ns3_reason(code: int) -> str:
+    """The name of a ``link_edges`` reason code."""
+    if code in NS3_MORE_REASONS:
+        return NS3_MORE_REASONS[code]
+    return NS3_REASONS[code] if code < len(NS3_REASONS) else f"reason {code}"
+
+
 def encode_link_edges(t: int, n: int, receivers: np.ndarray, senders: np.ndarray,
-                      codes: np.ndarray) -> bytes:
+                      codes: np.ndarray,
+                      detail: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> bytes:
     """The ``link_edges`` message of step t: per-link codes of a graph on ``n`` agents, links
-    sorted by (receiver, sender); NO_LINK entries are left out (they are implicit)."""
+    sorted by (receiver, sender); NO_LINK entries are left out (they are implicit).
+    ``detail`` (rx_dbm, snr_db, reason), per link like ``codes`` (NaN: not reported)."""
     codes = np.asarray(codes, np.uint8)
     keep = codes != LinkStatus.NO_LINK
-    return encode("link_edges", t, WORLD, [np.asarray(receivers)[keep].astype("<u4"),
-                                           np.asarray(senders)[keep].astype("<u4"),
-                                           codes[keep], np.array([n], "<u4")])
+    arrays = [np.asarray(receivers)[keep].astype("<u4"), np.asarray(senders)[keep].astype("<u4"),
+              codes[keep], np.array([n], "<u4")]
+    if detail is not None:
+        rx, snr, reason = (np.asarray(a)[keep] for a in detail)
+        arrays += [np.where(np.isfinite(rx), rx, NO_VALUE).astype("<f4"),
+                   np.where(np.isfinite(snr), snr, NO_VALUE).astype("<f4"),
+                   reason.astype(np.uint8)]
+    return encode("link_edges", t, WORLD, arrays)
+
+
+def decode_link_detail(buf: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(rx_dbm f32, snr_db f32 with NaN where not reported, reason u8), per link of a
+    ``link_edges`` message that carries the ns-3 detail; None for one that does not."""
+    env = decode(buf)
+    if env.type != "link_edges" or len(env.arrays) != 7:
+        return None
+    e = len(env.arrays[0])
+    rx = _need(env, 4, (np.dtype("<f4"),), (e,)).astype(np.float32)
+    snr = _need(env, 5, (np.dtype("<f4"),), (e,)).astype(np.float32)
+    reason = _need(env, 6, _U1, (e,)).copy()
+    rx[rx == NO_VALUE] = np.nan
+    snr[snr == NO_VALUE] = np.nan
+    return rx, snr, reason
 
 
 def decode_link_edges(buf: bytes) -> tuple[int, int, np.ndarray, np.ndarray, np.ndarray]:
@@ -715,7 +766,8 @@ def decode_link_edges(buf: bytes) -> tuple[int, int, np.ndarray, np.ndarray, np.
         return t, len(status), recv, send, status[recv, send]
     if env.type != "link_edges":
         raise ProtocolError(f"got a {env.type!r} message where 'link_edges' was expected")
-    _count(env, 4)
+    if len(env.arrays) != 7:  # 7: with the ns-3 detail
+        _count(env, 4)
     recv = _need(env, 0, (np.dtype("<u4"),), (None,)).astype(np.int64)
     send = _need(env, 1, (np.dtype("<u4"),), (len(recv),)).astype(np.int64)
     codes = _need(env, 2, _U1, (len(recv),))

@@ -310,7 +310,8 @@ class WorldNode:
         tc = time.perf_counter()
         if rcfg.publish_records:
             self._put(self._links, "published_links",
-                      P.encode_link_edges(t, n, relay.links.recv, relay.links.send, relay.codes))
+                      P.encode_link_edges(t, n, relay.links.recv, relay.links.send, relay.codes,
+                                          relay.detail))
         t2 = time.perf_counter()
         if rcfg.realtime:
             actions, outboxes, alive = self._collect_on_clock(t)

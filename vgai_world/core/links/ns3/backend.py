@@ -54,8 +54,8 @@ class Ns3Fates:
     code: np.ndarray
     """(E,) uint8 LinkCode: DELIVERED, LOST, COLLIDED, IN_FLIGHT, or SILENT (nothing sent)."""
     reason: np.ndarray
-    """(E,) uint8: ns-3's WifiPhyRxfailureReason of a drop (0: none given; 255: the sender's
-    MAC dropped the frame)."""
+    """(E,) uint8: ns-3's WifiPhyRxfailureReason of a PHY drop, or 252 802.15.4 PHY drop, 253
+    not detected, 254 payload decode failed, 255 the sender's MAC dropped it (vgai_ns3.h)."""
     rx_dbm: np.ndarray
     """(E,) float32 received power in dBm (wifi, frames received), else NaN."""
     snr_db: np.ndarray

@@ -37,6 +37,12 @@ enum Kind : uint8_t
     RX_FAIL = 3,
 };
 
+// drop reasons beyond ns-3's WifiPhyRxfailureReason values (which are all < 252)
+constexpr uint8_t REASON_LR_DROP = 252;  // 802.15.4's PHY dropped it (ns-3 gives no reason)
+constexpr uint8_t REASON_WEAK = 253;     // ended on the air and the receiver detected nothing
+constexpr uint8_t REASON_DECODE = 254;   // the payload failed to decode (wifi RxError)
+constexpr uint8_t REASON_MAC = 255;      // the sender's MAC dropped the frame
+
 struct Outcome
 {
     uint8_t kind = NONE;
@@ -493,12 +499,15 @@ class Kernel
         }
         if (f.macDropped)
         {
-            reason = 255;
+            reason = REASON_MAC;
             return 2;
         }
         // ended on the air more than a propagation time ago and i heard nothing: too weak
         if (f.txEnd >= 0 && f.txEnd + 1e-5 <= now)
+        {
+            reason = REASON_WEAK;
             return 2;
+        }
         return 6;
     }
 
@@ -596,7 +605,7 @@ inline void Listener::OnPpduDrop(Ptr<const WifiPpdu> ppdu, WifiPhyRxfailureReaso
 
 inline void Listener::OnRxError(Ptr<const Packet> p, double)
 {
-    k->Mark(i, p, RX_FAIL, 0, NAN, NAN);
+    k->Mark(i, p, RX_FAIL, REASON_DECODE, NAN, NAN);
 }
 
 inline void Listener::OnTxEnd(Ptr<const Packet> p)
@@ -623,7 +632,7 @@ inline void Listener::OnLrRxEnd(Ptr<const Packet> p, double sinr)
 
 inline void Listener::OnLrRxDrop(Ptr<const Packet> p)
 {
-    k->Mark(i, p, RX_FAIL, 0, NAN, NAN);
+    k->Mark(i, p, RX_FAIL, REASON_LR_DROP, NAN, NAN);
 }
 
 inline void Listener::OnLrMacDrop(Ptr<const Packet> p)
