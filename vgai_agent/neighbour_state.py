@@ -14,8 +14,10 @@ import numpy as np
 
 from vgai_world.core.constants import T_S
 from vgai_world.core.controller import Message
+from vgai_world.core.plausibility import STATE_LEN as PLAUSIBLE_STATE_LEN
 
-STATE_LEN = 6
+STATE_LEN = PLAUSIBLE_STATE_LEN
+"""[r, v, u]: the head the world's plausibility check reads (``core.plausibility``)."""
 
 
 def encode_state(r: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:

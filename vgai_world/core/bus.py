@@ -51,27 +51,32 @@ class BusRun:
 def run_agents(cfg: FlockConfig, policies: Sequence[AgentPolicy] | Mapping[int, AgentPolicy],
                seed: int | None = None, init: InitialState | None = None,
                images: ImageSource | None = None, budget_bytes: int = 0,
-               name: str = "agents", fallback: str = "zero") -> BusRun:
+               name: str = "agents", fallback: str = "zero", plausibility: float = 0.0
+               ) -> BusRun:
     """One episode of ``policies[i]`` (i = 0..N-1) over the radio. ``images`` renders every
     agent's camera strip into its ``AgentObs.image`` (vision policies need it); ``fallback``
-    is the action of an agent the failure schedule stops ('zero' or 'hold'). Every policy is
-    stepped every step, as agent processes are (a dropped-out agent's action is discarded)."""
+    is the action of an agent the failure schedule stops ('zero' or 'hold'); ``plausibility``
+    the tolerance of the world's check of state messages (``core.plausibility``; 0: off).
+    Every policy is stepped every step, as agent processes are (a dropped-out agent's action
+    is discarded)."""
     if len(policies) != cfg.n:
         raise ValueError(f"{len(policies)} policies for n={cfg.n} agents; give one per agent")
     batch = PerAgentBatch({i: policies[i] for i in range(cfg.n)})
-    return run_batches(cfg, [batch], seed, init, images, budget_bytes, name, fallback)
+    return run_batches(cfg, [batch], seed, init, images, budget_bytes, name, fallback,
+                       plausibility)
 
 
 def run_batches(cfg: FlockConfig, batches: Sequence[AgentBatch], seed: int | None = None,
                 init: InitialState | None = None, images: ImageSource | None = None,
-                budget_bytes: int = 0, name: str = "agents", fallback: str = "zero") -> BusRun:
+                budget_bytes: int = 0, name: str = "agents", fallback: str = "zero",
+                plausibility: float = 0.0) -> BusRun:
     """``run_agents`` with agents stepped in groups: ``batches[h]`` steps its agents
     (``AgentBatch.ids``) in one call per step; together they must hold every agent 0..N-1 once."""
     ids = sorted(i for b in batches for i in b.ids)
     if ids != list(range(cfg.n)):
         raise ValueError(f"batches hold agents {ids[:10]}{'...' if len(ids) > 10 else ''}; "
                          f"give every agent 0..{cfg.n - 1} to exactly one")
-    ep = Episode(cfg, seed, init, budget_bytes, images, fallback)
+    ep = Episode(cfg, seed, init, budget_bytes, images, fallback, plausibility)
     for b in batches:
         b.reset()
     sent: list[list[np.ndarray]] = []

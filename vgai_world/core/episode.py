@@ -14,6 +14,11 @@ Per step t = 0..T-1 a driver calls, in this order (docs/RUNTIME.md, "Step protoc
    the episode's fallback action instead ('zero', or 'hold' its last applied one), in every
    driver alike.
 
+With ``plausibility`` > 0 (``core.plausibility``), ``deliver()`` first checks every outbox of
+t-1 submitted by ``submit`` against its sender's true state at t-1 (r, v and the action the
+episode applied) and has the radio drop the implausible ones; the batched rollout's shared
+stand-in (``submit_all``) is no agent's claim and is not checked.
+
 The in-process rollout (``core.rollout``), the in-process message bus (``core.bus``) and the
 world process (``runtime.world_node``) are adapters around this class: they only differ in where
 actions and outboxes come from, so link effects agree between them by construction.
@@ -32,6 +37,7 @@ from vgai_world.core.cost import velocity_spread
 from vgai_world.core.edge_series import EdgeSeries
 from vgai_world.core.init import InitialState, sample_initial_state
 from vgai_world.core.physics import SwarmPhysics, saturate
+from vgai_world.core.plausibility import implausible
 from vgai_world.core.radio import Radio, Relay
 from vgai_world.core.trajectory import Trajectory
 
@@ -62,9 +68,14 @@ class Episode:
 
     def __init__(self, cfg: FlockConfig, seed: int | None = None,
                  init: InitialState | None = None, budget_bytes: int = 0,
-                 images: ImageSource | None = None, fallback: str = "zero") -> None:
+                 images: ImageSource | None = None, fallback: str = "zero",
+                 plausibility: float = 0.0) -> None:
         if fallback not in ("zero", "hold"):
             raise ValueError(f"fallback={fallback!r}: use 'zero' or 'hold'")
+        if not plausibility >= 0:
+            raise ValueError(f"plausibility={plausibility!r}: give 0 (off) or a tolerance > 0")
+        self.plausibility = float(plausibility)
+        """Tolerance of the plausibility check of state messages (0: off; module docstring)."""
         self.cfg = cfg
         self.fallback_mode = fallback
         """Action of an agent that does not act: 'zero' or 'hold' (its last applied action)."""
@@ -101,8 +112,19 @@ class Episode:
     def deliver(self) -> Relay:
         """The radio's output at t (once per step, before ``submit`` and ``apply``)."""
         if self._relay is None:
+            if self.plausibility > 0 and self.t > 0:
+                self._screen(self.t - 1)
             self._relay = self.radio.relay(self.t, self.positions[self.t])
         return self._relay
+
+    def _screen(self, t: int) -> None:
+        """Have the radio drop the outboxes of t that misstate their sender's state at t."""
+        senders, payloads = self.radio.own_outboxes(t)
+        if len(senders):
+            bad = implausible(payloads, self.positions[t][senders],
+                              self.velocities[t][senders], self.actions[t][senders],
+                              self.plausibility)
+            self.radio.reject(t, senders[bad])
 
     def observe(self) -> Observation:
         """The team's observation at t; images are rendered once per step, if at all."""

@@ -91,6 +91,10 @@ class RadioCounters:
     lost_in_flight: int = 0
     """ns-3 backend: ``IN_FLIGHT`` frames that never arrived (lost, collided, or older than
     ``delay.max_steps``)."""
+    dropped_implausible: int = 0
+    """Frames that got through the link but whose message the world's plausibility check
+    rejected (``Radio.reject``, ``core.plausibility``): counted per link, the link's status
+    stays its radio fate (the frame was on the air and heard)."""
 
     def as_dict(self) -> dict[str, int]:
         return {f: getattr(self, f) for f in self.__dataclass_fields__}
@@ -195,11 +199,13 @@ class Radio:
         self._queued: dict[int, Message] = {}
         self._shared: tuple[int, np.ndarray] | None = None  # (t, payload) of submit_all
         self._sent: dict[int, _Outboxes] = {}  # recent outboxes, for frames ns-3 delivers late
+        self._rejected: tuple[int, np.ndarray] | None = None  # (t, senders) of reject()
 
     def reset(self) -> None:
         self.counters = RadioCounters()
         self._queued.clear()
         self._shared = None
+        self._rejected = None
         self._sent.clear()
         self.line.reset()
         self.model.reset()
@@ -230,6 +236,18 @@ class Radio:
         self.counters.sent += self.n - sum(m.t == t for m in self._queued.values())
         self._shared = (t, np.asarray(payload).reshape(-1))
 
+    def own_outboxes(self, t: int) -> tuple[np.ndarray, list[np.ndarray]]:
+        """(senders (M,) int64 ascending, their payloads): the outboxes of step t submitted one
+        by one (``submit``), not the batched rollout's shared stand-in (``submit_all``)."""
+        own = sorted((s, m.payload) for s, m in self._queued.items() if m.t == t)
+        return np.array([s for s, _ in own], np.int64), [p for _, p in own]
+
+    def reject(self, t: int, senders: np.ndarray) -> None:
+        """Drop the outboxes of step t of ``senders`` at the next ``relay``, after the link
+        (their frames still take the air, the medium and the receivers' budgets, as a real
+        frame a receiver discards would): counted ``dropped_implausible`` per link."""
+        self._rejected = (t, np.asarray(senders, np.int64).reshape(-1))
+
     def relay(self, t: int, positions: np.ndarray) -> Relay:
         """Deliver the messages of t-1 (those submitted since the previous call) over the
         graph of ``positions`` (at t), and any delayed ones due at t. O(N + E) per step."""
@@ -238,7 +256,9 @@ class Radio:
             else None
         pending = _Outboxes(n, t - 1, {s: m for s, m in self._queued.items() if m.t == t - 1},
                             shared)
-        self._queued, self._shared = {}, None
+        if self._rejected is not None and self._rejected[0] == t - 1:
+            pending.rejected[self._rejected[1]] = True
+        self._queued, self._shared, self._rejected = {}, None, None
         edges, passed = step_edges(self.cfg, positions, t, self.seed)
         sent, sizes = pending.sent_and_sizes()
         fates = self.model.fates_edges(positions, t, self.seed, sizes, edges, sent, passed)
@@ -253,6 +273,10 @@ class Radio:
             through = (status == LinkStatus.DELIVERED) | (status == LinkStatus.IN_FLIGHT)
         stale0 = self.line.dropped_stale
         c = self.counters
+        if pending.rejected.any():  # after the budget: a discarded frame still filled it
+            bad = through & pending.rejected[edges.send]
+            c.dropped_implausible += int(bad.sum())
+            through = through & ~bad
         if self.links.delays:
             now = through & (fates.delay >= 1)  # ns-3's IN_FLIGHT ones come back via late()
             self.line.push_edges(t - 1, pending, edges.recv[now], edges.send[now],
@@ -297,6 +321,10 @@ class Radio:
         self.counters.lost_in_flight += late.lost
         for s in np.unique(late.t_sent).tolist():
             sel = late.t_sent == s
+            bad = sel & self._sent[s].rejected[late.send]
+            if bad.any():
+                self.counters.dropped_implausible += int(bad.sum())
+                sel &= ~bad
             self.line.push_edges(s, self._sent[s], late.recv[sel], late.send[sel],
                                  np.full(int(sel.sum()), t - s, np.int64))
 
@@ -322,6 +350,8 @@ class _Outboxes(Mapping[int, Message]):
     def __init__(self, n: int, t_sent: int, own: dict[int, Message],
                  shared: np.ndarray | None) -> None:
         self.n, self.t_sent, self.own, self.shared = n, t_sent, own, shared
+        self.rejected = np.zeros(n, bool)
+        """(N,) bool: senders whose message of t_sent the plausibility check rejected."""
 
     def __getitem__(self, j: int) -> Message:
         m = self.own.get(j)

@@ -134,7 +134,7 @@ COUNTERS = ("steps", "sent", "delivered", "dropped_loss", "dropped_budget", "lat
             "published_links", "received_action", "received_outbox",
             "dropped_collided", "sender_down", "receiver_down", "in_flight", "delivered_late",
             "dropped_stale", "overruns", "duplicate", "policy_error", "stray", "rejected",
-            "lost_in_flight")
+            "lost_in_flight", "dropped_implausible")
 """Runtime counters, in the order the ``end`` message carries them (see docs/RUNTIME.md). New
 counters are only ever appended: an ``end`` message with only a prefix of them (an older world
 or recording) decodes, the missing ones read 0."""

@@ -55,6 +55,11 @@ class RuntimeConfig:
     camera images when rendered; docs/ROS2.md), so ROS 2 tools with rmw_zenoh_cpp see it."""
     ros2_domain: int = 0
     """ROS_DOMAIN_ID of those topics (0..232; the first part of their Zenoh keys)."""
+    plausibility: float = 0.0
+    """Tolerance of the world's plausibility check of state messages (controllers local,
+    dagnn, grnn; 0: off): an outbox whose claimed r, v or u is off the sender's true state by
+    more than this (m, m/s, command units), or that carries no state, is dropped before any
+    receiver sees it, counted dropped_implausible (docs/RUNTIME.md, "Trust model")."""
 
     def __post_init__(self) -> None:
         self.validate()
@@ -81,6 +86,9 @@ class RuntimeConfig:
                 or not 0 <= self.ros2_domain <= 232):
             raise ConfigError(f"ros2_domain={self.ros2_domain!r}: use a ROS_DOMAIN_ID in "
                               f"0..232, e.g. --ros2-domain 0")
+        if not (self.plausibility >= 0 and math.isfinite(self.plausibility)):
+            raise ConfigError(f"plausibility={self.plausibility!r}: give 0 (off) or a "
+                              f"tolerance in metres and m/s, e.g. --plausibility 0.1")
         if not isinstance(self.budget_bytes, int) or self.budget_bytes < 0:
             raise ConfigError(f"budget_bytes={self.budget_bytes!r}: use 0 (unlimited) or a "
                               f"positive byte count, e.g. --budget-bytes 480")

@@ -274,7 +274,8 @@ class WorldNode:
         """Drive the episode in lockstep with the agents; see the module docstring."""
         T = self.cfg.steps
         ep = Episode(self.cfg, self.cfg.seed, self.init, self.rcfg.budget_bytes,
-                     self.images if self.rcfg.images else None, self.rcfg.fallback)
+                     self.images if self.rcfg.images else None, self.rcfg.fallback,
+                     self.rcfg.plausibility)
         times = {k: np.empty(T) for k in ("step", "relay", "obs", "wait")}
         self._config.put(self.config_doc, timestamp=self.session.new_timestamp())
         last = np.zeros((self.cfg.n, 2))
