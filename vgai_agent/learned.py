@@ -11,6 +11,12 @@ over real messages:
 - vision (vis-dagnn, vis-grnn) payload, float32: [GNN registers (msg_dim)].
 
 The receiver folds the register part with s_ij = link_weight(gso, |inbox|) (eq. 6).
+
+Two options against lying neighbours (issue 32; both off by default, every shipped number
+unchanged): ``trim`` > 0 replaces every sum over neighbours (the perfect-state features and the
+register fold) by a coordinate-wise trimmed sum (``vgai_agent.aggregation``), and ``bounds``
+clips each received message's registers into a ``RegisterBounds`` range before the fold
+(``vgai_agent.register_bounds``). All three forms apply them alike.
 """
 
 from __future__ import annotations
@@ -26,6 +32,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from vgai_agent.aggregation import relative_terms, trimmed_sum
 from vgai_agent.models.policy import STATE_FEATURES, FlockPolicy, FrameHistory, build_policy
 from vgai_agent.models.shift import shift, sparse_shift
 from vgai_agent.neighbour_state import (
@@ -35,6 +42,7 @@ from vgai_agent.neighbour_state import (
     neighbour_states,
     stack_inboxes,
 )
+from vgai_agent.register_bounds import RegisterBounds, load_bounds
 from vgai_agent.train_keys import TRAIN_KEYS
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.core.constants import U_MAX
@@ -56,8 +64,10 @@ class LearnedController:
 
     def __init__(self, policy: FlockPolicy, arch: str, gso: str = "mean", ts: float = 0.01,
                  meta: dict[str, Any] | None = None, gain: float = 1.0,
-                 u_limit: float = U_MAX) -> None:
+                 u_limit: float = U_MAX, trim: int = 0,
+                 bounds: RegisterBounds | None = None) -> None:
         self.policy = policy.eval()
+        self.trim, self.bounds = _robust_options(trim, bounds, policy.gnn.msg_dim)
         self.name, self.arch, self.gso, self.ts = arch, arch, gso, ts
         self.gain, self.u_limit = gain, u_limit
         """The plant's factor on u and the command saturation (``FlockConfig.u_gain`` /
@@ -90,11 +100,20 @@ class LearnedController:
             if step.images is None:
                 raise ValueError(f"{self.name} needs camera images in StepInput.images")
             obs = torch.from_numpy(np.ascontiguousarray(self._frames.push(step.images)))
+        elif self.trim:
+            i, j = edges.recv, edges.send
+            terms = relative_terms(step.positions[i] - step.positions[j],
+                                   step.velocities[i] - step.velocities[j])
+            obs = torch.from_numpy(trimmed_sum(terms, edges.indptr, self.trim))
         else:
             obs = torch.from_numpy(relative_features(step.positions, step.velocities, edges))
-        s = sparse_shift(edges, self.gso)
         n = len(step.positions)
-        x, received, hidden = _padded(obs, shift(s, self._sent), self._hidden)
+        if self.trim or self.bounds is not None:
+            fold = _robust_fold(self._sent.double().numpy()[edges.send], edges.indptr,
+                                self.gso, self.trim, self.bounds)
+        else:
+            fold = shift(sparse_shift(edges, self.gso), self._sent)
+        x, received, hidden = _padded(obs, fold, self._hidden)
         t0 = time.perf_counter()
         with torch.no_grad():
             feats = self._features(x)
@@ -121,21 +140,25 @@ class LearnedController:
         return torch.cat([p.result() for p in parts])
 
     def agent_policy(self, i: int) -> LearnedAgent:
-        return LearnedAgent(self.policy, self.gso, self.ts, self.gain, self.u_limit)
+        return LearnedAgent(self.policy, self.gso, self.ts, self.gain, self.u_limit,
+                            self.trim, self.bounds)
 
     def agent_batch(self, ids: Sequence[int]) -> LearnedBatch:
         """Agents ``ids`` in one vectorized call (``AgentBatch``): one network pass (the CNN
         too, for a vision policy) over all of a host's agents per step."""
-        return LearnedBatch(self.policy, ids, self.gso, self.ts, self.gain, self.u_limit)
+        return LearnedBatch(self.policy, ids, self.gso, self.ts, self.gain, self.u_limit,
+                            self.trim, self.bounds)
 
 
 class LearnedAgent:
     """Per-agent form: own observation + neighbours' t-1 messages -> (u, message)."""
 
     def __init__(self, policy: FlockPolicy, gso: str = "mean", ts: float = 0.01,
-                 gain: float = 1.0, u_limit: float = U_MAX) -> None:
+                 gain: float = 1.0, u_limit: float = U_MAX, trim: int = 0,
+                 bounds: RegisterBounds | None = None) -> None:
         self.policy, self.gso, self.ts = policy.eval(), gso, ts
         self.gain, self.u_limit = gain, u_limit
+        self.trim, self.bounds = _robust_options(trim, bounds, policy.gnn.msg_dim)
         self.vision = policy.vision
         self._frames = FrameHistory(policy.frames, policy.strip_ndim)
         self.reset()
@@ -152,10 +175,20 @@ class LearnedAgent:
             x = torch.from_numpy(np.ascontiguousarray(self._frames.push(obs.image[None])))
         else:
             r_n, v_n = neighbour_states(inbox, self.ts, self.gain)
-            x = torch.from_numpy(relative_features_one(obs.position, obs.velocity, r_n, v_n))[None]
+            if self.trim:
+                terms = relative_terms(obs.position - r_n, obs.velocity - v_n)
+                x = torch.from_numpy(trimmed_sum(terms, np.array([0, len(terms)]), self.trim))
+            else:
+                x = torch.from_numpy(
+                    relative_features_one(obs.position, obs.velocity, r_n, v_n))[None]
         msg_dim = self.policy.gnn.msg_dim
         folded = np.zeros(msg_dim)
-        if inbox and msg_dim:
+        if inbox and msg_dim and (self.trim or self.bounds is not None):
+            regs = np.stack([np.asarray(m.payload[off:off + msg_dim], dtype=np.float64)
+                             for m in inbox])
+            folded = _robust_fold(regs, np.array([0, len(regs)]), self.gso, self.trim,
+                                  self.bounds)[0].numpy().astype(np.float64)
+        elif inbox and msg_dim:
             w = link_weight(self.gso, len(inbox))
             folded = w * np.sum([np.asarray(m.payload[off:off + msg_dim], dtype=np.float64)
                                  for m in inbox], axis=0)
@@ -181,6 +214,33 @@ a batch all give the same bits (one torch thread: tests/agent/test_batch.py)."""
 def _features_no_grad(policy: FlockPolicy, x: torch.Tensor) -> torch.Tensor:
     with torch.no_grad():  # grad mode is per thread: a pool thread starts with it on
         return policy.features(x)
+
+
+def _robust_options(trim: int, bounds: RegisterBounds | None, msg_dim: int
+                    ) -> tuple[int, RegisterBounds | None]:
+    if not isinstance(trim, int) or trim < 0:
+        raise ConfigError(f"trim={trim!r}: give 0 (the plain sum over neighbours) or how many "
+                          f"extreme neighbour terms to drop at each end, e.g. 1")
+    if bounds is not None and len(bounds.lo) != msg_dim:
+        raise ConfigError(f"register bounds of {len(bounds.lo)} registers for a network that "
+                          f"sends {msg_dim}; calibrate them on this checkpoint")
+    return trim, bounds
+
+
+def _indptr(counts: np.ndarray) -> np.ndarray:
+    return np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+
+
+def _robust_fold(regs: np.ndarray, indptr: np.ndarray, gso: str, trim: int,
+                 bounds: RegisterBounds | None) -> torch.Tensor:
+    """(K, D) float32 eq. (6) of the senders' registers ``regs`` (E, D), receiver k's in rows
+    ``indptr[k]:indptr[k + 1]``: each message clipped into ``bounds``, then the trimmed sum
+    times s_ij = ``link_weight(gso, |N_k|)`` (the plain sum for ``trim`` 0)."""
+    if bounds is not None:
+        regs = bounds.clip(regs)
+    counts = np.diff(indptr)
+    w = np.array([link_weight(gso, int(c)) for c in counts])
+    return torch.from_numpy(trimmed_sum(regs, indptr, trim) * w[:, None]).float()
 
 
 def _padded(obs: torch.Tensor, received: torch.Tensor, hidden: torch.Tensor
@@ -217,9 +277,11 @@ class LearnedBatch:
     atomic = True
 
     def __init__(self, policy: FlockPolicy, ids: Sequence[int], gso: str = "mean",
-                 ts: float = 0.01, gain: float = 1.0, u_limit: float = U_MAX) -> None:
+                 ts: float = 0.01, gain: float = 1.0, u_limit: float = U_MAX, trim: int = 0,
+                 bounds: RegisterBounds | None = None) -> None:
         self.policy, self.gso, self.ts = policy.eval(), gso, ts
         self.gain, self.u_limit = gain, u_limit
+        self.trim, self.bounds = _robust_options(trim, bounds, policy.gnn.msg_dim)
         self.vision = policy.vision
         self.ids = sorted(ids)
         self._row = {i: k for k, i in enumerate(self.ids)}
@@ -250,13 +312,23 @@ class LearnedBatch:
             r_n, v_n = dead_reckon(payload, self.ts, self.gain)
             r = np.array([o.position for o in obs], dtype=np.float64).reshape(k, 2)
             v = np.array([o.velocity for o in obs], dtype=np.float64).reshape(k, 2)
-            x = torch.from_numpy(relative_features(np.concatenate([r, r_n]),
-                                                   np.concatenate([v, v_n]), edges)[:k])
+            if self.trim:
+                own = np.repeat(np.arange(k), counts)
+                terms = relative_terms(r[own] - r_n, v[own] - v_n)
+                x = torch.from_numpy(trimmed_sum(terms, _indptr(counts), self.trim))
+            else:
+                x = torch.from_numpy(relative_features(np.concatenate([r, r_n]),
+                                                       np.concatenate([v, v_n]), edges)[:k])
             regs_in = payload[:, STATE_LEN:]
-        # the registers as the batched form holds them (float32; exact, they were float32)
-        sent = torch.zeros(edges.n, msg_dim)
-        sent[k:] = torch.from_numpy(regs_in).float()
-        received = shift(sparse_shift(edges, self.gso), sent)[:k]
+        if self.trim or self.bounds is not None:
+            # as the batched form holds them: float32 (exact, they were float32)
+            regs = regs_in.astype(np.float32).astype(np.float64)
+            received = _robust_fold(regs, _indptr(counts), self.gso, self.trim, self.bounds)
+        else:
+            # the registers as the batched form holds them (float32; exact, they were float32)
+            sent = torch.zeros(edges.n, msg_dim)
+            sent[k:] = torch.from_numpy(regs_in).float()
+            received = shift(sparse_shift(edges, self.gso), sent)[:k]
         x, received, hidden = _padded(x, received, self._hidden[torch.from_numpy(rows)])
         t1 = time.perf_counter()
         with torch.no_grad():
@@ -364,9 +436,12 @@ def _model_section(train: dict[str, Any]) -> dict[str, Any]:
 
 
 def learned_controller(arch: str, cfg: FlockConfig, checkpoint: Path | None = None,
-                       **_: Any) -> LearnedController:
+                       trim: int = 0, clip_registers: bool = False, **_: Any
+                       ) -> LearnedController:
     """The learned controller ``arch`` from ``checkpoint`` (a ``vgai train`` directory), run
-    in ``cfg`` (what the registry's factory of a learned architecture builds)."""
+    in ``cfg`` (what the registry's factory of a learned architecture builds). ``trim``: the
+    trimmed neighbour aggregation (0: off); ``clip_registers``: clip received registers into
+    the checkpoint's ``register_bounds.json``, else the architecture's bounds."""
     policy, meta = load_checkpoint(Path(checkpoint))
     trained = meta["train"]["arch"]
     if trained != arch:
@@ -382,4 +457,6 @@ def learned_controller(arch: str, cfg: FlockConfig, checkpoint: Path | None = No
     if gso != cfg.gso:
         log.warning("%s was trained with gso=%s; using it (eval config says %s)",
                     checkpoint, gso, cfg.gso)
-    return LearnedController(policy, arch, gso, cfg.ts, meta, cfg.u_gain, cfg.u_limit)
+    bounds = load_bounds(checkpoint, policy.gnn, gso) if clip_registers else None
+    return LearnedController(policy, arch, gso, cfg.ts, meta, cfg.u_gain, cfg.u_limit, trim,
+                             bounds)
