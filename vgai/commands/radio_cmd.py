@@ -29,6 +29,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     sub = p.add_subparsers(dest="action", required=True)
     c = sub.add_parser("compare", help="sweeps through ns-3 and the built-in models, fit, RMSE")
     c.add_argument("--profile", choices=["wifi", "lrwpan"], default="wifi")
+    c.add_argument("--mac", choices=["aloha", "csma"], default="aloha",
+                   help="the built-in medium to fit: slotted ALOHA (its slots fitted) or carrier "
+                        "sense with backoff and queues (the profile's MAC timing, nothing fitted)")
     c.add_argument("--seed", type=int, default=0)
     c.add_argument("--steps", type=int, default=200,
                    help="steps per distance point (frames per direction, less the tail)")
@@ -38,7 +41,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="folder for results.json, the calibration and compare.png")
     c.add_argument("--ship", action="store_true",
                    help="also write the calibration the package ships "
-                        "(vgai_world/core/links/calibrations/<profile>.json)")
+                        "(vgai_world/core/links/calibrations/<profile>[-csma].json)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -63,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
     pos, radius = C.flight_positions(steps=args.flight_steps, seed=args.seed)
     say("ns-3 %s: a %d-drone flight", args.profile, pos.shape[1])
     f_ns3 = C.flight_links(ns3, pos, radius, args.seed)
-    fit = C.fit(args.profile, d_ns3, l_ns3)
+    fit = C.fit(args.profile, d_ns3, l_ns3, mac=args.mac)
     built = fit.link_model()
     say("built-in, fitted: the same sweeps")
     d_b = C.distance_sweep(built, args.seed, args.steps)
@@ -72,10 +75,11 @@ def run(args: argparse.Namespace) -> int:
     rm = {"distance": C.rmse(d_b.delivery, d_ns3.delivery),
           "load": C.rmse(l_b.delivery, l_ns3.delivery), "flight": C.rmse(f_b, f_ns3)}
     cal = {"profile": args.profile, "fitted_to": f"ns-3 3.44, profile {args.profile}, defaults",
-           "command": f"vgai radio compare --profile {args.profile} --seed {args.seed} "
-                      f"--steps {args.steps} --load-steps {args.load_steps}",
+           "command": f"vgai radio compare --profile {args.profile} --mac {args.mac} --seed "
+                      f"{args.seed} --steps {args.steps} --load-steps {args.load_steps}",
            "parameters": {"implementation_loss_db": fit.implementation_loss_db,
-                          "shadowing_db": fit.shadowing_db, "slots": fit.slots},
+                          "shadowing_db": fit.shadowing_db, "slots": fit.slots,
+                          "mac": args.mac},
            "rmse": rm, "link_model": _calibrated_dict(built)}
     doc = {"profile": args.profile, "seed": args.seed, "rmse": rm,
            "calibration": cal["parameters"],
@@ -87,10 +91,13 @@ def run(args: argparse.Namespace) -> int:
            "wall_s": time.perf_counter() - t0}
     (out / "results.json").write_text(json.dumps(doc, indent=1) + "\n")
     (out / f"calibration-{args.profile}.json").write_text(json.dumps(cal, indent=1) + "\n")
+    (out / f"calibration-{args.profile}-{args.mac}.json").write_text(
+        json.dumps(cal, indent=1) + "\n")
     if args.ship:
         from vgai_world.core.links.calibrated import calibration_path
 
-        calibration_path(args.profile).write_text(json.dumps(cal, indent=1) + "\n")
+        name = args.profile if args.mac == "aloha" else f"{args.profile}-csma"
+        calibration_path(name).write_text(json.dumps(cal, indent=1) + "\n")
     _plot(out / "compare.png", d_ns3, d_b, l_ns3, l_b, args.profile)
     _report(doc, d_ns3, d_b, l_ns3, l_b, out)
     return 0
@@ -121,10 +128,11 @@ def _plot(path: Path, d_ns3, d_b, l_ns3, l_b, profile: str) -> None:  # noqa: AN
 
 
 def _report(doc: dict, d_ns3, d_b, l_ns3, l_b, out: Path) -> None:  # noqa: ANN001
+    cal = doc["calibration"]
+    medium = f"{cal['slots']} ALOHA slots" if cal["mac"] == "aloha" else "csma"
     print(f"radio compare, profile {doc['profile']} (seed {doc['seed']}): built-in fitted to "
-          f"ns-3: implementation loss {doc['calibration']['implementation_loss_db']:g} dB, "
-          f"shadowing {doc['calibration']['shadowing_db']:g} dB, "
-          f"{doc['calibration']['slots']} slots")
+          f"ns-3: implementation loss {cal['implementation_loss_db']:g} dB, shadowing "
+          f"{cal['shadowing_db']:g} dB, {medium}")
     print("\ndistance (m) | ns-3 | built-in")
     for x, a, b in zip(d_ns3.x, d_ns3.delivery, d_b.delivery, strict=True):
         print(f"{x:12g} | {a:.3f} | {b:.3f}")

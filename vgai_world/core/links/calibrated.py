@@ -2,7 +2,7 @@
 (``calibrations/<profile>.json``, written by ``vgai radio compare --profile P --ship``).
 
 ``--link-model calibrated:wifi`` flies the built-in path loss and medium with the parameters
-fitted to ns-3's 802.11a profile; items after it override single fields, as in
+fitted to ns-3's 802.11a profile (``calibrated:wifi-csma``: with the carrier-sense medium); items after it override single fields, as in
 ``calibrated:wifi,pathloss.tx_power_dbm=0``. A file holds the fitted ``link_model`` section,
 what it was fitted to, the command, and the RMSE of the delivery ratio it reached.
 """
@@ -15,7 +15,9 @@ from typing import Any
 
 from vgai_world.core.fields import ConfigError
 
-PROFILES = ("wifi", "lrwpan")
+PROFILES = ("wifi", "lrwpan", "wifi-csma", "lrwpan-csma")
+"""One file per ns-3 profile and built-in medium: slotted ALOHA (the profile's name) or carrier
+sense with queues (``-csma``)."""
 
 
 def calibration_path(profile: str) -> Path:

@@ -53,13 +53,25 @@ LOADS = (2, 5, 10, 20, 35, 50, 75, 100)
 PROFILE_RADIO = {
     # rate, bandwidth, MAC + PHY bytes around the payload + vgai's header, noise figure
     "wifi": {"bitrate_bps": 12e6, "bandwidth_hz": 20e6, "overhead_bytes": 36 + 22,
-             "noise_figure_db": 7.0},
+             "noise_figure_db": 7.0, "sense_dbm": -82.0},
     "lrwpan": {"bitrate_bps": 250e3, "bandwidth_hz": 2e6,
-               "overhead_bytes": LRWPAN_MAC_OVERHEAD + 6 + 22, "noise_figure_db": 7.0},
+               "overhead_bytes": LRWPAN_MAC_OVERHEAD + 6 + 22, "noise_figure_db": 7.0,
+               "sense_dbm": -96.6},
 }
 """What the built-in model takes from each ns-3 profile before fitting: 802.11's 36 bytes are
 the MAC header, FCS and LLC/SNAP, 802.15.4's 6 the PHY's preamble, SFD and length; 22 is vgai's
-envelope (``Ns3Config.header_bytes``); 7 dB is ns-3's default receiver noise figure."""
+envelope (``Ns3Config.header_bytes``); 7 dB is ns-3's default receiver noise figure.
+``sense_dbm``: the power above which ns-3's PHY senses the channel busy (802.11's CCA
+sensitivity, -82 dBm; 802.15.4's energy detection at its sensitivity + 10 dB), which sets the
+built-in medium's interference range: every sender within it contends, as on ns-3's one
+channel, not only the graph's neighbours."""
+PROFILE_CSMA = {
+    "wifi": {"slot_s": 9e-6, "difs_s": 34e-6, "cw": 16, "preamble_s": 20e-6},
+    "lrwpan": {"slot_s": 320e-6, "difs_s": 320e-6, "cw": 8, "preamble_s": 0.0},
+}
+"""The built-in csma medium's MAC timing per profile (``medium.mac = "csma"``): 802.11a's
+9 us slot, DIFS and CWmin 15, its 20 us preamble and header; 802.15.4's 320 us unit backoff,
+CCA plus turnaround, 2^macMinBE = 8 slots (its preamble is in the 6 PHY bytes)."""
 
 
 @dataclass
@@ -80,10 +92,16 @@ def ns3_link_model(profile: str, **ns3: Any) -> LinkModelConfig:
 
 
 def builtin_link_model(profile: str, implementation_loss_db: float, shadowing_db: float,
-                       slots: int) -> LinkModelConfig:
-    """The built-in model standing in for ns-3 ``profile`` with the given free parameters."""
+                       slots: int, mac: str = "aloha") -> LinkModelConfig:
+    """The built-in model standing in for ns-3 ``profile`` with the given free parameters;
+    ``mac`` 'csma' puts the profile's carrier sense in place of ALOHA's ``slots``."""
     radio = Ns3Config(enabled=True, profile=profile).radio
     r = PROFILE_RADIO[profile]
+    ref = friis_loss_db(radio.frequency_hz)
+    sense_m = 10 ** ((radio.tx_power_dbm - ref - r["sense_dbm"]) / (10 * radio.channel.exponent))
+    medium = ({"enabled": True, "slots": int(slots)} if mac == "aloha" else
+              {"enabled": True, "mac": "csma", **PROFILE_CSMA[profile]})
+    medium["interference_range_m"] = round(sense_m, 1)
     return LinkModelConfig.from_dict({
         "bitrate_bps": r["bitrate_bps"], "overhead_bytes": r["overhead_bytes"],
         "pathloss": {"enabled": True, "tx_power_dbm": radio.tx_power_dbm,
@@ -91,7 +109,7 @@ def builtin_link_model(profile: str, implementation_loss_db: float, shadowing_db
                      "exponent": radio.channel.exponent, "shadowing_db": shadowing_db,
                      "bandwidth_hz": r["bandwidth_hz"], "noise_figure_db": r["noise_figure_db"],
                      "implementation_loss_db": implementation_loss_db, "max_range_m": 1e5},
-        "medium": {"enabled": True, "slots": int(slots)},
+        "medium": medium,
         "delay": {"inbox": "all"}})
 
 
@@ -198,16 +216,24 @@ class Fit:
     implementation_loss_db: float
     shadowing_db: float
     slots: int
+    """ALOHA slots (0 with mac 'csma')."""
+    mac: str = "aloha"
 
     def link_model(self) -> LinkModelConfig:
         return builtin_link_model(self.profile, self.implementation_loss_db, self.shadowing_db,
-                                  self.slots)
+                                  self.slots, self.mac)
 
 
-def fit(profile: str, distance: Sweep, load: Sweep, rounds: int = 3) -> Fit:
+def fit(profile: str, distance: Sweep, load: Sweep, rounds: int = 3, mac: str = "aloha") -> Fit:
     """Grid search of the built-in's free parameters against ns-3's sweeps, on the closed forms:
     the pair's delivery (1 - mean PER(d)) (1 - 1/S) (the two of a pair contend too), and the
-    load's (1 - PER(LOAD_RADIUS_M)) (1 - 1/S)^(k - 1); path loss and slots alternately."""
+    load's (1 - PER(LOAD_RADIUS_M)) (1 - 1/S)^(k - 1); path loss and slots alternately. With
+    ``mac`` 'csma' the medium has no free parameter (its timing is the profile's): only the path
+    loss is fitted, the pair's contention taken from a csma run of the pair at 5 m."""
+    if mac == "csma":
+        near = distance_sweep(builtin_link_model(profile, -30.0, 0.0, 0, "csma"),
+                              distances=(LOAD_RADIUS_M,)).delivery[0]
+        return _fit_pathloss(profile, distance, near, mac)
     base = builtin_link_model(profile, 0.0, 0.0, 1)
     nbytes = PAYLOAD_BYTES + base.overhead_bytes
     d = np.asarray(distance.x)
@@ -238,3 +264,23 @@ def fit(profile: str, distance: Sweep, load: Sweep, rounds: int = 3) -> Fit:
     log.info("fit %s: implementation loss %.1f dB, shadowing %.1f dB, %d slots (%d bytes)",
              profile, impl, sigma, slots, nbytes)
     return Fit(profile, impl, sigma, slots)
+
+
+def _fit_pathloss(profile: str, distance: Sweep, pair: float, mac: str) -> Fit:
+    """Implementation loss and shadowing fitted to the distance sweep, contention fixed."""
+    base = builtin_link_model(profile, 0.0, 0.0, 1)
+    d = np.asarray(distance.x)
+
+    def err(i: float, s: float) -> float:
+        pl = PathLoss(dataclasses.replace(base.pathloss, shadowing_db=float(s),
+                                          implementation_loss_db=float(i)),
+                      base.bitrate_bps, base.overhead_bytes)
+        return rmse(pair * (1.0 - pl.mean_per(d, PAYLOAD_BYTES)), distance.delivery)
+
+    i0, s0 = min(((i, s) for s in np.arange(0.0, 12.01) for i in np.arange(-20.0, 40.01)),
+                 key=lambda g: err(*g))
+    impl, sigma = min(((i0 + a, max(0.0, s0 + b)) for a in np.arange(-1, 1.01, 0.25)
+                       for b in np.arange(-1, 1.01, 0.25)), key=lambda g: err(*g))
+    log.info("fit %s (%s): implementation loss %.2f dB, shadowing %.2f dB", profile, mac,
+             impl, sigma)
+    return Fit(profile, float(impl), float(sigma), 0, mac)

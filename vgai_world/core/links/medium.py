@@ -1,4 +1,5 @@
-"""The shared medium: slotted ALOHA per step among the senders each receiver can hear.
+"""The shared medium: slotted ALOHA per step among the senders each receiver can hear, or
+(``mac = "csma"``) carrier sense with backoff and queues (``csma.py``).
 
 Airtime: one step T_s is cut into S slots, each long enough for the step's largest frame,
 
@@ -28,6 +29,7 @@ import numpy as np
 from vgai_world.core.edges import EdgeList
 from vgai_world.core.fields import ConfigError, check_field_types
 from vgai_world.core.links import draws
+from vgai_world.core.links.csma import Csma
 from vgai_world.core.topology import disk_edges
 
 
@@ -49,6 +51,22 @@ class MediumConfig:
     interference range are the same."""
     half_duplex: bool = True
     """A receiver cannot hear in the slot it transmits in (true of every single-antenna radio)."""
+    mac: str = "aloha"
+    """'aloha': the slots above; 'csma': carrier sense with random backoff and a queue per
+    sender (``csma.py``), whose frames can finish steps late. The fields below are csma's."""
+    slot_s: float = 9e-6
+    """csma: backoff slot (9 us: 802.11 OFDM; 802.15.4's unit backoff period is 320 us)."""
+    difs_s: float = 34e-6
+    """csma: idle time sensed before the backoff (802.11a DIFS = SIFS 16 + 2 slots; 802.15.4:
+    CCA 128 us + RX-TX turnaround 192 us)."""
+    cw: int = 16
+    """csma: backoff slots drawn uniformly from 0..cw-1 (802.11 CWmin 15 + 1; 802.15.4 2^BE
+    with macMinBE 3: 8)."""
+    preamble_s: float = 20e-6
+    """csma: PHY preamble and header time before the frame's bits (802.11a: 20 us)."""
+    send_window_s: float = 0.005
+    """csma: a sender's frame reaches its MAC at a seeded time in [0, send_window_s) of the
+    step (as the ns-3 backend's), half the 10 ms step."""
 
     def __post_init__(self) -> None:
         self.validate()
@@ -65,14 +83,38 @@ class MediumConfig:
         if r is not None and not r > 0:
             raise ConfigError(f"medium.interference_range_m={r!r}: use a positive distance in "
                               "metres, or None for the graph's links")
+        if self.mac not in ("aloha", "csma"):
+            raise ConfigError(f"medium.mac={self.mac!r}: use 'aloha' or 'csma'")
+        for name in ("slot_s", "difs_s", "preamble_s", "send_window_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ConfigError(f"medium.{name}={v!r}: use seconds >= 0")
+        if self.cw < 1:
+            raise ConfigError(f"medium.cw={self.cw!r}: use 1 or more backoff slots")
 
 
 class Medium:
     """Which frames collide at which receivers at one relay step."""
 
     def __init__(self, cfg: MediumConfig, bitrate_bps: float, overhead_bytes: int,
-                 ts: float) -> None:
+                 ts: float, n: int = 0) -> None:
         self.cfg, self.bitrate, self.overhead, self.ts = cfg, bitrate_bps, overhead_bytes, ts
+        self.csma = None if cfg.mac != "csma" else Csma(
+            n, ts, cfg.slot_s, cfg.difs_s, cfg.cw, cfg.preamble_s, cfg.send_window_s,
+            bitrate_bps, overhead_bytes, cfg.half_duplex)
+
+    def reset(self) -> None:
+        """A new episode: every sender's queue empty (csma)."""
+        if self.csma is not None:
+            self.csma.reset()
+
+    def csma_edges(self, positions: np.ndarray, t: int, seed: int, on_air: np.ndarray,
+                   nbytes: np.ndarray, links: EdgeList, max_steps: int
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """csma: (collided, delay in steps, expired) per edge of ``links`` (``csma.py``)."""
+        hear = links if self.cfg.interference_range_m is None else disk_edges(
+            np.asarray(positions, dtype=np.float64), self.cfg.interference_range_m)
+        return self.csma.step(t, seed, on_air, nbytes, hear, links, max_steps)
 
     def slot_count(self, max_bytes: int) -> int:
         """S for a step whose largest frame has ``max_bytes`` payload bytes."""

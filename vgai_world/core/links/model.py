@@ -104,8 +104,9 @@ class LinkModelConfig:
 
     @property
     def delays(self) -> bool:
-        """True if frames may take more than one step (delays on, or ns-3's queues)."""
-        return self.delay.enabled or self.ns3.enabled
+        """True if frames may take more than one step (delays on, or queues: ns-3's, csma's)."""
+        return self.delay.enabled or self.ns3.enabled or (self.medium.enabled
+                                                          and self.medium.mac == "csma")
 
     def to_dict(self) -> dict[str, Any]:
         out = dataclasses.asdict(self)
@@ -177,15 +178,16 @@ class LinkModel:
     def __init__(self, cfg: LinkModelConfig, n: int, ts: float = T_S) -> None:
         self.cfg, self.n, self.ts = cfg, n, ts
         self.pathloss = PathLoss(cfg.pathloss, cfg.bitrate_bps, cfg.overhead_bytes)
-        self.medium = Medium(cfg.medium, cfg.bitrate_bps, cfg.overhead_bytes, ts)
+        self.medium = Medium(cfg.medium, cfg.bitrate_bps, cfg.overhead_bytes, ts, n)
         self.schedule = FailureSchedule(cfg.failures, n)
         self._ns3: Ns3Radio | None = None
         self.scene: SceneBlockage | None = None
         """What blocks the radio (``terrain``): set by the driver that has the scene."""
 
     def reset(self) -> None:
-        """Start a new episode: the ns-3 backend's simulation starts again at its first step."""
+        """Start a new episode: the ns-3 backend's simulation and the csma queues start again."""
         self._ns3 = None
+        self.medium.reset()
 
     def _terrain_db(self, pos: np.ndarray, edges: EdgeList) -> np.ndarray:
         """(E,) dB of blocking loss per link from the scene, at the flight altitude."""
@@ -269,10 +271,20 @@ class LinkModel:
             status[hit] = LinkCode.COLLIDED
             rest &= ~hit
             ok &= detail.code != LinkCode.LOST
+        late = None
         if self.cfg.medium.enabled:
             heard = edges if link.all() else edges.select(link)
             hit = np.zeros(e, dtype=bool)
-            hit[link] = self.medium.collided_edges(pos, t, seed, on_air, sizes, heard)
+            if self.medium.csma is not None:
+                if t == 0:
+                    self.medium.reset()
+                late = np.ones(e, dtype=np.int64)
+                expired = np.zeros(e, dtype=bool)
+                hit[link], late[link], expired[link] = self.medium.csma_edges(
+                    pos, t, seed, on_air, sizes, heard, self.cfg.delay.max_steps)
+                ok &= ~expired  # its MAC dropped it: too late to send
+            else:
+                hit[link] = self.medium.collided_edges(pos, t, seed, on_air, sizes, heard)
             status[rest & hit] = LinkCode.COLLIDED
             rest &= ~hit
         status[rest & ~ok] = LinkCode.LOST
@@ -284,6 +296,9 @@ class LinkModel:
             delay[rest & ~flying] = 1
         else:
             delay[rest] = link_delays_of(self.cfg.delay, pos, t, seed, recv[rest], send[rest])
+            if late is not None:  # csma: the steps the frame waited in its queue and backoff
+                delay[rest] = np.minimum(delay[rest] + late[rest] - 1,
+                                         max(self.cfg.delay.max_steps, 1))
             status[rest & (delay > 1)] = LinkCode.IN_FLIGHT
         # causes 1-3 last, so each overwrites the later ones: the first cause wins
         status[link & ~rx[recv]] = LinkCode.RECEIVER_DOWN
