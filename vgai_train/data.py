@@ -199,9 +199,11 @@ def episode_task(job: tuple[EpisodeSpec, int], policy: Any) -> str:
             old = _WORKER.pop("images", None)
             if old is not None and hasattr(old, "close"):
                 old.close()
-            from vgai_train.trainer import image_source
+            from vgai_train.checkpoint import render_config
+            from vgai_world.render.renderer import make_image_source
 
-            _WORKER.update(key=spec.key(), images=image_source(cfg, spec.render))
+            _WORKER.update(key=spec.key(),
+                           images=make_image_source(cfg, render_config(spec.render)))
         images = _WORKER["images"]
     learner = None
     if policy is not None:
