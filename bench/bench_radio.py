@@ -6,7 +6,9 @@
 What one relay step of ``LinkModel.fates_edges`` costs, in ms (median over the timed steps):
 every drone of a flock's initial state (the paper's sqrt(N) disc, disk graph R = 1.5 m) sends one
 48-byte payload (F = 12 float32) each step. ``builtin``: log-distance path loss with shadowing
-and PER, plus the shared medium (``pathloss`` + ``medium`` on); ``ns3-wifi`` / ``ns3-lrwpan``:
+and PER, plus the shared medium (``pathloss`` + ``medium`` on); ``calibrated-aloha`` /
+``calibrated-csma``: the shipped fits to ns-3's 802.11a (``calibrated:wifi[-csma]``, the
+medium contending over the carrier-sense range); ``ns3-wifi`` / ``ns3-lrwpan``:
 the ns-3 backend with its defaults (``--link-model ns3:wifi`` / ``ns3:lrwpan``). ns-3 is
 timed over fewer steps at large N (``--ns3-steps``); its first step (building the nodes) is
 left out of the median and reported as setup. The ns-3 rows also give the exponent b of
@@ -38,6 +40,7 @@ def _model(name: str, n: int):
     from vgai_world.core.config import FlockConfig
 
     spec = {"builtin": "pathloss.enabled=true,medium.enabled=true",
+            "calibrated-aloha": "calibrated:wifi", "calibrated-csma": "calibrated:wifi-csma",
             "ns3-wifi": "ns3:wifi", "ns3-lrwpan": "ns3:lrwpan"}[name]
     cfg = FlockConfig(n=n, link_model=spec)
     from vgai_world.core.links.model import LinkModel
@@ -72,7 +75,8 @@ def time_model(name: str, n: int, steps: int) -> dict[str, float]:
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--n", type=int, nargs="+", default=[50, 200, 1000])
-    ap.add_argument("--models", nargs="+", default=["builtin", "ns3-wifi", "ns3-lrwpan"])
+    ap.add_argument("--models", nargs="+", default=["builtin", "calibrated-aloha",
+                                                     "calibrated-csma", "ns3-wifi", "ns3-lrwpan"])
     ap.add_argument("--steps", type=int, default=50, help="timed steps of the built-in model")
     ap.add_argument("--ns3-steps", type=int, nargs="+", default=[30, 10, 3],
                     help="timed ns-3 steps per N (the last repeats for larger N)")
@@ -83,8 +87,8 @@ def main(argv: list[str] | None = None) -> None:
     rows = []
     for k, n in enumerate(args.n):
         for m in args.models:
-            steps = args.steps if m == "builtin" else args.ns3_steps[min(k, len(args.ns3_steps)
-                                                                         - 1)]
+            steps = args.steps if not m.startswith("ns3") else args.ns3_steps[
+                min(k, len(args.ns3_steps) - 1)]
             r = time_model(m, n, steps)
             rows.append(r)
             print(f"  N={n:5d} {m:11s} {r['ms_per_step']:10.2f} ms/step  (setup {r['setup_s']:.2f} "
