@@ -152,12 +152,17 @@ def distance_sweep(lm: LinkModelConfig, seed: int = 0, steps: int = 200,
     for d in distances:
         pos = np.zeros((steps, 2, 2))
         pos[:, 1, 0] = d
-        sent, arrived, dsum = run_links(lm, pos, seed)
-        out.delivery.append(float(arrived.sum() / max(sent.sum(), 1)))
-        out.delay.append(float(dsum.sum() / max(arrived.sum(), 1)))
+        _measure(out, lm, pos, seed)
         if progress:
             progress(f"distance {d:g} m: {out.delivery[-1]:.3f}")
     return out
+
+
+def _measure(out: Sweep, lm: LinkModelConfig, pos: np.ndarray, seed: int) -> None:
+    """One sweep point: ``run_links`` over ``pos``, its delivery ratio and mean delay added."""
+    sent, arrived, dsum = run_links(lm, pos, seed)
+    out.delivery.append(float(arrived.sum() / max(sent.sum(), 1)))
+    out.delay.append(float(dsum.sum() / max(arrived.sum(), 1)))
 
 
 def load_positions(k: int, seed: int) -> np.ndarray:
@@ -173,10 +178,7 @@ def load_sweep(lm: LinkModelConfig, seed: int = 0, steps: int = 60,
                progress: Callable[[str], None] | None = None) -> Sweep:
     out = Sweep("load", [float(k) for k in loads], [], [])
     for k in loads:
-        pos = np.repeat(load_positions(k, seed)[None], steps, axis=0)
-        sent, arrived, dsum = run_links(lm, pos, seed)
-        out.delivery.append(float(arrived.sum() / max(sent.sum(), 1)))
-        out.delay.append(float(dsum.sum() / max(arrived.sum(), 1)))
+        _measure(out, lm, np.repeat(load_positions(k, seed)[None], steps, axis=0), seed)
         if progress:
             progress(f"load {k} senders: {out.delivery[-1]:.3f}, delay {out.delay[-1]:.2f}")
     return out
