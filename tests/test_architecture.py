@@ -27,6 +27,8 @@ ALLOWED: dict[str, set[str]] = {
             "train", "app"},
 }
 RUNTIME_CONTRACTS = ("vgai_world.runtime", "vgai_world.runtime.protocol",
+                     "vgai_world.runtime.keys", "vgai_world.runtime.envelope",
+                     "vgai_world.runtime.messages",
                      "vgai_world.runtime.batch_codec",
                      "vgai_world.runtime.transport",
                      "vgai_world.runtime.declarations",

@@ -25,15 +25,17 @@ from collections.abc import Sequence
 import numpy as np
 
 from vgai_world.core.controller import AgentObs
+from vgai_world.runtime import envelope as E  # the wire layouts the fast paths share
+from vgai_world.runtime import messages as M
 from vgai_world.runtime import protocol as P
 
 _OBS = np.dtype([("head", "V9"), ("t", "<i4"), ("agent", "<u4"), ("k", "<u2"),
                  ("a0", "V6"), ("r", "<f8", (2,)), ("a1", "V6"), ("v", "<f8", (2,))])
 """The common obs (own state, no image) as one packed record: 63 bytes."""
-_OBS_HEAD = np.frombuffer(P._OBS_HEAD, "V9")[0]
-_F8_2 = np.frombuffer(P._ARR1.pack(3, 1, 2), "V6")[0]
-_INBOX_FIXED = len(P._INBOX_HEAD) + P._BODY.size
-_ARR1 = P._ARR1
+_OBS_HEAD = np.frombuffer(M._OBS_HEAD, "V9")[0]
+_F8_2 = np.frombuffer(E._ARR1.pack(3, 1, 2), "V6")[0]
+_INBOX_FIXED = len(M._INBOX_HEAD) + E._BODY.size
+_ARR1 = E._ARR1
 
 
 def encode_obs_states(t: int, agents: Sequence[int] | np.ndarray, positions: np.ndarray,
@@ -108,9 +110,9 @@ def decode_inboxes(items: Sequence[bytes | memoryview], n: int | None = None
     if total:
         head = bytes(records[0, :_ARR1.size])
         code, nd, length = struct.unpack("<BBI", head)
-        if code not in (2, 3) or nd != 1 or _ARR1.size + length * P._DTYPES[code].itemsize != width:
+        if code not in (2, 3) or nd != 1 or _ARR1.size + length * E._DTYPES[code].itemsize != width:
             return out
-        pay = np.ascontiguousarray(records[:, _ARR1.size:]).view(P._DTYPES[code])
+        pay = np.ascontiguousarray(records[:, _ARR1.size:]).view(E._DTYPES[code])
         per_msg_bad = ((records[:, :_ARR1.size] != records[0, :_ARR1.size]).any(axis=1)
                        | ~(np.abs(pay) <= P.MAX_MAGNITUDE).all(axis=1)
                        | (senders == agent[owner]) | (sent >= t[owner])
@@ -134,16 +136,16 @@ def decode_inboxes(items: Sequence[bytes | memoryview], n: int | None = None
 def _one_array(head: bytes, code: int, size: int) -> np.dtype:
     """A one-array message (``action``, ``outbox``) of ``size`` values as one packed record."""
     return np.dtype([("head", f"V{len(head)}"), ("t", "<i4"), ("agent", "<u4"), ("k", "<u2"),
-                     ("a", "V6"), ("x", P._DTYPES[code], (size,))])
+                     ("a", "V6"), ("x", E._DTYPES[code], (size,))])
 
 
 def _encode_one_arrays(head: bytes, t: Sequence[int], agents: Sequence[int],
                        values: np.ndarray) -> list[bytes]:
     values = np.asarray(values)
-    if values.dtype not in P._FLOATS:
+    if values.dtype not in E._FLOATS:
         raise P.ProtocolError(f"message payload dtype {values.dtype}: use float32 or float64")
     k, size = values.shape
-    code = P._CODES[values.dtype.newbyteorder("<")]
+    code = E._CODES[values.dtype.newbyteorder("<")]
     dt = _one_array(head, code, size)
     rec = np.empty(k, dt)
     rec["head"] = np.frombuffer(head, f"V{len(head)}")[0]
@@ -156,7 +158,7 @@ def _encode_one_arrays(head: bytes, t: Sequence[int], agents: Sequence[int],
 
 def encode_actions(t: Sequence[int], agents: Sequence[int], u: np.ndarray) -> list[bytes]:
     """``protocol.encode_action(t[k], agents[k], u[k])`` for every k: u (K, 2)."""
-    return _encode_one_arrays(P._ACTION_HEAD, t, agents,
+    return _encode_one_arrays(M._ACTION_HEAD, t, agents,
                               np.asarray(u, "<f8").reshape(len(agents), 2))
 
 
@@ -164,7 +166,7 @@ def encode_outboxes(t: Sequence[int], agents: Sequence[int], payloads: np.ndarra
                     ) -> list[bytes]:
     """``protocol.encode_outbox(t[k], agents[k], payloads[k])`` for every k: payloads (K, P)
     float32 or float64 (one size and dtype for all)."""
-    return _encode_one_arrays(P._OUTBOX_HEAD, t, agents, np.asarray(payloads))
+    return _encode_one_arrays(M._OUTBOX_HEAD, t, agents, np.asarray(payloads))
 
 
 def _decode_one_arrays(items: Sequence[bytes | memoryview], head: bytes, size: int | None
@@ -173,7 +175,7 @@ def _decode_one_arrays(items: Sequence[bytes | memoryview], head: bytes, size: i
     of one float dtype and length (``size``, or that of the first item) shared by the batch,
     finite; None for every other item."""
     out: list[tuple[int, int, np.ndarray] | None] = [None] * len(items)
-    fixed = len(head) + P._BODY.size
+    fixed = len(head) + E._BODY.size
     # the layout of the batch: that of its first item whose array header fits its length (a
     # damaged item only costs itself the per-message path)
     for b in items:
@@ -181,7 +183,7 @@ def _decode_one_arrays(items: Sequence[bytes | memoryview], head: bytes, size: i
             continue
         code, nd, length = _ARR1.unpack_from(b, fixed)
         if code in (2, 3) and nd == 1 and (size is None or length == size) and \
-                len(b) == fixed + _ARR1.size + length * P._DTYPES[code].itemsize:
+                len(b) == fixed + _ARR1.size + length * E._DTYPES[code].itemsize:
             break
     else:
         return out
@@ -204,7 +206,7 @@ def decode_actions(items: Sequence[bytes | memoryview]
                    ) -> list[tuple[int, int, np.ndarray] | None]:
     """``protocol.decode_action`` of every item that is an action with its (2,) f8 array
     (a policy-error action, which has none, is None here: decode it alone)."""
-    got = _decode_one_arrays(items, P._ACTION_HEAD, 2)
+    got = _decode_one_arrays(items, M._ACTION_HEAD, 2)
     return [g if g is None or g[2].dtype == np.float64 else None for g in got]
 
 
@@ -212,5 +214,5 @@ def decode_outboxes(items: Sequence[bytes | memoryview]
                     ) -> list[tuple[int, int, np.ndarray] | None]:
     """``protocol.decode_outbox`` of every item that is an outbox of the batch's one float
     dtype and size (at most ``protocol.MAX_PAYLOAD``)."""
-    got = _decode_one_arrays(items, P._OUTBOX_HEAD, None)
+    got = _decode_one_arrays(items, M._OUTBOX_HEAD, None)
     return [g if g is None or len(g[2]) <= P.MAX_PAYLOAD else None for g in got]
