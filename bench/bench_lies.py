@@ -1,0 +1,116 @@
+"""The flock against k lying drones (issue 32): cost with and without the defences.
+
+k of the N agents (drawn per seed) run the honest controller but broadcast a lie about their
+own state (``vgai_agent.liars``): ``toward`` (claim to sit 5 cm from the nearest neighbour
+heard, issue 32's lie), ``away`` (2 m farther from the neighbours' centroid) or ``random``
+(a position within 1 m, a velocity within +-3 m/s, fresh every step). The liars still fly on
+the truth, so the cost (eq. 2, every agent, normalized as in RESULTS.md: by the centralized
+expert's on the same initial state) says what the lie does to the flock. Defences:
+``none``; ``trim`` (the GNN controllers' trimmed neighbour aggregation, ``trim=1``);
+``plaus`` (the world's plausibility check, tolerance 0.1, ``--plausibility 0.1``).
+
+In-process over the radio (``core.bus.run_batches``: every agent's ``AgentBatch``, the liars
+wrapped in ``LyingBatch``), the same step loop the world process runs. Prints a markdown table
+and the command behind it::
+
+    .venv/bin/python bench/bench_lies.py --seeds 1000:1005 --ks 1,2,5
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import shlex
+import sys
+import time
+
+import numpy as np
+import torch
+
+from vgai_agent.liars import Away, LyingBatch, RandomState, Toward
+from vgai_agent.registry import make_controller
+from vgai_world.core.bus import run_batches
+from vgai_world.core.config import FlockConfig
+from vgai_world.core.controller import agent_batch
+from vgai_world.core.rollout import rollout
+
+LIES = {"toward": lambda seed: Toward(0.05), "away": lambda seed: Away(2.0),
+        "random": lambda seed: RandomState(1.0, 3.0, seed)}
+TOL = 0.1
+
+
+def seeds_arg(text: str) -> list[int]:
+    a, b = (int(x) for x in text.split(":"))
+    return list(range(a, b))
+
+
+def liars_of(seed: int, n: int, k: int) -> list[int]:
+    return sorted(np.random.default_rng(seed).choice(n, size=k, replace=False).tolist())
+
+
+def cost(name: str, cfg: FlockConfig, seed: int, k: int, lie: str, defence: str) -> float:
+    ctrl = make_controller(name, cfg, **({"trim": 1} if defence == "trim" else {}))
+    batch = agent_batch(ctrl, range(cfg.n))
+    if k:
+        batch = LyingBatch(batch, liars_of(seed, cfg.n, k), LIES[lie](seed))
+    run = run_batches(cfg, [batch], seed=seed, plausibility=TOL if defence == "plaus" else 0.0)
+    return float(run.trajectory.cost) / expert_cost(cfg, seed)
+
+
+_EXPERT: dict[tuple[int, int], float] = {}
+
+
+def expert_cost(cfg: FlockConfig, seed: int) -> float:
+    """The centralized expert's cost with a perfect radio on the same initial state."""
+    key = (cfg.n, seed)
+    if key not in _EXPERT:
+        _EXPERT[key] = float(rollout(cfg, make_controller("centralized", cfg), seed=seed).cost)
+    return _EXPERT[key]
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--controllers", default="local,grnn-disk,dagnn-disk")
+    p.add_argument("--seeds", type=seeds_arg, default=seeds_arg("1000:1005"))
+    p.add_argument("--ks", default="1,2,5")
+    p.add_argument("--lies", default="toward,away,random")
+    p.add_argument("--n", type=int, default=50)
+    args = p.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING)
+    logging.getLogger("vgai_agent.learned").setLevel(logging.ERROR)
+    torch.set_num_threads(1)
+    cfg = FlockConfig(n=args.n)
+    ks = [int(k) for k in args.ks.split(",")]
+    lies = args.lies.split(",")
+    t0 = time.perf_counter()
+    rows = []
+    for name in args.controllers.split(","):
+        defences = ["none", "plaus"] + (["trim"] if name != "local" else [])
+        base = {d: [cost(name, cfg, s, 0, "", d) for s in args.seeds]
+                for d in defences if d != "plaus"}
+        rows.append((name, "-", 0, base))
+        for lie in lies:
+            for k in ks:
+                rows.append((name, lie, k, {d: [cost(name, cfg, s, k, lie, d)
+                                                for s in args.seeds] for d in defences}))
+        print(f"{name}: done at {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+    print(f"N = {args.n}, {cfg.steps} steps, seeds {args.seeds[0]}:{args.seeds[-1] + 1}: "
+          f"normalized cost (eq. 2 over every agent / the centralized expert's), mean ± std "
+          f"over seeds; plausibility tolerance {TOL} m, trim 1\n")
+    print("| controller | lie | k liars | no defence | plausibility check | trimmed sum |")
+    print("|---|---|---|---|---|---|")
+
+    def cell(v: list[float] | None) -> str:
+        return "n/a" if v is None else f"{np.mean(v):.2f} ± {np.std(v):.2f}"
+
+    for name, lie, k, c in rows:
+        plaus = c.get("plaus") if k else c.get("none")  # honest: the check drops nothing
+        print(f"| {name} | {lie} | {k} | {cell(c['none'])} | {cell(plaus)} | "
+              f"{cell(c.get('trim'))} |")
+    print(f"\ncommand: .venv/bin/python bench/bench_lies.py "
+          f"{shlex.join(sys.argv[1:] if argv is None else argv)}  "
+          f"({time.perf_counter() - t0:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()
