@@ -18,7 +18,7 @@ Host batches (``batches``, the default for a host given its ids; docs/RUNTIME.md
 also subscribes to ``host/<name>/obs`` and ``host/<name>/inbox`` (``<name> =
 protocol.host_name(ids)``) and declares ``host/<name>/alive`` before its agents' tokens, so the
 world sends its agents' inputs as one batch per step and leaf; each item of a batch is taken
-exactly as the same bytes on that agent's key would be (the checks below, per message). An
+exactly as the same bytes on that agent's key would be (``StepGate``'s checks, per message). An
 agent whose observation came in a batch answers in one: the steps a batch completes run at once
 on the batch's callback thread when the agents step in one vectorized call (``_run_now``;
 else, and with ``newest_only``, on the worker thread), and their replies go out as one
@@ -27,32 +27,11 @@ lockstep; the worker puts the replies it holds whenever it has nothing more to r
 agent asked on its own keys (a world that never saw the host's token, e.g. because access
 control denied it, or ``vgai replay``) answers on its own keys.
 
-Inputs are checked before they touch a policy (defence in depth under the router's access
-control, docs/RUNTIME.md "Trust model"): agent i runs step t only if t is the step after the
-last one it ran (the world starts every agent at 0 and publishes every step to every agent, in
-order); an observation or inbox for an earlier step is ``stale``, one more than ``AHEAD`` steps
-ahead is ``rejected`` (not with ``newest_only``: a real-time agent may fall any number of
-steps behind the world's clock; there the router's access control is the defence), a second
-copy for a step is a ``duplicate``; an inbox must hold distinct senders in 0..n-1 other than
-i, each sent before t (else it cannot come from the radio: the whole inbox is ``malformed``).
-A rejected input is counted and logged, never reaches the policy (a recurrent policy's hidden
-state does not move) and never evicts the genuine pending input. A message in an inbox whose
-payload is not the size this controller sends (``payload_nbytes``) is dropped alone and
-counted ``malformed``: the radio relays whatever a sender put on its own outbox, so a faulty
-or hostile neighbour costs its own message, never the rest of the inbox (or, since the radio
-sends one inbox per step, the whole step). A policy that raises is reported to the world
-(``protocol.encode_policy_error``: counted ``policy_error``, fallback at once) instead of
-letting the deadline pass. ``world/end`` is believed only once it is plausible: its step is
-the run's ``steps`` (when known) and every hosted agent has been given the observation of the
-step before it (the world publishes ``end`` after the last step's observations, over the same
-link); an earlier one is ``rejected`` and the agents go on (not with ``newest_only``, whose
-agents may not be given every step).
-
-With ``newest_only`` (the world's real-time mode) an agent that fell behind acts on its newest
-complete step only: a step whose observation and inbox arrived while a newer complete one is
-waiting is skipped (no action, no outbox for it; the next step to run moves past it), and any
-step after the last one run may be the next (``replay --check`` drives only the steps a
-real-time agent acted on); the late rest of a skipped step is dropped, not counted stale.
+Which inputs a step needs, what is stale, a duplicate, too far ahead or malformed, and when
+a step can run is the host's ``StepGate`` (``vgai_agent.step_gate``, no Zenoh): the host
+hands it every sample and runs the steps it releases. A policy that raises is reported to
+the world (``protocol.encode_policy_error``: counted ``policy_error``, fallback at once)
+instead of letting the deadline pass.
 """
 
 from __future__ import annotations
@@ -68,13 +47,11 @@ from typing import Any
 import numpy as np
 import zenoh
 
+from vgai_agent.step_gate import AHEAD, HOST_COUNTERS, Job, StepGate
 from vgai_world.core.config import parse_index_list
 from vgai_world.core.controller import (
     AgentBatch,
-    AgentObs,
     AgentPolicy,
-    Inbox,
-    Message,
     PerAgentBatch,
     PolicyUnavailable,
 )
@@ -83,6 +60,9 @@ from vgai_world.runtime import batch_codec as BC
 from vgai_world.runtime import protocol as P
 from vgai_world.runtime.declarations import undeclare_all
 from vgai_world.runtime.transport import publisher_options
+
+__all__ = ["AHEAD", "HOST_COUNTERS", "AgentHost", "IdsTaken", "config_mismatch",
+           "fetch_world_config", "parse_ids", "pin_torch_threads", "served_ids"]
 
 log = logging.getLogger(__name__)
 
@@ -101,13 +81,15 @@ def pin_torch_threads() -> None:
         pass
 
 
-AHEAD = 8
-"""Steps ahead of the next one an input may arrive and be held (a backlog after a stall)."""
-HOST_COUNTERS = ("malformed", "stale", "rejected", "duplicate", "policy_error")
-
-
 class IdsTaken(RuntimeError):
     """Another host already serves some of these agent ids in this run."""
+
+
+def _gate_state(name: str, doc: str) -> property:
+    """``AgentHost.<name>``: the gate's attribute, read and set through the host (callers see
+    one object, the host, for its counters and schedule)."""
+    return property(lambda self: getattr(self.gate, name),
+                    lambda self, value: setattr(self.gate, name, value), doc=doc)
 
 
 class AgentHost:
@@ -115,7 +97,18 @@ class AgentHost:
 
     ``n`` (agents in the run) and ``payload_nbytes`` (bytes of one outbox of this controller; 0:
     unchecked) bound what an inbox may contain; ``newest_only``: the world's real-time mode;
-    ``steps``: the run's T, which a genuine ``end`` carries (module docstring)."""
+    ``steps``: the run's T, which a genuine ``end`` carries (``StepGate``, which checks every
+    input before a policy sees it)."""
+
+    counters = _gate_state("counters", "Rejected inputs and failed steps, by ``HOST_COUNTERS``.")
+    next_t = _gate_state("next_t", "Agent -> the only step it may run next.")
+    seen_obs = _gate_state("seen_obs", "Agent -> the latest step whose observation it was given.")
+    skipped = _gate_state("skipped", "Steps skipped by ``newest_only``.")
+    malformed = _gate_state("malformed", "Inputs rejected as malformed.")
+    n = _gate_state("n", "Agents in the run (None: unchecked).")
+    payload_nbytes = _gate_state("payload_nbytes", "Bytes of one outbox (0: unchecked).")
+    newest_only = _gate_state("newest_only", "The world's real-time mode.")
+    total_steps = _gate_state("total_steps", "The run's steps T: the step a genuine end carries.")
 
     def __init__(self, session: zenoh.Session, run: str,
                  policies: Mapping[int, AgentPolicy] | AgentBatch, n: int | None = None,
@@ -133,35 +126,19 @@ class AgentHost:
         that claims its ids)."""
         self.name = P.host_name(sorted(self.policies))
         """This host's name in ``host/<name>/...`` (its Zenoh user under access control)."""
+        self.gate = StepGate(run, self.policies, n=n, payload_nbytes=payload_nbytes,
+                             newest_only=newest_only, steps=steps, log=log)
+        """The held inputs, their checks and counters, and the next step of every agent."""
         self._out: dict[str, list[bytes]] = {"outbox": [], "action": []}
-        self._asked_in_batch: dict[int, bool] = {}
-        """Agent -> whether its latest observation came in a batch: it answers the same way
-        (a world that never saw this host's token, e.g. one denied by access control, or
-        ``vgai replay``, gets per-agent replies)."""
-        self.newest_only = newest_only
-        self.total_steps = steps
-        """The run's steps T (FlockConfig.steps): the only step a genuine ``end`` carries."""
-        self.skipped = 0
-        """Steps skipped by ``newest_only``."""
-        self.n, self.payload_nbytes = n, payload_nbytes
-        self.next_t = {i: 0 for i in self.policies}
-        """Agent -> the only step it may run next."""
-        self.seen_obs = {i: -1 for i in self.policies}
-        """Agent -> the latest step whose observation it was given (held or run)."""
-        self.counters = {k: 0 for k in HOST_COUNTERS}
         self.ids: Sequence[int] = sorted(self.policies)
-        self._lock = threading.Lock()
         self._step_lock = threading.Lock()
         """Held while agents step and replies go out: by the worker, or a batch's callback."""
         self.error: Exception | None = None
         """What stopped a batch's callback from stepping (``serve`` raises it)."""
-        self._obs: dict[int, dict[int, AgentObs]] = {i: {} for i in self.ids}
-        self._inbox: dict[int, dict[int, list[Message]]] = {i: {} for i in self.ids}
         self._ready: queue.Queue[list[tuple[int, int]] | None] = queue.Queue()
         self._world_seen = threading.Event()
         self._stop = threading.Event()
         self.stop_reason = ""
-        self.malformed = 0
         self.steps = {i: 0 for i in self.ids}
         self._decls: list = []
         self._reply_pub: zenoh.Publisher | None = None
@@ -211,126 +188,29 @@ class AgentHost:
                        *self._outbox.values(), self._reply_pub])
 
     # ---------------------------------------------------------------------------- callbacks
-    def _reject(self, key: str, why: object, counter: str = "malformed") -> None:
-        with self._lock:
-            self.counters[counter] += 1
-            if counter == "malformed":
-                self.malformed += 1
-        log.warning("rejected %s message on %s: %s", counter, key, why)
-
-    def _check_inbox(self, i: int, t: int, senders: np.ndarray, sent: np.ndarray,
-                     payloads: list[np.ndarray] | np.ndarray) -> Sequence[Message]:
-        """The inbox's messages without the payloads of a size this controller never sends
-        (each dropped is counted malformed); ProtocolError unless they could come from the
-        radio for agent i at step t. Checked on the arrays at once; the first failing rule is
-        then found message by message, for its reason."""
-        s = senders.astype(np.int64)
-        ok = bool((np.diff(s) > 0).all() and not (s == i).any() and (sent < t).all()
-                  and (self.n is None or not (s >= self.n).any()))
-        if not ok:
-            self._explain_bad_inbox(i, t, s.tolist(), sent.tolist())
-        if isinstance(payloads, np.ndarray):  # one size: all kept, or all dropped below
-            if not len(payloads) or not self.payload_nbytes or \
-                    payloads[0].nbytes == self.payload_nbytes:
-                return Inbox(s.tolist(), sent.tolist(), payloads, payloads)
-            payloads = list(payloads)
-        inbox = Inbox(s.tolist(), sent.tolist(), payloads)
-        if not self.payload_nbytes or all(p.nbytes == self.payload_nbytes for p in payloads):
-            return inbox
-        keep = [m for m in inbox if m.payload.nbytes == self.payload_nbytes]
-        for m in inbox:
-            if m.payload.nbytes != self.payload_nbytes:
-                self._reject(P.agent_key(self.run, i, "inbox"),
-                             f"step {t}: dropped sender {m.sender}'s message of "
-                             f"{m.payload.nbytes} bytes (this controller sends "
-                             f"{self.payload_nbytes}); kept the other {len(keep)}")
-        return keep
-
-    def _explain_bad_inbox(self, i: int, t: int, senders: list[int], sent: list[int]) -> None:
-        """ProtocolError with the first reason the inbox cannot come from the radio (senders
-        not ascending is the radio's order only: repeats are the error, order is not)."""
-        if len(set(senders)) != len(senders):
-            raise P.ProtocolError(f"inbox of agent {i} at step {t} repeats a sender: {senders}")
-        for j, ts in zip(senders, sent, strict=True):
-            if j == i or (self.n is not None and j >= self.n):
-                raise P.ProtocolError(f"inbox of agent {i}: sender {j} is not another "
-                                      f"agent of 0..{(self.n or 0) - 1}")
-            if not ts < t:
-                raise P.ProtocolError(f"inbox of agent {i} at step {t}: a message sent at step "
-                                      f"{ts}, not before")
-
     def _obs_cb(self, i: int):
         def on_obs(sample: zenoh.Sample) -> None:
-            ready = self._take_obs(i, sample.payload.to_bytes(), str(sample.key_expr))
+            ready = self.gate.take_obs(i, sample.payload.to_bytes(), str(sample.key_expr))
             if ready is not None:
                 self._ready.put([ready])
         return on_obs
 
     def _inbox_cb(self, i: int):
         def on_inbox(sample: zenoh.Sample) -> None:
-            ready = self._take_inbox(i, sample.payload.to_bytes(), str(sample.key_expr))
+            ready = self.gate.take_inbox(i, sample.payload.to_bytes(), str(sample.key_expr))
             if ready is not None:
                 self._ready.put([ready])
         return on_inbox
 
     def _batch_cb(self, leaf: str):
-        """A ``host/<name>/<leaf>`` batch: each item is taken as if it had come on its agent's
-        key (it must name one of this host's agents); the steps it completes run together
-        (at once, ``_run_now``, or on the worker). The batch is decoded at once
-        (``batch_codec``: the same values and verdicts as the per-message decoders) and its
-        items held under one lock; an item the batch decoder leaves out (anything but the
-        common form) is decoded alone, in its place, so every item is held in batch order."""
-        inbox = leaf == "inbox"
-        into = self._inbox if inbox else self._obs
-
-        def take(i: int, item: memoryview, key: str) -> tuple[int, int] | None:
-            if inbox:
-                return self._take_inbox(i, item, key)
-            return self._take_obs(i, item, key, batched=True)
-
-        def fast_item(got) -> tuple[int, int, object] | None:
-            """(agent, t, what to hold) of a batch-decoded item, if it can be held as is."""
-            if got is None:
-                return None
-            if not inbox:
-                return (got.agent, got.t, got) if got.agent in self.policies else None
-            t, agent, senders, sent, pay = got
-            if agent not in self.policies or (self.payload_nbytes and len(senders) and
-                                              pay[0].nbytes != self.payload_nbytes):
-                return None  # the per-message path drops the odd-sized messages alone
-            return agent, t, Inbox(senders, sent, pay, pay)
-
+        """A ``host/<name>/<leaf>`` batch: its items taken by the gate
+        (``StepGate.take_batch``), each as if it had come on its agent's key; the steps it
+        completes run together (at once, ``_run_now``, or on the worker)."""
         def on_batch(sample: zenoh.Sample) -> None:
             t0 = time.perf_counter()
-            key = str(sample.key_expr)
-            try:
-                _, items = P.decode_batch(sample.payload.to_bytes())
-            except P.ProtocolError as e:
-                self._reject(key, e)
+            ready = self.gate.take_batch(leaf, sample.payload.to_bytes(), str(sample.key_expr))
+            if ready is None:
                 return
-            decoded = (BC.decode_inboxes(items, self.n) if inbox else
-                       BC.decode_obs_states(items))
-            ready: list[tuple[int, int]] = []
-            run: list[tuple[int, int, object]] = []
-            for item, got in zip(items, decoded, strict=True):
-                fast = fast_item(got)
-                if fast is not None:
-                    run.append(fast)
-                    continue
-                ready += self._hold_all(run, into, key, batched=not inbox)
-                run = []
-                try:
-                    _, _, agent = P.message_head(item)
-                except P.ProtocolError as e:
-                    self._reject(key, e)
-                    continue
-                if agent not in self.policies:
-                    self._reject(key, f"a {leaf} for agent {agent}, not one of this host's")
-                    continue
-                got1 = take(agent, item, key)
-                if got1 is not None:
-                    ready.append(got1)
-            ready += self._hold_all(run, into, key, batched=not inbox)
             self.phases.add(f"take {leaf}", time.perf_counter() - t0)
             if ready and self.batch.atomic and not self.newest_only:
                 self._run_now(ready)
@@ -357,93 +237,10 @@ class AgentHost:
             self.error = e
             self._halt(f"host error: {type(e).__name__}: {e}")
 
-    def _hold_all(self, items: list[tuple[int, int, object]], into: dict, key: str,
-                  batched: bool) -> list[tuple[int, int]]:
-        """``_arrived`` of every (agent, t, input) of ``items`` under one lock."""
-        if not items:
-            return []
-        ready, why = [], []
-        with self._lock:
-            for i, t, item in items:
-                w, counter, done = self._hold(i, t, into, item, batched)
-                if w:
-                    why.append((w, counter))
-                elif done:
-                    ready.append((i, t))
-        for w, counter in why:
-            self._reject(key, w, counter)
-        return ready
-
-    def _take_obs(self, i: int, buf: bytes | memoryview, key: str, batched: bool = False
-                  ) -> tuple[int, int] | None:
-        try:
-            obs = P.decode_obs(buf)
-            if obs.agent != i:
-                raise P.ProtocolError(f"observation for agent {obs.agent} on agent {i}'s key")
-        except P.ProtocolError as e:
-            self._reject(key, e)
-            return None
-        return self._arrived(i, obs.t, self._obs, obs, key, batched)
-
-    def _take_inbox(self, i: int, buf: bytes | memoryview, key: str) -> tuple[int, int] | None:
-        try:
-            t, agent, senders, sent, payloads = P.decode_inbox_arrays(buf)
-            if agent != i:
-                raise P.ProtocolError(f"inbox for agent {agent} on agent {i}'s key")
-            msgs = self._check_inbox(i, t, senders, sent, payloads)
-        except P.ProtocolError as e:
-            self._reject(key, e)
-            return None
-        return self._arrived(i, t, self._inbox, msgs, key)
-
-    def _arrived(self, i: int, t: int, into: dict, item: object, key: str,
-                 batched: bool = False) -> tuple[int, int] | None:
-        """Hold agent i's input of step t; (i, t) if that completes a step to run.
-        ``batched``: an observation that came in a host batch (its reply goes in one)."""
-        with self._lock:
-            why, counter, ready = self._hold(i, t, into, item, batched)
-        if why:
-            self._reject(key, why, counter)
-        return (i, t) if ready else None
-
-    def _hold(self, i: int, t: int, into: dict, item: object, batched: bool
-              ) -> tuple[str, str, bool]:
-        """(holding ``_lock``) ``_arrived``'s decision: (why rejected or "", its counter,
-        whether step t of agent i is now complete)."""
-        nxt = self.next_t[i]
-        if t < nxt and self.newest_only:  # the rest of a step skipped for a newer one
-            return "", "", False
-        if t < nxt:
-            return f"step {t} already ran (next is {nxt})", "stale", False
-        if t > nxt + AHEAD and not self.newest_only:
-            return f"step {t} is more than {AHEAD} steps ahead of {nxt}", "rejected", False
-        if t in into[i]:
-            return f"a second copy for step {t}; kept the first", "duplicate", False
-        into[i][t] = item
-        if into is self._obs:
-            self.seen_obs[i] = max(self.seen_obs[i], t)
-            self._asked_in_batch[i] = batched
-        return "", "", t in self._obs[i] and t in self._inbox[i]
-
     def _on_end(self, sample: zenoh.Sample) -> None:
-        key = str(sample.key_expr)
-        try:
-            t, _, _, counters = P.decode_end(sample.payload.to_bytes())
-        except P.ProtocolError as e:
-            self._reject(key, e)
-            return
-        if not self.newest_only:
-            with self._lock:
-                behind = sorted(i for i, s in self.seen_obs.items() if s < t - 1)
-            if self.total_steps is not None and t != self.total_steps:
-                self._reject(key, f"an end after {t} steps in a run of {self.total_steps}; "
-                                  f"going on", "rejected")
-                return
-            if behind:
-                self._reject(key, f"an end after {t} steps, but agents {behind} were not given "
-                                  f"step {t - 1} yet; going on", "rejected")
-                return
-        self._halt(f"world finished after {t} steps")
+        t = self.gate.take_end(sample.payload.to_bytes(), str(sample.key_expr))
+        if t is not None:
+            self._halt(f"world finished after {t} steps")
 
     def _on_world(self, sample: zenoh.Sample) -> None:
         if sample.kind == zenoh.SampleKind.PUT:
@@ -484,41 +281,12 @@ class AgentHost:
         return sum(self.steps.values())
 
     def _run_ready(self, ready: list[tuple[int, int]]) -> None:
-        """Run every step that the arrivals ``ready`` made runnable, in rounds: a round takes
-        each agent's next runnable step (``_take_next``) and steps them all in one
-        ``AgentBatch`` call; the agents that ran go again, for held later steps."""
-        agents = list(dict.fromkeys(i for i, _ in ready))
-        while agents:
-            jobs = [job for i in agents if (job := self._take_next(i)) is not None]
-            if not jobs:
-                return
+        """Run every step that the arrivals ``ready`` made runnable, round by round
+        (``StepGate.rounds``), each round's agents stepped in one ``AgentBatch`` call."""
+        for jobs in self.gate.rounds(ready):
             self._run_jobs(jobs)
-            agents = [job[0] for job in jobs]
 
-    def _take_next(self, i: int) -> tuple[int, int, AgentObs, Sequence[Message]] | None:
-        """Agent i's next step to run, its inputs taken off the held ones: step ``next_t[i]``
-        once both its inputs are in (a later step waits until its turn). With ``newest_only``
-        the step is the newest complete one after the last step run, and every older held
-        input is dropped (counted ``skipped`` if it was complete)."""
-        with self._lock:
-            if self.newest_only:
-                complete = [k for k in self._obs[i] if k in self._inbox[i]]
-                if not complete:
-                    return None
-                t = max(complete)
-                self.skipped += len(complete) - 1
-                for held in (self._obs[i], self._inbox[i]):
-                    for old in [k for k in held if k < t]:
-                        del held[old]
-            else:
-                t = self.next_t[i]
-                if t not in self._obs[i] or t not in self._inbox[i]:
-                    return None
-            obs, inbox = self._obs[i].pop(t), self._inbox[i].pop(t)
-            self.next_t[i] = t + 1
-        return i, t, obs, inbox
-
-    def _run_jobs(self, jobs: list[tuple[int, int, AgentObs, Sequence[Message]]]) -> None:
+    def _run_jobs(self, jobs: list[Job]) -> None:
         """Step ``jobs`` (agent, t, obs, inbox): one call for an atomic batch; if that raises,
         or for a batch of per-agent policies, one call per agent, so that only an agent whose
         own step fails reports ``policy_error``."""
@@ -539,10 +307,10 @@ class AgentHost:
                 with self.phases.time("step"):
                     u, out = self.batch.step([i], [obs], [inbox])
             except PolicyUnavailable as e:  # expected (a silent commander): no traceback
-                with self._lock:
-                    self.counters["policy_error"] += 1
-                    self._unavailable[i] = self._unavailable.get(i, 0) + 1
-                    k = self._unavailable[i]
+                self.gate.count("policy_error")
+                # only the step lock's holder steps agents: no other thread touches this
+                self._unavailable[i] = self._unavailable.get(i, 0) + 1
+                k = self._unavailable[i]
                 if k == 1 or k % 100 == 0:
                     log.warning("step %d: %s; the world applies its fallback (%d step%s so "
                                 "far)", t, e, k, "" if k == 1 else "s")
@@ -551,8 +319,7 @@ class AgentHost:
             except Exception:
                 log.exception("agent %d: policy failed at step %d; the world applies its "
                               "fallback (counted policy_error)", i, t)
-                with self._lock:
-                    self.counters["policy_error"] += 1
+                self.gate.count("policy_error")
                 self._send(i, "action", P.encode_policy_error(t, i))
                 continue
             self._reply(i, t, u[0], out[0])
@@ -580,7 +347,7 @@ class AgentHost:
     def _send(self, i: int, leaf: str, payload: bytes) -> None:
         """Agent i's reply: held for this host's next batch if its observation came in one,
         else put on its own key."""
-        if self.batches and self._asked_in_batch.get(i, False):
+        if self.batches and self.gate.asked_in_batch(i):
             self._out[leaf].append(payload)
             return
         pub = self._action[i] if leaf == "action" else self._outbox[i]

@@ -317,7 +317,7 @@ def test_host_routes_follow_the_hosts_tokens():
 
 def _reference_inbox(buf: bytes, n: int):
     """What an agent host does with one inbox alone: decode, then the radio checks of
-    ``AgentHost._check_inbox`` (distinct ascending senders in 0..n-1, not itself, sent before
+    ``StepGate.check_inbox`` (distinct ascending senders in 0..n-1, not itself, sent before
     t); None where either raises."""
     try:
         t, agent, senders, sent, pay = P.decode_inbox_arrays(buf)
