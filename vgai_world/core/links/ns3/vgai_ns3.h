@@ -346,19 +346,6 @@ class Kernel
         return m;
     }
 
-    // (frames known, ended on the air, dropped by their MAC, latest end of transmission)
-    std::vector<double> FrameStats() const
-    {
-        double ended = 0, dropped = 0, last = -1;
-        for (const auto& kv : m_frames)
-        {
-            ended += kv.second.txEnd >= 0;
-            dropped += kv.second.macDropped;
-            last = std::max(last, kv.second.txEnd);
-        }
-        return {(double)m_frames.size(), ended, dropped, last};
-    }
-
     int64_t LateLost() const { return m_lateLost; }
     int64_t PendingCount() const { return (int64_t)m_pending.size(); }
 
@@ -369,9 +356,13 @@ class Kernel
         {
             if (it->second.step < step)
             {
-                uint64_t uid = it->first;
-                for (int32_t i = 0; i < m_n; ++i)
-                    m_out.erase(uid * (uint64_t)m_n + (uint64_t)i);
+                auto heard = m_heardBy.find(it->first);
+                if (heard != m_heardBy.end())
+                {
+                    for (int32_t i : heard->second)
+                        m_out.erase(it->first * (uint64_t)m_n + (uint64_t)i);
+                    m_heardBy.erase(heard);
+                }
                 m_byStep.erase(Key(it->second.sender, it->second.step));
                 it = m_frames.erase(it);
             }
@@ -396,7 +387,10 @@ class Kernel
         Frame* f = FrameOf(p, &uid);
         if (!f || f->sender == i)
             return;
-        Outcome& o = m_out[uid * (uint64_t)m_n + (uint64_t)i];
+        auto [slot, fresh] = m_out.try_emplace(uid * (uint64_t)m_n + (uint64_t)i);
+        if (fresh)
+            m_heardBy[uid].push_back(i);  // so Forget erases only the receivers that heard it
+        Outcome& o = slot->second;
         if (o.kind == RX_OK)
             return;  // a later drop trace of the same PPDU changes nothing
         if (kind == RX_OK || o.kind == NONE)
@@ -558,6 +552,7 @@ class Kernel
     int32_t m_maxPart = 100;
     uint32_t m_handle = 0;
     std::unordered_map<uint64_t, Outcome> m_out;
+    std::unordered_map<uint64_t, std::vector<int32_t>> m_heardBy;
     std::vector<Pending> m_pending;
     int64_t m_lateLost = 0;
 };
