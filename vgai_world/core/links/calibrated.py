@@ -3,8 +3,9 @@
 
 ``--link-model calibrated:wifi`` flies the built-in path loss and medium with the parameters
 fitted to ns-3's 802.11a profile (``calibrated:wifi-csma``: with the carrier-sense medium);
-items after it override single fields, as in ``calibrated:wifi,pathloss.tx_power_dbm=0``. A file holds the fitted ``link_model`` section,
-what it was fitted to, the command, and the RMSE of the delivery ratio it reached.
+items after it override single fields, as in ``calibrated:wifi,pathloss.tx_power_dbm=0``.
+A file holds the fitted ``link_model`` section, what it was fitted to, the command, and the
+RMSE of the delivery ratio it reached.
 """
 
 from __future__ import annotations
