@@ -12,7 +12,6 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from vgai_world.core.constants import T_S
 from vgai_world.core.controller import Message
 from vgai_world.core.plausibility import STATE_LEN as PLAUSIBLE_STATE_LEN
 
@@ -24,7 +23,7 @@ def encode_state(r: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
     return np.concatenate([r, v, u]).astype(np.float64)
 
 
-def neighbour_states(inbox: Sequence[Message], ts: float = T_S, gain: float = 1.0
+def neighbour_states(inbox: Sequence[Message], ts: float, gain: float = 1.0
                      ) -> tuple[np.ndarray, np.ndarray]:
     """(positions (M, 2), velocities (M, 2)) of the senders now, from their messages of t-1.
     ``gain``: the plant's factor on the commanded u (``FlockConfig.u_gain``)."""
@@ -33,7 +32,7 @@ def neighbour_states(inbox: Sequence[Message], ts: float = T_S, gain: float = 1.
     return dead_reckon(_rows(inbox, STATE_LEN), ts, gain)
 
 
-def dead_reckon(p: np.ndarray, ts: float = T_S, gain: float = 1.0
+def dead_reckon(p: np.ndarray, ts: float, gain: float = 1.0
                 ) -> tuple[np.ndarray, np.ndarray]:
     """``neighbour_states`` of message rows ``p`` (M, >= 6) float64: [r, v, u, ...] each."""
     r, v, u = p[:, 0:2], p[:, 2:4], p[:, 4:6]

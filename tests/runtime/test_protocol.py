@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from vgai_world.core.constants import T_S
 from vgai_world.core.controller import AgentObs, Message
 from vgai_world.runtime import protocol as P
 
@@ -289,7 +290,7 @@ def test_inbox_arrays_read_as_the_messages_and_give_the_same_neighbour_states():
     box = Inbox(senders.tolist(), sent.tolist(), pay, pay)
     assert len(box) == 3 and [m.sender for m in box] == [1, 4, 6] and box[1].t == 4
     np.testing.assert_array_equal(box[2].payload, msgs[2].payload)
-    for a, b in zip(neighbour_states(box), neighbour_states(msgs), strict=True):
+    for a, b in zip(neighbour_states(box, T_S), neighbour_states(msgs, T_S), strict=True):
         assert a.tobytes() == b.tobytes()  # bit for bit: the local controller's input
     with pytest.raises(ValueError):
         Inbox([1], [0, 1], [np.zeros(6)])

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from vgai_world.core.config import ConfigError, FlockConfig
+from vgai_world.core.constants import T_S
 from vgai_world.core.graph import disk_graph, reachable
 from vgai_world.core.links import (
     DelayConfig,
@@ -93,7 +94,7 @@ def test_bad_values_name_the_field_and_the_fix(build, field):
 
 def test_defaults_reproduce_the_current_radio():
     cfg = FlockConfig(n=12, min_degree=0, loss=0.3)
-    radio, model = Radio(cfg, seed=5), LinkModel(LinkModelConfig(), cfg.n)
+    radio, model = Radio(cfg, seed=5), LinkModel(LinkModelConfig(), cfg.n, cfg.ts)
     rng = np.random.default_rng(1)
     sent = np.zeros(cfg.n, dtype=bool)  # nothing before t = 0
     for t in range(8):
@@ -162,7 +163,7 @@ def test_disk_model_is_the_limit_case():
     for seed in range(5):
         pos = _scatter(40, seed=seed)
         everyone = np.ones((40, 40), dtype=bool)
-        f = link_fates(cfg, pos, 3, seed, np.full(40, 1000), everyone)
+        f = link_fates(cfg, pos, 3, seed, np.full(40, 1000), everyone, ts=T_S)
         assert np.array_equal(f.status == LinkCode.DELIVERED, disk_graph(pos, radius))
         assert np.array_equal(f.status == LinkCode.DELIVERED,
                               reachable(pos, FlockConfig(n=40, radius=radius, min_degree=0)))
@@ -223,8 +224,8 @@ def test_dense_flocks_lose_more():
     for n in (10, 80):
         pos = _scatter(n, side=4.0)
         reach = disk_graph(pos, 1.5)
-        col = [(link_fates(cfg, pos, t, 0, np.full(n, 48), reach).status == LinkCode.COLLIDED
-                ).sum() / max(reach.sum(), 1) for t in range(1, 40)]
+        col = [(link_fates(cfg, pos, t, 0, np.full(n, 48), reach, ts=T_S).status
+                == LinkCode.COLLIDED).sum() / max(reach.sum(), 1) for t in range(1, 40)]
         frac.append(np.mean(col))
     assert frac[1] > 2 * frac[0] > 0
 
@@ -285,7 +286,7 @@ def test_inbox_policy_for_late_and_out_of_order_frames(policy, at3, stale):
 
 def test_in_flight_frames_arrive_through_the_delay_line():
     cfg = LinkModelConfig(delay=DelayConfig(enabled=True, jitter="uniform", jitter_steps=3))
-    model, n = LinkModel(cfg, 20), 20
+    model, n = LinkModel(cfg, 20, T_S), 20
     pos, line = _scatter(n), DelayLine(n, inbox="all")
     reach, expected, got, delays = disk_graph(pos, 1.5), 0, 0, {}
     for t in range(1, 30):
@@ -335,7 +336,7 @@ def test_fates_report_down_radios_first():
     n = 5
     cfg = LinkModelConfig(failures=FailureConfig(dropouts=(
         Dropout((1,), start=2, receive=False), Dropout((3,), start=2, transmit=False))))
-    model, pos = LinkModel(cfg, n), np.zeros((n, 2))
+    model, pos = LinkModel(cfg, n, T_S), np.zeros((n, 2))
     reach = ~np.eye(n, dtype=bool)
     sent = np.array([True, True, False, True, True])
     before = model.fates(pos, 2, 0, np.full(n, 8), reach, sent).status  # frames of t = 1
@@ -365,13 +366,13 @@ def test_fates_do_not_depend_on_call_order_or_driver():
     sizes = np.arange(n) * 4
 
     def run(order):
-        model = LinkModel(ALL_ON, n)
+        model = LinkModel(ALL_ON, n, T_S)
         return {t: model.fates(pos[t], t, 3, sizes, reach[t]) for t in order}
 
     a, b = run(range(20)), run(np.random.default_rng(0).permutation(20).tolist())
     assert all(np.array_equal(a[t].status, b[t].status) for t in range(20))
     assert all(np.array_equal(a[t].delay, b[t].delay) for t in range(20))
-    other = LinkModel(ALL_ON, n).fates(pos[5], 5, 4, sizes, reach[5]).status
+    other = LinkModel(ALL_ON, n, T_S).fates(pos[5], 5, 4, sizes, reach[5]).status
     assert not np.array_equal(other, a[5].status)
 
 
@@ -380,8 +381,8 @@ def test_per_link_fates_do_not_depend_on_the_other_agents():
     cfg = LinkModelConfig(pathloss=ALL_ON.pathloss, delay=ALL_ON.delay)
     pos = _scatter(30, side=3.0)
     reach = np.ones((30, 30), dtype=bool)
-    full = link_fates(cfg, pos, 7, 1, np.full(30, 48), reach)
-    sub = link_fates(cfg, pos[:12], 7, 1, np.full(12, 48), reach[:12, :12])
+    full = link_fates(cfg, pos, 7, 1, np.full(30, 48), reach, ts=T_S)
+    sub = link_fates(cfg, pos[:12], 7, 1, np.full(12, 48), reach[:12, :12], ts=T_S)
     assert np.array_equal(sub.status, full.status[:12, :12])
     assert np.array_equal(sub.delay, full.delay[:12, :12])
 

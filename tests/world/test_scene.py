@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from vgai_world.core.constants import ALTITUDE
+from vgai_world.core.constants import ALTITUDE, T_S
 from vgai_world.core.physics import SwarmPhysics
 from vgai_world.render.scene import (
     CAMERA_ORDER,
@@ -83,7 +83,7 @@ def test_scene_and_physics_models_share_the_state_layout(env):
     ctrl and dynamics, so the renderer can draw the physics' positions."""
     n = 4
     scene = mujoco.MjModel.from_xml_string(build_mjcf(n, 64, 36, env))
-    phys = SwarmPhysics(n).model
+    phys = SwarmPhysics(n, T_S).model
 
     def names(m, obj, count):
         return [mujoco.mj_id2name(m, obj, k) for k in range(count)]

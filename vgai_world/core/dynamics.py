@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vgai_world.core.constants import T_S, U_MAX
+from vgai_world.core.constants import U_MAX
 
 
 def saturate(u: np.ndarray, limit: float = U_MAX) -> np.ndarray:
@@ -17,7 +17,7 @@ def saturate(u: np.ndarray, limit: float = U_MAX) -> np.ndarray:
 
 
 def closed_form_step(
-    r: np.ndarray, v: np.ndarray, u: np.ndarray, ts: float = T_S
+    r: np.ndarray, v: np.ndarray, u: np.ndarray, ts: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """Eq. (1) written out, the reference the physics is tested against."""
     return r + v * ts + u * ts**2 / 2, v + u * ts

@@ -16,7 +16,7 @@ import functools
 import mujoco
 import numpy as np
 
-from vgai_world.core.constants import DRONE_MASS, T_S
+from vgai_world.core.constants import DRONE_MASS
 from vgai_world.core.dynamics import closed_form_step, saturate
 from vgai_world.core.mjcf import physics_mjcf
 
@@ -32,7 +32,7 @@ def _compiled(xml: str) -> mujoco.MjModel:
 class SwarmPhysics:
     """N planar drones in one MuJoCo model; state as (N, 2) position and velocity arrays."""
 
-    def __init__(self, n: int, ts: float = T_S, xml: str | None = None) -> None:
+    def __init__(self, n: int, ts: float, xml: str | None = None) -> None:
         self.n = n
         # a copy of the compiled model: compiling N bodies is superlinear in N (~3 s at
         # N = 4000, ~30 s at 10,000), copying it is ~1/30 of that, and every episode of a

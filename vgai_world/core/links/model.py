@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from vgai_world.core.constants import ALTITUDE, T_S
+from vgai_world.core.constants import ALTITUDE
 from vgai_world.core.edges import EdgeList
 from vgai_world.core.fields import ConfigError, check_field_types, known_fields
 from vgai_world.core.links.codes import LinkCode
@@ -175,7 +175,7 @@ class EdgeFates:
 class LinkModel:
     """The configured link models for a team of ``n`` with step ``ts`` seconds."""
 
-    def __init__(self, cfg: LinkModelConfig, n: int, ts: float = T_S) -> None:
+    def __init__(self, cfg: LinkModelConfig, n: int, ts: float) -> None:
         self.cfg, self.n, self.ts = cfg, n, ts
         self.pathloss = PathLoss(cfg.pathloss, cfg.bitrate_bps, cfg.overhead_bytes)
         self.medium = Medium(cfg.medium, cfg.bitrate_bps, cfg.overhead_bytes, ts, n)
@@ -309,7 +309,7 @@ class LinkModel:
 
 def link_fates(cfg: LinkModelConfig, positions: np.ndarray, t: int, seed: int,
                sizes: np.ndarray, reach: np.ndarray, sent: np.ndarray | None = None,
-               passed: np.ndarray | None = None, ts: float = T_S) -> LinkFates:
+               passed: np.ndarray | None = None, *, ts: float) -> LinkFates:
     """``LinkModel(cfg, len(positions), ts).fates(...)`` in one call."""
     return LinkModel(cfg, len(positions), ts).fates(positions, t, seed, sizes, reach, sent,
                                                     passed)
