@@ -28,7 +28,7 @@ ALLOWED: dict[str, set[str]] = {
 }
 RUNTIME_CONTRACTS = ("vgai_world.runtime", "vgai_world.runtime.protocol",
                      "vgai_world.runtime.keys", "vgai_world.runtime.envelope",
-                     "vgai_world.runtime.messages",
+                     "vgai_world.runtime.messages", "vgai_world.runtime.link_messages",
                      "vgai_world.runtime.batch_codec",
                      "vgai_world.runtime.transport",
                      "vgai_world.runtime.declarations",
