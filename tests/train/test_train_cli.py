@@ -39,12 +39,19 @@ def test_a_second_run_on_one_out_is_refused_and_a_stale_lock_taken_over(tmp_path
     assert not (out / ".lock").exists()
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_saves_exits_130_and_the_same_command_resumes(tmp_path, ci_run):
     out = tmp_path / "run"
     argv = [sys.executable, "-m", "vgai", *CI, "--out", str(out)]
     log = tmp_path / "train.log"
     with open(log, "wb") as f:
-        p = subprocess.Popen(argv, cwd=ROOT, stderr=f, stdout=subprocess.DEVNULL)
+        # SIGINT as a terminal delivers it: a job a shell started in the background (a CI
+        # runner) inherits SIGINT ignored, and Python keeps that outside the training phases
+        p = subprocess.Popen(argv, cwd=ROOT, stderr=f, stdout=subprocess.DEVNULL,
+                             preexec_fn=_default_sigint)
     try:
         t_end = time.monotonic() + 300
         while "phase 0 update 25/" not in log.read_text(errors="replace"):
