@@ -3,17 +3,22 @@
 k of the N agents (drawn per seed) run the honest controller but broadcast a lie about their
 own state (``vgai_agent.liars``): ``toward`` (claim to sit 5 cm from the nearest neighbour
 heard, issue 32's lie), ``away`` (2 m farther from the neighbours' centroid) or ``random``
-(a position within 1 m, a velocity within +-3 m/s, fresh every step). The liars still fly on
-the truth, so the cost (eq. 2, every agent, normalized as in RESULTS.md: by the centralized
-expert's on the same initial state) says what the lie does to the flock. Defences:
-``none``; ``trim`` (the GNN controllers' trimmed neighbour aggregation, ``trim=1``);
-``plaus`` (the world's plausibility check, tolerance 0.1, ``--plausibility 0.1``).
+(a position within 1 m, a velocity within +-3 m/s, fresh every step); for the GNNs also
+``registers`` (a true state, but every learned register set to 1e6, ``MAX_MAGNITUDE``: the
+largest value the runtime's decoders pass). The liars still fly on the truth, so the cost
+(eq. 2, every agent, normalized as in RESULTS.md: by the centralized expert's on the same
+initial state) says what the lie does to the flock. Defences: ``none``; ``plaus`` (the world's
+plausibility check, tolerance 0.1, ``--plausibility 0.1``); for the GNN controllers ``trim``
+(the trimmed neighbour aggregation, ``trim=1``) and ``clip`` (received registers clipped into
+the checkpoint's ``register_bounds.json``, ``clip_registers=True``: the range its messages
+took on its training seeds, ``python -m vgai_train.bounds``).
 
 In-process over the radio (``core.bus.run_batches``: every agent's ``AgentBatch``, the liars
-wrapped in ``LyingBatch``), the same step loop the world process runs. Prints a markdown table
-and the command behind it::
+wrapped in ``LyingBatch``), the same step loop the world process runs. ``--workers`` runs the
+cells in that many processes (the same numbers: every cell is seeded by its episode seed).
+Prints a markdown table and the command behind it::
 
-    .venv/bin/python bench/bench_lies.py --seeds 1000:1005 --ks 1,2,5
+    .venv/bin/python bench/bench_lies.py --seeds 1000:1020 --ks 1,2,5 --workers 2
 """
 
 from __future__ import annotations
@@ -23,20 +28,36 @@ import logging
 import shlex
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 import torch
 
 from vgai_agent.liars import Away, LyingBatch, RandomState, Toward
+from vgai_agent.neighbour_state import STATE_LEN
 from vgai_agent.registry import make_controller
 from vgai_world.core.bus import run_batches
 from vgai_world.core.config import FlockConfig
 from vgai_world.core.controller import agent_batch
 from vgai_world.core.rollout import rollout
+from vgai_world.runtime.envelope import MAX_MAGNITUDE
+
+
+def saturated_registers(obs, inbox, payload: np.ndarray) -> np.ndarray:
+    """The true state, every learned register after it claimed as ``MAX_MAGNITUDE``."""
+    out = np.array(payload, copy=True)
+    out[STATE_LEN:] = MAX_MAGNITUDE
+    return out
+
 
 LIES = {"toward": lambda seed: Toward(0.05), "away": lambda seed: Away(2.0),
-        "random": lambda seed: RandomState(1.0, 3.0, seed)}
+        "random": lambda seed: RandomState(1.0, 3.0, seed),
+        "registers": lambda seed: saturated_registers}
+REGISTER_LIES = ("registers",)
+"""Lies about learned registers: only for the controllers that send some (not ``local``)."""
 TOL = 0.1
+OPTIONS = {"none": {}, "plaus": {}, "trim": {"trim": 1}, "clip": {"clip_registers": True}}
+"""Controller options of each defence (``plaus`` is the world's, not the controller's)."""
 
 
 def seeds_arg(text: str) -> list[int]:
@@ -49,7 +70,7 @@ def liars_of(seed: int, n: int, k: int) -> list[int]:
 
 
 def cost(name: str, cfg: FlockConfig, seed: int, k: int, lie: str, defence: str) -> float:
-    ctrl = make_controller(name, cfg, **({"trim": 1} if defence == "trim" else {}))
+    ctrl = make_controller(name, cfg, **OPTIONS[defence])
     batch = agent_batch(ctrl, range(cfg.n))
     if k:
         batch = LyingBatch(batch, liars_of(seed, cfg.n, k), LIES[lie](seed))
@@ -68,13 +89,23 @@ def expert_cost(cfg: FlockConfig, seed: int) -> float:
     return _EXPERT[key]
 
 
+def cell_costs(task: tuple[str, FlockConfig, list[int], int, str, str]) -> list[float]:
+    """One table cell: (controller, config, seeds, k, lie, defence) -> its costs per seed."""
+    name, cfg, seeds, k, lie, defence = task
+    torch.set_num_threads(1)
+    logging.getLogger("vgai_agent.learned").setLevel(logging.ERROR)
+    return [cost(name, cfg, s, k, lie, defence) for s in seeds]
+
+
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--controllers", default="local,grnn-disk,dagnn-disk")
     p.add_argument("--seeds", type=seeds_arg, default=seeds_arg("1000:1005"))
     p.add_argument("--ks", default="1,2,5")
-    p.add_argument("--lies", default="toward,away,random")
+    p.add_argument("--lies", default="toward,away,random,registers")
     p.add_argument("--n", type=int, default=50)
+    p.add_argument("--workers", type=int, default=1,
+                   help="processes the cells run in (default 1)")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
     logging.getLogger("vgai_agent.learned").setLevel(logging.ERROR)
@@ -83,30 +114,38 @@ def main(argv: list[str] | None = None) -> None:
     ks = [int(k) for k in args.ks.split(",")]
     lies = args.lies.split(",")
     t0 = time.perf_counter()
-    rows = []
+    cells: list[tuple[str, str, int, str]] = []  # (controller, lie, k, defence)
     for name in args.controllers.split(","):
-        defences = ["none", "plaus"] + (["trim"] if name != "local" else [])
-        base = {d: [cost(name, cfg, s, 0, "", d) for s in args.seeds]
-                for d in defences if d != "plaus"}
-        rows.append((name, "-", 0, base))
-        for lie in lies:
-            for k in ks:
-                rows.append((name, lie, k, {d: [cost(name, cfg, s, k, lie, d)
-                                                for s in args.seeds] for d in defences}))
-        print(f"{name}: done at {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+        gnn = name != "local"
+        defences = ["none", "plaus"] + (["trim", "clip"] if gnn else [])
+        cells += [(name, "-", 0, d) for d in defences if d != "plaus"]
+        cells += [(name, lie, k, d) for lie in lies if gnn or lie not in REGISTER_LIES
+                  for k in ks for d in defences]
+    tasks = [(name, cfg, args.seeds, k, lie, d) for name, lie, k, d in cells]
+    import vgai_agent.learned  # noqa: F401  (forked workers then share this one version)
+
+    with ProcessPoolExecutor(args.workers) as pool:
+        got = dict(zip(cells, pool.map(cell_costs, tasks), strict=True))
+    print(f"{len(cells)} cells x {len(args.seeds)} seeds done at "
+          f"{time.perf_counter() - t0:.0f} s", file=sys.stderr)
+    rows: dict[tuple[str, str, int], dict[str, list[float]]] = {}
+    for (name, lie, k, d), v in got.items():
+        rows.setdefault((name, lie, k), {})[d] = v
     print(f"N = {args.n}, {cfg.steps} steps, seeds {args.seeds[0]}:{args.seeds[-1] + 1}: "
           f"normalized cost (eq. 2 over every agent / the centralized expert's), mean ± std "
-          f"over seeds; plausibility tolerance {TOL} m, trim 1\n")
-    print("| controller | lie | k liars | no defence | plausibility check | trimmed sum |")
-    print("|---|---|---|---|---|---|")
+          f"over seeds; plausibility tolerance {TOL} m, trim 1, registers clipped into "
+          f"register_bounds.json\n")
+    print("| controller | lie | k liars | no defence | plausibility check | trimmed sum | "
+          "register clip |")
+    print("|---|---|---|---|---|---|---|")
 
     def cell(v: list[float] | None) -> str:
         return "n/a" if v is None else f"{np.mean(v):.2f} ± {np.std(v):.2f}"
 
-    for name, lie, k, c in rows:
+    for (name, lie, k), c in rows.items():
         plaus = c.get("plaus") if k else c.get("none")  # honest: the check drops nothing
         print(f"| {name} | {lie} | {k} | {cell(c['none'])} | {cell(plaus)} | "
-              f"{cell(c.get('trim'))} |")
+              f"{cell(c.get('trim'))} | {cell(c.get('clip'))} |")
     print(f"\ncommand: .venv/bin/python bench/bench_lies.py "
           f"{shlex.join(sys.argv[1:] if argv is None else argv)}  "
           f"({time.perf_counter() - t0:.0f} s)")
