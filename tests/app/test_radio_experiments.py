@@ -1,6 +1,7 @@
-"""bench/radio_experiments.py at a tiny size: every sweep's rows, quantized variants on the bus,
-resume, and --merge pooling disjoint seeds into the tables and the plot; rows as Ray tasks
-(--workers) give the serial rows, and a resumed sweep on Ray computes only what is missing."""
+"""bench/studies/radio_experiments.py at a tiny size: every sweep's rows, quantized variants on
+the bus, resume, and --merge pooling disjoint seeds into the tables and the plot; rows as Ray
+tasks (--workers) give the serial rows, and a resumed sweep on Ray computes only what is
+missing."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 spec = importlib.util.spec_from_file_location("radio_experiments",
-                                              ROOT / "bench" / "radio_experiments.py")
+                                              ROOT / "bench" / "studies" / "radio_experiments.py")
 rx = importlib.util.module_from_spec(spec)
 sys.modules["radio_experiments"] = rx  # its dataclasses look their module up
 spec.loader.exec_module(rx)

@@ -96,9 +96,9 @@ with open_session(ep) as s:
 
 @pytest.mark.parametrize("shm", ["off", "on"])
 def test_without_shared_memory_every_byte_crosses_the_link(tmp_path, shm):
-    """Why ``--no-shared-memory`` (bench_multihost's default): Zenoh (>= 1.2) moves payloads of
-    >= 3 KB between sessions of one machine through /dev/shm, which the lab's namespaces
-    share, so they would pass a host's link uncounted; off, 40 x 16 KB all cross it."""
+    """Why ``--no-shared-memory`` (bench/perf/multihost.py's default): Zenoh (>= 1.2) moves
+    payloads of >= 3 KB between sessions of one machine through /dev/shm, which the lab's
+    namespaces share, so they would pass a host's link uncounted; off, 40 x 16 KB all cross it."""
     with netlab.NetLab(["world", "hosta"], prefix=f"vgaishm{shm}") as lab:
         flag = "--shared-memory" if shm == "on" else "--no-shared-memory"
         lab.popen("router", _vgai("router", *sum((["--listen", e] for e in lab.router_listen),

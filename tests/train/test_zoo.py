@@ -57,7 +57,7 @@ def test_shipped_checkpoint_flies_by_name_at_small_n(name):
 @pytest.mark.parametrize("name", sorted(SHIPPED))
 def test_card_first_seed_reproduces(name):
     """``vgai eval`` on the card's first seed gives the card's normalized cost (the whole table:
-    bench/check_cards.py)."""
+    bench/tools/check_cards.py)."""
     card = _card(name)
     seed = card["eval"]["seeds"][0]
     cfg = FlockConfig.from_dict(zoo.read_config(SHIPPED[name])["flock"])

@@ -28,8 +28,9 @@ where a neighbour is, the difference how it moves.
 ``box_offsets`` and ``geometry_features`` read the same detections as geometry instead: each
 box's bearing from its column and its range from its width (all drones fly at one altitude and
 every camera is level with a fixed world yaw, so a box is a point in the plane), summed into the
-perfect-state features' terms over the detected neighbours. ``bench/detector_information.py``
-probes how much of the expert's action they hold; no front-end feeds them to a GNN yet.
+perfect-state features' terms over the detected neighbours.
+``bench/studies/detector_information.py`` probes how much of the expert's action they hold; no
+front-end feeds them to a GNN yet.
 """
 
 from __future__ import annotations

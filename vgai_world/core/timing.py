@@ -2,7 +2,7 @@
 
 ``PhaseTimes`` adds up ``time.perf_counter`` intervals under a name; it costs ~1 us per phase,
 so the world, the renderer and the agent hosts keep one always, and a run's profile
-(``vgai swarm --profile``, bench/vision_speed.py) reads them at the end as milliseconds per
+(``vgai swarm --profile``, bench/perf/vision_speed.py) reads them at the end as milliseconds per
 step. Phases of one process may nest (the renderer's ``draw`` inside the world's ``render``):
 a report says which phases add up to which.
 """

@@ -14,7 +14,7 @@ interfaces or addresses. ``link_bytes`` reads the veth counters, i.e. what cross
 "network".
 
 Needs root (CAP_NET_ADMIN) and iproute2's ``ip``; ``unavailable()`` says why a machine cannot.
-Used by ``tests/runtime/test_multihost.py`` and ``bench/bench_multihost.py``.
+Used by ``tests/runtime/test_multihost.py`` and ``bench/perf/multihost.py``.
 """
 
 from __future__ import annotations

@@ -1,0 +1,1 @@
+"""Speed: each script prints the figures of a BENCHMARKS.md section (``python -m bench``)."""

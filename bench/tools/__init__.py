@@ -1,0 +1,1 @@
+"""Tools: chores on the shipped artifacts (``python -m bench``)."""
