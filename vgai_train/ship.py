@@ -8,8 +8,9 @@ is scored on the validation seeds (``trainer.VALIDATION_SEEDS``) and on the held
 one best on validation ships, and the card reports all of them: the held-out mean and std
 across the training seeds beside the shipped run's per-episode spread.
 
-Copies the run's config.json, stores the weights in half precision when the held-out rollouts
-of the fp16 and the fp32 weights agree within ``--tolerance`` (else in fp32), evaluates the
+Copies the run's config.json and register_bounds.json, stores the weights in half precision
+when the held-out rollouts of the fp16 and the fp32 weights agree within ``--tolerance`` (else
+in fp32), evaluates the
 shipped weights on the held-out seeds beside the centralized expert and the position-based
 controller, and writes ``card.json`` + ``README.md`` with the training command, seed, wall
 time, machine and that result table. The same table comes back from
@@ -31,6 +32,7 @@ from typing import Any
 
 import torch
 
+from vgai_agent.register_bounds import BOUNDS_FILE
 from vgai_agent.registry import make_controller
 from vgai_agent.zoo import read_config
 from vgai_train.config import TrainConfig
@@ -207,6 +209,8 @@ def _ship_into(src: Path, dest: Path, name: str, meta: dict[str, Any], command: 
                recipe: str, seeds: list[int], tolerance: float, check_seeds: int, notes: str,
                record: dict[str, Any] | None = None) -> Path:
     shutil.copy2(src / "config.json", dest / "config.json")
+    if (src / BOUNDS_FILE).is_file():  # the range its messages took on its training seeds
+        shutil.copy2(src / BOUNDS_FILE, dest / BOUNDS_FILE)
     state = torch.load(src / "model.pt", map_location="cpu", weights_only=True)
     torch.save(half_state(state), dest / "model.pt")
     cfg = FlockConfig.from_dict({**meta["flock"]})

@@ -8,7 +8,8 @@ loss counts only the steps whose K-tap history lies inside it (all of them when 
 t = 0, where there is no history), so the truncated batched form equals the deployed one.
 
 Output directory: config.json, data/, train_state.pt (latest, for resuming), phase{r}.pt,
-model.pt (final weights), curve.csv, curve.png, summary.json.
+model.pt (final weights), register_bounds.json (the range of its messages on its training
+seeds, ``vgai_train.bounds``), curve.csv, curve.png, summary.json.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from vgai_agent.learned import LearnedController
 from vgai_agent.models.gnn import DAGNN, delayed_aggregation
 from vgai_agent.models.policy import FlockPolicy, build_policy, cpu_flags, stack_window
 from vgai_train import ddp
+from vgai_train.bounds import training_seeds, write_bounds
 from vgai_train.cluster import Cluster, ray_runtime
 from vgai_train.config import TrainConfig
 from vgai_train.data import Dataset, build_dataset, episode_path, generate_round, round_seeds
@@ -348,6 +350,8 @@ def _rounds(out: Path, flock: FlockConfig, train: TrainConfig, meta: dict[str, A
     if ranks.main:
         torch.save(st.policy.state_dict(), out / "model.pt")
         _write_curve(out, st.curve)
+        # the range its messages take on its training seeds, for --clip-registers (issue 32)
+        write_bounds(out, training_seeds(train))
     ddp.barrier(ranks)  # nobody leaves (and reads model.pt) before rank 0 wrote it
     return {"wall_s": st.wall, "curve": st.curve, "meta": meta, "rank": ranks.rank}
 

@@ -87,7 +87,9 @@ def test_architectural_bounds_of_a_grnn(name):
     assert np.isinf(b.lo[:gnn._ny]).all() and (b.lo[gnn._ny:] == -1).all()
     assert (b.hi[gnn._ny:] == 1).all()
     assert np.isinf(architectural_bounds(gnn, "adjacency").hi).all()
-    assert ctrl.bounds is not None and ctrl.bounds.source.startswith("architecture")
+    shipped = (resolve(name) / BOUNDS_FILE).is_file()  # calibrated, tightened by these
+    assert ctrl.bounds.source.startswith("calibrated" if shipped else "architecture")
+    assert (ctrl.bounds.lo[gnn._ny:] >= -1).all() and (ctrl.bounds.hi[gnn._ny:] <= 1).all()
 
 
 def test_calibrated_bounds_round_trip_and_clip(tmp_path, one_thread):

@@ -116,7 +116,8 @@ def ship_cell(run: Path, dynamics: str, key: str, root: Path | None = None) -> P
     tmp = dest.with_name(dest.name + ".partial")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
-    for name in ("config.json", "model.pt", "summary.json", "curve.csv"):
+    for name in ("config.json", "model.pt", "register_bounds.json", "summary.json",
+                 "curve.csv"):
         if (run / name).is_file():
             shutil.copy2(run / name, tmp / name)
     tmp.rename(dest)  # all or nothing: a half-copied cell is never found
