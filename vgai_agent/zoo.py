@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from vgai_world.core.config import ConfigError
+from vgai_world.core.topology import DISK
 
 ENV = "VGAI_CHECKPOINTS"
 """Environment variable naming the zoo folder (overrides the repository's ``checkpoints/``); an
@@ -133,7 +134,7 @@ def trained_differently(meta: dict[str, Any], flock: dict[str, Any],
     link model (comm, radius / k_nn), the setting (dynamics) and, for vision, the camera
     image size."""
     trained = meta.get("flock") or {}
-    keys = ["n", "steps", "comm", "radius" if flock.get("comm") == "disk" else "k_nn"]
+    keys = ["n", "steps", "comm", "radius" if flock.get("comm") == DISK else "k_nn"]
     out = [f"{k}: trained {trained.get(k)!r}, now {flock.get(k)!r}" for k in keys
            if k in trained and k in flock and trained[k] != flock[k]]
     # written only outside the paper setting (FlockConfig.to_dict), so a missing key is 'paper'

@@ -17,7 +17,7 @@ from vgai_world.core.config import ConfigError, FlockConfig
         (dict(n=1), "at least 2 agents"),
         (dict(radius=-1.0), "disk radius must be positive"),
         (dict(comm="knn", k_nn=10, n=10), "pass --k-nn below 10"),
-        (dict(comm="wifi"), "unknown link model"),
+        (dict(comm="wifi"), "unknown topology"),
         (dict(rho=0.0), "cut-off must be positive"),
         (dict(loss=1.0), "packet-loss probability"),
         (dict(steps=0), "at least 1 step"),

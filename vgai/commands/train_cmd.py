@@ -72,7 +72,7 @@ def resolve(args: argparse.Namespace) -> tuple[FlockConfig, TrainConfig, dict]:
     if arch is None:
         raise ConfigError(f"give --arch (one of {', '.join(ARCHS)}), or a --config file with "
                           f"[train] arch")
-    comm = config_values(args, FlockConfig).get("comm", "disk")
+    comm = config_values(args, FlockConfig).get("comm", FlockConfig.comm)
     flock, train, render = preset(args.preset, arch, comm)
     flock = config_from_args(args, FlockConfig, base=flock.to_dict())
     train = config_from_args(args, TrainConfig, base=train.to_dict())

@@ -12,8 +12,8 @@ from typing import Any
 from vgai_world.core.constants import T_S, U_MAX
 from vgai_world.core.fields import ConfigError, check_field_types, field_docs, known_fields
 from vgai_world.core.links.model import LinkModelConfig
+from vgai_world.core.topology import DISK, TOPOLOGIES, topology
 
-COMM_MODELS = ("disk", "knn")
 KNN_SYMMETRY = ("none", "union", "mutual")
 GSO_KINDS = ("adjacency", "mean")
 POTENTIALS = ("paper", "tanner")
@@ -45,8 +45,9 @@ class FlockConfig:
     """Sampling interval T_s in seconds (paper: 0.01)."""
     v_init: float = 3.0
     """Maximum initial speed per axis in m/s (paper default 3.0)."""
-    comm: str = "disk"
-    """Communication model: 'disk' (radius R) or 'knn' (K_NN nearest)."""
+    comm: str = DISK
+    """Topology of the radio graph (``topology.TOPOLOGIES``): 'disk' (radius R) or 'knn'
+    (K_NN nearest)."""
     radius: float = 1.5
     """Disk model radius R in metres (paper default 1.5)."""
     k_nn: int = 10
@@ -112,17 +113,13 @@ class FlockConfig:
             raise ConfigError(f"ts={self.ts!r}: the sampling interval must be a positive number")
         if not (self.v_init >= 0 and math.isfinite(self.v_init)):
             raise ConfigError(f"v_init={self.v_init!r}: must be a non-negative speed in m/s")
-        if self.comm not in COMM_MODELS:
-            raise ConfigError(f"comm={self.comm!r}: unknown link model; use one of {COMM_MODELS}")
+        topo = topology(self.comm)  # a registered topology, else a ConfigError naming them
         if not (self.radius > 0 and math.isfinite(self.radius)):
             raise ConfigError(f"radius={self.radius!r}: the disk radius must be positive (metres)")
         if not isinstance(self.k_nn, int) or self.k_nn < 1:
             raise ConfigError(f"k_nn={self.k_nn!r}: must be a positive integer")
-        if self.comm == "knn" and self.k_nn >= self.n:
-            raise ConfigError(
-                f"k_nn={self.k_nn} with n={self.n}: an agent has only n-1={self.n - 1} others; "
-                f"pass --k-nn below {self.n}"
-            )
+        if topo.check is not None:  # the topology's own rules (KNN: k_nn below n)
+            topo.check(self)
         if self.knn_symmetry not in KNN_SYMMETRY:
             raise ConfigError(f"knn_symmetry={self.knn_symmetry!r}: use one of {KNN_SYMMETRY}")
         if self.gso not in GSO_KINDS:
@@ -135,9 +132,6 @@ class FlockConfig:
             raise ConfigError(f"init_disc={self.init_disc!r}: use one of {INIT_DISCS}")
         if self.dynamics not in DYNAMICS:
             raise ConfigError(f"dynamics={self.dynamics!r}: use one of {DYNAMICS}")
-        if self.published and self.comm == "knn" and self.k_nn < 2:
-            raise ConfigError(f"k_nn={self.k_nn} with dynamics=published-code: its KNN rule "
-                              f"links the k_nn - 1 nearest, so pass --k-nn 2 or more")
         if not isinstance(self.min_degree, int) or not 0 <= self.min_degree < self.n:
             raise ConfigError(
                 f"min_degree={self.min_degree!r}: must be an integer in [0, n-1={self.n - 1}]"
@@ -310,6 +304,14 @@ def _split_top(text: str) -> list[str]:
             start = k + 1
     parts.append(text[start:])
     return parts
+
+
+def __getattr__(name: str) -> Any:
+    # COMM_MODELS: the registered topologies' names now, read when asked (a topology registered
+    # after this module loaded is one too); the registry is ``topology.TOPOLOGIES``.
+    if name == "COMM_MODELS":
+        return tuple(TOPOLOGIES)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 __all__ = ["ConfigError", "FlockConfig", "check_field_types", "field_docs", "known_fields"]

@@ -1,13 +1,15 @@
-"""Radio link models (disk, KNN), per-link loss, and the graph shift operator.
+"""The flock's communication graph (its topology: disk, KNN, ...), per-link loss, and the graph
+shift operator.
 
 Convention: ``adj[i, j]`` is True iff the link (j, i) exists, i.e. agent i can hear agent j
 (the paper's [S]_ij != 0 iff (j, i) in E). No self-loops. Graphs are built and held as
 ``EdgeList`` s (``core.edges``: sorted (receiver, sender) arrays, O(E) memory, KD-tree
 construction); the ``*_graph`` / ``reachable`` / ``delivered`` / ``shift_operator`` functions
-are their dense (N, N) forms for small N and tests. Topology (``reachable``) is a pure
-function of positions; whether a message on an existing link gets through (``delivered``) is a
-separate, seeded decision that depends only on (run seed, step, sender, receiver), so every
-driver of the same run drops the same packets.
+are their dense (N, N) forms for small N and tests. The topology (``reachable``: the builder
+``FlockConfig.comm`` names in ``topology.TOPOLOGIES``) is a pure function of positions; whether
+a message on an existing link gets through (``delivered``) is a separate, seeded decision that
+depends only on (run seed, step, sender, receiver), so every driver of the same run drops the
+same packets.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import numpy as np
 from vgai_world.core.config import FlockConfig
 from vgai_world.core.edges import EdgeList
 from vgai_world.core.hashing import link_uniform
-from vgai_world.core.topology import disk_edges, knn_edges
+from vgai_world.core.topology import disk_edges, knn_edges, topology
 
 __all__ = ["delivered", "delivered_mask", "disk_edges", "disk_graph", "knn_edges", "knn_graph",
            "link_uniform", "link_weight", "reachable", "reachable_edges", "shift_operator",
@@ -25,15 +27,9 @@ __all__ = ["delivered", "delivered_mask", "disk_edges", "disk_graph", "knn_edges
 
 
 def reachable_edges(positions: np.ndarray, cfg: FlockConfig) -> EdgeList:
-    """The communication graph at these positions under the configured link model."""
-    if cfg.comm == "disk":
-        return disk_edges(positions, cfg.radius)
-    if cfg.published:
-        # The published code keeps the neighbours strictly closer than the K-th nearest other
-        # (its threshold is the (K+1)-th smallest distance of a row that holds the agent's own
-        # zero), i.e. the K - 1 nearest, then symmetrizes with sign(A + A^T).
-        return knn_edges(positions, cfg.k_nn - 1, "union")
-    return knn_edges(positions, cfg.k_nn, cfg.knn_symmetry)
+    """The communication graph at these positions under the configured topology
+    (``cfg.comm``, looked up in ``topology.TOPOLOGIES``)."""
+    return topology(cfg.comm).build(positions, cfg)
 
 
 def disk_graph(positions: np.ndarray, radius: float) -> np.ndarray:

@@ -40,6 +40,7 @@ import numpy as np
 
 from vgai_world.core.constants import ALTITUDE, T_S
 from vgai_world.core.cost import velocity_spread
+from vgai_world.core.topology import DISK
 from vgai_world.recording import codec
 from vgai_world.runtime import protocol as P
 
@@ -393,8 +394,8 @@ class FoxgloveChannels:
     def configure(self, flock: dict[str, Any]) -> None:
         """Use the run's FlockConfig (a dict): T_s, and the link radius if ``comm`` is disk."""
         self.ts = float(flock.get("ts", self.ts))
-        comm = flock.get("comm", "disk")
-        self.radius = float(flock["radius"]) if comm == "disk" and "radius" in flock else None
+        comm = flock.get("comm", DISK)
+        self.radius = float(flock["radius"]) if comm == DISK and "radius" in flock else None
 
     def channels(self, run: str, n: int, images: bool) -> list[tuple[str, str, dict[str, str]]]:
         """(topic, schema name, metadata) of every channel ``derive`` will give a run of ``n``

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from vgai_world.core.config import ConfigError, FlockConfig, known_fields
+from vgai_world.core.topology import topology
 from vgai_world.runtime.protocol import ProtocolError, check_run
 
 FALLBACKS = ("zero", "hold")
@@ -31,6 +32,10 @@ class RuntimeConfig:
     start_timeout: float = 0.0
     """Seconds the world waits at start for the first agent (0: wait_timeout). Raise it where
     agents take long to appear, e.g. containers that are still being created."""
+    id_lease: float = 60.0
+    """Seconds an agent id claimed with ``vgai agent --id auto`` (runs without access control)
+    waits for its agent's liveliness token; then the id is free again for another claimant
+    (``id_claim``: a claimant that never comes no longer locks the run out)."""
     budget_bytes: int = 0
     """Per-agent receive budget of the radio in payload bytes per step (0: unlimited, the
     paper)."""
@@ -79,6 +84,9 @@ class RuntimeConfig:
         if not (self.start_timeout >= 0 and math.isfinite(self.start_timeout)):
             raise ConfigError(f"start_timeout={self.start_timeout!r}: give 0 (= wait_timeout) or "
                               f"a positive number of seconds, e.g. --start-timeout 600")
+        if not (self.id_lease > 0 and math.isfinite(self.id_lease)):
+            raise ConfigError(f"id_lease={self.id_lease!r}: give a positive number of "
+                              f"seconds, e.g. --id-lease 60")
         if not (self.time_scale > 0 and math.isfinite(self.time_scale)):
             raise ConfigError(f"time_scale={self.time_scale!r}: give a positive factor, e.g. "
                               "--time-scale 1 (real time) or 5 (five times slower)")
@@ -102,13 +110,10 @@ class RuntimeConfig:
 
 
 def expected_degree(cfg: FlockConfig, margin: float = 2.0) -> float:
-    """Links per agent to plan memory for: K (2K for a 'union' KNN), or for the disk model the
-    initial disc's density times pi R^2, times ``margin`` (a converging flock contracts)."""
-    if cfg.comm == "knn":
-        k = cfg.k_nn * (2 if cfg.knn_symmetry == "union" else 1)
-        return float(min(cfg.n - 1, k))
-    density = cfg.n / (math.pi * cfg.disc_radius**2)
-    return float(min(cfg.n - 1, margin * density * math.pi * cfg.radius**2))
+    """Links per agent to plan memory for, as the topology plans it (``Topology.degree``): K
+    (2K for a 'union' KNN), or for the disk the initial disc's density times pi R^2, times
+    ``margin`` (a converging flock contracts); N - 1 for a topology that does not say."""
+    return topology(cfg.comm).expected_degree(cfg, margin)
 
 
 def run_bytes(cfg: FlockConfig) -> int:

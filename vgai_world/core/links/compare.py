@@ -41,6 +41,7 @@ from vgai_world.core.links.ns3.config import (
     friis_loss_db,
 )
 from vgai_world.core.links.pathloss import PathLoss
+from vgai_world.core.topology import DISK
 
 log = logging.getLogger(__name__)
 
@@ -125,7 +126,7 @@ def run_links(lm: LinkModelConfig, positions: np.ndarray, seed: int,
     tail = lm.delay.max_steps + 1
     if steps <= tail:
         raise ValueError(f"run_links: need more than {tail} steps, got {steps}")
-    cfg = FlockConfig(n=n, steps=steps, comm="disk", radius=comm_radius, link_model=lm,
+    cfg = FlockConfig(n=n, steps=steps, comm=DISK, radius=comm_radius, link_model=lm,
                       min_degree=min(2, n - 1))
     radio = Radio(cfg, seed)
     payload = np.zeros(PAYLOAD_BYTES // 4, np.float32)
