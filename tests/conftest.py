@@ -9,7 +9,13 @@ from pathlib import Path
 import pytest
 
 import vgai_world.render.glenv  # noqa: F401 (MuJoCo's GL backend, before anything imports mujoco)
-from swarm_harness import acl_swarm, open_swarm, swarm, world_acl_swarm  # noqa: F401 (fixtures)
+from swarm_harness import (  # noqa: F401 (fixtures)
+    acl_swarm,
+    open_swarm,
+    swarm,
+    tls_swarm,
+    world_acl_swarm,
+)
 from vgai.cli import main
 
 

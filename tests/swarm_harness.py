@@ -13,6 +13,8 @@ runs: ``start`` writes the run's credentials (``vgai secure init``), starts ``vg
 process (with ``--acl`` when secure) and gives the world and every host its own credentials;
 ``swarm.session`` is then a client with the recorder's (an observer: it may watch everything
 and put nothing) and ``swarm.client(name)`` opens a session as any principal (None: none).
+With ``tls`` (fixture ``tls_swarm``) the files are ``vgai secure init --tls``'s and every link
+is ``tls/``.
 """
 
 from __future__ import annotations
@@ -143,7 +145,7 @@ class Swarm:
                      ["--ids", ",".join(map(str, ids)), "--config", str(out / "config.json")])
             argv = ["agent", "--run", run, *which, "--connect", self.endpoint,
                     "--controller", controller, "--world-timeout", "30",
-                    *self._credentials(host_user(None if ids == "auto" else ids))]
+                    *([] if ids == "auto" else self._credentials(host_user(ids)))]
             if checkpoint is not None:
                 argv += ["--checkpoint", str(checkpoint)]
             argv += list(agent_args)
@@ -168,9 +170,10 @@ class RouterSwarm(Swarm):
     ``--acl`` when secure: ``vgai swarm``'s topology), clients connect once the world is up.
     One run per instance."""
 
-    def __init__(self, tmp: Path, secure: bool, world_router: bool = False) -> None:
-        self.tmp, self.secure, self.world_router = tmp, secure, world_router
-        self.endpoint = f"tcp/127.0.0.1:{free_port()}"
+    def __init__(self, tmp: Path, secure: bool, world_router: bool = False,
+                 tls: bool = False) -> None:
+        self.tmp, self.secure, self.world_router, self.tls = tmp, secure, world_router, tls
+        self.endpoint = f"{'tls' if tls else 'tcp'}/127.0.0.1:{free_port()}"
         self.procs = []
         self.session = None  # type: ignore[assignment]
         self.secrets: RunSecrets | None = None
@@ -190,10 +193,16 @@ class RouterSwarm(Swarm):
                 raise AssertionError("RouterSwarm runs one run; use another fixture")
             return  # prepared (for all its hosts) before the run's processes start
         self._prepared = run
-        claim = ["auto"] if any(h == "auto" for h in hosts) else []
-        self.secrets = write_run_secrets(
-            self.tmp / "secrets", run,
-            run_principals(None if claim else [list(h) for h in hosts]))
+        # hosts 'auto' claim their ids: open runs only (access control binds a host to its
+        # ids when its credentials are made, issue 32)
+        assert "auto" not in hosts, "hosts 'auto' have no credentials of their own to give"
+        principals = run_principals([list(h) for h in hosts])
+        if self.tls:
+            from vgai_world.runtime.tls import write_tls_secrets
+
+            self.secrets = write_tls_secrets(self.tmp / "secrets", run, principals)
+        else:
+            self.secrets = write_run_secrets(self.tmp / "secrets", run, principals)
         if self.world_router:
             return
         ready = self.tmp / "router.ready"
@@ -286,6 +295,12 @@ def acl_swarm(tmp_path: Path):
 def world_acl_swarm(tmp_path: Path):
     """``vgai swarm``'s topology: the world is the router, with the run's access control."""
     yield from _fixture(RouterSwarm(tmp_path, secure=True, world_router=True))
+
+
+@pytest.fixture
+def tls_swarm(tmp_path: Path):
+    """A router process over TLS with mutual authentication (``vgai secure init --tls``)."""
+    yield from _fixture(RouterSwarm(tmp_path, secure=True, tls=True))
 
 
 @pytest.fixture

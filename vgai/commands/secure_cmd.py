@@ -78,6 +78,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-message-size", type=positive_bytes, default=None, metavar="BYTES",
                    help="the largest message the router reassembles, any key (default 64 MiB; "
                         "Zenoh's own is 1 GiB); per-key bounds come from the protocol")
+    p.add_argument("--tls", action="store_true",
+                   help="TLS with mutual authentication instead of passwords, for runs that "
+                        "cross machines (encrypted links): a run CA, one certificate per "
+                        "process (DIR/<user>/credentials: key, certificate, CA) and a router "
+                        "config that listens on tls/ only and names each client by its "
+                        "certificate's common name (vgai_world/runtime/tls.py)")
+    p.add_argument("--router-host", action="append", default=None, metavar="HOST",
+                   help="with --tls: an address or DNS name clients connect to the router by "
+                        "(tls/HOST:PORT), written into its certificate and checked by every "
+                        "client (repeatable; default localhost and 127.0.0.1)")
     p.add_argument("--ready-file", type=Path, default=None, metavar="FILE",
                    help="create this file once every file is written (a compose healthcheck "
                         "waits on it); a stale one is removed first, and it goes on exit")
@@ -128,12 +138,24 @@ def run(args: argparse.Namespace) -> int:
         catch_stop_signals(stop)
     if args.ready_file is not None:  # a container restarted by `up` keeps its /tmp
         args.ready_file.unlink(missing_ok=True)
-    files = write_run_secrets(args.out, args.run, principals, router_path=args.router_path,
-                              owner=_owner(args.owner),
-                              agents_owner=_owner(args.agents_owner, "--agents-owner"),
-                              ros2_endpoint=args.ros2_endpoint,
-                              max_message_size=args.max_message_size)
-    print(f"run {args.run}: router: vgai router --acl {files.router_config}")
+    if args.router_host is not None and not args.tls:
+        raise ConfigError("--router-host names the router in its TLS certificate: add --tls")
+    if args.tls:
+        from vgai_world.runtime.tls import DEFAULT_ROUTER_HOSTS, write_tls_secrets
+
+        files = write_tls_secrets(args.out, args.run, principals,
+                                  router_hosts=args.router_host or DEFAULT_ROUTER_HOSTS,
+                                  router_path=args.router_path, owner=_owner(args.owner),
+                                  agents_owner=_owner(args.agents_owner, "--agents-owner"),
+                                  max_message_size=args.max_message_size)
+    else:
+        files = write_run_secrets(args.out, args.run, principals,
+                                  router_path=args.router_path, owner=_owner(args.owner),
+                                  agents_owner=_owner(args.agents_owner, "--agents-owner"),
+                                  ros2_endpoint=args.ros2_endpoint,
+                                  max_message_size=args.max_message_size)
+    listen = " --listen tls/0.0.0.0:7447" if args.tls else ""
+    print(f"run {args.run}: router: vgai router --acl {files.router_config}{listen}")
     for p in principals:
         what = ("any agent" if p.role == "agents" and p.agents is None else
                 f"agents {list(p.agents)}" if p.role == "agents" else p.role)

@@ -14,6 +14,11 @@ username and password and applies the run's rules; a client presents its own
 for ``refused_grace`` seconds fails then (nothing listens there) instead of retrying for
 ``connect_timeout``; commands wait 3 s by default, ``--connect-timeout S`` for a router that
 may still be starting.
+
+TLS (``vgai_world.runtime.tls``, runs that cross machines): a router whose ``acl`` file is a
+``vgai secure init --tls`` config listens on ``tls/`` endpoints only and admits a client only
+with a certificate of the run's CA; a client whose ``credentials`` file holds PEM blocks (its
+key, its certificate, the run CA) connects to ``tls/`` endpoints only, with that certificate.
 """
 
 from __future__ import annotations
@@ -32,6 +37,13 @@ import zenoh
 
 from vgai_world.core.config import ConfigError
 from vgai_world.runtime.security import check_router_config, read_credentials
+from vgai_world.runtime.tls import (
+    apply_client_tls,
+    check_tls_router_config,
+    is_tls_credentials,
+    read_tls_credentials,
+    router_tls,
+)
 
 log = logging.getLogger(__name__)
 
@@ -80,12 +92,30 @@ class Endpoints:
             check_endpoint(ep)
         for ep in self.listen:
             check_listen(ep)
-        if self.credentials is not None:
+        tls_client = self.credentials is not None and is_tls_credentials(self.credentials)
+        if tls_client:
+            read_tls_credentials(self.credentials)  # type: ignore[arg-type]
+        elif self.credentials is not None:
             read_credentials(self.credentials)
+        plain = [ep for ep in self.connect if not ep.startswith("tls/")]
+        if tls_client and plain:
+            raise ConfigError(f"--connect {plain[0]}: TLS credentials ({self.credentials}) "
+                              f"connect to tls/HOST:PORT endpoints only")
+        tls_eps = [ep for ep in self.connect if ep.startswith("tls/")]
+        if tls_eps and not tls_client:
+            raise ConfigError(f"--connect {tls_eps[0]}: a tls/ endpoint needs --credentials "
+                              f"from `vgai secure init --tls` (this process's certificate)")
         if self.acl is not None:
             if self.mode != "router":
                 raise ConfigError(f"--acl {self.acl}: only a router enforces access control")
-            check_router_config(self.acl)
+            if router_tls(self.acl) is not None:
+                check_tls_router_config(self.acl)
+                plain = [ep for ep in self.listen if not ep.startswith("tls/")]
+                if plain:
+                    raise ConfigError(f"--listen {plain[0]}: --acl {self.acl} is a TLS config; "
+                                      f"listen on tls/HOST:PORT endpoints only")
+            else:
+                check_router_config(self.acl)
 
 
 def check_endpoint(ep: str) -> tuple[str, str, int]:
@@ -104,7 +134,7 @@ def check_listen(ep: str) -> None:
     """ConfigError if this machine cannot listen on ``ep``: an address it does not have (e.g. a
     typo, or another host's IP) or a port already in use. Only tcp endpoints are probed."""
     proto, host, port = check_endpoint(ep)
-    if proto != "tcp":
+    if proto not in ("tcp", "tls"):  # tls runs over TCP: the same address and port rules
         return
     try:
         infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
@@ -166,7 +196,9 @@ def zenoh_config(ep: Endpoints) -> zenoh.Config:
                           json.dumps(limits["transport"]["link"]["rx"]["max_message_size"]))
     if ep.mode == "peer":
         conf.insert_json5("scouting/gossip/enabled", "false")
-    if ep.credentials is not None:
+    if ep.credentials is not None and is_tls_credentials(ep.credentials):
+        apply_client_tls(conf, read_tls_credentials(ep.credentials))
+    elif ep.credentials is not None:
         user, password = read_credentials(ep.credentials)
         conf.insert_json5("transport/auth/usrpwd/user", json.dumps(user))
         conf.insert_json5("transport/auth/usrpwd/password", json.dumps(password))
@@ -190,7 +222,7 @@ def nothing_listens(ep: Endpoints) -> str | None:
     targets = []
     for e in ep.connect:
         proto, host, port = check_endpoint(e)
-        if proto != "tcp":
+        if proto not in ("tcp", "tls"):  # a TCP probe tells for tls/ too
             return None
         targets.append((e, host, port))
     t_end = time.monotonic() + ep.refused_grace
@@ -213,8 +245,12 @@ def open_session(ep: Endpoints) -> zenoh.Session:
     and the fix when it cannot connect or listen."""
     log.debug("zenoh %s session listen=%s connect=%s%s", ep.mode, ep.listen, ep.connect,
               " (authenticated)" if ep.credentials is not None else "")
+    tls = ep.credentials is not None and is_tls_credentials(ep.credentials)
     hint = ("start the router first (vgai router / vgai world) and check the address" +
-            ("; check that --credentials is this run's (a wrong password is refused at connect)"
+            ("; check that --credentials is this run's (the router refuses a certificate its "
+             "run's CA did not sign) and that the endpoint's host is one of the router "
+             "certificate's names (vgai secure init --tls --router-host)" if tls else
+             "; check that --credentials is this run's (a wrong password is refused at connect)"
              if ep.credentials is not None else
              "; an access-controlled router (vgai swarm, vgai router --acl) needs --credentials"))
     refused = nothing_listens(ep)
