@@ -11,7 +11,7 @@ forward IP between links (a fresh namespace has ``net.ipv4.ip_forward = 0``), so
 reach each other: every byte between world and agents crosses the Zenoh router, as it would
 between machines. Each namespace has its own loopback; nothing here touches the machine's own
 interfaces or addresses. ``link_bytes`` reads the veth counters, i.e. what crossed each host's
-"network".
+"network"; ``capture`` records the frames themselves (what a wiretap on those links would see).
 
 Needs root (CAP_NET_ADMIN) and iproute2's ``ip``; ``unavailable()`` says why a machine cannot.
 Used by ``tests/runtime/test_multihost.py`` and ``bench/perf/multihost.py``.
@@ -23,6 +23,8 @@ import logging
 import os
 import shutil
 import subprocess
+import sys
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,6 +34,33 @@ from vgai_world.runtime.processes import stop_all
 log = logging.getLogger(__name__)
 
 ROUTER_PORT = 7447
+
+_CAPTURE = """
+import signal, socket, struct, sys
+s = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.htons(0x0003))  # ETH_P_ALL
+s.settimeout(0.2)
+stop = []
+signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+with open(sys.argv[1], "wb") as out:
+    open(sys.argv[2], "w").close()  # capturing from here on
+    while not stop:
+        try:
+            frame = s.recv(1 << 18)
+        except (TimeoutError, InterruptedError):
+            continue
+        out.write(struct.pack(">I", len(frame)) + frame)
+        out.flush()
+"""
+
+
+def read_capture(path: Path) -> list[bytes]:
+    """The frames ``NetLab.capture`` recorded in ``path``."""
+    data, frames, i = Path(path).read_bytes(), [], 0
+    while i + 4 <= len(data):
+        n = int.from_bytes(data[i:i + 4], "big")
+        frames.append(data[i + 4:i + 4 + n])
+        i += 4 + n
+    return frames
 
 
 def unavailable() -> str | None:
@@ -134,6 +163,23 @@ class NetLab:
     def run(self, where: str, argv: Sequence[str], **kwargs) -> subprocess.CompletedProcess:
         ns = self.router_ns if where == "router" else self.hosts[where].netns
         return subprocess.run(["ip", "netns", "exec", ns, *argv], **kwargs)
+
+    def capture(self, where: str, path: Path, timeout: float = 30.0) -> subprocess.Popen:
+        """Record every frame on every interface of ``where``'s namespace (a host, or
+        'router': every link) into ``path`` until stopped (``terminate``; the lab's close does
+        it), as a wiretap would: each frame a 4-byte big-endian length, then its bytes
+        (``read_capture``). An AF_PACKET socket in a Python process (root, as the lab; no
+        tcpdump needed). Returns once it is capturing."""
+        ready = Path(f"{path}.ready")
+        ready.unlink(missing_ok=True)
+        p = self.popen(where, [sys.executable, "-c", _CAPTURE, str(path), str(ready)])
+        t_end = time.monotonic() + timeout
+        while not ready.exists():
+            if p.poll() is not None or time.monotonic() > t_end:
+                raise RuntimeError(f"capture in {where}: not capturing (exit {p.poll()})")
+            time.sleep(0.05)  # until its socket is open
+        ready.unlink()
+        return p
 
     def link_bytes(self, host: str) -> tuple[int, int]:
         """(bytes sent, bytes received) by ``host`` on its link to the router so far."""
