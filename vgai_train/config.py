@@ -46,9 +46,11 @@ class TrainConfig:
     """Architecture: 'dagnn' / 'grnn' (perfect neighbour state, F = 6) or 'vis-dagnn' /
     'vis-grnn' (VGAI: CNN features from the camera strip)."""
     cnn: str = "dronet"
-    """Front-end of the vision architectures: 'dronet' (paper default), 'vgg', or 'detector'
-    (the frozen drone detector's 9 box features per view, Section VI-F; needs features =
-    36 x frames and 36 x 64 gray views)."""
+    """Front-end of the vision architectures (``vgai_agent.models.cnn.CNN_REGISTRY``):
+    'dronet' (paper default), 'vgg', or 'detector' (the frozen drone detector's 9 box features
+    per view, Section VI-F; needs features = 36 x frames and 36 x 64 gray views). A frozen
+    front-end with fixed features (its entry) fixes ``features`` and takes no ``center``,
+    ``init_cnn`` or ``aux_state``."""
     features: int = 24
     """F, features per agent from the CNN (paper: 24). Perfect-state models always use 6."""
     taps: int = 4
@@ -140,6 +142,14 @@ class TrainConfig:
     """Updates of linear learning-rate warm-up at the start of each phase (0: none). A phase
     that starts from trained weights (a DAgger phase, or ``init_cnn``) takes its first Adam
     steps before Adam's moment estimates mean anything."""
+    augment: str = ""
+    """Vision, training only: image augmentations of each training window, a comma list of
+    'noise', 'blur', 'brightness' (``vgai_train.augment``: strengths drawn per drone and window,
+    ranges covering Table VIII's test degradations). Empty: clean renders, as the paper
+    trains. The paper tests its degradations on a controller trained on clean images only."""
+    augment_p: float = 0.5
+    """Probability that each listed augmentation is applied to a (window, drone): 0.5 keeps
+    half the training views clean, so the clean-image cost is not given up for robustness."""
     adam_beta1: float = 0.9
     """Adam first forgetting factor (paper: 0.9)."""
     adam_beta2: float = 0.999
@@ -194,23 +204,34 @@ class TrainConfig:
                               f"integer from 0 to fewer than the phase's updates")
         if not (0 <= self.adam_beta1 < 1 and 0 <= self.adam_beta2 < 1):
             raise ConfigError("adam betas must be in [0, 1), e.g. 0.9 and 0.999")
+        if self.augment:
+            from vgai_train.augment import parse_kinds
+
+            try:
+                parse_kinds(self.augment)
+            except ValueError as e:
+                raise ConfigError(str(e)) from None
+            if not self.vision:
+                raise ConfigError(f"augment={self.augment!r}: image augmentation needs a "
+                                  f"vision architecture, not arch={self.arch!r}")
+        if not (isinstance(self.augment_p, (int, float)) and 0.0 <= self.augment_p <= 1.0):
+            raise ConfigError(f"augment_p={self.augment_p!r}: a probability in [0, 1]")
         if self.precision not in PRECISIONS:
             raise ConfigError(f"precision={self.precision!r}: use one of {PRECISIONS}")
         from vgai_agent.models.cnn import CNN_REGISTRY  # torch: only when a config is built
 
         if self.cnn not in CNN_REGISTRY:
             raise ConfigError(f"cnn={self.cnn!r}: use one of {tuple(sorted(CNN_REGISTRY))}")
-        if self.vision and self.cnn == "detector":
-            from vgai_agent.models.detector import BOX_FEATURES, VIEWS
-
-            want = BOX_FEATURES * VIEWS * self.frames
-            if self.features != want:
-                raise ConfigError(f"features={self.features}: cnn='detector' gives "
-                                  f"{BOX_FEATURES} box features per view x {VIEWS} views x "
+        if self.vision:  # what the front-end's entry says of it, whichever it is
+            entry = CNN_REGISTRY[self.cnn]
+            want = entry.features(self.frames)
+            if want is not None and self.features != want:
+                raise ConfigError(f"features={self.features}: cnn={self.cnn!r} gives "
+                                  f"{entry.features_per_frame} features per frame x "
                                   f"{self.frames} frames; pass --features {want}")
-            if self.center or self.init_cnn or self.aux_state:
-                raise ConfigError("cnn='detector' is frozen and reads raw strips: drop "
-                                  "--center, --init-cnn and --aux-state")
+            if not entry.trainable and (self.center or self.init_cnn or self.aux_state):
+                raise ConfigError(f"cnn={self.cnn!r} is frozen and reads raw strips: drop "
+                                  f"--center, --init-cnn and --aux-state")
 
     @property
     def vision(self) -> bool:

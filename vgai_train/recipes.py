@@ -74,6 +74,13 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
                                 "phase of updates): the states a learner drifts into at high "
                                 "v_init are where one round leaves the data thin",
            {"lr_schedule": "cosine", "warmup": 50, "rounds": 3}, frontend="dronet-f24"),
+    Recipe("pretrained-augment", "the pretrained recipe with image augmentation in training "
+                                 "(noise, blur and brightness, each on half the (window, "
+                                 "drone) views, vgai_train.augment): a controller that "
+                                 "meets Table VIII's degradations at test time has seen "
+                                 "their like",
+           {"lr_schedule": "cosine", "warmup": 50, "augment": "noise,blur,brightness",
+            "augment_p": 0.5}, frontend="dronet-f24"),
 )}
 """Recipe name -> recipe; ``paper`` is the default."""
 FRONTENDS = "frontends"

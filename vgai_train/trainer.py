@@ -32,6 +32,7 @@ from vgai_agent.learned import LearnedController
 from vgai_agent.models.gnn import DAGNN, delayed_aggregation
 from vgai_agent.models.policy import FlockPolicy, build_policy, cpu_flags, stack_window
 from vgai_train import ddp
+from vgai_train.augment import augment_strips, parse_kinds
 from vgai_train.bounds import training_seeds, write_bounds
 from vgai_train.cluster import Cluster, ray_runtime
 from vgai_train.config import TrainConfig
@@ -108,6 +109,8 @@ def window_loss(policy: FlockPolicy, data: Dataset, idx: torch.Tensor, t0: torch
     a larger batch: ``ddp``)."""
     k = train.taps
     obs, gso, tgt, mask = window_batch(policy, data, idx, t0, win, k)
+    if train.augment and policy.vision:
+        obs = augment_strips(obs, parse_kinds(train.augment), train.augment_p, gen)
     x = policy.features(obs)  # (B, W, N, F)
     aux = x.new_zeros(())
     if aux_scale is not None:

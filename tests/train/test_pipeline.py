@@ -94,7 +94,8 @@ def test_learned_beats_untrained(ci_run: Path):
     assert res["dagnn"] < 3.0
 
 
-def _interrupted_then_resumed(monkeypatch, out: Path, flock, train, at: int) -> None:
+def _interrupted_then_resumed(monkeypatch, out: Path, flock, train, at: int,
+                              render: dict | None = None) -> None:
     """Train into ``out``, Ctrl-C'd at the ``at``-th update (the trainer saves and raises), then
     the same call again, which resumes."""
     real = trainer.window_loss
@@ -108,9 +109,9 @@ def _interrupted_then_resumed(monkeypatch, out: Path, flock, train, at: int) -> 
 
     monkeypatch.setattr(trainer, "window_loss", flaky)
     with pytest.raises(KeyboardInterrupt):
-        trainer.train_run(out, flock, train)
+        trainer.train_run(out, flock, train, render=render)
     monkeypatch.setattr(trainer, "window_loss", real)
-    trainer.train_run(out, flock, train)
+    trainer.train_run(out, flock, train, render=render)
 
 
 def test_resume_after_interruption_gives_the_same_weights(ci_run: Path, tmp_path, monkeypatch):
@@ -297,3 +298,23 @@ def test_a_run_written_before_a_field_existed_resumes(ci_run: Path, tmp_path):
     trainer.train_run(run, flock, train)  # finished: nothing to train, and no refusal
     with pytest.raises(ConfigError, match="train.lr_schedule"):
         trainer.train_run(run, flock, TrainConfig(**{**train.to_dict(), "lr_schedule": "cosine"}))
+
+
+def test_an_augmented_vision_run_resumes_to_the_uninterrupted_weights(tmp_path, monkeypatch):
+    """Image augmentation (``vgai_train.augment``) draws from the trainer's generator: an
+    interrupted run resumes to the same weights, and they differ from the clean run's (the
+    augmentation is in effect)."""
+    flock, train, render = preset("ci", "vis-grnn")
+    base = {**train.to_dict(), "updates": 20, "eval_seeds": 0, "n_expert": 2, "n_dagger": 1,
+            "log_every": 5}
+    aug = TrainConfig(**{**base, "augment": "noise,blur,brightness"})
+    trainer.train_run(tmp_path / "whole", flock, aug, render=render)
+    _interrupted_then_resumed(monkeypatch, tmp_path / "r", flock, aug, at=12, render=render)
+    trainer.train_run(tmp_path / "clean", flock, TrainConfig(**base), render=render)
+    a, _ = load_checkpoint(tmp_path / "whole")
+    b, _ = load_checkpoint(tmp_path / "r")
+    c, _ = load_checkpoint(tmp_path / "clean")
+    for (k, va), vb in zip(a.state_dict().items(), b.state_dict().values(), strict=True):
+        assert torch.equal(va, vb), k
+    assert any(not torch.equal(va, vc) for va, vc in
+               zip(a.state_dict().values(), c.state_dict().values(), strict=True))
