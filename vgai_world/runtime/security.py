@@ -40,7 +40,9 @@ the messages a client sends (ingress) and the router forwards to it (egress). Fi
 
 Passwords are 32 random URL-safe characters (``secrets.token_urlsafe``), new for every call,
 never logged. usrpwd authenticates a link (a challenge-response over the nonce: the password
-never crosses the wire) but does not encrypt it.
+never crosses the wire) but does not encrypt it: for runs that cross machines,
+``vgai_world.runtime.tls`` (``vgai secure init --tls``) gives the same principals and rules
+over TLS with mutual authentication, each named by its certificate's common name.
 """
 
 from __future__ import annotations
@@ -222,7 +224,8 @@ class RunSecrets:
     root: Path
     router_config: Path
     """The router's config (``vgai router --acl``; ``zenohd -c``)."""
-    users: Path
+    users: Path | None
+    """The router's password dictionary; None for TLS (``tls.write_tls_secrets``)."""
     credentials: dict[str, Path]
     """Principal name -> its credentials file (``--credentials``)."""
     ros2_session: Path | None = None

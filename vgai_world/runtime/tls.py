@@ -251,7 +251,7 @@ def write_tls_secrets(out: Path, run: str, principals: Sequence,
     del ca_key  # the CA signs nothing more: no certificate of this run can be made later
     log.info("TLS for run %s: CA %r; router names: %s; principals: %s (keys in %s)", run,
              ca_cert.subject.rfc4514_string(), ", ".join(hosts_list), ", ".join(names), out)
-    return RunSecrets(out, router / ROUTER_CONFIG, None, creds, None)  # type: ignore[arg-type]
+    return RunSecrets(out, router / ROUTER_CONFIG, None, creds, None)
 
 
 @dataclass(frozen=True)
