@@ -1,4 +1,4 @@
-"""A drawing process of a ``SwarmRenderer`` (``renderer._DrawWorker``): ``python -m
+"""A drawing process of a ``SwarmRenderer`` (``draw_process.DrawWorker``): ``python -m
 vgai_world.render.draw_worker FD``, FD one end of a socket pair.
 
 Protocol (``multiprocessing.connection`` messages on FD): first ``(n, RenderConfig fields,

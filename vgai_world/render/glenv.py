@@ -6,12 +6,14 @@ where there is one), else OSMesa if libOSMesa loads, else EGL (whose error then 
 install). PyOpenGL is bound to one platform per process, hence no fallback later on.
 llvmpipe reads LP_NUM_THREADS when its first context starts; 2 raster threads render fastest on
 our 2-core machines (docs/RENDERING.md). A ``SwarmRenderer`` draws its views from
-``render_threads()`` threads (``VGAI_RENDER_THREADS``, default 1).
+``render_threads()`` threads (``VGAI_RENDER_THREADS``, default 1), each with a GL context of
+``gl_context_class()``, the backend MUJOCO_GL names.
 """
 
 from __future__ import annotations
 
 import ctypes
+import importlib
 import os
 
 from vgai_world.core.cpus import worker_threads
@@ -37,6 +39,24 @@ def default_backend() -> str:
         except OSError:
             continue
     return "egl"
+
+
+def gl_context_class() -> type:
+    """The GLContext class of the backend MUJOCO_GL names now ('egl' when unset).
+
+    Imported here rather than taken from ``mujoco.GLContext``, which mujoco fixes at its own
+    import time: whoever imported mujoco first, with MUJOCO_GL unset, would otherwise get GLFW,
+    which needs a display.
+    """
+    backend = os.environ.get("MUJOCO_GL", "egl").lower() or "egl"
+    if backend not in ("egl", "osmesa", "glfw"):
+        raise RuntimeError(f"MUJOCO_GL={backend!r}: vgai renders with egl, osmesa or glfw")
+    try:
+        return importlib.import_module(f"mujoco.{backend}").GLContext
+    except ImportError as e:
+        raise RuntimeError(
+            f"cannot load the {backend!r} GL backend ({e}); install the system packages listed "
+            f"in docs/RENDERING.md or set MUJOCO_GL=osmesa / egl before starting Python") from e
 
 
 if not os.environ.get("MUJOCO_GL"):

@@ -19,7 +19,7 @@ sub-pixel edge shifts from the viewport offsets (tests/world/test_render.py chec
 
 Several drawing threads (``threads``, default ``glenv.render_threads()``): the agents of a pass
 are cut into contiguous chunks, one per thread; this thread draws the first, and each other
-chunk goes to a drawing process with a renderer of its own (``_DrawWorker``: MuJoCo, GL
+chunk goes to a drawing process with a renderer of its own (``draw_process.DrawWorker``: MuJoCo, GL
 context, model, scenes; the pixels come back through shared memory), which draws it into the
 same viewports, at the same framebuffer rows, as a single thread would, so the pixels are the
 same bits whatever the thread count (tested). Processes, not threads: two threads' concurrent
@@ -31,7 +31,6 @@ The GL backend follows MUJOCO_GL, defaulted by ``vgai_world/render/glenv.py`` (d
 from __future__ import annotations
 
 import ctypes
-import importlib
 import logging
 import math
 import os
@@ -43,7 +42,10 @@ import numpy as np
 
 from vgai_world.core.config import FlockConfig
 from vgai_world.core.timing import PhaseTimes
-from vgai_world.render.glenv import render_threads
+from vgai_world.render import camera_geometry, pixels
+from vgai_world.render.camera_geometry import DRONE_RADIUS, project
+from vgai_world.render.draw_process import DrawWorker
+from vgai_world.render.glenv import gl_context_class, render_threads
 from vgai_world.render.render_config import PRESETS, RenderConfig
 from vgai_world.render.scene import (
     CAMERA_ORDER,
@@ -52,7 +54,7 @@ from vgai_world.render.scene import (
     apply_procedural_textures,
     build_mjcf,
 )
-from vgai_world.render.terrain import TERRAIN_INNER, TERRAIN_WEDGES, wedge_azimuths
+from vgai_world.render.terrain import TERRAIN_WEDGES, wedge_azimuths
 
 log = logging.getLogger(__name__)
 
@@ -61,45 +63,6 @@ MAX_FRAMEBUFFER = 16384
 
 MIN_AGENTS_PER_THREAD = 8
 """Fewest agents a drawing thread is given: below it a chunk's set-up costs more than it saves."""
-
-DRONE_RADIUS = 0.23
-"""Bounding radius of the drone mesh (m), with margin, for frustum culling."""
-
-
-def project(rel: np.ndarray, width: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Where points at world offsets ``rel`` (M, 2) from a drone land in its strip.
-
-    Returns (camera index into CAMERA_ORDER, column in that view in pixels from its left edge
-    as a continuous coordinate in [0, width], depth along that camera's axis in metres). The
-    camera is the one whose axis is nearest the bearing. Column = width/2 * (1 + right/depth):
-    a 90-degree view has its focal length equal to half its width.
-    """
-    rel = np.atleast_2d(np.asarray(rel, dtype=np.float64))
-    yaws = np.radians([CAMERA_YAW_DEG[c] for c in CAMERA_ORDER])
-    fwd = rel @ np.stack([np.cos(yaws), np.sin(yaws)])  # (M, 4)
-    right = rel @ np.stack([np.sin(yaws), -np.cos(yaws)])
-    k = np.argmax(fwd, axis=1)
-    m = np.arange(len(rel))
-    depth = fwd[m, k]
-    return k, width / 2 * (1 + right[m, k] / depth), depth
-
-
-def gl_context_class() -> type:
-    """The GLContext class of the backend MUJOCO_GL names now ('egl' when unset).
-
-    Imported here rather than taken from ``mujoco.GLContext``, which mujoco fixes at its own
-    import time: whoever imported mujoco first, with MUJOCO_GL unset, would otherwise get GLFW,
-    which needs a display.
-    """
-    backend = os.environ.get("MUJOCO_GL", "egl").lower() or "egl"
-    if backend not in ("egl", "osmesa", "glfw"):
-        raise RuntimeError(f"MUJOCO_GL={backend!r}: vgai renders with egl, osmesa or glfw")
-    try:
-        return importlib.import_module(f"mujoco.{backend}").GLContext
-    except ImportError as e:
-        raise RuntimeError(
-            f"cannot load the {backend!r} GL backend ({e}); install the system packages listed "
-            f"in docs/RENDERING.md or set MUJOCO_GL=osmesa / egl before starting Python") from e
 
 
 class SwarmRenderer:
@@ -140,9 +103,9 @@ class SwarmRenderer:
         self._init_sky()
         self._degrade_calls = 0
         self.threads = max(1, min(threads or render_threads(), self.rows))
-        """Drawing threads: this one and ``threads - 1`` drawing processes (``_DrawWorker``,
+        """Drawing threads: this one and ``threads - 1`` drawing processes (``DrawWorker``,
         started on the first pass that has ``MIN_AGENTS_PER_THREAD`` agents for two)."""
-        self._workers: list[_DrawWorker] = []
+        self._workers: list[DrawWorker] = []
         self._broken = False
         """A worker failed: draw with the ones left (none: this thread alone)."""
         self.phases = PhaseTimes()
@@ -175,41 +138,14 @@ class SwarmRenderer:
                 self._wedges.append((g, (a0 + a1) / 2, (a1 - a0) / 2))
 
     def _init_sky(self) -> None:
-        """The sky is one flat colour behind everything, so it is not drawn: mjr_render clears
-        each view to black (0, 0, 0), and after read-back a lookup table turns channel value 0
-        into the sky's. No lit surface of the scene has a channel at 0 (every material is lit
-        by >= 0.35 ambient), so only undrawn pixels change, and the result equals drawing
-        the sky (tested against mujoco.Renderer)."""
-        import cv2
-
-        m = self.model
-        self._sky = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "sky")
-        tid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_TEXTURE, "sky")
-        self._lut_rgb = self._lut_gray = None
-        if self._sky < 0 or tid < 0:
-            return
-        rgb = m.tex_data[m.tex_adr[tid]:m.tex_adr[tid] + 3].astype(np.uint8)  # as uploaded
-        self._lut_rgb = np.repeat(np.arange(256, dtype=np.uint8)[:, None, None], 3, axis=2)
-        self._lut_rgb[0, 0] = rgb
-        self._lut_gray = np.arange(256, dtype=np.uint8)
-        self._lut_gray[0] = cv2.cvtColor(rgb[None, None], cv2.COLOR_RGB2GRAY)[0, 0]
+        """The sky is not drawn; undrawn pixels become its colour after read-back
+        (``pixels.sky_tables``)."""
+        self._sky, self._lut_rgb, self._lut_gray = pixels.sky_tables(self.model)
 
     def wedges_seen(self, positions: np.ndarray) -> list[frozenset]:
-        """Per camera direction, the terrain wedges some drone's camera of it may see.
-
-        A wedge point is at least TERRAIN_INNER (less the chords' sagitta) from the origin,
-        so seen from a drone within c of the origin its azimuth moves by at most asin(c / r):
-        widen each wedge by that and intersect with the camera's 90-degree azimuth range.
-        """
-        every = frozenset(g for g, _, _ in self._wedges)
-        cmax = float(np.hypot(positions[:, 0], positions[:, 1]).max()) if len(positions) else 0
-        r = 0.99 * TERRAIN_INNER
-        if not self._wedges or cmax >= 0.9 * r:
-            return [every] * 4
-        margin = 45.0 + math.degrees(math.asin(cmax / r)) + 0.5
-        return [frozenset(g for g, c, half in self._wedges
-                          if abs((c - yaw + 180.0) % 360.0 - 180.0) < half + margin)
-                for yaw in self._yaw]
+        """Per camera direction, the terrain wedges some drone's camera of it may see
+        (``camera_geometry.wedges_seen``)."""
+        return camera_geometry.wedges_seen(positions, self._wedges, self._yaw)
 
     def _scene(self, k: int, seen: frozenset) -> tuple[mujoco.MjvScene, int, list]:
         """Scene of camera direction k with these wedges (rebuilt only when they change)."""
@@ -246,20 +182,10 @@ class SwarmRenderer:
         return nstatic, _geom_positions(scn)[nstatic:scn.ngeom]
 
     def visible(self, positions: np.ndarray) -> np.ndarray:
-        """(N, 4, N) bool: drone j can appear in camera k of drone i (never i itself).
-
-        A drone is kept when its bounding sphere reaches past the near plane and inside both
-        45-degree side planes of the camera; all drones fly at the cameras' height, so the
-        vertical planes never cull.
-        """
-        p = np.asarray(positions, dtype=np.float64)
-        rel = p[None, :, :] - p[:, None, :]  # (i, j, 2)
-        f = np.einsum("ijd,kd->ikj", rel, self._fwd)
-        side = np.einsum("ijd,kd->ikj", rel, self._fwd[:, ::-1] * (-1.0, 1.0))
+        """(N, 4, N) bool: drone j can appear in camera k of drone i, never i itself
+        (``camera_geometry.visible``)."""
         near = self.model.vis.map.znear * self.model.stat.extent
-        vis = (f > near - DRONE_RADIUS) & (np.abs(side) - f < DRONE_RADIUS * math.sqrt(2))
-        vis[np.arange(len(p)), :, np.arange(len(p))] = False
-        return vis
+        return camera_geometry.visible(positions, self._fwd, near)
 
     def _draw(self, positions: np.ndarray, agents: list[int],
               shown: list[list[np.ndarray]] | None = None, base: int = 0) -> np.ndarray:
@@ -307,21 +233,11 @@ class SwarmRenderer:
         return buf
 
     def _convert(self, buf: np.ndarray, out: np.ndarray) -> None:
-        """The read-back buffer into ``out`` (contiguous, top-down): flipped, gray or RGB.
-        Gray is converted before the flip, so the flip moves a third of the bytes."""
-        import cv2
-
+        """The read-back buffer into ``out`` (contiguous, top-down): flipped, gray or RGB
+        (``pixels.to_strips``)."""
         t0 = time.perf_counter()
-        if self.rc.gray:
-            gray = self._gray[: len(buf)]
-            cv2.cvtColor(buf, cv2.COLOR_RGB2GRAY, dst=gray)
-            if self._lut_gray is not None:  # undrawn pixels (0) become the sky
-                cv2.LUT(gray, self._lut_gray, dst=gray)
-            np.copyto(out, gray[::-1])
-        else:
-            if self._lut_rgb is not None:
-                cv2.LUT(buf, self._lut_rgb, dst=buf)
-            cv2.flip(buf, 0, dst=out)
+        pixels.to_strips(buf, out, self._gray[: len(buf)] if self.rc.gray else None,
+                         self._lut_gray, self._lut_rgb)
         self.phases.add("convert", time.perf_counter() - t0)
 
     def _degrade(self, out: np.ndarray) -> None:
@@ -369,7 +285,7 @@ class SwarmRenderer:
         h = self.rc.height
         if len(chunks) > 1 and not self._workers and not self._broken:
             shape = (self.rows * h, *out.shape[1:])
-            self._workers = [_DrawWorker(self.n, self.rc, shape)
+            self._workers = [DrawWorker(self.n, self.rc, shape)
                              for _ in range(self.threads - 1)]
         sent = list(zip(self._workers, chunks[1:], strict=False))
         for worker, (c0, c1) in sent:
@@ -507,87 +423,6 @@ def _geom_positions(scn: mujoco.MjvScene) -> np.ndarray:
     return view
 
 
-class _DrawWorker:
-    """A drawing process with a renderer of its own (``python -m vgai_world.render.draw_worker``:
-    its own MuJoCo, GL context and llvmpipe, so nothing of it is shared with another drawing
-    thread; two threads' ``mjr_render`` calls on two contexts of one process crashed twice in
-    ~100 evaluation episodes). A plain child process, not ``multiprocessing``'s spawn, which
-    would import the caller's ``__main__`` again. It draws the chunks it is sent into a
-    memory-mapped copy of a pass's output (in /dev/shm); ``wait`` copies its rows out and
-    returns None, or the error that stopped it (a worker that died is one)."""
-
-    def __init__(self, n: int, rc: RenderConfig, shape: tuple[int, ...]) -> None:
-        import dataclasses
-        import socket
-        import subprocess
-        import sys
-        import tempfile
-        from multiprocessing.connection import Connection
-
-        shm = "/dev/shm" if os.path.isdir("/dev/shm") else None  # memory, not disk, if it can
-        fd, self._path = tempfile.mkstemp(prefix="vgai-render-", suffix=".u8", dir=shm)
-        os.close(fd)
-        self.frame = np.memmap(self._path, np.uint8, mode="w+", shape=shape)
-        mine, theirs = socket.socketpair()
-        # its drawing thread rasterizes too (llvmpipe's own raster threads would oversubscribe
-        # the cores the parent's are on)
-        env = dict(os.environ, LP_NUM_THREADS="0")
-        self._proc = subprocess.Popen(
-            [sys.executable, "-m", "vgai_world.render.draw_worker", str(theirs.fileno())],
-            pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL, env=env)
-        theirs.close()
-        self._conn = Connection(mine.detach())
-        self._conn.send((n, dataclasses.asdict(rc), self._path, shape))
-        self._rows: tuple[int, int] | None = None
-        self.dead = False
-
-    def submit(self, p: np.ndarray, agents: list[int], base: int, rows: tuple[int, int]) -> None:
-        """Draw ``agents`` at row blocks from ``base``; their strips go to the pass's rows
-        ``rows`` (start, stop)."""
-        self._rows = rows
-        try:
-            self._conn.send((p, agents, base, rows))
-        except OSError:  # it died since the last pass: wait() says so
-            self.dead = True
-
-    def wait(self, out: np.ndarray) -> BaseException | None:
-        """The submitted chunk into ``out`` (the pass's whole output), or why not."""
-        try:
-            if self.dead:
-                raise EOFError
-            error = self._conn.recv()
-        except (EOFError, OSError):
-            self.dead = True
-            try:
-                status = self._proc.wait(timeout=5)
-            except Exception:  # noqa: BLE001 - still running: say so
-                status = "running"
-            return RuntimeError(f"a drawing process died (exit status {status})")
-        if error is None:
-            a, b = self._rows
-            np.copyto(out[a:b], self.frame[a:b])
-            return None
-        return RuntimeError(str(error))
-
-    def close(self) -> None:
-        if self._proc.poll() is None:
-            try:
-                self._conn.send(None)
-            except OSError:
-                pass
-            try:
-                self._proc.wait(timeout=10)
-            except Exception:  # noqa: BLE001 - it does not stop: stop it
-                self._proc.kill()
-                self._proc.wait()
-        self._conn.close()
-        self.frame = None
-        try:
-            os.unlink(self._path)
-        except OSError:
-            pass
-
-
 class SwarmImageSource:
     """A rollout ImageSource: ``source(positions) -> images``; ``close()`` frees the renderer.
 
@@ -638,5 +473,5 @@ def make_image_source(cfg: FlockConfig, rc: RenderConfig | None = None) -> Swarm
     return SwarmImageSource(cfg.n, rc or RenderConfig())
 
 
-__all__ = ["PRESETS", "RenderConfig", "SwarmImageSource", "SwarmRenderer", "gl_context_class",
-           "make_image_source", "project"]
+__all__ = ["DRONE_RADIUS", "PRESETS", "RenderConfig", "SwarmImageSource", "SwarmRenderer",
+           "gl_context_class", "make_image_source", "project"]
