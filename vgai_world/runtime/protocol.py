@@ -1,9 +1,10 @@
 """Wire contract of the distributed runtime: Zenoh key layout and binary message schemas.
 
-Stated here once; implemented in three modules whose public names this one re-exports (so
+Stated here once; implemented in four modules whose public names this one re-exports (so
 ``from vgai_world.runtime import protocol as P`` reaches all of it): ``keys`` (the key layout,
 ``<run>`` and host names), ``envelope`` (the binary envelope, ``ProtocolError``, the array
-checks) and ``messages`` (each message type's encoder and decoder, ``COUNTERS``).
+checks), ``messages`` (each message type's encoder and decoder, ``COUNTERS``) and
+``link_messages`` (the ``world/links`` messages, ns-3's reason names).
 
 Key layout (everything under one versioned root and a run id, so two runs never meet)::
 
