@@ -22,6 +22,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "router": ("vgai.commands.router_cmd", "run a Zenoh router for multi-host runs/compose"),
     "secure": ("vgai.commands.secure_cmd",
                "write a run's Zenoh access control and per-process credentials"),
+    "compose": ("vgai.commands.compose_cmd",
+                "write docker-compose.yml for N agents: one service and credential per host"),
     "train": ("vgai.commands.train_cmd", "train a DAGNN / GRNN / VGAI controller (DAgger)"),
     "detector": ("vgai.commands.detector_cmd",
                  "render, train, score and ship the drone detector (--cnn detector)"),

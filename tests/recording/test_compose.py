@@ -1,16 +1,16 @@
-"""docker-compose.yml: valid against the Compose specification, every service command a real
-``vgai`` subcommand whose arguments parse (knobs set or not), the same topology run without
-Docker (a Python router session in place of the eclipse/zenoh image, processes instead of
-containers) ending the way ``--exit-code-from world`` needs, the image's build context and
-build arguments; and, where a Docker engine with Compose v2 is reachable, the real thing
-(scripts/compose_smoke.sh, marked ``docker``)."""
+"""docker-compose.yml: what ``vgai compose`` generates for the default N (so it cannot go
+stale), valid against the Compose specification, one agent service, user and credential per
+host, every service command a real ``vgai`` subcommand whose arguments parse (knobs set or
+not), the same topology run without Docker (a ``vgai router --acl`` process in place of the
+eclipse/zenoh image, processes instead of containers) ending the way ``--exit-code-from world``
+needs, the image's build context and build arguments; and, where a Docker engine with Compose
+v2 is reachable, the real thing (scripts/compose_smoke.sh, marked ``docker``)."""
 
 from __future__ import annotations
 
 import json
 import os
 import re
-import shlex
 import shutil
 import signal
 import subprocess
@@ -20,15 +20,22 @@ from pathlib import Path
 
 import jsonschema
 import pytest
-import yaml
+from compose_harness import (
+    ComposeRun,
+    agent_hosts,
+    compose_doc,
+    compose_text,
+    interpolate,
+    vgai_services,
+)
 from recording_harness import ROOT
 
 from vgai.cli import COMMANDS, build_parser
 from vgai.cli_config import config_from_args
+from vgai.commands.compose_cmd import DEFAULT_HOSTS, DEFAULT_N, render
 from vgai_agent.zoo import checkpoint_arg
-from vgai_world.core.config import FlockConfig
+from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.recording import load_run
-from vgai_world.runtime.processes import stop_all
 from vgai_world.runtime.runtime_config import RuntimeConfig
 from vgai_world.runtime.transport import free_port
 
@@ -38,22 +45,69 @@ _SPECS = [Path(os.environ.get("VGAI_COMPOSE_SPEC", "/nonexistent")),
           Path("/work/shared/schemas/compose-spec.json")]
 SPEC = next((p for p in _SPECS if p.is_file()), _SPECS[-1])
 """The Compose specification's JSON Schema from shared/ (beside the clone in CI)."""
-_VAR = re.compile(r"\$\{(\w+)(?::-([^}]*))?\}")
+_compose = compose_doc
 
 
-def _compose() -> dict:
-    return yaml.safe_load((ROOT / "docker-compose.yml").read_text())
+def test_the_checked_in_file_is_what_vgai_compose_generates():
+    """docker-compose.yml's generated blocks are ``vgai compose``'s output for the default N and
+    H (the command's own path, stdout): regenerate with ``vgai compose --out
+    docker-compose.yml`` after changing the generator."""
+    r = subprocess.run([sys.executable, "-m", "vgai", "compose"], cwd=ROOT,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout == compose_text(), "docker-compose.yml is stale: run `vgai compose --out " \
+                                       "docker-compose.yml`"
+    hosts = agent_hosts(_compose()["services"])
+    assert hosts == ["agents-0-2", "agents-2-4", "agents-4-6", "agents-6-8"]
+    assert (DEFAULT_N, DEFAULT_HOSTS) == (8, 4)
 
 
-def interpolate(value, env: dict[str, str]):
-    """Compose's ${VAR:-default} substitution (the subset the file uses)."""
-    if isinstance(value, str):
-        return _VAR.sub(lambda m: env.get(m.group(1), m.group(2) or ""), value)
-    if isinstance(value, list):
-        return [interpolate(v, env) for v in value]
-    if isinstance(value, dict):
-        return {k: interpolate(v, env) for k, v in value.items()}
-    return value
+@pytest.mark.parametrize("n, h", [(3, 1), (5, 2), (16, 4), (6, 6)])
+def test_another_n_is_one_service_user_and_credential_per_host(n, h):
+    """``vgai compose --n N --hosts H``: H agent services with ``vgai swarm``'s contiguous
+    blocks covering 0..N-1 once, each its own uid and credentials file, the credentials
+    service writing exactly those users owned by those uids, and the world and recorder told N;
+    the file stays valid and renders back to itself."""
+    text = render(compose_text(), n, h)
+    assert render(text, n, h) == text
+    doc = compose_doc(text)
+    if SPEC.is_file():
+        jsonschema.Draft7Validator(json.loads(SPEC.read_text())).validate(doc)
+    services = vgai_services({}, text)
+    hosts = agent_hosts(services)
+    assert len(hosts) == h
+    ids, uids, creds = [], [], set()
+    for name in hosts:
+        args = build_parser("agent")[0].parse_args(services[name][1:])
+        a, b = (int(x) for x in args.ids.split(":"))
+        assert name == f"agents-{a}-{b}" if b - a > 1 else name == f"agents-{a}"
+        ids += range(a, b)
+        assert args.credentials == Path(f"/run/vgai-secrets/{name}/credentials")
+        creds.add(args.credentials)
+        uids.append(interpolate(doc["services"][name]["user"], {}).split(":")[0])
+    assert ids == list(range(n)) and len(creds) == h and len(set(uids)) == h
+    assert "1000" not in uids and "0" not in uids  # not the world's (VGAI_UID), not root
+    init = build_parser("secure")[0].parse_args(services["credentials"][1:])
+    assert (init.n, init.hosts) == (n, h) and not init.claim_ids
+    assert [o.split(":")[0] for o in init.agents_owner.split(",")] == uids
+    world = build_parser("world")[0].parse_args(services["world"][1:])
+    assert config_from_args(world, FlockConfig).n == n
+    rec = build_parser("record")[0].parse_args(services["recorder"][1:])
+    assert json.loads(rec.config)["n"] == n
+
+
+def test_compose_generator_refuses_bad_input_in_one_line(tmp_path):
+    for argv, why in ((["--n", "4", "--hosts", "5"], "1..N (--n 4)"),
+                      (["--n", "1"], "at least 2 agents"),
+                      (["--n", "8", "--hosts", "0"], "1..N"),
+                      (["--agent-uid", "0"], "unprivileged uid"),
+                      (["--base", str(tmp_path / "none.yml")], "--base")):
+        r = subprocess.run([sys.executable, "-m", "vgai", "compose", *argv], cwd=ROOT,
+                           capture_output=True, text=True, timeout=60)
+        assert r.returncode == 2 and why in r.stderr, (argv, r.stderr)
+        assert r.stderr.strip().count("\n") == 0 and "Traceback" not in r.stderr
+    with pytest.raises(ConfigError, match="generated block"):
+        render("services: {}\n")
 
 
 def test_compose_file_matches_the_compose_specification():
@@ -62,26 +116,31 @@ def test_compose_file_matches_the_compose_specification():
     doc = _compose()
     jsonschema.Draft7Validator(json.loads(SPEC.read_text())).validate(doc)
     services = doc["services"]
-    assert {"router", "world", "recorder", "agent"} <= set(services)
+    hosts = agent_hosts(services)
+    assert {"router", "world", "recorder"} <= set(services) and hosts
     assert interpolate(services["router"]["image"], {}).startswith("eclipse/zenoh:")
     assert interpolate(services["router"]["image"], {"ZENOH_IMAGE": "m/z:1"}) == "m/z:1"
     for name, svc in services.items():
         assert svc.get("init") is True, name
         assert svc.get("stop_grace_period"), name
-    for name in ("world", "recorder", "agent"):
+    for name in ("world", "recorder", *hosts):
         svc = services[name]
         assert "./recordings:/app/recordings" in svc["volumes"]
         assert "./checkpoints:/checkpoints:ro" in svc["volumes"]
-        uid, default = ("VGAI_AGENT_UID", "1001") if name == "agent" else ("VGAI_UID", "1000")
-        assert interpolate(svc["user"], {}) == f"{default}:1000", name
-        assert interpolate(svc["user"], {uid: "501", "VGAI_GID": "20"}) == "501:20"
         assert set(svc["build"]["args"]) == {"BASE_IMAGE", "PIP_INDEX_URL", "TORCH_INDEX"}
+        if name in hosts:  # each agent host its own uid: 1001, 1002, ...
+            uid = str(1001 + hosts.index(name))
+            assert interpolate(svc["user"], {"VGAI_GID": "20"}) == f"{uid}:20", name
+            assert services[name]["depends_on"]["world"]["condition"] == "service_started"
+        else:
+            assert interpolate(svc["user"], {}) == "1000:1000", name
+            assert interpolate(svc["user"], {"VGAI_UID": "501", "VGAI_GID": "20"}) == "501:20"
     # access control: the credentials service first; every container mounts its volume
     # read-only, the router's config comes from it
-    mounts = [v for name in ("router", "world", "recorder", "agent")
+    mounts = [v for name in ("router", "world", "recorder", *hosts)
               for v in services[name]["volumes"] if isinstance(v, dict)]
-    assert len(mounts) == 4 and all(m["source"] == "credentials" and m["read_only"]
-                                    for m in mounts)
+    assert len(mounts) == 3 + len(hosts) and all(m["source"] == "credentials" and m["read_only"]
+                                                 for m in mounts)
     # ... healthy once written, and up until compose stops it: under --exit-code-from world
     # any container's exit (a one-shot service's exit 0 included) would end the run at once
     creds = services["credentials"]
@@ -90,7 +149,7 @@ def test_compose_file_matches_the_compose_specification():
     assert creds["healthcheck"]["test"][-1] == \
         creds["command"][creds["command"].index("--ready-file") + 1]
     assert creds["user"] == "0:0" and "credentials" in doc["volumes"]
-    assert services["agent"]["deploy"]["replicas"]
+    assert not any("deploy" in services[h] for h in hosts)  # no replicas of one identity
     assert (ROOT / "Dockerfile").is_file()
     viewer = services["viewer"]  # the live view: only with --profile viz, waited for then
     assert viewer["profiles"] == ["viz"] and "EXTRAS=viz,foxglove" in viewer["build"]["args"]
@@ -128,15 +187,7 @@ def test_dockerfile_takes_mirror_arguments_and_the_context_leaves_bulk_out():
     assert (ROOT / "checkpoints").is_dir()
 
 
-def _vgai_services(env: dict[str, str]) -> dict[str, list[str]]:
-    out = {}
-    for name, svc in interpolate(_compose(), env)["services"].items():
-        cmd = svc.get("command")
-        if isinstance(cmd, str):
-            cmd = shlex.split(cmd)
-        if cmd and cmd[0] == "vgai":
-            out[name] = cmd[1:]
-    return out
+_vgai_services = vgai_services
 
 
 def _knobs(tmp_path: Path) -> dict[str, str]:
@@ -144,7 +195,7 @@ def _knobs(tmp_path: Path) -> dict[str, str]:
     ckpt = tmp_path / "ckpt"
     ckpt.mkdir()
     (ckpt / "config.json").write_text("{}")
-    return {"VGAI_N": "16", "VGAI_STEPS": "30", "VGAI_SEED": "3", "VGAI_RUN": "big",
+    return {"VGAI_STEPS": "30", "VGAI_SEED": "3", "VGAI_RUN": "big",
             "VGAI_CONTROLLER": "vis-grnn", "VGAI_CHECKPOINT": str(ckpt), "VGAI_WAIT": "30",
             "VGAI_START_WAIT": "900"}
 
@@ -153,7 +204,8 @@ def _knobs(tmp_path: Path) -> dict[str, str]:
 def test_every_service_command_is_a_vgai_subcommand_whose_arguments_parse(tmp_path, knobs):
     env = _knobs(tmp_path) if knobs else {}
     services = _vgai_services(env)
-    assert set(services) == {"credentials", "world", "recorder", "agent", "viewer"}
+    hosts = agent_hosts(services)
+    assert set(services) == {"credentials", "world", "recorder", "viewer", *hosts}
     parsed = {}
     for name, argv in services.items():
         assert argv[0] in COMMANDS, f"service {name}: {argv[0]!r} is not a vgai subcommand"
@@ -162,28 +214,29 @@ def test_every_service_command_is_a_vgai_subcommand_whose_arguments_parse(tmp_pa
             parsed[name] = parser.parse_args(argv[1:])
         except SystemExit as e:
             pytest.fail(f"service {name}: `vgai {' '.join(argv)}` does not parse ({e})")
-    world, agent, recorder = parsed["world"], parsed["agent"], parsed["recorder"]
+    world, agent, recorder = parsed["world"], parsed[hosts[0]], parsed["recorder"]
     viewer = parsed["viewer"]
     rt = config_from_args(world, RuntimeConfig)
     init = parsed["credentials"]
-    assert init.action == "init" and init.claim_ids and init.run == rt.run == recorder.run
-    for name, user in (("world", "world"), ("recorder", "recorder"), ("agent", "agents")):
+    assert init.action == "init" and not init.claim_ids and init.run == rt.run == recorder.run
+    for name, user in (("world", "world"), ("recorder", "recorder"), *((h, h) for h in hosts)):
         assert parsed[name].credentials == init.out / user / "credentials", name
         assert parsed[name].connect_timeout >= 30, name  # zenohd may still be starting
+    assert all(parsed[h].id is None and parsed[h].run == rt.run for h in hosts)  # --ids
     router_cmd = interpolate(_compose(), env)["services"]["router"]["command"]
     assert router_cmd[router_cmd.index("-c") + 1] == str(init.router_path / "zenoh.json5")
     assert rt.wait_recorder is True
-    assert min(agent.exit_delay, recorder.exit_delay, viewer.exit_delay) > 0, \
+    assert min(*(parsed[h].exit_delay for h in hosts), recorder.exit_delay,
+               viewer.exit_delay) > 0, \
         "the world must exit first"
     assert viewer.live and viewer.run == rt.run and (viewer.serve, viewer.bind) == (9877,
                                                                                     "0.0.0.0")
     if knobs:
         fl = config_from_args(world, FlockConfig)
-        assert (fl.n, fl.steps, fl.seed, rt.run) == (16, 30, 3, "big")
+        assert (fl.n, fl.steps, fl.seed, rt.run) == (8, 30, 3, "big")  # N: the file's
         assert world.controller == agent.controller == "vis-grnn"
         assert world.checkpoint == agent.checkpoint == Path(env["VGAI_CHECKPOINT"])
         assert (rt.wait_timeout, rt.start_timeout) == (30.0, 900.0)
-        assert interpolate(_compose()["services"]["agent"]["deploy"]["replicas"], env) == "16"
     else:
         from vgai.commands.swarm_cmd import DEFAULT_CONTROLLER
 
@@ -202,8 +255,10 @@ def test_controller_knob_takes_any_controller_without_a_checkpoint(controller):
 
     services = _vgai_services({"VGAI_CONTROLLER": controller})
     got = []
-    for name in ("world", "agent"):
+    for name in ("world", agent_hosts(services)[0]):
         args = build_parser(services[name][0])[0].parse_args(services[name][1:])
+        if str(args.config) == "world":  # an agent host takes the world's config (its comm)
+            args.config = None
         comm = config_from_args(args, FlockConfig).comm
         got.append(resolve_controller(args.controller, args.checkpoint, comm, LEARNED))
     assert got[0] == got[1]
@@ -252,93 +307,40 @@ def test_world_start_wait_is_separate_from_the_wait_between_agents(tmp_path):
     assert "within 3 s (--start-timeout" in r.stderr
 
 
-@pytest.mark.parametrize("ids, viz", [("auto", True), ("explicit", False)])
-def test_compose_topology_runs_without_docker(tmp_path, ids, viz):
+@pytest.mark.parametrize("viz", [True, False])
+def test_compose_topology_runs_without_docker(tmp_path, viz):
     """credentials (healthy = ready file, and staying up) -> router with its access control
     -> recorder (healthy = ready file) [-> viewer of the viz profile, healthy = ready file] ->
-    world -> N agent replicas, as in the file, each with its own credentials; then what ``docker
-    compose up --exit-code-from world`` does: the first process to exit (it must be the world,
-    with status 0) stops all the others, the credentials one included, which must exit 0. The
-    viewer served every step."""
+    world -> one process per agent host, as ``vgai compose --n 3 --hosts 2`` writes the file,
+    each with its own credentials; then what ``docker compose up --exit-code-from world`` does:
+    the first process to exit (it must be the world, with status 0) stops all the others, the
+    credentials one included, which must exit 0. The viewer served every step."""
     n, steps, run = 3, 10, "composetest"
-    env = {"VGAI_N": str(n), "VGAI_STEPS": str(steps), "VGAI_RUN": run}
-    port, viz_port = free_port(), free_port()
-    services = _vgai_services(env)
-    ready, viz_ready = tmp_path / "recorder.ready", tmp_path / "viewer.ready"
-    creds_ready = tmp_path / "credentials.ready"
-
-    me = f"{os.getuid()}:{os.getgid()}"  # the container users, here: this one
-
-    def local(argv: list[str]) -> list[str]:
-        argv = [a.replace("tcp/router:7447", f"tcp/127.0.0.1:{port}")
-                 .replace("/tmp/vgai-recorder.ready", str(ready))
-                 .replace("/tmp/vgai-viewer.ready", str(viz_ready))
-                 .replace("/tmp/vgai-credentials.ready", str(creds_ready))
-                 .replace("/run/vgai-secrets", str(tmp_path / "secrets")) for a in argv]
-        for flag in ("--owner", "--agents-owner"):
-            if flag in argv:
-                argv[argv.index(flag) + 1] = me
-        if "--serve" in argv:  # the container's port and address, here on loopback
-            argv[argv.index("--serve") + 1] = str(viz_port)
-            argv[argv.index("--bind") + 1] = "127.0.0.1"
-        return argv
-
-    procs: list[subprocess.Popen] = []
-
-    def start(argv: list[str], log: str) -> subprocess.Popen:
-        penv = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
-        with open(tmp_path / log, "wb") as f:
-            p = subprocess.Popen([sys.executable, "-m", "vgai", *argv], cwd=tmp_path,
-                                 stdout=f, stderr=subprocess.STDOUT, env=penv,
-                                 start_new_session=True)
-        procs.append(p)
-        return p
-
-    def wait_for(cond, what: str, timeout: float = 60.0) -> None:
-        t_end = time.monotonic() + timeout
-        while not cond():
-            if time.monotonic() > t_end:
-                raise AssertionError(f"{what} within {timeout} s; logs: " + "\n".join(
-                    f"{p.name}: {p.read_text()[-800:]}" for p in tmp_path.glob("*.log")))
-            time.sleep(0.05)  # poll the condition until its deadline
-
+    c = ComposeRun(tmp_path, {"VGAI_STEPS": str(steps), "VGAI_RUN": run},
+                   render(compose_text(), n, 2))
+    hosts = agent_hosts(c.services)
+    assert hosts == ["agents-0-2", "agents-2"]
     try:
-        init = start(local(services["credentials"]), "credentials.log")
-        wait_for(creds_ready.exists, "credentials healthy (ready file)")
-        start(["router", "--listen", f"tcp/127.0.0.1:{port}", "--acl",
-               str(tmp_path / "secrets" / "router" / "zenoh.json5")], "router.log")
-        recorder = start(local(services["recorder"]), "recorder.log")
-        wait_for(ready.exists, "recorder healthy (ready file)")
-        viewers = []
-        if viz:
-            viewers.append(start(local(services["viewer"]), "viewer.log"))
-            wait_for(viz_ready.exists, "viewer healthy (ready file)")
-        world = start(local(services["world"]), "world.log")
-        agents = []
-        for k in range(n):
-            argv = local(services["agent"])
-            if ids == "explicit":
-                argv[argv.index("--id") + 1] = str(k)
-            agents.append(start(argv, f"agent{k}.log"))
-        assert world.wait(timeout=120) == 0, (tmp_path / "world.log").read_text()[-2000:]
+        world = c.up_to_world(viz=viz)
+        agents = [c.start(h) for h in hosts]
+        assert world.wait(timeout=120) == 0, c.log("world")[-2000:]
         time.sleep(0.5)  # compose reacts to the world's exit; nobody else may have exited first
-        rest = [init, recorder, *viewers, *agents]
+        rest = [p for name, p in c.procs.items() if name not in ("world", "router")]
         assert [p.poll() for p in rest] == [None] * len(rest), "the world was not first out"
         for p in rest:
             p.send_signal(signal.SIGTERM)
-        assert init.wait(timeout=30) == 0, (tmp_path / "credentials.log").read_text()[-2000:]
-        assert not creds_ready.exists()
-        assert recorder.wait(timeout=30) == 0, (tmp_path / "recorder.log").read_text()[-2000:]
-        assert [p.wait(timeout=30) for p in agents] == [0] * n
-        for p in viewers:
-            assert p.wait(timeout=30) == 0, (tmp_path / "viewer.log").read_text()[-2000:]
-            assert f"live view of run {run}: {steps} steps (run ended)" in (
-                tmp_path / "viewer.log").read_text()
+        assert c.procs["credentials"].wait(timeout=30) == 0, c.log("credentials")[-2000:]
+        assert not c.ready_file("credentials").exists()
+        assert c.procs["recorder"].wait(timeout=30) == 0, c.log("recorder")[-2000:]
+        assert [p.wait(timeout=30) for p in agents] == [0] * len(hosts)
+        if viz:
+            assert c.procs["viewer"].wait(timeout=30) == 0, c.log("viewer")[-2000:]
+            assert f"live view of run {run}: {steps} steps (run ended)" in c.log("viewer")
         data = load_run(tmp_path / "recordings" / run / "run.mcap")
         assert data.n == n and len(data.steps) == steps and data.end is not None
         assert all(len(data.actions[t]) == n for t in range(steps))
     finally:
-        stop_all(procs)
+        c.close()
 
 
 def _docker_compose_v2() -> str | None:

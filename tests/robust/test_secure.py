@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import os
+import shutil
 import stat
 import subprocess
 import sys
@@ -14,6 +16,7 @@ import pytest
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.runtime.runtime_config import RuntimeConfig
 from vgai_world.runtime.security import (
+    Principal,
     access_control,
     read_credentials,
     run_principals,
@@ -68,9 +71,17 @@ def test_a_host_may_only_put_and_hear_its_own_agents():
               and r["flows"] == ["ingress"] for k in r["key_exprs"]}
     assert tokens == {"vgai/@v1/r1/agent/0/alive", "vgai/@v1/r1/agent/1/alive",
                       "vgai/@v1/r1/host/agents-0-2/alive"}
-    claiming = access_control("r1", run_principals(None))  # --id auto: no host keys
-    assert not any("/host/" in k for r in claiming["rules"] if r["id"].startswith("agents-")
-                   for k in r["key_exprs"])
+    queries = {k for r in mine if "query" in r["messages"] and r["flows"] == ["ingress"]
+               for k in r["key_exprs"]}
+    assert queries == {"vgai/@v1/r1/world/config"}  # never world/ids: nothing to claim
+    # no principal may act for every agent (issue 32: compose's shared 'agents' user)
+    wild = [k for r in acl["rules"] if r["id"].startswith("agents-")
+            and r["messages"] != ["liveliness_query"] for k in r["key_exprs"] if "*" in k]
+    assert not wild, wild  # (asking who of agent/*/alive is up is every host's)
+    with pytest.raises(ConfigError, match="share one user"):
+        run_principals(None)
+    with pytest.raises(ConfigError, match="needs its ids"):
+        access_control("r1", [Principal("agents", "agents", None)])
     heard = {k for r in mine if "put" in r["messages"] and r["flows"] == ["egress"]
              for k in r["key_exprs"]}
     assert heard == subs
@@ -138,7 +149,46 @@ def test_secure_init_prints_paths_never_passwords(tmp_path):
     assert "agents-0-3" in out.stdout and "agents-5-8" in out.stdout
     for p in (tmp_path / "s").glob("*/credentials"):
         assert read_credentials(p)[1] not in out.stdout + out.stderr
-    bad = subprocess.run([sys.executable, "-m", "vgai", "secure", "init", "--run", "r1",
-                          "--claim-ids", "--out", str(tmp_path / "t"), "--owner", "me"],
+    bad = subprocess.run([sys.executable, "-m", "vgai", "secure", "init", "--run", "r1", "--n",
+                          "4", "--hosts", "2", "--out", str(tmp_path / "t"), "--owner", "me"],
                          cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "--owner 'me'" in bad.stderr and "Traceback" not in bad.stderr
+    for argv, why in ((["--claim-ids"], "--claim-ids is gone"),
+                      (["--n", "4", "--hosts", "2", "--agents-owner", "1:1,2:2,3:3"],
+                       "3 agent owners for 2 agent hosts")):
+        bad = subprocess.run([sys.executable, "-m", "vgai", "secure", "init", "--run", "r1",
+                              *argv, "--out", str(tmp_path / "u")],
+                             cwd=ROOT, capture_output=True, text=True, timeout=60)
+        assert bad.returncode == 2 and why in bad.stderr, bad.stderr
+        assert bad.stderr.strip().count("\n") == 0, bad.stderr
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="handing files to other uids needs root")
+def test_each_agent_host_reads_only_its_own_credentials(tmp_path):
+    """``--agents-owner`` with one UID:GID per host (compose's credentials service): each
+    host's directory and file are its own uid's, 0700 / 0600, so a process running as one
+    host's uid reads its own file and neither another host's nor the world's."""
+    import tempfile
+
+    base = Path(tempfile.mkdtemp(prefix="vgai-owners-"))  # pytest's tmp is root's 0700
+    base.chmod(0o755)  # the other uids must reach out/ (0711) at all
+    out = base / "s"
+    r = subprocess.run([sys.executable, "-m", "vgai", "secure", "init", "--run", "r1", "--n",
+                        "4", "--hosts", "2", "--out", str(out), "--owner", "1000:1000",
+                        "--agents-owner", "1001:1000,1002:1000"],
+                       cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert (out / "agents-0-2" / "credentials").stat().st_uid == 1001
+    assert (out / "agents-2-4" / "credentials").stat().st_uid == 1002
+    assert _mode(out / "agents-2-4") == 0o700
+
+    def reads(uid: int, who: str) -> bool:
+        code = f"open({str(out / who / 'credentials')!r}).read()"
+        return subprocess.run(["python3", "-I", "-c", code], user=uid, group=1000,
+                              capture_output=True, timeout=60, cwd="/").returncode == 0
+    try:
+        assert reads(1001, "agents-0-2") and reads(1002, "agents-2-4")
+        assert not reads(1001, "agents-2-4") and not reads(1002, "agents-0-2")
+        assert not reads(1001, "world") and not reads(1002, "recorder")
+    finally:
+        shutil.rmtree(base)

@@ -2,15 +2,18 @@
 
     vgai secure init --run r1 --n 8 --hosts 2 --out secrets/r1       # hosts 0:4 and 4:8
     vgai secure init --run r1 --host 0:4 --host 4:8 --out secrets/r1
-    vgai secure init --run compose --claim-ids --out /secrets --router-path /run/vgai \
+    vgai secure init --run compose --n 8 --hosts 4 --out /secrets --router-path /run/vgai \
+        --agents-owner 1001:1000,1002:1000,1003:1000,1004:1000 \
         --ready-file /tmp/ready --stay                  # compose's credentials service
 
 Writes (directories 0700, files 0600; vgai_world/runtime/security.py, docs/RUNTIME.md "Trust
 model"): DIR/router/zenoh.json5 and DIR/router/users for the router (`vgai router --acl
 DIR/router/zenoh.json5`, or `zenohd -c`), and DIR/<user>/credentials for each of the world,
-every agent host (``agents-0-4`` for --ids 0:4; ``agents`` with --claim-ids: hosts that claim
-their ids with ``--id auto`` share it) and the observers (recorder, viewer): pass each process
-only its own file with ``--credentials``. New passwords on every call; none is printed.
+every agent host (``agents-0-4`` for --ids 0:4: its ids are bound to it here, and it may act
+for no other) and the observers (recorder, viewer): pass each process only its own file with
+``--credentials``. No two hosts share one: ``--claim-ids``, one ``agents`` user for every
+replica, is refused (any holder could act for every agent; issue 32). New passwords on every
+call; none is printed.
 
 ``--stay`` keeps the process up once the files are written, until SIGTERM / SIGINT (then exit
 0), with ``--ready-file`` saying when they are: compose's ``credentials`` service must not exit
@@ -52,9 +55,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                        help="one agent host's ids, START:STOP or a comma list (repeatable)")
     hosts.add_argument("--hosts", type=int, default=None, metavar="H",
                        help="H hosts with contiguous blocks of --n agents (as vgai swarm)")
-    hosts.add_argument("--claim-ids", action="store_true",
-                       help="agent hosts claim their ids (vgai agent --id auto, compose "
-                            "replicas): one shared 'agents' user that may act for any agent")
+    # gone (issue 32): kept only to refuse it with the fix, not as argparse's "unrecognized"
+    hosts.add_argument("--claim-ids", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--n", type=int, default=None, help="agents in the run (with --hosts)")
     p.add_argument("--observers", default=",".join(OBSERVERS),
                    help=f"observer users, a comma list of {', '.join(OBSERVERS)} or '' "
@@ -72,9 +74,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--owner", default=None, metavar="UID:GID",
                    help="chown the world's, hosts' and observers' files to UID:GID (a root "
                         "init container handing them to the runtime's user)")
-    p.add_argument("--agents-owner", default=None, metavar="UID:GID",
+    p.add_argument("--agents-owner", default=None, metavar="UID:GID[,...]",
                    help="chown the agent hosts' files to UID:GID instead (agents running as "
-                        "another user then cannot read the world's credentials)")
+                        "another user then cannot read the world's credentials); a comma list "
+                        "gives each host, in order, its own (then none can read another's)")
     p.add_argument("--max-message-size", type=positive_bytes, default=None, metavar="BYTES",
                    help="the largest message the router reassembles, any key (default 64 MiB; "
                         "Zenoh's own is 1 GiB); per-key bounds come from the protocol")
@@ -97,12 +100,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "container exits, a finished one-shot service included)")
 
 
-def _hosts(args: argparse.Namespace) -> list[list[int]] | None:
+def _hosts(args: argparse.Namespace) -> list[list[int]]:
     from vgai.commands.swarm_cmd import host_blocks
     from vgai_agent.node import parse_ids
 
     if args.claim_ids:
-        return None
+        raise ConfigError("--claim-ids is gone: one 'agents' user shared by every replica let "
+                          "any of them act for all agents; give each host its ids with --n N "
+                          "--hosts H or --host IDS (compose: `vgai compose`)")
     if args.hosts is not None:
         if args.n is None or args.n < 1 or args.hosts < 1:
             raise ConfigError("--hosts H needs --n N (agents in the run), both at least 1")
@@ -129,6 +134,9 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--run: {e}") from None
     observers = [o for o in args.observers.split(",") if o]
     principals = run_principals(_hosts(args), observers, ros2_domain=args.ros2_domain)
+    owners = [_owner(spec, "--agents-owner") for spec in (args.agents_owner or "").split(",")
+              if spec]
+    agents_owner = owners[0] if len(owners) == 1 else owners or None
     if args.ros2_domain is not None:
         from vgai_world.runtime.transport import check_endpoint
 
@@ -146,19 +154,18 @@ def run(args: argparse.Namespace) -> int:
         files = write_tls_secrets(args.out, args.run, principals,
                                   router_hosts=args.router_host or DEFAULT_ROUTER_HOSTS,
                                   router_path=args.router_path, owner=_owner(args.owner),
-                                  agents_owner=_owner(args.agents_owner, "--agents-owner"),
+                                  agents_owner=agents_owner,
                                   max_message_size=args.max_message_size)
     else:
         files = write_run_secrets(args.out, args.run, principals,
                                   router_path=args.router_path, owner=_owner(args.owner),
-                                  agents_owner=_owner(args.agents_owner, "--agents-owner"),
+                                  agents_owner=agents_owner,
                                   ros2_endpoint=args.ros2_endpoint,
                                   max_message_size=args.max_message_size)
     listen = " --listen tls/0.0.0.0:7447" if args.tls else ""
     print(f"run {args.run}: router: vgai router --acl {files.router_config}{listen}")
     for p in principals:
-        what = ("any agent" if p.role == "agents" and p.agents is None else
-                f"agents {list(p.agents)}" if p.role == "agents" else p.role)
+        what = f"agents {list(p.agents)}" if p.role == "agents" else p.role
         print(f"  {p.name:<16} {what:<24} --credentials {files.credentials[p.name]}")
     if files.ros2_session is not None:
         print(f"  ROS 2 tools: RMW_IMPLEMENTATION=rmw_zenoh_cpp "

@@ -3,14 +3,16 @@
 Contract (docs/RUNTIME.md, "Trust model"). A run has these principals, one Zenoh username each:
 
 - ``world``: the world process; every key of the run, both ways.
-- an agent host, user ``agents-<a>-<b>`` for agents a..b-1 (``agents-1_5_7`` for a list;
-  ``agents`` for hosts that claim their ids, ``vgai agent --id auto``, which may act for any
-  agent): *puts* only its agents' ``action`` and ``outbox``, declares only their ``alive``
-  tokens; *subscribes* only to its agents' ``obs`` and ``inbox`` and to ``world/end``; a host
-  given its ids has the same on its own batch keys, ``host/<user>/{action,outbox}`` (put),
-  ``host/<user>/{obs,inbox}`` (subscribe) and ``host/<user>/alive`` (token); watches
-  ``world/alive`` and asks who of ``agent/*/alive`` is up; queries ``world/config`` (and
-  ``world/ids``: claiming hosts only). The router also forwards it nothing but those keys.
+- an agent host, user ``agents-<a>-<b>`` for agents a..b-1 (``agents-1_5_7`` for a list):
+  *puts* only its agents' ``action`` and ``outbox``, declares only their ``alive`` tokens;
+  *subscribes* only to its agents' ``obs`` and ``inbox`` and to ``world/end``; the same on its
+  own batch keys, ``host/<user>/{action,outbox}`` (put), ``host/<user>/{obs,inbox}``
+  (subscribe) and ``host/<user>/alive`` (token); watches ``world/alive`` and asks who of
+  ``agent/*/alive`` is up; queries ``world/config`` only (never ``world/ids``: a host's ids are
+  fixed when its credentials are made, not claimed). The router also forwards it nothing but
+  those keys. No two hosts share a user, and no user may act for every agent: a shared one let
+  any holder forge every other agent's actions, claim every id and squat every agent's token
+  (issue 32).
 - an observer, ``recorder`` or ``viewer``: subscribes to every key of the run, queries
   ``world/config``, watches ``world/alive``, declares only its own ``<name>/alive`` token (the
   world waits for ``recorder/alive``) and puts nothing.
@@ -84,36 +86,40 @@ class Principal:
     role: str
     """'world', 'agents' or 'observer'."""
     agents: tuple[int, ...] | None = None
-    """Agents an 'agents' principal acts for; None: any agent (hosts with ``--id auto``)."""
+    """Agents an 'agents' principal acts for (an 'agents' principal without them is refused:
+    ``access_control``)."""
     domain: int | None = None
     """The ROS domain of the 'ros2' principal."""
 
 
-def host_user(ids: Sequence[int] | None) -> str:
-    """The username of the host of ``ids``: ``agents-0-4`` for 0..3, ``agents-1_5_7``, or
-    ``agents`` (None: a host that claims its ids); the same as its ``protocol.host_name``, so
-    the rules can name its batch keys ``host/<user>/...``."""
+def host_user(ids: Sequence[int]) -> str:
+    """The username of the host of ``ids``: ``agents-0-4`` for 0..3, ``agents-1_5_7``; the
+    same as its ``protocol.host_name``, so the rules can name its batch keys
+    ``host/<user>/...``."""
+    if ids is None:  # protocol.host_name(None) is the claiming replicas' name, no user's
+        raise ConfigError("an agent host's user needs its ids")
     return P.host_name(ids)
 
 
-def run_principals(hosts: Iterable[Sequence[int]] | None,
+def run_principals(hosts: Iterable[Sequence[int]],
                    observers: Iterable[str] = OBSERVERS,
                    ros2_domain: int | None = None) -> list[Principal]:
-    """The world, one principal per agent host (``hosts``: the ids of each; None: one shared
-    ``agents`` principal for hosts that claim their ids), the ``observers`` and, with a
-    ``ros2_domain``, the ``ros2`` principal of the ROS 2 side."""
-    out = [Principal("world", "world")]
+    """The world, one principal per agent host (``hosts``: the ids of each, bound to it here,
+    for good), the ``observers`` and, with a ``ros2_domain``, the ``ros2`` principal of the
+    ROS 2 side. ConfigError for hosts None (a principal shared by hosts that claim their ids:
+    gone, issue 32), a host without ids or an id in two hosts."""
     if hosts is None:
-        out.append(Principal(host_user(None), "agents", None))
-    else:
-        seen: set[int] = set()
-        for ids in hosts:
-            ids = tuple(sorted(int(i) for i in ids))
-            if not ids or seen & set(ids):
-                raise ConfigError(f"agent hosts {list(hosts)}: each needs ids, and no id may be "
-                                  f"in two hosts")
-            seen |= set(ids)
-            out.append(Principal(host_user(ids), "agents", ids))
+        raise ConfigError("agent hosts that claim their ids would share one user that may act "
+                          "for every agent; give each host its ids (--n N --hosts H, --host)")
+    out = [Principal("world", "world")]
+    seen: set[int] = set()
+    for ids in hosts:
+        ids = tuple(sorted(int(i) for i in ids))
+        if not ids or seen & set(ids):
+            raise ConfigError(f"agent hosts {list(hosts)}: each needs ids, and no id may be "
+                              f"in two hosts")
+        seen |= set(ids)
+        out.append(Principal(host_user(ids), "agents", ids))
     for name in observers:
         if name not in OBSERVERS:
             raise ConfigError(f"observer {name!r}: use one of {OBSERVERS}")
@@ -151,10 +157,10 @@ def access_control(run: str, principals: Sequence[Principal]) -> dict:
             continue
         mine: list[tuple[str, list[str], str, list[str]]]
         if p.role == "agents":
-            ids = ["*"] if p.agents is None else [str(i) for i in p.agents]
-
-            # a host given its ids also has its batch keys (host/<user>/...: protocol.host_key)
-            hkeys = [] if p.agents is None else [f"{root}/host/{p.name}"]
+            if not p.agents:  # never a wildcard: that user could act for every agent
+                raise ConfigError(f"principal {p.name!r}: an agent host needs its ids")
+            ids = [str(i) for i in p.agents]
+            hkeys = [f"{root}/host/{p.name}"]  # its batch keys (protocol.host_key)
 
             def agent(*leaves: str, host: list[str], ids: list[str] = ids,
                       hkeys: list[str] = hkeys) -> list[str]:
@@ -162,8 +168,7 @@ def access_control(run: str, principals: Sequence[Principal]) -> dict:
                 return ([f"{root}/agent/{i}/{leaf}" for leaf in leaves for i in ids]
                         + [f"{h}/{leaf}" for h in hkeys for leaf in host])
 
-            queries = [P.world_key(run, "config")] + (
-                [P.world_key(run, "ids")] if p.agents is None else [])
+            queries = [P.world_key(run, "config")]  # not world/ids: its ids are its user's
             mine = [
                 ("put", ["put"], "ingress", agent("action", "outbox", host=["reply"])),
                 ("sub", ["declare_subscriber"], "ingress",
@@ -177,7 +182,7 @@ def access_control(run: str, principals: Sequence[Principal]) -> dict:
                  agent("obs", "inbox", host=["obs", "inbox"]) + [P.world_key(run, "end")]),
                 ("replies", ["reply"], "egress", queries),
             ]
-            if d is not None and p.agents is not None:  # its drones flown from ROS 2
+            if d is not None:  # its drones flown from ROS 2
                 cmds = [f"{d}/vgai/drone_{i}/cmd/**" for i in p.agents]
                 mine += [("ros2-sub", ["declare_subscriber"], "ingress", cmds),
                          ("ros2-get", ["put"], "egress", cmds),
@@ -232,8 +237,8 @@ class RunSecrets:
     """With a ``ros2`` principal: the Zenoh session config that ROS 2 tools use
     (``ZENOH_SESSION_CONFIG_URI``): client mode, the router's endpoint, its credentials."""
 
-    def host(self, ids: Sequence[int] | None) -> Path:
-        """The credentials file of the host of ``ids`` (None: a claiming host)."""
+    def host(self, ids: Sequence[int]) -> Path:
+        """The credentials file of the host of ``ids``."""
         return self.credentials[host_user(ids)]
 
 
@@ -256,7 +261,7 @@ def _private_file(path: Path, text: str) -> None:
 def write_run_secrets(out: Path, run: str, principals: Sequence[Principal],
                       router_path: Path | None = None,
                       owner: tuple[int, int] | None = None,
-                      agents_owner: tuple[int, int] | None = None,
+                      agents_owner: tuple[int, int] | Sequence[tuple[int, int]] | None = None,
                       ros2_endpoint: str = "tcp/127.0.0.1:7447",
                       max_message_size: int | None = None) -> RunSecrets:
     """Generate every principal's password and write the run's files under ``out`` (module
@@ -265,7 +270,9 @@ def write_run_secrets(out: Path, run: str, principals: Sequence[Principal],
     ``owner`` (uid, gid): chown every principal's directory and file but the router's (a root
     init container handing files to the runtime's user); ``agents_owner``: the agent hosts'
     instead (default ``owner``), so that agents running as another user cannot read the
-    world's or the observers' credentials. Files of an earlier call are replaced: old
+    world's or the observers' credentials: one (uid, gid) for every host, or a list of one per
+    agent host in the order of ``principals``, so that no host can read another's either
+    (compose: one uid per agent service). Files of an earlier call are replaced: old
     passwords stop working. With a ``ros2`` principal, ``ros2/zenoh_session.json5`` connects
     ROS 2 tools to ``ros2_endpoint`` with its credentials. The router's config also bounds
     message sizes at its edge (``edge_limits``: per key, and ``max_message_size`` bytes, default
@@ -276,6 +283,8 @@ def write_run_secrets(out: Path, run: str, principals: Sequence[Principal],
     names = [p.name for p in principals]
     if len(set(names)) != len(names) or "router" in names:
         raise ConfigError(f"principals {names}: names must be distinct and not 'router'")
+    hosts_of = [p.name for p in principals if p.role == "agents"]
+    owners = _host_owners(hosts_of, agents_owner or owner)
     out = Path(out)
     try:
         _private_dir(out)
@@ -309,7 +318,7 @@ def write_run_secrets(out: Path, run: str, principals: Sequence[Principal],
                     "transport": {"auth": {"usrpwd": {"user": name, "password": pw}}}},
                     indent=1) + "\n")
                 files.append(ros2_session)
-            who = (agents_owner or owner) if roles[name] == "agents" else owner
+            who = owners[name] if roles[name] == "agents" else owner
             if who is not None:
                 for path in files:
                     os.chown(path, *who)
@@ -319,6 +328,18 @@ def write_run_secrets(out: Path, run: str, principals: Sequence[Principal],
     log.info("access control for run %s: %s (passwords in %s)", run, ", ".join(names), out)
     return RunSecrets(out, router / ROUTER_CONFIG, router / USERS, creds,
                       ros2_session if ROS2 in roles.values() else None)
+
+
+def _host_owners(hosts: Sequence[str], spec: tuple[int, int] | Sequence[tuple[int, int]] | None
+                 ) -> dict[str, tuple[int, int] | None]:
+    """Agent host name -> (uid, gid) of its files: ``spec`` one pair for all, or one per host."""
+    if spec is None or (len(spec) == 2 and all(isinstance(x, int) for x in spec)):
+        return dict.fromkeys(hosts, spec)  # type: ignore[arg-type]
+    pairs = [tuple(p) for p in spec]  # type: ignore[union-attr]
+    if len(pairs) != len(hosts):
+        raise ConfigError(f"{len(pairs)} agent owners for {len(hosts)} agent hosts "
+                          f"({', '.join(hosts)}): give one UID:GID for all or one per host")
+    return dict(zip(hosts, pairs, strict=True))  # type: ignore[arg-type]
 
 
 def read_credentials(path: Path) -> tuple[str, str]:

@@ -185,7 +185,7 @@ class WorldNode:
         self._links = s.declare_publisher(P.world_key(run, "links"), **pub)
         self._end = s.declare_publisher(P.world_key(run, "end"), **pub)
         self._config = s.declare_publisher(P.world_key(run, "config"), **pub)
-        self._ids = IdAllocator(s, run, n).__enter__()
+        self._ids = IdAllocator(s, run, n, lease=self.rcfg.id_lease).__enter__()
         self._decls = [
             s.declare_queryable(P.world_key(run, "config"), cb(self._on_config_query,
                                                                  indirect=False)),
