@@ -15,7 +15,9 @@ took on its training seeds, ``python -m vgai_train.bounds``).
 
 In-process over the radio (``core.bus.run_batches``: every agent's ``AgentBatch``, the liars
 wrapped in ``LyingBatch``), the same step loop the world process runs. ``--workers`` runs the
-cells in that many processes (the same numbers: every cell is seeded by its episode seed).
+episodes in that many processes (the same numbers: every episode is seeded by its seed);
+``--log`` keeps each cost as it comes, seed by seed, and ``--from-log`` tabulates the seeds
+finished.
 Prints a markdown table and the command behind it::
 
     .venv/bin/python bench/bench_lies.py --seeds 1000:1020 --ks 1,2,5 --workers 2
@@ -24,11 +26,13 @@ Prints a markdown table and the command behind it::
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import shlex
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -89,12 +93,28 @@ def expert_cost(cfg: FlockConfig, seed: int) -> float:
     return _EXPERT[key]
 
 
-def cell_costs(task: tuple[str, FlockConfig, list[int], int, str, str]) -> list[float]:
-    """One table cell: (controller, config, seeds, k, lie, defence) -> its costs per seed."""
-    name, cfg, seeds, k, lie, defence = task
+def episode(task: tuple[str, FlockConfig, int, int, str, str]) -> float:
+    """One episode of a table cell: (controller, config, seed, k, lie, defence) -> its cost."""
+    name, cfg, seed, k, lie, defence = task
     torch.set_num_threads(1)
     logging.getLogger("vgai_agent.learned").setLevel(logging.ERROR)
-    return [cost(name, cfg, s, k, lie, defence) for s in seeds]
+    return cost(name, cfg, seed, k, lie, defence)
+
+
+def table_cells(controllers: list[str], lies: list[str], ks: list[int]
+                ) -> list[tuple[str, str, int, str]]:
+    """(controller, lie, k, defence) of every cell run, in table order. Not run, as they equal
+    the no-defence cell: the plausibility check of the honest flock (it drops no honest
+    message) and of a register lie (the liar's state is true, and the check reads nothing
+    else)."""
+    cells: list[tuple[str, str, int, str]] = []
+    for name in controllers:
+        gnn = name != "local"
+        defences = ["none", "plaus"] + (["trim", "clip"] if gnn else [])
+        cells += [(name, "-", 0, d) for d in defences if d != "plaus"]
+        cells += [(name, lie, k, d) for lie in lies if gnn or lie not in REGISTER_LIES
+                  for k in ks for d in defences if not (d == "plaus" and lie in REGISTER_LIES)]
+    return cells
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -105,36 +125,48 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--lies", default="toward,away,random,registers")
     p.add_argument("--n", type=int, default=50)
     p.add_argument("--workers", type=int, default=1,
-                   help="processes the cells run in (default 1)")
+                   help="processes the episodes run in (default 1)")
+    p.add_argument("--log", type=Path, default=None,
+                   help="append each episode's cost to this JSON-lines file as it finishes "
+                        "(seed by seed: every cell of a seed before the next seed)")
+    p.add_argument("--from-log", type=Path, default=None,
+                   help="run nothing: the table of the seeds that --log holds for every cell")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
     logging.getLogger("vgai_agent.learned").setLevel(logging.ERROR)
     torch.set_num_threads(1)
     cfg = FlockConfig(n=args.n)
-    ks = [int(k) for k in args.ks.split(",")]
-    lies = args.lies.split(",")
+    cells = table_cells(args.controllers.split(","), args.lies.split(","),
+                        [int(k) for k in args.ks.split(",")])
     t0 = time.perf_counter()
-    cells: list[tuple[str, str, int, str]] = []  # (controller, lie, k, defence)
-    for name in args.controllers.split(","):
-        gnn = name != "local"
-        defences = ["none", "plaus"] + (["trim", "clip"] if gnn else [])
-        cells += [(name, "-", 0, d) for d in defences if d != "plaus"]
-        cells += [(name, lie, k, d) for lie in lies if gnn or lie not in REGISTER_LIES
-                  for k in ks for d in defences]
-    tasks = [(name, cfg, args.seeds, k, lie, d) for name, lie, k, d in cells]
-    import vgai_agent.learned  # noqa: F401  (forked workers then share this one version)
+    got: dict[tuple[str, str, int, str, int], float] = {}
+    if args.from_log is not None:
+        for line in args.from_log.read_text().splitlines():
+            r = json.loads(line)
+            got[(r["controller"], r["lie"], r["k"], r["defence"], r["seed"])] = r["cost"]
+        seeds = [s for s in args.seeds if all((*c, s) in got for c in cells)]
+    else:
+        seeds = args.seeds
+        tasks = [(name, cfg, s, k, lie, d) for s in seeds for name, lie, k, d in cells]
+        import vgai_agent.learned  # noqa: F401  (forked workers then share this one version)
 
-    with ProcessPoolExecutor(args.workers) as pool:
-        got = dict(zip(cells, pool.map(cell_costs, tasks), strict=True))
-    print(f"{len(cells)} cells x {len(args.seeds)} seeds done at "
-          f"{time.perf_counter() - t0:.0f} s", file=sys.stderr)
+        log_file = None if args.log is None else args.log.open("a")
+        with ProcessPoolExecutor(args.workers) as pool:
+            for (name, _, s, k, lie, d), c in zip(tasks, pool.map(episode, tasks),
+                                                  strict=True):
+                got[(name, lie, k, d, s)] = c
+                if log_file is not None:
+                    log_file.write(json.dumps({"controller": name, "lie": lie, "k": k,
+                                               "defence": d, "seed": s, "cost": c}) + "\n")
+                    log_file.flush()
+        print(f"{len(cells)} cells x {len(seeds)} seeds done at "
+              f"{time.perf_counter() - t0:.0f} s", file=sys.stderr)
     rows: dict[tuple[str, str, int], dict[str, list[float]]] = {}
-    for (name, lie, k, d), v in got.items():
-        rows.setdefault((name, lie, k), {})[d] = v
-    print(f"N = {args.n}, {cfg.steps} steps, seeds {args.seeds[0]}:{args.seeds[-1] + 1}: "
-          f"normalized cost (eq. 2 over every agent / the centralized expert's), mean ± std "
-          f"over seeds; plausibility tolerance {TOL} m, trim 1, registers clipped into "
-          f"register_bounds.json\n")
+    for name, lie, k, d in cells:
+        rows.setdefault((name, lie, k), {})[d] = [got[(name, lie, k, d, s)] for s in seeds]
+    print(f"N = {args.n}, {cfg.steps} steps, seeds {seeds}: normalized cost (eq. 2 over every "
+          f"agent / the centralized expert's), mean ± std over seeds; plausibility tolerance "
+          f"{TOL} m, trim 1, registers clipped into register_bounds.json\n")
     print("| controller | lie | k liars | no defence | plausibility check | trimmed sum | "
           "register clip |")
     print("|---|---|---|---|---|---|---|")
@@ -143,7 +175,7 @@ def main(argv: list[str] | None = None) -> None:
         return "n/a" if v is None else f"{np.mean(v):.2f} ± {np.std(v):.2f}"
 
     for (name, lie, k), c in rows.items():
-        plaus = c.get("plaus") if k else c.get("none")  # honest: the check drops nothing
+        plaus = c.get("plaus", c["none"])  # not run where it equals no defence (table_cells)
         print(f"| {name} | {lie} | {k} | {cell(c['none'])} | {cell(plaus)} | "
               f"{cell(c.get('trim'))} | {cell(c.get('clip'))} |")
     print(f"\ncommand: .venv/bin/python bench/bench_lies.py "
