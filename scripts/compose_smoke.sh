@@ -1,16 +1,18 @@
 #!/usr/bin/env bash
-# Compose smoke test, for real: build the image, run N = 4 agents for 30 steps with
+# Compose smoke test, for real: generate the compose file for N = 4 agents on 2 hosts (`vgai
+# compose`: one service, uid and credentials per agent host), build the image, run 30 steps with
 # `docker compose up --exit-code-from world`, decode the MCAP with vgai's reader, check every
 # container's exit status; then a run whose world fails (no agent, VGAI_START_WAIT=5) must end
 # by itself with the world's status 3 and its error; tear down, and print the timings. Needs a
 # Docker engine and Compose v2.
-#   bash scripts/compose_smoke.sh            # VGAI_N / VGAI_STEPS / VGAI_RUN override the run
+#   bash scripts/compose_smoke.sh     # VGAI_N / VGAI_HOSTS / VGAI_STEPS / VGAI_RUN override the run
 # Machine-specific settings (mirrors, a local base image) belong in docker-compose.override.yml,
 # which compose picks up by itself. PYTHON: the interpreter that decodes the MCAP (default .venv).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-export VGAI_N=${VGAI_N:-4} VGAI_STEPS=${VGAI_STEPS:-30} VGAI_RUN=${VGAI_RUN:-smoke}
+VGAI_N=${VGAI_N:-4} VGAI_HOSTS=${VGAI_HOSTS:-2}  # this script's, for `vgai compose`
+export VGAI_STEPS=${VGAI_STEPS:-30} VGAI_RUN=${VGAI_RUN:-smoke}
 export VGAI_UID=${VGAI_UID:-$(id -u)} VGAI_GID=${VGAI_GID:-$(id -g)}
 export COMPOSE_PROJECT_NAME=${COMPOSE_PROJECT_NAME:-vgai-smoke}
 PY=${PYTHON:-.venv/bin/python}
@@ -22,11 +24,19 @@ fail() { echo "compose smoke: FAILED: $*" >&2; echo "(compose log: $LOG)" >&2; e
 
 docker compose version >/dev/null 2>&1 || fail "needs Compose v2 (docker compose)"
 FAILP=$COMPOSE_PROJECT_NAME-fail  # the failing run's own project, so it starts from nothing
+# N lives in the file: this run's, beside docker-compose.yml (relative paths resolve there),
+# with the machine's own override if there is one
+GEN=docker-compose.smoke-$$.yml
+"$PY" -m vgai compose --n "$VGAI_N" --hosts "$VGAI_HOSTS" --out "$GEN" >>"$LOG" 2>&1 \
+  || fail "vgai compose --n $VGAI_N --hosts $VGAI_HOSTS"
+export COMPOSE_FILE=$GEN
+[ -f docker-compose.override.yml ] && COMPOSE_FILE=$COMPOSE_FILE:docker-compose.override.yml
 down() {
   docker compose down --remove-orphans --volumes --timeout 10 >/dev/null 2>&1 || true
   docker compose -p "$FAILP" down --remove-orphans --volumes --timeout 10 >/dev/null 2>&1 || true
 }
-trap down EXIT
+finish() { down; rm -f "$GEN"; }
+trap finish EXIT
 down
 rm -rf "recordings/$VGAI_RUN" "recordings/$VGAI_RUN-fail"
 mkdir -p recordings checkpoints
@@ -75,7 +85,7 @@ EOF
 t4=$(now)
 set +e
 VGAI_RUN=$VGAI_RUN-fail VGAI_START_WAIT=5 \
-  docker compose -p "$FAILP" up --scale agent=0 --exit-code-from world >"$LOG.fail" 2>&1
+  docker compose -p "$FAILP" up --exit-code-from world world >"$LOG.fail" 2>&1  # no agent host
 frc=$?
 set -e
 t5=$(now)
@@ -88,7 +98,7 @@ for id in $(docker compose -p "$FAILP" ps -q); do  # -q without -a: running ones
 done
 
 t6=$(now)
-down
+finish
 trap - EXIT
 t7=$(now)
 size=$(docker image inspect -f '{{.Size}}' vgai:latest | awk '{ printf "%.2f GB", $1 / 1e9 }')

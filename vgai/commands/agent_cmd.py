@@ -3,7 +3,7 @@
     vgai agent --run r1 --id 3 --n 8 --connect tcp/127.0.0.1:7447
     vgai agent --run r1 --ids 0:25 --config runs/r1/config.json --controller dagnn \\
         --checkpoint runs/ci/dagnn --connect tcp/router:7447
-    vgai agent --run r1 --id auto --config world --connect tcp/router:7447   # compose replica
+    vgai agent --run r1 --id auto --config world --connect tcp/router:7447   # no access control
 
 Each agent subscribes only to its own obs and inbox keys and publishes only its action and
 outbox (docs/RUNTIME.md). The process exits when the world finishes or goes away.
@@ -41,7 +41,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     ids = p.add_mutually_exclusive_group(required=True)
     ids.add_argument("--id", default=None,
                      help="the agent index I, or 'auto': claim a free one from the world "
-                          "(docker compose replicas)")
+                          "(runs without access control: under it a host's ids are its "
+                          "credentials', give --ids)")
     ids.add_argument("--ids", default=None, help="agent ids: START:STOP or a comma list")
     p.add_argument("--run", default="vgai", help="run id (the world's --run)")
     p.add_argument("--controller", default="local",
