@@ -149,14 +149,15 @@ def test_a_certificate_from_another_run_is_refused(tls_swarm, tmp_path):
     with pytest.raises(zenoh.ZError, match="Unable to connect"):
         zenoh.open(conf)
     assert got == []
-    # the same with our client: another run's credentials file, one clear line
-    with pytest.raises(ConnectionError, match="refuses a certificate its run's CA did not"):
+    # the same with our client: another run's credentials file (its CA does not know this
+    # router either), one line that says so
+    with pytest.raises(ConnectionError, match="presents a certificate this run's CA did not"):
         open_session(Endpoints(mode="client", connect=[ep], connect_timeout=3.0,
                                credentials=other.credentials["world"]))
     r = _vgai("agent", "--run", "t", "--ids", "0,1", "--connect", ep, "--credentials",
               str(other.credentials["agents-0-2"]), "--controller", "local",
               "--connect-timeout", "3", timeout=120)
-    _one_line_error(r, "cannot reach a Zenoh router", "--credentials is this run's")
+    _one_line_error(r, "cannot reach a Zenoh router", "another run's")
     # this run's credentials connect (the control) ...
     open_session(Endpoints(mode="client", connect=[ep], connect_timeout=10.0,
                            credentials=tls_swarm.secrets.credentials["viewer"])).close()
@@ -166,8 +167,19 @@ def test_a_certificate_from_another_run_is_refused(tls_swarm, tmp_path):
     port = free_port()
     with open_session(Endpoints(mode="router", listen=[f"tls/127.0.0.2:{port}"],
                                 acl=tls_swarm.secrets.router_config)):
-        with pytest.raises(ConnectionError, match="router certificate's names"):
+        with pytest.raises(ConnectionError, match="certificate does not name 127.0.0.2"):
             open_session(Endpoints(mode="client", connect=[f"tls/127.0.0.2:{port}"],
+                                   connect_timeout=3.0,
+                                   credentials=tls_swarm.secrets.credentials["viewer"]))
+    # a router that trusts another CA for its clients refuses ours, and the client says why
+    conf = zenoh.Config.from_file(str(tls_swarm.secrets.router_config))
+    conf.insert_json5("transport/link/tls/root_ca_certificate",
+                      json.dumps(str(other.router_config.parent / "ca.pem")))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("listen/endpoints", json.dumps([f"tls/127.0.0.1:{port}"]))
+    with zenoh.open(conf):
+        with pytest.raises(ConnectionError, match="refused this process's certificate"):
+            open_session(Endpoints(mode="client", connect=[f"tls/127.0.0.1:{port}"],
                                    connect_timeout=3.0,
                                    credentials=tls_swarm.secrets.credentials["viewer"]))
 

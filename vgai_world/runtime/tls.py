@@ -354,6 +354,54 @@ def apply_client_tls(conf, ident: TlsIdentity) -> None:
     conf.insert_json5("transport/link/tls/verify_name_on_connect", "true")
 
 
+def diagnose(endpoints: Sequence[str], credentials: Path, timeout: float = 2.0) -> str | None:
+    """Why a TLS client with ``credentials`` cannot join the router at ``endpoints`` (Zenoh
+    only says it timed out): a handshake of our own with the same certificate and CA, which
+    tells a refused certificate (another run's) from a router certificate that does not name
+    the host connected to or is another CA's. None if a handshake succeeds or none could be
+    made (the reason is elsewhere). Called after a failed open only: it costs a connection."""
+    import socket
+    import ssl
+
+    from vgai_world.runtime.transport import check_endpoint
+
+    ident = read_tls_credentials(credentials)
+    ctx = ssl.SSLContext(ssl.PROTOCOL_TLS_CLIENT)
+    try:
+        ctx.load_verify_locations(cadata=ident.ca_pem.decode())
+        ctx.load_cert_chain(str(credentials))  # key, certificate (and the CA) in one PEM file
+    except (ssl.SSLError, OSError):
+        return None  # this Python's OpenSSL cannot use them: no verdict, Zenoh's stands
+    for ep in endpoints:
+        proto, host, port = check_endpoint(ep)
+        if proto != "tls":
+            continue
+        try:
+            with socket.create_connection((host, port), timeout=timeout) as raw, \
+                    ctx.wrap_socket(raw, server_hostname=host) as s:
+                s.settimeout(timeout)
+                try:
+                    s.recv(1)  # TLS 1.3: the router judges our certificate after the handshake
+                except TimeoutError:
+                    pass  # accepted: it waits for Zenoh's own handshake
+        except ssl.SSLCertVerificationError as e:
+            why = e.verify_message or str(e)
+            if "mismatch" in why:
+                return (f"the router's certificate does not name {host} ({why}); connect by "
+                        f"one of its names, or write the files again with `vgai secure init "
+                        f"--tls --router-host {host}`")
+            return (f"the router at {ep} presents a certificate this run's CA did not sign "
+                    f"({why}): another run's router, or --credentials {credentials} is "
+                    f"another run's")
+        except ssl.SSLError as e:
+            return (f"the router at {ep} refused this process's certificate ({e.reason}): "
+                    f"its run's CA did not sign it, so --credentials {credentials} is another "
+                    f"run's; give this run's")
+        except OSError:
+            continue
+    return None
+
+
 def router_tls(path: Path) -> dict | None:
     """The TLS section of the router config at ``path`` (``transport/link/tls``), or None if
     it has none (a usrpwd config) or cannot be read (``security.check_router_config`` then
@@ -402,6 +450,7 @@ def check_tls_router_config(path: Path) -> None:
 
 
 __all__ = ["DEFAULT_ROUTER_HOSTS", "ROUTER", "TlsIdentity", "apply_client_tls",
-           "check_router_hosts", "check_tls_router_config", "is_tls_credentials", "issue",
+           "check_router_hosts", "check_tls_router_config", "diagnose", "is_tls_credentials",
+           "issue",
            "make_ca", "read_tls_credentials", "router_tls", "router_tls_section",
            "tls_access_control", "write_tls_secrets"]

@@ -44,6 +44,7 @@ from vgai_world.runtime.tls import (
     read_tls_credentials,
     router_tls,
 )
+from vgai_world.runtime.tls import diagnose as diagnose_tls
 
 log = logging.getLogger(__name__)
 
@@ -263,6 +264,9 @@ def open_session(ep: Endpoints) -> zenoh.Session:
         what = (f"cannot reach a Zenoh router at {', '.join(ep.connect)} within "
                 f"{ep.connect_timeout:g} s" if ep.connect else
                 f"cannot listen on {', '.join(ep.listen)}")
+        why = diagnose_tls(ep.connect, ep.credentials) if tls else None  # type: ignore[arg-type]
+        if why is not None:  # the handshake's own verdict beats Zenoh's "Timeout!"
+            raise ConnectionError(f"{what}: {why}") from None
         raise ConnectionError(f"{what} ({zenoh_reason(e)}); {hint}") from None
 
 
