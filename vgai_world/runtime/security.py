@@ -342,19 +342,27 @@ def _host_owners(hosts: Sequence[str], spec: tuple[int, int] | Sequence[tuple[in
     return dict(zip(hosts, pairs, strict=True))  # type: ignore[arg-type]
 
 
+def read_private(path: Path, flag: str = "--credentials",
+                 maker: str = "`vgai secure init`") -> bytes:
+    """The bytes of a secret file that must be readable by its owner only; ConfigError saying
+    how to fix it (``flag`` names the option, ``maker`` the command that writes the file)."""
+    try:
+        st = path.stat()
+        data = path.read_bytes()
+    except OSError as e:
+        raise ConfigError(f"{flag} {path}: cannot read it ({e.strerror}); give the file "
+                          f"{maker} wrote for this process") from None
+    if st.st_mode & (stat.S_IRWXG | stat.S_IRWXO):
+        raise ConfigError(f"{flag} {path}: readable by other users (mode "
+                          f"{stat.S_IMODE(st.st_mode):04o}); run chmod 600 {path}")
+    return data
+
+
 def read_credentials(path: Path) -> tuple[str, str]:
     """(user, password) of a credentials file: one ``user:password`` line, readable by its
     owner only; ConfigError saying how to fix it otherwise."""
     path = Path(path)
-    try:
-        st = path.stat()
-        text = path.read_text()
-    except OSError as e:
-        raise ConfigError(f"--credentials {path}: cannot read it ({e.strerror}); give the file "
-                          f"`vgai secure init` wrote for this process") from None
-    if st.st_mode & (stat.S_IRWXG | stat.S_IRWXO):
-        raise ConfigError(f"--credentials {path}: readable by other users (mode "
-                          f"{stat.S_IMODE(st.st_mode):04o}); run chmod 600 {path}")
+    text = read_private(path).decode(errors="replace")
     lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
     user, colon, password = lines[0].partition(":") if len(lines) == 1 else ("", "", "")
     if not colon or not user.strip() or not password.strip():
@@ -386,4 +394,4 @@ def check_router_config(path: Path) -> Path:
 
 __all__ = ["OBSERVERS", "ROS2", "ROS2_SESSION", "Principal", "RunSecrets", "access_control",
            "check_router_config",
-           "host_user", "read_credentials", "run_principals", "write_run_secrets"]
+           "host_user", "read_credentials", "read_private", "run_principals", "write_run_secrets"]

@@ -43,7 +43,6 @@ import json
 import logging
 import os
 import re
-import stat
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -300,16 +299,10 @@ def read_tls_credentials(path: Path, flag: str = "--credentials") -> TlsIdentity
     in the file did not sign, or one not valid now."""
     _, _, serialization, _, _, NameOID = _crypto()
     path = Path(path)
+    from vgai_world.runtime.security import read_private
+
     redo = "write the files again with `vgai secure init --tls`"
-    try:
-        st = path.stat()
-        text = path.read_bytes()
-    except OSError as e:
-        raise ConfigError(f"{flag} {path}: cannot read it ({e.strerror}); give the file "
-                          f"`vgai secure init --tls` wrote for this process") from None
-    if st.st_mode & (stat.S_IRWXG | stat.S_IRWXO):
-        raise ConfigError(f"{flag} {path}: readable by other users (mode "
-                          f"{stat.S_IMODE(st.st_mode):04o}); run chmod 600 {path}")
+    text = read_private(path, flag, "`vgai secure init --tls`")
     keys, certs = _load_pems(flag, path, text)
     if len(keys) != 1 or len(certs) < 2:
         raise ConfigError(f"{flag} {path}: expected a private key, its certificate and the "
