@@ -37,18 +37,17 @@ def trimmed_sum(values: np.ndarray, indptr: np.ndarray, trim: int) -> np.ndarray
         return np.stack([np.bincount(seg, weights=values[:, c], minlength=k)
                          for c in range(f)], axis=1) if f else np.zeros((k, 0))
     seg = np.repeat(np.arange(k), counts)
-    rank = np.arange(e) - indptr[seg]  # position within the segment once sorted
-    n_seg = counts[seg]
-    wide = n_seg > 2 * trim
-    keep = np.where(wide, (rank >= trim) & (rank < n_seg - trim),
-                    (rank == (n_seg - 1) // 2) | (rank == n_seg // 2))  # else the median
-    kept = np.bincount(seg[keep], minlength=k).astype(np.float64)
+    # one receiver's terms in a row of a (K, max |N_i|, F) block, each column sorted at once
+    # (NaN pads sort last, as they would in a per-column sort; a GRNN has 402 columns)
+    padded = np.full((k, int(counts.max()), f), np.nan)
+    padded[seg, np.arange(e) - indptr[seg]] = values
+    padded.sort(axis=1)
+    rank, n = np.arange(padded.shape[1])[None, :], counts[:, None]
+    keep = np.where(n > 2 * trim, (rank >= trim) & (rank < n - trim),
+                    (rank == (n - 1) // 2) | (rank == n // 2)) & (rank < n)  # else the median
+    kept = keep.sum(axis=1).astype(np.float64)
     scale = np.divide(counts, kept, out=np.zeros(k), where=kept > 0)
-    out = np.empty((k, f))
-    for c in range(f):  # a stable sort by (segment, value): one receiver's terms together
-        order = np.lexsort((values[:, c], seg))
-        out[:, c] = np.bincount(seg[keep], weights=values[order, c][keep], minlength=k)
-    return out * scale[:, None]
+    return np.where(keep[:, :, None], padded, 0.0).sum(axis=1) * scale[:, None]
 
 
 def relative_terms(rij: np.ndarray, dv: np.ndarray) -> np.ndarray:
