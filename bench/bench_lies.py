@@ -128,7 +128,8 @@ def main(argv: list[str] | None = None) -> None:
                    help="processes the episodes run in (default 1)")
     p.add_argument("--log", type=Path, default=None,
                    help="append each episode's cost to this JSON-lines file as it finishes "
-                        "(seed by seed: every cell of a seed before the next seed)")
+                        "(seed by seed: every cell of a seed before the next seed); the "
+                        "episodes an existing file holds are not run again")
     p.add_argument("--from-log", type=Path, default=None,
                    help="run nothing: the table of the seeds that --log holds for every cell")
     args = p.parse_args(argv)
@@ -147,7 +148,15 @@ def main(argv: list[str] | None = None) -> None:
         seeds = [s for s in args.seeds if all((*c, s) in got for c in cells)]
     else:
         seeds = args.seeds
-        tasks = [(name, cfg, s, k, lie, d) for s in seeds for name, lie, k, d in cells]
+        done = set()  # a --log of an interrupted run: its episodes are not run again
+        if args.log is not None and args.log.is_file():
+            for line in args.log.read_text().splitlines():
+                r = json.loads(line)
+                got[key := (r["controller"], r["lie"], r["k"], r["defence"], r["seed"])] = (
+                    r["cost"])
+                done.add(key)
+        tasks = [(name, cfg, s, k, lie, d) for s in seeds for name, lie, k, d in cells
+                 if (name, lie, k, d, s) not in done]
         import vgai_agent.learned  # noqa: F401  (forked workers then share this one version)
 
         log_file = None if args.log is None else args.log.open("a")
