@@ -8,6 +8,8 @@ network namespace, joined only through the Zenoh router on veth links) and runs 
 the agent hosts there twice, for two step counts; the per-step bytes on each link are the
 difference of the veth counters over the difference of the steps, so start-up (handshake,
 liveliness, config) cancels out. Prints one Markdown row per link and the step rate.
+``--secure usrpwd`` / ``--secure tls`` run it with the run's access control (``vgai secure
+init``, with ``--tls``: every link TLS with mutual authentication), for what each costs.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import tempfile
 from pathlib import Path
 
 from vgai_world.runtime import netlab
+from vgai_world.runtime.security import host_user
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -37,22 +40,42 @@ def run_once(args: argparse.Namespace, steps: int, tmp: Path) -> tuple[dict, dic
     # strips, host batches) through the namespaces' common /dev/shm, past the veth counters
     shm = [] if args.shared_memory else ["--no-shared-memory"]
     ctrl = ["--controller", args.controller]
+    block = -(-args.n // args.hosts)
+    blocks = [f"{k * block}:{min(args.n, (k + 1) * block)}" for k in range(args.hosts)]
+    proto = "tls" if args.secure == "tls" else "tcp"
+    secrets = tmp / f"secrets{steps}"
     with netlab.NetLab(names, prefix=f"vgaibench{steps}") as lab:
-        lab.popen("router", _vgai("router", *shm, *sum((["--listen", e]
-                                                        for e in lab.router_listen), [])),
+
+        def creds(user: str) -> list[str]:
+            return ([] if args.secure == "none" else
+                    ["--credentials", str(secrets / user / "credentials")])
+
+        def endpoint(h: str) -> str:
+            return f"{proto}/{lab.hosts[h].router_address}:{netlab.ROUTER_PORT}"
+        acl = []
+        if args.secure != "none":
+            tls = ["--tls", *(f"--router-host={h.router_address}" for h in lab.hosts.values())]
+            subprocess.run(_vgai("secure", "init", "--run", "bench", "--out", str(secrets),
+                                 *sum((["--host", b] for b in blocks), []),
+                                 *(tls if args.secure == "tls" else [])),
+                           cwd=ROOT, check=True, stdout=subprocess.DEVNULL)
+            acl = ["--acl", str(secrets / "router" / "zenoh.json5")]
+        lab.popen("router", _vgai("router", *shm, *acl,
+                                  *sum((["--listen", endpoint(h)] for h in lab.hosts), [])),
                   cwd=ROOT, stderr=subprocess.DEVNULL)
         out = tmp / f"world{steps}"
         world = lab.popen("world", _vgai("world", "--run", "bench", "--connect",
-                                          lab.hosts["world"].router_endpoint, *ctrl, *cfg,
+                                          endpoint("world"), *creds("world"), *ctrl, *cfg,
                                           "--out", str(out), "--wait-timeout", "300",
-                                          "--deadline", "60", *shm),
+                                          "--deadline", "60", "--connect-timeout", "60",
+                                          *shm),
                           cwd=ROOT, stdout=subprocess.DEVNULL)
-        block = -(-args.n // args.hosts)
-        for k in range(args.hosts):
-            ids = f"{k * block}:{min(args.n, (k + 1) * block)}"
+        for k, ids in enumerate(blocks):
+            lo, hi = (int(x) for x in ids.split(":"))
+            user = host_user(range(lo, hi))
             lab.popen(f"host{k}", _vgai("agent", "--run", "bench", "--ids", ids, "--connect",
-                                        lab.hosts[f"host{k}"].router_endpoint, *ctrl, *cfg,
-                                        "--quiet", *shm), cwd=ROOT)
+                                        endpoint(f"host{k}"), *creds(user), *ctrl, *cfg,
+                                        "--quiet", "--connect-timeout", "60", *shm), cwd=ROOT)
         if world.wait(timeout=3600) != 0:
             raise SystemExit(f"world exited with {world.returncode}")
         summary = json.loads((out / "summary.json").read_text())
@@ -72,6 +95,9 @@ def main() -> int:
     ap.add_argument("--shared-memory", action=argparse.BooleanOptionalAction, default=False,
                     help="leave Zenoh's shared memory on (default off: on one machine it "
                          "carries payloads >= 3 KB past the links, which real hosts cannot)")
+    ap.add_argument("--secure", choices=("none", "usrpwd", "tls"), default="none",
+                    help="the run's access control: none (default), usrpwd (passwords, tcp/) "
+                         "or tls (vgai secure init --tls: certificates, every link tls/)")
     args = ap.parse_args()
     why = netlab.unavailable()
     if why:
@@ -83,7 +109,8 @@ def main() -> int:
         s_b, r_b, ms = run_once(args, b, Path(tmp))
     print(f"`{' '.join(sys.argv)}`: N = {args.n}, {args.controller}, {args.hosts} agent hosts, "
           f"per step from runs of {a} and {b} steps; world step {ms:.1f} ms (run of {b}); "
-          f"Zenoh shared memory {'on' if args.shared_memory else 'off'}; load "
+          f"Zenoh shared memory {'on' if args.shared_memory else 'off'}; access control "
+          f"{args.secure}; load "
           f"{os.getloadavg()[0]:.1f}")
     print("| link | sent per step | received per step |")
     print("|---|---|---|")
