@@ -101,8 +101,8 @@ def episode(task: tuple[str, FlockConfig, int, int, str, str]) -> float:
     return cost(name, cfg, seed, k, lie, defence)
 
 
-def table_cells(controllers: list[str], lies: list[str], ks: list[int]
-                ) -> list[tuple[str, str, int, str]]:
+def table_cells(controllers: list[str], lies: list[str], ks: list[int],
+                defences: tuple[str, ...] = tuple(OPTIONS)) -> list[tuple[str, str, int, str]]:
     """(controller, lie, k, defence) of every cell run, in table order. Not run, as they equal
     the no-defence cell: the plausibility check of the honest flock (it drops no honest
     message) and of a register lie (the liar's state is true, and the check reads nothing
@@ -110,10 +110,10 @@ def table_cells(controllers: list[str], lies: list[str], ks: list[int]
     cells: list[tuple[str, str, int, str]] = []
     for name in controllers:
         gnn = name != "local"
-        defences = ["none", "plaus"] + (["trim", "clip"] if gnn else [])
-        cells += [(name, "-", 0, d) for d in defences if d != "plaus"]
+        mine = [d for d in defences if gnn or d in ("none", "plaus")]
+        cells += [(name, "-", 0, d) for d in mine if d != "plaus"]
         cells += [(name, lie, k, d) for lie in lies if gnn or lie not in REGISTER_LIES
-                  for k in ks for d in defences if not (d == "plaus" and lie in REGISTER_LIES)]
+                  for k in ks for d in mine if not (d == "plaus" and lie in REGISTER_LIES)]
     return cells
 
 
@@ -123,6 +123,9 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--seeds", type=seeds_arg, default=seeds_arg("1000:1005"))
     p.add_argument("--ks", default="1,2,5")
     p.add_argument("--lies", default="toward,away,random,registers")
+    p.add_argument("--defences", default=",".join(OPTIONS),
+                   help=f"comma list of {', '.join(OPTIONS)} (default all; no defence is "
+                        f"always run)")
     p.add_argument("--n", type=int, default=50)
     p.add_argument("--workers", type=int, default=1,
                    help="processes the episodes run in (default 1)")
@@ -137,8 +140,11 @@ def main(argv: list[str] | None = None) -> None:
     logging.getLogger("vgai_agent.learned").setLevel(logging.ERROR)
     torch.set_num_threads(1)
     cfg = FlockConfig(n=args.n)
+    defences = ("none", *[d for d in args.defences.split(",") if d != "none"])
+    if unknown := sorted(set(defences) - set(OPTIONS)):
+        p.error(f"--defences: unknown {unknown}; known {', '.join(OPTIONS)}")
     cells = table_cells(args.controllers.split(","), args.lies.split(","),
-                        [int(k) for k in args.ks.split(",")])
+                        [int(k) for k in args.ks.split(",")], defences)
     t0 = time.perf_counter()
     got: dict[tuple[str, str, int, str, int], float] = {}
     if args.from_log is not None:
@@ -184,7 +190,8 @@ def main(argv: list[str] | None = None) -> None:
         return "n/a" if v is None else f"{np.mean(v):.2f} ± {np.std(v):.2f}"
 
     for (name, lie, k), c in rows.items():
-        plaus = c.get("plaus", c["none"])  # not run where it equals no defence (table_cells)
+        # not run where it equals no defence (table_cells)
+        plaus = c.get("plaus", c["none"] if "plaus" in defences else None)
         print(f"| {name} | {lie} | {k} | {cell(c['none'])} | {cell(plaus)} | "
               f"{cell(c.get('trim'))} | {cell(c.get('clip'))} |")
     print(f"\ncommand: .venv/bin/python bench/bench_lies.py "
