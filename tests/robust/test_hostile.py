@@ -40,7 +40,10 @@ VICTIMS, MINE = [0, 1], [2, 3]
 """Agent host 0:2 runs as a process; the attacker serves 2:4 in this process."""
 HOSTS = [VICTIMS, MINE]
 RUN = "hostile"
-FIXTURES = {"acl": "acl_swarm", "world": "world_acl_swarm", "open": "open_swarm"}
+FIXTURES = {"acl": "acl_swarm", "world": "world_acl_swarm", "open": "open_swarm",
+            "tls": "tls_swarm"}
+"""Topologies: a router process with usrpwd access control; the world as the router with it;
+no access control; a router process over TLS with mutual authentication (issue 32)."""
 
 
 @pytest.fixture(params=list(FIXTURES))
