@@ -4,7 +4,11 @@
 
 from __future__ import annotations
 
+import importlib
+import sys
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from types import ModuleType
 
 import pytest
 
@@ -26,3 +30,22 @@ def ci_run(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("ci") / "dagnn"
     assert main(["train", "--arch", "dagnn", "--preset", "ci", "--out", str(out)]) == 0
     return out
+
+
+@pytest.fixture
+def toy_module(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+               ) -> Iterator[Callable[[str, str], ModuleType]]:
+    """``load(name, source)``: write ``source`` to ``tmp_path/<name>.py`` and import it, as a
+    user's own module registering a toy part would be; forgotten after the test (undoing what
+    it registered is the test's)."""
+    names: list[str] = []
+
+    def load(name: str, source: str) -> ModuleType:
+        (tmp_path / f"{name}.py").write_text(source)
+        monkeypatch.syspath_prepend(str(tmp_path))
+        names.append(name)
+        return importlib.import_module(name)
+
+    yield load
+    for name in names:
+        sys.modules.pop(name, None)

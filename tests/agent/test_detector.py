@@ -71,7 +71,9 @@ def test_nearest_top3_and_all_follow_the_confident_area():
 
 
 def test_the_detector_front_end_is_registered_and_checks_its_input():
-    assert CNN_REGISTRY["detector"] is DetectorFrontEnd
+    entry = CNN_REGISTRY["detector"]
+    assert entry.build is DetectorFrontEnd and not entry.trainable
+    assert entry.features(5) == 180  # 9 box features x 4 views per frame
     with pytest.raises(ConfigError, match="--features 72"):
         DetectorFrontEnd((VH, 4 * VW), 24, frames=2)
     with pytest.raises(ConfigError, match="--height 36 --width 64"):

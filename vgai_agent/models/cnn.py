@@ -1,6 +1,7 @@
 """Visual state estimators CNN_Psi, eq. (5): camera strip (H, 4W[, 3]) uint8 -> F features.
 
-A registry of front-ends (``make_cnn(name, ...)``):
+A registry of front-ends (``make_cnn(name, ...)``), one entry each (``register_cnn``: the
+module, and whether it is trained or gives fixed features, and how many):
 
 - ``dronet`` (default): DroNet-style, 5 residual blocks (10 3x3 convolutions, 1x1 projections
   on the shortcuts) and 2 fully connected layers; the feature map is average-pooled along the
@@ -26,32 +27,85 @@ strips differed by ~1e-5 and training drove the CNN to a constant (RESULTS.md).
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
 
 import torch
 from torch import nn
 
-from vgai_agent.models.detector import DetectorFrontEnd
+from vgai_agent.models.detector import BOX_FEATURES, VIEWS, DetectorFrontEnd
 
-CNN_REGISTRY: dict[str, Callable[..., nn.Module]] = {}
+DEFAULT_CNN = "dronet"
+"""The paper's front-end (``TrainConfig.cnn``'s default), the one the shipped vision
+checkpoints have."""
 
 
-def register_cnn(name: str) -> Callable[[type], type]:
+@dataclass(frozen=True)
+class FrontEnd:
+    """One front-end's registry entry: its module and what training must know of it (the
+    training config's checks and the experiment tables' recipes read these, never its name).
+
+    ``build(image_shape, out_features, frames=frames, **kw)`` is the ``nn.Module`` class (or
+    factory); calling the entry calls it (without ``make_cnn``'s init)."""
+
+    name: str
+    build: Callable[..., nn.Module]
+    trainable: bool = True
+    """False: fixed features from a frozen pre-trained part (the detector): nothing of it
+    learns, so the options that shape a learned CNN (``center``, ``init_cnn``, ``aux_state``)
+    do not apply, and no CNN warm start is needed."""
+    features_per_frame: int = 0
+    """Features it gives per input frame, where that is fixed (F = this x frames; the
+    detector's 9 box features x 4 views); 0: any F (``--features``)."""
+
+    def features(self, frames: int) -> int | None:
+        """The F it gives for ``frames`` strips per input, None where F is free."""
+        return self.features_per_frame * frames if self.features_per_frame else None
+
+    def __call__(self, *args: Any, **kw: Any) -> nn.Module:
+        return self.build(*args, **kw)
+
+
+CNN_REGISTRY: dict[str, FrontEnd] = {}
+"""Front-end name (``--cnn``) -> its entry; ``register_cnn`` adds one."""
+
+
+def register_cnn(name: str, *, trainable: bool = True, features_per_frame: int = 0
+                 ) -> Callable[[type], type]:
+    """Class decorator: register an ``nn.Module`` taking ``(image_shape, out_features,
+    frames=...)`` as front-end ``name`` (``--cnn name``; ``FrontEnd`` for the keywords). A new
+    front-end is this one entry: the training config, the model builder and the tables read
+    it (tests/agent/test_cnn_registry.py registers a toy one from a module of its own)."""
+    if features_per_frame < 0:
+        raise ValueError(f"front-end {name!r}: features_per_frame={features_per_frame} < 0")
+
     def deco(cls: type) -> type:
-        CNN_REGISTRY[name] = cls
+        CNN_REGISTRY[name] = FrontEnd(name, cls, trainable, features_per_frame)
         return cls
 
     return deco
+
+
+def unregister_cnn(name: str) -> None:
+    """Remove a front-end (a test's toy one)."""
+    CNN_REGISTRY.pop(name, None)
+
+
+def front_end(name: str) -> FrontEnd:
+    """The entry of front-end ``name``; ValueError naming the known ones if there is none."""
+    if name not in CNN_REGISTRY:
+        raise ValueError(f"unknown CNN {name!r}; known: {sorted(CNN_REGISTRY)}")
+    return CNN_REGISTRY[name]
 
 
 def make_cnn(name: str, image_shape: Sequence[int], out_features: int, frames: int = 1,
              **kw: object) -> nn.Module:
     """Build front-end ``name`` for strips of ``image_shape`` = (H, W) or (H, W, 3), fed
     ``frames`` consecutive strips per agent."""
-    if name not in CNN_REGISTRY:
-        raise ValueError(f"unknown CNN {name!r}; known: {sorted(CNN_REGISTRY)}")
+    entry = front_end(name)
     if frames < 1:
         raise ValueError(f"frames={frames}: a CNN needs at least the current strip")
-    net = CNN_REGISTRY[name](tuple(image_shape), out_features, frames=frames, **kw)
+    net = entry.build(tuple(image_shape), out_features, frames=frames, **kw)
     for m in net.modules():
         if isinstance(m, (nn.Conv2d, nn.Linear)):
             nn.init.kaiming_normal_(m.weight, nonlinearity="relu")
@@ -206,4 +260,5 @@ class VGGNet(nn.Module):
         return self.head(self.body(to_input(images, self.frames)))
 
 
-CNN_REGISTRY["detector"] = DetectorFrontEnd
+register_cnn("detector", trainable=False,
+             features_per_frame=BOX_FEATURES * VIEWS)(DetectorFrontEnd)  # defined in its module

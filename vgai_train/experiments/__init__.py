@@ -28,6 +28,10 @@ row with a controller), and results are cached per (config, controller, weights,
 weights enter the cache key by the hash of their file, not their path: a shipped cell and the
 run it was copied from are the same weights and share their scores.
 
+A new table is one ``Table(...)`` entry (``tables``; ``register_table`` from another module):
+docs/LEARNING.md "Adding a paper table" says what it holds, how it runs and how its cells are
+published (``scripts/splice_rows.py``).
+
 The modules, leaves first: ``tables`` (the tables as data), ``rows`` (row names, from the
 learned architectures' entries), ``cells`` (a cell and its configs), ``shipped`` (weights the
 zoo holds), ``eval_cache``, ``cell_runs`` (a setting's cells: weights found or trained,

@@ -5,7 +5,7 @@ condition, not a flock parameter.
   under a degradation (``RenderConfig.degrade``): evaluation only, every row a fixed shipped
   checkpoint (``Table.fixed``).
 - Table IX (Section VI-F): front-end (DroNet, VGG, the drone detector) x GNN (DAGNN, GRNN)
-  per environment (``RenderConfig.env``). Each row is a recipe (``ROW_RECIPES``): the shipped
+  per environment (``RenderConfig.env``). Each row is a recipe (``row_recipe``): the shipped
   checkpoint of its GNN, with the front-end swapped where the row's differs and the column's
   environment rendered in training. A cell uses, in order: for the plain-sky column of the
   DroNet rows the shipped checkpoint itself; its shipped cell
@@ -42,17 +42,19 @@ from vgai_train.experiments.cells import Cell, budget_of, cell_configs, column_f
 from vgai_train.experiments.columns import Column
 from vgai_train.experiments.rows import CNN_FROM
 from vgai_train.experiments.shipped import card_result, ship_cell, shipped_cell
-from vgai_train.experiments.tables import Table
+from vgai_train.experiments.tables import Table, frontend_rows
 from vgai_world.core.config import FlockConfig
 
 log = logging.getLogger(__name__)
 
-ROW_RECIPES: dict[str, tuple[str, str]] = {
-    "vis-dagnn": ("dronet", "vis-dagnn"), "vis-grnn": ("dronet", "vis-grnn"),
-    "vgg-dagnn": ("vgg", "vis-dagnn"), "vgg-grnn": ("vgg", "vis-grnn"),
-    "det-dagnn": ("detector", "vis-dagnn"), "det-grnn": ("detector", "vis-grnn"),
-}
-"""Table IX row -> (front-end, architecture)."""
+def row_recipe(row: str) -> tuple[str, str]:
+    """(front-end, architecture) of an image table's row: a swapped front-end's
+    (``Table.frontend_rows``), else the row's own architecture with the default CNN (Table
+    IX's DroNet rows are the vis-* rows)."""
+    from vgai_agent.models.cnn import DEFAULT_CNN
+
+    swapped = frontend_rows().get(row)
+    return (swapped.cnn, swapped.arch) if swapped else (DEFAULT_CNN, row)
 
 STATE_ROWS = ("local", "dagnn", "grnn")
 """Rows that see no images: the same cell in every column of an image-condition table."""
@@ -65,10 +67,14 @@ GNN warm start) is DroNet-specific: the detector's features are fixed box statis
 
 
 def _cnn_from(row: str) -> str | None:
-    """The row whose CNN a Table IX cell starts from (``rows.CNN_FROM``), for the learned
-    front-ends only: the detector's box features are fixed and need no warm start, and the
-    DroNet CNN + DAGNN is the shipped privileged recipe, which learns from scratch."""
-    return CNN_FROM.get(row) if ROW_RECIPES[row][0] == "vgg" else None
+    """The row whose CNN a Table IX cell starts from (``rows.CNN_FROM``), for the swapped
+    learned front-ends only: a frozen one's (the detector's) features are fixed and need no
+    warm start, and the default CNN + DAGNN is the shipped privileged recipe, which learns
+    from scratch."""
+    from vgai_agent.models.cnn import DEFAULT_CNN, front_end
+
+    cnn = row_recipe(row)[0]
+    return CNN_FROM.get(row) if cnn != DEFAULT_CNN and front_end(cnn).trainable else None
 
 
 def _shipped(name: str, dynamics: str | None = None) -> Path | None:
@@ -89,10 +95,11 @@ def recipe(row: str, comm: str, env: str, dynamics: str, budget: int | None = No
     its front-end, the column's environment, one thread, no built-in evaluation; ``budget``:
     updates per phase, both phases (as the other tables' cells), instead of the recipe's."""
     from vgai_agent import zoo
-    from vgai_agent.models.detector import BOX_FEATURES, VIEWS
+    from vgai_agent.models.cnn import DEFAULT_CNN, front_end
 
-    cnn, arch = ROW_RECIPES[row]
-    base = arch if cnn == "dronet" else RECIPE_BASE[arch]
+    cnn, arch = row_recipe(row)
+    entry = front_end(cnn)
+    base = arch if cnn == DEFAULT_CNN else RECIPE_BASE[arch]
     ckpt = _shipped(f"{base}-{comm}")
     flock = preset("paper", arch, comm)[0].replace(dynamics=dynamics)
     if ckpt is None:  # no shipped recipe: the paper preset at the VGAI recipe's image size
@@ -111,14 +118,16 @@ def recipe(row: str, comm: str, env: str, dynamics: str, budget: int | None = No
     changes: dict[str, Any] = {"cnn": cnn, "threads": 1, "eval_seeds": 0}
     if budget is not None:
         changes.update(updates=budget, dagger_updates=0)
-    if cnn == "detector":
-        changes.update(features=BOX_FEATURES * VIEWS * train.frames, feature_norm=True,
-                       aux_state=0.0, init_gnn="", init_cnn="", center=False)
-    elif cnn != "dronet":
+    if cnn != DEFAULT_CNN:  # a swapped front-end: drop the default CNN's warm starts
         changes.update(aux_state=0.0, init_gnn="", init_cnn="")
-        if base != arch or train.features == 6:
+        fixed = entry.features(train.frames)
+        if fixed is not None:  # its entry fixes F
+            changes.update(features=fixed, feature_norm=True)
+        elif base != arch or train.features == 6:
             changes["features"] = 24
             changes["feature_norm"] = True
+        if not entry.trainable:  # a frozen one reads the raw strips
+            changes["center"] = False
     train = dataclasses.replace(train, **changes)
     return flock, train, {**render, "env": env}
 
@@ -185,7 +194,7 @@ class ImageCells:
             return cell
         if _cnn_from(row) and cell.source.startswith(("trained", "shipped cell")):
             cell.cnn_from = zoo.read_config(ckpt)["train"].get("init_cnn") or None
-        column.arch_of[row] = ROW_RECIPES.get(row, ("", row))[1]
+        column.arch_of[row] = row_recipe(row)[1]
         card = card_result(ckpt, column.flock, runs.seeds) if not column.render else None
         if card is not None:
             column.cards[row] = card
@@ -250,8 +259,10 @@ def _weights(runner: CellRuns, table: Table, row: str, comm: str, value: Any,
                                                 runner.dynamics, runner.cnn_budget))
         train = dataclasses.replace(train, init_cnn=relative_path(src / "model.pt"))
     run = runner.root / run_key(flock, train, render)
-    cnn, arch = ROW_RECIPES[row]
-    ckpt = _shipped(f"{arch}-{comm}", runner.dynamics) if cnn == "dronet" else None
+    from vgai_agent.models.cnn import DEFAULT_CNN
+
+    cnn, arch = row_recipe(row)
+    ckpt = _shipped(f"{arch}-{comm}", runner.dynamics) if cnn == DEFAULT_CNN else None
     if ckpt is not None and value == "plain":
         return ckpt, f"shipped {ckpt.name}", budget_of(ckpt), None
     cell = shipped_cell(runner.dynamics, run.name)
@@ -284,5 +295,5 @@ def _ship(runner: CellRuns, run: Path) -> tuple[Path, str]:
     return run, f"trained {run}"
 
 
-__all__ = ["RECIPE_BASE", "ROW_RECIPES", "STATE_ROWS", "ImageCells", "recipe", "run_key",
+__all__ = ["RECIPE_BASE", "STATE_ROWS", "ImageCells", "recipe", "row_recipe", "run_key",
            "train_command"]

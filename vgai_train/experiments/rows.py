@@ -4,14 +4,10 @@ row's cell starts from."""
 from __future__ import annotations
 
 from vgai_agent.architectures import architecture, is_vision, learned_names
+from vgai_train.experiments.tables import frontend_rows
 
 REFERENCE_ROW = "local"
 """The position-based controller: the row every table has that needs no training."""
-FRONTEND_ROWS = {"vgg-dagnn": "VGAI (VGG + DAGNN)", "vgg-grnn": "VGAI (VGG + GRNN)",
-                 "det-dagnn": "VGAI (detector + DAGNN)", "det-grnn": "VGAI (detector + GRNN)"}
-"""Table IX's rows whose front-end is not DroNet: a vision architecture with its CNN swapped
-(``image_tables.ROW_RECIPES``); Table IX's DroNet rows are the vis-* rows (DroNet is the
-default CNN)."""
 
 
 def learned_rows() -> tuple[str, ...]:
@@ -21,15 +17,17 @@ def learned_rows() -> tuple[str, ...]:
 
 def row_names() -> dict[str, str]:
     """Row -> its name in the tables: the position-based one, every learned architecture (its
-    entry's label), then Table IX's other front-ends."""
+    entry's label), then the image tables' swapped front-ends (``Table.frontend_rows``: Table
+    IX's; its DroNet rows are the vis-* rows, DroNet being the default CNN)."""
     learned = {name: architecture(name).label for name in learned_names()}
-    return {REFERENCE_ROW: "Position-based", **learned, **FRONTEND_ROWS}
+    swapped = {row: fr.label for row, fr in frontend_rows().items()}
+    return {REFERENCE_ROW: "Position-based", **learned, **swapped}
 
 
 def sees_images(row: str) -> bool:
     """True for a row whose controller sees camera strips: a vision architecture's, or one of
     Table IX's other front-ends."""
-    return is_vision(row) or row in FRONTEND_ROWS
+    return is_vision(row) or row in frontend_rows()
 
 
 def row_name(row: str) -> str:
@@ -49,5 +47,5 @@ deviation, named in the cell's config (``init_cnn``)."""
 
 
 
-__all__ = ["CNN_FROM", "FRONTEND_ROWS", "REFERENCE_ROW", "learned_rows", "row_name",
+__all__ = ["CNN_FROM", "REFERENCE_ROW", "learned_rows", "row_name",
            "row_names", "sees_images"]

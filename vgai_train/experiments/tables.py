@@ -1,14 +1,48 @@
-"""The paper's Tables II-IX as data: per table its swept parameter, columns, link models, rows
-and the paper's numbers (``TABLES``)."""
+"""The paper's Tables II-IX as data: per table its swept parameter (what a column sets),
+columns, link models, rows and the paper's numbers (``TABLES``). A new table is one
+``Table(...)`` here, or ``register_table`` from a module of its own; the how-to, publishing
+with ``scripts/splice_rows.py`` included, is docs/LEARNING.md "Adding a paper table"."""
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 from vgai_agent.architectures import is_vision
 from vgai_world.core.config import ConfigError
+
+Sweep = Callable[[Any, str], tuple[dict[str, Any], dict[str, Any]]]
+"""What a parameter table's column sets: (column value, row) -> (FlockConfig, TrainConfig)
+overrides of that cell, on the paper preset."""
+
+
+def flock_sweep(name: str, cast: Callable[[Any], Any] = float) -> Sweep:
+    """A column that sets FlockConfig field ``name`` to its value (``cast``), in every row."""
+    return lambda value, row: ({name: cast(value)}, {})
+
+
+def _exchanges(value: Any, row: str) -> tuple[dict[str, Any], dict[str, Any]]:
+    return {}, {"taps": int(value) + 1}  # K - 1 exchanges: K taps
+
+
+def _features(value: Any, row: str) -> tuple[dict[str, Any], dict[str, Any]]:
+    return {}, ({"features": int(value)} if is_vision(row) else {})  # perfect state: always 6
+
+
+@dataclass(frozen=True)
+class FrontEndRow:
+    """An image table's row that is a vision architecture with another front-end than the
+    default CNN (Table IX's VGG and detector rows): its cells train the row's recipe
+    (``image_tables.recipe``) with ``cnn`` swapped in."""
+
+    cnn: str
+    """The front-end (``vgai_agent.models.cnn.CNN_REGISTRY``)."""
+    arch: str
+    """The vision architecture (``vgai_agent.architectures``) it is trained as."""
+    label: str
+    """Its name in the tables."""
 
 
 @dataclass(frozen=True)
@@ -39,24 +73,19 @@ class Table:
     """Column value -> header (default: 'param = value')."""
     fixed: dict[str, str] = field(default_factory=dict)
     """Row -> the shipped checkpoint (``<name>-<comm>``) every column uses (Table VIII)."""
+    sweep: Sweep | None = None
+    """What a column sets (a parameter table; e.g. ``flock_sweep("v_init")``); None for an
+    image-condition table, whose column is ``render_param``."""
+    frontend_rows: dict[str, FrontEndRow] = field(default_factory=dict)
+    """An image table's rows with a swapped front-end (Table IX's VGG and detector rows)."""
 
     def overrides(self, value: float, row: str) -> tuple[dict[str, Any], dict[str, Any]]:
         """(flock, train) overrides of a cell of column ``value``."""
-        if self.name == "II":
-            return {}, {"taps": int(value) + 1}
-        if self.name == "III":
-            return {}, ({"features": int(value)} if is_vision(row) else {})
-        if self.name == "IV":
-            return {"v_init": float(value)}, {}
-        if self.name == "V":
-            return {"radius": float(value)}, {}
-        if self.name == "VI":
-            return {"k_nn": int(value)}, {}
-        if self.name == "VII":
-            return {"n": int(value)}, {}
+        if self.sweep is not None:
+            return self.sweep(value, row)
         if self.render_param:  # image tables: the column is a rendering condition
             return {}, {}
-        raise ConfigError(f"table {self.name}: no parameter mapping")
+        raise ConfigError(f"table {self.name}: no parameter mapping (give it a sweep)")
 
     def has(self, row: str, value: float | str) -> bool:
         return value in self.applies_to.get(row, self.values)
@@ -117,6 +146,7 @@ TABLES: dict[str, Table] = {t.name: t for t in (
            "knn": {"local": _same(4.13, 4.13, 4.13), "dagnn": (2.15, 1.88, 1.61),
                    "grnn": (2.13, 1.78, 1.55), "vis-dagnn": (2.66, 2.40, 2.24),
                    "vis-grnn": (2.46, 2.33, 2.21)}},
+          sweep=_exchanges,
           note="The paper gives one position-based cost, 4.13, for every K (its caption)."),
     Table("III", "Feature size F (K = 4)", "F", (6, 12, 24), ("disk", "knn"),
           ("local", "dagnn", "grnn", "vis-dagnn", "vis-grnn"),
@@ -126,7 +156,7 @@ TABLES: dict[str, Table] = {t.name: t for t in (
            "knn": {"local": _same(3.97, 3.97, 3.97), "dagnn": (1.61, None, None),
                    "grnn": (1.55, None, None), "vis-dagnn": (2.29, 2.26, 2.24),
                    "vis-grnn": (2.23, 2.23, 2.21)}},
-          applies_to={"dagnn": (6,), "grnn": (6,)},
+          applies_to={"dagnn": (6,), "grnn": (6,)}, sweep=_features,
           note="Perfect-state controllers always see the 6 exact features (the paper's F = 6 "
                "column); the position-based cost is the caption's 3.97."),
     Table("IV", "Maximum initial velocity v_init (m/s)", "v_init", (1.0, 2.0, 3.0),
@@ -137,23 +167,25 @@ TABLES: dict[str, Table] = {t.name: t for t in (
            "knn": {"local": (3.36, 3.57, 4.32), "dagnn": (1.54, 1.61, 1.61),
                    "grnn": (1.48, 1.52, 1.55), "vis-dagnn": (1.88, 2.11, 2.24),
                    "vis-grnn": (1.86, 2.04, 2.21)}},
+          sweep=flock_sweep("v_init"),
           note="Learned controllers are trained at the column's v_init."),
     Table("V", "Disk radius R (m)", "R", (1.0, 1.5, 2.0), ("disk",),
           ("local", "dagnn", "grnn", "vis-dagnn", "vis-grnn"),
           {"disk": {"local": (4.58, 3.93, 2.57), "dagnn": (1.95, 1.70, 1.59),
                     "grnn": (1.90, 1.61, 1.54), "vis-dagnn": (2.65, 2.26, 1.77),
-                    "vis-grnn": (2.51, 2.24, 1.67)}}),
+                    "vis-grnn": (2.51, 2.24, 1.67)}}, sweep=flock_sweep("radius")),
     Table("VI", "Number of KNN neighbours K_NN", "K_NN", (7, 10, 15), ("knn",),
           ("local", "dagnn", "grnn", "vis-dagnn", "vis-grnn"),
           {"knn": {"local": (4.58, 3.93, 2.57), "dagnn": (1.82, 1.61, 1.49),
                    "grnn": (1.79, 1.55, 1.40), "vis-dagnn": (2.49, 2.24, 1.73),
                    "vis-grnn": (2.44, 2.21, 1.59)}},
+          sweep=flock_sweep("k_nn", int),
           note="The paper's position-based row repeats Table V's numbers."),
     Table("VII", "Generalization to larger teams N' (trained at N = 50)", "N'", (50, 60, 75),
           ("disk",), ("local", "dagnn", "grnn", "vis-dagnn", "vis-grnn"),
           {"disk": {"local": (None,) * 3, "dagnn": (None,) * 3, "grnn": (None,) * 3,
                     "vis-dagnn": (2.24, 2.28, 2.41), "vis-grnn": (2.26, 2.42, 2.66)}},
-          eval_only=True,
+          eval_only=True, sweep=flock_sweep("n", int),
           note="The paper gives only the VGAI rows; every learned cell is the N = 50 one."),
     Table("VIII", "Visual degradation at test time (trained on clean images)", "input",
           ("none", "noise", "blur", "blur_scaled"), ("disk",),
@@ -180,6 +212,11 @@ TABLES: dict[str, Table] = {t.name: t for t in (
                     "vgg-dagnn": (2.29, "> 4"), "vgg-grnn": (2.23, "> 4"),
                     "det-dagnn": (2.13, 2.89), "det-grnn": (2.07, 2.77)}},
           render_param="env", labels={"plain": "plain sky", "mountain": "mountain landscape"},
+          frontend_rows={
+              "vgg-dagnn": FrontEndRow("vgg", "vis-dagnn", "VGAI (VGG + DAGNN)"),
+              "vgg-grnn": FrontEndRow("vgg", "vis-grnn", "VGAI (VGG + GRNN)"),
+              "det-dagnn": FrontEndRow("detector", "vis-dagnn", "VGAI (detector + DAGNN)"),
+              "det-grnn": FrontEndRow("detector", "vis-grnn", "VGAI (detector + GRNN)")},
           note="The CNN rows are DroNet, the default CNN. The paper gives '> 4' (no number) "
                "for DroNet and VGG in the mountains, and 3.97 for the position-based "
                "controller. A VGAI cell is trained in its column's environment "
@@ -191,4 +228,21 @@ TABLES: dict[str, Table] = {t.name: t for t in (
 
 
 
-__all__ = ["TABLES", "Table"]
+def register_table(table: Table) -> None:
+    """Add (or replace) a table; its name is then a ``vgai experiment`` (and
+    ``scripts/splice_rows.py``) argument. Register before the command's parser is built."""
+    TABLES[table.name] = table
+
+
+def unregister_table(name: str) -> None:
+    """Remove a table (a test's toy one)."""
+    TABLES.pop(name, None)
+
+
+def frontend_rows() -> dict[str, FrontEndRow]:
+    """Every table's swapped-front-end rows, by row name (a row means one thing everywhere)."""
+    return {row: fr for t in TABLES.values() for row, fr in t.frontend_rows.items()}
+
+
+__all__ = ["TABLES", "FrontEndRow", "Sweep", "Table", "flock_sweep", "frontend_rows",
+           "register_table", "unregister_table"]
