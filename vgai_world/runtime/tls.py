@@ -49,6 +49,16 @@ from pathlib import Path
 
 from vgai_world.core.config import ConfigError
 from vgai_world.runtime import protocol as P
+from vgai_world.runtime.edge_limits import MAX_MESSAGE_BYTES, router_limits
+from vgai_world.runtime.security import (
+    ROUTER_CONFIG,
+    Principal,
+    RunSecrets,
+    _private_dir,
+    _private_file,
+    access_control,
+    read_private,
+)
 
 log = logging.getLogger(__name__)
 
@@ -161,11 +171,9 @@ def issue(ca_key, ca_cert, name: str, hosts: Sequence[str] = (), days: int = DAY
     return key, cert
 
 
-def tls_access_control(run: str, principals: Sequence) -> dict:
+def tls_access_control(run: str, principals: Sequence[Principal]) -> dict:
     """``security.access_control``'s rules with every subject named by its certificate's
     common name instead of its username (the same principals, the same rules)."""
-    from vgai_world.runtime.security import access_control
-
     acl = access_control(run, principals)
     acl["subjects"] = [{"id": s["id"], "cert_common_names": list(s["usernames"])}
                        for s in acl["subjects"]]
@@ -182,25 +190,18 @@ def router_tls_section(router_dir: Path) -> dict:
                     "enable_mtls": True, "close_link_on_expiration": True}}
 
 
-def write_tls_secrets(out: Path, run: str, principals: Sequence,
+def write_tls_secrets(out: Path, run: str, principals: Sequence[Principal],
                       router_hosts: Sequence[str] = DEFAULT_ROUTER_HOSTS,
                       router_path: Path | None = None,
                       owner: tuple[int, int] | None = None,
                       agents_owner: tuple[int, int] | None = None,
-                      max_message_size: int | None = None, days: int = DAYS):
+                      max_message_size: int | None = None, days: int = DAYS
+                      ) -> RunSecrets:
     """Make the run's CA, one certificate per principal and one for the router, and write the
     files of the module docstring under ``out``; a ``security.RunSecrets`` (``users`` None:
     no password dictionary). ``router_path``, ``owner``, ``agents_owner`` (one (uid, gid) for
     every agent host) and ``max_message_size`` as for ``security.write_run_secrets``. Files
     of an earlier call are replaced: its certificates stop working (they are another CA's)."""
-    from vgai_world.runtime.edge_limits import MAX_MESSAGE_BYTES, router_limits
-    from vgai_world.runtime.security import (
-        ROUTER_CONFIG,
-        RunSecrets,
-        _private_dir,
-        _private_file,
-    )
-
     P.check_run(run)
     names = [p.name for p in principals]
     if len(set(names)) != len(names) or ROUTER in names:
@@ -299,8 +300,6 @@ def read_tls_credentials(path: Path, flag: str = "--credentials") -> TlsIdentity
     in the file did not sign, or one not valid now."""
     _, _, serialization, _, _, NameOID = _crypto()
     path = Path(path)
-    from vgai_world.runtime.security import read_private
-
     redo = "write the files again with `vgai secure init --tls`"
     text = read_private(path, flag, "`vgai secure init --tls`")
     keys, certs = _load_pems(flag, path, text)
@@ -347,16 +346,16 @@ def apply_client_tls(conf, ident: TlsIdentity) -> None:
     conf.insert_json5("transport/link/tls/verify_name_on_connect", "true")
 
 
-def diagnose(endpoints: Sequence[str], credentials: Path, timeout: float = 2.0) -> str | None:
-    """Why a TLS client with ``credentials`` cannot join the router at ``endpoints`` (Zenoh
-    only says it timed out): a handshake of our own with the same certificate and CA, which
-    tells a refused certificate (another run's) from a router certificate that does not name
-    the host connected to or is another CA's. None if a handshake succeeds or none could be
+def diagnose(endpoints: Sequence[tuple[str, str, int]], credentials: Path,
+             timeout: float = 2.0) -> str | None:
+    """Why a TLS client with ``credentials`` cannot join the router at ``endpoints`` (each
+    (protocol, host, port), as ``transport.check_endpoint`` gives them), where Zenoh only says
+    it timed out: a handshake of our own with the same certificate and CA, which tells a
+    refused certificate (another run's) from a router certificate that does not name the host
+    connected to or is another CA's. None if a handshake succeeds or none could be
     made (the reason is elsewhere). Called after a failed open only: it costs a connection."""
     import socket
     import ssl
-
-    from vgai_world.runtime.transport import check_endpoint
 
     ident = read_tls_credentials(credentials)
     ctx = ssl.SSLContext(ssl.PROTOCOL_TLS_CLIENT)
@@ -365,8 +364,8 @@ def diagnose(endpoints: Sequence[str], credentials: Path, timeout: float = 2.0) 
         ctx.load_cert_chain(str(credentials))  # key, certificate (and the CA) in one PEM file
     except (ssl.SSLError, OSError):
         return None  # this Python's OpenSSL cannot use them: no verdict, Zenoh's stands
-    for ep in endpoints:
-        proto, host, port = check_endpoint(ep)
+    for proto, host, port in endpoints:
+        ep = f"{proto}/{host}:{port}"
         if proto != "tls":
             continue
         try:

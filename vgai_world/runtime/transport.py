@@ -264,9 +264,10 @@ def open_session(ep: Endpoints) -> zenoh.Session:
         what = (f"cannot reach a Zenoh router at {', '.join(ep.connect)} within "
                 f"{ep.connect_timeout:g} s" if ep.connect else
                 f"cannot listen on {', '.join(ep.listen)}")
-        why = diagnose_tls(ep.connect, ep.credentials) if tls else None  # type: ignore[arg-type]
-        if why is not None:  # the handshake's own verdict beats Zenoh's "Timeout!"
-            raise ConnectionError(f"{what}: {why}") from None
+        if tls and ep.credentials is not None:  # a handshake's verdict beats Zenoh's Timeout
+            why = diagnose_tls([check_endpoint(e) for e in ep.connect], ep.credentials)
+            if why is not None:
+                raise ConnectionError(f"{what}: {why}") from None
         raise ConnectionError(f"{what} ({zenoh_reason(e)}); {hint}") from None
 
 
