@@ -7,8 +7,9 @@ Two sources, best first:
 - **calibrated** (``register_bounds.json`` next to ``model.pt``, written by ``calibrate`` +
   ``save``): per-register min / max of every register the controller sent over in-process
   episodes of its training setting (the checkpoint's flock config, its training seeds), so the
-  range seen on the training distribution. ``vgai train`` does not write it (yet): run
-  ``calibrate`` on a finished checkpoint.
+  range seen on the training distribution. ``vgai train`` writes it when a run finishes, and
+  ``python -m vgai_train.bounds DIR`` for an older checkpoint (``vgai_train.bounds``: the
+  training seeds of every round, a 10 % margin); the shipped GNN checkpoints carry theirs.
 - **architectural** (no file): what the network guarantees. A GRNN's hidden-state taps
   (``_nw``) and readout taps (``_nc``) are tanh outputs, folded by a 'mean' GSO (a convex
   combination), so they lie in [-1, 1]; every feature tap (the CNN's or the perfect-state

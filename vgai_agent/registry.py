@@ -92,6 +92,14 @@ def known_controllers() -> list[str]:
     return sorted(names) + [n for n in zoo.shipped() if n not in names]
 
 
+def is_learned(name: str) -> bool:
+    """Whether controller ``name`` is a learned (GNN) one: a learned architecture or a shipped
+    checkpoint's name (what takes ``trim`` and ``clip_registers``)."""
+    from vgai_agent import zoo
+
+    return name in learned_names() or name in zoo.shipped()
+
+
 def make_controller(
     name: str, cfg: FlockConfig, checkpoint: Path | str | None = None, **options: Any
 ) -> Controller:
@@ -124,5 +132,5 @@ def make_controller(
     return factory(cfg, checkpoint=checkpoint, **options)
 
 
-__all__ = ["LEARNED", "Factory", "ZeroController", "is_vision", "known_controllers",
-           "learned_names", "make_controller", "register"]
+__all__ = ["LEARNED", "Factory", "ZeroController", "is_learned", "is_vision",
+           "known_controllers", "learned_names", "make_controller", "register"]

@@ -176,6 +176,9 @@ class EvalSpec:
     keep_images: bool = False
     threads: int | None = 1
     save_dir: str | None = None
+    learned_options: tuple[tuple[str, Any], ...] = ()
+    """``make_controller`` options of the learned controllers only (``registry.is_learned``):
+    the defences ``trim`` and ``clip_registers`` of ``vgai eval``."""
 
 
 _WORKER: dict[str, Any] = {}
@@ -183,12 +186,14 @@ _WORKER: dict[str, Any] = {}
 ran (its later seeds of the same evaluation reuse them, as the serial loop does)."""
 
 
-def build_controllers(cfg: FlockConfig, specs: Sequence[tuple[str, str | None]]
-                      ) -> list[Controller]:
-    """The controllers named in ``specs`` (name, checkpoint path or None)."""
-    from vgai_agent.registry import make_controller
+def build_controllers(cfg: FlockConfig, specs: Sequence[tuple[str, str | None]],
+                      learned_options: Mapping[str, Any] | None = None) -> list[Controller]:
+    """The controllers named in ``specs`` (name, checkpoint path or None), the learned ones
+    with ``learned_options`` (``EvalSpec.learned_options``)."""
+    from vgai_agent.registry import is_learned, make_controller
 
-    return [make_controller(name, cfg, checkpoint=None if ckpt is None else Path(ckpt))
+    return [make_controller(name, cfg, checkpoint=None if ckpt is None else Path(ckpt),
+                            **(dict(learned_options or {}) if is_learned(name) else {}))
             for name, ckpt in specs]
 
 
@@ -206,7 +211,7 @@ def eval_task(job: tuple[EvalSpec, int]) -> list[SeedResult]:
         from vgai_world.render.scene import use_radio_scene
 
         use_radio_scene(cfg.link_model.terrain.enabled, spec.env)
-        controllers = build_controllers(cfg, spec.controllers)
+        controllers = build_controllers(cfg, spec.controllers, dict(spec.learned_options))
         factories = image_sources(cfg, controllers, env=spec.env, degrade=spec.degrade,
                                   keep_images=spec.keep_images)
         _WORKER.clear()
