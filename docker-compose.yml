@@ -28,7 +28,7 @@
 #
 # Live view (the `viz` profile): a `viewer` service, `vgai viz --live` in an image with the [viz]
 # and [foxglove] extras (vgai-viz, EXTRAS=viz,foxglove), subscribes to the run like the recorder
-# (with the recorder's observer credentials: it may watch everything and put nothing) and serves
+# (with its own observer credentials, user `viewer`: it may watch everything and put nothing) and serves
 # it to Rerun viewers over gRPC on port 9877 and to Foxglove over WebSocket on 8765; the world
 # waits for it to be subscribed (healthy) when the profile is on, so it shows every step, and
 # it keeps serving after the run until compose stops it.
@@ -208,7 +208,7 @@ services:
     profiles: [viz]
     command: ["vgai", "viz", "--live", "--run", "${VGAI_RUN:-compose}",
               "--connect", "tcp/router:7447",
-              "--credentials", "/run/vgai-secrets/recorder/credentials",
+              "--credentials", "/run/vgai-secrets/viewer/credentials",
               "--serve", "9877", "--foxglove", "8765", "--bind", "0.0.0.0",
               "--ready-file", "/tmp/vgai-viewer.ready", "--exit-delay", "3600"]
     volumes: *volumes

@@ -219,9 +219,13 @@ def test_every_service_command_is_a_vgai_subcommand_whose_arguments_parse(tmp_pa
     rt = config_from_args(world, RuntimeConfig)
     init = parsed["credentials"]
     assert init.action == "init" and not init.claim_ids and init.run == rt.run == recorder.run
-    for name, user in (("world", "world"), ("recorder", "recorder"), *((h, h) for h in hosts)):
+    for name, user in (("world", "world"), ("recorder", "recorder"), ("viewer", "viewer"),
+                       *((h, h) for h in hosts)):
         assert parsed[name].credentials == init.out / user / "credentials", name
-        assert parsed[name].connect_timeout >= 30, name  # zenohd may still be starting
+        if name != "viewer":  # (it starts after the recorder, with zenohd up)
+            assert parsed[name].connect_timeout >= 30, name  # zenohd may still be starting
+    every = [parsed[n].credentials for n in services if n != "credentials"]
+    assert len(set(every)) == len(every), "two services share a credential"
     assert all(parsed[h].id is None and parsed[h].run == rt.run for h in hosts)  # --ids
     router_cmd = interpolate(_compose(), env)["services"]["router"]["command"]
     assert router_cmd[router_cmd.index("-c") + 1] == str(init.router_path / "zenoh.json5")
