@@ -306,6 +306,63 @@ def resolve_controller_args(args: argparse.Namespace, comm: str) -> None:
                                                           learned_names())
 
 
+CONTROLLER_HELP = ("a registered controller (local, a learned architecture such as vis-grnn, "
+                   "...) or a shipped checkpoint's name (vis-grnn-disk)")
+CHECKPOINT_HELP = ("a learned controller's weights: a vgai train output DIR or a shipped "
+                   "checkpoint's name (checkpoints/<name>); without it a learned controller "
+                   "flies the shipped one of its architecture and --comm; '' means none")
+
+
+def add_controller_args(p: argparse.ArgumentParser, default: str | None, *,
+                        many: bool = False, controller_help: str = "",
+                        checkpoint_help: str = "") -> None:
+    """``--controller`` and ``--checkpoint``, the one definition every command that flies (or
+    names) a controller uses: the same spelling, value types and base help; a command gives
+    only its ``default`` and a sentence on what the controller does there.
+
+    ``many=False``: one controller, ``args.controller`` the name (``default``, may be None),
+    ``args.checkpoint`` a Path or None. ``many=True``: a comma list (``controller_pairs``
+    splits it) and ``--checkpoint`` repeated, ``args.checkpoint`` a list of Paths in the order
+    given. A checkpoint is kept as written (``zoo.checkpoint_spec``: '' is none, as compose
+    passes an unset knob) and resolved where it is used, so command lines parse anywhere."""
+    from vgai_agent.zoo import checkpoint_spec
+
+    shown = "" if default is None else f" (default {default})"
+    what = ("comma list of controllers, each " if many else "") + CONTROLLER_HELP
+    p.add_argument("--controller", default=default, metavar="NAMES" if many else "NAME",
+                   help=f"{what}{shown}" + (f"; {controller_help}" if controller_help else ""))
+    if many:
+        p.add_argument("--checkpoint", type=checkpoint_spec, action="append", default=[],
+                       metavar="DIR|NAME",
+                       help=f"{CHECKPOINT_HELP}; repeat it, one per learned controller in the "
+                            f"order --controller lists them"
+                            + (f"; {checkpoint_help}" if checkpoint_help else ""))
+    else:
+        p.add_argument("--checkpoint", type=checkpoint_spec, default=None, metavar="DIR|NAME",
+                       help=CHECKPOINT_HELP + (f"; {checkpoint_help}" if checkpoint_help
+                                               else ""))
+
+
+def controller_pairs(args: argparse.Namespace) -> list[tuple[str, Path | None]]:
+    """(name, checkpoint or None) per controller of a ``many`` ``--controller`` list: the
+    repeated ``--checkpoint``s go to the learned names in order, and a learned name left
+    without one gets None (``make_controller`` then flies the shipped default). ConfigError for
+    an empty list, a name listed twice, or a checkpoint left over."""
+    from vgai_agent.architectures import learned_names
+
+    names = [s.strip() for s in args.controller.split(",") if s.strip()]
+    if not names:
+        raise ConfigError("--controller is empty; name at least one, e.g. centralized,local")
+    if len(set(names)) != len(names):
+        raise ConfigError(f"--controller lists a name twice: {names}")
+    checkpoints = [c for c in args.checkpoint if c is not None]
+    pairs = [(name, checkpoints.pop(0) if name in learned_names() and checkpoints else None)
+             for name in names]
+    if checkpoints:
+        raise ConfigError(f"{len(checkpoints)} --checkpoint left over with no learned controller")
+    return pairs
+
+
 DEFAULT_FOXGLOVE_PORT = 8765
 """Foxglove's default WebSocket port (``foxglove_live.DEFAULT_PORT``, repeated here so that
 building a parser imports no recording module; a test keeps the two equal)."""

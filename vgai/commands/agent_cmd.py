@@ -22,12 +22,12 @@ from pathlib import Path
 from vgai.cli_config import (
     add_config_args,
     add_config_file_args,
+    add_controller_args,
     flock_config,
     positive_float,
     print_config,
     resolve_controller_args,
 )
-from vgai_agent.zoo import checkpoint_spec
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.runtime.paths import check_out_file
 from vgai_world.runtime.processes import EXIT_DELAY_HELP, catch_stop_signals, hold
@@ -45,18 +45,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                           "credentials', give --ids)")
     ids.add_argument("--ids", default=None, help="agent ids: START:STOP or a comma list")
     p.add_argument("--run", default="vgai", help="run id (the world's --run)")
-    p.add_argument("--controller", default="local",
-                   help="local, dagnn, grnn, vis-dagnn or vis-grnn (decentralized controllers), "
-                        "or ros2: the drones are flown by an external ROS 2 node's "
-                        "geometry_msgs/msg/Twist on /vgai/drone_<i>/cmd (docs/ROS2.md)")
+    add_controller_args(p, "local",
+                        controller_help="a decentralized one, or ros2: the drones are flown by "
+                                        "an external ROS 2 node's geometry_msgs/msg/Twist on "
+                                        "/vgai/drone_<i>/cmd (docs/ROS2.md)")
     p.add_argument("--ros2-domain", type=int, default=0, metavar="ID",
                    help="--controller ros2: the commanding node's ROS_DOMAIN_ID (default 0)")
     p.add_argument("--ros2-stale", type=positive_float, default=None, metavar="SECONDS",
                    help="--controller ros2: a command older than this no longer flies the "
                         "drone, the world applies its fallback (default ros2_cmd.STALE_S, 1)")
-    p.add_argument("--checkpoint", type=checkpoint_spec, default=None,
-                   help="learned controller's DIR, or the name of a shipped checkpoint "
-                        "(checkpoints/<name>)")
     p.add_argument("--world-timeout", type=float, default=120.0,
                    help="seconds to wait for the world before giving up (default 120)")
     p.add_argument("--quiet", action=argparse.BooleanOptionalAction, default=False,

@@ -19,13 +19,15 @@ from pathlib import Path
 from vgai.cli_config import (
     add_config_args,
     add_config_file_args,
+    add_controller_args,
+    controller_pairs,
     field_choices,
     flock_config,
     parse_seeds,
     print_config,
     warn_smoke_test,
 )
-from vgai_agent.architectures import learned_names
+from vgai_agent import zoo
 from vgai_agent.registry import known_controllers, make_controller
 from vgai_train.cluster import add_cluster_args, cluster_from_args
 from vgai_train.evaluate import EvalSpec, evaluate, evaluate_tasks, format_table, to_json
@@ -36,12 +38,9 @@ from vgai_world.runtime.runtime_config import check_run_size
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--controller", default="centralized,local",
-                   help=f"comma-separated controller names ({', '.join(known_controllers())}); "
-                        f"all share the same initial states")
-    p.add_argument("--checkpoint", type=Path, action="append", default=[],
-                   help="checkpoint DIR of a learned controller (repeat, in the order the learned "
-                        "controllers are listed)")
+    add_controller_args(p, "centralized,local", many=True,
+                        controller_help=f"known: {', '.join(known_controllers())}; all share "
+                                        f"the same initial states")
     p.add_argument("--seeds", type=parse_seeds, default=parse_seeds("0:20"),
                    help="START:STOP or a comma list (default 0:20: the seeds training draws "
                         "its episodes from, which a trained controller has seen; the held-out "
@@ -68,25 +67,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    cfg = flock_config(args, checkpoint=next(iter(args.checkpoint), None))
+    pairs = controller_pairs(args)
+    cfg = flock_config(args, checkpoint=next((c for _, c in pairs if c is not None), None))
     if args.print_config:
         print_config(cfg)
         return 0
-    names = [s.strip() for s in args.controller.split(",") if s.strip()]
-    if not names:
-        raise ConfigError("--controller is empty; name at least one, e.g. centralized,local")
-    if len(set(names)) != len(names):
-        raise ConfigError(f"--controller lists a name twice: {names}")
     cluster = cluster_from_args(args)
-    checkpoints = list(args.checkpoint)
     controllers, specs = [], []
-    for name in names:
-        ckpt = checkpoints.pop(0) if name in learned_names() and checkpoints else None
+    for name, ckpt in pairs:
         controllers.append(make_controller(name, cfg, checkpoint=ckpt))
-        specs.append((name, None if ckpt is None else str(Path(ckpt).resolve())))
+        # a worker builds from the spec: the DIR itself, a shipped name resolved here
+        specs.append((name, None if ckpt is None else str(zoo.resolve(ckpt).resolve())))
         warn_smoke_test(name, ckpt)
-    if checkpoints:
-        raise ConfigError(f"{len(checkpoints)} --checkpoint left over with no learned controller")
     if args.threads < 1:
         raise ConfigError(f"--threads must be at least 1 (got {args.threads})")
     if args.images and args.save is None:

@@ -17,11 +17,12 @@ from pathlib import Path
 from vgai.cli_config import (
     add_config_args,
     add_config_file_args,
+    add_controller_args,
+    controller_pairs,
     flock_config,
     print_config,
     warn_smoke_test,
 )
-from vgai_agent.architectures import learned_names
 from vgai_agent.registry import known_controllers, make_controller
 from vgai_train.plotting import trajectory_snapshots
 from vgai_world.core.config import ConfigError, FlockConfig
@@ -30,10 +31,9 @@ from vgai_world.runtime.paths import check_out_file
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--controller", default="local",
-                   help=f"comma-separated controller names ({', '.join(known_controllers())})")
-    p.add_argument("--checkpoint", type=Path, action="append", default=[],
-                   help="checkpoint DIR per learned controller, in order")
+    add_controller_args(p, "local", many=True,
+                        controller_help=f"known: {', '.join(known_controllers())}; one panel "
+                                        f"each")
     p.add_argument("--seed", type=int, default=1000, help="episode seed (default 1000, held out)")
     p.add_argument("--instants", default="0,10,50,100", help="steps to draw, comma list")
     p.add_argument("--out", type=Path, required=True, help="PNG path")
@@ -43,9 +43,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    names = [s.strip() for s in args.controller.split(",") if s.strip()]
-    ckpts = list(args.checkpoint)
-    cfg = flock_config(args, checkpoint=next(iter(ckpts), None))
+    pairs = controller_pairs(args)
+    cfg = flock_config(args, checkpoint=next((c for _, c in pairs if c is not None), None))
     if args.print_config:
         print_config(cfg)
         return 0
@@ -54,10 +53,7 @@ def run(args: argparse.Namespace) -> int:
     if not instants or max(instants) > cfg.steps or min(instants) < 0:
         raise ConfigError(f"--instants {args.instants}: steps in [0, {cfg.steps}]")
     panels = {}
-    for name in names:
-        # --checkpoint DIRs go to the learned names in order; a learned name left without one
-        # flies its shipped default (make_controller), as in eval
-        ckpt = ckpts.pop(0) if name in learned_names() and ckpts else None
+    for name, ckpt in pairs:  # a learned name without a checkpoint: the shipped default
         ctrl = make_controller(name, cfg, checkpoint=ckpt)
         warn_smoke_test(name, ckpt)
         images = None

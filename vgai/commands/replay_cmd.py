@@ -25,8 +25,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-from vgai.cli_config import non_negative_float
-from vgai_agent.zoo import checkpoint_spec
+from vgai.cli_config import add_controller_args, non_negative_float
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.runtime.command_line import vgai_command
 from vgai_world.runtime.processes import stop_all
@@ -55,11 +54,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="with --replace world: compare the live agents' outputs with the recording")
     p.add_argument("--agents", choices=("spawn", "external"), default="spawn",
                    help="--check: start the agents here (default) or wait for running ones")
-    p.add_argument("--controller", default=None,
-                   help="--check: controller of the spawned agents (default: the recorded one, "
-                        "else local)")
-    p.add_argument("--checkpoint", type=checkpoint_spec, default=None,
-                   help="learned controller's DIR, or a shipped checkpoint's name")
+    add_controller_args(p, None,
+                        controller_help="--check: the spawned agents' (default: the recorded "
+                                        "one, else local)",
+                        checkpoint_help="default: the recorded one")
     p.add_argument("--config", type=Path, default=None, metavar="JSON",
                    help="FlockConfig for the spawned agents if the recording has none")
     p.add_argument("--atol", type=non_negative_float, default=0.0,

@@ -40,6 +40,7 @@ from vgai.cli_config import (
     DEFAULT_FOXGLOVE_PORT,
     add_config_args,
     add_config_file_args,
+    add_controller_args,
     config_from_args,
     config_values,
     flock_config,
@@ -50,7 +51,6 @@ from vgai.cli_config import (
     warn_smoke_test,
 )
 from vgai_agent.architectures import is_vision
-from vgai_agent.zoo import checkpoint_spec
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.recording.launch import recorder_argv
 from vgai_world.runtime.command_line import vgai_command
@@ -73,13 +73,10 @@ against 1.20 for vis-grnn-disk and 4.78 position-based)."""
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--controller", default=DEFAULT_CONTROLLER,
-                   help="local, dagnn, grnn, vis-dagnn, vis-grnn or a shipped checkpoint's "
-                        f"name (default {DEFAULT_CONTROLLER}: the shipped CNN + DAGNN, best by "
-                        "validation cost, that flies "
-                        "from its camera strips; the world serves images)")
-    p.add_argument("--checkpoint", type=checkpoint_spec, default=None,
-                   help="learned controller's DIR, or a shipped checkpoint's name")
+    add_controller_args(p, DEFAULT_CONTROLLER,
+                        controller_help=f"{DEFAULT_CONTROLLER} is the shipped CNN + DAGNN, "
+                                        f"best by validation cost, that flies from its camera "
+                                        f"strips; the world serves images")
     p.add_argument("--hosts", type=int, default=None,
                    help="agent-host processes (default: min(N, CPU cores)); each runs a block "
                         "of agents on one Zenoh session")

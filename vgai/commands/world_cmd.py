@@ -26,13 +26,13 @@ from pathlib import Path
 from vgai.cli_config import (
     add_config_args,
     add_config_file_args,
+    add_controller_args,
     config_from_args,
     flock_config,
     print_config,
     resolve_controller_args,
 )
 from vgai_agent.architectures import is_vision
-from vgai_agent.zoo import checkpoint_spec
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.runtime.runtime_config import RuntimeConfig, check_run_size
 from vgai_world.runtime.transport import add_endpoint_args, endpoints_from_args, open_session
@@ -41,13 +41,11 @@ log = logging.getLogger(__name__)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--controller", default="remote",
-                   help="name of the agents' controller, recorded in the trajectory; a vis-* "
-                        "name turns on --images")
-    p.add_argument("--checkpoint", type=checkpoint_spec, default=None,
-                   help="a vision checkpoint DIR or a shipped checkpoint's name: render with the "
-                        "RenderConfig it was trained on (read from DIR/config.json; no weights "
-                        "are loaded)")
+    add_controller_args(p, "remote",
+                        controller_help="the agents' controller, recorded in the trajectory; a "
+                                        "vision one turns on --images",
+                        checkpoint_help="the world renders with the RenderConfig it was "
+                                        "trained on (its config.json; no weights are loaded)")
     p.add_argument("--render", default=None, metavar="JSON",
                    help='RenderConfig fields as JSON, e.g. \'{"width": 16, "height": 12}\' '
                         "(over the checkpoint's)")
