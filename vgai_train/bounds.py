@@ -82,10 +82,32 @@ def write_bounds(checkpoint: Path, seeds: Sequence[int] | None = None, margin: f
     return bounds_of(checkpoint, seeds, margin).save(Path(checkpoint))
 
 
+def _seeds(checkpoint: Path, spec: str | None) -> list[int] | None:
+    """``--seeds`` of ``checkpoint``: None (all its training seeds) or those of ``spec``,
+    which must be training seeds (ConfigError otherwise: never a validation or test seed)."""
+    if spec is None:
+        return None
+    from vgai_agent.zoo import read_config
+    from vgai_world.core.config import parse_index_list
+
+    try:
+        seeds = parse_index_list(spec, "seeds", "START:STOP, e.g. 0:5")
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+    train = TrainConfig.from_dict(read_config(checkpoint)["train"])
+    if outside := sorted(set(seeds) - set(training_seeds(train))):
+        raise ConfigError(f"--seeds {spec}: {outside[:5]} are not training seeds of "
+                          f"{checkpoint}; calibrate on the range seen in training only")
+    return seeds
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("checkpoints", type=Path, nargs="+", metavar="DIR",
                    help=f"checkpoint directories; each gets DIR/{BOUNDS_FILE}")
+    p.add_argument("--seeds", default=None, metavar="START:STOP",
+                   help="calibrate on these of each checkpoint's training seeds only (default: "
+                        "all of them; a vision episode renders 50 cameras a step)")
     p.add_argument("--margin", type=float, default=MARGIN,
                    help=f"fraction of each register's range added on either side "
                         f"(default {MARGIN})")
@@ -98,7 +120,7 @@ def main(argv: list[str] | None = None) -> int:
     for ckpt in args.checkpoints:
         t0 = time.perf_counter()
         try:
-            path = write_bounds(ckpt, margin=args.margin)
+            path = write_bounds(ckpt, _seeds(ckpt, args.seeds), margin=args.margin)
         except ConfigError as e:
             p.error(str(e))
         doc = json.loads(path.read_text())

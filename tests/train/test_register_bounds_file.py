@@ -103,11 +103,14 @@ def test_a_1e30_register_is_clipped_to_the_training_range(name, quiet_one_thread
     assert not np.allclose(plain_sent[STATE_LEN:], sent_lie[STATE_LEN:])  # unclipped: it acts
 
 
-def test_bad_margin_and_no_checkpoint_are_one_line_errors(tmp_path, capsys):
+def test_bad_margin_seeds_and_no_checkpoint_are_one_line_errors(tmp_path, capsys):
     with pytest.raises(SystemExit):
         bounds.main([str(tmp_path), "--margin", "-1"])
     with pytest.raises(SystemExit):
         bounds.main([str(tmp_path / "nothing")])
+    with pytest.raises(SystemExit):  # the test seeds are for reporting only
+        bounds.main([str(zoo.resolve("grnn-disk")), "--seeds", "1000:1020"])
     err = capsys.readouterr().err
     assert "--margin -1" in err and "no config.json" in err
+    assert "[1000, 1001, 1002, 1003, 1004] are not training seeds" in err
     assert "Traceback" not in err
