@@ -20,7 +20,10 @@ from vgai_world.core.config import ConfigError
 from vgai_world.runtime.security import access_control, run_principals
 from vgai_world.runtime.tls import (
     TlsIdentity,
+    _pem,
     apply_client_tls,
+    issue,
+    make_ca,
     read_tls_credentials,
     write_tls_secrets,
 )
@@ -220,6 +223,13 @@ def test_bad_tls_input_is_one_line_before_anything_starts(tmp_path):
     with pytest.raises(ConfigError, match="private key is not its certificate's"):
         read_tls_credentials(bad("mixed.pem", _blocks(files.credentials["viewer"])[0]
                                  + cert + ca))
+    # a certificate past its end (made by hand: the run's CA key is gone, so from a new CA)
+    ca_key, ca_cert = make_ca("r1")
+    old_key, old_cert = issue(ca_key, ca_cert, "world", days=1)
+    x509_old = _expired(ca_key, old_cert)
+    with pytest.raises(ConfigError, match="not now"):
+        read_tls_credentials(bad("expired.pem", (_pem(old_key) + _pem(x509_old)
+                                                  + _pem(ca_cert)).decode()))
     # through the commands: one line, exit 2, before any session opens
     port = free_port()
     r = _vgai("agent", "--run", "r1", "--ids", "0,1", "--connect", f"tls/127.0.0.1:{port}",
@@ -257,6 +267,23 @@ def test_bad_tls_input_is_one_line_before_anything_starts(tmp_path):
               str(tmp_path / "x"), "--tls", "--router-host", "not a host!")
     _one_line_error(r, "--router-host 'not a host!'")
     assert not (tmp_path / "x").exists()
+
+
+def _expired(ca_key, cert):
+    """``cert`` re-signed by ``ca_key`` with a validity that ended yesterday."""
+    import datetime
+
+    from cryptography import x509
+    from cryptography.hazmat.primitives import hashes
+
+    now = datetime.datetime.now(datetime.UTC)
+    b = (x509.CertificateBuilder().subject_name(cert.subject).issuer_name(cert.issuer)
+         .public_key(cert.public_key()).serial_number(x509.random_serial_number())
+         .not_valid_before(now - datetime.timedelta(days=3))
+         .not_valid_after(now - datetime.timedelta(days=1)))
+    for ext in cert.extensions:
+        b = b.add_extension(ext.value, critical=ext.critical)
+    return b.sign(ca_key, hashes.SHA256())
 
 
 def test_secure_init_tls_prints_paths_never_keys(tmp_path):

@@ -292,8 +292,10 @@ def add_endpoint_args(parser: argparse.ArgumentParser, default_mode: str) -> Non
                         "included (a router still starting); default: 30, but a refused "
                         f"connection (nothing listens) fails after {REFUSED_GRACE_S:g} s")
     g.add_argument("--credentials", type=Path, default=None, metavar="FILE",
-                   help="this process's USER:PASSWORD file for an access-controlled router "
-                        "(written by `vgai secure init` / `vgai swarm`; mode 0600)")
+                   help="this process's credentials for an access-controlled router, written "
+                        "by `vgai secure init` / `vgai swarm` (mode 0600): a USER:PASSWORD "
+                        "line, or with `--tls` its key, certificate and the run CA (PEM; "
+                        "then --connect tls/HOST:PORT)")
     add_shared_memory_arg(g)
 
 
