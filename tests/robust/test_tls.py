@@ -266,6 +266,9 @@ def test_bad_tls_input_is_one_line_before_anything_starts(tmp_path):
     r = _vgai("secure", "init", "--run", "r1", "--n", "4", "--hosts", "2", "--out",
               str(tmp_path / "x"), "--tls", "--router-host", "not a host!")
     _one_line_error(r, "--router-host 'not a host!'")
+    r = _vgai("secure", "init", "--run", "r1", "--n", "4", "--hosts", "2", "--out",
+              str(tmp_path / "x"), "--tls", "--ros2-domain", "3")
+    _one_line_error(r, "--tls with --ros2-domain: not supported yet")
     assert not (tmp_path / "x").exists()
 
 
