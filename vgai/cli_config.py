@@ -363,6 +363,59 @@ def controller_pairs(args: argparse.Namespace) -> list[tuple[str, Path | None]]:
     return pairs
 
 
+def add_defence_args(p: argparse.ArgumentParser) -> None:
+    """``--trim K`` and ``--clip-registers``, the one definition of the learned controllers'
+    defences against lying neighbours (issue 32; docs/RUNTIME.md, "Trust model") for every
+    command that flies one. Both off by default: every shipped number is without them.
+    ``defence_options`` checks them against the controllers and makes the ``make_controller``
+    options."""
+    g = p.add_argument_group("defences against lying neighbours (learned controllers only)")
+    g.add_argument("--trim", type=trim_count, default=0, metavar="K",
+                   help="trimmed neighbour aggregation: every sum over neighbours (the "
+                        "perfect-state features and the register fold) drops, per coordinate, "
+                        "the K largest and K smallest terms and takes |N_i| times the mean of "
+                        "the rest, so up to K liars per neighbourhood move it by at most the "
+                        "honest terms' spread (vgai_agent.aggregation; default 0: the plain "
+                        "sum)")
+    g.add_argument("--clip-registers", action=argparse.BooleanOptionalAction, default=False,
+                   help="clip each received message's learned registers into the "
+                        "checkpoint's register_bounds.json (the range its messages took on "
+                        "its training seeds), else into the architecture's bounds (default: "
+                        "off)")
+
+
+def trim_count(text: str) -> int:
+    """argparse type of ``--trim``: a whole number >= 0."""
+    v = integer(text)
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: give 0 (the plain sum) or how many "
+                                         f"extreme neighbour terms to drop at each end, e.g. 1")
+    return v
+
+
+def defence_options(args: argparse.Namespace, names: Sequence[str]) -> dict[str, Any]:
+    """The ``make_controller`` options of ``--trim`` / ``--clip-registers`` ({} when neither is
+    given), for the learned controllers among ``names`` (``is_learned``: a command building
+    several applies them to those only). ConfigError, naming the flags, when they are given
+    and no controller of ``names`` is learned: the defences act on a GNN's sums over
+    neighbours, which the others do not have."""
+    opts: dict[str, Any] = {}
+    if getattr(args, "trim", 0):
+        opts["trim"] = args.trim
+    if getattr(args, "clip_registers", False):
+        opts["clip_registers"] = True
+    from vgai_agent.registry import is_learned
+
+    if opts and not any(is_learned(n) for n in names):
+        flags = " ".join(f"--trim {v}" if k == "trim" else "--clip-registers"
+                         for k, v in opts.items())
+        raise ConfigError(f"{flags}: {', '.join(names)} is no learned controller; the "
+                          f"defences act on a GNN's sums over neighbours: fly dagnn, grnn, "
+                          f"vis-dagnn, vis-grnn or a shipped checkpoint, or drop {flags}")
+    return opts
+
+
+
 DEFAULT_FOXGLOVE_PORT = 8765
 """Foxglove's default WebSocket port (``foxglove_live.DEFAULT_PORT``, repeated here so that
 building a parser imports no recording module; a test keeps the two equal)."""

@@ -23,6 +23,8 @@ from vgai.cli_config import (
     add_config_args,
     add_config_file_args,
     add_controller_args,
+    add_defence_args,
+    defence_options,
     flock_config,
     positive_float,
     print_config,
@@ -49,6 +51,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         controller_help="a decentralized one, or ros2: the drones are flown by "
                                         "an external ROS 2 node's geometry_msgs/msg/Twist on "
                                         "/vgai/drone_<i>/cmd (docs/ROS2.md)")
+    add_defence_args(p)
     p.add_argument("--ros2-domain", type=int, default=0, metavar="ID",
                    help="--controller ros2: the commanding node's ROS_DOMAIN_ID (default 0)")
     p.add_argument("--ros2-stale", type=positive_float, default=None, metavar="SECONDS",
@@ -102,6 +105,7 @@ def run(args: argparse.Namespace) -> int:
     if args.print_config and not from_world:
         print_config(cfg)
         return 0
+    defences = defence_options(args, [args.controller])  # before a session opens
     auto = args.id == "auto"
     try:
         check_run(args.run)
@@ -143,7 +147,8 @@ def run(args: argparse.Namespace) -> int:
                 ctrl = _ros2_controller(session, args, cfg, ids, auto, stack)
             else:
                 resolve_controller_args(args, cfg.comm)  # the weights the world renders for
-                ctrl = make_controller(args.controller, cfg, checkpoint=args.checkpoint)
+                ctrl = make_controller(args.controller, cfg, checkpoint=args.checkpoint,
+                                       **defences)
             rc = _host(session, args, cfg, ctrl, ids, auto, stop)
     hold(args.exit_delay, stop)
     return rc

@@ -20,7 +20,9 @@ from vgai.cli_config import (
     add_config_args,
     add_config_file_args,
     add_controller_args,
+    add_defence_args,
     controller_pairs,
+    defence_options,
     field_choices,
     flock_config,
     parse_seeds,
@@ -28,7 +30,7 @@ from vgai.cli_config import (
     warn_smoke_test,
 )
 from vgai_agent import zoo
-from vgai_agent.registry import known_controllers, make_controller
+from vgai_agent.registry import is_learned, known_controllers, make_controller
 from vgai_train.cluster import add_cluster_args, cluster_from_args
 from vgai_train.evaluate import EvalSpec, evaluate, evaluate_tasks, format_table, to_json
 from vgai_world.core.config import ConfigError, FlockConfig
@@ -41,6 +43,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_controller_args(p, "centralized,local", many=True,
                         controller_help=f"known: {', '.join(known_controllers())}; all share "
                                         f"the same initial states")
+    add_defence_args(p)  # on every learned controller of the list
     p.add_argument("--seeds", type=parse_seeds, default=parse_seeds("0:20"),
                    help="START:STOP or a comma list (default 0:20: the seeds training draws "
                         "its episodes from, which a trained controller has seen; the held-out "
@@ -68,6 +71,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     pairs = controller_pairs(args)
+    defences = defence_options(args, [name for name, _ in pairs])
     cfg = flock_config(args, checkpoint=next((c for _, c in pairs if c is not None), None))
     if args.print_config:
         print_config(cfg)
@@ -75,7 +79,8 @@ def run(args: argparse.Namespace) -> int:
     cluster = cluster_from_args(args)
     controllers, specs = [], []
     for name, ckpt in pairs:
-        controllers.append(make_controller(name, cfg, checkpoint=ckpt))
+        controllers.append(make_controller(name, cfg, checkpoint=ckpt,
+                                           **(defences if is_learned(name) else {})))
         # a worker builds from the spec: the DIR itself, a shipped name resolved here
         specs.append((name, None if ckpt is None else str(zoo.resolve(ckpt).resolve())))
         warn_smoke_test(name, ckpt)
@@ -92,7 +97,8 @@ def run(args: argparse.Namespace) -> int:
     use_radio_scene(cfg.link_model.terrain.enabled, args.env)  # what blocks the radio
     if cluster.enabled:  # one task per seed; each worker builds what the spec names
         spec = EvalSpec(cfg.to_dict(), tuple(specs), args.env, args.degrade, args.images,
-                        args.threads, None if args.save is None else str(args.save.resolve()))
+                        args.threads, None if args.save is None else str(args.save.resolve()),
+                        learned_options=tuple(defences.items()))
         summaries = evaluate_tasks(spec, args.seeds, cluster)
     else:
         from vgai_train.checkpoint import image_sources  # torch: for vision or --images

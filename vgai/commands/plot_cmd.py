@@ -18,12 +18,14 @@ from vgai.cli_config import (
     add_config_args,
     add_config_file_args,
     add_controller_args,
+    add_defence_args,
     controller_pairs,
+    defence_options,
     flock_config,
     print_config,
     warn_smoke_test,
 )
-from vgai_agent.registry import known_controllers, make_controller
+from vgai_agent.registry import is_learned, known_controllers, make_controller
 from vgai_train.plotting import trajectory_snapshots
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.core.rollout import rollout
@@ -34,6 +36,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_controller_args(p, "local", many=True,
                         controller_help=f"known: {', '.join(known_controllers())}; one panel "
                                         f"each")
+    add_defence_args(p)  # on every learned controller of the list
     p.add_argument("--seed", type=int, default=1000, help="episode seed (default 1000, held out)")
     p.add_argument("--instants", default="0,10,50,100", help="steps to draw, comma list")
     p.add_argument("--out", type=Path, required=True, help="PNG path")
@@ -44,6 +47,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     pairs = controller_pairs(args)
+    defences = defence_options(args, [name for name, _ in pairs])
     cfg = flock_config(args, checkpoint=next((c for _, c in pairs if c is not None), None))
     if args.print_config:
         print_config(cfg)
@@ -54,7 +58,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--instants {args.instants}: steps in [0, {cfg.steps}]")
     panels = {}
     for name, ckpt in pairs:  # a learned name without a checkpoint: the shipped default
-        ctrl = make_controller(name, cfg, checkpoint=ckpt)
+        ctrl = make_controller(name, cfg, checkpoint=ckpt,
+                               **(defences if is_learned(name) else {}))
         warn_smoke_test(name, ckpt)
         images = None
         if ctrl.needs_images:

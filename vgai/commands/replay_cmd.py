@@ -25,7 +25,12 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-from vgai.cli_config import add_controller_args, non_negative_float
+from vgai.cli_config import (
+    add_controller_args,
+    add_defence_args,
+    defence_options,
+    non_negative_float,
+)
 from vgai_world.core.config import ConfigError, FlockConfig
 from vgai_world.runtime.command_line import vgai_command
 from vgai_world.runtime.processes import stop_all
@@ -58,6 +63,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         controller_help="--check: the spawned agents' (default: the recorded "
                                         "one, else local)",
                         checkpoint_help="default: the recorded one")
+    add_defence_args(p)  # --check: the spawned agents'; the recording does not hold them
     p.add_argument("--config", type=Path, default=None, metavar="JSON",
                    help="FlockConfig for the spawned agents if the recording has none")
     p.add_argument("--atol", type=non_negative_float, default=0.0,
@@ -178,6 +184,7 @@ def _check(args: argparse.Namespace) -> int:
     if not args.check:
         raise ConfigError("--replace world without --check has nothing to do; add --check")
     flock, controller, run, realtime = _recorded_setup(args)
+    defences = defence_options(args, [controller])
     as_run = args.as_run or f"{run}_check"[:64]
     port = None
     if args.agents == "spawn" and not args.listen and not args.connect:
@@ -194,6 +201,8 @@ def _check(args: argparse.Namespace) -> int:
             cmd = vgai_command("agent", run=as_run, ids=f"0:{flock['n']}", config=cfg_path,
                                controller=controller, quiet=True,
                                world_timeout=args.wait_timeout, checkpoint=args.checkpoint,
+                               trim=defences.get("trim"),
+                               clip_registers=defences.get("clip_registers"),
                                connect=list(connect),
                                # real-time agents skip steps: the check drives only those they
                                # acted on, which strict next-step agents would wait before

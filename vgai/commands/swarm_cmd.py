@@ -41,8 +41,10 @@ from vgai.cli_config import (
     add_config_args,
     add_config_file_args,
     add_controller_args,
+    add_defence_args,
     config_from_args,
     config_values,
+    defence_options,
     flock_config,
     non_negative_float,
     print_config,
@@ -77,6 +79,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         controller_help=f"{DEFAULT_CONTROLLER} is the shipped CNN + DAGNN, "
                                         f"best by validation cost, that flies from its camera "
                                         f"strips; the world serves images")
+    add_defence_args(p)  # the agent hosts and --check fly with them
     p.add_argument("--hosts", type=int, default=None,
                    help="agent-host processes (default: min(N, CPU cores)); each runs a block "
                         "of agents on one Zenoh session")
@@ -195,6 +198,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         c = doc["counters"]
         weights = f" ({doc['checkpoint']})" if doc.get("checkpoint") else ""
+        weights += "".join(f" {k}={v}" for k, v in doc["defences"].items())
         print(f"run {rcfg.run}: N={cfg.n} controller={args.controller}{weights} "
               f"steps={cfg.steps} seed={cfg.seed} hosts={hosts}")
         print(f"  cost {doc['cost']:.4f}   expert cost {doc['expert_cost']:.4f}   "
@@ -261,7 +265,8 @@ def _preflight(args: argparse.Namespace, cfg: FlockConfig, rcfg) -> None:
     check_run_size(cfg)
     from vgai_agent.registry import make_controller
 
-    ctrl = make_controller(args.controller, cfg, checkpoint=args.checkpoint)
+    ctrl = make_controller(args.controller, cfg, checkpoint=args.checkpoint,
+                           **defence_options(args, [args.controller]))
     if not getattr(ctrl, "decentralized", False) or not hasattr(ctrl, "agent_policy"):
         raise ConfigError(f"controller {args.controller!r} has no per-agent form; vgai swarm "
                           f"runs decentralized controllers only (local, dagnn, grnn, vis-*)")
@@ -328,6 +333,8 @@ def _commands(args: argparse.Namespace, cfg: FlockConfig, rcfg: RuntimeConfig, o
     profiled = getattr(args, "profile", False)
     cmds["agents"] = [vgai_command("agent", config=config, connect=ep, run=rcfg.run,
                                    controller=args.controller, checkpoint=args.checkpoint,
+                                   trim=args.trim or None,
+                                   clip_registers=args.clip_registers or None,
                                    verbose=verbose, quiet=not args.verbose or None,
                                    newest_only=rcfg.realtime or None,
                                    vectorize=None if getattr(args, "vectorize", True) else False,
@@ -396,6 +403,7 @@ def _report(args: argparse.Namespace, cfg: FlockConfig, out: Path, wall: float,
     expert = rollout(cfg, CentralizedController.from_config(cfg), seed=cfg.seed)
     doc = {"controller": args.controller,
            "checkpoint": None if args.checkpoint is None else str(args.checkpoint),
+           "defences": defence_options(args, [args.controller]),
            "n": cfg.n, "steps": cfg.steps, "seed": cfg.seed,
            "run": summary["runtime"]["run"], "cost": traj.cost, "expert_cost": expert.cost,
            "normalized_cost": traj.cost / expert.cost if expert.cost > 0 else float("nan"),
@@ -414,7 +422,8 @@ def _report(args: argparse.Namespace, cfg: FlockConfig, out: Path, wall: float,
         from vgai_agent.registry import make_controller
         from vgai_train.evaluate import torch_threads
 
-        ctrl = make_controller(args.controller, cfg, checkpoint=args.checkpoint)
+        ctrl = make_controller(args.controller, cfg, checkpoint=args.checkpoint,
+                               **doc["defences"])
         images = None
         if ctrl.needs_images:
             from vgai_train.checkpoint import make_images
