@@ -1,21 +1,27 @@
-"""``LinkModelConfig`` (every link model's section, all off by default) and
-``LinkModel.fates_edges``: one ``LinkCode`` per link of the step's graph (``EdgeFates``, O(E)),
-the one call the Radio makes per step; ``fates`` is its dense (N, N) form for small N.
+"""``LinkModelConfig`` (the ``link_model`` sections of every impairment and link backend, all off
+by default) and ``LinkModel.fates_edges``: one ``LinkCode`` per link of the step's graph
+(``EdgeFates``, O(E)), the one call the Radio makes per step; ``fates`` is its dense (N, N) form
+for small N. The impairments and backends are registry entries (``impairments``), written to
+``contract``; this module runs them.
 
 ``fates_edges(positions at t, t, seed, sizes, edges, sent, passed)`` decides, for the frames
-senders sent at t-1 over each link of ``edges`` (an ``EdgeList``; pairs off it are NO_LINK), in
-this order (the first cause wins, as ``LinkCode`` lists):
+senders sent at t-1 over each link of ``edges`` (an ``EdgeList``, the topology's graph; pairs off
+it are NO_LINK), by running the enabled impairments stage by stage (``contract.STAGES``: budget,
+reach, radios, contention, delay), in this order of causes (the first cause wins, as
+``LinkCode`` lists):
 
 1. NO_LINK: not in ``edges`` (the graph of ``FlockConfig.comm``), or beyond the path-loss
-   cut-off;
-2. SENDER_DOWN / SILENT: j's radio is off at t-1 (failure schedule) / j sent nothing;
-3. RECEIVER_DOWN: i's radio is off at t-1;
-4. COLLIDED: shared-medium contention among the frames on the air;
-5. LOST: ``passed`` (the existing ``--loss`` draw) is False, or the path-loss PER draw fails;
-6. IN_FLIGHT if the link's delay d > 1, else DELIVERED.
+   cut-off (reach);
+2. SENDER_DOWN / SILENT: j's radio is off at t-1 (radios: the failure schedule) / j sent
+   nothing;
+3. RECEIVER_DOWN: i's radio is off at t-1 (radios);
+4. COLLIDED: shared-medium contention among the frames on the air (contention);
+5. LOST: ``passed`` (the existing ``--loss`` draw) is False, or a loss draw failed (reach's
+   path-loss PER, contention's MAC drops);
+6. IN_FLIGHT if the link's delay d > 1 (delay, plus contention's queueing), else DELIVERED.
 
-With ``ns3`` on (``ns3/``), ns-3 decides 4-6 instead of the medium, path loss and delay models:
-COLLIDED, LOST, DELIVERED in one step, or IN_FLIGHT with the delay ns-3 gives later
+With a link backend on (``ns3``, ``ns3/``), it decides 4-6 instead of the medium, path loss and
+delay models: COLLIDED, LOST, DELIVERED in one step, or IN_FLIGHT with the delay it gives later
 (``LinkModel.late``); 1-3 and ``passed`` apply as before.
 
 With every section off, the result equals the current Radio's status (budget 0): NO_LINK,
@@ -32,29 +38,38 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from vgai_world.core.constants import ALTITUDE
 from vgai_world.core.edges import EdgeList
 from vgai_world.core.fields import ConfigError, check_field_types, known_fields
 from vgai_world.core.links.codes import LinkCode
-from vgai_world.core.links.delay import DelayConfig, link_delays_of
-from vgai_world.core.links.failures import FailureConfig, FailureSchedule
-from vgai_world.core.links.medium import Medium, MediumConfig
+from vgai_world.core.links.contract import STAGE_WORDS, STAGES, FateStep
+from vgai_world.core.links.delay import DelayConfig
+from vgai_world.core.links.failures import FailureConfig
+from vgai_world.core.links.impairments import BACKENDS, IMPAIRMENTS, sections
+from vgai_world.core.links.medium import MediumConfig
 from vgai_world.core.links.ns3.config import Ns3Config
-
-if TYPE_CHECKING:
-    from vgai_world.core.links.ns3.backend import LateArrivals, Ns3Fates, Ns3Radio
-    from vgai_world.core.links.terrain import SceneBlockage
-from vgai_world.core.links.pathloss import PathLoss, PathLossConfig
+from vgai_world.core.links.pathloss import PathLossConfig
 from vgai_world.core.links.terrain import TerrainConfig
 
-_SECTIONS: dict[str, type] = {"pathloss": PathLossConfig, "medium": MediumConfig,
-                              "delay": DelayConfig, "failures": FailureConfig,
-                              "terrain": TerrainConfig}
+if TYPE_CHECKING:
+    from vgai_world.core.links.contract import BackendFates, LateArrivals, LinkBackend
+    from vgai_world.core.links.failures import FailureSchedule
+    from vgai_world.core.links.medium import Medium
+    from vgai_world.core.links.pathloss import PathLoss
+    from vgai_world.core.links.terrain import SceneBlockage
+
+_FIELD_SECTIONS = ("pathloss", "medium", "delay", "failures", "ns3", "terrain")
+"""The built-in sections, typed fields of ``LinkModelConfig`` (a registered impairment's or
+backend's section beyond them lives in ``LinkModelConfig.added``)."""
+_ALWAYS_WRITTEN = ("pathloss", "medium", "delay", "failures")
+"""Sections ``to_dict`` writes even while off: the ones configs had before any other, so those
+configs stay byte-identical; every later section is written only while on."""
 
 
 @dataclass
 class LinkModelConfig:
-    """The radio's link models; every section is off by default (current behaviour)."""
+    """The radio's link model (``FlockConfig.link_model``, ``--link-model``): its impairments'
+    and backend's sections (``impairments.IMPAIRMENTS``, ``BACKENDS``), every one off by
+    default (the paper's radio). Any registered section is an attribute (``cfg.NAME``)."""
 
     bitrate_bps: float = 2e6
     """Air bit rate R_b in bit/s (2 Mbit/s: the nRF24L01+'s fastest mode); sets Eb/N0 for path
@@ -74,6 +89,26 @@ class LinkModelConfig:
     """The radio simulated by ns-3 (``ns3/``): in place of path loss, medium and delays."""
     terrain: TerrainConfig = field(default_factory=TerrainConfig)
     """Links the scene blocks pay a diffraction loss (``terrain.py``), in path loss or ns-3."""
+    added: dict[str, Any] = field(default_factory=dict)
+    """The sections of impairments and backends registered beyond the built-in ones, by name
+    (``register_impairment``); a registered section not here is at its defaults (off)."""
+
+    def __getattr__(self, name: str) -> Any:
+        # a registered section beyond the fields: given (``added``) or at its defaults
+        if not name.startswith("__"):
+            added = self.__dict__.get("added") or {}
+            if name in added:
+                return added[name]
+            cls = sections().get(name)
+            if cls is not None:
+                return cls()
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    def section(self, name: str) -> Any:
+        """The section of the impairment or backend ``name`` (KeyError: none registered)."""
+        if name not in _FIELD_SECTIONS and name not in sections():
+            raise KeyError(f"no link-model section {name!r}; known: {sorted(sections())}")
+        return getattr(self, name)
 
     def __post_init__(self) -> None:
         check_field_types(self, "link_model.")
@@ -82,50 +117,74 @@ class LinkModelConfig:
                               "bit/s (2e6 for 2 Mbit/s)")
         if not isinstance(self.overhead_bytes, int) or self.overhead_bytes < 0:
             raise ConfigError(f"overhead_bytes={self.overhead_bytes!r}: use an integer >= 0")
-        for name, cls in {**_SECTIONS, "ns3": Ns3Config}.items():
-            if not isinstance(getattr(self, name), cls):
+        strays = sorted(set(self.added) - (set(sections()) - set(_FIELD_SECTIONS)))
+        if strays:
+            raise ConfigError(f"link_model.added {strays}: not the section of a registered "
+                              "impairment or backend beyond the built-in ones")
+        for name, cls in sections().items():
+            if not isinstance(self.section(name), cls):
                 raise ConfigError(f"{name}: expected a {cls.__name__}; build it with "
                                   f"LinkModelConfig.from_dict")
-        if self.terrain.enabled and not (self.pathloss.enabled or self.ns3.enabled):
-            raise ConfigError("terrain is on without a link budget: turn on pathloss or ns3, "
-                              "whose received power the blocking loss lowers")
-        if self.ns3.enabled:
-            clash = [s for s in ("pathloss", "medium", "delay") if getattr(self, s).enabled]
+        for name, imp in IMPAIRMENTS.items():
+            if imp.check is not None and self.section(name).enabled:
+                imp.check(self.section(name), self)  # terrain: needs a link budget
+        on = [name for name in BACKENDS if self.section(name).enabled]
+        if len(on) > 1:
+            raise ConfigError(f"link backends {', '.join(on)} are on: one radio at a time")
+        for name in on:
+            backend = BACKENDS[name]
+            clash = [s for s, imp in IMPAIRMENTS.items()
+                     if imp.stage in backend.replaces and self.section(s).enabled]
             if clash:
-                raise ConfigError(f"ns3 is on with {', '.join(clash)}: ns-3 models path loss, "
-                                  "the medium and delays itself; turn those off (delay.max_steps "
-                                  "and delay.inbox still apply)")
+                words = [STAGE_WORDS[s] for s in STAGES if s in backend.replaces]
+                what = ", ".join(words[:-1]) + " and " + words[-1] if len(words) > 1 else words[0]
+                raise ConfigError(f"{name} is on with {', '.join(clash)}: {backend.label} "
+                                  f"models {what} itself; turn those off (delay.max_steps and "
+                                  "delay.inbox still apply)")
 
     @property
     def enabled(self) -> bool:
-        """True if any model is on (else ``fates`` reproduces the current radio)."""
-        return (self.pathloss.enabled or self.medium.enabled or self.delay.enabled
-                or self.failures.enabled or self.ns3.enabled)
+        """True if any section is on (else ``fates`` reproduces the current radio)."""
+        return any(self.section(name).enabled for name in sections())
 
     @property
     def delays(self) -> bool:
-        """True if frames may take more than one step (delays on, or queues: ns-3's, csma's)."""
-        return self.delay.enabled or self.ns3.enabled or (self.medium.enabled
-                                                          and self.medium.mac == "csma")
+        """True if frames may take more than one step (delays on, or queues: a backend's,
+        csma's)."""
+        return (any(imp.delays(self.section(name)) for name, imp in IMPAIRMENTS.items()
+                    if imp.delays is not None)
+                or any(self.section(name).enabled for name in BACKENDS))
 
     def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict: the scalars, then each section (``_ALWAYS_WRITTEN`` always, every
+        other one only while on), by its own ``to_dict`` where it has one."""
         out = dataclasses.asdict(self)
-        out["failures"] = self.failures.to_dict()
-        for name in ("ns3", "terrain"):  # configs written before these stay byte-identical
-            if not getattr(self, name).enabled:
-                del out[name]
+        del out["added"]
+        for name in sections():
+            sec = self.section(name)
+            if name not in _ALWAYS_WRITTEN and not sec.enabled:
+                out.pop(name, None)
+            else:
+                out[name] = sec.to_dict() if hasattr(sec, "to_dict") else dataclasses.asdict(sec)
         return out
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> LinkModelConfig:
         """Build from a (JSON) dict, rejecting unknown keys at every level."""
-        data = dict(known_fields(cls, data, "link model"))
-        for name, sec in _SECTIONS.items():
-            if name in data and isinstance(data[name], dict):
-                data[name] = sec(**known_fields(sec, data[name], f"link model {name}"))
-        if isinstance(data.get("ns3"), dict):
-            data["ns3"] = Ns3Config.from_dict(data["ns3"])
-        return cls(**data)
+        secs = sections()
+        known = {f.name for f in dataclasses.fields(cls)} - {"added"} | set(secs)
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ConfigError(f"unknown link model keys {unknown}; known keys are "
+                              f"{sorted(known)}")
+        data, added = dict(data), {}
+        for name, sec in secs.items():
+            if isinstance(data.get(name), dict):
+                data[name] = (sec.from_dict(data[name]) if hasattr(sec, "from_dict") else
+                              sec(**known_fields(sec, data[name], f"link model {name}")))
+            if name in data and name not in _FIELD_SECTIONS:
+                added[name] = data.pop(name)
+        return cls(**data, added=added)
 
 
 @dataclass
@@ -158,8 +217,9 @@ class EdgeFates:
     delay: np.ndarray = field(repr=False)
     """(E,) int64 steps from sending to arrival where the frame got through, else 0; 0 also
     for an ns-3 IN_FLIGHT frame, whose delay ns-3 decides later (``LinkModel.late``)."""
-    radio: Ns3Fates | None = field(default=None, repr=False)
-    """ns-3's per-link detail (drop reason, rx power, SNR) when the ns-3 backend decided."""
+    radio: BackendFates | None = field(default=None, repr=False)
+    """The link backend's per-link detail when one decided (ns-3's ``Ns3Fates``: drop
+    reason, rx power, SNR)."""
 
     @property
     def through(self) -> np.ndarray:
@@ -173,38 +233,58 @@ class EdgeFates:
 
 
 class LinkModel:
-    """The configured link models for a team of ``n`` with step ``ts`` seconds."""
+    """The configured link model for a team of ``n`` with step ``ts`` seconds: every registered
+    impairment's model (built also while off: the failure schedule answers ``acts``), and the
+    link backend once a step needs it."""
 
     def __init__(self, cfg: LinkModelConfig, n: int, ts: float) -> None:
         self.cfg, self.n, self.ts = cfg, n, ts
-        self.pathloss = PathLoss(cfg.pathloss, cfg.bitrate_bps, cfg.overhead_bytes)
-        self.medium = Medium(cfg.medium, cfg.bitrate_bps, cfg.overhead_bytes, ts, n)
-        self.schedule = FailureSchedule(cfg.failures, n)
-        self._ns3: Ns3Radio | None = None
-        self.scene: SceneBlockage | None = None
-        """What blocks the radio (``terrain``): set by the driver that has the scene."""
+        self.models: dict[str, Any] = {name: imp.model(cfg.section(name), cfg, n, ts)
+                                       for name, imp in IMPAIRMENTS.items()}
+        """Each impairment's model by section name (``Impairment.build``)."""
+        self._stages = {stage: [(imp.apply, self.models[name])
+                                for name, imp in IMPAIRMENTS.items()
+                                if imp.stage == stage and cfg.section(name).enabled]
+                        for stage in STAGES}
+        self._backend_of = next((b for name, b in BACKENDS.items() if cfg.section(name).enabled),
+                                None)
+        self._backend: LinkBackend | None = None
+
+    @property
+    def pathloss(self) -> PathLoss:
+        return self.models["pathloss"]
+
+    @property
+    def medium(self) -> Medium:
+        return self.models["medium"]
+
+    @property
+    def schedule(self) -> FailureSchedule:
+        """The failure schedule (who sends, hears and acts when)."""
+        return self.models["failures"]
+
+    @property
+    def scene(self) -> SceneBlockage | None:
+        """What blocks the radio (``terrain``): set by the driver that has the scene; None:
+        the process's (``terrain.get_scene``)."""
+        return self.models["terrain"].scene
+
+    @scene.setter
+    def scene(self, scene: SceneBlockage | None) -> None:
+        self.models["terrain"].scene = scene
 
     def reset(self) -> None:
-        """Start a new episode: the ns-3 backend's simulation and the csma queues start again."""
-        self._ns3 = None
-        self.medium.reset()
-
-    def _terrain_db(self, pos: np.ndarray, edges: EdgeList) -> np.ndarray:
-        """(E,) dB of blocking loss per link from the scene, at the flight altitude."""
-        from vgai_world.core.links.terrain import get_scene
-
-        scene = self.scene if self.scene is not None else get_scene()
-        if scene is None:
-            raise ConfigError("link_model.terrain needs the scene: fly with --env mountain "
-                              "(vgai eval, vgai world), or give the driver a SceneBlockage")
-        xyz = np.column_stack([pos, np.full(len(pos), ALTITUDE)])
-        freq = self.cfg.ns3.radio.frequency_hz if self.cfg.ns3.enabled else None
-        return scene.extra_loss_db(xyz, edges.recv, edges.send, self.cfg.terrain, freq)
+        """Start a new episode: the backend's simulation and every model with a ``reset`` (the
+        csma queues) start again."""
+        self._backend = None
+        for model in self.models.values():
+            if callable(getattr(model, "reset", None)):
+                model.reset()
 
     def late(self, t: int) -> LateArrivals | None:
-        """The frames an earlier step left IN_FLIGHT that reached their receivers by t (the ns-3
-        backend only; call after ``fates_edges`` at t); None without ns-3."""
-        return self._ns3.late(t) if self._ns3 is not None else None
+        """The frames an earlier step left IN_FLIGHT that reached their receivers by t (a link
+        backend only; call after ``fates_edges`` at t); None without one."""
+        return self._backend.late(t) if self._backend is not None else None
 
     def acts(self, i: int, t: int) -> bool:
         """Whether the world applies agent i's action of step t."""
@@ -246,65 +326,52 @@ class LinkModel:
                              f"agents; got {pos.shape}, {sizes.shape}, {edges.n}")
         sent = np.ones(n, dtype=bool) if sent is None else np.asarray(sent, dtype=bool)
         recv, send = edges.recv, edges.send
-        link = np.ones(e, dtype=bool)
-        ok = link.copy() if passed is None else np.asarray(passed, dtype=bool).copy()
+        ok = np.ones(e, dtype=bool) if passed is None else np.asarray(passed, dtype=bool).copy()
         if ok.shape != (e,):
             raise ValueError(f"fates: passed of shape {ok.shape} for {e} edges")
-        extra = self._terrain_db(pos, edges) if self.cfg.terrain.enabled else None
-        if self.cfg.pathloss.enabled:
-            in_range, pl_ok = self.pathloss.passes_edges(pos, t, seed, sizes, edges, extra)
-            link, ok = in_range, ok & pl_ok
-        tx = self.schedule.transmitting(t - 1, pos)
-        rx = self.schedule.receiving(t - 1, pos)
-        on_air = sent & tx
+        step = FateStep(pos, t, seed, sizes, edges, sent, ok, self.cfg.delay.max_steps)
+        for stage in ("budget", "reach", "radios"):
+            self._run(stage, step)
+        link, tx, rx = step.link, step.tx, step.rx
+        step.on_air = sent & tx
         status = np.full(e, LinkCode.NO_LINK, dtype=np.uint8)
         status[link] = LinkCode.DELIVERED
-        rest = link & on_air[send] & rx[recv]  # still undecided after steps 1-3
+        step.rest = link & step.on_air[send] & rx[recv]  # still undecided after causes 1-3
         detail = None
-        if self.cfg.ns3.enabled:
-            if self._ns3 is None or t == 0:
-                from vgai_world.core.links.ns3.backend import Ns3Radio  # imports ns-3
-
-                self._ns3 = Ns3Radio(self.cfg.ns3, n, self.ts, seed, self.cfg.delay.max_steps)
-            detail = self._ns3.step(t, pos, on_air, sizes, edges, extra)
-            hit = rest & (detail.code == LinkCode.COLLIDED)
-            status[hit] = LinkCode.COLLIDED
-            rest &= ~hit
-            ok &= detail.code != LinkCode.LOST
-        late = None
-        if self.cfg.medium.enabled:
-            heard = edges if link.all() else edges.select(link)
-            hit = np.zeros(e, dtype=bool)
-            if self.medium.csma is not None:
-                if t == 0:
-                    self.medium.reset()
-                late = np.ones(e, dtype=np.int64)
-                expired = np.zeros(e, dtype=bool)
-                hit[link], late[link], expired[link] = self.medium.csma_edges(
-                    pos, t, seed, on_air, sizes, heard, self.cfg.delay.max_steps)
-                ok &= ~expired  # its MAC dropped it: too late to send
-            else:
-                hit[link] = self.medium.collided_edges(pos, t, seed, on_air, sizes, heard)
-            status[rest & hit] = LinkCode.COLLIDED
-            rest &= ~hit
-        status[rest & ~ok] = LinkCode.LOST
-        rest &= ok
-        delay = np.zeros(e, dtype=np.int64)
+        if self._backend_of is not None:  # it decides its stages: their impairments are off
+            if self._backend is None or t == 0:
+                self._backend = self._backend_of.build(self.cfg.section(self._backend_of.name),
+                                                       n, self.ts, seed, step.max_steps)
+            detail = self._backend.step(t, pos, step.on_air, sizes, edges, step.extra_db)
+            step.collided |= detail.code == LinkCode.COLLIDED
+            step.ok &= detail.code != LinkCode.LOST
+        self._run("contention", step)
+        rest = step.rest
+        status[rest & step.collided] = LinkCode.COLLIDED
+        rest &= ~step.collided
+        status[rest & ~step.ok] = LinkCode.LOST
+        rest &= step.ok
         if detail is not None:
             flying = rest & (detail.code == LinkCode.IN_FLIGHT)
             status[flying] = LinkCode.IN_FLIGHT
-            delay[rest & ~flying] = 1
+            step.delay[rest & ~flying] = 1
         else:
-            delay[rest] = link_delays_of(self.cfg.delay, pos, t, seed, recv[rest], send[rest])
-            if late is not None:  # csma: the steps the frame waited in its queue and backoff
-                delay[rest] = np.minimum(delay[rest] + late[rest] - 1,
-                                         max(self.cfg.delay.max_steps, 1))
-            status[rest & (delay > 1)] = LinkCode.IN_FLIGHT
+            step.delay[rest] = 1
+            self._run("delay", step)
+            if step.queued is not None:  # the steps the frame waited in its queue and backoff
+                step.delay[rest] = np.minimum(step.delay[rest] + step.queued[rest] - 1,
+                                              max(step.max_steps, 1))
+            status[rest & (step.delay > 1)] = LinkCode.IN_FLIGHT
         # causes 1-3 last, so each overwrites the later ones: the first cause wins
         status[link & ~rx[recv]] = LinkCode.RECEIVER_DOWN
         status[link & ~sent[send]] = LinkCode.SILENT
         status[link & ~tx[send]] = LinkCode.SENDER_DOWN
-        return EdgeFates(t, edges, status, delay, detail)
+        return EdgeFates(t, edges, status, step.delay, detail)
+
+    def _run(self, stage: str, step: FateStep) -> None:
+        """The enabled impairments of ``stage``, in the order they were registered."""
+        for apply, model in self._stages[stage]:
+            apply(model, step)
 
 
 def link_fates(cfg: LinkModelConfig, positions: np.ndarray, t: int, seed: int,

@@ -1,4 +1,5 @@
-"""``Ns3Radio``: one run's radio simulated by ns-3, stepped by the Radio once per vgai step.
+"""``Ns3Radio``: one run's radio simulated by ns-3, stepped by the Radio once per vgai step; a
+link backend (``links.contract.LinkBackend``, registered as ``ns3`` in ``links.impairments``).
 
 Timing contract (docs/RUNTIME.md, "ns-3 link backend"). At relay step t the Radio holds the
 frames of step s = t - 1. ``step`` puts sender j's frame on the air at s T_s + o_j, with o_j
@@ -36,6 +37,7 @@ from vgai_world.core.constants import ALTITUDE
 from vgai_world.core.edges import EdgeList
 from vgai_world.core.fields import ConfigError
 from vgai_world.core.hashing import link_uniform
+from vgai_world.core.links.contract import LateArrivals, LinkBackend
 from vgai_world.core.links.ns3.config import Ns3Config
 
 log = logging.getLogger(__name__)
@@ -60,18 +62,6 @@ class Ns3Fates:
     """(E,) float32 received power in dBm (wifi, frames received), else NaN."""
     snr_db: np.ndarray
     """(E,) float32 SNR (wifi) or SINR (802.15.4) in dB of a received frame, else NaN."""
-
-
-@dataclass(frozen=True)
-class LateArrivals:
-    """Frames decided IN_FLIGHT earlier that reached their receiver in the last step."""
-
-    recv: np.ndarray
-    send: np.ndarray
-    t_sent: np.ndarray
-    """(M,) int64 each: receiver, sender and the step the frame was sent at."""
-    lost: int
-    """IN_FLIGHT frames that ended lost or collided, or were too late to use (> max_steps)."""
 
 
 def load_ns3() -> tuple[Any, Any]:
@@ -110,8 +100,9 @@ def _quiet_stderr():  # noqa: ANN202
         os.close(fd)
 
 
-class Ns3Radio:
-    """ns-3 nodes for a team of ``n``, stepped once per vgai step (see the module docstring)."""
+class Ns3Radio(LinkBackend):
+    """ns-3 nodes for a team of ``n``, stepped once per vgai step (see the module docstring):
+    the ``LinkBackend`` contract, its fates an ``Ns3Fates``."""
 
     def __init__(self, cfg: Ns3Config, n: int, ts: float, seed: int, max_steps: int) -> None:
         ns, kernel = load_ns3()
