@@ -228,9 +228,6 @@ TABLES: dict[str, Table] = {t.name: t for t in (
 )}
 
 
-
-
-
 def register_table(table: Table) -> None:
     """Add (or replace) a table; its name is then a ``vgai experiment`` (and
     ``scripts/splice_rows.py``) argument. Register before the command's parser is built."""
