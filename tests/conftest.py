@@ -33,6 +33,21 @@ def ci_run(tmp_path_factory) -> Path:
 
 
 @pytest.fixture
+def quiet_one_thread() -> Iterator[None]:
+    """Torch on one thread, as every agent process runs it (a learned controller's float32
+    bits depend on it), and the learned controllers' trained-elsewhere warnings silenced."""
+    import logging
+
+    import torch
+
+    logging.getLogger("vgai_agent.learned").setLevel(logging.ERROR)
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+@pytest.fixture
 def toy_module(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
                ) -> Iterator[Callable[[str, str], ModuleType]]:
     """``load(name, source)``: write ``source`` to ``tmp_path/<name>.py`` and import it, as a

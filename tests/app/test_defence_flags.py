@@ -7,7 +7,6 @@ the controllers that fly: ``vgai eval`` (in-process and a worker's ``EvalSpec``)
 from __future__ import annotations
 
 import json
-import logging
 import os
 import subprocess
 import sys
@@ -16,7 +15,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 
 from vgai.cli import COMMANDS, build_parser, main
 from vgai_agent.registry import make_controller
@@ -32,15 +30,6 @@ def vgai(*argv: str, timeout: float = 300) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     return subprocess.run([sys.executable, "-m", "vgai", *argv], cwd=ROOT, env=env,
                           capture_output=True, text=True, timeout=timeout)
-
-
-@pytest.fixture
-def quiet_one_thread():
-    logging.getLogger("vgai_agent.learned").setLevel(logging.ERROR)
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 def test_exactly_the_commands_that_fly_a_controller_take_the_defences():

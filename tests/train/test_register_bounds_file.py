@@ -6,12 +6,10 @@ clips a received 1e30 register to it."""
 from __future__ import annotations
 
 import json
-import logging
 import shutil
 
 import numpy as np
 import pytest
-import torch
 
 from vgai.cli import main
 from vgai_agent import zoo
@@ -21,15 +19,6 @@ from vgai_agent.registry import make_controller
 from vgai_train import bounds
 from vgai_world.core.config import FlockConfig
 from vgai_world.core.controller import AgentObs, Message
-
-
-@pytest.fixture
-def quiet_one_thread():
-    logging.getLogger("vgai_agent.learned").setLevel(logging.ERROR)
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 def test_training_seeds_are_every_rounds_and_below_the_evaluation_seeds():
