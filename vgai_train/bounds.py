@@ -3,15 +3,17 @@ its training episodes (issue 32: "for learned features, bound the values to the 
 training"; ``vgai_agent.register_bounds``).
 
     .venv/bin/python -m vgai_train.bounds checkpoints/grnn-disk checkpoints/dagnn-disk
+    .venv/bin/python -m vgai_train.bounds checkpoints/vis-grnn-disk   # its first 3 seeds
 
 For each checkpoint DIR (a ``vgai train`` output or a shipped one): the controller its
 model.pt + config.json hold, rolled out in-process in its training flock config on its training
 seeds (``data.round_seeds`` of every round: ``data_seed`` .. ``data_seed + n_expert + rounds *
-n_dagger``, never the validation or test seeds), vision controllers on the strips they were
-trained on; per register the min and max of what the team sent, widened by ``MARGIN`` of each
-register's range on either side, and tightened by the architecture's bound (tanh taps). The
-trainer calls ``write_bounds`` when a run finishes. A receiver applies the file only when asked
-(``clip_registers=True``, ``vgai eval/swarm/agent --clip-registers``).
+n_dagger``, never the validation or test seeds; a vision controller's first ``VISION_SEEDS``,
+on the strips it was trained on); per register the min and max of what the team sent,
+widened by ``MARGIN`` of each register's range on either side, and tightened by the
+architecture's bound (tanh taps). The trainer calls ``write_bounds`` when a run finishes. A
+receiver applies the file only when asked (``clip_registers=True``, ``--clip-registers`` of
+``vgai eval/plot/swarm/agent/replay``).
 
 The learner's own episodes stand in for the training data: a DAgger run trains on states the
 learner visited under a mixture with the expert, and a shipped checkpoint keeps no data/.
@@ -42,16 +44,29 @@ unseen initial states goes a little past what 20 training episodes showed, and c
 there would change honest runs. Chosen a priori, not on any evaluation seed."""
 
 
+VISION_SEEDS = 3
+"""How many of its first training seeds a vision controller is calibrated on by default: each
+episode renders 50 cameras a step (~30 s on two busy cores), so all 20 would add ~10 min to a
+~20 min training run; a perfect-state one takes all of them (~0.1-1 s an episode)."""
+
+
 def training_seeds(train: TrainConfig) -> list[int]:
     """Every episode seed a run with ``train`` trained on, in order (all DAgger rounds)."""
     return [s for rnd in range(train.rounds + 1)
             for s in round_seeds(train.data_seed, train.n_expert, train.n_dagger, rnd)]
 
 
+def calibration_seeds(train: TrainConfig) -> list[int]:
+    """The training seeds ``bounds_of`` calibrates on by default: all of them, the first
+    ``VISION_SEEDS`` for a vision controller."""
+    seeds = training_seeds(train)
+    return seeds[:VISION_SEEDS] if train.vision else seeds
+
+
 def bounds_of(checkpoint: Path, seeds: Sequence[int] | None = None, margin: float = MARGIN
               ) -> RegisterBounds:
     """The calibrated ``RegisterBounds`` of ``checkpoint`` (module docstring); ``seeds``
-    default to its training seeds. ConfigError for a directory that is no checkpoint."""
+    default to ``calibration_seeds``. ConfigError for a directory that is no checkpoint."""
     from vgai_agent.learned import learned_controller
     from vgai_agent.register_bounds import architectural_bounds
     from vgai_agent.zoo import read_config
@@ -60,7 +75,7 @@ def bounds_of(checkpoint: Path, seeds: Sequence[int] | None = None, margin: floa
     meta = read_config(checkpoint)
     train = TrainConfig.from_dict(meta["train"])
     flock = FlockConfig.from_dict({k: v for k, v in meta["flock"].items() if k != "seed"})
-    seeds = training_seeds(train) if seeds is None else list(seeds)
+    seeds = calibration_seeds(train) if seeds is None else list(seeds)
     ctrl = learned_controller(train.arch, flock, checkpoint)
     images = None
     if ctrl.needs_images:
@@ -106,8 +121,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("checkpoints", type=Path, nargs="+", metavar="DIR",
                    help=f"checkpoint directories; each gets DIR/{BOUNDS_FILE}")
     p.add_argument("--seeds", default=None, metavar="START:STOP",
-                   help="calibrate on these of each checkpoint's training seeds only (default: "
-                        "all of them; a vision episode renders 50 cameras a step)")
+                   help=f"calibrate on these of each checkpoint's training seeds only (default: "
+                        f"all of them, a vision controller's first {VISION_SEEDS}: a vision "
+                        f"episode renders 50 cameras a step)")
     p.add_argument("--margin", type=float, default=MARGIN,
                    help=f"fraction of each register's range added on either side "
                         f"(default {MARGIN})")

@@ -33,7 +33,7 @@ from vgai_agent.models.gnn import DAGNN, delayed_aggregation
 from vgai_agent.models.policy import FlockPolicy, build_policy, cpu_flags, stack_window
 from vgai_train import ddp
 from vgai_train.augment import augment_strips, parse_kinds
-from vgai_train.bounds import training_seeds, write_bounds
+from vgai_train.bounds import write_bounds
 from vgai_train.cluster import Cluster, ray_runtime
 from vgai_train.config import TrainConfig
 from vgai_train.data import Dataset, build_dataset, episode_path, generate_round, round_seeds
@@ -354,7 +354,7 @@ def _rounds(out: Path, flock: FlockConfig, train: TrainConfig, meta: dict[str, A
         torch.save(st.policy.state_dict(), out / "model.pt")
         _write_curve(out, st.curve)
         # the range its messages take on its training seeds, for --clip-registers (issue 32)
-        write_bounds(out, training_seeds(train))
+        write_bounds(out)  # its training seeds (bounds.calibration_seeds)
     ddp.barrier(ranks)  # nobody leaves (and reads model.pt) before rank 0 wrote it
     return {"wall_s": st.wall, "curve": st.curve, "meta": meta, "rank": ranks.rank}
 

@@ -28,6 +28,9 @@ def test_training_seeds_are_every_rounds_and_below_the_evaluation_seeds():
     seeds = bounds.training_seeds(train)
     assert seeds == list(range(train.data_seed, train.data_seed + train.total_trajectories))
     assert max(seeds) < 900  # neither the validation (900:920) nor the test seeds (1000:1020)
+    assert bounds.calibration_seeds(train) == seeds
+    _, vision, _ = preset("paper", "vis-grnn")
+    assert bounds.calibration_seeds(vision) == bounds.training_seeds(vision)[:3]
 
 
 def test_a_finished_training_run_writes_its_bounds(tmp_path, quiet_one_thread):
