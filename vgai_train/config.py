@@ -14,6 +14,7 @@ from typing import Any
 
 from vgai_agent.architectures import architecture, is_vision, learned_names
 from vgai_world.core.config import ConfigError, FlockConfig, check_field_types, known_fields
+from vgai_world.core.topology import DISK
 
 ARCHS = learned_names()
 """The built-in trainable architectures (``vgai_agent.architectures``; ``TrainConfig``
@@ -273,8 +274,8 @@ class TrainConfig:
 
 
 
-def preset(name: str, arch: str, comm: str = "disk") -> tuple[FlockConfig, TrainConfig,
-                                                               dict[str, Any]]:
+def preset(name: str, arch: str, comm: str = DISK) -> tuple[FlockConfig, TrainConfig,
+                                                             dict[str, Any]]:
     """(flock, train, render overrides) of a preset. ``paper``: N = 50, F = 24, K = 4, R = 1.5 m
     or K_NN = 10, v_init = 3, 15 + 5 trajectories of 100 steps, 4 x 1024 MLP. ``ci``: 8 agents,
     30 steps, 4 + 2 trajectories, small networks and images; trains in about a minute."""
