@@ -190,8 +190,14 @@ def flock_config(args: argparse.Namespace, base: Mapping[str, Any] | None = None
 
 
 def checkpoint_flock(checkpoint: Path | str) -> dict[str, Any]:
-    """The flock section of a checkpoint DIR's config.json, seed left out ({} without one)."""
-    path = Path(checkpoint) / "config.json"
+    """The flock section of a checkpoint's config.json (a DIR, or a shipped checkpoint's name
+    as ``--checkpoint`` takes it), seed left out ({} without one)."""
+    path = Path(checkpoint)
+    if not path.is_dir():  # a name: the shipped folder, as make_controller loads it
+        from vgai_agent.zoo import shipped
+
+        path = shipped().get(str(checkpoint), path)
+    path = path / "config.json"
     if not path.is_file():
         return {}
     try:

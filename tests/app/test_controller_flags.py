@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 
 from vgai.cli import COMMANDS, build_parser
-from vgai.cli_config import controller_pairs
-from vgai_agent.zoo import checkpoint_spec
+from vgai.cli_config import controller_pairs, flock_config
+from vgai_agent.zoo import checkpoint_spec, shipped
 from vgai_world.core.config import ConfigError
 
 ONE = {"agent": ["--ids", "0:2"], "swarm": [], "world": [], "replay": ["rec.mcap"]}
@@ -63,3 +63,17 @@ def test_a_many_controller_command_pairs_checkpoints_with_learned_names_alike(na
     for bad, why in ((" , ", "is empty"), ("local,local", "twice")):
         with pytest.raises(ConfigError, match=why):
             controller_pairs(parser.parse_args([*MANY[name], "--controller", bad]))
+
+
+@pytest.mark.parametrize("name", sorted(MANY))
+def test_a_checkpoint_by_name_gives_the_flock_config_its_folder_gives(name: str) -> None:
+    """The flock config is the first checkpoint's whether --checkpoint names it or its DIR
+    (a shipped KNN checkpoint by name was once scored on the default disk links)."""
+    parser, _ = build_parser(name)
+    folder = shipped()["dagnn-knn"]
+    configs = []
+    for c in ("dagnn-knn", str(folder)):  # as eval and plot resolve it
+        args = parser.parse_args([*MANY[name], "--controller", "dagnn", "--checkpoint", c])
+        configs.append(flock_config(args, checkpoint=controller_pairs(args)[0][1]))
+    by_name, by_dir = configs
+    assert by_name.comm == "knn" and by_name == by_dir
