@@ -28,10 +28,10 @@
 #
 # Live view (the `viz` profile): a `viewer` service, `vgai viz --live` in an image with the [viz]
 # and [foxglove] extras (vgai-viz, EXTRAS=viz,foxglove), subscribes to the run like the recorder
-# (with its own observer credentials, user `viewer`: it may watch everything and put nothing) and serves
-# it to Rerun viewers over gRPC on port 9877 and to Foxglove over WebSocket on 8765; the world
-# waits for it to be subscribed (healthy) when the profile is on, so it shows every step, and
-# it keeps serving after the run until compose stops it.
+# (with its own observer credentials, user `viewer`: it may watch everything and put nothing)
+# and serves it to Rerun viewers over gRPC on port 9877 and to Foxglove over WebSocket on 8765;
+# the world waits for it to be subscribed (healthy) when the profile is on, so it shows every
+# step, and it keeps serving after the run until compose stops it.
 # Without the profile the service and its image do not exist.
 #
 # How the run ends: --exit-code-from world stops every container as soon as the first one exits
