@@ -11,6 +11,7 @@ from typing import Any
 
 from vgai_world.core.constants import T_S, U_MAX
 from vgai_world.core.fields import ConfigError, check_field_types, field_docs, known_fields
+from vgai_world.core.links.impairments import BACKENDS
 from vgai_world.core.links.model import LinkModelConfig
 from vgai_world.core.topology import DISK, TOPOLOGIES, topology
 
@@ -233,7 +234,8 @@ class FlockConfig:
 def _link_model(value: Any) -> LinkModelConfig:
     """A ``LinkModelConfig`` from itself, a dict, or a string: JSON text, a JSON file's path, or
     dotted assignments 'section.key=value,...' (values parsed as JSON, else kept as strings), where
-    the item 'ns3:PROFILE' is short for 'ns3.enabled=true,ns3.profile=PROFILE' and
+    the item 'NAME:VALUE' of a link backend with a shorthand (``Backend.shorthand``) is short for
+    'NAME.enabled=true,NAME.<shorthand>=VALUE' ('ns3:PROFILE': ns3.profile=PROFILE) and
     'calibrated:PROFILE' stands for the shipped calibration's sections (``links.calibrated``)."""
     if isinstance(value, LinkModelConfig):
         return value
@@ -252,7 +254,8 @@ def _parse_link_model(text: str) -> dict[str, Any]:
             return json.loads(text)
         except json.JSONDecodeError as e:
             raise ConfigError(f"--link-model: not valid JSON ({e})") from None
-    if "=" not in text and not text.startswith(("ns3:", "calibrated:")):
+    short = {f"{name}:": b.shorthand for name, b in BACKENDS.items() if b.shorthand}
+    if "=" not in text and not text.startswith((*short, "calibrated:")):
         try:
             return json.loads(Path(text).read_text())
         except (OSError, json.JSONDecodeError) as e:
@@ -260,8 +263,9 @@ def _parse_link_model(text: str) -> dict[str, Any]:
                               "give JSON or 'delay.enabled=true,...'") from None
     out: dict[str, Any] = {}
     for item in filter(None, (x.strip() for x in _split_top(text))):
-        if item.startswith("ns3:") and "=" not in item:  # the backend's shorthand: ns3:PROFILE
-            out.setdefault("ns3", {}).update(enabled=True, profile=item[4:])
+        name, colon, value = item.partition(":")
+        if colon and "=" not in item and f"{name}:" in short:  # a backend's: ns3:PROFILE
+            out.setdefault(name, {}).update({"enabled": True, short[f"{name}:"]: _value(value)})
             continue
         if item.startswith("calibrated:") and "=" not in item:  # the built-in fitted to ns-3
             from vgai_world.core.links.calibrated import calibrated_link_model
@@ -275,10 +279,7 @@ def _parse_link_model(text: str) -> dict[str, Any]:
         key, sep, raw = item.partition("=")
         if not sep or not key:
             raise ConfigError(f"--link-model item {item!r}: use section.key=value")
-        try:
-            val: Any = json.loads(raw)
-        except json.JSONDecodeError:
-            val = raw
+        val = _value(raw)
         *path, leaf = key.split(".")
         node = out
         for part in path:
@@ -287,6 +288,14 @@ def _parse_link_model(text: str) -> dict[str, Any]:
                 raise ConfigError(f"--link-model item {item!r}: {part} is not a section")
         node[leaf] = val
     return out
+
+
+def _value(raw: str) -> Any:
+    """An item's value: parsed as JSON, else kept as the string."""
+    try:
+        return json.loads(raw)
+    except json.JSONDecodeError:
+        return raw
 
 
 def _split_top(text: str) -> list[str]:

@@ -114,8 +114,9 @@ class Relay:
                  detail: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> None:
         self.t = t
         self.detail = detail
-        """ns-3 backend only: (rx_dbm, snr_db, reason) per edge of ``links`` (NaN / 0 where
-        ns-3 reported nothing; reason as the ``link_edges`` message codes it), else None."""
+        """A backend giving ns-3's detail only (``contract.BackendFates``): (rx_dbm, snr_db,
+        reason) per edge of ``links`` (NaN / 0 where ns-3 reported nothing; reason as the
+        ``link_edges`` message codes it), else None."""
         self.links = links
         """The graph at t (``FlockConfig.comm``): the links that existed, delivered or not."""
         self.codes = codes
@@ -303,7 +304,8 @@ class Radio:
         c.receiver_down += int(counts[LinkStatus.RECEIVER_DOWN])
         c.in_flight += int(counts[LinkStatus.IN_FLIGHT])
         detail = None
-        if fates.radio is not None:  # reasons as the wire codes them (protocol.NS3_REASONS)
+        if getattr(fates.radio, "reason", None) is not None:  # a backend's detail (ns-3's):
+            # reasons as the wire codes them (protocol.NS3_REASONS)
             r = fates.radio.reason.astype(np.int64)
             dropped = np.isin(fates.radio.code, (LinkStatus.LOST, LinkStatus.COLLIDED))
             reason = np.where(dropped, np.where(r >= 252, r, r + 1), 0).astype(np.uint8)

@@ -102,7 +102,11 @@ class FateStep:
 
 
 class BackendFates(Protocol):
-    """A backend's decision at relay step t for the frames of t-1, per link of the graph."""
+    """A backend's decision at relay step t for the frames of t-1, per link of the graph.
+
+    ``code`` is all a backend must give. One that also has ns-3's per-link detail, (E,)
+    ``reason``, ``rx_dbm`` and ``snr_db`` (as ``ns3.backend.Ns3Fates``), has the Radio pass it
+    on (``Relay.detail``, the world's ``link_edges`` message); without ``reason`` none is."""
 
     code: np.ndarray
     """(E,) uint8 ``LinkCode``: DELIVERED (arrives at t), LOST, COLLIDED, IN_FLIGHT (its fate

@@ -7,10 +7,11 @@ fates it acts in (``contract.STAGES``); ``LinkModel.fates_edges`` runs the enabl
 stage, in the order they were registered within a stage. A link backend (``Backend``) is a
 section whose simulator decides whole stages itself (``contract.LinkBackend``).
 
-``register_impairment`` / ``register_backend`` add one (tests/world/test_impairments.py
-registers a toy impairment from a module of its own); ``LinkModelConfig`` then takes its
-section (``link_model.NAME``) and ``LinkModel`` runs it. The built-in five and ns-3 are
-registered below, each an adapter from its module's model to the stage contract.
+``register_impairment`` / ``register_backend`` add one (tests/world/test_impairments.py and
+tests/world/test_backends.py each register a toy one from a module of its own);
+``LinkModelConfig`` then takes its section (``link_model.NAME``) and ``LinkModel`` runs it. The
+built-in five and ns-3 are registered below, each an adapter from its module's model to the
+stage contract.
 """
 
 from __future__ import annotations
@@ -80,7 +81,20 @@ class Backend:
     label: str
     """Its name in messages (e.g. 'ns-3')."""
     replaces: tuple[str, ...] = ("reach", "contention", "delay")
-    """The stages it decides itself: their impairments must be off while it is on."""
+    """The stages it decides itself: their impairments must be off while it is on. Always
+    'delay': ``LinkModel.fates_edges`` runs no delay stage while a backend is on (its frames
+    arrive at t, or IN_FLIGHT later through ``LinkBackend.late``)."""
+    shorthand: str | None = None
+    """The field of its section that ``--link-model NAME:VALUE`` sets (and turns it on), as
+    'ns3:lrwpan' sets ``ns3.profile``; None: no shorthand."""
+
+    def __post_init__(self) -> None:
+        if not set(self.replaces) <= set(STAGES):
+            raise ValueError(f"backend {self.name!r}: replaces={self.replaces!r}, use stages of "
+                             f"{STAGES}")
+        if "delay" not in self.replaces:
+            raise ValueError(f"backend {self.name!r}: replaces={self.replaces!r} must replace "
+                             "'delay' (a backend decides when its frames arrive)")
 
 
 IMPAIRMENTS: dict[str, Impairment] = {}
@@ -91,10 +105,7 @@ BACKENDS: dict[str, Backend] = {}
 
 def register_impairment(impairment: Impairment) -> Impairment:
     """Add (or replace) an impairment; ``link_model.NAME`` is then a section."""
-    if impairment.name in BACKENDS:
-        raise ValueError(f"{impairment.name!r} is a link backend's section")
-    IMPAIRMENTS[impairment.name] = impairment
-    return impairment
+    return _register(IMPAIRMENTS, impairment, BACKENDS, "a link backend's")
 
 
 def unregister_impairment(name: str) -> None:
@@ -104,10 +115,21 @@ def unregister_impairment(name: str) -> None:
 
 def register_backend(backend: Backend) -> Backend:
     """Add (or replace) a link backend; ``link_model.NAME`` is then a section."""
-    if backend.name in IMPAIRMENTS:
-        raise ValueError(f"{backend.name!r} is an impairment's section")
-    BACKENDS[backend.name] = backend
-    return backend
+    return _register(BACKENDS, backend, IMPAIRMENTS, "an impairment's")
+
+
+def unregister_backend(name: str) -> None:
+    """Remove a link backend (a test's toy one)."""
+    BACKENDS.pop(name, None)
+
+
+def _register(table: dict[str, Any], part: Any, other: dict[str, Any], whose: str) -> Any:
+    """Put ``part`` in ``table`` under its name, unless the ``other`` registry holds it: one
+    ``link_model`` section per name."""
+    if part.name in other:
+        raise ValueError(f"{part.name!r} is {whose} section")
+    table[part.name] = part
+    return part
 
 
 def sections() -> dict[str, type]:
@@ -215,7 +237,8 @@ register_impairment(Impairment(
     "the scene blocks links: a knife-edge diffraction loss (terrain.py)",
     build=_terrain_model, check=_terrain_check))
 register_backend(Backend("ns3", Ns3Config, _ns3,
-                         "802.11 or 802.15.4 simulated by ns-3 (ns3/)", "ns-3"))
+                         "802.11 or 802.15.4 simulated by ns-3 (ns3/)", "ns-3",
+                         shorthand="profile"))
 
 __all__ = ["BACKENDS", "IMPAIRMENTS", "Backend", "Impairment", "register_backend",
-           "register_impairment", "sections", "unregister_impairment"]
+           "register_impairment", "sections", "unregister_backend", "unregister_impairment"]
