@@ -192,9 +192,6 @@ def test_the_toy_backend_is_one_radio_beside_the_other_stages(toy: ModuleType) -
     assert FlockConfig(link_model=f"{COURIER}:2,failures.silences={silence}").link_model.enabled
 
 
-@pytest.mark.xfail(strict=True, reason="a backend's late arrivals skip the model's own verdicts: "
-                   "a frame the --loss draw (or a receiver's radio failure, or the byte budget) "
-                   "stopped is handed over anyway when the backend's late() brings it; ns-3's too")
 def test_a_frame_the_model_stopped_is_not_handed_over_later(toy: ModuleType) -> None:
     cfg = FlockConfig(**FLOCK, loss=0.5, link_model=f"{COURIER}:2")
     bus = run_agents(cfg, [Listener(i) for i in range(N)], seed=SEED)

@@ -279,7 +279,12 @@ class Radio:
             c.dropped_implausible += int(bad.sum())
             through = through & ~bad
         if self.links.delays:
-            now = through & (fates.delay >= 1)  # ns-3's IN_FLIGHT ones come back via late()
+            # a backend's IN_FLIGHT frames come back via late(), but only those the model let
+            # fly: a frame its own verdict stopped (--loss, a receiver down, the budget, the
+            # plausibility check) stays stopped whatever the simulator did with it on the air
+            flying = through & (status == LinkStatus.IN_FLIGHT)
+            pending.flying = edges.recv[flying] * n + edges.send[flying]
+            now = through & (fates.delay >= 1)
             self.line.push_edges(t - 1, pending, edges.recv[now], edges.send[now],
                                  fates.delay[now])
             self._push_late(t, pending)
@@ -322,12 +327,9 @@ class Radio:
             del self._sent[k]
         self.counters.lost_in_flight += late.lost
         for s in np.unique(late.t_sent).tolist():
-            sel = late.t_sent == s
-            bad = sel & self._sent[s].rejected[late.send]
-            if bad.any():
-                self.counters.dropped_implausible += int(bad.sum())
-                sel &= ~bad
-            self.line.push_edges(s, self._sent[s], late.recv[sel], late.send[sel],
+            sent = self._sent[s]
+            sel = (late.t_sent == s) & np.isin(late.recv * self.n + late.send, sent.flying)
+            self.line.push_edges(s, sent, late.recv[sel], late.send[sel],
                                  np.full(int(sel.sum()), t - s, np.int64))
 
     def _within_budget(self, t: int, i: int, rows: np.ndarray, senders: np.ndarray,
@@ -354,6 +356,9 @@ class _Outboxes(Mapping[int, Message]):
         self.n, self.t_sent, self.own, self.shared = n, t_sent, own, shared
         self.rejected = np.zeros(n, bool)
         """(N,) bool: senders whose message of t_sent the plausibility check rejected."""
+        self.flying = np.zeros(0, np.int64)
+        """Sorted keys (receiver * n + sender) of the links whose frame of t_sent left the
+        relay IN_FLIGHT: the only ones a backend's later arrivals may hand over."""
 
     def __getitem__(self, j: int) -> Message:
         m = self.own.get(j)
