@@ -21,8 +21,6 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 GROUPS = {"perf": "speed (BENCHMARKS.md)", "studies": "studies (RESULTS.md)",
           "tools": "tools"}
-# scripts still at bench/'s top level (being extended elsewhere; to move into a group later)
-TOP = {"lies": ("studies", "bench_lies")}
 
 
 def _summary(path: Path) -> str:
@@ -42,8 +40,6 @@ def scripts() -> dict[str, tuple[str, Path, str]]:
         for path in sorted((HERE / group).iterdir()):
             if path.suffix in (".py", ".sh") and not path.name.startswith("_"):
                 found[path.stem] = (group, path, f"bench.{group}.{path.stem}")
-    for name, (group, stem) in TOP.items():
-        found[name] = (group, HERE / f"{stem}.py", f"bench.{stem}")
     return dict(sorted(found.items(), key=lambda kv: (list(GROUPS).index(kv[1][0]), kv[0])))
 
 

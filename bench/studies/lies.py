@@ -20,7 +20,7 @@ episodes in that many processes (the same numbers: every episode is seeded by it
 finished.
 Prints a markdown table and the command behind it::
 
-    .venv/bin/python bench/bench_lies.py --seeds 1000:1020 --ks 1,2,5 --workers 2
+    .venv/bin/python -m bench lies --seeds 1000:1020 --ks 1,2,5 --workers 2
 """
 
 from __future__ import annotations
@@ -194,7 +194,7 @@ def main(argv: list[str] | None = None) -> None:
         plaus = c.get("plaus", c["none"] if "plaus" in defences else None)
         print(f"| {name} | {lie} | {k} | {cell(c['none'])} | {cell(plaus)} | "
               f"{cell(c.get('trim'))} | {cell(c.get('clip'))} |")
-    print(f"\ncommand: .venv/bin/python bench/bench_lies.py "
+    print(f"\ncommand: .venv/bin/python -m bench lies "
           f"{shlex.join(sys.argv[1:] if argv is None else argv)}  "
           f"({time.perf_counter() - t0:.0f} s)")
 
