@@ -109,7 +109,7 @@ def test_swarm_gives_each_process_only_its_own_credentials(tmp_path):
 
     files = write_run_secrets(tmp_path / "s", "r1", run_principals([[0, 1], [2, 3]]))
     args = Namespace(controller="local", checkpoint=None, verbose=False, record="",
-                     out=tmp_path, secure=True)
+                     out=tmp_path, secure=True, trim=0, clip_registers=False)
     cmds = _commands(args, FlockConfig(n=4), RuntimeConfig(run="r1"), tmp_path, 7447, 2,
                      ["--serve", "9877"], files)
 
