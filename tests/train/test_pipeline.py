@@ -264,16 +264,16 @@ def test_lr_schedule_warms_up_decays_and_is_checked():
             TrainConfig(**{**train.to_dict(), **bad})
 
 
-def _resumed_equals_whole_and_differs_from(tmp_path: Path, other: str) -> None:
-    """The resumed run ``r`` has the uninterrupted run ``whole``'s weights, tensor for tensor,
-    and ``other`` (the same run without the feature under test) does not."""
+def _resume_check(tmp_path: Path, other: str) -> tuple[list[str], bool]:
+    """(the tensors where the resumed run ``r`` differs from the uninterrupted run ``whole``,
+    whether ``other``, the same run without the feature under test, differs from ``whole``)."""
     a, _ = load_checkpoint(tmp_path / "whole")
     b, _ = load_checkpoint(tmp_path / "r")
     c, _ = load_checkpoint(tmp_path / other)
-    for (k, va), vb in zip(a.state_dict().items(), b.state_dict().values(), strict=True):
-        assert torch.equal(va, vb), k
-    assert any(not torch.equal(va, vc) for va, vc in
-               zip(a.state_dict().values(), c.state_dict().values(), strict=True))
+    off = [k for (k, va), vb in zip(a.state_dict().items(), b.state_dict().values(),
+                                    strict=True) if not torch.equal(va, vb)]
+    return off, any(not torch.equal(va, vc) for va, vc in
+                    zip(a.state_dict().values(), c.state_dict().values(), strict=True))
 
 
 def test_cosine_run_resumes_to_the_uninterrupted_weights(tmp_path, monkeypatch):
@@ -286,7 +286,8 @@ def test_cosine_run_resumes_to_the_uninterrupted_weights(tmp_path, monkeypatch):
     _interrupted_then_resumed(monkeypatch, tmp_path / "r", flock, train, at=30)  # in the decay
     trainer.train_run(tmp_path / "const", flock,
                       TrainConfig(**{**train.to_dict(), "lr_schedule": "constant", "warmup": 0}))
-    _resumed_equals_whole_and_differs_from(tmp_path, "const")
+    off, differs = _resume_check(tmp_path, "const")
+    assert off == [] and differs
 
 
 def test_a_run_written_before_a_field_existed_resumes(ci_run: Path, tmp_path):
@@ -317,4 +318,5 @@ def test_an_augmented_vision_run_resumes_to_the_uninterrupted_weights(tmp_path, 
     trainer.train_run(tmp_path / "whole", flock, aug, render=render)
     _interrupted_then_resumed(monkeypatch, tmp_path / "r", flock, aug, at=12, render=render)
     trainer.train_run(tmp_path / "clean", flock, TrainConfig(**base), render=render)
-    _resumed_equals_whole_and_differs_from(tmp_path, "clean")
+    off, differs = _resume_check(tmp_path, "clean")
+    assert off == [] and differs
