@@ -32,6 +32,15 @@ class Recipe:
     """A shared front-end, ``<zoo>/frontends/<frontend>/`` (a vision run's config.json and
     model.pt): every vision cell whose CNN it fits starts its CNN and feature norm from it
     (``init_cnn``), in place of its column's CNN + GRNN cell. Empty: no shared front-end."""
+    curriculum: tuple[float, ...] = ()
+    """Stages of a curriculum over v_init (m/s), easiest first: a vision cell whose v_init is
+    above the lowest stage starts its whole policy (``init_policy``) from the same cell
+    trained at the highest stage below its v_init, that one from the stage below, and so on
+    (``CellRuns.curriculum_start``); the lowest stage is ``curriculum_base``'s cell. Empty: no
+    curriculum."""
+    curriculum_base: str = ""
+    """The recipe whose cell is the curriculum's lowest stage (its run is shared with that
+    recipe's tables rather than trained again)."""
 
     def frontend_for(self, train: TrainConfig, render: dict[str, Any]) -> Path | None:
         """The shared front-end's weights file when this recipe has one and it fits a cell
@@ -81,6 +90,15 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
                                  "their like",
            {"lr_schedule": "cosine", "warmup": 50, "augment": "noise,blur,brightness",
             "augment_p": 0.5}, frontend="dronet-f24"),
+    Recipe("pretrained-curriculum", "the pretrained recipe as a curriculum over v_init: the "
+                                    "v_init = 1 cell is the pretrained recipe's (which meets "
+                                    "the paper), the v_init = 2 cell starts its whole policy "
+                                    "from it, and a v_init = 3 cell from that one; each trains "
+                                    "its own 500 + 500 cosine updates at its own v_init",
+           {"lr_schedule": "cosine", "warmup": 50}, frontend="dronet-f24",
+           # Table IV's columns: v_init = 1 is the cell the pretrained recipe already brings
+           # within the paper's number, so the harder speeds start from what it learned
+           curriculum=(1.0, 2.0), curriculum_base="pretrained"),
 )}
 """Recipe name -> recipe; ``paper`` is the default."""
 FRONTENDS = "frontends"

@@ -513,3 +513,38 @@ def test_the_pretrained_recipe_starts_every_fitting_cell_from_the_shared_front_e
     _, train = cell_configs(TABLES["II"], "paper", "disk", 3, "vis-grnn", 500)
     with pytest.raises(ConfigError, match="front-end 'dronet-f24'.*README"):
         RECIPES["pretrained"].frontend_for(train, {"width": 64, "height": 36, "gray": True})
+
+
+def test_the_curriculum_recipe_starts_each_v_init_from_the_stage_below(tmp_path):
+    """--recipe pretrained-curriculum: Table IV's v_init = 1 cell is the pretrained recipe's own
+    run (the shipped cell, no second training), v_init = 2 starts its whole policy from it,
+    v_init = 3 waits for the v_init = 2 stage and, once that exists, starts from it."""
+    import shutil
+
+    from vgai_train.experiments import to_markdown
+
+    def run():
+        return {c.value: c for c in Runner(
+            "paper", tmp_path, 500, [1000], rows=["vis-grnn"], comms=["disk"],
+            train_rows=("vis-grnn",), dry_run=True,
+            recipe="pretrained-curriculum").run(TABLES["IV"])}
+
+    v1_cell = Path("checkpoints/experiments/paper/disk-vis-grnn-v_init1-u500-pretrained")
+    cells = run()
+    assert cells[1.0].source == f"shipped cell {v1_cell.name}"
+    assert cells[1.0].policy_from is None and Path(cells[1.0].cnn_from).parts[-2] == "dronet-f24"
+    assert cells[2.0].source.endswith("disk-vis-grnn-v_init2-u500-pretrained-curriculum")
+    assert cells[2.0].source.startswith("would train")
+    assert Path(cells[2.0].policy_from) == v1_cell / "model.pt"
+    assert cells[3.0].source.startswith(
+        "not trained (needs its v_init = 2 stage disk-vis-grnn-v_init2-u500-pretrained-curriculum")
+    assert cells[3.0].checkpoint is None
+    # the v_init = 2 stage trained (real weights standing in for its run): v_init = 3 starts there
+    stage = tmp_path / "paper" / "disk-vis-grnn-v_init2-u500-pretrained-curriculum"
+    shutil.copytree(v1_cell, stage)
+    cells = run()
+    assert cells[2.0].source == f"trained {stage}" and cells[2.0].policy_from is not None
+    assert Path(cells[3.0].policy_from).resolve() == (stage / "model.pt").resolve()
+    assert cells[3.0].source.endswith("disk-vis-grnn-u500-pretrained-curriculum")
+    md = to_markdown(TABLES["IV"], "paper", list(cells.values()), "cmd", [1000])
+    assert f"started from {v1_cell.name}" in md

@@ -140,6 +140,32 @@ class CellRuns:
             return train, f"not trained (needs the column's {row_name(src)} cell first)"
         return dataclasses.replace(train, init_cnn=relative_path(ckpt / "model.pt")), ""
 
+    def curriculum_start(self, flock: FlockConfig, train: TrainConfig
+                         ) -> tuple[TrainConfig, str | None, str]:
+        """(config, recipe, why) of one training seed's run under this recipe's curriculum
+        over v_init: above the lowest stage, ``train`` with its whole policy started from the
+        same cell at the highest stage below ``flock.v_init`` (trained first where this call
+        may), under this recipe; at or below the lowest stage, ``train`` under
+        ``curriculum_base`` (that recipe's run, not another). Without a curriculum:
+        (``train``, None, ''). ``why`` is non-empty, and the cell stays empty, when a stage
+        below is not trained."""
+        stages = self.recipe.curriculum
+        if not stages or not train.vision:
+            return train, None, ""
+        below = [v for v in stages if v < flock.v_init]
+        if not below:
+            return train, self.recipe.curriculum_base, ""
+        f_prev = flock.replace(v_init=below[-1])
+        t_prev, recipe, why = self.curriculum_start(f_prev, train)
+        if why:
+            return train, None, why
+        ckpt, _, _ = self.weights(f_prev, t_prev, recipe=recipe)
+        if ckpt is None:
+            key = cell_key(f_prev, t_prev, recipe or self.recipe.name)
+            return train, None, f"not trained (needs its v_init = {below[-1]:g} stage {key} first)"
+        return (dataclasses.replace(train, init_cnn="",
+                                    init_policy=relative_path(ckpt / "model.pt")), None, "")
+
     def seed_variants(self, flock: FlockConfig, train: TrainConfig
                       ) -> list[tuple[int, TrainConfig]]:
         """(training seed, config) of each run of a learned cell: ``train`` under this

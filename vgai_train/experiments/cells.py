@@ -43,6 +43,8 @@ class Cell:
     """The command that trains this cell's weights, where it is not trained (image tables)."""
     cnn_from: str | None = None
     """The weights file its CNN started from (``CNN_FROM``), or None."""
+    policy_from: str | None = None
+    """The weights file its whole policy started from (a curriculum's stage below), or None."""
     per_seed: list[dict[str, Any]] = field(default_factory=list)
     """One entry per training seed of a learned cell: {seed, checkpoint, source, ours}. The
     cell's ``ours`` combines those that have scores (``combine_seeds``); its ``source``,

@@ -56,7 +56,11 @@ class ParamCells:
             cell.cnn_from = train.init_cnn
         for i, (seed, tr) in enumerate(runs.seed_variants(f2, train)):
             name = row if i == 0 else f"{row}@seed{seed}"
-            ckpt, source, budget = runs.weights(f2, tr)
+            tr, recipe, why = runs.curriculum_start(f2, tr)
+            if i == 0 and tr.init_policy:
+                cell.policy_from = tr.init_policy
+            ckpt, source, budget = (runs.weights(f2, tr, recipe=recipe) if not why
+                                    else (None, why, None))
             if i == 0:
                 cell.source, cell.budget = source, budget
                 cell.checkpoint = str(ckpt) if ckpt else None

@@ -97,7 +97,9 @@ def _budget_label(c: Cell) -> str:
                  f", {have} of {len(c.per_seed)} training seeds scored")
     if "transfer" in c.source:
         kind += ", trained on plain (transfer)"
-    if c.cnn_from and Path(c.cnn_from).parent.parent.name == "frontends":
+    if c.policy_from:
+        kind += f", started from {Path(c.policy_from).parent.name}"
+    elif c.cnn_from and Path(c.cnn_from).parent.parent.name == "frontends":
         kind += f", CNN from the shared front-end {Path(c.cnn_from).parent.name}"
     elif c.cnn_from and c.source.startswith(("trained", "shipped cell")):
         kind += f", CNN from {row_name(CNN_FROM[c.row])}"

@@ -62,11 +62,13 @@ def _same_training(ckpt: Path, flock: FlockConfig, train: TrainConfig) -> bool:
     t_theirs = {k: v for k, v in _identity(t_theirs).items() if k not in ignore}
     # the vision recipes differ in ways the paper preset does not give (render size, frames,
     # aux losses): for vision rows the architecture, K, F, the training seed, the learning
-    # rate schedule and the run the CNN started from (recipes.RECIPES) are what the cell asks
-    # for; that run by its folder's name, however its path was written
+    # rate schedule and the runs the CNN and the whole policy started from (recipes.RECIPES)
+    # are what the cell asks for; those runs by their folders' names, however written
     for t in (t_mine, t_theirs):
         t["cnn_from"] = Path(t["init_cnn"]).parent.name if t.get("init_cnn") else ""
-    keys = (("arch", "taps", "features", "seed", "lr_schedule", "warmup", "cnn_from")
+        t["policy_from"] = Path(t["init_policy"]).parent.name if t.get("init_policy") else ""
+    keys = (("arch", "taps", "features", "seed", "lr_schedule", "warmup", "cnn_from",
+             "policy_from")
             if train.vision else tuple(t_mine))
     return all(t_mine.get(k) == t_theirs.get(k) for k in keys)
 
