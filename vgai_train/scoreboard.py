@@ -12,6 +12,13 @@ paper:
 The vision (VGAI) rows and the perfect-state rows are counted apart; the position-based row
 is left out (it has no learning to compare). ``seeds`` gives the range of training seeds per
 cell (``ours.train_seeds``, 1 for a single run).
+
+``gaps`` splits each vision cell above the band into what its GNN costs and what seeing costs:
+its *twin* is the same GNN with perfect state in the same table, link model and column (or,
+where the perfect-state row has one column only, as Table III's does, that one), and its
+*perception excess* is the vision cell's cost minus its twin's, ours beside the paper's. A
+twin at or below the paper's with an excess several times the paper's puts the distance in
+the images and the CNN, not in the GNN, the expert or the dynamics.
 """
 
 from __future__ import annotations
@@ -82,6 +89,82 @@ def count(docs: Iterable[dict[str, Any]]) -> list[Line]:
     return sorted(lines.values(), key=lambda ln: (ln.kind != "vision", order.get(ln.table, 99)))
 
 
+@dataclass
+class Gap:
+    """One vision cell above the band, with its perfect-state twin (None: the table has none)."""
+
+    table: str
+    where: str
+    ours: float
+    paper: float
+    twin_ours: float | None = None
+    twin_paper: float | None = None
+
+    @property
+    def excess(self) -> tuple[float, float] | None:
+        """(ours, the paper's) perception excess: vision cost minus the twin's."""
+        if self.twin_ours is None or self.twin_paper is None:
+            return None
+        return self.ours - self.twin_ours, self.paper - self.twin_paper
+
+
+def twin_row(row: str) -> str:
+    """The perfect-state row with a vision row's GNN (``vis-grnn`` -> ``grnn``)."""
+    return "dagnn" if row.endswith("dagnn") else "grnn"
+
+
+def gaps(docs: Iterable[dict[str, Any]]) -> list[Gap]:
+    """Every vision cell of ``docs`` above the band, worst first, with its twin's numbers."""
+    out = []
+    for doc in docs:
+        state: dict[tuple[str, str], dict[Any, tuple[float, float]]] = {}
+        for c in doc.get("cells", []):
+            if (kind_of(c["row"]) == "state" and c.get("ours")
+                    and isinstance(c.get("paper"), int | float)):
+                state.setdefault((c["row"], c["comm"]), {})[c["value"]] = (
+                    c["ours"]["normalized_mean"], c["paper"])
+        for c in doc.get("cells", []):
+            paper, ours = c.get("paper"), c.get("ours")
+            if (kind_of(c["row"]) != "vision" or ours is None
+                    or not isinstance(paper, int | float) or paper <= 0):
+                continue
+            mean = ours["normalized_mean"]
+            if mean <= paper * (1.0 + TOLERANCE):
+                continue
+            cols = state.get((twin_row(c["row"]), c["comm"]), {})
+            twin = cols.get(c["value"]) or (next(iter(cols.values())) if len(cols) == 1
+                                             else None)
+            out.append(Gap(doc["table"], f"{c['row']} {c['comm']} {c['value']}", mean, paper,
+                           *(twin or (None, None))))
+    return sorted(out, key=lambda g: -g.ours / g.paper)
+
+
+def gaps_markdown(found: Sequence[Gap]) -> str:
+    """The gaps as a Markdown table, then one line of totals."""
+    out = ["| table | cell | ours / paper | ratio | perfect-state twin, ours / paper | "
+           "perception excess, ours / paper | excess ratio |", "|---|---|---|---|---|---|---|"]
+    ratios, gnn_ok = [], 0
+    for g in found:
+        ex = g.excess
+        twin = f"{g.twin_ours:.2f} / {g.twin_paper:.2f}" if ex else "—"
+        excess = f"{ex[0]:.2f} / {ex[1]:.2f}" if ex else "—"
+        factor = ""
+        if ex and ex[1] > 0:
+            ratios.append(ex[0] / ex[1])
+            factor = f"{ex[0] / ex[1]:.1f}×"
+        if ex and g.twin_ours <= g.twin_paper * (1.0 + TOLERANCE):
+            gnn_ok += 1
+        out.append(f"| {g.table} | {g.where} | {g.ours:.2f} / {g.paper:.2f} | "
+                   f"{g.ours / g.paper:.2f} | {twin} | {excess} | {factor} |")
+    with_twin = sum(g.excess is not None for g in found)
+    median = sorted(ratios)[len(ratios) // 2] if ratios else float("nan")
+    out.append("")
+    out.append(f"{len(found)} vision cells above the band; {with_twin} have a perfect-state "
+               f"twin, and in {gnn_ok} of them the twin is within 15 % of the paper's or below "
+               f"it; the median perception excess is {median:.1f}× the paper's.")
+    return "\n".join(out)
+
+
 def load(folder: Path, stems: Sequence[str] | None = None) -> list[dict[str, Any]]:
     """The tables' JSON in ``folder`` (``table-<T>.json``, the paper recipe's), or ``stems``."""
     paths = ([folder / f"{s}.json" for s in stems] if stems else
@@ -125,4 +208,5 @@ def _row(name: str, ln: Line) -> str:
             f"| {worst} |")
 
 
-__all__ = ["TOLERANCE", "Line", "count", "kind_of", "load", "to_markdown"]
+__all__ = ["TOLERANCE", "Gap", "Line", "count", "gaps", "gaps_markdown", "kind_of", "load",
+           "to_markdown", "twin_row"]

@@ -65,3 +65,30 @@ def test_the_shipped_tables_count_every_vision_cell_with_a_paper_number():
                and isinstance(c["paper"], int | float))
     got = sum(ln.cells for ln in count(docs) if ln.kind == "vision")
     assert got == want > 50
+
+
+def test_gaps_split_a_vision_cell_into_its_twins_cost_and_the_perception_excess(capsys):
+    """Each vision cell above the band beside the same GNN with perfect state: the same
+    column's twin, or the perfect-state row's only column (Table III's F); cells within the
+    band, and rows without a twin, as the command prints them."""
+    from vgai_train.scoreboard import gaps, gaps_markdown
+
+    doc = {"table": "III", "cells": [
+        _cell("grnn", 6, 1.5, 1.6), _cell("dagnn", 6, 1.7, 1.7), _cell("dagnn", 12, 1.2, 1.6),
+        _cell("vis-grnn", 6, 2.5, 2.0),      # above; twin grnn 6: excess 1.0 against 0.4
+        _cell("vis-grnn", 24, 3.1, 2.2),     # above; grnn has one column: that one
+        _cell("vis-dagnn", 6, 2.0, 2.0),     # within: not a gap
+        _cell("vis-dagnn", 24, 3.0, 2.0),    # above; dagnn has two columns, none at 24
+        _cell("vgg-grnn", 6, 2.6, 2.0, comm="knn")]}  # no knn perfect-state row
+    found = gaps([doc])
+    assert [g.where for g in found] == ["vis-dagnn disk 24", "vis-grnn disk 24",
+                                        "vgg-grnn knn 6", "vis-grnn disk 6"]
+    by = {g.where: g for g in found}
+    assert by["vis-grnn disk 6"].excess == (pytest.approx(1.0), pytest.approx(0.4))
+    assert by["vis-grnn disk 24"].excess == (pytest.approx(1.6), pytest.approx(0.6))
+    assert by["vis-dagnn disk 24"].excess is None and by["vgg-grnn knn 6"].excess is None
+    md = gaps_markdown(found)
+    assert "| III | vis-grnn disk 6 | 2.50 / 2.00 | 1.25 | 1.50 / 1.60 | 1.00 / 0.40 | 2.5× |" in md
+    assert "4 vision cells above the band; 2 have a perfect-state twin, and in 2 of them" in md
+    assert main(["scoreboard", "--gaps"]) == 0  # the shipped tables
+    assert "perception excess" in capsys.readouterr().out

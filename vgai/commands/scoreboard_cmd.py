@@ -3,6 +3,8 @@
     vgai scoreboard                                  # docs/experiments/paper (the default)
     vgai scoreboard --dir runs/experiments/paper     # the tables a vgai experiment just wrote
     vgai scoreboard --dir docs/experiments/published-code
+    vgai scoreboard --gaps                           # each vision cell above the band, split
+                                                     # into its GNN's cost and seeing's
 
 Reads the tables' JSON (``table-<T>.json``, as vgai experiment writes them) and prints a
 Markdown table: VGAI rows and perfect-state rows apart, the training seeds per cell, and each
@@ -22,11 +24,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tables", default=None,
                    help="comma list of file stems to read instead of every table-<T>.json, "
                         "e.g. table-II,table-III-cosine")
+    p.add_argument("--gaps", action="store_true",
+                   help="list every vision cell above the band beside its perfect-state twin "
+                        "(the same GNN, column and link model with perfect state): how much "
+                        "of the distance is the GNN's and how much is seeing's")
 
 
 def run(args: argparse.Namespace) -> int:
-    from vgai_train.scoreboard import count, load, to_markdown
+    from vgai_train.scoreboard import count, gaps, gaps_markdown, load, to_markdown
 
     stems = [s.strip() for s in args.tables.split(",") if s.strip()] if args.tables else None
-    print(to_markdown(count(load(args.dir, stems))))
+    docs = load(args.dir, stems)
+    print(gaps_markdown(gaps(docs)) if args.gaps else to_markdown(count(docs)))
     return 0
