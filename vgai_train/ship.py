@@ -102,6 +102,21 @@ def result_table(summaries: list[ControllerSummary]) -> dict[str, Any]:
             for s in summaries}
 
 
+_STARTS = ("init_cnn", "init_gnn", "init_policy")
+
+
+def recipe_of(meta: dict[str, Any]) -> dict[str, Any]:
+    """What two runs of one recipe at different training seeds share: a run's config.json
+    (flock and train) less the seed and the thread count, with defaults filled in (a run
+    written before a field existed is the same recipe) and the runs it started from by their
+    folders' names (a seed retrained from the shipped copy of a start run,
+    ``experiments.starts_in_zoo``, is the same recipe)."""
+    train = {k: (Path(v).parent.name if k in _STARTS and v else v)
+             for k, v in TrainConfig.from_dict(meta["train"]).to_dict().items()
+             if k not in ("seed", "threads")}
+    return {"flock": meta["flock"], "train": train}
+
+
 def select_seed(runs: list[Path], seeds: list[int], validation: list[int] | None = None,
                 cache: Path | None = None) -> tuple[Path, dict[str, Any]]:
     """The run of ``runs`` (one recipe, several training seeds) with the lowest mean normalized
@@ -121,10 +136,7 @@ def select_seed(runs: list[Path], seeds: list[int], validation: list[int] | None
     for r, m in zip(runs, metas, strict=True):
         if not (r / "model.pt").is_file():
             raise ConfigError(f"{r}: no model.pt (the run has not finished)")
-        # defaults filled in: a run written before a field existed is the same recipe
-        other, first = ({k: v for k, v in TrainConfig.from_dict(x["train"]).to_dict().items()
-                         if k not in ("seed", "threads")} for x in (m, metas[0]))
-        if other != first or m["flock"] != metas[0]["flock"]:
+        if recipe_of(m) != recipe_of(metas[0]):
             raise ConfigError(f"{r}: not the same recipe as {runs[0]} (its configs differ in "
                               f"more than the training seed)")
     train_seeds = [m["train"]["seed"] for m in metas]

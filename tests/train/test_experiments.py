@@ -548,3 +548,27 @@ def test_the_curriculum_recipe_starts_each_v_init_from_the_stage_below(tmp_path)
     assert cells[3.0].source.endswith("disk-vis-grnn-u500-pretrained-curriculum")
     md = to_markdown(TABLES["IV"], "paper", list(cells.values()), "cmd", [1000])
     assert f"started from {v1_cell.name}" in md
+
+
+def test_the_seeds_of_a_shipped_cell_start_from_the_zoo_when_its_start_run_is_gone():
+    """vis-dagnn-disk (privileged recipe) started its GNN from a runs/dagnn-disk that no longer
+    exists: its other training seeds start from the shipped dagnn-disk, the same run; a start
+    with no shipped twin is a clear error."""
+    import dataclasses
+
+    from vgai_train.experiments.cell_runs import starts_in_zoo
+    from vgai_world.core.config import ConfigError
+
+    flock, train = cell_configs(TABLES["III"], "paper", "disk", 6, "vis-dagnn", 500)
+    runner = Runner("paper", Path("unused"), 500, [1000], train_seeds=[0, 1])
+    (_, t0), (_, t1) = runner.seed_variants(flock, train)
+    from vgai_agent import zoo
+
+    assert shipped_match(flock, t0).name == "vis-dagnn-disk"
+    own = zoo.read_config(zoo.shipped()["vis-dagnn-disk"])["train"]["init_gnn"]
+    assert not Path(own).is_file() and Path(own).parent.name == "dagnn-disk"
+    assert t1.init_gnn == "checkpoints/dagnn-disk/model.pt" and Path(t1.init_gnn).is_file()
+    assert (t1.aux_state, t1.features, t1.seed) == (t0.aux_state, t0.features, 1)
+    gone = dataclasses.replace(t0, init_cnn="/nowhere/vis-nothing/model.pt")
+    with pytest.raises(ConfigError, match="init_cnn=/nowhere.*no shipped checkpoint 'vis-nothing'"):
+        starts_in_zoo(gone)

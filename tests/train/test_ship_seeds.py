@@ -88,3 +88,23 @@ def test_a_shipped_checkpoint_gets_its_seed_record_and_only_if_validation_picks_
     assert (good / "model.pt").read_bytes() == weights
     with pytest.raises(ConfigError, match="validation prefers"):
         record_seeds(bad, [best])
+
+
+def test_a_seed_started_from_the_shipped_copy_of_its_start_run_is_the_same_recipe(tmp_path):
+    """Start weights compare by their run's folder name: runs/dagnn-disk/model.pt and
+    checkpoints/dagnn-disk/model.pt are one start, dagnn-knn another; any other field, or the
+    flock, still tells two recipes apart."""
+    from vgai_train.ship import recipe_of
+
+    meta = json.loads((_train(tmp_path / "a") / "config.json").read_text())
+
+    def variant(**train):
+        return {"flock": meta["flock"], "train": {**meta["train"], **train}}
+
+    here = variant(init_gnn="/work/runs/dagnn-disk/model.pt")
+    assert recipe_of(here) == recipe_of(variant(init_gnn="checkpoints/dagnn-disk/model.pt",
+                                                seed=3, threads=2))
+    assert recipe_of(here) != recipe_of(variant(init_gnn="checkpoints/dagnn-knn/model.pt"))
+    assert recipe_of(here) != recipe_of(variant(init_gnn="/work/runs/dagnn-disk/model.pt",
+                                                lr=5e-4))
+    assert recipe_of(here) != recipe_of({**here, "flock": {**meta["flock"], "n": 9}})

@@ -30,6 +30,28 @@ from vgai_world.core.config import DYNAMICS, ConfigError, FlockConfig
 log = logging.getLogger(__name__)
 
 
+def starts_in_zoo(train: TrainConfig) -> dict[str, str]:
+    """The start weights (``init_cnn``, ``init_gnn``, ``init_policy``) of a shipped run that
+    no longer exist where it was trained (a ``runs/`` folder of another machine), each moved to
+    the zoo's checkpoint of the same folder name: the same run, shipped (in fp16 where its card
+    says so, which its card checks against fp32). A missing one with no such checkpoint: a
+    clear error, since the run's seeds cannot be retrained without it."""
+    from vgai_agent import zoo
+
+    out = {}
+    for field_ in ("init_cnn", "init_gnn", "init_policy"):
+        path = getattr(train, field_)
+        if not path or Path(path).is_file():
+            continue
+        name = Path(path).parent.name
+        ckpt = zoo.shipped().get(name)
+        if ckpt is None:
+            raise ConfigError(f"{field_}={path}: not here and no shipped checkpoint {name!r}; "
+                              f"train it (or copy it there) before this cell's other seeds")
+        out[field_] = relative_path(ckpt / Path(path).name)
+    return out
+
+
 class CellRuns:
     """A setting's (``dynamics``) learned cells: their weights found in the zoo or in earlier
     runs, else trained where this call may (``weights``), and columns scored through the
@@ -178,7 +200,8 @@ class CellRuns:
         shipped = shipped_match(flock, train)
         if shipped is not None and self.recipe.name == "paper":
             own = TrainConfig.from_dict(zoo.read_config(shipped)["train"])
-            base = dataclasses.replace(own, threads=train.threads, eval_seeds=train.eval_seeds)
+            base = dataclasses.replace(own, threads=train.threads, eval_seeds=train.eval_seeds,
+                                       **starts_in_zoo(own))
         base = self.recipe.apply(base)
         return [(s, dataclasses.replace(base, seed=s)) for s in self.train_seeds]
 
