@@ -464,23 +464,32 @@ def test_a_recipe_changes_only_the_vision_cells_and_names_their_runs(tmp_path):
 
 
 def test_the_seeds_of_a_shipped_cell_retrain_its_own_recipe():
-    """The default column's CNN + GRNN is the shipped vis-grnn-disk (1000 + 500 updates): its
-    other training seeds are that config at another seed, not the table's 500 + 500, and only
-    seed 0 is the shipped checkpoint."""
+    """The default column's CNN + GRNN is the shipped vis-grnn-disk (1000 + 500 updates, the
+    training seed validation chose: 1): every seed of the cell is that config at its seed,
+    not the table's 500 + 500; the shipped seed is the checkpoint, seed 0 the shipped cell it
+    was before, and a CNN + DAGNN's CNN still starts from seed 0."""
     import dataclasses
 
     from vgai_agent import zoo
     from vgai_train.config import TrainConfig
+    from vgai_train.experiments.shipped import shipped_cell
 
     flock, train = cell_configs(TABLES["II"], "paper", "disk", 3, "vis-grnn", 500)
-    runner = Runner("paper", Path("unused"), 500, [1000], train_seeds=[0, 1])
-    (s0, t0), (s1, t1) = runner.seed_variants(flock, train)
+    runner = Runner("paper", Path("unused"), 500, [1000], train_seeds=[0, 1, 2])
+    (s0, t0), (s1, t1), (s2, t2) = runner.seed_variants(flock, train)
     own = TrainConfig.from_dict(zoo.read_config(zoo.shipped()["vis-grnn-disk"])["train"])
-    assert (s0, s1) == (0, 1) and (t1.updates, t1.dagger_updates) == (1000, 500)
-    assert t1 == dataclasses.replace(own, seed=1, threads=1, eval_seeds=0)
-    assert shipped_match(flock, t0).name == "vis-grnn-disk"
-    assert shipped_match(flock, t1) is None
-    assert cell_key(flock, t1) == "disk-vis-grnn-u1000-seed1"
+    assert own.seed == 1 and (s0, s1, s2) == (0, 1, 2)
+    assert all((t.updates, t.dagger_updates) == (1000, 500) for t in (t0, t1, t2))
+    assert t2 == dataclasses.replace(own, seed=2, threads=1, eval_seeds=0)
+    assert shipped_match(flock, t1).name == "vis-grnn-disk"
+    assert shipped_match(flock, t0) is None and shipped_match(flock, t2) is None
+    assert shipped_match(flock, t0, any_seed=True).name == "vis-grnn-disk"
+    assert cell_key(flock, t0) == "disk-vis-grnn-u1000"
+    assert cell_key(flock, t2) == "disk-vis-grnn-u1000-seed2"
+    assert runner.weights(flock, t0)[0] == shipped_cell("paper", "disk-vis-grnn-u1000")
+    _, dag = cell_configs(TABLES["II"], "paper", "disk", 3, "vis-dagnn", 500)
+    warm, why = runner.cnn_warm_start(TABLES["II"], "disk", 3, dag)
+    assert not why and Path(warm.init_cnn).parts[-2] == "disk-vis-grnn-u1000"
 
 
 def test_the_pretrained_recipe_starts_every_fitting_cell_from_the_shared_front_end(

@@ -52,6 +52,21 @@ def starts_in_zoo(train: TrainConfig) -> dict[str, str]:
     return out
 
 
+def own_config(flock: FlockConfig, train: TrainConfig) -> TrainConfig:
+    """A paper-recipe cell's training config at ``train``'s seed: the shipped checkpoint's own
+    (its budget and options) when the cell is one the zoo ships, at whichever seed it shipped
+    (its other seeds are then runs of that config: the shipped seed is the checkpoint, seed 0
+    a shipped cell or run like any other); else ``train``."""
+    from vgai_agent import zoo
+
+    shipped = shipped_match(flock, train, any_seed=True)
+    if shipped is None:
+        return train
+    own = TrainConfig.from_dict(zoo.read_config(shipped)["train"])
+    return dataclasses.replace(own, seed=train.seed, threads=train.threads,
+                               eval_seeds=train.eval_seeds, **starts_in_zoo(own))
+
+
 class CellRuns:
     """A setting's (``dynamics``) learned cells: their weights found in the zoo or in earlier
     runs, else trained where this call may (``weights``), and columns scored through the
@@ -157,7 +172,7 @@ class CellRuns:
         assert t is not None
         # one front-end per column, shared by every training seed and recipe of the cell: the
         # paper-recipe CNN + GRNN cell of training seed 0
-        ckpt, _, _ = self.weights(f, t, recipe="paper")
+        ckpt, _, _ = self.weights(f, own_config(f, t), recipe="paper")
         if ckpt is None:
             return train, f"not trained (needs the column's {row_name(src)} cell first)"
         return dataclasses.replace(train, init_cnn=relative_path(ckpt / "model.pt")), ""
@@ -193,15 +208,8 @@ class CellRuns:
         """(training seed, config) of each run of a learned cell: ``train`` under this
         runner's recipe at each of its training seeds. A cell that is a shipped checkpoint
         under the paper's recipe retrains the checkpoint's own config (its budget and options)
-        at the other seeds, so its seeds differ in the seed only."""
-        from vgai_agent import zoo
-
-        base = train
-        shipped = shipped_match(flock, train)
-        if shipped is not None and self.recipe.name == "paper":
-            own = TrainConfig.from_dict(zoo.read_config(shipped)["train"])
-            base = dataclasses.replace(own, threads=train.threads, eval_seeds=train.eval_seeds,
-                                       **starts_in_zoo(own))
+        at the other seeds, so its seeds differ in the seed only (``own_config``)."""
+        base = own_config(flock, train) if self.recipe.name == "paper" else train
         base = self.recipe.apply(base)
         return [(s, dataclasses.replace(base, seed=s)) for s in self.train_seeds]
 

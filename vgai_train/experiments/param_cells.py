@@ -48,7 +48,8 @@ class ParamCells:
         if shared is not None:
             train = dataclasses.replace(train, init_cnn=relative_path(shared))
             cell.cnn_from = train.init_cnn
-        elif row in CNN_FROM and shipped_match(f2, runs.recipe.apply(train)) is None:
+        elif (row in CNN_FROM
+              and shipped_match(f2, runs.recipe.apply(train), any_seed=True) is None):
             train, why = runs.cnn_warm_start(table, comm, value, train)
             if why:
                 cell.source = why

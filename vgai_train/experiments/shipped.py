@@ -31,22 +31,25 @@ def _identity(train: dict[str, Any]) -> dict[str, Any]:
     return keep
 
 
-def shipped_match(flock: FlockConfig, train: TrainConfig) -> Path | None:
+def shipped_match(flock: FlockConfig, train: TrainConfig, any_seed: bool = False
+                  ) -> Path | None:
     """The shipped checkpoint trained with exactly this cell's configs (training budget
     aside: a shipped one is the full-budget run of its cell), or None. Candidates:
     ``<arch>-<comm>``, then the variants ``<arch>-<comm>-*`` (e.g. ``vis-dagnn-disk-f12``,
-    Table III's F = 12 cell)."""
+    Table III's F = 12 cell). ``any_seed``: at whichever training seed it shipped (the one
+    its validation chose), i.e. the shipped run of this cell's recipe."""
     from vgai_agent import zoo
 
     zoo_ = zoo.shipped()
     name = f"{train.arch}-{flock.comm}"
     for cand in [name] + [k for k in zoo_ if k.startswith(name + "-")]:
-        if cand in zoo_ and _same_training(zoo_[cand], flock, train):
+        if cand in zoo_ and _same_training(zoo_[cand], flock, train, any_seed):
             return zoo_[cand]
     return None
 
 
-def _same_training(ckpt: Path, flock: FlockConfig, train: TrainConfig) -> bool:
+def _same_training(ckpt: Path, flock: FlockConfig, train: TrainConfig,
+                   any_seed: bool = False) -> bool:
     from vgai_agent import zoo
 
     meta = zoo.read_config(ckpt)
@@ -70,6 +73,8 @@ def _same_training(ckpt: Path, flock: FlockConfig, train: TrainConfig) -> bool:
     keys = (("arch", "taps", "features", "seed", "lr_schedule", "warmup", "cnn_from",
              "policy_from")
             if train.vision else tuple(t_mine))
+    if any_seed:
+        keys = tuple(k for k in keys if k != "seed")
     return all(t_mine.get(k) == t_theirs.get(k) for k in keys)
 
 
