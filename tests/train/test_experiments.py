@@ -524,10 +524,11 @@ def test_the_pretrained_recipe_starts_every_fitting_cell_from_the_shared_front_e
         RECIPES["pretrained"].frontend_for(train, {"width": 64, "height": 36, "gray": True})
 
 
-def test_the_curriculum_recipe_starts_each_v_init_from_the_stage_below(tmp_path):
+def test_the_curriculum_recipe_starts_each_v_init_from_the_stage_below(tmp_path, monkeypatch):
     """--recipe pretrained-curriculum: Table IV's v_init = 1 cell is the pretrained recipe's own
     run (the shipped cell, no second training), v_init = 2 starts its whole policy from it,
-    v_init = 3 waits for the v_init = 2 stage and, once that exists, starts from it."""
+    v_init = 3 waits for the v_init = 2 stage and, once that exists, starts from it; in the
+    shipped zoo both stages are cells, found without training."""
     import shutil
 
     from vgai_train.experiments import to_markdown
@@ -538,13 +539,19 @@ def test_the_curriculum_recipe_starts_each_v_init_from_the_stage_below(tmp_path)
             train_rows=("vis-grnn",), dry_run=True,
             recipe="pretrained-curriculum").run(TABLES["IV"])}
 
-    v1_cell = Path("checkpoints/experiments/paper/disk-vis-grnn-v_init1-u500-pretrained")
+    real = Path("checkpoints/experiments/paper")
+    zoo_dir = tmp_path / "zoo"  # the front-end, the v_init = 1 cell and the row's render only
+    shutil.copytree("checkpoints/frontends/dronet-f24", zoo_dir / "frontends" / "dronet-f24")
+    shutil.copytree("checkpoints/vis-grnn-disk", zoo_dir / "vis-grnn-disk")
+    v1_cell = zoo_dir / "experiments" / "paper" / "disk-vis-grnn-v_init1-u500-pretrained"
+    shutil.copytree(real / v1_cell.name, v1_cell)
+    monkeypatch.setenv("VGAI_CHECKPOINTS", str(zoo_dir))
     cells = run()
     assert cells[1.0].source == f"shipped cell {v1_cell.name}"
     assert cells[1.0].policy_from is None and Path(cells[1.0].cnn_from).parts[-2] == "dronet-f24"
     assert cells[2.0].source.endswith("disk-vis-grnn-v_init2-u500-pretrained-curriculum")
     assert cells[2.0].source.startswith("would train")
-    assert Path(cells[2.0].policy_from) == v1_cell / "model.pt"
+    assert Path(cells[2.0].policy_from).resolve() == (v1_cell / "model.pt").resolve()
     assert cells[3.0].source.startswith(
         "not trained (needs its v_init = 2 stage disk-vis-grnn-v_init2-u500-pretrained-curriculum")
     assert cells[3.0].checkpoint is None
@@ -557,6 +564,13 @@ def test_the_curriculum_recipe_starts_each_v_init_from_the_stage_below(tmp_path)
     assert cells[3.0].source.endswith("disk-vis-grnn-u500-pretrained-curriculum")
     md = to_markdown(TABLES["IV"], "paper", list(cells.values()), "cmd", [1000])
     assert f"started from {v1_cell.name}" in md
+    shutil.rmtree(stage)
+    monkeypatch.setenv("VGAI_CHECKPOINTS", "checkpoints")
+    cells = run()
+    assert [cells[v].source for v in (2.0, 3.0)] == [
+        "shipped cell disk-vis-grnn-v_init2-u500-pretrained-curriculum",
+        "shipped cell disk-vis-grnn-u500-pretrained-curriculum"]
+    assert Path(cells[3.0].policy_from).parts[-2] == cells[2.0].source.split()[-1]
 
 
 def test_the_seeds_of_a_shipped_cell_start_from_the_zoo_when_its_start_run_is_gone():
