@@ -573,14 +573,15 @@ def test_the_curriculum_recipe_starts_each_v_init_from_the_stage_below(tmp_path,
     assert Path(cells[3.0].policy_from).parts[-2] == cells[2.0].source.split()[-1]
 
 
-def test_the_seeds_of_a_shipped_cell_start_from_the_zoo_when_its_start_run_is_gone():
+def test_the_seeds_of_a_shipped_cell_start_from_the_zoo_when_its_start_run_is_gone(caplog):
     """vis-dagnn-disk (privileged recipe) started its GNN from a runs/dagnn-disk that no longer
     exists: its other training seeds start from the shipped dagnn-disk, the same run; a start
-    with no shipped twin is a clear error."""
+    with no shipped twin stays as it is, with a warning (training from it then fails on the
+    missing file)."""
     import dataclasses
+    import logging
 
     from vgai_train.experiments.cell_runs import starts_in_zoo
-    from vgai_world.core.config import ConfigError
 
     flock, train = cell_configs(TABLES["III"], "paper", "disk", 6, "vis-dagnn", 500)
     runner = Runner("paper", Path("unused"), 500, [1000], train_seeds=[0, 1])
@@ -593,5 +594,6 @@ def test_the_seeds_of_a_shipped_cell_start_from_the_zoo_when_its_start_run_is_go
     assert t1.init_gnn == "checkpoints/dagnn-disk/model.pt" and Path(t1.init_gnn).is_file()
     assert (t1.aux_state, t1.features, t1.seed) == (t0.aux_state, t0.features, 1)
     gone = dataclasses.replace(t0, init_cnn="/nowhere/vis-nothing/model.pt")
-    with pytest.raises(ConfigError, match="init_cnn=/nowhere.*no shipped checkpoint 'vis-nothing'"):
-        starts_in_zoo(gone)
+    with caplog.at_level(logging.WARNING, logger="vgai_train.experiments.cell_runs"):
+        assert starts_in_zoo(gone) == {}  # it stays: scoring needs no start weights
+    assert "the zoo has no vis-nothing" in caplog.text

@@ -34,8 +34,9 @@ def starts_in_zoo(train: TrainConfig) -> dict[str, str]:
     """The start weights (``init_cnn``, ``init_gnn``, ``init_policy``) of a shipped run that
     no longer exist where it was trained (a ``runs/`` folder of another machine), each moved to
     the zoo's checkpoint of the same folder name: the same run, shipped (in fp16 where its card
-    says so, which its card checks against fp32). A missing one with no such checkpoint: a
-    clear error, since the run's seeds cannot be retrained without it."""
+    says so, which its card checks against fp32). One with no such checkpoint stays as it is:
+    scoring the cell does not need it, and training a seed from it stops with the trainer's
+    error naming the missing file."""
     from vgai_agent import zoo
 
     out = {}
@@ -43,11 +44,11 @@ def starts_in_zoo(train: TrainConfig) -> dict[str, str]:
         path = getattr(train, field_)
         if not path or Path(path).is_file():
             continue
-        name = Path(path).parent.name
-        ckpt = zoo.shipped().get(name)
+        ckpt = zoo.shipped().get(Path(path).parent.name)
         if ckpt is None:
-            raise ConfigError(f"{field_}={path}: not here and no shipped checkpoint {name!r}; "
-                              f"train it (or copy it there) before this cell's other seeds")
+            log.warning("%s=%s is not here and the zoo has no %s: the cell's other seeds "
+                        "cannot be trained until it is", field_, path, Path(path).parent.name)
+            continue
         out[field_] = relative_path(ckpt / Path(path).name)
     return out
 
