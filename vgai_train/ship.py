@@ -102,19 +102,16 @@ def result_table(summaries: list[ControllerSummary]) -> dict[str, Any]:
             for s in summaries}
 
 
-_STARTS = ("init_cnn", "init_gnn", "init_policy")
-
-
 def recipe_of(meta: dict[str, Any]) -> dict[str, Any]:
     """What two runs of one recipe at different training seeds share: a run's config.json
     (flock and train) less the seed and the thread count, with defaults filled in (a run
     written before a field existed is the same recipe) and the runs it started from by their
-    folders' names (a seed retrained from the shipped copy of a start run,
-    ``experiments.starts_in_zoo``, is the same recipe)."""
-    train = {k: (Path(v).parent.name if k in _STARTS and v else v)
-             for k, v in TrainConfig.from_dict(meta["train"]).to_dict().items()
-             if k not in ("seed", "threads")}
-    return {"flock": meta["flock"], "train": train}
+    folders' names (``experiments.shipped.by_start_names``)."""
+    from vgai_train.experiments.shipped import by_start_names
+
+    train = by_start_names(TrainConfig.from_dict(meta["train"]).to_dict())
+    return {"flock": meta["flock"],
+            "train": {k: v for k, v in train.items() if k not in ("seed", "threads")}}
 
 
 def select_seed(runs: list[Path], seeds: list[int], validation: list[int] | None = None,

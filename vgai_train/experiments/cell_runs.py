@@ -23,7 +23,7 @@ from vgai_train.experiments.cells import (
 )
 from vgai_train.experiments.eval_cache import eval_key
 from vgai_train.experiments.rows import CNN_FROM, row_name
-from vgai_train.experiments.shipped import ship_cell, shipped_cell, shipped_match
+from vgai_train.experiments.shipped import STARTS, ship_cell, shipped_cell, shipped_match
 from vgai_train.experiments.tables import Table
 from vgai_world.core.config import DYNAMICS, ConfigError, FlockConfig
 
@@ -40,7 +40,7 @@ def starts_in_zoo(train: TrainConfig) -> dict[str, str]:
     from vgai_agent import zoo
 
     out = {}
-    for field_ in ("init_cnn", "init_gnn", "init_policy"):
+    for field_ in STARTS:
         path = getattr(train, field_)
         if not path or Path(path).is_file():
             continue

@@ -23,6 +23,17 @@ CELLS_DIR = "experiments"
 """Subfolder of the zoo (``checkpoints/``) that holds the shipped cells, per setting."""
 
 
+STARTS = ("init_cnn", "init_gnn", "init_policy")
+"""TrainConfig fields naming the weights a run started from."""
+
+
+def by_start_names(train: dict[str, Any]) -> dict[str, Any]:
+    """``train`` (a TrainConfig dict) with each start weights file (``STARTS``) named by its
+    run's folder, however its path was written: a run started from a shipped copy of another
+    run (``cell_runs.starts_in_zoo``) started from the same run."""
+    return {k: (Path(v).parent.name if k in STARTS and v else v) for k, v in train.items()}
+
+
 def _identity(train: dict[str, Any]) -> dict[str, Any]:
     from vgai_train.trainer import RUNTIME_ONLY
 
@@ -60,18 +71,16 @@ def _same_training(ckpt: Path, flock: FlockConfig, train: TrainConfig,
     if mine != theirs:
         return False
     ignore = {"updates", "dagger_updates"}  # the budget: shipped runs are full-budget
-    t_mine = {k: v for k, v in _identity(train.to_dict()).items() if k not in ignore}
+    t_mine = by_start_names({k: v for k, v in _identity(train.to_dict()).items()
+                             if k not in ignore})
     t_theirs = TrainConfig.from_dict(meta["train"]).to_dict()
-    t_theirs = {k: v for k, v in _identity(t_theirs).items() if k not in ignore}
+    t_theirs = by_start_names({k: v for k, v in _identity(t_theirs).items() if k not in ignore})
     # the vision recipes differ in ways the paper preset does not give (render size, frames,
     # aux losses): for vision rows the architecture, K, F, the training seed, the learning
     # rate schedule and the runs the CNN and the whole policy started from (recipes.RECIPES)
-    # are what the cell asks for; those runs by their folders' names, however written
-    for t in (t_mine, t_theirs):
-        t["cnn_from"] = Path(t["init_cnn"]).parent.name if t.get("init_cnn") else ""
-        t["policy_from"] = Path(t["init_policy"]).parent.name if t.get("init_policy") else ""
-    keys = (("arch", "taps", "features", "seed", "lr_schedule", "warmup", "cnn_from",
-             "policy_from")
+    # are what the cell asks for; those runs by their folders' names (by_start_names)
+    keys = (("arch", "taps", "features", "seed", "lr_schedule", "warmup", "init_cnn",
+             "init_policy")
             if train.vision else tuple(t_mine))
     if any_seed:
         keys = tuple(k for k in keys if k != "seed")
@@ -133,5 +142,5 @@ def ship_cell(run: Path, dynamics: str, key: str, root: Path | None = None) -> P
 
 
 
-__all__ = ["CELLS_DIR", "SHIP_LIMIT", "card_result", "ship_cell", "shipped_cell",
-           "shipped_match"]
+__all__ = ["CELLS_DIR", "SHIP_LIMIT", "STARTS", "by_start_names", "card_result", "ship_cell",
+           "shipped_cell", "shipped_match"]
