@@ -57,10 +57,13 @@ def test_oversized_payload_on_a_hosts_own_key_never_reaches_the_world(acl_swarm)
     # one publisher's samples arrive in order: once the marker is here, the others were dropped
     assert marker.wait(60), f"marker not received; seen {seen}"
     assert seen == [50], seen
-    # bounded by the limit (a reassembly buffer and one copy of it), not by the 3 x 64 MiB of
-    # each huge message, which a router without the limit would hold whole
+    # bounded by the limit (a reassembly buffer and one copy of it, beside the three 8 MiB
+    # messages the filter drops after they arrived: once 147 MiB here), not by the 3 x 64 MiB
+    # of each huge message, which a router without the limit would hold whole
     growth = peak_rss(acl_swarm.router.pid) - router_before
-    assert growth < 2 * MAX_MESSAGE_BYTES + (16 << 20), f"router peak grew {growth >> 20} MiB"
+    bound = 2 * MAX_MESSAGE_BYTES + 3 * big + (16 << 20)
+    assert bound < huge, "the bound must stay below one huge message held whole"
+    assert growth < bound, f"router peak grew {growth >> 20} MiB"
     acl_swarm.start_hosts(h, hosts)
     res = h.wait(timeout=120)
     assert res.counters["malformed"] == 1 and res.counters["late"] == 0, res.counters
