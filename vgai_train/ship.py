@@ -21,6 +21,7 @@ checks the shipped cards on a few of their seeds).
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import logging
 import os
@@ -234,8 +235,6 @@ def _ship_into(src: Path, dest: Path, name: str, meta: dict[str, Any], command: 
     if size > MAX_BYTES:
         raise ConfigError(f"{name}: model.pt is {size / 2**20:.1f} MiB > 10 MiB; the zoo keeps "
                           f"small models only")
-    summary = json.loads((src / "summary.json").read_text()) if (src / "summary.json"
-                                                                  ).is_file() else {}
     results = _evaluate(cfg, [("centralized", "centralized", None), ("local", "local", None),
                               (name, meta["train"]["arch"], dest)], seeds)
     card = {
@@ -245,7 +244,7 @@ def _ship_into(src: Path, dest: Path, name: str, meta: dict[str, Any], command: 
         "data_seeds": [meta["train"]["data_seed"],
                        meta["train"]["data_seed"] + meta["train"]["n_expert"]
                        + meta["train"]["rounds"] * meta["train"]["n_dagger"]],
-        "train_wall_s": summary.get("train_wall_s"), "machine": machine(),
+        "train_wall_s": train_wall_s(src), "machine": machine(),
         "weights": {"stored": stored, "bytes": size, "precision_check": check},
         # evaluate's torch thread count: a vision controller's cost depends on it
         "eval": {"n": cfg.n, "comm": cfg.comm, "steps": cfg.steps, "seeds": seeds, "threads": 1,
@@ -259,6 +258,23 @@ def _ship_into(src: Path, dest: Path, name: str, meta: dict[str, Any], command: 
     (dest / "README.md").write_text(card_markdown(card))
     log.info("shipped %s (%s weights, %.1f MiB)", dest, stored, size / 2**20)
     return dest
+
+
+def train_wall_s(run: Path) -> float | None:
+    """The run's training wall time: ``vgai train``'s summary.json, else curve.csv's last row.
+
+    Experiment runs (``vgai experiment``) write no summary.json; the trainer's curve carries the
+    same cumulative clock (kept across resumes), so a card of theirs need not say n/a."""
+    if (run / "summary.json").is_file():
+        wall = json.loads((run / "summary.json").read_text()).get("train_wall_s")
+        if wall is not None:
+            return float(wall)
+    if (run / "curve.csv").is_file():
+        with (run / "curve.csv").open() as f:
+            rows = list(csv.DictReader(f))
+        if rows and rows[-1].get("wall_s"):
+            return float(rows[-1]["wall_s"])
+    return None
 
 
 def card_markdown(card: dict[str, Any]) -> str:

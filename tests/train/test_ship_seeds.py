@@ -108,3 +108,19 @@ def test_a_seed_started_from_the_shipped_copy_of_its_start_run_is_the_same_recip
     assert recipe_of(here) != recipe_of(variant(init_gnn="/work/runs/dagnn-disk/model.pt",
                                                 lr=5e-4))
     assert recipe_of(here) != recipe_of({**here, "flock": {**meta["flock"], "n": 9}})
+
+
+def test_a_run_without_summary_json_reports_its_wall_time_from_its_curve(tmp_path):
+    """Experiment runs write no summary.json; the card still gets the trainer's cumulative
+    clock, from curve.csv, and says n/a only when the run has neither."""
+    from vgai_train.ship import train_wall_s
+
+    run = _train(tmp_path / "a")
+    curve_wall = float((run / "curve.csv").read_text().splitlines()[-1].split(",")[-1])
+    (run / "summary.json").unlink(missing_ok=True)
+    assert train_wall_s(run) == pytest.approx(curve_wall) and curve_wall > 0
+    (run / "summary.json").write_text(json.dumps({"train_wall_s": 12.5}))
+    assert train_wall_s(run) == 12.5
+    (run / "summary.json").unlink()
+    (run / "curve.csv").unlink()
+    assert train_wall_s(run) is None
