@@ -597,3 +597,60 @@ def test_the_seeds_of_a_shipped_cell_start_from_the_zoo_when_its_start_run_is_go
     with caplog.at_level(logging.WARNING, logger="vgai_train.experiments.cell_runs"):
         assert starts_in_zoo(gone) == {}  # it stays: scoring needs no start weights
     assert "the zoo has no vis-nothing" in caplog.text
+
+
+def test_image_table_cells_of_a_shipped_checkpoint_score_its_recorded_training_seeds(tmp_path):
+    """--train-seeds on Table VIII: a shipped row is scored at each seed its card records,
+    each seed's weights in the zoo (vis-grnn-disk ships seed 1; seeds 0 and 2 are cells);
+    a row whose card records one seed says which seeds it lacks; the cell combines the
+    scored seeds, the shipped one under the row's own name (evaluated once)."""
+    from vgai_train.experiments.image_tables import ImageCells
+    from vgai_train.experiments.shipped import seed_checkpoints
+
+    runner = Runner("paper", tmp_path, 500, [1000], dry_run=True, comms=["disk"],
+                    rows=["vis-grnn", "vis-dagnn"], train_seeds=[0, 1, 2])
+    cells = {(c.row, c.value): c for c in runner.run(TABLES["VIII"])}
+    grnn = cells["vis-grnn", "noise"]
+    assert [(e["seed"], e["checkpoint"]) for e in grnn.per_seed] == [
+        (0, "checkpoints/experiments/paper/disk-vis-grnn-u1000"),
+        (1, "checkpoints/vis-grnn-disk"),
+        (2, "checkpoints/experiments/paper/disk-vis-grnn-u1000-seed2")]
+    dagnn = cells["vis-dagnn", "noise"]
+    have = seed_checkpoints(Path("checkpoints/vis-dagnn-disk"), "paper")
+    for e in dagnn.per_seed:
+        if have.get(e["seed"]) is None:
+            assert e["checkpoint"] is None and "vis-dagnn-disk" in e["source"]
+
+    strategy = ImageCells(runner, TABLES["VIII"])
+    got = {"vis-grnn": {"normalized_mean": 3.0, "normalized_std": 0.5},
+           "vis-grnn@seed0": {"normalized_mean": 2.0, "normalized_std": 0.3},
+           "vis-grnn@seed2": {"normalized_mean": 4.0, "normalized_std": 0.7}}
+    for e in grnn.per_seed:
+        e.pop("ours", None)
+        e["name"] = "vis-grnn" if e["seed"] == 1 else f"vis-grnn@seed{e['seed']}"
+    strategy.finish(grnn, got)
+    assert grnn.ours["train_seeds"] == 3 and grnn.ours["seed_means"] == [2.0, 3.0, 4.0]
+    assert grnn.ours["seed_std"] == pytest.approx(1.0)
+    assert grnn.ours["normalized_std"] == pytest.approx(0.5)
+
+
+def test_a_card_without_its_seed_runs_on_this_machine_finds_them_in_the_zoo(tmp_path):
+    import json
+    import shutil
+
+    from vgai_train.experiments.shipped import seed_checkpoints
+
+    ckpt = tmp_path / "vis-grnn-disk"
+    shutil.copytree("checkpoints/vis-grnn-disk", ckpt)
+    card = json.loads((ckpt / "card.json").read_text())
+    card["train_seeds"]["runs"] = ["/nowhere/disk-vis-grnn-u1000-seed1",
+                                   "/nowhere/disk-vis-grnn-u1000",
+                                   "/nowhere/not-shipped-seed2"]
+    (ckpt / "card.json").write_text(json.dumps(card))
+    got = seed_checkpoints(ckpt, "paper")
+    assert got[1] == ckpt  # the seed it shipped
+    assert got[0] is not None and got[0].name == "disk-vis-grnn-u1000"  # its shipped cell
+    assert got[2] is None
+    del card["train_seeds"]
+    (ckpt / "card.json").write_text(json.dumps(card))
+    assert seed_checkpoints(ckpt, "paper") == {1: ckpt}

@@ -22,7 +22,7 @@ evaluated on the held-out seeds against the centralized expert of its own config
 OUT/<dynamics>/table-<T>.md and .json (table-<T>-<recipe>.* for a recipe other than the
 paper's) and prints the table. --train-seeds trains each learned cell of Tables II-VII once
 per seed (seed 0 is the cell the tables always had) and reports the mean and std across
-them.
+them; in Tables VIII and IX it scores the training seeds a shipped checkpoint's card records.
 """
 
 from __future__ import annotations
@@ -87,7 +87,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--train-seeds", type=parse_seeds, default=[0],
                    help="training seeds of every learned cell of Tables II-VII, e.g. 0:3 "
                         "(default 0); a cell reports the mean and std across them beside the "
-                        "per-episode spread")
+                        "per-episode spread. In Tables VIII and IX, the seeds a shipped "
+                        "checkpoint's card records are scored (nothing is trained)")
     from vgai_train.recipes import RECIPES
 
     p.add_argument("--recipe", default="paper", choices=tuple(RECIPES),
@@ -123,9 +124,9 @@ def run(args: argparse.Namespace) -> int:
         args.seeds = list(VALIDATION_SEEDS)
     if args.columns is not None:
         table = table.only(args.columns)
-    if table.render_param and (args.train_seeds != [0] or args.recipe != "paper"):
-        raise ConfigError(f"Table {table.name} trains one seed (0) of the paper recipe per "
-                          f"cell: drop --train-seeds and --recipe (Tables II-VII take them)")
+    if table.render_param and args.recipe != "paper":
+        raise ConfigError(f"Table {table.name} trains the paper recipe only: drop --recipe "
+                          f"(Tables II-VII take it)")
     rows = _list(args.rows, tuple(row_names()), "rows")
     comms = _list(args.comm, table.comms, "comm")
     # a vision row trains only with --train-vision (Table IX's rows train as their arch)

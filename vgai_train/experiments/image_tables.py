@@ -26,6 +26,11 @@ nor Table IX's plain-sky DroNet cells (they would be scored under dynamics they 
 
 Every cell is evaluated with its column's rendering condition on the runner's seeds and
 cached like the other tables' cells (the cache key includes the rendering overrides).
+
+With training seeds (``--train-seeds 0:3``) a cell whose weights are a shipped checkpoint is
+scored at each of those seeds, as its card's seed record (``ship --record-seeds``) gives
+their weights (``shipped.seed_checkpoints``), and reports the mean and std across them as
+Tables II-VII do; nothing is trained for it. Other cells stay at one seed.
 """
 
 from __future__ import annotations
@@ -38,10 +43,22 @@ from typing import Any
 
 from vgai_train.config import TrainConfig, preset
 from vgai_train.experiments.cell_runs import CellRuns
-from vgai_train.experiments.cells import Cell, budget_of, cell_configs, column_flock, relative_path
+from vgai_train.experiments.cells import (
+    Cell,
+    budget_of,
+    cell_configs,
+    column_flock,
+    combine_seeds,
+    relative_path,
+)
 from vgai_train.experiments.columns import Column
 from vgai_train.experiments.rows import CNN_FROM
-from vgai_train.experiments.shipped import card_result, ship_cell, shipped_cell
+from vgai_train.experiments.shipped import (
+    card_result,
+    seed_checkpoints,
+    ship_cell,
+    shipped_cell,
+)
 from vgai_train.experiments.tables import Table, frontend_rows
 from vgai_world.core.config import FlockConfig
 
@@ -201,11 +218,41 @@ class ImageCells:
             cell.source += " (its card's evaluation)"
         else:
             column.ctrls[row] = ckpt
+        if runs.train_seeds != [0] and cell.source.startswith("shipped ") and not \
+                cell.source.startswith("shipped cell"):
+            self._seeds_of_shipped(cell, column, Path(ckpt))
         return cell
+
+    def _seeds_of_shipped(self, cell: Cell, column: Column, ckpt: Path) -> None:
+        """A shipped checkpoint's cell at the runner's training seeds: each seed's weights as
+        its card records them (``seed_checkpoints``), scored in the column's condition under
+        its own name; a seed the card does not record, or whose weights this checkout lacks,
+        stays unscored and says so."""
+        have = seed_checkpoints(ckpt, self.runs.dynamics)
+        for seed in self.runs.train_seeds:
+            weights = have.get(seed)
+            name = cell.row if weights == ckpt else f"{cell.row}@seed{seed}"
+            if weights is None:
+                source = (f"training seed {seed} of {ckpt.name} is not in this checkout"
+                          if seed in have else
+                          f"{ckpt.name}'s card records no training seed {seed} "
+                          f"(it has {sorted(have)})")
+            else:
+                source = "shipped" if weights == ckpt else f"seed run {relative_path(weights)}"
+                if name != cell.row:  # the shipped seed is the row's own evaluation
+                    column.ctrls[name] = weights
+                    column.arch_of[name] = column.arch_of[cell.row]
+            cell.per_seed.append({"seed": seed, "source": source, "name": name,
+                                  "checkpoint": relative_path(weights) if weights else None})
 
     def finish(self, cell: Cell, got: dict[str, dict[str, Any]]) -> None:
         if cell.row not in STATE_ROWS:
             cell.ours = got.get(cell.row)
+        for entry in cell.per_seed:
+            entry["ours"] = got.get(entry.pop("name"))
+        scored = [e["ours"] for e in cell.per_seed if e["ours"] is not None]
+        if scored:
+            cell.ours = combine_seeds(scored)
         if cell.ours is None and cell.budget is None and cell.checkpoint:
             cell.budget = budget_of(Path(cell.checkpoint))
 

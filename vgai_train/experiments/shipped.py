@@ -140,7 +140,30 @@ def ship_cell(run: Path, dynamics: str, key: str, root: Path | None = None) -> P
     log.info("shipped %s -> %s", run, dest)
     return dest
 
+def seed_checkpoints(ckpt: Path, dynamics: str) -> dict[int, Path | None]:
+    """Training seed -> weights of each run a shipped checkpoint's card records
+    (``ship --record-seeds``; one seed, its own, where it records none): the checkpoint for
+    the seed it shipped; for another, the shipped cell of its run's folder name
+    (``checkpoints/experiments/<dynamics>/<name>/``, the copy ``--ship`` made, which every
+    checkout has), else its run where this machine has it, else None (a 12.7 MB CNN + DAGNN
+    seed lives in runs/ only)."""
+    from vgai_agent import zoo
+
+    card_path = ckpt / "card.json"
+    card = json.loads(card_path.read_text()) if card_path.is_file() else {}
+    rec = card.get("train_seeds")
+    if not rec:
+        return {int(zoo.read_config(ckpt)["train"]["seed"]): ckpt}
+    out: dict[int, Path | None] = {}
+    for seed, run in zip(rec["seeds"], rec["runs"], strict=True):
+        path = Path(run)
+        if seed == rec["chosen"]:
+            out[seed] = ckpt
+        else:
+            out[seed] = shipped_cell(dynamics, path.name) or (
+                path if (path / "model.pt").is_file() else None)
+    return out
 
 
-__all__ = ["CELLS_DIR", "SHIP_LIMIT", "STARTS", "by_start_names", "card_result", "ship_cell",
-           "shipped_cell", "shipped_match"]
+__all__ = ["CELLS_DIR", "SHIP_LIMIT", "STARTS", "by_start_names", "card_result",
+           "seed_checkpoints", "ship_cell", "shipped_cell", "shipped_match"]
