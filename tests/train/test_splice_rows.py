@@ -48,3 +48,30 @@ def test_a_new_row_joins_the_published_table_and_its_results_block(tmp_path):
     got = _splice(tmp_path, new)
     assert got.returncode != 0 and "no cell local/knn/plain" in got.stderr
     assert (docs / "table-IX.json").read_text() == before
+
+
+def test_repointing_a_table_moves_only_byte_identical_runs_to_their_shipped_cells(tmp_path):
+    sys.path.insert(0, str(ROOT / "scripts"))
+    try:
+        from repoint_tables import repoint
+    finally:
+        sys.path.pop(0)
+    for run, data in (("same", b"weights"), ("changed", b"trained on")):
+        (tmp_path / "runs/experiments/paper" / run).mkdir(parents=True)
+        (tmp_path / "runs/experiments/paper" / run / "model.pt").write_bytes(data)
+        (tmp_path / "checkpoints/experiments/paper" / run).mkdir(parents=True)
+    (tmp_path / "checkpoints/experiments/paper/same/model.pt").write_bytes(b"weights")
+    (tmp_path / "checkpoints/experiments/paper/changed/model.pt").write_bytes(b"retrained")
+    doc = {"dynamics": "paper", "cells": [
+        {"row": "vis-grnn", "comm": "disk", "value": 3,
+         "checkpoint": "runs/experiments/paper/same",
+         "cnn_from": "runs/experiments/paper/changed/model.pt",
+         "per_seed": [{"seed": 1, "checkpoint": "runs/experiments/paper/gone"},
+                      {"seed": 0, "checkpoint": "runs/experiments/paper/same"}]}]}
+    changed, left = repoint(doc, tmp_path)
+    cell = doc["cells"][0]
+    assert cell["checkpoint"] == "checkpoints/experiments/paper/same"
+    assert cell["per_seed"][1]["checkpoint"] == "checkpoints/experiments/paper/same"
+    assert cell["cnn_from"] == "runs/experiments/paper/changed/model.pt"  # other bytes
+    assert cell["per_seed"][0]["checkpoint"] == "runs/experiments/paper/gone"  # unverifiable
+    assert len(changed) == 2 and len(left) == 2
