@@ -90,6 +90,13 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
                                  "their like",
            {"lr_schedule": "cosine", "warmup": 50, "augment": "noise,blur,brightness",
             "augment_p": 0.5}, frontend="dronet-f24"),
+    Recipe("pretrained-data", "the pretrained recipe on four times the paper's episodes: 60 "
+                              "expert + 20 DAgger (beta = 0.33) instead of 15 + 5, at the same "
+                              "updates: the shipped CNN + GRNN scores 2.35 from its own "
+                              "training episodes' initial states and 3.13 on validation, so it "
+                              "fits the 15 draws it saw better than it generalises",
+           {"lr_schedule": "cosine", "warmup": 50, "n_expert": 60, "n_dagger": 20},
+           frontend="dronet-f24"),
     Recipe("pretrained-curriculum", "the pretrained recipe as a curriculum over v_init: the "
                                     "v_init = 1 cell is the pretrained recipe's (which meets "
                                     "the paper), the v_init = 2 cell starts its whole policy "
