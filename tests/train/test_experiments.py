@@ -39,6 +39,30 @@ def test_the_default_paper_cell_is_the_shipped_checkpoint_and_others_are_not():
         assert shipped_match(flock, train) is None
 
 
+def test_a_recipe_that_changes_the_data_is_not_the_shipped_run_of_another_recipe():
+    """vis-grnn-disk-pretrained ships the pretrained recipe's seed 2; the same cell under a
+    recipe that adds episodes, DAgger rounds or augmentation at seed 2 is another run (it
+    once resolved to that checkpoint, which trained on 15 + 5 clean episodes)."""
+    import dataclasses
+
+    from vgai_train.experiments.cells import relative_path, vision_render
+    from vgai_train.recipes import RECIPES
+
+    flock, base = cell_configs(TABLES["II"], "paper", "disk", 3, "vis-grnn", 500)
+    found = {}
+    for name in ("pretrained", "pretrained-data", "pretrained-dagger", "pretrained-augment"):
+        recipe = RECIPES[name]
+        train = recipe.apply(dataclasses.replace(base, seed=2))
+        fe = recipe.frontend_for(train, vision_render(train, "disk"))
+        train = dataclasses.replace(train, init_cnn=relative_path(fe))
+        found[name] = shipped_match(flock, train)
+    assert found["pretrained"] is not None and found["pretrained"].name == \
+        "vis-grnn-disk-pretrained"
+    assert found["pretrained-data"] is None
+    assert found["pretrained-dagger"] is None
+    assert found["pretrained-augment"] is None
+
+
 def test_a_dry_run_trains_nothing_and_says_what_it_would(tmp_path):
     runner = Runner("published-code", tmp_path, 500, [1000], rows=["dagnn"], comms=["disk"],
                     dry_run=True)
@@ -574,23 +598,29 @@ def test_the_curriculum_recipe_starts_each_v_init_from_the_stage_below(tmp_path,
 
 
 def test_the_seeds_of_a_shipped_cell_start_from_the_zoo_when_its_start_run_is_gone(caplog):
-    """vis-dagnn-disk (privileged recipe) started its GNN from a runs/dagnn-disk that no longer
-    exists: its other training seeds start from the shipped dagnn-disk, the same run; a start
-    with no shipped twin stays as it is, with a warning (training from it then fails on the
-    missing file)."""
+    """vis-dagnn-disk's seed 0 (privileged recipe; the shipped cell
+    disk-vis-dagnn-features6-u1000 since validation shipped seed 2) started its GNN from a
+    runs/dagnn-disk that no longer exists: its other training seeds start from the shipped
+    dagnn-disk, the same run; a start with no shipped twin stays as it is, with a warning
+    (training from it then fails on the missing file)."""
     import dataclasses
     import logging
 
+    from vgai_train.config import TrainConfig
     from vgai_train.experiments.cell_runs import starts_in_zoo
+    from vgai_train.experiments.shipped import shipped_cell
 
     flock, train = cell_configs(TABLES["III"], "paper", "disk", 6, "vis-dagnn", 500)
     runner = Runner("paper", Path("unused"), 500, [1000], train_seeds=[0, 1])
     (_, t0), (_, t1) = runner.seed_variants(flock, train)
     from vgai_agent import zoo
 
-    assert shipped_match(flock, t0).name == "vis-dagnn-disk"
-    own = zoo.read_config(zoo.shipped()["vis-dagnn-disk"])["train"]["init_gnn"]
-    assert not Path(own).is_file() and Path(own).parent.name == "dagnn-disk"
+    assert shipped_match(flock, t0, any_seed=True).name == "vis-dagnn-disk"
+    seed0 = shipped_cell("paper", "disk-vis-dagnn-features6-u1000")
+    own = TrainConfig.from_dict(zoo.read_config(seed0)["train"])
+    assert own.seed == 0 and not Path(own.init_gnn).is_file()
+    assert Path(own.init_gnn).parent.name == "dagnn-disk"
+    assert starts_in_zoo(own) == {"init_gnn": "checkpoints/dagnn-disk/model.pt"}
     assert t1.init_gnn == "checkpoints/dagnn-disk/model.pt" and Path(t1.init_gnn).is_file()
     assert (t1.aux_state, t1.features, t1.seed) == (t0.aux_state, t0.features, 1)
     gone = dataclasses.replace(t0, init_cnn="/nowhere/vis-nothing/model.pt")

@@ -76,11 +76,12 @@ def _same_training(ckpt: Path, flock: FlockConfig, train: TrainConfig,
     t_theirs = TrainConfig.from_dict(meta["train"]).to_dict()
     t_theirs = by_start_names({k: v for k, v in _identity(t_theirs).items() if k not in ignore})
     # the vision recipes differ in ways the paper preset does not give (render size, frames,
-    # aux losses): for vision rows the architecture, K, F, the training seed, the learning
-    # rate schedule and the runs the CNN and the whole policy started from (recipes.RECIPES)
-    # are what the cell asks for; those runs by their folders' names (by_start_names)
+    # aux losses): for vision rows the architecture, K, F, the training seed, and what a
+    # recipe (recipes.RECIPES) sets: the learning rate schedule, the runs the CNN and the
+    # whole policy started from (by their folders' names, by_start_names), the episodes and
+    # DAgger rounds, the augmentation
     keys = (("arch", "taps", "features", "seed", "lr_schedule", "warmup", "init_cnn",
-             "init_policy")
+             "init_policy", "n_expert", "n_dagger", "rounds", "beta", "augment", "augment_p")
             if train.vision else tuple(t_mine))
     if any_seed:
         keys = tuple(k for k in keys if k != "seed")
