@@ -218,8 +218,8 @@ class ImageCells:
             cell.source += " (its card's evaluation)"
         else:
             column.ctrls[row] = ckpt
-        if runs.train_seeds != [0] and cell.source.startswith("shipped ") and not \
-                cell.source.startswith("shipped cell"):
+        zoo_dirs = {p.resolve() for p in zoo.shipped().values()}
+        if runs.train_seeds != [0] and Path(ckpt).resolve() in zoo_dirs:
             self._seeds_of_shipped(cell, column, Path(ckpt))
         return cell
 
