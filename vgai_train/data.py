@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from vgai_train import episode_cache
 from vgai_train.cluster import Cluster, run_tasks, worker_memo
 from vgai_train.progress import Progress
 from vgai_world.core.config import FlockConfig
@@ -138,6 +139,9 @@ def generate_round(data_dir: Path, cfg: FlockConfig, seeds: list[int], rnd: int,
     (torch's intra-op threads, as the serial loop runs with) let a worker build the same image
     source and learner; ``learner`` must then be a ``LearnedController`` (or None)."""
     paths = [episode_path(data_dir, rnd, s) for s in seeds]
+    shared = _shared_store(cfg, rnd, learner, render, keep_images)
+    if shared is not None and (got := episode_cache.fetch(*shared, seeds, paths)):
+        log.info("round %d: %d expert episodes from the episode store %s", rnd, got, shared[0])
     todo = [(s, p) for s, p in zip(seeds, paths, strict=True) if not p.exists()]
     if todo:
         who = "expert" if learner is None else f"DAgger beta={beta}"
@@ -155,7 +159,20 @@ def generate_round(data_dir: Path, cfg: FlockConfig, seeds: list[int], rnd: int,
         # what a writer killed mid-file left (its task was retried, or this rerun redid it)
         for stale in paths[0].parent.glob("*.tmp.npz"):
             stale.unlink(missing_ok=True)
+    if shared is not None:  # also a run's episodes from before the store was set
+        episode_cache.store(*shared, seeds, paths)
     return paths
+
+
+def _shared_store(cfg: FlockConfig, rnd: int, learner: Controller | None,
+                  render: dict[str, Any] | None, keep_images: bool) -> tuple[Path, str] | None:
+    """(store, key) where the round's episodes may come from and go to the shared expert
+    episode store (``episode_cache``): round 0 of the expert, the store set, and, with images, the
+    render fields known (a caller's own image source without them is not keyed)."""
+    root = episode_cache.cache_root()
+    if root is None or rnd != 0 or learner is not None or (keep_images and render is None):
+        return None
+    return root, episode_cache.cache_key(cfg, render, keep_images)
 
 
 @dataclass(frozen=True)
