@@ -97,6 +97,11 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
                               "fits the 15 draws it saw better than it generalises",
            {"lr_schedule": "cosine", "warmup": 50, "n_expert": 60, "n_dagger": 20},
            frontend="dronet-f24"),
+    Recipe("pretrained-data-augment", "the two levers together: pretrained-data's 60 + 20 "
+                                      "episodes with pretrained-augment's augmentation (more "
+                                      "clean episodes alone leave the noise row where it was)",
+           {"lr_schedule": "cosine", "warmup": 50, "n_expert": 60, "n_dagger": 20,
+            "augment": "noise,blur,brightness", "augment_p": 0.5}, frontend="dronet-f24"),
     Recipe("pretrained-curriculum", "the pretrained recipe as a curriculum over v_init: the "
                                     "v_init = 1 cell is the pretrained recipe's (which meets "
                                     "the paper), the v_init = 2 cell starts its whole policy "

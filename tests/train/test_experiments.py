@@ -50,7 +50,8 @@ def test_a_recipe_that_changes_the_data_is_not_the_shipped_run_of_another_recipe
 
     flock, base = cell_configs(TABLES["II"], "paper", "disk", 3, "vis-grnn", 500)
     found = {}
-    for name in ("pretrained", "pretrained-data", "pretrained-dagger", "pretrained-augment"):
+    for name in ("pretrained", "pretrained-data", "pretrained-dagger", "pretrained-augment",
+                 "pretrained-data-augment"):
         recipe = RECIPES[name]
         train = recipe.apply(dataclasses.replace(base, seed=2))
         fe = recipe.frontend_for(train, vision_render(train, "disk"))
@@ -61,6 +62,7 @@ def test_a_recipe_that_changes_the_data_is_not_the_shipped_run_of_another_recipe
     assert found["pretrained-data"] is None
     assert found["pretrained-dagger"] is None
     assert found["pretrained-augment"] is None
+    assert found["pretrained-data-augment"] is None
 
 
 def test_a_dry_run_trains_nothing_and_says_what_it_would(tmp_path):
