@@ -70,9 +70,10 @@ with the best validation cost among the shipped vision controllers of the defaul
 (N = 50, disk links; validation seeds 900:920, disjoint from the training seeds 0:20 and the
 test seeds 1000:1020): vis-dagnn-disk-f12 2.31 +- 0.60, vis-dagnn-disk-data 2.48,
 vis-grnn-disk-data 2.65, vis-dagnn-disk-pretrained 2.74, vis-grnn-disk-pretrained 2.94,
-vis-dagnn-disk 3.04, vis-grnn-disk 3.13 (the cards' seed records; `vgai eval --controller centralized,vis-grnn-disk,vis-dagnn-disk,
-vis-dagnn-disk-f12 --seeds 900:920`; at N = 8, the compose default, seeds 900:910: 0.76
-against 1.20 for vis-grnn-disk's earlier seed 0 and 4.78 position-based)."""
+vis-dagnn-disk 3.04, vis-grnn-disk 3.13 (the cards' seed records; `vgai eval --controller
+centralized,vis-grnn-disk,vis-dagnn-disk,vis-dagnn-disk-f12 --seeds 900:920`; at N = 8, the
+compose default, seeds 900:910: 0.76 against 1.20 for vis-grnn-disk's earlier seed 0 and 4.78
+position-based)."""
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
