@@ -108,19 +108,18 @@ def store(root: Path, key: str, seeds: list[int], paths: list[Path]) -> int:
 
 
 def adopt(run: Path, root: Path) -> int:
-    """File a run's expert episodes (``RUN/data/round0``) under the key of its ``config.json``;
-    how many were new."""
-    from vgai_train.data import episode_path, round_seeds
+    """File a run's expert episodes (the files in ``RUN/data/round0``) under the key of its
+    ``config.json``; how many were new."""
+    from vgai_train.config import is_vision
 
     conf_path = Path(run) / "config.json"
     if not conf_path.is_file():
         raise FileNotFoundError(f"{run}: no config.json; adopt takes vgai train output folders")
     conf = json.loads(conf_path.read_text())
-    train = conf["train"]
-    keep = train["arch"].startswith(("vis-", "det-"))
-    key = cache_key(FlockConfig.from_dict(conf["flock"]), conf.get("render"), keep)
-    seeds = round_seeds(train["data_seed"], train["n_expert"], train["n_dagger"], 0)
-    return store(root, key, seeds, [episode_path(Path(run) / "data", 0, s) for s in seeds])
+    key = cache_key(FlockConfig.from_dict(conf["flock"]), conf.get("render"),
+                    is_vision(conf["train"]["arch"]))
+    paths = sorted((Path(run) / "data" / "round0").glob("ep[0-9]*[0-9].npz"))
+    return store(root, key, [int(p.stem[2:]) for p in paths], paths)
 
 
 def main(argv: list[str] | None = None) -> int:
