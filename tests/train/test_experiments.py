@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -59,10 +60,12 @@ def test_a_recipe_that_changes_the_data_is_not_the_shipped_run_of_another_recipe
         found[name] = shipped_match(flock, train)
     assert found["pretrained"] is not None and found["pretrained"].name == \
         "vis-grnn-disk-pretrained"
-    assert found["pretrained-data"] is None
-    assert found["pretrained-dagger"] is None
-    assert found["pretrained-augment"] is None
-    assert found["pretrained-data-augment"] is None
+    # a match is only ever the run its own recipe shipped (vis-grnn-disk-augment ships
+    # pretrained-data-augment's seed 2)
+    for name, ckpt in found.items():
+        if ckpt is not None:
+            assert json.loads((ckpt / "card.json").read_text())["recipe"] == name, (name, ckpt)
+    assert found["pretrained-data"] is None and found["pretrained-augment"] is None
 
 
 def test_a_dry_run_trains_nothing_and_says_what_it_would(tmp_path):
@@ -686,3 +689,25 @@ def test_a_card_without_its_seed_runs_on_this_machine_finds_them_in_the_zoo(tmp_
     del card["train_seeds"]
     (ckpt / "card.json").write_text(json.dumps(card))
     assert seed_checkpoints(ckpt, "paper") == {1: ckpt}
+
+
+def test_a_vision_cell_asked_for_more_updates_than_the_shipped_run_is_another_run():
+    """vis-dagnn-disk-data shipped pretrained-data at 500 updates per phase; the same cell at
+    --budget 1000 once resolved to it, and `vgai experiment` trained nothing. At the shipped
+    budget or below, the checkpoint still stands in (a shipped run is its cell's full one)."""
+    import dataclasses
+
+    from vgai_train.experiments.cells import relative_path, vision_render
+    from vgai_train.recipes import RECIPES
+
+    recipe = RECIPES["pretrained-data"]
+    found = {}
+    for budget in (250, 500, 1000):
+        flock, base = cell_configs(TABLES["II"], "paper", "disk", 3, "vis-dagnn", budget)
+        train = recipe.apply(base)
+        fe = recipe.frontend_for(train, vision_render(train, "disk"))
+        train = dataclasses.replace(train, init_cnn=relative_path(fe))
+        found[budget] = shipped_match(flock, train)
+    assert found[500] is not None and found[500].name == "vis-dagnn-disk-data"
+    assert found[250] == found[500]
+    assert found[1000] is None

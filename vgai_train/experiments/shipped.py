@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from vgai_train.config import TrainConfig
+from vgai_train.experiments.cells import budget_of
 from vgai_world.core.config import FlockConfig
 
 log = logging.getLogger(__name__)
@@ -45,7 +46,9 @@ def _identity(train: dict[str, Any]) -> dict[str, Any]:
 def shipped_match(flock: FlockConfig, train: TrainConfig, any_seed: bool = False
                   ) -> Path | None:
     """The shipped checkpoint trained with exactly this cell's configs (training budget
-    aside: a shipped one is the full-budget run of its cell), or None. Candidates:
+    aside: a shipped one is the full-budget run of its cell), or None. A vision cell asked
+    for more updates per phase than the checkpoint had is another run, not that checkpoint
+    (``--budget 1000`` under a recipe shipped at 500 trains). Candidates:
     ``<arch>-<comm>``, then the variants ``<arch>-<comm>-*`` (e.g. ``vis-dagnn-disk-f12``,
     Table III's F = 12 cell). ``any_seed``: at whichever training seed it shipped (the one
     its validation chose), i.e. the shipped run of this cell's recipe."""
@@ -54,7 +57,8 @@ def shipped_match(flock: FlockConfig, train: TrainConfig, any_seed: bool = False
     zoo_ = zoo.shipped()
     name = f"{train.arch}-{flock.comm}"
     for cand in [name] + [k for k in zoo_ if k.startswith(name + "-")]:
-        if cand in zoo_ and _same_training(zoo_[cand], flock, train, any_seed):
+        if cand in zoo_ and _same_training(zoo_[cand], flock, train, any_seed) and not (
+                train.vision and (budget_of(zoo_[cand]) or 0) < train.updates):
             return zoo_[cand]
     return None
 
