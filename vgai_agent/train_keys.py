@@ -12,7 +12,7 @@ TRAIN_KEYS = frozenset({
     "arch", "cnn", "features", "taps", "mlp", "frames", "feature_norm", "init_cnn", "aux_state",
     "init_gnn", "init_policy", "center", "hidden", "c_taps", "readout", "n_expert", "n_dagger",
     "rounds", "beta", "updates", "dagger_updates", "batch", "window", "early_frac", "max_rows",
-    "tbptt", "lr", "lr_schedule", "warmup", "augment", "augment_p", "adam_beta1",
+    "tbptt", "lr", "lr_schedule", "warmup", "augment", "augment_p", "augment_noise", "adam_beta1",
     "adam_beta2", "seed", "data_seed", "precision", "threads", "eval_seeds", "log_every"})
 
 __all__ = ["TRAIN_KEYS"]

@@ -12,7 +12,8 @@ the evaluation does. Every draw comes from ``gen``, the trainer's generator, so 
 augments as the uninterrupted one would.
 
 The ranges cover the test conditions with margin rather than copying them:
-- noise: additive N(0, sigma^2) with sigma ~ U(0, 14) (the test's sigma is 10);
+- noise: additive N(0, sigma^2) with sigma ~ U(0, noise_max), noise_max = 14 by default (the
+  test's sigma is 10; ``TrainConfig.augment_noise`` sets it);
 - blur: a Gaussian of sigma ~ U(0.3, 1.6) px per camera view (the 5 x 5 box's sigma is
   sqrt(2) = 1.41 px; 'blur_scaled' at 36 x 64 is 0.35 px), views blurred apart as the test's;
 - brightness: gain ~ U(0.75, 1.25) and offset ~ U(-20, 20) grey levels (a sunnier or duller
@@ -46,9 +47,10 @@ def parse_kinds(text: str) -> tuple[str, ...]:
 
 
 def augment_strips(obs: torch.Tensor, kinds: tuple[str, ...], p: float,
-                   gen: torch.Generator) -> torch.Tensor:
+                   gen: torch.Generator, noise_max: float = NOISE_SIGMA[1]) -> torch.Tensor:
     """The batch ``obs`` (uint8, (B, steps, N, frames, H, W[, 3])) with ``kinds`` applied per
-    (window, drone) with probability ``p`` each; a new uint8 tensor."""
+    (window, drone) with probability ``p`` each, noise sigma ~ U(0, ``noise_max``); a new
+    uint8 tensor."""
     if not kinds or p <= 0:
         return obs
     color = obs.shape[-1] == 3
@@ -73,7 +75,7 @@ def augment_strips(obs: torch.Tensor, kinds: tuple[str, ...], p: float,
                       )[idx].reshape(gain.shape)
             x[idx] = x[idx] * gain + offset
         elif kind == "noise":
-            idx, sigma = pick(*NOISE_SIGMA)
+            idx, sigma = pick(NOISE_SIGMA[0], noise_max)
             x[idx] += torch.randn((len(idx), *x.shape[1:]), generator=gen) * sigma
         elif kind == "blur":
             idx, sigma = pick(*BLUR_SIGMA)

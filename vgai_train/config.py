@@ -151,6 +151,10 @@ class TrainConfig:
     augment_p: float = 0.5
     """Probability that each listed augmentation is applied to a (window, drone): 0.5 keeps
     half the training views clean, so the clean-image cost is not given up for robustness."""
+    augment_noise: float = 14.0
+    """Upper end of the training noise's sigma, drawn U(0, augment_noise) grey levels per
+    (window, drone) (``vgai_train.augment``). 14 covers the test's sigma = 10 with margin but
+    puts only 2 in 7 of the noisy views at 10 or more; 20 makes 10 the median."""
     adam_beta1: float = 0.9
     """Adam first forgetting factor (paper: 0.9)."""
     adam_beta2: float = 0.999
@@ -217,6 +221,10 @@ class TrainConfig:
                                   f"vision architecture, not arch={self.arch!r}")
         if not (isinstance(self.augment_p, (int, float)) and 0.0 <= self.augment_p <= 1.0):
             raise ConfigError(f"augment_p={self.augment_p!r}: a probability in [0, 1]")
+        if not (isinstance(self.augment_noise, (int, float))
+                and 0.0 < self.augment_noise <= 255.0):
+            raise ConfigError(f"augment_noise={self.augment_noise!r}: the noise sigma's upper "
+                              f"end in grey levels, in (0, 255], e.g. 14 or 20")
         if self.precision not in PRECISIONS:
             raise ConfigError(f"precision={self.precision!r}: use one of {PRECISIONS}")
         from vgai_agent.models.cnn import CNN_REGISTRY  # torch: only when a config is built

@@ -102,6 +102,14 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
                                       "clean episodes alone leave the noise row where it was)",
            {"lr_schedule": "cosine", "warmup": 50, "n_expert": 60, "n_dagger": 20,
             "augment": "noise,blur,brightness", "augment_p": 0.5}, frontend="dronet-f24"),
+    Recipe("pretrained-data-augment-noise", "pretrained-data-augment with the training noise's "
+                                            "sigma drawn up to 20 grey levels instead of 14, "
+                                            "so the test's sigma = 10 is the median noisy view "
+                                            "rather than its top seventh: at 14 the noise row "
+                                            "stays 0.20 above the clean one",
+           {"lr_schedule": "cosine", "warmup": 50, "n_expert": 60, "n_dagger": 20,
+            "augment": "noise,blur,brightness", "augment_p": 0.5, "augment_noise": 20.0},
+           frontend="dronet-f24"),
     Recipe("pretrained-curriculum", "the pretrained recipe as a curriculum over v_init: the "
                                     "v_init = 1 cell is the pretrained recipe's (which meets "
                                     "the paper), the v_init = 2 cell starts its whole policy "

@@ -110,7 +110,8 @@ def window_loss(policy: FlockPolicy, data: Dataset, idx: torch.Tensor, t0: torch
     k = train.taps
     obs, gso, tgt, mask = window_batch(policy, data, idx, t0, win, k)
     if train.augment and policy.vision:
-        obs = augment_strips(obs, parse_kinds(train.augment), train.augment_p, gen)
+        obs = augment_strips(obs, parse_kinds(train.augment), train.augment_p, gen,
+                             noise_max=train.augment_noise)
     x = policy.features(obs)  # (B, W, N, F)
     aux = x.new_zeros(())
     if aux_scale is not None:

@@ -64,15 +64,26 @@ def test_blur_matches_a_box_blur_in_spread_and_keeps_views_apart():
 def test_noise_strength_covers_the_test_condition():
     obs = torch.full((8, 1, 50, 1, 12, 16), 128, dtype=torch.uint8)
     out = augment_strips(obs, ("noise",), 1.0, _gen(2)).float()
-    stds = (out - 128).flatten(1, 3).std(dim=-1).flatten()  # per (window, drone)
-    assert stds.max() > 10.0 and stds.min() < 5.0  # the range spans the test's sigma = 10
+    per_view = (out - 128).transpose(1, 2).flatten(0, 1).flatten(1).std(dim=-1)  # (window, drone)
+    assert per_view.max() > 10.0 and per_view.min() < 5.0  # spans the test's sigma = 10
+    assert per_view.max() < 16.5  # 14, the default upper end, + a 192 px sample std's error
+
+
+def test_noise_upper_end_is_the_configured_one():
+    """``noise_max`` (TrainConfig.augment_noise) widens the draw: with 20 the median noisy
+    view sits at the test's sigma = 10, above the default range's median of 7."""
+    obs = torch.full((64, 1, 50, 1, 12, 16), 128, dtype=torch.uint8)
+    wide = augment_strips(obs, ("noise",), 1.0, _gen(2), noise_max=20.0).float()
+    per_view = (wide - 128).transpose(1, 2).flatten(0, 1).flatten(1).std(dim=-1)
+    assert 16.5 < per_view.max() < 22.5 and 8.0 < per_view.median() < 12.0
 
 
 def test_bad_augment_settings_are_one_clear_error():
     _, train, _ = preset("ci", "vis-grnn")
     for bad, match in (({"augment": "snow"}, "augment='snow'"),
                        ({"augment": "noise,noise"}, "distinct"),
-                       ({"augment_p": 1.5}, "augment_p")):
+                       ({"augment_p": 1.5}, "augment_p"),
+                       ({"augment_noise": 0.0}, "augment_noise")):
         with pytest.raises(ConfigError, match=match):
             TrainConfig(**{**train.to_dict(), **bad})
     _, state, _ = preset("ci", "grnn")

@@ -52,7 +52,7 @@ def test_a_recipe_that_changes_the_data_is_not_the_shipped_run_of_another_recipe
     flock, base = cell_configs(TABLES["II"], "paper", "disk", 3, "vis-grnn", 500)
     found = {}
     for name in ("pretrained", "pretrained-data", "pretrained-dagger", "pretrained-augment",
-                 "pretrained-data-augment"):
+                 "pretrained-data-augment", "pretrained-data-augment-noise"):
         recipe = RECIPES[name]
         train = recipe.apply(dataclasses.replace(base, seed=2))
         fe = recipe.frontend_for(train, vision_render(train, "disk"))
@@ -66,6 +66,9 @@ def test_a_recipe_that_changes_the_data_is_not_the_shipped_run_of_another_recipe
         if ckpt is not None:
             assert json.loads((ckpt / "card.json").read_text())["recipe"] == name, (name, ckpt)
     assert found["pretrained-data"] is None and found["pretrained-augment"] is None
+    # the noise range alone tells the two augment recipes apart
+    assert found["pretrained-data-augment"] is not None
+    assert found["pretrained-data-augment-noise"] is None
 
 
 def test_a_dry_run_trains_nothing_and_says_what_it_would(tmp_path):

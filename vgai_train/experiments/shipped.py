@@ -85,7 +85,8 @@ def _same_training(ckpt: Path, flock: FlockConfig, train: TrainConfig,
     # whole policy started from (by their folders' names, by_start_names), the episodes and
     # DAgger rounds, the augmentation
     keys = (("arch", "taps", "features", "seed", "lr_schedule", "warmup", "init_cnn",
-             "init_policy", "n_expert", "n_dagger", "rounds", "beta", "augment", "augment_p")
+             "init_policy", "n_expert", "n_dagger", "rounds", "beta", "augment", "augment_p",
+             "augment_noise")
             if train.vision else tuple(t_mine))
     if any_seed:
         keys = tuple(k for k in keys if k != "seed")
