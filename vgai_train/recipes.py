@@ -105,8 +105,8 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("pretrained-data-augment-noise", "pretrained-data-augment with the training noise's "
                                             "sigma drawn up to 20 grey levels instead of 14, "
                                             "so the test's sigma = 10 is the median noisy view "
-                                            "rather than its top seventh: at 14 the noise row "
-                                            "stays 0.20 above the clean one",
+                                            "rather than its top two sevenths: at 14 the noise "
+                                            "row stays 0.20 above the clean one",
            {"lr_schedule": "cosine", "warmup": 50, "n_expert": 60, "n_dagger": 20,
             "augment": "noise,blur,brightness", "augment_p": 0.5, "augment_noise": 20.0},
            frontend="dronet-f24"),
