@@ -714,3 +714,40 @@ def test_a_vision_cell_asked_for_more_updates_than_the_shipped_run_is_another_ru
     assert found[500] is not None and found[500].name == "vis-dagnn-disk-data"
     assert found[250] == found[500]
     assert found[1000] is None
+
+
+def test_table_ix_runs_of_a_recipe_have_one_run_per_training_seed(tmp_path):
+    """--train-seeds on Table IX's swapped front-ends: seed 0 is the cell the table always
+    had (its name and seed unchanged, though the shipped recipe it copies ships seed 1),
+    every other seed a run of its own that trains at that seed only; a VGG + DAGNN seed
+    starts from seed 0's VGG + GRNN CNN; the plain-trained DroNet checkpoint tested in the
+    mountains (the transfer) is not retrained per seed: its seeds are the checkpoint's."""
+    from vgai_train.experiments.cells import relative_path
+    from vgai_train.experiments.image_tables import _weights
+
+    runner = Runner("paper", tmp_path, 500, [1000], dry_run=True, comms=["disk"],
+                    rows=["det-grnn", "vgg-dagnn", "vis-grnn", "vis-dagnn"],
+                    train_rows=("vis-grnn",), train_seeds=[0, 1, 2])
+    cells = {(c.row, c.value): c for c in runner.run(TABLES["IX"])}
+    det = cells["det-grnn", "plain"]
+    assert det.checkpoint.endswith("checkpoints/experiments/paper/"
+                                   "disk-vis-grnn-detector-plain-u500")
+    assert [e["seed"] for e in det.per_seed] == [0, 1, 2]
+    assert det.per_seed[0]["checkpoint"] == relative_path(Path(det.checkpoint))
+    for e in det.per_seed[1:]:
+        run = tmp_path / "paper" / f"disk-vis-grnn-detector-plain-u500-seed{e['seed']}"
+        assert e["checkpoint"] is None and e["source"] == f"would train {run}"
+    mountain = cells["vis-grnn", "mountain"]  # the DroNet row's own run in the mountains
+    assert mountain.source == "shipped cell disk-vis-grnn-dronet-mountain-u500"
+    assert mountain.per_seed[2]["source"].endswith("disk-vis-grnn-dronet-mountain-u500-seed2")
+    transfer = cells["vis-dagnn", "mountain"]  # no run of its own: the plain-trained one
+    assert "transfer" in transfer.source
+    assert not any("would train" in e["source"] for e in transfer.per_seed)
+
+    _, _, _, command = _weights(runner, TABLES["IX"], "vgg-dagnn", "disk", "plain", seed=2)
+    assert command.endswith("disk-vis-dagnn-vgg-plain-u500-seed2")
+    assert "--seed 2" in command.split(" --out")[0]
+    assert ("--init-cnn checkpoints/experiments/paper/disk-vis-grnn-vgg-plain-u500/model.pt"
+            in command)
+    _, _, _, command0 = _weights(runner, TABLES["IX"], "vgg-dagnn", "disk", "plain")
+    assert "--seed" not in command0

@@ -20,9 +20,9 @@ Training resumes where an interrupted call stopped and finished cells are skippe
 shared by several tables (e.g. the default column) is trained and scored once. Each column is
 evaluated on the held-out seeds against the centralized expert of its own config. Writes
 OUT/<dynamics>/table-<T>.md and .json (table-<T>-<recipe>.* for a recipe other than the
-paper's) and prints the table. --train-seeds trains each learned cell of Tables II-VII once
-per seed (seed 0 is the cell the tables always had) and reports the mean and std across
-them; in Tables VIII and IX it scores the training seeds a shipped checkpoint's card records.
+paper's) and prints the table. --train-seeds trains each learned cell once per seed (seed 0
+is the cell the tables always had) and reports the mean and std across them; a cell that is
+a shipped checkpoint (Tables VIII and IX) scores the training seeds its card records.
 """
 
 from __future__ import annotations
@@ -85,10 +85,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "GRNN ones) into checkpoints/experiments/<dynamics>/, where later "
                         "calls find it before runs/")
     p.add_argument("--train-seeds", type=parse_seeds, default=[0],
-                   help="training seeds of every learned cell of Tables II-VII, e.g. 0:3 "
-                        "(default 0); a cell reports the mean and std across them beside the "
-                        "per-episode spread. In Tables VIII and IX, the seeds a shipped "
-                        "checkpoint's card records are scored (nothing is trained)")
+                   help="training seeds of every learned cell, e.g. 0:3 (default 0); a "
+                        "cell reports the mean and std across them beside the per-episode "
+                        "spread. A cell that is a shipped checkpoint (Tables VIII and IX) "
+                        "scores the seeds its card records (nothing is trained); Table IX's "
+                        "other cells have one run per seed, as Tables II-VII's")
     from vgai_train.recipes import RECIPES
 
     p.add_argument("--recipe", default="paper", choices=tuple(RECIPES),

@@ -27,10 +27,15 @@ nor Table IX's plain-sky DroNet cells (they would be scored under dynamics they 
 Every cell is evaluated with its column's rendering condition on the runner's seeds and
 cached like the other tables' cells (the cache key includes the rendering overrides).
 
-With training seeds (``--train-seeds 0:3``) a cell whose weights are a shipped checkpoint is
-scored at each of those seeds, as its card's seed record (``ship --record-seeds``) gives
-their weights (``shipped.seed_checkpoints``), and reports the mean and std across them as
-Tables II-VII do; nothing is trained for it. Other cells stay at one seed.
+With training seeds (``--train-seeds 0:3``) every learned cell reports the mean and std
+across them as Tables II-VII do. A cell whose weights are a shipped checkpoint is scored at
+each of those seeds as its card's seed record (``ship --record-seeds``) gives their weights
+(``shipped.seed_checkpoints``); nothing is trained for it. A cell that is a run of its row's
+recipe (trained here, or its shipped cell) has one run per seed, ``<key>-seed<S>`` for
+S > 0 (``run_key``), found or trained as seed 0's is, each at its own seed only: a swapped
+front-end's DAGNN starts every seed from seed 0's CNN, as Tables II-VII share one front-end
+per column. A cell whose weights are the plain-trained checkpoint tested in the mountains
+(the transfer) trains nothing either: its seeds are that checkpoint's recorded ones.
 """
 
 from __future__ import annotations
@@ -106,11 +111,12 @@ def _shipped(name: str, dynamics: str | None = None) -> Path | None:
     return ckpt if trained_in == dynamics else None
 
 
-def recipe(row: str, comm: str, env: str, dynamics: str, budget: int | None = None
-           ) -> tuple[FlockConfig, TrainConfig, dict[str, Any]]:
+def recipe(row: str, comm: str, env: str, dynamics: str, budget: int | None = None,
+           seed: int = 0) -> tuple[FlockConfig, TrainConfig, dict[str, Any]]:
     """(flock, train, render) a Table IX cell trains with: the shipped recipe of its row,
     its front-end, the column's environment, one thread, no built-in evaluation; ``budget``:
-    updates per phase, both phases (as the other tables' cells), instead of the recipe's."""
+    updates per phase, both phases (as the other tables' cells), instead of the recipe's;
+    ``seed``: the training seed (not the one the shipped recipe happens to ship)."""
     from vgai_agent import zoo
     from vgai_agent.models.cnn import DEFAULT_CNN, front_end
 
@@ -132,7 +138,7 @@ def recipe(row: str, comm: str, env: str, dynamics: str, budget: int | None = No
             dagnn = _shipped(f"dagnn-{comm}")
             train = dataclasses.replace(train, init_gnn=relative_path(dagnn / "model.pt")
                                         if dagnn else "")
-    changes: dict[str, Any] = {"cnn": cnn, "threads": 1, "eval_seeds": 0}
+    changes: dict[str, Any] = {"cnn": cnn, "threads": 1, "eval_seeds": 0, "seed": seed}
     if budget is not None:
         changes.update(updates=budget, dagger_updates=0)
     if cnn != DEFAULT_CNN:  # a swapped front-end: drop the default CNN's warm starts
@@ -150,8 +156,10 @@ def recipe(row: str, comm: str, env: str, dynamics: str, budget: int | None = No
 
 
 def run_key(flock: FlockConfig, train: TrainConfig, render: dict[str, Any]) -> str:
-    """Run folder name of a Table IX cell: link model, arch, front-end, environment, budget."""
-    return f"{flock.comm}-{train.arch}-{train.cnn}-{render['env']}-u{train.updates}"
+    """Run folder name of a Table IX cell: link model, arch, front-end, environment, budget,
+    and the training seed unless it is 0 (so the seed-0 cells keep their names)."""
+    key = f"{flock.comm}-{train.arch}-{train.cnn}-{render['env']}-u{train.updates}"
+    return f"{key}-seed{train.seed}" if train.seed else key
 
 
 def train_command(flock: FlockConfig, train: TrainConfig, render: dict[str, Any], out: Path
@@ -208,6 +216,8 @@ class ImageCells:
         ckpt, cell.source, cell.budget, cell.command = _weights(runs, table, row, comm, value)
         cell.checkpoint = str(ckpt) if ckpt else None
         if ckpt is None:
+            if runs.train_seeds != [0] and cell.source.startswith("would train"):
+                self._seeds_of_runs(cell, column, comm, value, None)  # what a run trains
             return cell
         if _cnn_from(row) and cell.source.startswith(("trained", "shipped cell")):
             cell.cnn_from = zoo.read_config(ckpt)["train"].get("init_cnn") or None
@@ -221,7 +231,28 @@ class ImageCells:
         zoo_dirs = {p.resolve() for p in zoo.shipped().values()}
         if runs.train_seeds != [0] and Path(ckpt).resolve() in zoo_dirs:
             self._seeds_of_shipped(cell, column, Path(ckpt))
+        elif runs.train_seeds != [0] and "transfer" not in cell.source:
+            self._seeds_of_runs(cell, column, comm, value, Path(ckpt))
         return cell
+
+    def _seeds_of_runs(self, cell: Cell, column: Column, comm: str, value: Any,
+                       ckpt: Path | None) -> None:
+        """A cell that is a run of its row's recipe at the runner's training seeds: seed 0
+        is ``ckpt`` (scored under the row's own name; None in a dry run that would train
+        it), every other seed its own run, found or trained as seed 0's (``_weights``); one
+        that is not trained stays unscored and says why."""
+        for seed in self.runs.train_seeds:
+            if seed == 0:
+                weights, source = ckpt, cell.source
+            else:
+                weights, source, _, _ = _weights(self.runs, self.table, cell.row, comm,
+                                                 value, seed=seed)
+            name = cell.row if seed == 0 else f"{cell.row}@seed{seed}"
+            if weights is not None and seed != 0:
+                column.ctrls[name] = weights
+                column.arch_of[name] = row_recipe(cell.row)[1]
+            cell.per_seed.append({"seed": seed, "source": source, "name": name,
+                                  "checkpoint": relative_path(weights) if weights else None})
 
     def _seeds_of_shipped(self, cell: Cell, column: Column, ckpt: Path) -> None:
         """A shipped checkpoint's cell at the runner's training seeds: each seed's weights as
@@ -284,9 +315,12 @@ def _state_cells(runner: CellRuns, table: Table, comm: str, rows: list[str]
 
 
 def _weights(runner: CellRuns, table: Table, row: str, comm: str, value: Any,
-             budget: int | None = None) -> tuple[Path | None, str, int | None, str | None]:
+             budget: int | None = None, seed: int = 0
+             ) -> tuple[Path | None, str, int | None, str | None]:
     """(checkpoint, source, budget, command that would train it) of one cell, trained (where
-    the runner may) at ``budget`` updates per phase, by default the runner's."""
+    the runner may) at ``budget`` updates per phase, by default the runner's; ``seed`` > 0:
+    that training seed's run of the row's recipe (never a shipped checkpoint: those are
+    ``ImageCells._seeds_of_shipped``'s)."""
     budget = budget or runner.budget
 
     if row in table.fixed:  # Table VIII: the shipped checkpoint, whatever the column
@@ -297,7 +331,7 @@ def _weights(runner: CellRuns, table: Table, row: str, comm: str, value: Any,
                    if _shipped(name) else f"not shipped ({name})")
             return None, why, None, None
         return ckpt, f"shipped {name}", budget_of(ckpt), None
-    flock, train, render = recipe(row, comm, value, runner.dynamics, budget)
+    flock, train, render = recipe(row, comm, value, runner.dynamics, budget, seed)
     warm = _cnn_from(row)
     if warm:  # that row's weights, trained first where allowed
         src, _, _, _ = _weights(runner, table, warm, comm, value, runner.cnn_budget)
@@ -309,7 +343,8 @@ def _weights(runner: CellRuns, table: Table, row: str, comm: str, value: Any,
     from vgai_agent.models.cnn import DEFAULT_CNN
 
     cnn, arch = row_recipe(row)
-    ckpt = _shipped(f"{arch}-{comm}", runner.dynamics) if cnn == DEFAULT_CNN else None
+    ckpt = (_shipped(f"{arch}-{comm}", runner.dynamics) if cnn == DEFAULT_CNN and not seed
+            else None)
     if ckpt is not None and value == "plain":
         return ckpt, f"shipped {ckpt.name}", budget_of(ckpt), None
     cell = shipped_cell(runner.dynamics, run.name)
