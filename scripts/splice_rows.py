@@ -50,6 +50,10 @@ def main() -> int:
     dynamics = dyn.pop()
     pub = args.docs / dynamics / f"table-{args.table}.json"
     doc = json.loads(pub.read_text())
+    other = [f"{p} ({d.get('seeds')})" for p, d in docs.items() if d.get("seeds") != doc["seeds"]]
+    if other:  # one table, one set of evaluation seeds: a mean over others is not its cell
+        sys.exit(f"error: {', '.join(other)} scored other seeds than {pub} ({doc['seeds']}); "
+                 f"score the new cells on the published table's seeds (--seeds)")
     cells = _cells(doc)
     index = {(c.row, c.comm, c.value): i for i, c in enumerate(cells)}
     table = TABLES[args.table]

@@ -98,3 +98,11 @@ def test_a_toy_table_runs_end_to_end_through_the_registry(toy: str, tmp_path: Pa
     assert got == {r: c["ours"]["normalized_mean"] for r, c in cells.items()}
     text = results.read_text()
     assert "9.99" not in text and text.endswith("#### Table X: the next one\n")
+
+    # a later call scored on other seeds is refused, and the published copy is left as it was
+    other = tmp_path / "other-seeds.json"
+    other.write_text(json.dumps({**doc, "seeds": [1000]}))
+    with pytest.raises(SystemExit, match="scored other seeds"):
+        _splice(monkeypatch, [toy, str(other), "--docs", str(docs), "--results", str(results)])
+    assert json.loads((docs / "paper" / "table-TOY.json").read_text()) == spliced
+    assert results.read_text() == text
