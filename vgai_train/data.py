@@ -260,9 +260,15 @@ def build_dataset(paths: list[Path], gso: str, vision: bool,
                   loader: Callable[[Path], Episode] = load_episode,
                   with_state: bool = False) -> Dataset:
     """Stack episodes; ``with_state`` also keeps the perfect-state features of a vision run
-    (privileged training targets, TrainConfig.aux_state)."""
-    obs, ss, us, st = [], [], [], []
-    for p in paths:
+    (privileged training targets, TrainConfig.aux_state).
+
+    Each episode is written into tensors allocated once for all of them, so the peak memory is
+    the dataset plus one episode (stacking a list of them needed twice the dataset: 80
+    episodes of 72 x 128 strips are 15 GB)."""
+    if not paths:
+        raise ValueError("no episodes to build a dataset from")
+    out: dict[str, torch.Tensor] = {}
+    for i, p in enumerate(paths):
         ep = loader(p)
         t_len = ep.expert.shape[0]
         f = None
@@ -270,14 +276,20 @@ def build_dataset(paths: list[Path], gso: str, vision: bool,
             f = torch.from_numpy(np.stack([
                 relative_features(ep.positions[t], ep.velocities[t], ep.adj[t])
                 for t in range(t_len)])).float()
-            st.append(f)
-        if vision:
-            if ep.images is None:
-                raise ValueError(f"{p} has no images: it was generated for a perfect-state run")
-            obs.append(torch.from_numpy(ep.images))
-        else:
-            obs.append(f)
-        ss.append(torch.from_numpy(np.stack([shift_operator(a, gso) for a in ep.adj])).float())
-        us.append(torch.from_numpy(ep.expert).float())
-    return Dataset(torch.stack(obs), torch.stack(ss), torch.stack(us),
-                   torch.stack(st) if vision and with_state else None)
+        if vision and ep.images is None:
+            raise ValueError(f"{p} has no images: it was generated for a perfect-state run")
+        parts = {"obs": torch.from_numpy(ep.images) if vision else f,
+                 "gso": torch.from_numpy(np.stack([shift_operator(a, gso)
+                                                   for a in ep.adj])).float(),
+                 "expert": torch.from_numpy(ep.expert).float()}
+        if vision and with_state:
+            parts["state"] = f
+        for name, x in parts.items():
+            if name not in out:
+                out[name] = x.new_empty((len(paths), *x.shape))
+            elif x.shape != out[name].shape[1:]:
+                raise ValueError(f"{p}: its {name} has shape {tuple(x.shape)}, {paths[0]}'s "
+                                 f"{tuple(out[name].shape[1:])}: the episodes of one dataset "
+                                 f"need the same N, T and image size")
+            out[name][i] = x
+    return Dataset(out["obs"], out["gso"], out["expert"], out.get("state"))

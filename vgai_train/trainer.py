@@ -347,6 +347,7 @@ def _rounds(out: Path, flock: FlockConfig, train: TrainConfig, meta: dict[str, A
         if train.aux_state and aux_scale is None:
             aux_scale = data.state.flatten(0, 2).std(dim=0).clamp_min(1e-3)
         _train_phase(st, data, train, rnd, aux_scale if train.aux_state else None)
+        del data  # the next round's dataset holds these episodes again: never both at once
         if ranks.main:
             torch.save(st.policy.state_dict(), out / f"phase{rnd}.pt")
         st.phase, st.update = rnd + 1, 0

@@ -320,3 +320,35 @@ def test_an_augmented_vision_run_resumes_to_the_uninterrupted_weights(tmp_path, 
     trainer.train_run(tmp_path / "clean", flock, TrainConfig(**base), render=render)
     off, differs = _resume_check(tmp_path, "clean")
     assert off == [] and differs
+
+
+def test_a_dataset_holds_each_episode_as_it_was_and_refuses_a_mismatched_one():
+    """build_dataset writes the episodes into tensors allocated once: each episode's images,
+    shift operators, labels and perfect-state features are those it was built from; an
+    episode of another size is one clear error, not a broadcast."""
+    from vgai_train.data import Episode, build_dataset
+    from vgai_world.core.expert import relative_features
+    from vgai_world.core.graph import shift_operator
+
+    rng = np.random.default_rng(0)
+
+    def episode(seed: int, n: int = 4, t: int = 3, h: int = 2) -> Episode:
+        adj = rng.random((t, n, n)) < 0.5
+        return Episode(rng.normal(size=(t + 1, n, 2)), rng.normal(size=(t + 1, n, 2)), adj,
+                       rng.normal(size=(t, n, 2)).astype(np.float32), rng.normal(size=(t, n, 2)),
+                       rng.integers(0, 255, (t, n, h, 5), dtype=np.uint8), seed, 0, 1.0)
+
+    eps = {Path(f"ep{i}"): episode(i) for i in range(3)}
+    data = build_dataset(list(eps), "mean", vision=True, loader=eps.__getitem__,
+                         with_state=True)
+    assert data.episodes == 3 and data.steps == 3 and data.obs.dtype == torch.uint8
+    for i, ep in enumerate(eps.values()):
+        assert torch.equal(data.obs[i], torch.from_numpy(ep.images))
+        assert torch.equal(data.expert[i], torch.from_numpy(ep.expert))
+        assert torch.allclose(data.gso[i], torch.from_numpy(
+            np.stack([shift_operator(a, "mean") for a in ep.adj])).float())
+        assert torch.allclose(data.state[i, 1], torch.from_numpy(
+            relative_features(ep.positions[1], ep.velocities[1], ep.adj[1])).float())
+    eps[Path("odd")] = episode(9, h=3)
+    with pytest.raises(ValueError, match="odd: its obs has shape .* the same N, T and image"):
+        build_dataset(list(eps), "mean", vision=True, loader=eps.__getitem__)
