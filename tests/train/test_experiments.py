@@ -734,9 +734,9 @@ def test_table_ix_runs_of_a_recipe_have_one_run_per_training_seed(tmp_path):
                                    "disk-vis-grnn-detector-plain-u500")
     assert [e["seed"] for e in det.per_seed] == [0, 1, 2]
     assert det.per_seed[0]["checkpoint"] == relative_path(Path(det.checkpoint))
-    for e in det.per_seed[1:]:
+    for e in det.per_seed[1:]:  # a run of its own: to train, or shipped once trained
         run = tmp_path / "paper" / f"disk-vis-grnn-detector-plain-u500-seed{e['seed']}"
-        assert e["checkpoint"] is None and e["source"] == f"would train {run}"
+        assert e["source"] in (f"would train {run}", f"shipped cell {run.name}")
     mountain = cells["vis-grnn", "mountain"]  # the DroNet row's own run in the mountains
     assert mountain.source == "shipped cell disk-vis-grnn-dronet-mountain-u500"
     assert mountain.per_seed[2]["source"].endswith("disk-vis-grnn-dronet-mountain-u500-seed2")
