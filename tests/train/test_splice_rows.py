@@ -28,9 +28,10 @@ def test_a_new_row_joins_the_published_table_and_its_results_block(tmp_path):
     (tmp_path / "RESULTS.md").write_text(f"intro\n\n{heading}\n\nold block\n\n**Table IX.** kept\n")
     ours = {"normalized_mean": 4.5, "normalized_std": 0.25}
     new = tmp_path / "new.json"
-    new.write_text(json.dumps({"table": "IX", "dynamics": "paper", "cells": [
-        {"row": "local", "comm": "disk", "value": v, "ours": ours, "paper": 3.97,
-         "source": "no training"} for v in ("plain", "mountain")]}))
+    local = [{"row": "local", "comm": "disk", "value": v, "ours": ours, "paper": 3.97,
+              "source": "no training"} for v in ("plain", "mountain")]
+    new.write_text(json.dumps({"table": "IX", "dynamics": "paper", "seeds": pub["seeds"],
+                               "cells": local}))
 
     got = _splice(tmp_path, new)
     assert got.returncode == 0, got.stderr
@@ -42,8 +43,9 @@ def test_a_new_row_joins_the_published_table_and_its_results_block(tmp_path):
     assert "| Position-based | 4.50 ± 0.25 (3.97) | 4.50 ± 0.25 (3.97) | none |" in results
     assert results.startswith("intro\n") and results.endswith("**Table IX.** kept\n")
 
-    new.write_text(json.dumps({"table": "IX", "dynamics": "paper", "cells": [
-        {"row": "local", "comm": "knn", "value": "plain", "ours": ours}]}))
+    new.write_text(json.dumps({"table": "IX", "dynamics": "paper", "seeds": pub["seeds"],
+                               "cells": [{"row": "local", "comm": "knn", "value": "plain",
+                                          "ours": ours}]}))
     before = (docs / "table-IX.json").read_text()
     got = _splice(tmp_path, new)
     assert got.returncode != 0 and "no cell local/knn/plain" in got.stderr
